@@ -63,8 +63,9 @@ def test_invalid_vector(vec: dict[str, Any]) -> None:
 
 
 def test_committed_generated_files_are_fresh() -> None:
-    from protocol import gen_python
+    from protocol import gen_docs, gen_python
     from protocol.vectors import make
 
-    assert gen_python.main(["--check"]) == 0, "run: python -m protocol.gen_python"
-    assert make.main(["--check"]) == 0, "run: python -m protocol.vectors.make"
+    assert gen_python.main(["--check"]) == 0, "run: python -m protocol.generate"
+    assert make.main(["--check"]) == 0, "run: python -m protocol.generate"
+    assert gen_docs.main(["--check"]) == 0, "run: python -m protocol.generate"
