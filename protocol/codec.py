@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from protocol.errors import LengthError, ProtocolError, UnknownMessageError
 from protocol.framing import build_frame
-from protocol.messages import MESSAGE_CLASSES, PROTOCOL_VERSION, Message
+from protocol.messages import MESSAGE_CLASSES, PAYLOAD_DECODERS, PROTOCOL_VERSION, Message
 
 #: message id -> class, for every message carried on the serial leg
 SERIAL_CLASSES: dict[int, type[Message]] = {c.MSG_ID: c for c in MESSAGE_CLASSES if "serial" in c.LEGS}
@@ -36,7 +36,7 @@ def decode_payload(msg_id: int, payload: bytes) -> Message:
         raise UnknownMessageError(msg_id, "serial")
     if len(payload) != cls.PAYLOAD_SIZE:
         raise LengthError(cls.NAME, cls.PAYLOAD_SIZE, len(payload))
-    return cls(*cls.STRUCT.unpack(payload))
+    return PAYLOAD_DECODERS[msg_id](payload)
 
 
 def encode_radio(msg: Message) -> bytes:

@@ -11,7 +11,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from protocol.schema import Definition, FieldDef, MessageDef, load_definition
+from protocol.schema import INT_TYPES, Definition, FieldDef, MessageDef, load_definition
 
 OUTPUT = Path(__file__).with_name("messages.py")
 
@@ -72,6 +72,55 @@ def _call(head: str, args: list[str]) -> list[str]:
     """``head`` + one argument per line + ``)``, indented like ``head``."""
     indent = " " * (len(head) - len(head.lstrip()))
     return [head, *[f"{indent}    {a}," for a in args], f"{indent})"]
+
+
+def _wire_checks(msg: MessageDef, f: FieldDef) -> list[str]:
+    """Checks a decoded value needs beyond what its struct type already guarantees."""
+    if f.is_bytes:
+        return []
+    if f.enum:
+        return [f"    if {f.name} not in _{f.enum.upper()}_VALUES:",
+                f"        _bad_enum({msg.name!r}, {f.name!r}, {f.name}, {f.enum!r})"]
+    if f.flags:
+        mask = f"_{f.flags.upper()}_MASK"
+        return [f"    if {f.name} & ~{mask}:",
+                f"        _bad_flags({msg.name!r}, {f.name!r}, {f.name}, {f.flags!r}, {mask})"]
+    _, _, tlo, thi = INT_TYPES[f.type]
+    if (f.lo, f.hi) == (tlo, thi):
+        return []
+    return [f"    if not {f.lo} <= {f.name} <= {f.hi}:",
+            f"        _bad_int({msg.name!r}, {f.name!r}, {f.name}, {f.lo}, {f.hi})"]
+
+
+def _decoders(defn: Definition) -> list[str]:
+    """Fast decoders: unpack, check only what the wire type cannot guarantee, fill the slots.
+
+    Filling the slots through their descriptors skips the frozen dataclass's
+    per-field ``object.__setattr__``; the result equals ``cls(**fields)``.
+    """
+    out: list[str] = ["", "", "_new = object.__new__"]
+    for msg in defn.messages:
+        cls = class_name(msg.name)
+        lower = msg.name.lower()
+        names = [f.name for f in msg.fields]
+        out += [
+            "",
+            f"_SET_{msg.name} = tuple({cls}.__dict__[n].__set__ for n in {tuple(names)!r})",
+            "",
+            "",
+            f"def decode_{lower}(data: bytes) -> {cls}:",
+            f'    """{msg.name} from its {msg.payload_size}-byte serial payload (exact size)."""',
+            f"    ({', '.join(names)},) = {cls}.STRUCT.unpack(data)",
+        ]
+        for f in msg.fields:
+            out += _wire_checks(msg, f)
+        out += [f"    m = _new({cls})", f"    s = _SET_{msg.name}"]
+        out += [f"    s[{i}](m, {n})" for i, n in enumerate(names)]
+        out.append("    return m")
+    out += ["", "", "#: message id -> fast decoder of its serial payload", "PAYLOAD_DECODERS = {"]
+    out += [f"    0x{m.id:02X}: decode_{m.name.lower()}," for m in defn.messages]
+    out.append("}")
+    return out
 
 
 def render(defn: Definition) -> str:
@@ -180,6 +229,7 @@ def render(defn: Definition) -> str:
                     [f"self.{f.name}" for f in msg.radio_fields],
                 ),
             ]
+    out += _decoders(defn)
     names = [class_name(m.name) for m in defn.messages]
     union = [f"    {n}" if i == 0 else f"    | {n}" for i, n in enumerate(names)]
     out += ["", "", "Message = (", *union, ")"]

@@ -758,6 +758,224 @@ class Error:
         )
 
 
+_new = object.__new__
+
+_SET_HELLO = tuple(Hello.__dict__[n].__set__ for n in ('protocol_version', 'schema_hash'))
+
+
+def decode_hello(data: bytes) -> Hello:
+    """HELLO from its 5-byte serial payload (exact size)."""
+    (protocol_version, schema_hash,) = Hello.STRUCT.unpack(data)
+    m = _new(Hello)
+    s = _SET_HELLO
+    s[0](m, protocol_version)
+    s[1](m, schema_hash)
+    return m
+
+_SET_READY = tuple(Ready.__dict__[n].__set__ for n in ('protocol_version', 'schema_hash', 'build_id', 'role', 'capabilities', 'max_robots'))
+
+
+def decode_ready(data: bytes) -> Ready:
+    """READY from its 13-byte serial payload (exact size)."""
+    (protocol_version, schema_hash, build_id, role, capabilities, max_robots,) = Ready.STRUCT.unpack(data)
+    if role not in _ROLE_VALUES:
+        _bad_enum('READY', 'role', role, 'role')
+    if capabilities & ~_CAPABILITIES_MASK:
+        _bad_flags('READY', 'capabilities', capabilities, 'capabilities', _CAPABILITIES_MASK)
+    if not 0 <= max_robots <= 32:
+        _bad_int('READY', 'max_robots', max_robots, 0, 32)
+    m = _new(Ready)
+    s = _SET_READY
+    s[0](m, protocol_version)
+    s[1](m, schema_hash)
+    s[2](m, build_id)
+    s[3](m, role)
+    s[4](m, capabilities)
+    s[5](m, max_robots)
+    return m
+
+_SET_COMMAND = tuple(Command.__dict__[n].__set__ for n in ('robot', 'seq', 'duty_left', 'duty_right', 'flags', 'expiry_ms'))
+
+
+def decode_command(data: bytes) -> Command:
+    """COMMAND from its 10-byte serial payload (exact size)."""
+    (robot, seq, duty_left, duty_right, flags, expiry_ms,) = Command.STRUCT.unpack(data)
+    if not 0 <= robot <= 31:
+        _bad_int('COMMAND', 'robot', robot, 0, 31)
+    if not -255 <= duty_left <= 255:
+        _bad_int('COMMAND', 'duty_left', duty_left, -255, 255)
+    if not -255 <= duty_right <= 255:
+        _bad_int('COMMAND', 'duty_right', duty_right, -255, 255)
+    if flags & ~_COMMAND_FLAGS_MASK:
+        _bad_flags('COMMAND', 'flags', flags, 'command_flags', _COMMAND_FLAGS_MASK)
+    if not 1 <= expiry_ms <= 1000:
+        _bad_int('COMMAND', 'expiry_ms', expiry_ms, 1, 1000)
+    m = _new(Command)
+    s = _SET_COMMAND
+    s[0](m, robot)
+    s[1](m, seq)
+    s[2](m, duty_left)
+    s[3](m, duty_right)
+    s[4](m, flags)
+    s[5](m, expiry_ms)
+    return m
+
+_SET_TELEMETRY = tuple(Telemetry.__dict__[n].__set__ for n in ('robot', 'seq', 'timestamp_ms', 'last_command_seq', 'accel_x', 'accel_y', 'accel_z', 'gyro_x', 'gyro_y', 'gyro_z', 'encoder_left', 'encoder_right', 'battery', 'status'))
+
+
+def decode_telemetry(data: bytes) -> Telemetry:
+    """TELEMETRY from its 24-byte serial payload (exact size)."""
+    (robot, seq, timestamp_ms, last_command_seq, accel_x, accel_y, accel_z, gyro_x, gyro_y, gyro_z, encoder_left, encoder_right, battery, status,) = Telemetry.STRUCT.unpack(data)
+    if not 0 <= robot <= 31:
+        _bad_int('TELEMETRY', 'robot', robot, 0, 31)
+    if status & ~_TELEMETRY_STATUS_MASK:
+        _bad_flags('TELEMETRY', 'status', status, 'telemetry_status', _TELEMETRY_STATUS_MASK)
+    m = _new(Telemetry)
+    s = _SET_TELEMETRY
+    s[0](m, robot)
+    s[1](m, seq)
+    s[2](m, timestamp_ms)
+    s[3](m, last_command_seq)
+    s[4](m, accel_x)
+    s[5](m, accel_y)
+    s[6](m, accel_z)
+    s[7](m, gyro_x)
+    s[8](m, gyro_y)
+    s[9](m, gyro_z)
+    s[10](m, encoder_left)
+    s[11](m, encoder_right)
+    s[12](m, battery)
+    s[13](m, status)
+    return m
+
+_SET_POSE = tuple(Pose.__dict__[n].__set__ for n in ('robot', 'timestamp_ms', 'x', 'y', 'heading'))
+
+
+def decode_pose(data: bytes) -> Pose:
+    """POSE from its 13-byte serial payload (exact size)."""
+    (robot, timestamp_ms, x, y, heading,) = Pose.STRUCT.unpack(data)
+    if not 0 <= robot <= 31:
+        _bad_int('POSE', 'robot', robot, 0, 31)
+    if not -31416 <= heading <= 31416:
+        _bad_int('POSE', 'heading', heading, -31416, 31416)
+    m = _new(Pose)
+    s = _SET_POSE
+    s[0](m, robot)
+    s[1](m, timestamp_ms)
+    s[2](m, x)
+    s[3](m, y)
+    s[4](m, heading)
+    return m
+
+_SET_LINK_STATS = tuple(LinkStats.__dict__[n].__set__ for n in ('robot', 'sent', 'acked', 'retries', 'lost', 'signal_ok', 'serial_crc_errors', 'serial_framing_errors', 'serial_unknown', 'serial_overruns', 'uptime_ms'))
+
+
+def decode_link_stats(data: bytes) -> LinkStats:
+    """LINK_STATS from its 30-byte serial payload (exact size)."""
+    (robot, sent, acked, retries, lost, signal_ok, serial_crc_errors, serial_framing_errors, serial_unknown, serial_overruns, uptime_ms,) = LinkStats.STRUCT.unpack(data)
+    if not 0 <= robot <= 31:
+        _bad_int('LINK_STATS', 'robot', robot, 0, 31)
+    if not 0 <= signal_ok <= 1:
+        _bad_int('LINK_STATS', 'signal_ok', signal_ok, 0, 1)
+    m = _new(LinkStats)
+    s = _SET_LINK_STATS
+    s[0](m, robot)
+    s[1](m, sent)
+    s[2](m, acked)
+    s[3](m, retries)
+    s[4](m, lost)
+    s[5](m, signal_ok)
+    s[6](m, serial_crc_errors)
+    s[7](m, serial_framing_errors)
+    s[8](m, serial_unknown)
+    s[9](m, serial_overruns)
+    s[10](m, uptime_ms)
+    return m
+
+_SET_ESTOP = tuple(Estop.__dict__[n].__set__ for n in ('reason',))
+
+
+def decode_estop(data: bytes) -> Estop:
+    """ESTOP from its 1-byte serial payload (exact size)."""
+    (reason,) = Estop.STRUCT.unpack(data)
+    m = _new(Estop)
+    s = _SET_ESTOP
+    s[0](m, reason)
+    return m
+
+_SET_CONFIG = tuple(Config.__dict__[n].__set__ for n in ('channel', 'data_rate', 'tick_us', 'retries', 'retry_delay', 'robot_mask', 'address_base'))
+
+
+def decode_config(data: bytes) -> Config:
+    """CONFIG from its 14-byte serial payload (exact size)."""
+    (channel, data_rate, tick_us, retries, retry_delay, robot_mask, address_base,) = Config.STRUCT.unpack(data)
+    if not 0 <= channel <= 125:
+        _bad_int('CONFIG', 'channel', channel, 0, 125)
+    if data_rate not in _DATA_RATE_VALUES:
+        _bad_enum('CONFIG', 'data_rate', data_rate, 'data_rate')
+    if not 1000 <= tick_us <= 60000:
+        _bad_int('CONFIG', 'tick_us', tick_us, 1000, 60000)
+    if not 0 <= retries <= 15:
+        _bad_int('CONFIG', 'retries', retries, 0, 15)
+    if not 0 <= retry_delay <= 15:
+        _bad_int('CONFIG', 'retry_delay', retry_delay, 0, 15)
+    m = _new(Config)
+    s = _SET_CONFIG
+    s[0](m, channel)
+    s[1](m, data_rate)
+    s[2](m, tick_us)
+    s[3](m, retries)
+    s[4](m, retry_delay)
+    s[5](m, robot_mask)
+    s[6](m, address_base)
+    return m
+
+_SET_ROBOT_ADDRESS = tuple(RobotAddress.__dict__[n].__set__ for n in ('robot', 'address'))
+
+
+def decode_robot_address(data: bytes) -> RobotAddress:
+    """ROBOT_ADDRESS from its 6-byte serial payload (exact size)."""
+    (robot, address,) = RobotAddress.STRUCT.unpack(data)
+    if not 0 <= robot <= 31:
+        _bad_int('ROBOT_ADDRESS', 'robot', robot, 0, 31)
+    m = _new(RobotAddress)
+    s = _SET_ROBOT_ADDRESS
+    s[0](m, robot)
+    s[1](m, address)
+    return m
+
+_SET_ERROR = tuple(Error.__dict__[n].__set__ for n in ('code', 'ref_id', 'ref_seq', 'detail'))
+
+
+def decode_error(data: bytes) -> Error:
+    """ERROR from its 6-byte serial payload (exact size)."""
+    (code, ref_id, ref_seq, detail,) = Error.STRUCT.unpack(data)
+    if code not in _ERROR_CODE_VALUES:
+        _bad_enum('ERROR', 'code', code, 'error_code')
+    m = _new(Error)
+    s = _SET_ERROR
+    s[0](m, code)
+    s[1](m, ref_id)
+    s[2](m, ref_seq)
+    s[3](m, detail)
+    return m
+
+
+#: message id -> fast decoder of its serial payload
+PAYLOAD_DECODERS = {
+    0x01: decode_hello,
+    0x02: decode_ready,
+    0x10: decode_command,
+    0x11: decode_telemetry,
+    0x12: decode_pose,
+    0x20: decode_link_stats,
+    0x30: decode_estop,
+    0x40: decode_config,
+    0x41: decode_robot_address,
+    0x7F: decode_error,
+}
+
+
 Message = (
     Hello
     | Ready

@@ -32,7 +32,7 @@ from protocol.errors import (
     VersionMismatchError,
 )
 from protocol.framing import cobs_decode
-from protocol.messages import MAX_ENCODED_FRAME, PROTOCOL_VERSION, Message, Ready
+from protocol.messages import MAX_ENCODED_FRAME, PAYLOAD_DECODERS, PROTOCOL_VERSION, Message, Ready
 
 #: counter names, in the order the frame is checked
 COUNTER_NAMES = (
@@ -49,7 +49,7 @@ COUNTER_NAMES = (
 ERROR_COUNTERS = COUNTER_NAMES[1:]
 
 _MAX_BODY = MAX_ENCODED_FRAME - 1  # encoded bytes before the delimiter
-_LOOKUP = {mid: (cls, cls.PAYLOAD_SIZE, cls.STRUCT.unpack) for mid, cls in SERIAL_CLASSES.items()}
+_LOOKUP = {mid: (cls, cls.PAYLOAD_SIZE, PAYLOAD_DECODERS[mid]) for mid, cls in SERIAL_CLASSES.items()}
 
 
 class FrameDecoder:
@@ -145,10 +145,10 @@ class FrameDecoder:
             entry = _LOOKUP.get(msg_id)
             if entry is None:
                 raise UnknownMessageError(msg_id)
-            cls, size, unpack = entry
+            cls, size, decode = entry
             if len(raw) - 4 != size:
                 raise LengthError(cls.NAME, size, len(raw) - 4)
-            out.append(cls(*unpack(raw[2:-2])))
+            out.append(decode(raw[2:-2]))
             self.counters["frames"] += 1
         except (FrameError, ValidationError) as exc:
             self._error(exc)
