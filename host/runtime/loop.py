@@ -1,0 +1,100 @@
+"""The fixed-rate loop: runs a tick function on a fixed grid of deadlines that never drifts.
+
+Tick k is due at ``start + k * period``.  The loop records, per tick, its start
+lateness (jitter) and its compute time.  A tick whose compute time exceeds the
+period is an *overrun*; when a tick ends after the next deadline has fully passed,
+the missed deadlines are counted as ``skipped_slots`` and reported through
+``on_slow_tick`` (the runtime logs it) — a slow tick is never silently skipped,
+and the grid is kept, so the loop never drifts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from host.runtime.clock import Clock
+
+
+@dataclass
+class LoopStats:
+    """What the loop measured.  Arrays are per tick, in seconds."""
+
+    period: float
+    ticks: int = 0
+    overruns: int = 0
+    skipped_slots: int = 0
+    jitter: list[float] = field(default_factory=list)  # start - deadline, >= 0
+    compute: list[float] = field(default_factory=list)  # tick function duration
+
+    def percentiles_ms(self, values: list[float], qs: tuple[float, ...] = (50, 99)) -> list[float]:
+        if not values:
+            return [0.0 for _ in qs]
+        return [float(v) * 1e3 for v in np.percentile(np.asarray(values), qs)]
+
+    def summary(self) -> dict[str, float | int]:
+        j50, j99 = self.percentiles_ms(self.jitter)
+        c50, c99 = self.percentiles_ms(self.compute)
+        return {
+            "ticks": self.ticks,
+            "overruns": self.overruns,
+            "skipped_slots": self.skipped_slots,
+            "jitter_p50_ms": j50,
+            "jitter_p99_ms": j99,
+            "tick_compute_p50_ms": c50,
+            "tick_compute_p99_ms": c99,
+        }
+
+
+TickFn = Callable[[int, float], bool]  # (tick index, scheduled time) -> keep going?
+
+
+class FixedRateLoop:
+    """Call ``tick(k, t_k)`` every ``period`` seconds of ``clock`` until it returns False."""
+
+    def __init__(
+        self,
+        clock: Clock,
+        period: float,
+        on_slow_tick: Callable[[int, float, int], None] | None = None,
+    ) -> None:
+        if not period > 0:
+            raise ValueError("period must be > 0")
+        self.clock = clock
+        self.period = period
+        self.stats = LoopStats(period=period)
+        self.on_slow_tick = on_slow_tick
+        self._stop = False
+
+    def stop(self) -> None:
+        """Ask the loop to return after the current tick (safe from a signal handler)."""
+        self._stop = True
+
+    def run(self, tick: TickFn, max_ticks: int | None = None) -> LoopStats:
+        clock, period, stats = self.clock, self.period, self.stats
+        start = clock.now()
+        k = 0
+        while not self._stop and (max_ticks is None or stats.ticks < max_ticks):
+            deadline = start + k * period
+            clock.sleep_until(deadline)
+            t0 = clock.now()
+            keep_going = tick(k, deadline)
+            t1 = clock.now()
+            stats.ticks += 1
+            stats.jitter.append(max(0.0, t0 - deadline))
+            stats.compute.append(t1 - t0)
+            if t1 - t0 > period:
+                stats.overruns += 1
+            next_k = k + 1
+            late_slots = int((t1 - start) / period) - next_k  # whole deadlines already gone
+            if late_slots > 0:
+                stats.skipped_slots += late_slots
+                if self.on_slow_tick is not None:
+                    self.on_slow_tick(k, t1 - t0, late_slots)
+                next_k += late_slots
+            k = next_k
+            if not keep_going:
+                break
+        return stats
