@@ -96,8 +96,13 @@ class MotorParams:
 
     def __post_init__(self) -> None:
         _check_positive(
-            "motor", v_supply=self.v_supply, k_e=self.k_e, k_t=self.k_t, r_a=self.r_a,
-            tau_max=self.tau_max, omega_max=self.omega_max,
+            "motor",
+            v_supply=self.v_supply,
+            k_e=self.k_e,
+            k_t=self.k_t,
+            r_a=self.r_a,
+            tau_max=self.tau_max,
+            omega_max=self.omega_max,
         )
         _check_non_negative("motor", b_viscous=self.b_viscous, tau_coulomb=self.tau_coulomb)
 
@@ -133,7 +138,11 @@ class MotorParams:
         if k_e <= 0:
             raise ParameterError("motor ratings: friction exceeds the stall torque, no solution for k_e")
         return cls(
-            v_supply=v_supply, k_e=k_e, k_t=k_e, r_a=k_e / g, b_viscous=b_viscous,
+            v_supply=v_supply,
+            k_e=k_e,
+            k_t=k_e,
+            r_a=k_e / g,
+            b_viscous=b_viscous,
             tau_coulomb=tau_coulomb,
             tau_max=stall_torque if tau_max is None else tau_max,
             omega_max=no_load_speed if omega_max is None else omega_max,
@@ -151,6 +160,11 @@ class _Coefficients:
     inv12: float
     inv21: float
     inv22: float
+    gain: float  # motor drive_gain
+    kd: float  # motor damping
+    tc: float  # motor tau_coulomb
+    tmax: float  # motor tau_max
+    wmax: float  # motor omega_max
 
 
 @dataclass(frozen=True)
@@ -169,7 +183,13 @@ class RobotParams:
 
     def __post_init__(self) -> None:
         _check_positive(
-            "robot", r=self.r, L=self.L, m_c=self.m_c, m_w=self.m_w, I_c=self.I_c, I_w=self.I_w,
+            "robot",
+            r=self.r,
+            L=self.L,
+            m_c=self.m_c,
+            m_w=self.m_w,
+            I_c=self.I_c,
+            I_w=self.I_w,
         )
         _check_non_negative("robot", d=self.d, I_m=self.I_m)
         if not isinstance(self.motor, MotorParams):
@@ -213,6 +233,11 @@ class RobotParams:
             inv12=-b / det,
             inv21=-c / det,
             inv22=a / det,
+            gain=self.motor.drive_gain,
+            kd=self.motor.damping,
+            tc=self.motor.tau_coulomb,
+            tmax=self.motor.tau_max,
+            wmax=self.motor.omega_max,
         )
 
 
@@ -289,6 +314,26 @@ def duty_for_speed(omega: float, motor: MotorParams) -> float:
     return _clip(drive / motor.drive_gain, -1.0, 1.0)
 
 
+def wheel_accelerations(
+    state: RobotState,
+    duty_r: float,
+    duty_l: float,
+    params: RobotParams,
+    theta_r: float = 1.0,
+    theta_l: float = 1.0,
+) -> tuple[float, float]:
+    """(ω̇_R, ω̇_L) in rad/s² at this state: M̄⁻¹ (τ − V̄ η) with the motor torques of the duties."""
+    m = params.motor
+    c = params._coefficients
+    wr, wl = state.omega_r, state.omega_l
+    tr = motor_torque(duty_r, wr, theta_r, m)
+    tl = motor_torque(duty_l, wl, theta_l, m)
+    g = c.cv * c.rho * (wr - wl)
+    fr = tr - g * wl
+    fl = tl + g * wr
+    return c.inv11 * fr + c.inv12 * fl, c.inv21 * fr + c.inv22 * fl
+
+
 def _substeps(dt: float, max_substep: float) -> int:
     if not (math.isfinite(dt) and dt >= 0.0):
         raise ParameterError(f"dt must be a finite number >= 0, got {dt!r}")
@@ -297,42 +342,65 @@ def _substeps(dt: float, max_substep: float) -> int:
     return max(1, math.ceil(dt / max_substep - 1e-9))
 
 
-def step_robot(
-    state: RobotState,
+#: a robot's state as plain floats, the fast kernel's currency:
+#: (x, y, phi, omega_r, omega_l, wheel_angle_r, wheel_angle_l); phi is not wrapped
+StateTuple = tuple[float, float, float, float, float, float, float]
+
+
+def state_tuple(state: RobotState) -> StateTuple:
+    return (
+        state.x,
+        state.y,
+        state.phi,
+        state.omega_r,
+        state.omega_l,
+        state.wheel_angle_r,
+        state.wheel_angle_l,
+    )
+
+
+def state_from_tuple(values: StateTuple) -> RobotState:
+    x, y, phi, wr, wl, ar, al = values
+    return RobotState(x, y, wrap_angle(phi), wr, wl, ar, al)
+
+
+def integrate(
+    values: StateTuple,
     duty_r: float,
     duty_l: float,
+    theta_r: float,
+    theta_l: float,
     params: RobotParams,
     dt: float,
-    theta_r: float = 1.0,
-    theta_l: float = 1.0,
     max_substep: float = MAX_SUBSTEP,
-) -> RobotState:
-    """Advance one robot by dt seconds (any size) with constant duties; pure.
+) -> StateTuple:
+    """The kernel of :func:`step_robot` on plain floats (no wrapping of phi, no dataclass).
 
-    Internal substeps are at most max_substep (<= 1 ms) long.  theta_r, theta_l in [0, 1]
-    are the actuator effectiveness of each wheel (1 healthy).
+    The emulator chains several of these inside one tick; :func:`step_robot` is this plus
+    the conversion from and to :class:`RobotState`.
     """
     n = _substeps(dt, max_substep)
     if dt == 0.0:
-        return state
+        return values
     h = dt / n
-    m = params.motor
     c = params._coefficients
-    # constant over the call: drive torques, friction, limits
-    a_r = m.drive_gain * _clip(theta_r, 0.0, 1.0) * _clip(duty_r, -1.0, 1.0)
-    a_l = m.drive_gain * _clip(theta_l, 0.0, 1.0) * _clip(duty_l, -1.0, 1.0)
-    kd, tc, tmax, wmax = m.damping, m.tau_coulomb, m.tau_max, m.omega_max
-    stat_r = a_r - _clip(a_r, -tc, tc)  # drive left over at standstill
-    stat_l = a_l - _clip(a_l, -tc, tc)
-    stick_r = abs(a_r) <= tc  # the static friction can hold the wheel
-    stick_l = abs(a_l) <= tc
-    rho, half_r, cv = c.rho, c.half_r, c.cv
+    # constant over the call ("substep caching"): drive torques, friction, limits
+    theta_r = 0.0 if theta_r < 0.0 else 1.0 if theta_r > 1.0 else theta_r
+    theta_l = 0.0 if theta_l < 0.0 else 1.0 if theta_l > 1.0 else theta_l
+    duty_r = -1.0 if duty_r < -1.0 else 1.0 if duty_r > 1.0 else duty_r
+    duty_l = -1.0 if duty_l < -1.0 else 1.0 if duty_l > 1.0 else duty_l
+    a_r = c.gain * theta_r * duty_r
+    a_l = c.gain * theta_l * duty_l
+    kd, tc, tmax, wmax = c.kd, c.tc, c.tmax, c.wmax
+    stat_r = a_r - (-tc if a_r < -tc else tc if a_r > tc else a_r)  # drive left over at standstill
+    stat_l = a_l - (-tc if a_l < -tc else tc if a_l > tc else a_l)
+    stick_r = -tc <= a_r <= tc  # the static friction can hold the wheel
+    stick_l = -tc <= a_l <= tc
+    rho, half_r, cvr = c.rho, c.half_r, c.cv * c.rho
     i11, i12, i21, i22 = c.inv11, c.inv12, c.inv21, c.inv22
     cos, sin = math.cos, math.sin
 
-    x, y, phi = state.x, state.y, state.phi
-    wr, wl = state.omega_r, state.omega_l
-    ar, al = state.wheel_angle_r, state.wheel_angle_l
+    x, y, phi, wr, wl, ar, al = values
     for _ in range(n):
         # wheel torques (motor_torque, inlined)
         if wr > 0.0:
@@ -354,7 +422,7 @@ def step_robot(
         if (wl >= wmax and tl > 0.0) or (wl <= -wmax and tl < 0.0):
             tl = 0.0
         # η̇ = M̄⁻¹ (τ − V̄ η),  V̄ η = cv φ̇ (ω_L, −ω_R)
-        g = cv * rho * (wr - wl)
+        g = cvr * (wr - wl)
         fr = tr - g * wl
         fl = tl + g * wr
         wr_new = wr + h * (i11 * fr + i12 * fl)
@@ -375,7 +443,31 @@ def step_robot(
         phi += h * phid
         ar += h * wr
         al += h * wl
-    return RobotState(x, y, wrap_angle(phi), wr, wl, ar, al)
+    return (x, y, phi, wr, wl, ar, al)
+
+
+def step_robot(
+    state: RobotState,
+    duty_r: float,
+    duty_l: float,
+    params: RobotParams,
+    dt: float,
+    theta_r: float = 1.0,
+    theta_l: float = 1.0,
+    max_substep: float = MAX_SUBSTEP,
+) -> RobotState:
+    """Advance one robot by dt seconds (any size) with constant duties; pure.
+
+    Internal substeps are at most max_substep (<= 1 ms) long.  theta_r, theta_l in [0, 1]
+    (clipped) are the actuator effectiveness of each wheel (1 healthy); duties are clipped
+    to [-1, 1].
+    """
+    if dt == 0.0:
+        _substeps(dt, max_substep)
+        return state
+    return state_from_tuple(
+        integrate(state_tuple(state), duty_r, duty_l, theta_r, theta_l, params, dt, max_substep)
+    )
 
 
 def step_robot_reference(
@@ -422,8 +514,13 @@ def step_robot_reference(
         phi += h * phid
         angles = angles + h * eta
     return RobotState(
-        float(x), float(y), wrap_angle(float(phi)), float(eta[0]), float(eta[1]),
-        float(angles[0]), float(angles[1]),
+        float(x),
+        float(y),
+        wrap_angle(float(phi)),
+        float(eta[0]),
+        float(eta[1]),
+        float(angles[0]),
+        float(angles[1]),
     )
 
 

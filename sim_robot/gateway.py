@@ -1,0 +1,545 @@
+"""The gateway emulator: the host's serial peer, the radio schedule and the robot team.
+
+The emulator *is* the gateway.  It consumes the host's bytes exactly as the firmware
+will (``protocol.FrameDecoder``: bounded, resynchronising, every bad frame counted, never
+an exception) and answers on the same stream.
+
+Serial behaviour
+----------------
+* **READY** at start (:meth:`Gateway.announce`, also called by the endpoints whenever a
+  client connects) and in answer to every good HELLO: role ``gateway``, capabilities
+  ``radio | emulated`` (+ ``pose_source`` when the scenario sends POSE), max_robots 32.
+* **HELLO** with another ``protocol_version`` is refused with
+  ERROR(version_mismatch, ref_id=0x01, detail=our protocol version); with another
+  ``schema_hash`` with ERROR(schema_mismatch, ref_id=0x01, detail=low 16 bits of our
+  hash).  While the last HELLO was refused, COMMAND and CONFIG are dropped (counted,
+  answered with the same ERROR code); ESTOP is always obeyed.
+* **CONFIG** sets the tick, retries, retry delay, data rate and the team (robot_mask);
+  answered with ERROR(ok, ref_id=0x40).  **ROBOT_ADDRESS** is stored and answered with
+  ERROR(ok, ref_id=0x41, detail=robot).  Before any CONFIG the team is every robot of the
+  scenario (addresses = the scenario's robot ids) and the tick is the scenario's.
+* **COMMAND**: the newest per robot is held and sent once per tick over the radio, never
+  once its expiry_ms has passed since the gateway received it (the body is relayed
+  unchanged, the robot counts its own expiry from its reception).  A COMMAND for a robot
+  outside the team gets ERROR(unknown_robot, ref_id=0x10, ref_seq=seq, detail=robot).
+* **ESTOP** drops every held command and sends an ESTOP body to every team robot, again
+  each tick until that robot's radio acknowledges it or a new COMMAND for it arrives.
+* Bad frames are counted by kind (the decoder's counters) and, for the kinds that mean a
+  host bug rather than line noise, answered with ERROR: version -> version_mismatch,
+  unknown_id -> unknown_message (ref_id = the id), bad_length -> bad_length (ref_id = the
+  id, detail = the length), range -> out_of_range (ref_id = the id); crc -> bad_crc.  At
+  most ``max_error_replies`` ERRORs per tick; the rest are counted in
+  ``errors_suppressed``.  cobs/oversize/truncated frames are only counted.
+* Messages the host has no business sending (READY, TELEMETRY, POSE, LINK_STATS, ERROR)
+  are counted in ``unexpected`` and ignored.
+
+Each tick (``tick_us``, default 10 ms)
+--------------------------------------
+1. The radio serves the team's robots in address order (rotating the start when the tick
+   overflows): one exchange (:mod:`sim_robot.radio`) per robot that has a body to send.
+   An exchange starts only if its worst case (all retries) still fits in the tick, so a
+   10 ms tick at 2 Mbps carries about 10–14 robots; the rest wait for the next tick.
+2. Every robot advances to the tick's end; a delivered body reaches its firmware at the
+   modelled arrival time (:mod:`sim_robot.world`).
+3. The gateway writes, in this order: one TELEMETRY per acknowledged exchange (its ACK
+   payload, relayed with the robot address in front: one exchange old), one POSE per team
+   robot measured at the tick's end, and one LINK_STATS (round-robin over the team).
+
+LINK_STATS serial counters: ``serial_crc_errors`` = crc; ``serial_framing_errors`` = cobs +
+oversize + truncated + bad_length + range; ``serial_unknown`` = unknown_id + version;
+``serial_overruns`` = bytes dropped because the host did not read (``out_limit``).
+
+Clocks (who advances time) -- see :mod:`sim_robot.endpoints` for the endpoints:
+
+``explicit``  time moves only through :meth:`Gateway.advance` / :meth:`Gateway.tick`
+              (the in-process endpoint's ``advance(dt)``, the real-time server loop).
+``host``      lockstep driven by the host's frames: a tick runs as soon as a COMMAND has
+              been received for every team robot since the last tick (one "batch").  A
+              second COMMAND for a robot already in the batch first runs the tick for the
+              batch so far (so a host that stops commanding one robot still advances
+              time, one COMMAND later); an ESTOP runs a tick at once.  A host that wants
+              time to pass without driving sends COMMANDs without the enable flag.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+from protocol import (
+    PROTOCOL_VERSION,
+    SCHEMA_HASH,
+    Capabilities,
+    Command,
+    Config,
+    Error,
+    ErrorCode,
+    Estop,
+    FrameDecoder,
+    Hello,
+    LinkStats,
+    Pose,
+    Ready,
+    RobotAddress,
+    Role,
+    Telemetry,
+    encode_frame,
+)
+from protocol.errors import (
+    CrcError,
+    LengthError,
+    ProtocolError,
+    UnknownMessageError,
+    ValidationError,
+    VersionMismatchError,
+)
+from protocol.framing import build_frame
+from protocol.messages import MESSAGE_CLASSES
+from sim_robot.errors import ParameterError
+from sim_robot.faults import FaultSchedule
+from sim_robot.radio import SETTLE_US, TURNAROUND_US, LinkParams, air_time_us
+from sim_robot.world import RobotSpec, SimRobot
+
+TickPolicy = Literal["explicit", "host"]
+TICK_POLICIES: tuple[str, ...] = ("explicit", "host")
+MAX_ROBOTS = 32  # the address space of COMMAND.robot (0..31)
+_ID_BY_NAME = {c.NAME: c.MSG_ID for c in MESSAGE_CLASSES}
+_TELEMETRY_ID = Telemetry.MSG_ID
+_READY_ID = Ready.MSG_ID
+_POSE_PACK = Pose.STRUCT.pack
+_ESTOP_BODY = Estop(reason=0).pack_radio()
+
+
+@dataclass
+class RadioSettings:
+    """What CONFIG sets (defaults from the scenario until the host sends one)."""
+
+    channel: int = 76
+    data_rate: int = 1
+    tick_us: int = 10000
+    retries: int = 3
+    retry_delay: int = 1
+    robot_mask: int = 0
+    address_base: bytes = b"\xe7\xe7\xe7\xe7"
+    addresses: dict[int, bytes] = field(default_factory=dict)
+
+
+@dataclass
+class _Held:
+    body: bytes
+    seq: int
+    deadline_us: int  # the gateway stops sending at this time
+
+
+class _GhostLink:
+    """A team address with no robot behind it: every attempt fails."""
+
+    def __init__(self) -> None:
+        self.sent = self.acked = self.retries_total = self.lost = 0
+        self.signal_ok = 0
+
+    def advance_channel(self, dt_us: int) -> None:
+        return None
+
+
+class Gateway:
+    """The gateway and its team, with no transport: bytes in (:meth:`receive`), bytes out (:meth:`read`)."""
+
+    def __init__(
+        self,
+        robots: Sequence[RobotSpec],
+        faults: FaultSchedule | None = None,
+        seed: int = 0,
+        *,
+        tick_us: int = 10000,
+        policy: TickPolicy = "explicit",
+        build_id: int = 0,
+        send_pose: bool = True,
+        max_error_replies: int = 8,
+        out_limit: int = 1 << 20,
+    ) -> None:
+        if policy not in TICK_POLICIES:
+            raise ParameterError(f"tick policy must be one of {TICK_POLICIES}, got {policy!r}")
+        if not 1000 <= tick_us <= 60000:
+            raise ParameterError(f"tick_us must lie in 1000..60000, got {tick_us!r}")
+        addresses = [r.address for r in robots]
+        if len(set(addresses)) != len(addresses):
+            raise ParameterError(f"robot addresses must be unique, got {addresses}")
+        if any(not 0 <= a < MAX_ROBOTS for a in addresses):
+            raise ParameterError(f"robot addresses must lie in 0..{MAX_ROBOTS - 1}, got {addresses}")
+        self.policy: TickPolicy = policy
+        self.build_id = build_id
+        self.send_pose = send_pose
+        self.max_error_replies = max_error_replies
+        self.out_limit = out_limit
+        self.seed = seed
+        schedule = faults if faults is not None else FaultSchedule()
+        self.robots: dict[int, SimRobot] = {
+            r.address: SimRobot(r, schedule, seed) for r in sorted(robots, key=lambda r: r.address)
+        }
+        first = robots[0].link if robots else LinkParams()
+        self.settings = RadioSettings(
+            tick_us=tick_us,
+            retries=first.retries,
+            retry_delay=first.retry_delay,
+            data_rate=first.data_rate,
+            robot_mask=sum(1 << a for a in addresses),
+        )
+        self.now_us = 0
+        self._target_us = 0
+        self.decoder = FrameDecoder()
+        self._out = bytearray()
+        self._held: dict[int, _Held] = {}
+        self._estop_pending: set[int] = set()
+        self._ghosts: dict[int, _GhostLink] = {}
+        self._batch: set[int] = set()
+        self._refused: ErrorCode | None = None
+        self._rr_radio = 0
+        self._rr_stats = 0
+        self._error_budget = max_error_replies
+        self._worst_cache: dict[tuple[int, int, int, int, int], int] = {}
+        self.robot_ready: dict[int, bool] = dict.fromkeys(self.robots, False)
+        self.counters: dict[str, int] = dict.fromkeys(
+            (
+                "ticks",
+                "commands",
+                "commands_refused",
+                "unknown_robot",
+                "unexpected",
+                "hellos",
+                "hellos_refused",
+                "configs",
+                "estops",
+                "error_replies",
+                "errors_suppressed",
+                "tx_dropped",
+                "exchanges_skipped",
+                "telemetry_relayed",
+            ),
+            0,
+        )
+        self.announce()
+
+    # -- host -> gateway ----------------------------------------------------------------------
+    def receive(self, data: bytes | bytearray | memoryview) -> None:
+        """Consume bytes from the host (any chunking).  Never raises for bad input."""
+        data = bytes(data)
+        dec = self.decoder
+        start, n = 0, len(data)
+        while start < n:
+            end = data.find(b"\x00", start)
+            stop = n if end < 0 else end + 1
+            before = dec.last_error  # a new error object appears for each bad frame
+            messages = dec.feed(data[start:stop])
+            if dec.last_error is not before:
+                self._on_bad_frame(dec.last_error)
+            for msg in messages:
+                self._dispatch(msg)
+            start = stop
+
+    def _dispatch(self, msg: object) -> None:
+        if isinstance(msg, Command):
+            self._on_command(msg)
+        elif isinstance(msg, Hello):
+            self._on_hello(msg)
+        elif isinstance(msg, Estop):
+            self._on_estop()
+        elif isinstance(msg, Config):
+            self._on_config(msg)
+        elif isinstance(msg, RobotAddress):
+            self._on_robot_address(msg)
+        else:
+            self.counters["unexpected"] += 1
+
+    def _on_hello(self, msg: Hello) -> None:
+        self.counters["hellos"] += 1
+        if msg.protocol_version != PROTOCOL_VERSION:
+            self._refused = ErrorCode.VERSION_MISMATCH
+            self.counters["hellos_refused"] += 1
+            self._reply_error(ErrorCode.VERSION_MISMATCH, Hello.MSG_ID, 0, PROTOCOL_VERSION, force=True)
+        elif msg.schema_hash != SCHEMA_HASH:
+            self._refused = ErrorCode.SCHEMA_MISMATCH
+            self.counters["hellos_refused"] += 1
+            self._reply_error(ErrorCode.SCHEMA_MISMATCH, Hello.MSG_ID, 0, SCHEMA_HASH & 0xFFFF, force=True)
+        else:
+            self._refused = None
+            self.announce()
+
+    def _on_command(self, cmd: Command) -> None:
+        if self._refused is not None:
+            self.counters["commands_refused"] += 1
+            self._reply_error(self._refused, Command.MSG_ID, cmd.seq, cmd.robot)
+            return
+        if not (self.settings.robot_mask >> cmd.robot) & 1:
+            self.counters["unknown_robot"] += 1
+            self._reply_error(ErrorCode.UNKNOWN_ROBOT, Command.MSG_ID, cmd.seq, cmd.robot)
+            return
+        self.counters["commands"] += 1
+        if self.policy == "host" and cmd.robot in self._batch:
+            self.tick()
+        self._held[cmd.robot] = _Held(cmd.pack_radio(), cmd.seq, self.now_us + cmd.expiry_ms * 1000)
+        self._estop_pending.discard(cmd.robot)
+        if self.policy == "host":
+            self._batch.add(cmd.robot)
+            if self._batch.issuperset(self.team()):
+                self.tick()
+
+    def _on_estop(self) -> None:
+        self.counters["estops"] += 1
+        self._held.clear()
+        self._estop_pending = set(self.team())
+        if self.policy == "host":
+            self.tick()
+
+    def _on_config(self, msg: Config) -> None:
+        if self._refused is not None:
+            self._reply_error(self._refused, Config.MSG_ID, 0, 0)
+            return
+        self.counters["configs"] += 1
+        s = self.settings
+        s.channel, s.data_rate, s.tick_us = msg.channel, msg.data_rate, msg.tick_us
+        s.retries, s.retry_delay, s.robot_mask, s.address_base = (
+            msg.retries,
+            msg.retry_delay,
+            msg.robot_mask,
+            msg.address_base,
+        )
+        team = set(self.team())
+        for robot in list(self._held):
+            if robot not in team:
+                del self._held[robot]
+        self._batch &= team
+        self._reply_error(ErrorCode.OK, Config.MSG_ID, 0, 0, force=True)
+
+    def _on_robot_address(self, msg: RobotAddress) -> None:
+        self.settings.addresses[msg.robot] = msg.address
+        self._reply_error(ErrorCode.OK, RobotAddress.MSG_ID, 0, msg.robot, force=True)
+
+    def _on_bad_frame(self, exc: ProtocolError | None) -> None:
+        if isinstance(exc, VersionMismatchError):
+            self._reply_error(ErrorCode.VERSION_MISMATCH, 0, 0, PROTOCOL_VERSION)
+        elif isinstance(exc, UnknownMessageError):
+            self._reply_error(ErrorCode.UNKNOWN_MESSAGE, exc.msg_id & 0xFF, 0, 0)
+        elif isinstance(exc, LengthError):
+            self._reply_error(
+                ErrorCode.BAD_LENGTH, _ID_BY_NAME.get(str(exc.args[0]).split(":")[0], 0), 0, exc.got & 0xFFFF
+            )
+        elif isinstance(exc, ValidationError):
+            self._reply_error(ErrorCode.OUT_OF_RANGE, _ID_BY_NAME.get(exc.message_name, 0), 0, 0)
+        elif isinstance(exc, CrcError):
+            self._reply_error(ErrorCode.BAD_CRC, 0, 0, 0)
+
+    def _reply_error(
+        self, code: ErrorCode, ref_id: int, ref_seq: int, detail: int, force: bool = False
+    ) -> None:
+        if not force:
+            if self._error_budget <= 0:
+                self.counters["errors_suppressed"] += 1
+                return
+            self._error_budget -= 1
+        self.counters["error_replies"] += 1
+        self._write(encode_frame(Error(code=int(code), ref_id=ref_id, ref_seq=ref_seq, detail=detail)))
+
+    # -- gateway -> host ----------------------------------------------------------------------
+    def announce(self) -> None:
+        """Queue a READY (at start, on a new client, in answer to HELLO)."""
+        caps = Capabilities.RADIO | Capabilities.EMULATED
+        if self.send_pose:
+            caps |= Capabilities.POSE_SOURCE
+        self._write(
+            encode_frame(
+                Ready(
+                    protocol_version=PROTOCOL_VERSION,
+                    schema_hash=SCHEMA_HASH,
+                    build_id=self.build_id,
+                    role=int(Role.GATEWAY),
+                    capabilities=int(caps),
+                    max_robots=MAX_ROBOTS,
+                )
+            )
+        )
+
+    def _write(self, frame: bytes) -> None:
+        if len(self._out) + len(frame) > self.out_limit:
+            self.counters["tx_dropped"] += len(frame)
+            return
+        self._out += frame
+
+    def read(self, size: int = -1) -> bytes:
+        """Take up to ``size`` (all if negative) queued bytes for the host."""
+        if size < 0 or size >= len(self._out):
+            out = bytes(self._out)
+            self._out.clear()
+            return out
+        out = bytes(self._out[:size])
+        del self._out[:size]
+        return out
+
+    @property
+    def pending_output(self) -> int:
+        return len(self._out)
+
+    # -- time -----------------------------------------------------------------------------------
+    def team(self) -> list[int]:
+        """The addresses in the team (robot_mask), ascending."""
+        mask = self.settings.robot_mask
+        return [a for a in range(MAX_ROBOTS) if (mask >> a) & 1]
+
+    def advance(self, dt: float) -> int:
+        """Advance simulated time by dt seconds, running every tick that completes; returns ticks run.
+
+        Time that does not fill a whole tick is carried to the next call.
+        """
+        if not dt >= 0:
+            raise ParameterError(f"advance: dt must be >= 0, got {dt!r}")
+        return self.advance_to(self._target_us + round(dt * 1e6))
+
+    def advance_to(self, t_us: int) -> int:
+        """Run the ticks that complete by simulated time t_us (µs since start)."""
+        self._target_us = max(self._target_us, t_us)
+        ran = 0
+        while self.now_us + self.settings.tick_us <= self._target_us:
+            self.tick()
+            ran += 1
+        return ran
+
+    def _worst_case_us(self, body_len: int, ack_len: int) -> int:
+        s = self.settings
+        key = (body_len, ack_len, s.data_rate, s.retries, s.retry_delay)
+        cached = self._worst_cache.get(key)
+        if cached is not None:
+            return cached
+        cached = self._worst_cache[key] = self._compute_worst_case_us(body_len, ack_len)
+        return cached
+
+    def _compute_worst_case_us(self, body_len: int, ack_len: int) -> int:
+        s = self.settings
+        pkt = air_time_us(body_len, s.data_rate)
+        ack = air_time_us(ack_len, s.data_rate)
+        wait_fail = max((s.retry_delay + 1) * 250, TURNAROUND_US + ack)
+        return 100 + (s.retries + 1) * (SETTLE_US + pkt + wait_fail)
+
+    def tick(self) -> None:
+        """Run one radio tick: exchanges, physics to the tick's end, then the tick's output."""
+        s = self.settings
+        t0 = self.now_us
+        T = s.tick_us
+        t1 = t0 + T
+        team = self.team()
+        self._batch.clear()
+        self._error_budget = self.max_error_replies
+        k = self._rr_radio % len(team) if team else 0
+        order = team[k:] + team[:k]
+        offset = 0
+        first_skipped: int | None = None
+        deliveries: dict[int, tuple[int, bytes]] = {}
+        acks: list[tuple[int, bytes]] = []
+        for addr in order:
+            robot = self.robots.get(addr)
+            link = robot.link if robot is not None else self._ghosts.setdefault(addr, _GhostLink())
+            link.advance_channel(T)
+            body = _ESTOP_BODY if addr in self._estop_pending else None
+            if body is None:
+                held = self._held.get(addr)
+                if held is not None:
+                    if t0 < held.deadline_us:
+                        body = held.body
+                    else:
+                        del self._held[addr]
+            if body is None:
+                continue
+            ack_payload = robot.firmware.ack_payload if robot is not None else b""
+            if offset + self._worst_case_us(len(body), max(len(ack_payload), 1)) > T:
+                self.counters["exchanges_skipped"] += 1
+                if first_skipped is None:
+                    first_skipped = team.index(addr)
+                continue
+            if robot is None:
+                ghost = self._ghosts[addr]
+                ghost.sent += 1
+                ghost.lost += 1
+                ghost.retries_total += s.retries
+                offset += self._worst_case_us(len(body), 1)
+                continue
+            ex = robot.link.exchange(len(body), len(ack_payload), s.retries, s.retry_delay, s.data_rate)
+            if ex.delivered:
+                deliveries[addr] = (t0 + offset + ex.arrival_us, body)
+            if ex.acked:
+                acks.append((addr, ack_payload))
+                if body is _ESTOP_BODY:
+                    self._estop_pending.discard(addr)
+            offset += ex.duration_us
+        self._rr_radio = first_skipped if first_skipped is not None else 0
+        for addr, robot in self.robots.items():
+            arrival = deliveries.get(addr)
+            if arrival is None:
+                robot.advance(t0, t1)
+            else:
+                robot.advance(t0, t1, arrival[0], arrival[1])
+        self.now_us = t1
+        self._target_us = max(self._target_us, t1)
+        self.counters["ticks"] += 1
+        self._emit(acks, team, t1)
+
+    def _emit(self, acks: Iterable[tuple[int, bytes]], team: list[int], t_us: int) -> None:
+        version = PROTOCOL_VERSION
+        for addr, payload in acks:
+            if payload and payload[0] == _TELEMETRY_ID:
+                self.counters["telemetry_relayed"] += 1
+                self._write(build_frame(version, _TELEMETRY_ID, bytes((addr,)) + payload[1:]))
+            elif payload and payload[0] == _READY_ID:
+                self.robot_ready[addr] = True
+        ms = (t_us // 1000) & 0xFFFF
+        if self.send_pose:
+            for addr in team:
+                robot = self.robots.get(addr)
+                if robot is not None and robot.spec.sensors.pose.enabled:
+                    x, y, h = robot.pose_raw()
+                    self._write(build_frame(version, Pose.MSG_ID, _POSE_PACK(addr, ms, x, y, h)))
+        if team:
+            addr = team[self._rr_stats % len(team)]
+            self._rr_stats = (self._rr_stats + 1) % len(team)
+            self._write(encode_frame(self.link_stats(addr)))
+
+    def link_stats(self, addr: int) -> LinkStats:
+        """The LINK_STATS message for one team address now."""
+        robot = self.robots.get(addr)
+        link = robot.link if robot is not None else self._ghosts.get(addr, _GhostLink())
+        c = self.decoder.counters
+        m32, m16 = 0xFFFFFFFF, 0xFFFF
+        return LinkStats(
+            robot=addr,
+            sent=link.sent & m32,
+            acked=link.acked & m32,
+            retries=link.retries_total & m32,
+            lost=link.lost & m32,
+            signal_ok=link.signal_ok,
+            serial_crc_errors=c["crc"] & m16,
+            serial_framing_errors=(c["cobs"] + c["oversize"] + c["truncated"] + c["bad_length"] + c["range"])
+            & m16,
+            serial_unknown=(c["unknown_id"] + c["version"]) & m16,
+            serial_overruns=self.counters["tx_dropped"] & m16,
+            uptime_ms=(self.now_us // 1000) & m32,
+        )
+
+    # -- observation ------------------------------------------------------------------------------
+    def status_line(self) -> str:
+        """One line for a live display: time, serial counters, each robot's link and pose."""
+        dec = self.decoder
+        parts = [
+            f"t={self.now_us / 1e6:8.2f}s",
+            f"rx={dec.counters['frames']}",
+            f"bad={dec.errors}",
+            f"cmd={self.counters['commands']}",
+        ]
+        for addr in self.team():
+            robot = self.robots.get(addr)
+            if robot is None:
+                continue
+            st = robot.state
+            fw = robot.firmware
+            flag = "E" if fw.estop else "F" if fw.failsafe else "D" if fw.driving else "-"
+            loss = robot.link.lost / robot.link.sent if robot.link.sent else 0.0
+            parts.append(f"r{addr}:{flag}({st.x:+.2f},{st.y:+.2f},{st.phi:+.2f}) loss={loss:.0%}")
+        return " ".join(parts)

@@ -1,0 +1,185 @@
+"""What the robots' sensors report: IMU, wheel encoders, and the external pose measurement.
+
+All outputs are raw wire integers with the scales of protocol/definition.yaml, so the
+host decodes emulated and real telemetry the same way.
+
+IMU (an MPU-6050 at the axle middle, x forward, y left, z up)
+    accel = (v̇, v·φ̇, g) + bias + N(0, accel_noise²)   m/s², raw = round(a / 0.00059855)  (±2 g)
+    gyro  = (0, 0, φ̇)    + bias + N(0, gyro_noise²)    rad/s, raw = round(w / 0.00013323124) (±250 °/s)
+    Raw values saturate at the int16 limits like the real part.  The bias of each axis is a
+    fixed configured part plus a per-robot part drawn once from N(0, bias_std²).
+    Defaults follow the MPU-6050 datasheet noise densities (400 µg/√Hz, 0.005 °/s/√Hz) at a
+    ~44 Hz low-pass: σ_a ≈ 0.026 m/s², σ_g ≈ 5.8e-4 rad/s.
+
+Encoders
+    count = floor(wheel_angle · ticks_per_rev / 2π), wrapped to int16 (the host unwraps it);
+    ticks_per_rev comes from configuration (default 1440: a 12-line quadrature encoder ×4
+    on a 1:30 gearbox).
+
+Pose measurement (the lab's localisation)
+    x, y, φ of the axle middle plus N(0, noise²) per axis, quantised to POSE's 0.1 mm and
+    1e-4 rad.  This is where the lab's localisation enters the protocol: the gateway emits
+    one POSE message per robot per tick on the serial leg (the capability bit
+    ``pose_source`` in READY says so).  A real lab injects POSE from its camera or motion
+    capture on the same stream; without POSE the host dead-reckons from TELEMETRY.
+    Defaults σ_xy = 5 mm, σ_φ = 0.01 rad, the R of MODEL.md §4.
+
+Randomness comes only from the numpy Generators passed in (seeded by the world).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol.schema import load_definition
+from sim_robot.errors import ParameterError
+from sim_robot.physics import RobotState, wrap_angle
+
+_TELEMETRY = {f.name: f for f in load_definition().by_name["TELEMETRY"].fields}
+_POSE = {f.name: f for f in load_definition().by_name["POSE"].fields}
+#: m/s² per raw accelerometer unit (TELEMETRY.accel_x.scale)
+ACCEL_SCALE: float = float(_TELEMETRY["accel_x"].scale or 0.0)
+#: rad/s per raw gyro unit (TELEMETRY.gyro_x.scale)
+GYRO_SCALE: float = float(_TELEMETRY["gyro_x"].scale or 0.0)
+#: V per raw battery unit
+BATTERY_SCALE: float = float(_TELEMETRY["battery"].scale or 0.0)
+#: m per raw POSE.x / POSE.y unit
+POSE_XY_SCALE: float = float(_POSE["x"].scale or 0.0)
+#: rad per raw POSE.heading unit
+POSE_HEADING_SCALE: float = float(_POSE["heading"].scale or 0.0)
+_INV_ACCEL = 1.0 / ACCEL_SCALE
+_INV_GYRO = 1.0 / GYRO_SCALE
+_HEADING_MAX = int(_POSE["heading"].hi or 0)
+_I32 = (-(2**31), 2**31 - 1)
+
+
+def _positive_or_zero(owner: str, **values: float) -> None:
+    for name, value in values.items():
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise ParameterError(f"{owner}.{name} must be a finite number >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ImuParams:
+    accel_noise: float = 0.026  # m/s², std of one sample
+    gyro_noise: float = 5.8e-4  # rad/s
+    accel_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s², fixed part
+    gyro_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad/s, fixed part
+    accel_bias_std: float = 0.05  # m/s², per-robot random part
+    gyro_bias_std: float = 2.0e-3  # rad/s, per-robot random part (after a boot calibration)
+    gravity: float = 9.80665  # m/s²
+
+    def __post_init__(self) -> None:
+        _positive_or_zero(
+            "imu",
+            accel_noise=self.accel_noise,
+            gyro_noise=self.gyro_noise,
+            accel_bias_std=self.accel_bias_std,
+            gyro_bias_std=self.gyro_bias_std,
+            gravity=self.gravity,
+        )
+        if len(self.accel_bias) != 3 or len(self.gyro_bias) != 3:
+            raise ParameterError("imu.accel_bias and imu.gyro_bias need 3 values (x, y, z)")
+
+
+@dataclass(frozen=True)
+class EncoderParams:
+    ticks_per_rev: int = 1440
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.ticks_per_rev, int) or self.ticks_per_rev <= 0:
+            raise ParameterError(f"encoders.ticks_per_rev must be an integer > 0, got {self.ticks_per_rev!r}")
+
+
+@dataclass(frozen=True)
+class PoseParams:
+    noise_xy: float = 0.005  # m
+    noise_heading: float = 0.01  # rad
+    enabled: bool = True  # send POSE messages at all
+
+    def __post_init__(self) -> None:
+        _positive_or_zero("pose", noise_xy=self.noise_xy, noise_heading=self.noise_heading)
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    imu: ImuParams = field(default_factory=ImuParams)
+    encoders: EncoderParams = field(default_factory=EncoderParams)
+    pose: PoseParams = field(default_factory=PoseParams)
+
+
+def wrap_int16(value: int) -> int:
+    """value wrapped into [-32768, 32767] like a C int16_t counter."""
+    return ((value + 0x8000) & 0xFFFF) - 0x8000
+
+
+def encoder_count(angle: float, ticks_per_rev: int) -> int:
+    """Unwrapped tick count of a wheel turned by ``angle`` rad (quantised by floor)."""
+    return math.floor(angle * ticks_per_rev / (2.0 * math.pi))
+
+
+class RobotSensors:
+    """One robot's sensors.
+
+    ``imu_rng`` draws the IMU biases (once, here) and the IMU noise; ``pose_rng`` the pose
+    noise, so switching POSE off or on does not change the IMU's samples.
+    """
+
+    def __init__(
+        self, params: SensorParams, imu_rng: np.random.Generator, pose_rng: np.random.Generator
+    ) -> None:
+        self.params = params
+        self._rng = imu_rng
+        self._pose_rng = pose_rng
+        imu = params.imu
+        draw = imu_rng.standard_normal(6).tolist()
+        self.accel_bias: tuple[float, float, float] = tuple(  # type: ignore[assignment]
+            imu.accel_bias[i] + imu.accel_bias_std * draw[i] for i in range(3)
+        )
+        self.gyro_bias: tuple[float, float, float] = tuple(  # type: ignore[assignment]
+            imu.gyro_bias[i] + imu.gyro_bias_std * draw[3 + i] for i in range(3)
+        )
+
+    def imu_raw(self, v: float, v_dot: float, phi_dot: float) -> tuple[int, int, int, int, int, int]:
+        """(accel_x, accel_y, accel_z, gyro_x, gyro_y, gyro_z) raw, for forward speed v (m/s),
+        forward acceleration v_dot (m/s²) and turn rate phi_dot (rad/s); saturated to int16."""
+        imu = self.params.imu
+        n0, n1, n2, n3, n4, n5 = self._rng.standard_normal(6).tolist()
+        ab, gb = self.accel_bias, self.gyro_bias
+        an, gn = imu.accel_noise, imu.gyro_noise
+        raw = (
+            round((v_dot + ab[0] + an * n0) * _INV_ACCEL),
+            round((v * phi_dot + ab[1] + an * n1) * _INV_ACCEL),
+            round((imu.gravity + ab[2] + an * n2) * _INV_ACCEL),
+            round((gb[0] + gn * n3) * _INV_GYRO),
+            round((gb[1] + gn * n4) * _INV_GYRO),
+            round((phi_dot + gb[2] + gn * n5) * _INV_GYRO),
+        )
+        if min(raw) >= -32768 and max(raw) <= 32767:
+            return raw
+        return tuple(-32768 if r < -32768 else 32767 if r > 32767 else r for r in raw)  # type: ignore[return-value]
+
+    def encoders_raw(self, state: RobotState) -> tuple[int, int]:
+        """(encoder_left, encoder_right) as the int16 wire values."""
+        tpr = self.params.encoders.ticks_per_rev
+        return (
+            wrap_int16(encoder_count(state.wheel_angle_l, tpr)),
+            wrap_int16(encoder_count(state.wheel_angle_r, tpr)),
+        )
+
+    def pose_raw(self, state: RobotState) -> tuple[int, int, int]:
+        """(x, y, heading) of a POSE message: noisy, quantised, heading wrapped to [-pi, pi]."""
+        p = self.params.pose
+        n = self._pose_rng.standard_normal(3).tolist()
+        x = round((state.x + p.noise_xy * n[0]) / POSE_XY_SCALE)
+        y = round((state.y + p.noise_xy * n[1]) / POSE_XY_SCALE)
+        h = round(wrap_angle(state.phi + p.noise_heading * n[2]) / POSE_HEADING_SCALE)
+        lo, hi = _I32
+        return (
+            min(max(x, lo), hi),
+            min(max(y, lo), hi),
+            min(max(h, -_HEADING_MAX), _HEADING_MAX),
+        )

@@ -1,0 +1,134 @@
+"""One emulated robot: physics, faults, sensors, firmware and its radio link, stepped in µs.
+
+:class:`SimRobot.advance` moves a robot from t0 to t1 (integer µs).  The interval is cut
+at every instant where the motor inputs change: the arrival of this tick's radio body
+(the radio latency), the firmware's expiry and failsafe deadlines, and the starts and
+ends of faults; between cuts the duties and θ are constant and :func:`~sim_robot.physics.step_robot`
+integrates with substeps of at most 1 ms.  Inside an incipient (ramped) fault θ is held
+piecewise constant per segment (at most one tick).
+
+Seeding: robot ``address`` of a run with seed s draws from
+``SeedSequence(s, spawn_key=(address,))``, spawned into three streams (radio, IMU, pose),
+so adding a robot or changing one stream's use leaves the others' numbers unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim_robot.faults import FaultSchedule
+from sim_robot.physics import (
+    RobotParams,
+    RobotState,
+    StateTuple,
+    integrate,
+    state_from_tuple,
+    state_tuple,
+    wheel_accelerations,
+)
+from sim_robot.radio import LinkParams, RadioLink
+from sim_robot.robot import FirmwareParams, RobotFirmware
+from sim_robot.sensors import RobotSensors, SensorParams
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Everything that defines one emulated robot."""
+
+    address: int  # protocol address (COMMAND.robot), 0..31
+    initial: RobotState
+    params: RobotParams = field(default_factory=RobotParams)
+    sensors: SensorParams = field(default_factory=SensorParams)
+    link: LinkParams = field(default_factory=LinkParams)
+    firmware: FirmwareParams = field(default_factory=FirmwareParams)
+
+
+def robot_streams(
+    seed: int, address: int
+) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
+    """The (radio, imu, pose) Generators of one robot for a run's seed."""
+    radio, imu, pose = np.random.SeedSequence(seed, spawn_key=(address,)).spawn(3)
+    return np.random.default_rng(radio), np.random.default_rng(imu), np.random.default_rng(pose)
+
+
+class SimRobot:
+    """One robot of the team with its own state, firmware, sensors and link."""
+
+    def __init__(self, spec: RobotSpec, faults: FaultSchedule, seed: int, boot_us: int = 0) -> None:
+        self.spec = spec
+        self.address = spec.address
+        self.params = spec.params
+        self.state = spec.initial
+        self.faults = faults.for_robot(spec.address)
+        radio_rng, imu_rng, pose_rng = robot_streams(seed, spec.address)
+        self.link = RadioLink(spec.link, radio_rng)
+        self.sensors = RobotSensors(spec.sensors, imu_rng, pose_rng)
+        self.firmware = RobotFirmware(spec.firmware, boot_us)
+        self._has_faults = bool(self.faults.faults)
+        self._half_r = spec.params.r / 2.0
+        self._rho = spec.params.r / (2.0 * spec.params.L)
+
+    def _inputs(self, t_us: int) -> tuple[float, float, float, float]:
+        duty_r, duty_l = self.firmware.duties()
+        if not self._has_faults:
+            return duty_r, duty_l, 1.0, 1.0
+        t = t_us * 1e-6
+        duty_r, duty_l = self.faults.duties(self.address, t, duty_r, duty_l)
+        theta_r, theta_l = self.faults.effectiveness(self.address, t)
+        return duty_r, duty_l, theta_r, theta_l
+
+    def advance(
+        self, t0_us: int, t1_us: int, arrival_us: int | None = None, body: bytes | None = None
+    ) -> None:
+        """Move the robot from t0_us to t1_us; ``body`` reaches its firmware at arrival_us."""
+        cuts: list[int] = []
+        if self._has_faults:
+            cuts = [
+                math.ceil(b * 1e6) for b in self.faults.breakpoints(self.address, t0_us * 1e-6, t1_us * 1e-6)
+            ]
+        t = t0_us
+        fw = self.firmware
+        params = self.params
+        values = state_tuple(self.state)
+        pending = body is not None and arrival_us is not None and t0_us <= arrival_us <= t1_us
+        while True:
+            fw.update(t)
+            if pending and t == arrival_us:
+                fw.receive(body, t)  # type: ignore[arg-type]
+                pending = False
+                self._sample(t, values)
+            if t >= t1_us:
+                break
+            t_next = t1_us
+            if pending and arrival_us < t_next:  # type: ignore[operator]
+                t_next = arrival_us  # type: ignore[assignment]
+            dl = fw.next_deadline(t)
+            if dl is not None and dl < t_next:
+                t_next = dl
+            for c in cuts:
+                if t < c < t_next:
+                    t_next = c
+                    break
+            duty_r, duty_l, theta_r, theta_l = self._inputs(t)
+            values = integrate(values, duty_r, duty_l, theta_r, theta_l, params, (t_next - t) * 1e-6)
+            t = t_next
+        self.state = state_from_tuple(values)
+
+    def _sample(self, t_us: int, values: StateTuple) -> None:
+        """Sample the sensors now and load the sample as the next ACK payload."""
+        state = state_from_tuple(values)
+        duty_r, duty_l, theta_r, theta_l = self._inputs(t_us)
+        acc_r, acc_l = wheel_accelerations(state, duty_r, duty_l, self.params, theta_r, theta_l)
+        half_r = self._half_r
+        v = half_r * (state.omega_r + state.omega_l)
+        v_dot = half_r * (acc_r + acc_l)
+        phi_dot = self._rho * (state.omega_r - state.omega_l)
+        imu = self.sensors.imu_raw(v, v_dot, phi_dot)
+        self.firmware.load_telemetry(t_us, imu, self.sensors.encoders_raw(state))
+
+    def pose_raw(self) -> tuple[int, int, int]:
+        """A noisy pose measurement of the robot now (POSE's raw x, y, heading)."""
+        return self.sensors.pose_raw(self.state)
