@@ -1,0 +1,52 @@
+# The paper's four-robot team, for the lab (daftc run --config configs/lab4.yaml).
+# Every key is optional except `robots`; the values below are the defaults unless marked.
+# Check a change with:  daftc config check configs/lab4.yaml
+
+robots: [1, 2, 3, 4]            # team addresses; robot i of the paper is address i
+
+gateway:
+  port: /dev/ttyUSB0            # the gateway's USB serial port (daftc run --port overrides it)
+  baudrate: 500000              # the gateway firmware's rate (firmware/README.md)
+  handshake_timeout_s: 5.0      # how long to wait for READY (an Arduino resets when the port opens)
+  radio:
+    channel: 76                 # 2476 MHz
+    data_rate: 2mbps            # 250kbps, 1mbps or 2mbps
+    retries: 3                  # auto-retransmits per exchange
+    retry_delay: 1              # (n + 1) * 250 us between retransmits
+    address_base: DFTC          # robot i listens on address "DFTC" + byte i
+    # addresses: {2: "e7e7e7e7e7"}   # explicit 5-byte addresses, hex, where a robot differs
+
+loop:
+  period_s: 0.01                # 100 Hz, as in the paper
+  command_expiry_ms: 100        # a robot stops when it has no newer command for this long
+  duration_s: 60.0              # mission length
+
+odometry:
+  ticks_per_rev: 1440           # encoder counts per wheel revolution
+  use_pose: true                # use POSE messages from a localisation source when they arrive
+  max_pose_age_s: 0.05
+  gyro_weight: 0.0              # 0: heading from the encoders only; 1: from the gyro only
+
+log:
+  flush_every_s: 1.0            # a crash loses at most this much of the run log
+
+controller:
+  robot:                        # MODEL.md §2 [guess] values: measure your robots
+    r: 0.033
+    L: 0.07
+  trajectory:
+    kind: circle                # line, circle or waypoints
+    speed: 0.2                  # m/s
+    radius: 1.5
+  formation:
+    radius: 0.3                 # robots on a polygon of this radius around the team reference
+  estimator:
+    hypothesis:
+      probability_floor: 0.001
+      isolate_samples: 5
+    severity:
+      dead_band: 0.1            # ζ below this counts as healthy
+      severe_threshold: 0.65    # the paper's partial/severe boundary
+  smc: {C: 1.0, lam: 5.0, beta: 2.0, K: 20.0, phi: 0.5, tau_limit: 0.15}
+  graph:
+    edges: [[1, 2, 1.0], [2, 3, 1.0], [3, 4, 1.0], [4, 1, 1.0]]   # the ring; weights a_ij
