@@ -26,8 +26,10 @@ class EkfConfig(ConfigBase):
     p0_pose_scale: float = 1.0  # initial pose covariance = scale * R (initialised from a measurement)
     p0_theta: float = 1e-2  # initial variance of theta
     nominal_dt: float = 0.01  # s, the step the q_* values refer to
-    measure_wheel_speeds: bool = False  # MODEL.md §10 "beyond the paper": add (ω_R, ω_L) to y
-    r_wheel: float = 0.05**2  # variance of a measured wheel speed incl. motor-model error, (rad/s)^2
+    measure_wheel_speeds: bool = True  # MODEL.md §10 "beyond the paper": y = pose + (ω_R, ω_L);
+    # False is the paper's pose-only variant
+    r_wheel: float = 0.1**2  # variance of a measured wheel speed, encoder noise plus the healthy-motor
+    # model's error (rad/s)^2 [guess]
 
     def __post_init__(self) -> None:
         for name in ("r_xy", "r_phi", "q_pose", "q_theta", "p0_pose_scale", "p0_theta", "nominal_dt",

@@ -1,0 +1,86 @@
+"""The host's DC-motor model: torque → duty (inverse model) and the healthy-motor twin for η_in.
+
+Motor at the wheel (same form as the emulator's, MODEL.md §2/§10):
+    τ = drive_gain · θ · duty − damping · ω − τ_c sgn(ω),   drive_gain = k_t V / r_a,
+    damping = k_t k_e / r_a + b.
+
+:func:`duty_for_torque` inverts it for the SMC; :class:`HealthyMotorTwin` integrates what a *healthy*
+pair of motors on this robot would do for the commanded duties, which is the EKF's η_in (see
+host.estimation.estimator for why it is not the SMC setpoint).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from host.control.config import MotorModelConfig
+from host.control.dynamics import WheelDynamics
+
+DUTY_STEPS = 255  # COMMAND.duty_* is an integer in −255..255
+
+
+def duty_for_torque(tau: float, omega: float, motor: MotorModelConfig, theta: float = 1.0,
+                    direction_hint: float = 0.0) -> float:
+    """Duty in [−1, 1] giving net wheel torque tau at wheel speed omega with effectiveness theta.
+
+    The Coulomb friction sign is sgn(omega), or sgn(direction_hint) when the wheel is at rest.
+    """
+    sgn = math.copysign(1.0, omega) if omega != 0.0 else (
+        math.copysign(1.0, direction_hint) if direction_hint != 0.0 else 0.0)
+    needed = tau + motor.damping * omega + motor.tau_coulomb * sgn
+    duty = needed / (motor.drive_gain * theta)
+    return -1.0 if duty < -1.0 else 1.0 if duty > 1.0 else duty
+
+
+def quantise_duty(duty: float) -> int:
+    """Duty fraction → COMMAND integer in −255..255."""
+    q = round(duty * DUTY_STEPS)
+    return -DUTY_STEPS if q < -DUTY_STEPS else DUTY_STEPS if q > DUTY_STEPS else int(q)
+
+
+class HealthyMotorTwin:
+    """Wheel speeds of B robots' healthy motors under the commanded duties (shape (B, 2)).
+
+    Ignores the Coriolis term (≈1 % of the drive at the team's turn rates) and treats the friction
+    sign as constant over a tick; then M̄ η̇ = drive_gain·duty − damping·η − τ_c sgn(η) is linear and
+    splits into the sum mode (inertia m11 + m12) and the difference mode (m11 − m12), each solved
+    exactly over the tick.  Gives the mean speed over the tick (for the EKF's prediction) and the
+    end speed.
+    """
+
+    def __init__(self, n_robots: int, motor: MotorModelConfig, dyn: WheelDynamics) -> None:
+        self.motor = motor
+        self.omega = np.zeros((n_robots, 2))  # (B, 2) twin speeds
+        self.tau_sum = (dyn.m11 + dyn.m12) / motor.damping  # s
+        self.tau_diff = (dyn.m11 - dyn.m12) / motor.damping
+
+    def reset(self, robot: int, omega: tuple[float, float] = (0.0, 0.0)) -> None:
+        self.omega[robot] = omega
+
+    def advance(self, duty: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Apply duties (B, 2) in [−1, 1] for dt seconds; returns (mean, end) speeds, each (B, 2)."""
+        m = self.motor
+        w0 = self.omega
+        drive = m.drive_gain * np.clip(duty, -1.0, 1.0)
+        moving = np.abs(w0) > 1e-9
+        sgn = np.where(moving, np.sign(w0), np.sign(drive) * (np.abs(drive) > m.tau_coulomb))
+        force = np.where(moving | (np.abs(drive) > m.tau_coulomb), drive - m.tau_coulomb * sgn, 0.0)
+        w_inf = force / m.damping  # (B, 2) steady speeds per wheel
+        s0, d0 = w0[:, 0] + w0[:, 1], w0[:, 0] - w0[:, 1]
+        s_inf, d_inf = w_inf[:, 0] + w_inf[:, 1], w_inf[:, 0] - w_inf[:, 1]
+        es, ed = math.exp(-dt / self.tau_sum), math.exp(-dt / self.tau_diff)
+        fs, fd = self.tau_sum / dt * (1.0 - es), self.tau_diff / dt * (1.0 - ed)
+        s_end, d_end = s_inf + (s0 - s_inf) * es, d_inf + (d0 - d_inf) * ed
+        s_mean, d_mean = s_inf + (s0 - s_inf) * fs, d_inf + (d0 - d_inf) * fd
+        end = np.stack([0.5 * (s_end + d_end), 0.5 * (s_end - d_end)], axis=1)
+        mean = np.stack([0.5 * (s_mean + d_mean), 0.5 * (s_mean - d_mean)], axis=1)
+        wmax = m.omega_max
+        end = np.clip(end, -wmax, wmax)
+        mean = np.clip(mean, -wmax, wmax)
+        # a wheel whose speed would cross zero while the drive cannot beat static friction stops
+        stuck = (np.abs(drive) <= m.tau_coulomb) & (end * w0 < 0.0)
+        end = np.where(stuck, 0.0, end)
+        self.omega = end
+        return mean, end

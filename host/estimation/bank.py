@@ -1,0 +1,272 @@
+"""Banks of three EKFs per robot (fault-free, right actuator, left actuator), for B robots at once.
+
+Two interchangeable backends with one interface (:class:`EkfBank`):
+
+* :class:`FilterpyBank` - one filterpy 2.0.0 ``ExtendedKalmanFilter`` object per filter (3B objects),
+  with ``predict_x`` overridden by the nonlinear model, ``F`` set before ``predict()`` and the
+  heading wrap passed as ``residual=``.  The reference implementation.
+* :class:`BatchedBank` - the same equations on stacked numpy arrays, shape (B, 3, ...), so a tick
+  costs a few dozen numpy calls whatever B is.  It performs filterpy's operations in filterpy's
+  order (Joseph-form covariance update included) and is checked against :class:`FilterpyBank` to
+  1e-9 over long runs (tests/controller/test_bank_equivalence.py).
+
+Row i of every array belongs to robot i and depends only on robot i's inputs: batching is a memory
+layout, not communication between robots.
+
+Shapes: B robots, 3 filters, state 4 (x, y, φ, θ), measurement M = 3 (pose) or 5 (pose + wheels).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from host.errors import EstimatorError
+from host.estimation import process_model as pm
+from host.estimation.config import EkfConfig
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+def measurement_noise(cfg: EkfConfig) -> np.ndarray:
+    """R, shape (M, M)."""
+    diag = [cfg.r_xy, cfg.r_xy, cfg.r_phi]
+    if cfg.measure_wheel_speeds:
+        diag += [cfg.r_wheel, cfg.r_wheel]
+    return np.diag(diag)
+
+
+def process_noise(cfg: EkfConfig, dt: float) -> np.ndarray:
+    """Q per filter for a step of dt seconds, shape (3, 4, 4); θ noise is zero for the fault-free filter."""
+    scale = dt / cfg.nominal_dt
+    q = np.zeros((pm.N_FILTERS, 4, 4))
+    for j in range(pm.N_FILTERS):
+        q[j, 0, 0] = q[j, 1, 1] = q[j, 2, 2] = cfg.q_pose * scale
+        q[j, 3, 3] = cfg.q_theta * scale if j != pm.FAULT_FREE else 0.0
+    return q
+
+
+def initial_covariance(cfg: EkfConfig) -> np.ndarray:
+    """P0 per filter, shape (3, 4, 4); θ variance zero for the fault-free filter."""
+    p = np.zeros((pm.N_FILTERS, 4, 4))
+    for j in range(pm.N_FILTERS):
+        p[j, 0, 0] = p[j, 1, 1] = cfg.r_xy * cfg.p0_pose_scale
+        p[j, 2, 2] = cfg.r_phi * cfg.p0_pose_scale
+        p[j, 3, 3] = cfg.p0_theta if j != pm.FAULT_FREE else 0.0
+    return p
+
+
+def gaussian_loglik(y: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """log N(y; 0, S) over leading axes: y shape (..., M), S shape (..., M, M) -> shape (...)."""
+    m = y.shape[-1]
+    sol = np.linalg.solve(S, y[..., None])[..., 0]
+    maha = np.einsum("...i,...i->...", y, sol)
+    _, logdet = np.linalg.slogdet(S)
+    return -0.5 * (maha + logdet + m * _LOG_2PI)
+
+
+class EkfBank(Protocol):
+    """What the estimator needs from a bank backend (B robots × 3 filters)."""
+
+    n_robots: int
+
+    def initialise(self, robot: int, pose: np.ndarray) -> None:
+        """Start robot's three filters at pose (shape (3,)), θ = 1, P = P0."""
+
+    def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray) -> None:
+        """Predict the robots in rows (int indices, shape (k,)) with mean wheel inputs u_mean (B, 2)."""
+
+    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Update rows with y (B, M) (u_end (B, 2) for the wheel rows); returns log-likelihoods (k, 3)."""
+
+    def states(self) -> np.ndarray:
+        """Posterior states, shape (B, 3, 4)."""
+
+    def covariances(self) -> np.ndarray:
+        """Posterior covariances, shape (B, 3, 4, 4)."""
+
+
+class ActuatorEkf(ExtendedKalmanFilter):
+    """One filter of the bank on filterpy: ``predict_x`` is MODEL.md §4's nonlinear model."""
+
+    def __init__(self, j: int, r: float, L: float, cfg: EkfConfig) -> None:
+        super().__init__(dim_x=4, dim_z=5 if cfg.measure_wheel_speeds else 3)
+        self.j = j
+        self.r = r
+        self.L = L
+        self.dt = cfg.nominal_dt
+        self.R = measurement_noise(cfg)
+
+    def predict_x(self, u: np.ndarray = 0) -> None:  # type: ignore[override]
+        self.x = pm.predict_state(self.x, self.j, u, self.dt, self.r, self.L)
+
+    def step_predict(self, u: np.ndarray, dt: float, Q: np.ndarray) -> None:
+        """Set dt, F (at the prior state) and Q, then filterpy's predict()."""
+        self.dt = dt
+        self.F = pm.jacobian(self.x, self.j, u, dt, self.r, self.L)
+        self.Q = Q
+        self.predict(u=u)
+
+    def step_update(self, y: np.ndarray, u_end: np.ndarray | None) -> float:
+        """filterpy's update() with the heading-wrapping residual; returns log N(innovation; 0, S)."""
+        self.update(y.reshape(-1, 1), HJacobian=pm.measurement_jacobian, Hx=pm.measurement,
+                    args=(self.j, u_end), hx_args=(self.j, u_end), residual=pm.heading_residual)
+        self.x[2, 0] = pm.wrap_angle(float(self.x[2, 0]))
+        return float(gaussian_loglik(self.y.reshape(-1), self.S))
+
+
+class FilterpyBank:
+    """3B filterpy objects; the reference backend (and the benchmark's naive baseline)."""
+
+    def __init__(self, n_robots: int, cfg: EkfConfig, r: float, L: float) -> None:
+        self.n_robots = n_robots
+        self.cfg = cfg
+        self._p0 = initial_covariance(cfg)
+        self._q_cache: tuple[float, np.ndarray] = (cfg.nominal_dt, process_noise(cfg, cfg.nominal_dt))
+        self.filters = [[ActuatorEkf(j, r, L, cfg) for j in range(pm.N_FILTERS)] for _ in range(n_robots)]
+
+    def _q(self, dt: float) -> np.ndarray:
+        if dt != self._q_cache[0]:
+            self._q_cache = (dt, process_noise(self.cfg, dt))
+        return self._q_cache[1]
+
+    def initialise(self, robot: int, pose: np.ndarray) -> None:
+        for j, f in enumerate(self.filters[robot]):
+            f.x = np.array([[pose[0]], [pose[1]], [pm.wrap_angle(float(pose[2]))], [1.0]])
+            f.P = self._p0[j].copy()
+
+    def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray) -> None:
+        q = self._q(dt)
+        for i in rows:
+            for j, f in enumerate(self.filters[i]):
+                f.step_predict(u_mean[i], dt, q[j])
+
+    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        out = np.empty((len(rows), pm.N_FILTERS))
+        wheels = self.cfg.measure_wheel_speeds
+        for k, i in enumerate(rows):
+            for j, f in enumerate(self.filters[i]):
+                out[k, j] = f.step_update(y[i], u_end[i] if wheels else None)
+        return out
+
+    def states(self) -> np.ndarray:
+        return np.array([[f.x.reshape(4) for f in row] for row in self.filters])
+
+    def covariances(self) -> np.ndarray:
+        return np.array([[f.P for f in row] for row in self.filters])
+
+
+class BatchedBank:
+    """The bank for all robots as arrays: X shape (B, 3, 4), P shape (B, 3, 4, 4)."""
+
+    def __init__(self, n_robots: int, cfg: EkfConfig, r: float, L: float) -> None:
+        self.n_robots = n_robots
+        self.cfg = cfg
+        self.r = r
+        self.L = L
+        self.X = np.zeros((n_robots, pm.N_FILTERS, 4))
+        self.X[:, :, 3] = 1.0
+        self.P = np.broadcast_to(initial_covariance(cfg), (n_robots, pm.N_FILTERS, 4, 4)).copy()
+        self.R = measurement_noise(cfg)
+        self._p0 = initial_covariance(cfg)
+        self._q_cache: tuple[float, np.ndarray] = (cfg.nominal_dt, process_noise(cfg, cfg.nominal_dt))
+        m = self.R.shape[0]
+        # masks selecting which filter scales which wheel: shape (3,)
+        self._on_r = np.array([0.0, 1.0, 0.0])
+        self._on_l = np.array([0.0, 0.0, 1.0])
+        self._H_pose = np.eye(m, 4)
+
+    def _q(self, dt: float) -> np.ndarray:
+        if dt != self._q_cache[0]:
+            self._q_cache = (dt, process_noise(self.cfg, dt))
+        return self._q_cache[1]
+
+    def initialise(self, robot: int, pose: np.ndarray) -> None:
+        self.X[robot, :, :3] = (pose[0], pose[1], pm.wrap_angle(float(pose[2])))
+        self.X[robot, :, 3] = 1.0
+        self.P[robot] = self._p0
+
+    def _effective(self, theta: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """u_e per filter: theta (k, 3), u (k, 2) -> (k, 3), (k, 3)."""
+        ur = u[:, 0:1] * (1.0 + self._on_r * (theta - 1.0))
+        ul = u[:, 1:2] * (1.0 + self._on_l * (theta - 1.0))
+        return ur, ul
+
+    def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray) -> None:
+        if len(rows) == 0:
+            return
+        X = self.X[rows]  # (k, 3, 4)
+        P = self.P[rows]  # (k, 3, 4, 4)
+        u = u_mean[rows]  # (k, 2)
+        phi = X[:, :, 2]
+        theta = X[:, :, 3]
+        ur, ul = self._effective(theta, u)
+        v = 0.5 * self.r * (ur + ul)
+        w = self.r / (2.0 * self.L) * (ur - ul)
+        c, s = np.cos(phi), np.sin(phi)
+        F = np.zeros(P.shape)
+        F[..., 0, 0] = F[..., 1, 1] = F[..., 2, 2] = F[..., 3, 3] = 1.0
+        F[..., 0, 2] = -dt * v * s
+        F[..., 1, 2] = dt * v * c
+        um = u[:, 0:1] * self._on_r + u[:, 1:2] * self._on_l  # (k, 3): the filter's wheel input
+        sign = self._on_r - self._on_l
+        F[..., 0, 3] = dt * 0.5 * self.r * c * um
+        F[..., 1, 3] = dt * 0.5 * self.r * s * um
+        F[..., 2, 3] = sign * dt * self.r / (2.0 * self.L) * um
+        Xn = X.copy()
+        Xn[:, :, 0] = X[:, :, 0] + dt * v * c
+        Xn[:, :, 1] = X[:, :, 1] + dt * v * s
+        Xn[:, :, 2] = phi + dt * w
+        Xn[:, 0, 3] = 1.0
+        self.X[rows] = Xn
+        self.P[rows] = F @ P @ np.swapaxes(F, -1, -2) + self._q(dt)
+
+    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        if len(rows) == 0:
+            return np.empty((0, pm.N_FILTERS))
+        X = self.X[rows]  # (k, 3, 4)
+        P = self.P[rows]  # (k, 3, 4, 4)
+        yy = y[rows]  # (k, M)
+        k = len(rows)
+        m = self.R.shape[0]
+        H = np.broadcast_to(self._H_pose, (k, pm.N_FILTERS, m, 4)).copy()
+        hx = np.empty((k, pm.N_FILTERS, m))
+        hx[..., :3] = X[..., :3]
+        if self.cfg.measure_wheel_speeds:
+            ue = u_end[rows]
+            ur, ul = self._effective(X[:, :, 3], ue)
+            hx[..., 3] = ur
+            hx[..., 4] = ul
+            H[..., 3, 3] = ue[:, 0:1] * self._on_r
+            H[..., 4, 3] = ue[:, 1:2] * self._on_l
+        Ht = np.swapaxes(H, -1, -2)
+        PHT = P @ Ht  # (k, 3, 4, M)
+        S = H @ PHT + self.R  # (k, 3, M, M)
+        K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHT, -1, -2)), -1, -2)  # (k, 3, 4, M)
+        res = yy[:, None, :] - hx  # (k, 3, M)
+        res[..., 2] = pm.wrap_angles(res[..., 2])
+        X = X + (K @ res[..., None])[..., 0]
+        X[..., 2] = pm.wrap_angles(X[..., 2])
+        I_KH = np.eye(4) - K @ H
+        P = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ self.R @ np.swapaxes(K, -1, -2)
+        self.X[rows] = X
+        self.P[rows] = P
+        return gaussian_loglik(res, S)
+
+    def states(self) -> np.ndarray:
+        return self.X
+
+    def covariances(self) -> np.ndarray:
+        return self.P
+
+
+def make_bank(backend: str, n_robots: int, cfg: EkfConfig, r: float, L: float) -> EkfBank:
+    """The backend named in EstimatorConfig.backend."""
+    if backend == "batched":
+        return BatchedBank(n_robots, cfg, r, L)
+    if backend == "filterpy":
+        return FilterpyBank(n_robots, cfg, r, L)
+    raise EstimatorError(f"unknown estimator backend {backend!r}")

@@ -1,0 +1,200 @@
+"""Fault detection, isolation and LOCE estimation for B robots (MODEL.md §4-6, link-aware).
+
+Per tick, for every robot: predict its three EKFs with the healthy-motor wheel speeds η_in; if a
+usable measurement arrived, update them, multiply the hypothesis probabilities by the innovation
+likelihoods (log domain, floored) and advance the persistence counters; if not, stop there: the
+probabilities, counters and decisions stay exactly as they were (the tick is recorded as a gap).
+
+Decisions (all counters count *measured* samples only):
+
+* detected  - 1 − σ_0 ≥ detect_probability for detect_samples consecutive samples;
+* isolated  - the larger fault hypothesis m ∈ {right, left} has σ_m ≥ isolate_probability for
+  isolate_samples consecutive samples; it then stays isolated (and can switch side only by the
+  same rule) until recover_samples consecutive samples without detection clear it (recovery);
+* ζ         - 1 − θ̂_m of the isolated filter only (0 if none), clipped to [0, 1];
+* severity  - :func:`host.estimation.severity.classify` of ζ; severe_confirmed once severe held for
+  severe_samples consecutive samples.
+
+About η_in (MODEL.md §10): the caller passes the wheel speed a *healthy* motor reaches for the duty
+actually commanded (:class:`host.control.motor_model.HealthyMotorTwin`, first-order electro-mechanical
+lag included), not the SMC's speed setpoint.  A setpoint would make θ̂ drift back to 1 as soon as the
+SMC compensates (actual speed = setpoint ⇒ "healthy"); the healthy response to the duty keeps
+actual ≈ θ · η_in whatever the duty, so θ̂ stays at the true effectiveness.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.errors import EstimatorError
+from host.estimation import process_model as pm
+from host.estimation.bank import EkfBank, make_bank
+from host.estimation.config import EstimatorConfig
+from host.estimation.hypothesis import mix, update_probabilities
+from host.estimation.severity import Severity, classify
+
+NO_FAULT, RIGHT_WHEEL, LEFT_WHEEL = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """One robot's estimator output for one tick (a snapshot; arrays are copies)."""
+
+    robot: int  # row index in the estimator
+    initialised: bool  # a first measurement has arrived
+    measured: bool  # this tick had a usable measurement
+    probabilities: np.ndarray  # (3,) σ_0 fault-free, σ_R, σ_L; sums to 1
+    p_fault: float  # 1 − σ_0
+    detected: bool
+    isolated: int  # NO_FAULT, RIGHT_WHEEL or LEFT_WHEEL
+    theta_hat: np.ndarray  # (2,) θ̂_R of the right filter, θ̂_L of the left filter
+    zeta: float  # LOCE factor from the isolated filter only, 0 if nothing is isolated
+    severity: Severity
+    severe_confirmed: bool
+    pose: np.ndarray  # (3,) probability-weighted (x, y, φ)
+    pose_cov: np.ndarray  # (3, 3) probability-weighted covariance of the pose
+    gap_count: int  # ticks without a usable measurement so far
+    pose_tuple: tuple[float, float, float]  # pose as Python floats (for scalar control code)
+    theta_tuple: tuple[float, float]  # theta_hat as Python floats
+
+
+class FaultEstimator:
+    """The EKF banks and hypothesis tests of B robots; see the module docstring."""
+
+    def __init__(self, n_robots: int, cfg: EstimatorConfig, r: float, L: float) -> None:
+        if n_robots < 1:
+            raise EstimatorError(f"need at least one robot, got {n_robots}")
+        self.n = n_robots
+        self.cfg = cfg
+        self.bank: EkfBank = make_bank(cfg.backend, n_robots, cfg.ekf, r, L)
+        self.dim_y = 5 if cfg.ekf.measure_wheel_speeds else 3
+        self.sigma = np.full((n_robots, pm.N_FILTERS), 1.0 / pm.N_FILTERS)  # (B, 3)
+        self.sigma[:, 0] = 1.0 - 2.0 * cfg.hypothesis.probability_floor
+        self.sigma[:, 1:] = cfg.hypothesis.probability_floor
+        self.initialised = np.zeros(n_robots, dtype=bool)
+        self.measured = np.zeros(n_robots, dtype=bool)
+        self.detect_run = np.zeros(n_robots, dtype=int)
+        self.iso_candidate = np.zeros(n_robots, dtype=int)
+        self.iso_run = np.zeros(n_robots, dtype=int)
+        self.isolated = np.zeros(n_robots, dtype=int)
+        self.clear_run = np.zeros(n_robots, dtype=int)
+        self.severe_run = np.zeros(n_robots, dtype=int)
+        self.gap_count = np.zeros(n_robots, dtype=int)
+        self.pose = np.zeros((n_robots, 3))
+        self.pose_cov = np.zeros((n_robots, 3, 3))
+        self._snapshot()
+
+    def reset_robot(self, robot: int) -> None:
+        """Forget robot's estimate; it restarts from its next measurement (used on readmission)."""
+        h = self.cfg.hypothesis
+        self.initialised[robot] = False
+        self.sigma[robot] = (1.0 - 2.0 * h.probability_floor, h.probability_floor, h.probability_floor)
+        for arr in (self.detect_run, self.iso_candidate, self.iso_run, self.isolated, self.clear_run,
+                    self.severe_run):
+            arr[robot] = 0
+
+    def step(self, y: np.ndarray, measured: np.ndarray, u_mean: np.ndarray, u_end: np.ndarray,
+             dt: float) -> None:
+        """Advance every robot by dt.
+
+        y (B, M) measurements (rows where measured is False are ignored), measured (B,) bool,
+        u_mean (B, 2) healthy-motor wheel speeds averaged over the interval, u_end (B, 2) the same
+        at its end (used only with wheel-speed measurements), dt > 0 seconds.
+        """
+        if y.shape != (self.n, self.dim_y) or measured.shape != (self.n,) or u_mean.shape != (self.n, 2):
+            raise EstimatorError(
+                f"shapes: y {y.shape} (want {(self.n, self.dim_y)}), measured {measured.shape}, "
+                f"u_mean {u_mean.shape}")
+        if not dt > 0:
+            raise EstimatorError(f"dt must be > 0, got {dt!r}")
+        measured = measured & np.isfinite(y).all(axis=1)
+        self.measured = measured.copy()
+        self.gap_count += ~measured
+        running = np.nonzero(self.initialised)[0]
+        self.bank.predict(u_mean, dt, running)
+        first = np.nonzero(measured & ~self.initialised)[0]
+        for i in first:
+            self.bank.initialise(int(i), y[i, :3])
+        self.initialised[first] = True
+        rows = np.nonzero(measured & self.initialised)[0]
+        rows = np.setdiff1d(rows, first, assume_unique=True)
+        if len(rows):
+            loglik = self.bank.update(y, u_end, rows)
+            self.sigma[rows] = update_probabilities(self.sigma[rows], loglik,
+                                                    self.cfg.hypothesis.probability_floor)
+            self._decide(rows)
+        self._snapshot()
+
+    def _snapshot(self) -> None:
+        """Freeze this tick's outputs for all robots (diagnosis() only slices them)."""
+        states = self.bank.states()
+        mean, cov = mix(states, self.bank.covariances(), self.sigma)
+        self.pose = mean[:, :3]
+        self.pose_cov = cov[:, :3, :3]
+        self._sigma_out = self.sigma.copy()
+        self._theta_out = states[:, 1:, 3].copy()  # (B, 2): right filter's θ_R, left filter's θ_L
+        all_rows = np.arange(self.n)
+        self._zeta_out = self._zeta(all_rows)
+        self._pose_list = self.pose.tolist()
+        self._theta_list = self._theta_out.tolist()
+        self._zeta_list = self._zeta_out.tolist()
+        self._detected_list = (self.detect_run >= self.cfg.hypothesis.detect_samples).tolist()
+        self._severe_list = (self.severe_run >= self.cfg.severity.severe_samples).tolist()
+        self._isolated_list = self.isolated.tolist()
+        self._p_fault_list = (1.0 - self.sigma[:, 0]).tolist()
+
+    def _decide(self, rows: np.ndarray) -> None:
+        h = self.cfg.hypothesis
+        s = self.sigma[rows]  # (k, 3)
+        p_fault = 1.0 - s[:, 0]
+        det = p_fault >= h.detect_probability
+        self.detect_run[rows] = np.where(det, self.detect_run[rows] + 1, 0)
+        detected = self.detect_run[rows] >= h.detect_samples
+        cand = np.where(s[:, 1] >= s[:, 2], RIGHT_WHEEL, LEFT_WHEEL)
+        cand_ok = detected & (s[np.arange(len(rows)), cand] >= h.isolate_probability)
+        same = cand == self.iso_candidate[rows]
+        self.iso_run[rows] = np.where(cand_ok, np.where(same, self.iso_run[rows] + 1, 1), 0)
+        self.iso_candidate[rows] = np.where(cand_ok, cand, NO_FAULT)
+        newly = self.iso_run[rows] >= h.isolate_samples
+        isolated = np.where(newly, self.iso_candidate[rows], self.isolated[rows])
+        self.clear_run[rows] = np.where(detected, 0, self.clear_run[rows] + 1)
+        isolated = np.where(self.clear_run[rows] >= h.recover_samples, NO_FAULT, isolated)
+        self.isolated[rows] = isolated
+        zeta = self._zeta(rows)
+        sev = self.cfg.severity
+        severe = (isolated != NO_FAULT) & (zeta > sev.severe_threshold)
+        self.severe_run[rows] = np.where(severe, self.severe_run[rows] + 1, 0)
+
+    def _zeta(self, rows: np.ndarray) -> np.ndarray:
+        states = self.bank.states()
+        iso = self.isolated[rows]
+        theta = states[rows, np.maximum(iso, 1), 3]
+        return np.where(iso != NO_FAULT, np.clip(1.0 - theta, 0.0, 1.0), 0.0)
+
+    def diagnosis(self, robot: int) -> Diagnosis:
+        """Robot's outputs after the latest step (arrays are views of this tick's snapshot)."""
+        iso = self._isolated_list[robot]
+        zeta = self._zeta_list[robot]
+        severity = classify(zeta, self.cfg.severity) if iso != NO_FAULT else Severity.HEALTHY
+        pose = self._pose_list[robot]
+        theta = self._theta_list[robot]
+        return Diagnosis(
+            robot=robot,
+            initialised=bool(self.initialised[robot]),
+            measured=bool(self.measured[robot]),
+            probabilities=self._sigma_out[robot],
+            p_fault=self._p_fault_list[robot],
+            detected=self._detected_list[robot],
+            isolated=iso,
+            theta_hat=self._theta_out[robot],
+            zeta=zeta,
+            severity=severity,
+            severe_confirmed=self._severe_list[robot],
+            pose=self.pose[robot],
+            pose_cov=self.pose_cov[robot],
+            gap_count=int(self.gap_count[robot]),
+            pose_tuple=(pose[0], pose[1], pose[2]),
+            theta_tuple=(theta[0], theta[1]),
+        )

@@ -1,0 +1,115 @@
+"""The team controller's per-tick entry point: measurements in, wheel commands out.
+
+    ctl = TeamController([1, 2, 3, 4], TeamControllerConfig())
+    commands = ctl.tick({1: Measurement(...), 2: None, ...}, dt=0.01)   # dict[id, WheelCommand]
+    ctl.diagnostics[2]                                                   # RobotDiagnostics for logging
+
+Per tick: (1) the healthy-motor twin integrates the previous commands over dt into η_in;
+(2) the link monitor decides which measurements are usable (missing / stale ones are gaps);
+(3) the fault estimator steps all robots (batched; row i sees only robot i's data);
+(4) each robot's agent runs on its own diagnosis and its bus inbox and publishes its message;
+(5) the bus delivers, so every agent sees the same messages next tick.
+No clock is read: time is the sum of the dt arguments, and Measurement.stamp is on the same scale.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.control.dynamics import WheelDynamics
+from host.control.motor_model import DUTY_STEPS, HealthyMotorTwin
+from host.errors import TeamError
+from host.estimation.estimator import Diagnosis, FaultEstimator
+from host.estimation.link import LinkMonitor
+from host.team.agent import AgentStatus, RobotAgent, WheelCommand
+from host.team.bus import Bus, InProcessBus
+from host.team.config import TeamControllerConfig
+from host.team.graph import TeamGraph
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One robot's telemetry as the estimator uses it (dead-reckoned pose, encoder wheel speeds)."""
+
+    x: float  # m
+    y: float  # m
+    phi: float  # rad
+    omega_r: float  # rad/s
+    omega_l: float  # rad/s
+    stamp: float  # s, when the sample was taken, on the controller's time scale (sum of dt)
+
+
+@dataclass(frozen=True)
+class RobotDiagnostics:
+    diagnosis: Diagnosis
+    status: AgentStatus | None
+    eta_in: tuple[float, float]  # healthy-motor wheel speeds over the last tick (EKF input)
+
+
+class TeamController:
+    def __init__(self, robots: Sequence[int], cfg: TeamControllerConfig | None = None,
+                 bus: Bus | None = None) -> None:
+        if len(set(robots)) != len(robots) or not robots:
+            raise TeamError(f"robot ids must be distinct and non-empty, got {list(robots)}")
+        self.cfg = cfg = cfg or TeamControllerConfig()
+        self.robots = list(robots)
+        self.index = {r: k for k, r in enumerate(self.robots)}
+        n = len(self.robots)
+        self.bus = bus if bus is not None else InProcessBus(self.robots)
+        self.path = cfg.trajectory.build()
+        self.graph = TeamGraph(self.robots, cfg.graph)
+        dyn = WheelDynamics.from_config(cfg.robot)
+        self.twin = HealthyMotorTwin(n, cfg.robot.motor, dyn)
+        self.estimator = FaultEstimator(n, cfg.estimator, cfg.robot.r, cfg.robot.L)
+        self.link = LinkMonitor(n, cfg.estimator.link)
+        self.agents = {r: RobotAgent(r, self.robots, cfg, self.bus, self.path, self.graph)
+                       for r in self.robots}
+        self.duty = np.zeros((n, 2))  # (B, 2) last commanded duties as fractions, (right, left)
+        self.t = 0.0
+        self.tick_no = 0
+        self.diagnostics: dict[int, RobotDiagnostics] = {}
+        self._dim_y = self.estimator.dim_y
+
+    def readmit(self, robot: int) -> None:
+        """Clear robot's latched exclusion and restart its estimator (an operator's decision)."""
+        self.agents[robot].readmit()
+        self.estimator.reset_robot(self.index[robot])
+
+    def tick(self, measurements: Mapping[int, Measurement | None], dt: float) -> dict[int, WheelCommand]:
+        for r in measurements:
+            if r not in self.index:
+                raise TeamError(f"measurement for unknown robot {r!r}")
+        self.tick_no += 1
+        self.t += dt
+        u_mean, u_end = self.twin.advance(self.duty, dt)
+        n = len(self.robots)
+        y = np.full((n, self._dim_y), np.nan)
+        measured = np.zeros(n, dtype=bool)
+        for r, k in self.index.items():
+            m = measurements.get(r)
+            if self.link.accept(k, None if m is None else m.stamp, self.t, self.tick_no):
+                assert m is not None
+                row = (m.x, m.y, m.phi, m.omega_r, m.omega_l)
+                y[k] = row[: self._dim_y]
+                measured[k] = True
+        self.estimator.step(y, measured, u_mean, u_end, dt)
+        commands: dict[int, WheelCommand] = {}
+        for r, k in self.index.items():
+            diag = self.estimator.diagnosis(k)
+            m = measurements.get(r)
+            if measured[k] and m is not None:
+                eta_out = (m.omega_r, m.omega_l)
+            else:  # predict the wheels: healthy response scaled by θ̂ of the isolated wheel
+                th = (diag.theta_hat[0] if diag.isolated == 1 else 1.0,
+                      diag.theta_hat[1] if diag.isolated == 2 else 1.0)
+                eta_out = (float(u_end[k, 0] * th[0]), float(u_end[k, 1] * th[1]))
+            cmd = self.agents[r].tick(diag, eta_out, dt)
+            commands[r] = cmd
+            self.duty[k] = (cmd.duty_right / DUTY_STEPS, cmd.duty_left / DUTY_STEPS) if cmd.enable else (0, 0)
+            self.diagnostics[r] = RobotDiagnostics(diag, self.agents[r].status,
+                                                   (float(u_mean[k, 0]), float(u_mean[k, 1])))
+        self.bus.deliver()
+        return commands
