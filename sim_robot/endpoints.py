@@ -109,13 +109,24 @@ class InProcessEndpoint:
         """Move simulated time on by dt seconds (lockstep); returns the ticks run."""
         return self.gateway.advance(dt)
 
+    def advance_to(self, t: float) -> int:
+        """Run every tick that completes by simulated time t (seconds since the start)."""
+        return self.gateway.advance_to(round(t * 1e6))
+
     @property
     def time(self) -> float:
-        """Simulated seconds since the start."""
+        """Simulated seconds since the start (the end of the last tick run)."""
         return self.gateway.now_us / 1e6
 
     def close(self) -> None:
         self.is_open = False
+
+
+def open_in_process(scenario: str, seed: int | None = None, policy: str = "explicit") -> InProcessEndpoint:
+    """An in-process endpoint running a scenario (a file or a shipped name, e.g. ``partial_fault``)."""
+    from sim_robot.scenario import load_scenario
+
+    return InProcessEndpoint(load_scenario(scenario).gateway(policy=policy, seed=seed))
 
 
 class _Pending:
