@@ -37,8 +37,9 @@ Each tick (``tick_us``, default 10 ms)
 --------------------------------------
 1. The radio serves the team's robots in address order (rotating the start when the tick
    overflows): one exchange (:mod:`sim_robot.radio`) per robot that has a body to send.
-   An exchange starts only if its worst case (all retries) still fits in the tick, so a
-   10 ms tick at 2 Mbps carries about 10–14 robots; the rest wait for the next tick.
+   An exchange starts only if one attempt still fits in the tick, and retries stop at
+   the tick's end, so a 10 ms tick at 2 Mbps carries about 14–17 clean exchanges; the
+   robots that did not fit are served first in the next tick.
 2. Every robot advances to the tick's end; a delivered body reaches its firmware at the
    modelled arrival time (:mod:`sim_robot.world`).
 3. The gateway writes, in this order: one TELEMETRY per acknowledged exchange (its ACK
@@ -101,6 +102,7 @@ from sim_robot.faults import FaultSchedule
 from sim_robot.radio import SETTLE_US, TURNAROUND_US, LinkParams, air_time_us
 from sim_robot.world import RobotSpec, SimRobot
 
+PROCESSING_US = 100  # the gateway MCU's share of each exchange (ghost robots)
 TickPolicy = Literal["explicit", "host"]
 TICK_POLICIES: tuple[str, ...] = ("explicit", "host")
 MAX_ROBOTS = 32  # the address space of COMMAND.robot (0..31)
@@ -198,7 +200,7 @@ class Gateway:
         self._rr_radio = 0
         self._rr_stats = 0
         self._error_budget = max_error_replies
-        self._worst_cache: dict[tuple[int, int, int, int, int], int] = {}
+        self._attempt_cache: dict[tuple[int, int, int, int], int] = {}
         self.robot_ready: dict[int, bool] = dict.fromkeys(self.robots, False)
         self.counters: dict[str, int] = dict.fromkeys(
             (
@@ -404,21 +406,24 @@ class Gateway:
             ran += 1
         return ran
 
-    def _worst_case_us(self, body_len: int, ack_len: int) -> int:
+    def _attempt_us(self, body_len: int, ack_len: int) -> int:
+        """Radio time of one full attempt (the most a failed one takes), incl. processing."""
         s = self.settings
-        key = (body_len, ack_len, s.data_rate, s.retries, s.retry_delay)
-        cached = self._worst_cache.get(key)
-        if cached is not None:
-            return cached
-        cached = self._worst_cache[key] = self._compute_worst_case_us(body_len, ack_len)
+        key = (body_len, ack_len, s.data_rate, s.retry_delay)
+        cached = self._attempt_cache.get(key)
+        if cached is None:
+            pkt = air_time_us(body_len, s.data_rate)
+            ack = air_time_us(ack_len, s.data_rate)
+            wait = max((s.retry_delay + 1) * 250, TURNAROUND_US + ack)
+            cached = self._attempt_cache[key] = PROCESSING_US + SETTLE_US + pkt + wait
         return cached
 
-    def _compute_worst_case_us(self, body_len: int, ack_len: int) -> int:
+    def _ghost_exchange(self, body_len: int, budget_us: int) -> tuple[int, int]:
+        """(radio time, attempts) of an exchange nobody answers: every retry, within the budget."""
         s = self.settings
-        pkt = air_time_us(body_len, s.data_rate)
-        ack = air_time_us(ack_len, s.data_rate)
-        wait_fail = max((s.retry_delay + 1) * 250, TURNAROUND_US + ack)
-        return 100 + (s.retries + 1) * (SETTLE_US + pkt + wait_fail)
+        per = self._attempt_us(body_len, 1) - PROCESSING_US
+        tries = max(1, min(s.retries + 1, (budget_us - PROCESSING_US) // per))
+        return PROCESSING_US + tries * per, tries
 
     def tick(self) -> None:
         """Run one radio tick: exchanges, physics to the tick's end, then the tick's output."""
@@ -450,7 +455,7 @@ class Gateway:
             if body is None:
                 continue
             ack_payload = robot.firmware.ack_payload if robot is not None else b""
-            if offset + self._worst_case_us(len(body), max(len(ack_payload), 1)) > T:
+            if offset + self._attempt_us(len(body), max(len(ack_payload), 1)) > T:
                 self.counters["exchanges_skipped"] += 1
                 if first_skipped is None:
                     first_skipped = team.index(addr)
@@ -459,10 +464,13 @@ class Gateway:
                 ghost = self._ghosts[addr]
                 ghost.sent += 1
                 ghost.lost += 1
-                ghost.retries_total += s.retries
-                offset += self._worst_case_us(len(body), 1)
+                used, tries = self._ghost_exchange(len(body), T - offset)
+                ghost.retries_total += tries - 1
+                offset += used
                 continue
-            ex = robot.link.exchange(len(body), len(ack_payload), s.retries, s.retry_delay, s.data_rate)
+            ex = robot.link.exchange(
+                len(body), len(ack_payload), s.retries, s.retry_delay, s.data_rate, budget_us=T - offset
+            )
             if ex.delivered:
                 deliveries[addr] = (t0 + offset + ex.arrival_us, body)
             if ex.acked:

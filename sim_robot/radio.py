@@ -187,9 +187,20 @@ class RadioLink:
         self.bad = (u >= leave_bad) if self.bad else (u < enter_bad)
 
     def exchange(
-        self, body_len: int, ack_len: int, retries: int, retry_delay: int, data_rate: int
+        self,
+        body_len: int,
+        ack_len: int,
+        retries: int,
+        retry_delay: int,
+        data_rate: int,
+        budget_us: int | None = None,
     ) -> Exchange:
-        """Run one exchange of a body_len-byte packet expecting an ack_len-byte ACK payload."""
+        """Run one exchange of a body_len-byte packet expecting an ack_len-byte ACK payload.
+
+        ``budget_us`` (optional) is the radio time left in the tick: no attempt starts that
+        could not finish within it (the gateway gives up on the robot for this tick), so
+        the exchange never runs past the tick.
+        """
         p = self.params.burst.loss if (self.bad and self.params.burst is not None) else self.params.loss
         p_dir = 1.0 - math.sqrt(1.0 - p)
         pkt = air_time_us(body_len, data_rate)
@@ -201,7 +212,10 @@ class RadioLink:
         acked = False
         attempts = 0
         u = self._u.next
+        full = SETTLE_US + pkt + max(wait_fail, TURNAROUND_US + ack)
         for _ in range(retries + 1):
+            if budget_us is not None and attempts and t + full > budget_us:
+                break
             attempts += 1
             fwd_ok = p_dir == 0.0 or u() >= p_dir
             if fwd_ok and not delivered:

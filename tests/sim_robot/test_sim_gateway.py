@@ -1,0 +1,344 @@
+"""sim_robot.gateway: the serial side exactly as the firmware, the radio schedule, the outputs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sim_helpers import command, decode, gateway, of_type
+
+import protocol
+from protocol.framing import build_frame
+from sim_robot.faults import Fault
+from sim_robot.radio import BurstParams, LinkParams
+from sim_robot.robot import FirmwareParams
+from sim_robot.scenario import load_scenario
+
+VECTORS = Path(protocol.__file__).parent / "vectors"
+EC = protocol.ErrorCode
+HOST_TO_GATEWAY = ("HELLO", "COMMAND", "ESTOP", "CONFIG", "ROBOT_ADDRESS")
+
+
+def hello(version: int = protocol.PROTOCOL_VERSION, schema: int = protocol.SCHEMA_HASH) -> bytes:
+    return protocol.encode_frame(protocol.Hello(protocol_version=version, schema_hash=schema))
+
+
+def drive(gw, ticks: int, seq0: int = 1, robots=None, **kw) -> list:
+    out = []
+    for k in range(ticks):
+        gw.receive(b"".join(command(a, seq0 + k, **kw) for a in (robots or gw.team())))
+        gw.advance(0.01)
+        out += decode(gw.read())
+    return out
+
+
+# -- handshake ------------------------------------------------------------------------------
+def test_ready_at_start_and_on_hello() -> None:
+    gw = gateway()
+    (ready,) = decode(gw.read())
+    assert isinstance(ready, protocol.Ready)
+    assert ready.role == protocol.Role.GATEWAY
+    assert (ready.protocol_version, ready.schema_hash) == (protocol.PROTOCOL_VERSION, protocol.SCHEMA_HASH)
+    caps = protocol.Capabilities(ready.capabilities)
+    assert protocol.Capabilities.EMULATED in caps and protocol.Capabilities.POSE_SOURCE in caps
+    gw.receive(hello())
+    assert decode(gw.read()) == [ready]
+
+
+@pytest.mark.parametrize(
+    ("frame", "code"),
+    [
+        (hello(version=protocol.PROTOCOL_VERSION + 1), EC.VERSION_MISMATCH),
+        (hello(schema=protocol.SCHEMA_HASH ^ 1), EC.SCHEMA_MISMATCH),
+    ],
+)
+def test_mismatched_hello_is_refused(frame: bytes, code: protocol.ErrorCode) -> None:
+    gw = gateway()
+    gw.read()
+    gw.receive(frame)
+    (err,) = decode(gw.read())
+    assert isinstance(err, protocol.Error) and err.code == code and err.ref_id == protocol.Hello.MSG_ID
+    gw.receive(command(1, 1))  # refused until a good HELLO
+    gw.advance(0.01)
+    out = decode(gw.read())
+    assert of_type(out, protocol.Error)[0].code == code
+    assert gw.robots[1].link.sent == 0 and gw.counters["commands_refused"] == 1
+    gw.receive(hello())
+    assert isinstance(decode(gw.read())[0], protocol.Ready)
+    gw.receive(command(1, 2))
+    gw.advance(0.01)
+    assert gw.robots[1].link.sent == 1
+
+
+def test_config_and_robot_address_are_acknowledged_and_applied() -> None:
+    gw = gateway()
+    gw.read()
+    cfg = protocol.Config(
+        channel=90,
+        data_rate=0,
+        tick_us=20000,
+        retries=0,
+        retry_delay=2,
+        robot_mask=0b0110,
+        address_base=b"abcd",
+    )
+    gw.receive(protocol.encode_frame(cfg))
+    gw.receive(protocol.encode_frame(protocol.RobotAddress(robot=2, address=b"\x01\x02\x03\x04\x05")))
+    acks = decode(gw.read())
+    assert [(e.code, e.ref_id) for e in acks] == [(EC.OK, 0x40), (EC.OK, 0x41)]
+    assert gw.team() == [1, 2]
+    assert gw.settings.tick_us == 20000 and gw.advance(0.05) == 2  # 20 ms ticks now
+    gw.read()
+    gw.receive(command(3, 1))  # robot 3 is no longer in the team
+    (err,) = decode(gw.read())
+    assert (err.code, err.ref_id, err.ref_seq, err.detail) == (EC.UNKNOWN_ROBOT, 0x10, 1, 3)
+
+
+# -- golden vectors and garbage ------------------------------------------------------------------
+def test_every_valid_host_frame_of_the_golden_vectors_is_accepted() -> None:
+    valid = json.loads((VECTORS / "valid.json").read_text())["vectors"]
+    checked = 0
+    for v in valid:
+        if v["leg"] != "serial" or v["message"] not in HOST_TO_GATEWAY:
+            continue
+        gw = gateway()
+        gw.receive(bytes.fromhex(v["frame_hex"]))
+        assert gw.decoder.counters["frames"] == 1, v["name"]
+        assert gw.decoder.errors == 0, v["name"]
+        checked += 1
+    assert checked >= 5 * 4
+
+
+def test_every_invalid_frame_of_the_golden_vectors_is_counted_under_its_kind() -> None:
+    invalid = json.loads((VECTORS / "invalid.json").read_text())["vectors"]
+    checked = 0
+    for v in invalid:
+        if v["leg"] != "serial":
+            continue
+        gw = gateway()
+        gw.receive(bytes.fromhex(v["stream_hex"]))
+        c = gw.decoder.counters
+        assert c[v["error"]] >= 1, v["name"]
+        assert c["frames"] == 0, v["name"]
+        decode(gw.read())  # whatever the gateway answered is itself valid
+        checked += 1
+    assert checked >= 10
+
+
+def test_bad_frames_get_an_error_reply_naming_the_message() -> None:
+    gw = gateway()
+    gw.read()
+    gw.receive(build_frame(protocol.PROTOCOL_VERSION, 0x55, b"\x01"))
+    gw.receive(build_frame(protocol.PROTOCOL_VERSION, 0x10, b"\x01\x02"))
+    gw.receive(build_frame(protocol.PROTOCOL_VERSION + 1, 0x10, bytes(10)))
+    errs = decode(gw.read())
+    assert [(e.code, e.ref_id) for e in errs] == [
+        (EC.UNKNOWN_MESSAGE, 0x55),
+        (EC.BAD_LENGTH, 0x10),
+        (EC.VERSION_MISMATCH, 0),
+    ]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.binary(max_size=200), max_size=8))
+def test_garbage_is_counted_never_a_crash(chunks: list[bytes]) -> None:
+    gw = gateway(addresses=(1,))
+    for chunk in chunks:
+        gw.receive(chunk)
+        gw.advance(0.01)
+    out = decode(gw.read())  # every reply is a valid frame
+    assert gw.decoder.pending <= protocol.MAX_ENCODED_FRAME
+    # and the gateway still works: a valid command after a delimiter is taken
+    gw.receive(b"\x00" + command(1, 1))
+    gw.advance(0.01)
+    assert gw.robots[1].link.sent >= 1
+    assert out is not None
+
+
+def test_error_replies_are_rate_limited_per_tick() -> None:
+    gw = gateway()
+    gw.read()
+    gw.receive(build_frame(protocol.PROTOCOL_VERSION, 0x55, b"") * 50)
+    assert len(decode(gw.read())) == gw.max_error_replies
+    assert gw.counters["errors_suppressed"] == 50 - gw.max_error_replies
+    assert gw.decoder.counters["unknown_id"] == 50
+
+
+# -- commands, radio, outputs ------------------------------------------------------------------------
+def test_each_tick_emits_telemetry_pose_and_one_link_stats() -> None:
+    gw = gateway()
+    gw.read()
+    out = drive(gw, 1)
+    assert of_type(out, protocol.Telemetry) == []  # the first ACK payload is each robot's READY
+    assert all(gw.robot_ready.values())
+    out = drive(gw, 8, seq0=2)
+    tel = of_type(out, protocol.Telemetry)
+    assert len(tel) == 4 * 8
+    assert len(of_type(out, protocol.Pose)) == 4 * 8
+    stats = of_type(out, protocol.LinkStats)
+    assert [s.robot for s in stats] == [2, 3, 4, 1, 2, 3, 4, 1]  # round robin, one per tick
+    assert stats[-1].sent == 9 and stats[-1].acked == 9 and stats[-1].uptime_ms == 90
+
+
+def test_telemetry_is_one_exchange_old() -> None:
+    gw = gateway(addresses=(1,))
+    gw.read()
+    out = drive(gw, 10, seq0=100)
+    tel = of_type(out, protocol.Telemetry)
+    # the ACK of the exchange carrying seq k holds the sample taken when seq k-1 arrived
+    assert [t.last_command_seq for t in tel] == list(range(100, 109))
+    assert [t.seq for t in tel] == list(range(9))
+
+
+def test_gateway_never_sends_a_command_past_its_expiry() -> None:
+    gw = gateway(addresses=(1,))
+    gw.receive(command(1, 1, expiry_ms=35))
+    gw.advance(0.1)
+    link = gw.robots[1].link
+    assert link.sent == 4  # held and resent at t = 0, 10, 20, 30 ms; at 40 ms it has expired
+    assert gw.robots[1].firmware.duplicates == 3
+
+
+def test_newest_command_wins_and_duplicates_are_suppressed() -> None:
+    gw = gateway(addresses=(1,))
+    gw.receive(command(1, 5, left=50) + command(1, 6, left=120))
+    gw.advance(0.01)
+    fw = gw.robots[1].firmware
+    assert (fw.last_seq, fw.duty_left, fw.accepted) == (6, 120, 1)
+
+
+def test_failsafe_stops_the_robot_100_ms_after_the_last_command() -> None:
+    gw = gateway(addresses=(1,))
+    drive(gw, 100, expiry_ms=1000)  # 1 s driving; long expiry so the failsafe is what stops it
+    robot = gw.robots[1]
+    assert robot.firmware.driving and robot.state.omega_r > 5
+    last_arrival_ms = 990  # the last command reached the robot ~0.5 ms into the 990 ms tick
+    gw.advance(0.09)  # to t = 1.09 s: < 100 ms since then
+    assert robot.firmware.driving
+    gw.advance(0.01)  # t = 1.10 s: the failsafe (990.5 + 100 ms) has tripped
+    assert not robot.firmware.driving and robot.firmware.status & protocol.TelemetryStatus.FAILSAFE
+    assert robot.firmware.failsafe_at_us // 1000 == last_arrival_ms + 100
+    gw.advance(1.0)
+    assert robot.state.omega_r == 0.0  # stopped by friction and back-EMF braking
+    drive(gw, 3, seq0=500, flags=0)  # newer commands without enable keep it latched
+    assert not robot.firmware.driving
+    drive(gw, 3, seq0=600)
+    assert robot.firmware.driving
+
+
+def test_configurable_failsafe_timeout() -> None:
+    gw = gateway(addresses=(1,), firmware=FirmwareParams(failsafe_ms=30))
+    drive(gw, 10, expiry_ms=1000)
+    gw.advance(0.03)
+    assert not gw.robots[1].firmware.driving
+
+
+def test_estop_reaches_every_robot_and_drops_held_commands() -> None:
+    gw = gateway()
+    drive(gw, 20)
+    gw.receive(protocol.encode_frame(protocol.Estop(reason=1)))
+    gw.advance(0.01)
+    for robot in gw.robots.values():
+        assert robot.firmware.estop and not robot.firmware.driving
+    sent = [r.link.sent for r in gw.robots.values()]
+    gw.advance(0.05)
+    assert [r.link.sent for r in gw.robots.values()] == sent  # nothing held any more
+    drive(gw, 1, seq0=100)
+    assert all(r.firmware.driving for r in gw.robots.values())
+
+
+def test_lockstep_host_policy_ticks_when_every_robot_has_a_command() -> None:
+    gw = gateway(policy="host")
+    for a in (1, 2, 3):
+        gw.receive(command(a, 1))
+    assert gw.now_us == 0
+    gw.receive(command(4, 1))
+    assert gw.now_us == 10_000
+    gw.receive(command(1, 2) + command(1, 3))  # robot 1 twice: the batch closes without 2-4
+    assert gw.now_us == 20_000
+    gw.receive(protocol.encode_frame(protocol.Estop(reason=0)))
+    assert gw.now_us == 30_000
+
+
+@pytest.mark.parametrize("link", [LinkParams(), LinkParams(retries=15, retry_delay=15)])
+def test_the_radio_schedule_overflows_fairly_with_many_robots(link: LinkParams) -> None:
+    gw = gateway(addresses=tuple(range(32)), link=link)
+    drive(gw, 10)
+    served = [r.link.sent for r in gw.robots.values()]
+    assert 10 * 8 < sum(served) < 32 * 10  # a 10 ms tick carries some, not all, of 32 robots
+    assert max(served) - min(served) <= 1  # the start rotates: nobody starves
+    assert gw.counters["exchanges_skipped"] == 32 * 10 - sum(served)
+
+
+def test_ghost_robot_in_the_mask_is_lost() -> None:
+    gw = gateway(addresses=(1,))
+    cfg = protocol.Config(
+        channel=1,
+        data_rate=1,
+        tick_us=10000,
+        retries=2,
+        retry_delay=1,
+        robot_mask=0b110,
+        address_base=b"abcd",
+    )
+    gw.receive(protocol.encode_frame(cfg))
+    gw.read()
+    drive(gw, 2, robots=[1, 2])
+    stats = gw.link_stats(2)
+    assert (stats.sent, stats.acked, stats.lost, stats.retries) == (2, 0, 2, 4)
+
+
+def test_link_stats_report_the_serial_counters() -> None:
+    gw = gateway(addresses=(1,))
+    good = command(1, 1)
+    gw.receive(good[:-3] + bytes([good[-3] ^ 0xFF]) + good[-2:])  # CRC error
+    gw.receive(b"\x05\x01\x02\x00")  # COBS says 4 more bytes: cobs error
+    gw.receive(build_frame(protocol.PROTOCOL_VERSION, 0x66, b""))
+    stats = gw.link_stats(1)
+    assert (stats.serial_crc_errors, stats.serial_framing_errors, stats.serial_unknown) == (1, 1, 1)
+
+
+def test_lossy_link_counters_reflect_the_configured_loss() -> None:
+    link = LinkParams(loss=0.0, burst=BurstParams(fraction=0.3, mean_ms=40.0), retries=3)
+    gw = gateway(addresses=(1, 2), link=link)
+    drive(gw, 2000, expiry_ms=1000)
+    for robot in gw.robots.values():
+        assert robot.link.lost / robot.link.sent == pytest.approx(0.3, abs=0.07)
+
+
+# -- determinism ------------------------------------------------------------------------------------
+def host_stream(ticks: int) -> list[bytes]:
+    return [b"".join(command(a, k + 1, 180 - a * 10, 170) for a in (1, 2, 3, 4)) for k in range(ticks)]
+
+
+def transcript(scenario: str, seed: int | None = None, ticks: int = 300) -> bytes:
+    gw = load_scenario(scenario).gateway(policy="host", seed=seed)
+    out = [gw.read()]
+    for frame in host_stream(ticks):
+        gw.receive(frame)
+        out.append(gw.read())
+    return b"".join(out)
+
+
+def test_same_seed_gives_an_identical_byte_stream() -> None:
+    a = transcript("lossy_link")
+    assert a == transcript("lossy_link")
+    assert a != transcript("lossy_link", seed=2)
+    assert len(a) > 300 * 4 * 20
+
+
+def test_fault_scenario_runs_the_paper_case() -> None:
+    gw = gateway(faults=[Fault(robot=2, wheel="right", loce=0.4, start=0.5)])
+    drive(gw, 150, left=200, right=200)
+    assert gw.robots[2].state.phi < -0.3  # robot 2 veered right
+    assert gw.robots[1].state.phi == 0.0
+
+
+def test_unexpected_messages_are_counted() -> None:
+    gw = gateway()
+    gw.receive(protocol.encode_frame(protocol.Error(code=0, ref_id=0, ref_seq=0, detail=0)))
+    assert gw.counters["unexpected"] == 1
+    assert gw.decoder.counters["frames"] == 1
