@@ -744,6 +744,27 @@ def _frame_decoder(w: _Writer) -> None:
     )
 
 
+def _limits(f: FieldDef, defn: Definition) -> tuple[int, int, int, bool]:
+    """(lo, hi, invalid flag bits, enum has gaps) of an integer field, as data."""
+    assert f.lo is not None and f.hi is not None
+    lo, hi, gaps = f.lo, f.hi, False
+    if f.enum is not None:
+        values = sorted(defn.enums[f.enum].values())
+        lo, hi = max(lo, values[0]), min(hi, values[-1])
+        gaps = values != list(range(values[0], values[-1] + 1))
+    invalid = 0
+    if f.flags is not None:
+        invalid = ((1 << (8 * f.size)) - 1) & ~sum(1 << b for b in defn.flags[f.flags].values())
+    return lo, hi, invalid, gaps
+
+
+def _bound(value: int, ftype: str) -> str:
+    """A literal for a limit; the most negative i32 is spelled so that it stays a long."""
+    if ftype == "i32" and value == -0x80000000:
+        return "(-2147483647L - 1)"
+    return _literal(value, ftype)
+
+
 def _x_macros(w: _Writer, defn: Definition) -> None:
     w.blank()
     w(
@@ -754,6 +775,11 @@ def _x_macros(w: _Writer, defn: Definition) -> None:
         "// DAFTC_RADIO_MESSAGES(X) only for those carried on the radio leg;",
         "// DAFTC_FIELDS_<NAME>(I, B) calls I(field) for each integer field and B(field, N) for each",
         "// bytesN field, in wire order.",
+        "// DAFTC_LIMITS_<NAME>(L) calls L(field, lo, hi, invalid_bits) for each integer field: the",
+        "// accepted range (min/max, narrowed to the enum's values) and the bits outside its flag set.",
+        "// Written as data, independently of <message>_validate, so tests can cross-check that code;",
+        "// DAFTC_LIMITS_EXACT is 1 when these limits are exactly what _validate accepts (no enum with",
+        "// gaps), so that a value outside no limit must validate.",
     )
     rows = [f"    X({m.name}, {camel(m.name)}, {snake(m.name)})" for m in defn.messages]
     w("#define DAFTC_MESSAGES(X) \\", *(r + " \\" for r in rows[:-1]), rows[-1])
@@ -762,6 +788,17 @@ def _x_macros(w: _Writer, defn: Definition) -> None:
     for m in defn.messages:
         items = [f"B({f.name}, {f.size})" if f.is_bytes else f"I({f.name})" for f in m.fields]
         w(f"#define DAFTC_FIELDS_{m.name}(I, B) {' '.join(items)}")
+    exact = True
+    for m in defn.messages:
+        limits: list[str] = []
+        for f in m.fields:
+            if f.is_bytes:
+                continue
+            lo, hi, invalid, gaps = _limits(f, defn)
+            exact = exact and not gaps
+            limits.append(f"L({f.name}, {_bound(lo, f.type)}, {_bound(hi, f.type)}, 0x{invalid:X}UL)")
+        w(f"#define DAFTC_LIMITS_{m.name}(L) {' '.join(limits)}".rstrip())
+    w(f"#define DAFTC_LIMITS_EXACT {int(exact)}")
     w("", "#endif  // DAFTC_PROTOCOL_H")
 
 

@@ -1348,6 +1348,11 @@ static inline Status frame_decoder_push(FrameDecoder* d, uint8_t byte, uint8_t* 
 // DAFTC_RADIO_MESSAGES(X) only for those carried on the radio leg;
 // DAFTC_FIELDS_<NAME>(I, B) calls I(field) for each integer field and B(field, N) for each
 // bytesN field, in wire order.
+// DAFTC_LIMITS_<NAME>(L) calls L(field, lo, hi, invalid_bits) for each integer field: the
+// accepted range (min/max, narrowed to the enum's values) and the bits outside its flag set.
+// Written as data, independently of <message>_validate, so tests can cross-check that code;
+// DAFTC_LIMITS_EXACT is 1 when these limits are exactly what _validate accepts (no enum with
+// gaps), so that a value outside no limit must validate.
 #define DAFTC_MESSAGES(X) \
     X(HELLO, Hello, hello) \
     X(READY, Ready, ready) \
@@ -1374,5 +1379,16 @@ static inline Status frame_decoder_push(FrameDecoder* d, uint8_t byte, uint8_t* 
 #define DAFTC_FIELDS_CONFIG(I, B) I(channel) I(data_rate) I(tick_us) I(retries) I(retry_delay) I(robot_mask) B(address_base, 4)
 #define DAFTC_FIELDS_ROBOT_ADDRESS(I, B) I(robot) B(address, 5)
 #define DAFTC_FIELDS_ERROR(I, B) I(code) I(ref_id) I(ref_seq) I(detail)
+#define DAFTC_LIMITS_HELLO(L) L(protocol_version, 0u, 255u, 0x0UL) L(schema_hash, 0UL, 4294967295UL, 0x0UL)
+#define DAFTC_LIMITS_READY(L) L(protocol_version, 0u, 255u, 0x0UL) L(schema_hash, 0UL, 4294967295UL, 0x0UL) L(build_id, 0UL, 4294967295UL, 0x0UL) L(role, 0u, 2u, 0x0UL) L(capabilities, 0u, 65535u, 0xFFC0UL) L(max_robots, 0u, 32u, 0x0UL)
+#define DAFTC_LIMITS_COMMAND(L) L(robot, 0u, 31u, 0x0UL) L(seq, 0u, 65535u, 0x0UL) L(duty_left, -255, 255, 0x0UL) L(duty_right, -255, 255, 0x0UL) L(flags, 0u, 255u, 0xFCUL) L(expiry_ms, 1u, 1000u, 0x0UL)
+#define DAFTC_LIMITS_TELEMETRY(L) L(robot, 0u, 31u, 0x0UL) L(seq, 0u, 255u, 0x0UL) L(timestamp_ms, 0u, 65535u, 0x0UL) L(last_command_seq, 0u, 65535u, 0x0UL) L(accel_x, -32768, 32767, 0x0UL) L(accel_y, -32768, 32767, 0x0UL) L(accel_z, -32768, 32767, 0x0UL) L(gyro_x, -32768, 32767, 0x0UL) L(gyro_y, -32768, 32767, 0x0UL) L(gyro_z, -32768, 32767, 0x0UL) L(encoder_left, -32768, 32767, 0x0UL) L(encoder_right, -32768, 32767, 0x0UL) L(battery, 0u, 255u, 0x0UL) L(status, 0u, 255u, 0x80UL)
+#define DAFTC_LIMITS_POSE(L) L(robot, 0u, 31u, 0x0UL) L(timestamp_ms, 0u, 65535u, 0x0UL) L(x, (-2147483647L - 1), 2147483647L, 0x0UL) L(y, (-2147483647L - 1), 2147483647L, 0x0UL) L(heading, -31416, 31416, 0x0UL)
+#define DAFTC_LIMITS_LINK_STATS(L) L(robot, 0u, 31u, 0x0UL) L(sent, 0UL, 4294967295UL, 0x0UL) L(acked, 0UL, 4294967295UL, 0x0UL) L(retries, 0UL, 4294967295UL, 0x0UL) L(lost, 0UL, 4294967295UL, 0x0UL) L(signal_ok, 0u, 1u, 0x0UL) L(serial_crc_errors, 0u, 65535u, 0x0UL) L(serial_framing_errors, 0u, 65535u, 0x0UL) L(serial_unknown, 0u, 65535u, 0x0UL) L(serial_overruns, 0u, 65535u, 0x0UL) L(uptime_ms, 0UL, 4294967295UL, 0x0UL)
+#define DAFTC_LIMITS_ESTOP(L) L(reason, 0u, 255u, 0x0UL)
+#define DAFTC_LIMITS_CONFIG(L) L(channel, 0u, 125u, 0x0UL) L(data_rate, 0u, 2u, 0x0UL) L(tick_us, 1000u, 60000u, 0x0UL) L(retries, 0u, 15u, 0x0UL) L(retry_delay, 0u, 15u, 0x0UL) L(robot_mask, 0UL, 4294967295UL, 0x0UL)
+#define DAFTC_LIMITS_ROBOT_ADDRESS(L) L(robot, 0u, 31u, 0x0UL)
+#define DAFTC_LIMITS_ERROR(L) L(code, 0u, 10u, 0x0UL) L(ref_id, 0u, 255u, 0x0UL) L(ref_seq, 0u, 65535u, 0x0UL) L(detail, 0u, 65535u, 0x0UL)
+#define DAFTC_LIMITS_EXACT 1
 
 #endif  // DAFTC_PROTOCOL_H

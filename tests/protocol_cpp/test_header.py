@@ -137,3 +137,14 @@ def test_avr_decoder_fits_its_budget(
     assert 0 < text <= budget, f"{variant}: {text} B of flash exceeds the {budget} B budget"
     assert symbols["g_decoder"] == FRAME_DECODER_RAM
     assert symbols["daftc_rx"] > 0
+
+
+def test_readme_examples_compile_for_the_avr(cpp_build_dir: Path) -> None:
+    readme = (ROOT / "protocol" / "cpp" / "README.md").read_text()
+    blocks = re.findall(r"```cpp\n(.*?)```", readme, re.S)
+    assert len(blocks) >= 3
+    source = cpp_build_dir / "readme_examples.cpp"
+    source.write_text('#include "readme_prelude.h"\n' + "\n".join(blocks))
+    obj = cpp_build_dir / "readme_examples.o"
+    compile_cpp(AVR_COMPILER, [source], obj, "-c")
+    assert obj.stat().st_size > 0
