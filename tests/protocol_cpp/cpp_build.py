@@ -29,9 +29,14 @@ AVR_COMPILER = ("avr-g++", "-mmcu=atmega328p", "-Os", "-std=gnu++11", *WARNINGS)
 SANITIZE = ("-g", "-O1", "-fsanitize=address,undefined", "-fno-sanitize-recover=all")
 
 
-def compile_cpp(command: Sequence[str], sources: Sequence[Path], output: Path, *extra: str) -> None:
-    """Compile (or compile-and-link) ``sources`` to ``output``; fail the test with the diagnostics."""
-    args = [*command, f"-I{CPP_DIR}", f"-I{CPP_TESTS}", *extra, *map(str, sources), "-o", str(output)]
+def compile_cpp(
+    command: Sequence[str], sources: Sequence[Path], output: Path, *extra: str, header_dir: Path = CPP_DIR
+) -> None:
+    """Compile (or compile-and-link) ``sources`` to ``output``; fail the test with the diagnostics.
+
+    ``header_dir`` is where daftc_protocol.h is taken from (a generated test header, say).
+    """
+    args = [*command, f"-I{header_dir}", f"-I{CPP_TESTS}", *extra, *map(str, sources), "-o", str(output)]
     proc = subprocess.run(args, capture_output=True, text=True, check=False)
     if proc.returncode != 0 or proc.stderr.strip():
         pytest.fail(f"{' '.join(args)}\nexit {proc.returncode}\n{proc.stdout}{proc.stderr}")
