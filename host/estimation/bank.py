@@ -5,6 +5,9 @@ Two interchangeable backends with one interface (:class:`EkfBank`):
 * :class:`FilterpyBank` - one filterpy 2.0.0 ``ExtendedKalmanFilter`` object per filter (3B objects),
   with ``predict_x`` overridden by the nonlinear model, ``F`` set before ``predict()`` and the
   heading wrap passed as ``residual=``.  The reference implementation.
+After each update a fault filter's θ is projected onto [theta_min, theta_max] (EkfConfig): a loss
+of effectiveness cannot make a wheel faster.
+
 * :class:`BatchedBank` - the same equations on stacked numpy arrays, shape (B, 3, ...), so a tick
   costs a few dozen numpy calls whatever B is.  It performs filterpy's operations in filterpy's
   order (Joseph-form covariance update included) and is checked against :class:`FilterpyBank` to
@@ -99,6 +102,7 @@ class ActuatorEkf(ExtendedKalmanFilter):
         self.L = L
         self.dt = cfg.nominal_dt
         self.R = measurement_noise(cfg)
+        self.theta_bounds = (cfg.theta_min, cfg.theta_max)
 
     def predict_x(self, u: np.ndarray = 0) -> None:  # type: ignore[override]
         self.x = pm.predict_state(self.x, self.j, u, self.dt, self.r, self.L)
@@ -115,6 +119,8 @@ class ActuatorEkf(ExtendedKalmanFilter):
         self.update(y.reshape(-1, 1), HJacobian=pm.measurement_jacobian, Hx=pm.measurement,
                     args=(self.j, u_end), hx_args=(self.j, u_end), residual=pm.heading_residual)
         self.x[2, 0] = pm.wrap_angle(float(self.x[2, 0]))
+        if self.j != pm.FAULT_FREE:
+            self.x[3, 0] = min(max(float(self.x[3, 0]), self.theta_bounds[0]), self.theta_bounds[1])
         return float(gaussian_loglik(self.y.reshape(-1), self.S))
 
 
@@ -127,6 +133,8 @@ class FilterpyBank:
         self._p0 = initial_covariance(cfg)
         self._q_cache: tuple[float, np.ndarray] = (cfg.nominal_dt, process_noise(cfg, cfg.nominal_dt))
         self.filters = [[ActuatorEkf(j, r, L, cfg) for j in range(pm.N_FILTERS)] for _ in range(n_robots)]
+        for i in range(n_robots):
+            self.initialise(i, np.zeros(3))
 
     def _q(self, dt: float) -> np.ndarray:
         if dt != self._q_cache[0]:
@@ -250,6 +258,7 @@ class BatchedBank:
         res[..., 2] = pm.wrap_angles(res[..., 2])
         X = X + (K @ res[..., None])[..., 0]
         X[..., 2] = pm.wrap_angles(X[..., 2])
+        X[:, 1:, 3] = np.clip(X[:, 1:, 3], self.cfg.theta_min, self.cfg.theta_max)
         I_KH = np.eye(4) - K @ H
         P = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ self.R @ np.swapaxes(K, -1, -2)
         self.X[rows] = X

@@ -26,6 +26,9 @@ class EkfConfig(ConfigBase):
     p0_pose_scale: float = 1.0  # initial pose covariance = scale * R (initialised from a measurement)
     p0_theta: float = 1e-2  # initial variance of theta
     nominal_dt: float = 0.01  # s, the step the q_* values refer to
+    theta_min: float = 0.0  # θ̂ of a fault filter is projected onto [theta_min, theta_max] after each
+    theta_max: float = 1.02  # update: a LOCE cannot make a wheel faster, so a fault filter may not
+    # explain the other wheel's fault by θ > 1 (which would isolate the wrong side in pose-only mode)
     measure_wheel_speeds: bool = True  # MODEL.md §10 "beyond the paper": y = pose + (ω_R, ω_L);
     # False is the paper's pose-only variant
     r_wheel: float = 0.1**2  # variance of a measured wheel speed, encoder noise plus the healthy-motor
@@ -35,6 +38,8 @@ class EkfConfig(ConfigBase):
         for name in ("r_xy", "r_phi", "q_pose", "q_theta", "p0_pose_scale", "p0_theta", "nominal_dt",
                      "r_wheel"):
             require(getattr(self, name) > 0, f"ekf.{name}", "must be > 0")
+        require(0.0 <= self.theta_min < 1.0 < self.theta_max, "ekf.theta_min/theta_max",
+                "need 0 <= theta_min < 1 < theta_max")
 
 
 @dataclass(frozen=True)

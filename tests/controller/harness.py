@@ -65,7 +65,8 @@ class RunResult:
 def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fault, ...] = (),
         robots: tuple[int, ...] = (1, 2, 3, 4), dt: float = 0.01, loss: float = 0.0,
         burst_ticks: float = 5.0, wheel_noise: float = 0.05,
-        params: RobotParams | None = None) -> RunResult:
+        params: RobotParams | None = None, metrics: bool = True) -> RunResult:
+    """Run the team for duration seconds; metrics=False skips the formation-error bookkeeping."""
     params = params or RobotParams()
     rng = np.random.default_rng(seed)
     ctl = TeamController(list(robots), cfg)
@@ -122,7 +123,9 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
             theta[r][k] = d.diagnosis.theta_hat
             pf[r][k] = d.diagnosis.p_fault
         live = [r for r in robots if not ctl.agents[r].excluded]
-        if live:
+        if live and not metrics:
+            rate[k] = ctl.agents[live[0]].clock.rate
+        elif live:
             st0 = ctl.agents[live[0]].status
             assert st0 is not None
             rate[k] = ctl.agents[live[0]].clock.rate

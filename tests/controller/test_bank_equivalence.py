@@ -1,0 +1,38 @@
+"""The batched numpy bank must reproduce filterpy's per-object EKFs to 1e-9 over a long run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from host.estimation.config import EkfConfig, EstimatorConfig
+from host.estimation.estimator import FaultEstimator
+from tests.controller.synthetic import DT, L_HALF, R_WHEEL, run_synthetic
+
+
+@pytest.mark.parametrize("wheels", [False, True])
+def test_batched_matches_filterpy_over_a_long_run_with_faults_and_gaps(wheels: bool) -> None:
+    n_ticks, n_robots = 3000, 2
+    rng = np.random.default_rng(11)
+    drop = rng.random((n_robots, n_ticks)) < 0.15
+    ekf = EkfConfig(measure_wheel_speeds=wheels)
+    est = {b: FaultEstimator(n_robots, EstimatorConfig(ekf=ekf, backend=b), R_WHEEL, L_HALF)
+           for b in ("filterpy", "batched")}
+    m = 5 if wheels else 3
+    worst = 0.0
+    for k, (u, y, measured) in enumerate(run_synthetic(n_ticks, 5, fault=(1, 0.4, 1200), drop=drop,
+                                                       n_robots=n_robots)):
+        dt = DT * (1.0 + 0.2 * np.sin(k))  # uneven ticks too
+        for e in est.values():
+            e.step(y[:, :m], measured, u, u, dt)
+        a, b = est["filterpy"], est["batched"]
+        worst = max(worst, float(np.abs(a.bank.states() - b.bank.states()).max()),
+                    float(np.abs(a.bank.covariances() - b.bank.covariances()).max()),
+                    float(np.abs(a.sigma - b.sigma).max()))
+        assert worst <= 1e-9, f"diverged at tick {k}: {worst}"
+        if k % 500 == 0:
+            for i in range(n_robots):
+                da, db = a.diagnosis(i), b.diagnosis(i)
+                assert (da.isolated, da.detected, da.severity) == (db.isolated, db.detected, db.severity)
+    # the run did exercise a fault: robot 0's left filter won in both
+    assert est["filterpy"].isolated[0] == 2 and est["batched"].isolated[0] == 2

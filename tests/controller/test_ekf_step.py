@@ -1,0 +1,115 @@
+"""Each filter of the bank against one step computed by hand from MODEL.md §4's equations.
+
+The expected numbers are written out here from the equations (scalar formulas for f and F, the
+textbook EKF update), not obtained from the code under test.  Both backends are checked.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from host.estimation.bank import BatchedBank, FilterpyBank
+from host.estimation.config import EkfConfig
+
+R_WHEEL, L_HALF = 0.033, 0.07
+DT = 0.01
+
+
+def hand_predict(j: int, z: np.ndarray, u: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """x⁺ and F by hand: j = 0 fault-free, 1 right, 2 left."""
+    x, y, phi, th = z
+    ur, ul = u
+    if j == 1:
+        ur_e, ul_e, um, sign = th * ur, ul, ur, 1.0
+    elif j == 2:
+        ur_e, ul_e, um, sign = ur, th * ul, ul, -1.0
+    else:
+        ur_e, ul_e, um, sign = ur, ul, 0.0, 0.0
+    v = R_WHEEL / 2 * (ur_e + ul_e)
+    w = R_WHEEL / (2 * L_HALF) * (ur_e - ul_e)
+    xp = np.array([x + DT * v * math.cos(phi), y + DT * v * math.sin(phi), phi + DT * w,
+                   th if j else 1.0])
+    F = np.array([
+        [1, 0, -DT * v * math.sin(phi), DT * R_WHEEL / 2 * math.cos(phi) * um],
+        [0, 1, DT * v * math.cos(phi), DT * R_WHEEL / 2 * math.sin(phi) * um],
+        [0, 0, 1, sign * DT * R_WHEEL / (2 * L_HALF) * um],
+        [0, 0, 0, 1],
+    ])
+    return xp, F
+
+
+@pytest.mark.parametrize("backend", [FilterpyBank, BatchedBank])
+@pytest.mark.parametrize("wheels", [False, True])
+def test_one_step_each_filter_matches_hand_computation(backend: type, wheels: bool) -> None:
+    cfg = EkfConfig(measure_wheel_speeds=wheels)
+    bank = backend(1, cfg, R_WHEEL, L_HALF)
+    pose = np.array([0.4, -0.2, 3.1])
+    bank.initialise(0, pose)
+    # give the two fault filters a θ ≠ 1 so the θ column of F matters
+    theta0 = {0: 1.0, 1: 0.7, 2: 0.55}
+    states = bank.states().copy()
+    for j in (1, 2):
+        states[0, j, 3] = theta0[j]
+    if isinstance(bank, BatchedBank):
+        bank.X[:] = states
+    else:
+        for j in (1, 2):
+            bank.filters[0][j].x[3, 0] = theta0[j]
+    u = np.array([[8.0, 6.5]])
+    bank.predict(u, DT, np.array([0]))
+    u_end = np.array([[7.5, 6.0]])
+    y = np.array([[0.41, -0.195, -3.13, 5.1, 6.2]])[:, : 5 if wheels else 3]
+    loglik = bank.update(y, u_end, np.array([0]))
+
+    P0 = np.zeros((4, 4))
+    P0[0, 0] = P0[1, 1] = cfg.r_xy
+    P0[2, 2] = cfg.r_phi
+    R = np.diag([cfg.r_xy, cfg.r_xy, cfg.r_phi] + ([cfg.r_wheel] * 2 if wheels else []))
+    for j in range(3):
+        P = P0.copy()
+        P[3, 3] = cfg.p0_theta if j else 0.0
+        Q = np.diag([cfg.q_pose] * 3 + [cfg.q_theta if j else 0.0])
+        z0 = np.array([*pose, theta0[j]])
+        xp, F = hand_predict(j, z0, (8.0, 6.5))
+        Pp = F @ P @ F.T + Q
+        # measurement model by hand
+        if wheels:
+            th = xp[3]
+            h = np.array([xp[0], xp[1], xp[2], 7.5 * (th if j == 1 else 1.0), 6.0 * (th if j == 2 else 1.0)])
+            H = np.zeros((5, 4))
+            H[:3, :3] = np.eye(3)
+            if j == 1:
+                H[3, 3] = 7.5
+            if j == 2:
+                H[4, 3] = 6.0
+        else:
+            h = xp[:3]
+            H = np.eye(3, 4)
+        r = y[0] - h
+        r[2] = (r[2] + math.pi) % (2 * math.pi) - math.pi  # heading wrap: −3.13 − 3.1… → small
+        S = H @ Pp @ H.T + R
+        K = Pp @ H.T @ np.linalg.inv(S)
+        x_post = xp + K @ r
+        P_post = (np.eye(4) - K @ H) @ Pp
+        ll = -0.5 * (r @ np.linalg.solve(S, r) + math.log(np.linalg.det(S)) + len(r) * math.log(2 * math.pi))
+        got_x = bank.states()[0, j].copy()
+        got_x[2] = (got_x[2] - x_post[2] + math.pi) % (2 * math.pi) - math.pi + x_post[2]
+        np.testing.assert_allclose(got_x, x_post, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(bank.covariances()[0, j], P_post, rtol=1e-9, atol=1e-15)
+        assert loglik[0, j] == pytest.approx(ll, rel=1e-10)
+        assert abs(r[2]) < 0.1  # the wrap mattered: the raw difference was about −6.2 rad
+
+
+def test_fault_free_theta_stays_exactly_one() -> None:
+    bank = BatchedBank(2, EkfConfig(), R_WHEEL, L_HALF)
+    for i in range(2):
+        bank.initialise(i, np.zeros(3))
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        bank.predict(rng.uniform(-8, 8, (2, 2)), DT, np.array([0, 1]))
+        bank.update(rng.normal(0, 0.1, (2, 5)), rng.uniform(-8, 8, (2, 2)), np.array([0, 1]))
+    assert np.all(bank.states()[:, 0, 3] == 1.0)
+    assert np.all(bank.covariances()[:, 0, 3, :] == 0.0)

@@ -1,0 +1,153 @@
+"""Messages, the bus, the health vector and the reconfiguration rules, with scripted diagnoses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from host.errors import BusError, ConfigError
+from host.estimation.estimator import NO_FAULT, RIGHT_WHEEL, Diagnosis
+from host.estimation.severity import Severity
+from host.team.agent import RobotAgent
+from host.team.bus import InProcessBus
+from host.team.config import TeamControllerConfig
+from host.team.graph import TeamGraph
+from host.team.health import TeamView
+from host.team.messages import ErrorMessage, StatusMessage
+
+IDS = [1, 2, 3, 4]
+
+
+def diag(zeta: float = 0.0, severity: Severity = Severity.HEALTHY, severe: bool = False,
+         pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Diagnosis:
+    iso = RIGHT_WHEEL if zeta > 0 else NO_FAULT
+    return Diagnosis(robot=0, initialised=True, measured=True, probabilities=np.array([1.0, 0.0, 0.0]),
+                     p_fault=0.0, detected=iso != NO_FAULT, isolated=iso, theta_hat=np.array([1 - zeta, 1.0]),
+                     zeta=zeta, severity=severity, severe_confirmed=severe, pose=np.array(pose),
+                     pose_cov=np.eye(3), gap_count=0, pose_tuple=pose, theta_tuple=(1 - zeta, 1.0))
+
+
+class Team:
+    """Four agents on one bus, driven with scripted diagnoses."""
+
+    def __init__(self) -> None:
+        self.cfg = TeamControllerConfig()
+        self.bus = InProcessBus(IDS)
+        path = self.cfg.trajectory.build()
+        graph = TeamGraph(IDS, self.cfg.graph)
+        self.agents = {r: RobotAgent(r, IDS, self.cfg, self.bus, path, graph) for r in IDS}
+
+    def tick(self, diags: dict[int, Diagnosis] | None = None):
+        diags = diags or {}
+        cmds = {r: a.tick(diags.get(r, diag()), (5.0, 5.0), 0.01) for r, a in self.agents.items()}
+        self.bus.deliver()
+        return cmds
+
+
+def test_bus_delivers_only_at_deliver_and_routes_errors_to_subscribers() -> None:
+    bus = InProcessBus(IDS)
+    bus.subscribe_errors(1, [2])
+    bus.publish(ErrorMessage(2, 1, (0.1, 0.2)))
+    bus.publish(StatusMessage(3, 1, 0.2, 1))
+    assert bus.errors(1) == {} and bus.status(4) == {}
+    bus.deliver()
+    assert bus.errors(1)[2].error == (0.1, 0.2)
+    assert bus.errors(4) == {}
+    assert all(bus.status(r)[3].zeta == 0.2 for r in IDS)  # broadcast, sender included
+    assert [m.sender for m in bus.status_events(2)] == [3]
+    bus.deliver()
+    assert bus.status_events(2) == [] and bus.status(2)[3].zeta == 0.2  # retained
+    with pytest.raises(BusError):
+        bus.publish(ErrorMessage(9, 1, (0.0, 0.0)))
+    with pytest.raises(BusError):
+        StatusMessage(1, 1, 1.5, 1)
+    with pytest.raises(BusError):
+        StatusMessage(1, 1, 0.5, 2)
+
+
+@given(st.lists(st.tuples(st.sampled_from(IDS), st.sampled_from([0.0, 0.1, 0.35, 0.5, 0.9]),
+                          st.sampled_from([0, 1])), max_size=40))
+def test_team_pace_is_the_max_over_healthy_robots(events: list[tuple[int, float, int]]) -> None:
+    view = TeamView(1, IDS)
+    latest: dict[int, tuple[float, int]] = {r: (0.0, 1) for r in IDS}
+    for k, (s, z, h) in enumerate(events):
+        view.apply([StatusMessage(s, k, z, h)])
+        latest[s] = (z, h)
+        assert view.zeta_team == max((z for z, h in latest.values() if h == 1), default=0.0)
+
+
+def test_partial_fault_slows_every_clock_identically() -> None:
+    team = Team()
+    for _ in range(10):
+        team.tick()
+    team.tick({2: diag(0.4, Severity.PARTIAL)})
+    team.tick({2: diag(0.4, Severity.PARTIAL)})
+    rates = {r: a.clock.rate for r, a in team.agents.items()}
+    assert rates == dict.fromkeys(IDS, pytest.approx(0.6))
+    assert len({a.clock.s for a in team.agents.values()}) == 1
+
+
+def test_severe_fault_excludes_and_the_others_replan() -> None:
+    team = Team()
+    for _ in range(5):
+        team.tick()
+    slots4 = {r: a.offset() for r, a in team.agents.items()}
+    cmds = team.tick({2: diag(0.7, Severity.SEVERE, severe=True)})
+    assert (cmds[2].duty_right, cmds[2].duty_left, cmds[2].enable) == (0, 0, False)
+    assert team.agents[1].members == (1, 2, 3, 4)  # it learns only from the message, next tick
+    team.tick({2: diag(0.1)})  # even a healthy-looking diagnosis does not readmit robot 2
+    assert team.agents[2].excluded
+    for r in (1, 3, 4):
+        a = team.agents[r]
+        assert a.members == (1, 3, 4)
+        assert 2 not in a._neighbours
+    assert team.agents[1].status.health_vector == (0, 1, 1)  # the paper's [0 1 1]
+    for _ in range(400):  # past the 3 s transition
+        cmds = team.tick()
+        assert not cmds[2].enable
+    tri = team.cfg.formation.slots(3)
+    assert team.agents[1].offset() == pytest.approx(tri[0])
+    assert team.agents[3].offset() == pytest.approx(tri[1])
+    assert team.agents[4].offset() == pytest.approx(tri[2])
+    assert slots4[3] != pytest.approx(tri[1])
+    # an operator readmits robot 2: it answers 1 again and the square comes back
+    team.agents[2].readmit()
+    team.tick()
+    team.tick()
+    assert team.agents[1].members == (1, 2, 3, 4)
+
+
+def test_several_faults_together_and_in_sequence() -> None:
+    team = Team()
+    team.tick()
+    team.tick({2: diag(0.3, Severity.PARTIAL), 4: diag(0.5, Severity.PARTIAL)})
+    team.tick({2: diag(0.3, Severity.PARTIAL), 4: diag(0.5, Severity.PARTIAL)})
+    assert team.agents[1].clock.rate == pytest.approx(0.5)  # the slowest sets the pace
+    team.tick({2: diag(0.3, Severity.PARTIAL), 4: diag(0.0)})  # robot 4 recovers
+    team.tick({2: diag(0.3, Severity.PARTIAL)})
+    assert team.agents[3].clock.rate == pytest.approx(0.7)
+    team.tick({2: diag(0.8, Severity.SEVERE, severe=True)})  # robot 2 gets worse: excluded
+    team.tick()
+    assert team.agents[1].clock.rate == pytest.approx(1.0)  # an excluded robot's ζ no longer counts
+    team.tick({3: diag(0.9, Severity.SEVERE, severe=True)})  # then robot 3 fails too
+    team.tick()
+    assert team.agents[1].members == (1, 4) and team.agents[4].members == (1, 4)
+    assert team.agents[1].status.health_vector == (0, 0, 1)
+
+
+def test_config_from_dict_nested_and_errors_name_the_key() -> None:
+    cfg = TeamControllerConfig.from_dict({
+        "smc": {"K": 30.0}, "estimator": {"ekf": {"q_theta": 2e-5}, "backend": "filterpy"},
+        "graph": {"edges": [[1, 2, 1.0], [2, 3, 0.5]]}, "formation": {"radius": 0.4},
+    })
+    assert cfg.smc.K == 30.0 and cfg.estimator.ekf.q_theta == 2e-5 and cfg.graph.edges[1] == (2, 3, 0.5)
+    with pytest.raises(ConfigError, match=r"TeamControllerConfig\.smc\.KK"):
+        TeamControllerConfig.from_dict({"smc": {"KK": 1.0}})
+    with pytest.raises(ConfigError, match=r"estimator\.ekf\.q_theta"):
+        TeamControllerConfig.from_dict({"estimator": {"ekf": {"q_theta": "x"}}})
+    with pytest.raises(ConfigError, match="severity"):
+        TeamControllerConfig.from_dict({"estimator": {"severity": {"dead_band": 0.7}}})
+    with pytest.raises(ConfigError, match="backend"):
+        TeamControllerConfig.from_dict({"estimator": {"backend": "gpu"}})
