@@ -201,6 +201,9 @@ class Gateway:
         self._rr_stats = 0
         self._error_budget = max_error_replies
         self._attempt_cache: dict[tuple[int, int, int, int], int] = {}
+        self._team_mask = -1
+        self._team: list[int] = []
+        self._team_set: frozenset[int] = frozenset()
         self.robot_ready: dict[int, bool] = dict.fromkeys(self.robots, False)
         self.counters: dict[str, int] = dict.fromkeys(
             (
@@ -229,10 +232,10 @@ class Gateway:
         data = bytes(data)
         dec = self.decoder
         start, n = 0, len(data)
-        while start < n:
+        while start < n:  # frame by frame, so each bad frame gets its own reply
             end = data.find(b"\x00", start)
             stop = n if end < 0 else end + 1
-            before = dec.last_error  # a new error object appears for each bad frame
+            before = dec.last_error  # the decoder makes a new error object for each bad frame
             messages = dec.feed(data[start:stop])
             if dec.last_error is not before:
                 self._on_bad_frame(dec.last_error)
@@ -284,7 +287,7 @@ class Gateway:
         self._estop_pending.discard(cmd.robot)
         if self.policy == "host":
             self._batch.add(cmd.robot)
-            if self._batch.issuperset(self.team()):
+            if self._batch.issuperset(self._team_frozen()):
                 self.tick()
 
     def _on_estop(self) -> None:
@@ -386,7 +389,15 @@ class Gateway:
     def team(self) -> list[int]:
         """The addresses in the team (robot_mask), ascending."""
         mask = self.settings.robot_mask
-        return [a for a in range(MAX_ROBOTS) if (mask >> a) & 1]
+        if mask != self._team_mask:
+            self._team = [a for a in range(MAX_ROBOTS) if (mask >> a) & 1]
+            self._team_set = frozenset(self._team)
+            self._team_mask = mask
+        return list(self._team)
+
+    def _team_frozen(self) -> frozenset[int]:
+        self.team()
+        return self._team_set
 
     def advance(self, dt: float) -> int:
         """Advance simulated time by dt seconds, running every tick that completes; returns ticks run.
@@ -492,10 +503,11 @@ class Gateway:
 
     def _emit(self, acks: Iterable[tuple[int, bytes]], team: list[int], t_us: int) -> None:
         version = PROTOCOL_VERSION
+        frames: list[bytes] = []
         for addr, payload in acks:
             if payload and payload[0] == _TELEMETRY_ID:
                 self.counters["telemetry_relayed"] += 1
-                self._write(build_frame(version, _TELEMETRY_ID, bytes((addr,)) + payload[1:]))
+                frames.append(build_frame(version, _TELEMETRY_ID, bytes((addr,)) + payload[1:]))
             elif payload and payload[0] == _READY_ID:
                 self.robot_ready[addr] = True
         ms = (t_us // 1000) & 0xFFFF
@@ -504,11 +516,12 @@ class Gateway:
                 robot = self.robots.get(addr)
                 if robot is not None and robot.spec.sensors.pose.enabled:
                     x, y, h = robot.pose_raw()
-                    self._write(build_frame(version, Pose.MSG_ID, _POSE_PACK(addr, ms, x, y, h)))
+                    frames.append(build_frame(version, Pose.MSG_ID, _POSE_PACK(addr, ms, x, y, h)))
         if team:
             addr = team[self._rr_stats % len(team)]
             self._rr_stats = (self._rr_stats + 1) % len(team)
-            self._write(encode_frame(self.link_stats(addr)))
+            frames.append(encode_frame(self.link_stats(addr)))
+        self._write(b"".join(frames))
 
     def link_stats(self, addr: int) -> LinkStats:
         """The LINK_STATS message for one team address now."""

@@ -379,9 +379,12 @@ def integrate(
     The emulator chains several of these inside one tick; :func:`step_robot` is this plus
     the conversion from and to :class:`RobotState`.
     """
-    n = _substeps(dt, max_substep)
-    if dt == 0.0:
-        return values
+    if 0.0 < dt <= max_substep <= MAX_SUBSTEP:  # one substep: the common cut at a radio arrival
+        n = 1
+    else:
+        n = _substeps(dt, max_substep)
+        if dt == 0.0:
+            return values
     h = dt / n
     c = params._coefficients
     # constant over the call ("substep caching"): drive torques, friction, limits

@@ -181,6 +181,20 @@ class RobotFirmware:
             self.driving = False
             self.expired = True
 
+    def update_and_next(self, t_us: int) -> int | None:
+        """:meth:`update` then :meth:`next_deadline` in one call (the world's hot path)."""
+        if t_us >= self.failsafe_at_us and not self.failsafe:
+            self.failsafe = True
+            self.driving = False
+        if not self.driving:
+            return None
+        if t_us >= self.expires_us:
+            self.driving = False
+            self.expired = True
+            return None
+        dl = self.expires_us if self.expires_us < self.failsafe_at_us else self.failsafe_at_us
+        return dl if dl > t_us else None
+
     def next_deadline(self, t_us: int) -> int | None:
         """The next time after t_us at which :meth:`update` changes the outputs, or None."""
         if not self.driving:

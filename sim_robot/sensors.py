@@ -51,6 +51,8 @@ POSE_XY_SCALE: float = float(_POSE["x"].scale or 0.0)
 #: rad per raw POSE.heading unit
 POSE_HEADING_SCALE: float = float(_POSE["heading"].scale or 0.0)
 _INV_ACCEL = 1.0 / ACCEL_SCALE
+_INV_XY = 1.0 / POSE_XY_SCALE
+_INV_HEADING = 1.0 / POSE_HEADING_SCALE
 _INV_GYRO = 1.0 / GYRO_SCALE
 _HEADING_MAX = int(_POSE["heading"].hi or 0)
 _I32 = (-(2**31), 2**31 - 1)
@@ -121,6 +123,29 @@ def encoder_count(angle: float, ticks_per_rev: int) -> int:
     return math.floor(angle * ticks_per_rev / (2.0 * math.pi))
 
 
+class NormalStream:
+    """Standard normal numbers from a Generator, drawn in blocks to save per-call overhead.
+
+    A pure function of the Generator's seed, like single draws.
+    """
+
+    __slots__ = ("_block", "_buf", "_i", "_rng")
+
+    def __init__(self, rng: np.random.Generator, block: int = 600) -> None:
+        self._rng = rng
+        self._block = block
+        self._buf: list[float] = []
+        self._i = 0
+
+    def take(self, n: int) -> list[float]:
+        i = self._i
+        if i + n > len(self._buf):
+            self._buf = self._rng.standard_normal(self._block).tolist()
+            i = 0
+        self._i = i + n
+        return self._buf[i : i + n]
+
+
 class RobotSensors:
     """One robot's sensors.
 
@@ -132,10 +157,10 @@ class RobotSensors:
         self, params: SensorParams, imu_rng: np.random.Generator, pose_rng: np.random.Generator
     ) -> None:
         self.params = params
-        self._rng = imu_rng
-        self._pose_rng = pose_rng
+        self._noise = NormalStream(imu_rng)
+        self._pose_noise = NormalStream(pose_rng)
         imu = params.imu
-        draw = imu_rng.standard_normal(6).tolist()
+        draw = self._noise.take(6)
         self.accel_bias: tuple[float, float, float] = tuple(  # type: ignore[assignment]
             imu.accel_bias[i] + imu.accel_bias_std * draw[i] for i in range(3)
         )
@@ -147,7 +172,7 @@ class RobotSensors:
         """(accel_x, accel_y, accel_z, gyro_x, gyro_y, gyro_z) raw, for forward speed v (m/s),
         forward acceleration v_dot (m/s²) and turn rate phi_dot (rad/s); saturated to int16."""
         imu = self.params.imu
-        n0, n1, n2, n3, n4, n5 = self._rng.standard_normal(6).tolist()
+        n0, n1, n2, n3, n4, n5 = self._noise.take(6)
         ab, gb = self.accel_bias, self.gyro_bias
         an, gn = imu.accel_noise, imu.gyro_noise
         raw = (
@@ -164,19 +189,29 @@ class RobotSensors:
 
     def encoders_raw(self, state: RobotState) -> tuple[int, int]:
         """(encoder_left, encoder_right) as the int16 wire values."""
-        tpr = self.params.encoders.ticks_per_rev
+        return self.encoders_from_angles(state.wheel_angle_l, state.wheel_angle_r)
+
+    def encoders_from_angles(self, angle_l: float, angle_r: float) -> tuple[int, int]:
+        """(encoder_left, encoder_right) int16 wire values for the wheel angles (rad)."""
+        k = self.params.encoders.ticks_per_rev / (2.0 * math.pi)
         return (
-            wrap_int16(encoder_count(state.wheel_angle_l, tpr)),
-            wrap_int16(encoder_count(state.wheel_angle_r, tpr)),
+            ((math.floor(angle_l * k) + 0x8000) & 0xFFFF) - 0x8000,
+            ((math.floor(angle_r * k) + 0x8000) & 0xFFFF) - 0x8000,
         )
 
     def pose_raw(self, state: RobotState) -> tuple[int, int, int]:
         """(x, y, heading) of a POSE message: noisy, quantised, heading wrapped to [-pi, pi]."""
+        return self.pose_from_values((state.x, state.y, state.phi))
+
+    def pose_from_values(self, values: tuple[float, ...]) -> tuple[int, int, int]:
+        """:meth:`pose_raw` from (x, y, phi, ...) floats (phi need not be wrapped)."""
         p = self.params.pose
-        n = self._pose_rng.standard_normal(3).tolist()
-        x = round((state.x + p.noise_xy * n[0]) / POSE_XY_SCALE)
-        y = round((state.y + p.noise_xy * n[1]) / POSE_XY_SCALE)
-        h = round(wrap_angle(state.phi + p.noise_heading * n[2]) / POSE_HEADING_SCALE)
+        n0, n1, n2 = self._pose_noise.take(3)
+        x = round((values[0] + p.noise_xy * n0) * _INV_XY)
+        y = round((values[1] + p.noise_xy * n1) * _INV_XY)
+        h = round(wrap_angle(values[2] + p.noise_heading * n2) * _INV_HEADING)
+        if -_HEADING_MAX <= h <= _HEADING_MAX and _I32[0] <= x <= _I32[1] and _I32[0] <= y <= _I32[1]:
+            return x, y, h
         lo, hi = _I32
         return (
             min(max(x, lo), hi),

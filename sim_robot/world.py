@@ -27,7 +27,6 @@ from sim_robot.physics import (
     integrate,
     state_from_tuple,
     state_tuple,
-    wheel_accelerations,
 )
 from sim_robot.radio import LinkParams, RadioLink
 from sim_robot.robot import FirmwareParams, RobotFirmware
@@ -61,7 +60,8 @@ class SimRobot:
         self.spec = spec
         self.address = spec.address
         self.params = spec.params
-        self.state = spec.initial
+        self._values: StateTuple = state_tuple(spec.initial)
+        self._state: RobotState | None = spec.initial
         self.faults = faults.for_robot(spec.address)
         radio_rng, imu_rng, pose_rng = robot_streams(seed, spec.address)
         self.link = RadioLink(spec.link, radio_rng)
@@ -92,43 +92,70 @@ class SimRobot:
         t = t0_us
         fw = self.firmware
         params = self.params
-        values = state_tuple(self.state)
+        values = self._values
+        seg_start = values
+        seg_dt = 0.0
         pending = body is not None and arrival_us is not None and t0_us <= arrival_us <= t1_us
+        faulty = self._has_faults
         while True:
-            fw.update(t)
+            dl = fw.update_and_next(t)
             if pending and t == arrival_us:
                 fw.receive(body, t)  # type: ignore[arg-type]
                 pending = False
-                self._sample(t, values)
+                self._sample(t, seg_start, values, seg_dt)
+                dl = fw.update_and_next(t)
             if t >= t1_us:
                 break
             t_next = t1_us
             if pending and arrival_us < t_next:  # type: ignore[operator]
                 t_next = arrival_us  # type: ignore[assignment]
-            dl = fw.next_deadline(t)
             if dl is not None and dl < t_next:
                 t_next = dl
-            for c in cuts:
-                if t < c < t_next:
-                    t_next = c
-                    break
-            duty_r, duty_l, theta_r, theta_l = self._inputs(t)
-            values = integrate(values, duty_r, duty_l, theta_r, theta_l, params, (t_next - t) * 1e-6)
+            if faulty:
+                for c in cuts:
+                    if t < c < t_next:
+                        t_next = c
+                        break
+                duty_r, duty_l, theta_r, theta_l = self._inputs(t)
+            elif fw.driving:
+                duty_r, duty_l, theta_r, theta_l = fw.duty_right / 255, fw.duty_left / 255, 1.0, 1.0
+            else:
+                duty_r = duty_l = 0.0
+                theta_r = theta_l = 1.0
+            seg_start = values
+            seg_dt = (t_next - t) * 1e-6
+            values = integrate(values, duty_r, duty_l, theta_r, theta_l, params, seg_dt)
             t = t_next
-        self.state = state_from_tuple(values)
+        self._values = values
+        self._state = None
 
-    def _sample(self, t_us: int, values: StateTuple) -> None:
-        """Sample the sensors now and load the sample as the next ACK payload."""
-        state = state_from_tuple(values)
-        duty_r, duty_l, theta_r, theta_l = self._inputs(t_us)
-        acc_r, acc_l = wheel_accelerations(state, duty_r, duty_l, self.params, theta_r, theta_l)
+    def _sample(self, t_us: int, before: StateTuple, now: StateTuple, dt: float) -> None:
+        """Sample the sensors now and load the sample as the next ACK payload.
+
+        The forward acceleration is the mean over the last integration segment (the
+        stretch since the previous input change, ≤ one tick): what the MPU-6050's low-pass
+        filtered accelerometer reads.
+        """
         half_r = self._half_r
-        v = half_r * (state.omega_r + state.omega_l)
-        v_dot = half_r * (acc_r + acc_l)
-        phi_dot = self._rho * (state.omega_r - state.omega_l)
+        wr, wl = now[3], now[4]
+        v = half_r * (wr + wl)
+        v_dot = (v - half_r * (before[3] + before[4])) / dt if dt > 0.0 else 0.0
+        phi_dot = self._rho * (wr - wl)
         imu = self.sensors.imu_raw(v, v_dot, phi_dot)
-        self.firmware.load_telemetry(t_us, imu, self.sensors.encoders_raw(state))
+        self.firmware.load_telemetry(t_us, imu, self.sensors.encoders_from_angles(now[6], now[5]))
 
     def pose_raw(self) -> tuple[int, int, int]:
         """A noisy pose measurement of the robot now (POSE's raw x, y, heading)."""
-        return self.sensors.pose_raw(self.state)
+        return self.sensors.pose_from_values(self._values)
+
+    @property
+    def state(self) -> RobotState:
+        """The robot's state now (built on demand from the kernel's floats)."""
+        if self._state is None:
+            self._state = state_from_tuple(self._values)
+        return self._state
+
+    @state.setter
+    def state(self, value: RobotState) -> None:
+        self._values = state_tuple(value)
+        self._state = value
