@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import json
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import pytest
-from cpp_build import CPP_TESTS, HOST_COMPILERS, ROOT, SANITIZE, compile_cpp
+from cpp_build import ROOT
 
 import protocol
 from protocol.framing import build_frame, cobs_encode
@@ -88,17 +88,10 @@ def _python_view(stream: bytes) -> tuple[list[tuple[int, dict[str, str]]], dict[
     return out, dict(dec.counters)
 
 
-@pytest.fixture(scope="module")
-def runner(cpp_build_dir: Path) -> Path:
-    exe = cpp_build_dir / "vector_runner-differential"
-    compile_cpp(HOST_COMPILERS["clang++"], [CPP_TESTS / "vector_runner.cpp"], exe, *SANITIZE)
-    return exe
-
-
-def test_cpp_and_python_decoders_agree(runner: Path) -> None:
+def test_cpp_and_python_decoders_agree(vector_runner: Callable[[str], Path]) -> None:
     streams = _streams()
     proc = subprocess.run(
-        [str(runner)],
+        [str(vector_runner("clang++"))],
         input="".join(f"SDEC {s.hex() or '-'}\n" for s in streams),
         capture_output=True,
         text=True,

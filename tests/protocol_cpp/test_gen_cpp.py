@@ -112,11 +112,17 @@ EDGES_BAD = [
 ]
 
 
-def _runner(header_dir: Path, tmp_path: Path, commands: list[str]) -> list[list[str]]:
-    exe = tmp_path / "vector_runner"
+@pytest.fixture(scope="module")
+def synthetic_runner(header_dir: Path) -> Path:
+    """The generic vector runner built on the synthetic header (clang++, ASan + UBSan)."""
+    exe = header_dir / "vector_runner"
     compile_cpp(
-        HOST_COMPILERS["g++"], [CPP_TESTS / "vector_runner.cpp"], exe, *SANITIZE, header_dir=header_dir
+        HOST_COMPILERS["clang++"], [CPP_TESTS / "vector_runner.cpp"], exe, *SANITIZE, header_dir=header_dir
     )
+    return exe
+
+
+def _run(exe: Path, commands: list[str]) -> list[list[str]]:
     proc = subprocess.run(
         [str(exe)], input="".join(c + "\n" for c in commands), capture_output=True, text=True, check=False
     )
@@ -128,7 +134,7 @@ def _tokens(fields: dict[str, Any]) -> str:
     return " ".join(f"{k}={v}" for k, v in fields.items())
 
 
-def test_synthetic_codec_matches_python_packing(defn: Definition, header_dir: Path, tmp_path: Path) -> None:
+def test_synthetic_codec_matches_python_packing(defn: Definition, synthetic_runner: Path) -> None:
     plain = {"blob": "0102000304ff", "any": 65535}
     cases = [("EDGES", f) for f in EDGES_OK] + [("PLAIN", plain)]
     commands: list[str] = []
@@ -136,7 +142,7 @@ def test_synthetic_codec_matches_python_packing(defn: Definition, header_dir: Pa
         commands.append(f"SENC {name} {_tokens(fields)}")
         radio_fields = {k: v for k, v in fields.items() if k != "robot"}
         commands.append(f"RENC {name} {_tokens(radio_fields)}")
-    out = _runner(header_dir, tmp_path, commands)
+    out = _run(synthetic_runner, commands)
     assert len(out) == 2 * len(cases)
     for i, (name, fields) in enumerate(cases):
         payload = _pack(defn, name, fields, "serial")
@@ -145,7 +151,7 @@ def test_synthetic_codec_matches_python_packing(defn: Definition, header_dir: Pa
         assert out[2 * i + 1] == ["ENC", "ok", _pack(defn, name, fields, "radio").hex()]
 
 
-def test_synthetic_codec_refuses_out_of_range(defn: Definition, header_dir: Path, tmp_path: Path) -> None:
+def test_synthetic_codec_refuses_out_of_range(defn: Definition, synthetic_runner: Path) -> None:
     commands: list[str] = []
     payloads: list[bytes] = []
     for key, value in EDGES_BAD:
@@ -154,7 +160,7 @@ def test_synthetic_codec_refuses_out_of_range(defn: Definition, header_dir: Path
         # the same values on the wire (each fits its wire type): the decoder must refuse them too
         payloads.append(_pack(defn, "EDGES", fields, "serial"))
         commands.append(f"SDEC {build_frame(7, 0x21, payloads[-1]).hex()}")
-    out = _runner(header_dir, tmp_path, commands)
+    out = _run(synthetic_runner, commands)
     assert len(out) == 5 * len(EDGES_BAD)  # ENC; PUSH, MSG, DEC, COUNTERS
     for n, ((key, value), payload) in enumerate(zip(EDGES_BAD, payloads, strict=True)):
         enc, push, msg, dec, _counters = out[5 * n : 5 * n + 5]

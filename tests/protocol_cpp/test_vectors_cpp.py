@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import json
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
-from cpp_build import CPP_TESTS, HOST_COMPILERS, ROOT, SANITIZE, compile_cpp
+from cpp_build import HOST_COMPILERS, ROOT
 
 from protocol.schema import load_definition
 
@@ -64,11 +65,10 @@ def _commands() -> list[tuple[str, str]]:
 
 
 @pytest.fixture(scope="module", params=sorted(HOST_COMPILERS))
-def runner_output(request: pytest.FixtureRequest, cpp_build_dir: Path) -> dict[str, Block]:
+def runner_output(request: pytest.FixtureRequest, vector_runner: Callable[[str], Path]) -> dict[str, Block]:
     """Build the runner with one host compiler, run every command once, split the output by command."""
     compiler = request.param
-    exe = cpp_build_dir / f"vector_runner-{compiler}"
-    compile_cpp(HOST_COMPILERS[compiler], [CPP_TESTS / "vector_runner.cpp"], exe, *SANITIZE)
+    exe = vector_runner(compiler)
     cmds = _commands()
     proc = subprocess.run(
         [str(exe)],
