@@ -21,6 +21,7 @@ from protocol.errors import DaftcError
 COMMAND_MODULES: tuple[str, ...] = (
     "protocol.cli",
     "sim_robot.cli",
+    "host.cli_mission",
     "host.cli_config",
 )
 

@@ -67,12 +67,15 @@ class GatewaySession:
         self.ready: protocol.Ready | None = None
         self.gateway_resets = 0
         self.nacks: list[protocol.Error] = []
+        #: how long a handshake poll waits for bytes in wall time: 0 when the clock itself makes the
+        #: gateway answer (in-process emulator), > 0 for a gateway in another process or device
+        self.read_timeout = 0.0
 
     # -- handshake ---------------------------------------------------------------------------
 
     def _wait(self, seconds: float) -> list[protocol.Message]:
         self.clock.sleep_until(self.clock.now() + seconds)
-        return self.decoder.feed(self.transport.read(0.0))
+        return self.decoder.feed(self.transport.read(self.read_timeout))
 
     def _check_ready(self, ready: protocol.Ready) -> None:
         ours = (protocol.PROTOCOL_VERSION, protocol.SCHEMA_HASH)

@@ -12,7 +12,9 @@ URLs (pyserial's ``serial_for_url`` style):
 ``socket://HOST:PORT``        TCP (e.g. ``daftc sim --port socket://...``)
 ``loop://``                   pyserial's loopback: what is written is read back
 ``virtual://NAME``            an in-process pipe: two transports opened on the
-                              same NAME are the two ends (tests, the emulator)
+                              same NAME are the two ends (tests)
+``sim://SCENARIO?seed=N``     the emulator in this process, in lockstep with the
+                              mission's simulated clock (host/link/inprocess.py)
 ============================  ==================================================
 """
 
@@ -102,12 +104,19 @@ def _virtual(url: str, **kwargs: Any) -> Transport:
     return VirtualTransport(url, **kwargs)
 
 
+def _inprocess(url: str, **kwargs: Any) -> Transport:
+    from host.link.inprocess import InProcessTransport
+
+    return InProcessTransport(url, **kwargs)
+
+
 #: URL scheme -> opener; a URL without a scheme is a serial device path
 BACKENDS: dict[str, Opener] = {
     "serial": _serial,
     "socket": _serial,
     "loop": _serial,
     "virtual": _virtual,
+    "sim": _inprocess,
 }
 
 

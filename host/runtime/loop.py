@@ -59,6 +59,7 @@ class FixedRateLoop:
         clock: Clock,
         period: float,
         on_slow_tick: Callable[[int, float, int], None] | None = None,
+        compute_timer: Callable[[], float] | None = None,
     ) -> None:
         if not period > 0:
             raise ValueError("period must be > 0")
@@ -66,6 +67,10 @@ class FixedRateLoop:
         self.period = period
         self.stats = LoopStats(period=period)
         self.on_slow_tick = on_slow_tick
+        #: measures each tick's compute time; the clock itself by default.  In lockstep the
+        #: runtime passes time.perf_counter, so compute is real CPU-side time while the schedule
+        #: stays simulated.
+        self.compute_timer = compute_timer or clock.now
         self._stop = False
 
     def stop(self) -> None:
@@ -80,12 +85,14 @@ class FixedRateLoop:
             deadline = start + k * period
             clock.sleep_until(deadline)
             t0 = clock.now()
+            c0 = self.compute_timer()
             keep_going = tick(k, deadline)
+            compute = self.compute_timer() - c0
             t1 = clock.now()
             stats.ticks += 1
             stats.jitter.append(max(0.0, t0 - deadline))
-            stats.compute.append(t1 - t0)
-            if t1 - t0 > period:
+            stats.compute.append(compute)
+            if compute > period:
                 stats.overruns += 1
             next_k = k + 1
             late_slots = int((t1 - start) / period) - next_k  # whole deadlines already gone

@@ -1,0 +1,213 @@
+"""``daftc run``, ``daftc demo``, ``daftc replay`` and ``daftc plot``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from host.config import LabConfig, load_lab_config, parse_lab_config
+from host.runtime.mission import MissionOptions, run_mission
+
+DEMO_CONFIG = Path(__file__).with_name("demo.yaml")
+SCENARIOS = ("partial_fault", "severe_fault", "fault_free", "lossy_link")
+
+
+class _Status:
+    """One screen of live status on a terminal (redrawn in place), one line per second elsewhere."""
+
+    def __init__(self, stream: Any = sys.stdout) -> None:
+        self.stream = stream
+        self.tty = bool(getattr(stream, "isatty", lambda: False)())
+        self.lines = 0
+
+    def __call__(self, t: float, text: str) -> None:
+        head, _, rest = text.partition(" | ")
+        rows = [f"mission {head}", *rest.split(" | ")]
+        if self.tty:
+            if self.lines:
+                self.stream.write(f"\x1b[{self.lines}F")
+            for row in rows:
+                self.stream.write(f"\x1b[2K{row}\n")
+            self.lines = len(rows)
+        else:
+            self.stream.write(f"[{head.strip()}] " + "; ".join(rows[1:]) + "\n")
+        self.stream.flush()
+
+
+def _terminate_as_interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def _print_summary(summary: dict[str, Any], out: Path | None) -> None:
+    print(f"\nscenario {summary['scenario'] or '-'}: completed={summary['completed']}")
+    print(f"{'robot':>5} {'detected at':>12} {'isolated':>9} {'zeta_hat':>9} {'severity':>9} {'excluded':>9}")
+    for r in summary["robots"]:
+        det = f"{r['fault_detected_at_s']:.2f} s" if r["fault_detected_at_s"] is not None else "-"
+        z = f"{r['zeta_hat']:.3f}" if r["zeta_hat"] is not None else "-"
+        print(
+            f"{r['id']:>5} {det:>12} {r['isolated'] or '-':>9} {z:>9} {r['severity']:>9} {r['excluded']!s:>9}"
+        )
+    team, loop = summary["team"], summary["loop"]
+    print(
+        f"formation error rms {team['formation_error_rms_m'] * 1e3:.1f} mm, max "
+        f"{team['formation_error_max_m'] * 1e3:.1f} mm; {loop['ticks']} ticks, {loop['overruns']} overruns, "
+        f"compute p50 {loop['tick_compute_p50_ms']:.2f} ms p99 {loop['tick_compute_p99_ms']:.2f} ms"
+    )
+    if out is not None:
+        print(f"wrote {out}/log.mcap, {out}/summary.json and the figures in {out}/")
+
+
+def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, scenario: str) -> int:
+    out: Path | None = Path(args.out) if args.out else None
+    log_path = None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        log_path = out / "log.mcap"
+    signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    started = time.monotonic()
+    print(
+        f"daftc: {len(cfg.robots)} robots on {port} ({args.clock} clock), "
+        f"{args.duration if args.duration else cfg.loop.duration_s:g} s mission"
+    )
+    result = run_mission(
+        MissionOptions(
+            config=cfg,
+            config_text=text,
+            port=port,
+            clock=args.clock,
+            duration_s=args.duration,
+            log_path=log_path,
+            scenario=scenario,
+            on_progress=_Status(),
+        )
+    )
+    summary = result.summary
+    summary["wall_time_s"] = round(time.monotonic() - started, 3)
+    if out is not None:
+        (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        if not args.no_plots:
+            from host.plots import plot_log
+
+            plot_log(log_path, out)  # type: ignore[arg-type]
+    _print_summary(summary, out)
+    return 0 if summary["completed"] else 1
+
+
+def _run(args: argparse.Namespace) -> int:
+    cfg = load_lab_config(args.config)
+    text = Path(args.config).read_text(encoding="utf-8")
+    port = args.port or cfg.gateway.port
+    scenario = port.partition("://")[2].partition("?")[0] if port.startswith("sim://") else ""
+    return _mission(cfg, text, port, args, scenario)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    text = DEMO_CONFIG.read_text(encoding="utf-8")
+    cfg = parse_lab_config(text, str(DEMO_CONFIG))
+    scenario = args.scenario
+    port = f"sim://{scenario}" + (f"?seed={args.seed}" if args.seed is not None else "")
+    if args.out is None:
+        args.out = str(Path("out") / f"demo-{Path(scenario).stem}")
+    if args.duration is None:
+        from sim_robot.scenario import load_scenario
+
+        args.duration = load_scenario(scenario).duration or cfg.loop.duration_s
+    args.clock = "lockstep"
+    return _mission(cfg, text, port, args, Path(scenario).stem)
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from host.replay import replay
+
+    result = replay(args.log)
+    print(
+        f"{args.log}: replayed {result.ticks} ticks, compared {result.compared} recorded values: "
+        + ("bit-exact" if result.exact else f"{len(result.mismatches)} mismatches")
+    )
+    for m in result.mismatches:
+        print(f"  {m}")
+    return 0 if result.exact else 1
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from host.plots import plot_log
+
+    out = Path(args.out) if args.out else Path(args.log).parent
+    for p in plot_log(args.log, out):
+        print(p)
+    return 0
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", metavar="DIR", help="write DIR/log.mcap, DIR/summary.json and DIR/*.png")
+    p.add_argument(
+        "--duration", type=float, metavar="S", help="mission length in seconds (overrides the config)"
+    )
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    r = sub.add_parser(
+        "run",
+        help="run the lab mission on a gateway (hardware, daftc sim, or sim://)",
+        description="Run the mission of a lab configuration.  Ctrl-C or any error sends "
+        "E-STOP to every robot before exit.",
+    )
+    r.add_argument(
+        "--config", required=True, metavar="FILE", help="lab configuration, e.g. configs/lab4.yaml"
+    )
+    r.add_argument(
+        "--port",
+        metavar="URL",
+        help="gateway port: /dev/ttyUSB0, a pty path, socket://HOST:PORT, "
+        "or sim://SCENARIO (overrides gateway.port)",
+    )
+    r.add_argument(
+        "--clock",
+        choices=("auto", "lockstep", "wall"),
+        default="auto",
+        help="auto: lockstep for sim://, wall otherwise; lockstep against `daftc sim` (not --realtime)",
+    )
+    _common(r)
+    r.set_defaults(func=_run)
+
+    d = sub.add_parser(
+        "demo",
+        help="the 4-robot mission on the emulator, in lockstep (the main job)",
+        description="Run the paper's four-robot mission on the in-process emulator and write "
+        "the log, the figures and summary.json.",
+    )
+    d.add_argument(
+        "--scenario",
+        default="partial_fault",
+        metavar="NAME|FILE",
+        help=f"a shipped scenario ({', '.join(SCENARIOS)}) or a scenario file (default partial_fault)",
+    )
+    d.add_argument("--seed", type=int, help="override the scenario's seed")
+    _common(d)
+    d.set_defaults(func=_demo, out=None)
+
+    rp = sub.add_parser(
+        "replay",
+        help="re-run the controller on a log and check it reproduces the decisions",
+        description="Re-run the estimators and controllers on a recorded run log; exit 1 unless "
+        "every recorded decision is reproduced bit-exactly.",
+    )
+    rp.add_argument("log", metavar="LOG", help="a log.mcap written by daftc run or daftc demo")
+    rp.set_defaults(func=_replay)
+
+    pl = sub.add_parser(
+        "plot",
+        help="draw the paper's figures from a log as PNG files",
+        description="Draw trajectories, probabilities, θ̂/ζ̂, wheel speeds, formation error "
+        "and link statistics from a run log.",
+    )
+    pl.add_argument("log", metavar="LOG", help="a log.mcap written by daftc run or daftc demo")
+    pl.add_argument("--out", metavar="DIR", help="where to write the PNGs (default: beside the log)")
+    pl.set_defaults(func=_plot)

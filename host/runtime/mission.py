@@ -1,0 +1,523 @@
+"""The mission: the lab configuration, a gateway link, the team controller and the 100 Hz loop.
+
+Per tick k (mission time t_k = k · period, controller time t_k + period):
+
+1. collect what the gateway sent (TELEMETRY, POSE, LINK_STATS, ERROR) and turn it into
+   measurements (:mod:`host.runtime.odometry`);
+2. run every robot's agent (:class:`host.team.controller.TeamController`);
+3. send one COMMAND per robot (sequence number, enable flag, expiry) in one write;
+4. log everything to the run log (:mod:`host.runtime.runlog`).
+
+Clocks: ``lockstep`` runs on a :class:`SimClock`.  With the in-process emulator
+(``sim://``) the clock advances the emulator directly.  With a stream (a pty or
+``socket://`` to ``daftc sim``, whose lockstep gateway ticks when every robot's
+command has arrived), the host waits each tick for the gateway's LINK_STATS, the
+last frame of a gateway tick.  ``wall`` runs on the monotonic clock (real hardware,
+``daftc sim --realtime``).
+
+Safety: on any error, Ctrl-C, or the end of the mission, ESTOP goes to every robot
+before the link is closed.  A lost link (USB unplugged) is reopened by URL every
+``reconnect_interval_s``; meanwhile the robots stop by their own failsafe (their
+last command expires) and the estimators predict through the gap.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import protocol
+from host.config import LabConfig
+from host.estimation.severity import Severity
+from host.link import LinkLostError, Transport, open_transport
+from host.link.errors import LinkError
+from host.link.session import GatewaySession
+from host.runtime.clock import Clock, SimClock, WallClock
+from host.runtime.loop import FixedRateLoop
+from host.runtime.odometry import OdometryTracker
+from host.runtime.runlog import RunLogWriter
+from host.team.controller import TeamController
+
+WHEELS = {0: None, 1: "right", 2: "left"}
+ESTOP_OPERATOR, ESTOP_ERROR, ESTOP_EXIT = 0, 1, 2
+
+
+@dataclass
+class RobotRecord:
+    """What the summary says of one robot."""
+
+    id: int
+    fault_detected_at_s: float | None = None
+    isolated: str | None = None
+    zeta_hat: float | None = None
+    severity: str = "healthy"
+    excluded: bool = False
+    excluded_at_s: float | None = None
+    telemetry_received: int = 0
+    measurement_gaps: int = 0
+
+
+@dataclass
+class MissionResult:
+    summary: dict[str, Any]
+    log_path: Path | None
+
+
+@dataclass
+class MissionOptions:
+    config: LabConfig
+    port: str
+    config_text: str = ""  # the YAML the config came from, kept in the log for `daftc replay`
+    clock: str = "auto"  # auto | lockstep | wall
+    duration_s: float | None = None
+    log_path: Path | None = None
+    scenario: str = ""
+    metadata: dict[str, str] = field(default_factory=dict)
+    on_progress: Callable[[float, str], None] | None = None
+    progress_every_s: float = 1.0
+    stream_tick_timeout_s: float = 2.0
+    reconnect_interval_s: float = 0.5
+
+
+def _severity_name(sev: Severity) -> str:
+    return str(getattr(sev, "name", sev)).lower()
+
+
+class Mission:
+    def __init__(self, opts: MissionOptions) -> None:
+        self.opts = opts
+        cfg = opts.config
+        self.cfg = cfg
+        self.period = cfg.loop.period_s
+        self.duration = opts.duration_s if opts.duration_s is not None else cfg.loop.duration_s
+        self.robots = list(cfg.robots)
+        self.transport: Transport = open_transport(opts.port, baudrate=cfg.gateway.baudrate)
+        self.inprocess = hasattr(self.transport, "advance")
+        mode = opts.clock
+        if mode == "auto":
+            mode = "lockstep" if self.inprocess else "wall"
+        if mode not in ("lockstep", "wall"):
+            raise LinkError(f"unknown clock {mode!r}: use lockstep or wall")
+        if self.inprocess and mode != "lockstep":
+            raise LinkError(f"{opts.port}: the in-process emulator runs in lockstep only")
+        self.mode = mode
+        self.clock: Clock = SimClock() if mode == "lockstep" else WallClock()
+        if self.inprocess:
+            assert isinstance(self.clock, SimClock)
+            self.clock.advance_hooks.append(self.transport.advance_to)  # type: ignore[attr-defined]
+        self.stream_lockstep = mode == "lockstep" and not self.inprocess
+        self.session = GatewaySession(self.transport, self.clock, self.robots, cfg.radio_settings())
+        if self.stream_lockstep:
+            self.session.read_timeout = 0.05
+        self.controller = TeamController(self.robots, cfg.controller)
+        self.odometry = OdometryTracker(
+            self.robots, cfg.odometry, cfg.controller.robot.r, cfg.controller.robot.L
+        )
+        self.seq = dict.fromkeys(self.robots, 0)
+        self.records = {r: RobotRecord(r) for r in self.robots}
+        self.link_stats: dict[int, protocol.LinkStats] = {}
+        self.telemetry_ages: list[float] = []
+        self.formation_errors: list[float] = []
+        self.events: list[dict[str, Any]] = []
+        self.log: RunLogWriter | None = None
+        self.link_up = True
+        self.reconnects = 0
+        self._next_reconnect = 0.0
+        self._next_progress = 0.0
+        self.completed = False
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    def _event(self, t: float, kind: str, text: str, robot: int | None = None) -> None:
+        ev = {"t": t, "kind": kind, "robot": robot, "text": text}
+        self.events.append(ev)
+        if self.log is not None:
+            self.log.write("/event", t, ev)
+
+    def _collect(self, t_ctrl: float, t: float) -> None:
+        if not self.link_up:
+            return
+        msgs = self.session.poll()
+        if self.stream_lockstep and t > 0:
+            deadline = time.monotonic() + self.opts.stream_tick_timeout_s
+            while not any(isinstance(m, protocol.LinkStats) for m in msgs):
+                if time.monotonic() > deadline:
+                    raise LinkLostError(
+                        f"{self.transport.url}: the lockstep gateway did not finish its tick "
+                        f"within {self.opts.stream_tick_timeout_s:g} s"
+                    )
+                self.session.decoder.feed(b"")
+                msgs += self.session.decoder.feed(self.transport.read(0.05))
+        log = self.log
+        for m in msgs:
+            if isinstance(m, protocol.Telemetry):
+                if m.robot in self.records:
+                    self.records[m.robot].telemetry_received += 1
+                self.odometry.on_telemetry(m, t_ctrl)
+                if m.robot in self.odometry.state:
+                    self.telemetry_ages.append(self.odometry.age(m.robot))
+                if log is not None:
+                    log.write(
+                        "/telemetry",
+                        t,
+                        {
+                            "robot": m.robot,
+                            "seq": m.seq,
+                            "timestamp_ms": m.timestamp_ms,
+                            "last_command_seq": m.last_command_seq,
+                            "encoder_right": m.encoder_right,
+                            "encoder_left": m.encoder_left,
+                            "gyro_z": m.gyro_z,
+                            "battery": m.battery,
+                            "status": m.status,
+                        },
+                    )
+            elif isinstance(m, protocol.Pose):
+                self.odometry.on_pose(m, t_ctrl)
+                if log is not None:
+                    log.write(
+                        "/pose",
+                        t,
+                        {"robot": m.robot, "x": m.x * 1e-4, "y": m.y * 1e-4, "phi": m.heading * 1e-4},
+                    )
+            elif isinstance(m, protocol.LinkStats):
+                self.link_stats[m.robot] = m
+                if log is not None:
+                    log.write(
+                        "/link_stats",
+                        t,
+                        {
+                            "robot": m.robot,
+                            "sent": m.sent,
+                            "acked": m.acked,
+                            "retries": m.retries,
+                            "lost": m.lost,
+                            "serial_crc_errors": m.serial_crc_errors,
+                            "serial_framing_errors": m.serial_framing_errors,
+                            "uptime_ms": m.uptime_ms,
+                        },
+                    )
+            elif isinstance(m, protocol.Error) and m.code != protocol.ErrorCode.OK:
+                self._event(
+                    t,
+                    "nack",
+                    f"gateway: {protocol.ErrorCode(m.code).name.lower()} for message "
+                    f"0x{m.ref_id:02X} seq {m.ref_seq} (detail {m.detail})",
+                )
+
+    def _commands(self, wheel_cmds: dict[int, Any]) -> list[protocol.Message]:
+        out: list[protocol.Message] = []
+        expiry = self.cfg.loop.command_expiry_ms
+        for r in self.robots:
+            c = wheel_cmds[r]
+            self.seq[r] = (self.seq[r] + 1) & 0xFFFF
+            flags = protocol.CommandFlags.ENABLE if c.enable else 0
+            out.append(
+                protocol.Command(
+                    robot=r,
+                    seq=self.seq[r],
+                    duty_left=int(c.duty_left) if c.enable else 0,
+                    duty_right=int(c.duty_right) if c.enable else 0,
+                    flags=int(flags),
+                    expiry_ms=expiry,
+                )
+            )
+        return out
+
+    def _account(self, k: int, t: float, cmds: list[protocol.Message]) -> None:
+        ctl = self.controller
+        log = self.log
+        refs: dict[int, np.ndarray] = {}
+        poses: dict[int, np.ndarray] = {}
+        members: tuple[int, ...] = ()
+        for r in self.robots:
+            d = ctl.diagnostics[r]
+            diag, status = d.diagnosis, d.status
+            rec = self.records[r]
+            if diag.detected and rec.fault_detected_at_s is None:
+                rec.fault_detected_at_s = t
+                self._event(t, "detected", f"robot {r}: fault detected (P(fault) = {diag.p_fault:.3f})", r)
+            wheel = WHEELS.get(int(diag.isolated))
+            if wheel is not None and rec.isolated != wheel:
+                rec.isolated = wheel
+                self._event(t, "isolated", f"robot {r}: {wheel} motor, zeta = {diag.zeta:.3f}", r)
+            if wheel is not None and not rec.excluded:  # frozen at exclusion: the motors are off then
+                rec.zeta_hat = float(diag.zeta)
+            sev = _severity_name(diag.severity)
+            if sev != rec.severity and sev in ("healthy", "partial", "severe"):
+                self._event(t, "severity", f"robot {r}: {rec.severity} -> {sev}", r)
+                rec.severity = sev
+            rec.measurement_gaps = int(diag.gap_count)
+            if status is not None:
+                if status.excluded and not rec.excluded:
+                    rec.excluded = True
+                    rec.excluded_at_s = t
+                    self._event(t, "excluded", f"robot {r}: excluded from the team, motors off", r)
+                if not status.excluded:
+                    members = status.members
+                if status.reference is not None:
+                    refs[r] = np.array([status.reference.x, status.reference.y])
+            poses[r] = np.asarray(diag.pose[:2], dtype=float)
+            if log is not None:
+                log.write(
+                    "/estimate",
+                    t,
+                    {
+                        "robot": r,
+                        "k": k,
+                        "measured": bool(diag.measured),
+                        "p": [float(v) for v in diag.probabilities],
+                        "p_fault": float(diag.p_fault),
+                        "detected": bool(diag.detected),
+                        "isolated": wheel,
+                        "theta_hat": [float(v) for v in diag.theta_hat],
+                        "zeta": float(diag.zeta),
+                        "severity": sev,
+                        "pose": [float(v) for v in diag.pose],
+                        "eta_in": list(d.eta_in),
+                        "excluded": bool(status.excluded) if status else False,
+                        "members": list(status.members) if status else [],
+                        "reference": [float(status.reference.x), float(status.reference.y)]
+                        if status and status.reference is not None
+                        else None,
+                        "wheel_reference": list(status.wheel_reference) if status else None,
+                        "zeta_team": float(status.zeta_team) if status else 0.0,
+                        "path_s": float(status.path_s) if status else 0.0,
+                    },
+                )
+        # formation error: max over member pairs of |(p_i - p_j) - (r_i - r_j)|
+        ids = [r for r in members if r in refs and r in poses]
+        err = 0.0
+        for a in range(len(ids)):
+            for b in range(a + 1, len(ids)):
+                i, j = ids[a], ids[b]
+                err = max(err, float(np.linalg.norm((poses[i] - poses[j]) - (refs[i] - refs[j]))))
+        self.formation_errors.append(err)
+        if log is not None:
+            for c in cmds:
+                assert isinstance(c, protocol.Command)
+                log.write(
+                    "/command",
+                    t,
+                    {
+                        "robot": c.robot,
+                        "seq": c.seq,
+                        "duty_right": c.duty_right,
+                        "duty_left": c.duty_left,
+                        "flags": c.flags,
+                    },
+                )
+            log.write("/team", t, {"k": k, "members": list(members), "formation_error": err})
+
+    def _reconnect(self, t: float) -> None:
+        now = time.monotonic()
+        if now < self._next_reconnect:
+            return
+        self._next_reconnect = now + self.opts.reconnect_interval_s
+        try:
+            self.transport.close()
+            self.transport = open_transport(self.opts.port, baudrate=self.cfg.gateway.baudrate)
+            self.session = GatewaySession(self.transport, self.clock, self.robots, self.cfg.radio_settings())
+            self.session.handshake(timeout_s=self.cfg.gateway.handshake_timeout_s)
+        except LinkError as exc:
+            self._event(t, "reconnect_failed", str(exc))
+            return
+        self.link_up = True
+        self.reconnects += 1
+        self._event(t, "reconnected", f"{self.opts.port}: link restored, gateway re-configured")
+
+    def _progress(self, t: float) -> None:
+        cb = self.opts.on_progress
+        if cb is None or t < self._next_progress:
+            return
+        self._next_progress = t + self.opts.progress_every_s
+        parts = []
+        for r in self.robots:
+            rec = self.records[r]
+            d = self.controller.diagnostics.get(r)
+            pf = d.diagnosis.p_fault if d else 0.0
+            ls = self.link_stats.get(r)
+            q = f"{100 * ls.acked / ls.sent:.0f}%" if ls and ls.sent else "--"
+            state = "EXCL" if rec.excluded else rec.severity
+            z = f"{rec.zeta_hat:.2f}" if rec.zeta_hat is not None else "-"
+            parts.append(f"R{r} link {q} P(f) {pf:.2f} zeta {z} {state}")
+        cb(t, f"{t:6.1f}/{self.duration:g} s | " + " | ".join(parts))
+
+    # -- the loop ----------------------------------------------------------------------------
+
+    def _tick(self, k: int, t_sched: float) -> bool:
+        t = k * self.period
+        t_ctrl = self.controller.t + self.period
+        if not self.link_up:
+            self._reconnect(t)
+        try:
+            self._collect(t_ctrl, t)
+        except LinkLostError as exc:
+            self.link_up = False
+            self._event(t, "link_lost", str(exc))
+        meas = self.odometry.take()
+        if self.log is not None:
+            self.log.write(
+                "/measurement",
+                t,
+                {
+                    "k": k,
+                    "m": {
+                        str(r): None if m is None else [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp]
+                        for r, m in meas.items()
+                    },
+                },
+            )
+        wheel_cmds = self.controller.tick(meas, self.period)
+        cmds = self._commands(wheel_cmds)
+        if self.link_up:
+            try:
+                self.session.send(cmds)
+            except LinkLostError as exc:
+                self.link_up = False
+                self._event(t, "link_lost", str(exc))
+        self._account(k, t, cmds)
+        if self.log is not None:
+            self.log.write("/tick", t, {"k": k, "link_up": self.link_up})
+        self._progress(t)
+        return (k + 1) * self.period < self.duration - 1e-9
+
+    def run(self) -> MissionResult:
+        opts = self.opts
+        meta = {
+            "port": opts.port,
+            "clock": self.mode,
+            "scenario": opts.scenario,
+            "protocol_version": str(protocol.PROTOCOL_VERSION),
+            "schema_hash": f"0x{protocol.SCHEMA_HASH:08X}",
+            "robots": ",".join(map(str, self.robots)),
+            "period_s": repr(self.period),
+            **opts.metadata,
+        }
+        stats = None
+        error: BaseException | None = None
+        try:
+            self.session.handshake(timeout_s=self.cfg.gateway.handshake_timeout_s)
+            if opts.log_path is not None:
+                self.log = RunLogWriter(opts.log_path, self.cfg.log.flush_every_s, metadata=meta)
+                self.log.write(
+                    "/config",
+                    0.0,
+                    {"yaml": opts.config_text, "duration_s": self.duration, "lab": _plain(self.cfg)},
+                )
+            loop = FixedRateLoop(
+                self.clock,
+                self.period,
+                on_slow_tick=self._on_slow_tick,
+                compute_timer=time.perf_counter if self.mode == "lockstep" else None,
+            )
+            stats = loop.run(self._tick)
+            self.completed = True
+        except BaseException as exc:
+            error = exc
+            raise
+        finally:
+            self._safe_stop(ESTOP_EXIT if error is None else ESTOP_ERROR)
+            summary = self._summary(stats)
+            if self.log is not None:
+                self.log.write("/summary", len(self.formation_errors) * self.period, summary)
+                self.log.close()
+            self.transport.close()
+        return MissionResult(summary, opts.log_path)
+
+    def _on_slow_tick(self, k: int, duration: float, missed: int) -> None:
+        self._event(
+            k * self.period,
+            "slow_tick",
+            f"tick {k} took {duration * 1e3:.1f} ms; {missed} deadline(s) passed without a tick",
+        )
+
+    def _safe_stop(self, reason: int) -> None:
+        if not self.link_up or self.transport.closed:
+            return
+        try:
+            self.session.estop(reason)
+            if self.inprocess:  # let the emulator deliver it
+                assert isinstance(self.clock, SimClock)
+                self.clock.spend(2 * self.period)
+        except LinkError:
+            pass
+
+    def _summary(self, stats: Any) -> dict[str, Any]:
+        fe = np.asarray(self.formation_errors[round(1.0 / self.period) :] or [0.0])
+        loop = (
+            stats.summary()
+            if stats is not None
+            else {"ticks": 0, "overruns": 0, "tick_compute_p50_ms": 0.0, "tick_compute_p99_ms": 0.0}
+        )
+        ages = np.asarray(self.telemetry_ages or [0.0])
+        return {
+            "scenario": self.opts.scenario,
+            "completed": bool(self.completed and any(not r.excluded for r in self.records.values())),
+            "robots": [
+                {
+                    "id": r.id,
+                    "fault_detected_at_s": r.fault_detected_at_s,
+                    "isolated": r.isolated,
+                    "zeta_hat": r.zeta_hat,
+                    "severity": r.severity,
+                    "excluded": r.excluded,
+                    "excluded_at_s": r.excluded_at_s,
+                    "telemetry_received": r.telemetry_received,
+                    "measurement_gaps": r.measurement_gaps,
+                }
+                for r in self.records.values()
+            ],
+            "team": {
+                "formation_error_rms_m": float(math.sqrt(float(np.mean(fe**2)))),
+                "formation_error_max_m": float(np.max(fe)),
+            },
+            "loop": {
+                "ticks": int(loop["ticks"]),
+                "overruns": int(loop["overruns"]),
+                "tick_compute_p50_ms": float(loop["tick_compute_p50_ms"]),
+                "tick_compute_p99_ms": float(loop["tick_compute_p99_ms"]),
+                "telemetry_age_p99_ms": float(np.percentile(ages, 99) * 1e3),
+                "clock": self.mode,
+                "skipped_slots": int(loop.get("skipped_slots", 0)),
+            },
+            "link": {
+                "serial_errors": int(self.session.decoder.errors),
+                "gateway_resets": self.session.gateway_resets,
+                "reconnects": self.reconnects,
+                "per_robot": {
+                    str(r): {"sent": s.sent, "acked": s.acked, "lost": s.lost, "retries": s.retries}
+                    for r, s in sorted(self.link_stats.items())
+                },
+            },
+            "events": len(self.events),
+        }
+
+
+def _plain(obj: Any) -> Any:
+    """A config dataclass as plain JSON-able data (for the run log)."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return repr(obj)
+    return obj
+
+
+def run_mission(opts: MissionOptions) -> MissionResult:
+    """Build and run a mission; see :class:`Mission`."""
+    return Mission(opts).run()
+
+
+def default_log_dir(out: Path) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    return out
