@@ -86,34 +86,58 @@ def build(n: int, seconds: float, seed: int) -> tuple[list[Gateway], list[list[b
     return gws, streams
 
 
-def time_emulator(n: int, seconds: float, seed: int) -> float:
+Timing = tuple[float, float]  # (simulated s per wall s, simulated s per CPU s of this process)
+
+
+def _rates(seconds: float, wall: float, cpu: float) -> Timing:
+    return seconds / wall, seconds / max(cpu, 1e-9)
+
+
+def time_emulator(n: int, seconds: float, seed: int) -> Timing:
     gws, streams = build(n, seconds, seed)
     for gw in gws:
         gw.read()
     ticks = len(streams[0])
-    start = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     for k in range(ticks):
         for gw, stream in zip(gws, streams, strict=True):
             gw.receive(stream[k])
             gw.read()
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     assert all(gw.now_us == ticks * 10_000 for gw in gws), "lockstep did not advance every tick"
-    return seconds / wall
+    return _rates(seconds, wall, cpu)
 
 
-def time_physics(n: int, seconds: float, step: Callable[..., RobotState]) -> float:
+def time_physics(n: int, seconds: float, step: Callable[..., RobotState]) -> Timing:
     params = RobotParams()
     states = [RobotState(0.0, 0.4 * i, 0.0, 0.0, 0.0) for i in range(n)]
-    ticks = round(seconds / TICK)
-    start = time.perf_counter()
+    ticks = max(1, round(seconds / TICK))
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     for _ in range(ticks):
         states = [step(s, 0.7, 0.6, params, TICK) for s in states]
-    return seconds / (time.perf_counter() - start)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    return _rates(ticks * TICK, wall, cpu)
 
 
-def median_of(repeats: int, fn: Callable[[], float]) -> dict[str, float]:
-    runs = [fn() for _ in range(repeats)]
-    return {"median": statistics.median(runs), "min": min(runs), "max": max(runs)}
+def summary(values: list[float]) -> dict[str, float]:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
+
+
+def measure(n: int, seconds: float, repeats: int, seed: int) -> dict[str, object]:
+    """Interleave the emulator and both baselines in every repeat so they share the machine's load."""
+    naive_seconds = max(TICK, seconds * 4 / n / 5)  # the naive step is slow: a shorter run
+    runs: dict[str, list[Timing]] = {"emulator": [], "physics_fast": [], "physics_naive": []}
+    for _ in range(repeats):
+        runs["emulator"].append(time_emulator(n, seconds, seed))
+        runs["physics_naive"].append(time_physics(n, naive_seconds, step_robot_reference))
+        runs["physics_fast"].append(time_physics(n, seconds, step_robot))
+    out: dict[str, object] = {"gateways": len(gateways_for(n))}
+    for key, timings in runs.items():
+        out[key] = summary([t[0] for t in timings])
+        out[key + "_cpu"] = summary([t[1] for t in timings])
+    ratios = [e[0] / b[0] for e, b in zip(runs["emulator"], runs["physics_naive"], strict=True)]
+    out["ratio_to_naive"] = statistics.median(ratios)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,47 +147,38 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="seed of the emulated team")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     args = ap.parse_args(argv)
-    results: dict[str, dict[str, object]] = {}
-    for n in TEAM_SIZES:
-        emu = median_of(args.repeats, lambda n=n: time_emulator(n, args.seconds, args.seed))
-        naive_seconds = max(TICK, args.seconds * 4 / n / 5)  # the naive step is slow: a shorter run
-        naive = median_of(args.repeats, lambda n=n, s=naive_seconds: time_physics(n, s, step_robot_reference))
-        fast = median_of(args.repeats, lambda n=n: time_physics(n, args.seconds, step_robot))
-        results[str(n)] = {
-            "gateways": len(gateways_for(n)),
-            "emulator": emu,
-            "physics_fast": fast,
-            "physics_naive": naive,
-            "ratio_to_naive": emu["median"] / naive["median"],
-        }
+    results = {str(n): measure(n, args.seconds, args.repeats, args.seed) for n in TEAM_SIZES}
+    at4 = results["4"]["emulator"]["median"]  # type: ignore[index]
     report = {
-        "unit": "simulated seconds per wall second (lockstep, 10 ms tick)",
+        "unit": "simulated seconds per wall second (lockstep, 10 ms tick); *_cpu: per CPU second",
         "baseline": "physics_naive: step_robot_reference (no substep caching), physics only",
         "seconds": args.seconds,
         "repeats": args.repeats,
         "python": platform.python_version(),
         "cpus": os.cpu_count(),
+        "load_average": os.getloadavg(),
         "target_at_4": TARGET_AT_4,
-        "meets_target": results["4"]["emulator"]["median"] >= TARGET_AT_4,  # type: ignore[index]
+        "meets_target": at4 >= TARGET_AT_4,
         "robots": results,
     }
     if args.json:
         print(json.dumps(report, indent=1))
         return 0
-    print(f"sim_robot lockstep speed, {report['unit']}; median of {args.repeats} (min..max)")
-    print(
-        f"{'robots':>6} {'gw':>3} {'emulator':>22} {'physics fast':>22} {'physics naive':>22} {'emu/naive':>9}"
-    )
+    print(f"sim_robot, simulated s per wall s (lockstep, 10 ms tick); median of {args.repeats} (min..max)")
+    print(f"load average {report['load_average'][0]:.2f} on {report['cpus']} CPUs")
+    head = ("robots", "gw", "emulator", "emulator/CPU", "physics fast", "physics naive", "emu/naive")
+    print(f"{head[0]:>6} {head[1]:>3} {head[2]:>20} {head[3]:>13} {head[4]:>20} {head[5]:>18} {head[6]:>9}")
     for n, r in results.items():
         cells = []
         for key in ("emulator", "physics_fast", "physics_naive"):
             f = r[key]  # type: ignore[index]
-            cells.append(f"{f['median']:8.1f} ({f['min']:.0f}..{f['max']:.0f})")
-        print(
-            f"{n:>6} {r['gateways']:>3} {cells[0]:>22} {cells[1]:>22} {cells[2]:>22} {r['ratio_to_naive']:>8.1f}x"
-        )
+            cells.append(f"{f['median']:7.1f} ({f['min']:.0f}..{f['max']:.0f})")
+        cpu = r["emulator_cpu"]["median"]  # type: ignore[index]
+        ratio = r["ratio_to_naive"]
+        row = f"{n:>6} {r['gateways']:>3} {cells[0]:>20} {cpu:>13.1f} {cells[1]:>20} {cells[2]:>18}"
+        print(f"{row} {ratio:>8.1f}x")
     verdict = "meets" if report["meets_target"] else "misses"
-    print(f"target: >= {TARGET_AT_4:.0f}x real time at 4 robots: {verdict}")
+    print(f"target >= {TARGET_AT_4:.0f}x real time at 4 robots (wall): {verdict}")
     return 0
 
 
