@@ -14,7 +14,7 @@ namespace {
 // the firmware keeps the last message of each kind
 #define DAFTC_SIZE_LAST(NAME, Type, name) daftc::Type g_last_##name;
 DAFTC_MESSAGES(DAFTC_SIZE_LAST)
-#define DAFTC_SIZE_DECODE(NAME, Type, name) \
+#define DAFTC_SIZE_DECODE(NAME, Type, name)                                  \
     case daftc::MSG_##NAME: return daftc::name##_decode(payload, len, &g_last_##name);
 daftc::Status dispatch(uint8_t id, const uint8_t* payload, size_t len) {
     switch (id) {

@@ -13,23 +13,23 @@ volatile uint8_t g_sink;
 
 void sink(daftc::Status st) { g_sink = static_cast<uint8_t>(g_sink + static_cast<uint8_t>(st)); }
 
-#define DAFTC_USE_SERIAL(NAME, Type, name)                                       \
-    {                                                                            \
-        daftc::Type m = daftc::Type();                                                         \
-        uint8_t buf[daftc::MAX_ENCODED_FRAME];                                   \
-        size_t n = 0;                                                            \
-        sink(daftc::name##_decode(in, len, &m));                                 \
-        sink(daftc::name##_validate(m));                                         \
-        sink(daftc::name##_encode(m, buf, sizeof buf, &n));                      \
-        sink(daftc::name##_frame_encode(m, buf, sizeof buf, &n));                \
+#define DAFTC_USE_SERIAL(NAME, Type, name)                                   \
+    {                                                                        \
+        daftc::Type m = daftc::Type();                                       \
+        uint8_t buf[daftc::MAX_ENCODED_FRAME];                               \
+        size_t n = 0;                                                        \
+        sink(daftc::name##_decode(in, len, &m));                             \
+        sink(daftc::name##_validate(m));                                     \
+        sink(daftc::name##_encode(m, buf, sizeof buf, &n));                  \
+        sink(daftc::name##_frame_encode(m, buf, sizeof buf, &n));            \
     }
-#define DAFTC_USE_RADIO(NAME, Type, name)                                        \
-    {                                                                            \
-        daftc::Type m = daftc::Type();                                                         \
-        uint8_t buf[daftc::RADIO_MAX_BODY];                                      \
-        size_t n = 0;                                                            \
-        sink(daftc::name##_radio_decode(in, len, &m));                           \
-        sink(daftc::name##_radio_encode(m, buf, sizeof buf, &n));                \
+#define DAFTC_USE_RADIO(NAME, Type, name)                                    \
+    {                                                                        \
+        daftc::Type m = daftc::Type();                                       \
+        uint8_t buf[daftc::RADIO_MAX_BODY];                                  \
+        size_t n = 0;                                                        \
+        sink(daftc::name##_radio_decode(in, len, &m));                       \
+        sink(daftc::name##_radio_encode(m, buf, sizeof buf, &n));            \
     }
 }  // namespace
 

@@ -89,33 +89,33 @@ void fail(const char* what) {
 // ---- per-message field access through the header's X-macros ----------------------------------
 
 // Sets field `key` of m from `value`; false if the message has no such field or the value is bad.
-#define RUNNER_SET_INT(f)                                                     \
-    if (strcmp(key, #f) == 0) {                                               \
-        char* end = nullptr;                                                  \
-        const long long v = strtoll(value, &end, 10);                         \
-        if (end == value || *end != '\0') return false;                       \
-        m->f = static_cast<decltype(m->f)>(v);                                \
-        return true;                                                          \
+#define RUNNER_SET_INT(f)                                                                    \
+    if (strcmp(key, #f) == 0) {                                                              \
+        char* end = nullptr;                                                                 \
+        const long long v = strtoll(value, &end, 10);                                        \
+        if (end == value || *end != '\0') return false;                                      \
+        m->f = static_cast<decltype(m->f)>(v);                                               \
+        return true;                                                                         \
     }
-#define RUNNER_SET_BYTES(f, N)                                                \
-    if (strcmp(key, #f) == 0) {                                               \
-        size_t n = 0;                                                         \
-        return parse_hex(value, m->f, N, &n) && n == N;                       \
+#define RUNNER_SET_BYTES(f, N)                                                               \
+    if (strcmp(key, #f) == 0) {                                                              \
+        size_t n = 0;                                                                        \
+        return parse_hex(value, m->f, N, &n) && n == N;                                      \
     }
 #define RUNNER_PRINT_INT(f) printf(" %s=%lld", #f, static_cast<long long>(m.f));
-#define RUNNER_PRINT_BYTES(f, N)  \
-    printf(" %s=", #f);           \
+#define RUNNER_PRINT_BYTES(f, N)                                                             \
+    printf(" %s=", #f);                                                                      \
     print_hex(m.f, N);
 
-#define RUNNER_FIELD_FUNCS(NAME, Type, name)                                  \
-    bool set_field(daftc::Type* m, const char* key, const char* value) {      \
-        DAFTC_FIELDS_##NAME(RUNNER_SET_INT, RUNNER_SET_BYTES)                 \
-        return false;                                                         \
-    }                                                                         \
-    void print_fields(const daftc::Type& m) {                                 \
-        fputs("FIELDS", stdout);                                              \
-        DAFTC_FIELDS_##NAME(RUNNER_PRINT_INT, RUNNER_PRINT_BYTES)             \
-        fputs("\n", stdout);                                                  \
+#define RUNNER_FIELD_FUNCS(NAME, Type, name)                                                 \
+    bool set_field(daftc::Type* m, const char* key, const char* value) {                     \
+        DAFTC_FIELDS_##NAME(RUNNER_SET_INT, RUNNER_SET_BYTES)                                \
+        return false;                                                                        \
+    }                                                                                        \
+    void print_fields(const daftc::Type& m) {                                                \
+        fputs("FIELDS", stdout);                                                             \
+        DAFTC_FIELDS_##NAME(RUNNER_PRINT_INT, RUNNER_PRINT_BYTES)                            \
+        fputs("\n", stdout);                                                                 \
     }
 DAFTC_MESSAGES(RUNNER_FIELD_FUNCS)
 
@@ -132,21 +132,21 @@ void read_fields(T* m) {
 
 // ---- commands -------------------------------------------------------------------------------
 
-#define RUNNER_SENC(NAME, Type, name)                                                    \
-    if (strcmp(msg, #NAME) == 0) {                                                       \
-        daftc::Type m = daftc::Type();                                                   \
-        read_fields(&m);                                                                 \
-        uint8_t payload[daftc::MAX_PAYLOAD];                                             \
-        uint8_t frame[daftc::MAX_ENCODED_FRAME];                                         \
-        size_t np = 0, nf = 0;                                                           \
-        daftc::Status st = daftc::name##_encode(m, payload, sizeof payload, &np);        \
+#define RUNNER_SENC(NAME, Type, name)                                                        \
+    if (strcmp(msg, #NAME) == 0) {                                                           \
+        daftc::Type m = daftc::Type();                                                       \
+        read_fields(&m);                                                                     \
+        uint8_t payload[daftc::MAX_PAYLOAD];                                                 \
+        uint8_t frame[daftc::MAX_ENCODED_FRAME];                                             \
+        size_t np = 0, nf = 0;                                                               \
+        daftc::Status st = daftc::name##_encode(m, payload, sizeof payload, &np);            \
         if (st == daftc::STATUS_OK) st = daftc::name##_frame_encode(m, frame, sizeof frame, &nf); \
-        printf("ENC %s ", status_name(st));                                              \
-        print_hex(payload, np);                                                          \
-        fputs(" ", stdout);                                                              \
-        print_hex(frame, nf);                                                            \
-        fputs("\n", stdout);                                                             \
-        return;                                                                          \
+        printf("ENC %s ", status_name(st));                                                  \
+        print_hex(payload, np);                                                              \
+        fputs(" ", stdout);                                                                  \
+        print_hex(frame, nf);                                                                \
+        fputs("\n", stdout);                                                                 \
+        return;                                                                              \
     }
 
 void cmd_senc(const char* msg) {
@@ -154,25 +154,25 @@ void cmd_senc(const char* msg) {
     fail("SENC: unknown message");
 }
 
-#define RUNNER_SDEC(NAME, Type, name)                                                     \
-    case daftc::MSG_##NAME: {                                                             \
-        daftc::Type m = daftc::Type();                                                    \
-        const daftc::Status st = daftc::name##_decode(payload, len, &m);                  \
-        printf("DEC %s\n", status_name(st));                                              \
-        if (st != daftc::STATUS_OK) return;                                               \
-        print_fields(m);                                                                  \
-        uint8_t re[daftc::MAX_PAYLOAD];                                                   \
-        uint8_t frame[daftc::MAX_ENCODED_FRAME];                                          \
-        size_t np = 0, nf = 0;                                                            \
-        const daftc::Status st1 = daftc::name##_encode(m, re, sizeof re, &np);            \
-        const daftc::Status st2 = daftc::name##_frame_encode(m, frame, sizeof frame, &nf); \
-        if (st1 != daftc::STATUS_OK || st2 != daftc::STATUS_OK) fail("re-encode failed"); \
-        fputs("REENC ", stdout);                                                          \
-        print_hex(re, np);                                                                \
-        fputs(" ", stdout);                                                               \
-        print_hex(frame, nf);                                                             \
-        fputs("\n", stdout);                                                              \
-        return;                                                                           \
+#define RUNNER_SDEC(NAME, Type, name)                                                        \
+    case daftc::MSG_##NAME: {                                                                \
+        daftc::Type m = daftc::Type();                                                       \
+        const daftc::Status st = daftc::name##_decode(payload, len, &m);                     \
+        printf("DEC %s\n", status_name(st));                                                 \
+        if (st != daftc::STATUS_OK) return;                                                  \
+        print_fields(m);                                                                     \
+        uint8_t re[daftc::MAX_PAYLOAD];                                                      \
+        uint8_t frame[daftc::MAX_ENCODED_FRAME];                                             \
+        size_t np = 0, nf = 0;                                                               \
+        const daftc::Status st1 = daftc::name##_encode(m, re, sizeof re, &np);               \
+        const daftc::Status st2 = daftc::name##_frame_encode(m, frame, sizeof frame, &nf);   \
+        if (st1 != daftc::STATUS_OK || st2 != daftc::STATUS_OK) fail("re-encode failed");    \
+        fputs("REENC ", stdout);                                                             \
+        print_hex(re, np);                                                                   \
+        fputs(" ", stdout);                                                                  \
+        print_hex(frame, nf);                                                                \
+        fputs("\n", stdout);                                                                 \
+        return;                                                                              \
     }
 
 void decode_payload(uint8_t msg_id, const uint8_t* payload, size_t len) {
@@ -207,17 +207,17 @@ void cmd_sdec(const char* hex) {
            c.frames, c.cobs, c.oversize, c.crc, c.truncated, c.version, c.unknown_id, c.bad_length);
 }
 
-#define RUNNER_RENC(NAME, Type, name)                                                \
-    if (strcmp(msg, #NAME) == 0) {                                                   \
-        daftc::Type m = daftc::Type();                                               \
-        read_fields(&m);                                                             \
-        uint8_t body[daftc::RADIO_MAX_BODY];                                         \
-        size_t nb = 0;                                                               \
-        const daftc::Status st = daftc::name##_radio_encode(m, body, sizeof body, &nb); \
-        printf("ENC %s ", status_name(st));                                          \
-        print_hex(body, nb);                                                         \
-        fputs("\n", stdout);                                                         \
-        return;                                                                      \
+#define RUNNER_RENC(NAME, Type, name)                                                        \
+    if (strcmp(msg, #NAME) == 0) {                                                           \
+        daftc::Type m = daftc::Type();                                                       \
+        read_fields(&m);                                                                     \
+        uint8_t body[daftc::RADIO_MAX_BODY];                                                 \
+        size_t nb = 0;                                                                       \
+        const daftc::Status st = daftc::name##_radio_encode(m, body, sizeof body, &nb);      \
+        printf("ENC %s ", status_name(st));                                                  \
+        print_hex(body, nb);                                                                 \
+        fputs("\n", stdout);                                                                 \
+        return;                                                                              \
     }
 
 void cmd_renc(const char* msg) {
@@ -234,21 +234,21 @@ void preset(T* field, const char* name, long robot) {
     if (strcmp(name, "robot") == 0) *field = static_cast<T>(robot);
 }
 
-#define RUNNER_RDEC(NAME, Type, name)                                                   \
-    case daftc::MSG_##NAME: {                                                           \
-        daftc::Type m = daftc::Type();                                                  \
-        DAFTC_FIELDS_##NAME(RUNNER_PRESET_ROBOT_INT, RUNNER_PRESET_ROBOT_BYTES)         \
-        const daftc::Status st = daftc::name##_radio_decode(body, n, &m);               \
-        printf("DEC %s\n", status_name(st));                                            \
-        if (st != daftc::STATUS_OK) return;                                             \
-        print_fields(m);                                                                \
-        uint8_t re[daftc::RADIO_MAX_BODY];                                              \
-        size_t nb = 0;                                                                  \
+#define RUNNER_RDEC(NAME, Type, name)                                                        \
+    case daftc::MSG_##NAME: {                                                                \
+        daftc::Type m = daftc::Type();                                                       \
+        DAFTC_FIELDS_##NAME(RUNNER_PRESET_ROBOT_INT, RUNNER_PRESET_ROBOT_BYTES)              \
+        const daftc::Status st = daftc::name##_radio_decode(body, n, &m);                    \
+        printf("DEC %s\n", status_name(st));                                                 \
+        if (st != daftc::STATUS_OK) return;                                                  \
+        print_fields(m);                                                                     \
+        uint8_t re[daftc::RADIO_MAX_BODY];                                                   \
+        size_t nb = 0;                                                                       \
         if (daftc::name##_radio_encode(m, re, sizeof re, &nb) != daftc::STATUS_OK) fail("re-encode failed"); \
-        fputs("REENC ", stdout);                                                        \
-        print_hex(re, nb);                                                              \
-        fputs("\n", stdout);                                                            \
-        return;                                                                         \
+        fputs("REENC ", stdout);                                                             \
+        print_hex(re, nb);                                                                   \
+        fputs("\n", stdout);                                                                 \
+        return;                                                                              \
     }
 
 void cmd_rdec(const char* hex, const char* robot_text) {

@@ -31,9 +31,9 @@ using namespace daftc;
 
 namespace {
 
-#define REQUIRE(cond)                 \
-    do {                              \
-        if (!(cond)) __builtin_trap(); \
+#define REQUIRE(cond)                                                                        \
+    do {                                                                                     \
+        if (!(cond)) __builtin_trap();                                                       \
     } while (0)
 
 bool counters_equal(const DecoderCounters& a, const DecoderCounters& b) {
@@ -64,19 +64,19 @@ void fill_sentinel(T* m) {
     memset(static_cast<void*>(m), 0xA5, sizeof *m);
 }
 
-#define FUZZ_RADIO_ROUNDTRIP(NAME, Type, name)                                             \
-    void radio_roundtrip(const Type& m, const uint8_t* payload, size_t len) {              \
-        uint8_t body[RADIO_MAX_BODY];                                                      \
-        size_t nb = 0;                                                                     \
-        REQUIRE(name##_radio_encode(m, body, sizeof body, &nb) == STATUS_OK);              \
+#define FUZZ_RADIO_ROUNDTRIP(NAME, Type, name)                                               \
+    void radio_roundtrip(const Type& m, const uint8_t* payload, size_t len) {                \
+        uint8_t body[RADIO_MAX_BODY];                                                        \
+        size_t nb = 0;                                                                       \
+        REQUIRE(name##_radio_encode(m, body, sizeof body, &nb) == STATUS_OK);                \
         REQUIRE(nb == NAME##_RADIO_BODY_SIZE && nb <= RADIO_MAX_BODY && body[0] == MSG_##NAME); \
-        REQUIRE(radio_body_size(body[0]) == nb);                                           \
-        Type back = m; /* keeps the robot field, which the radio leg does not carry */     \
-        REQUIRE(name##_radio_decode(body, nb, &back) == STATUS_OK);                        \
-        uint8_t re[MAX_PAYLOAD];                                                           \
-        size_t nr = 0;                                                                     \
-        REQUIRE(name##_encode(back, re, sizeof re, &nr) == STATUS_OK);                     \
-        REQUIRE(nr == len && memcmp(re, payload, len) == 0);                               \
+        REQUIRE(radio_body_size(body[0]) == nb);                                             \
+        Type back = m; /* keeps the robot field, which the radio leg does not carry */       \
+        REQUIRE(name##_radio_decode(body, nb, &back) == STATUS_OK);                          \
+        uint8_t re[MAX_PAYLOAD];                                                             \
+        size_t nr = 0;                                                                       \
+        REQUIRE(name##_encode(back, re, sizeof re, &nr) == STATUS_OK);                       \
+        REQUIRE(nr == len && memcmp(re, payload, len) == 0);                                 \
     }
 DAFTC_RADIO_MESSAGES(FUZZ_RADIO_ROUNDTRIP)
 
@@ -92,60 +92,60 @@ T from_le(uint64_t u, size_t bytes) {
     if (is_signed && (u & top) != 0u) return static_cast<T>(static_cast<int64_t>(u) - static_cast<int64_t>(top << 1));
     return static_cast<T>(u);
 }
-#define FUZZ_REF_INT(f)                                                                    \
-    {                                                                                      \
-        uint64_t u = 0;                                                                    \
+#define FUZZ_REF_INT(f)                                                                      \
+    {                                                                                        \
+        uint64_t u = 0;                                                                      \
         for (size_t k = 0; k < sizeof ref.f; ++k) u |= static_cast<uint64_t>(payload[off + k]) << (8u * k); \
-        ref.f = from_le<decltype(ref.f)>(u, sizeof ref.f);                                 \
-        off += sizeof ref.f;                                                               \
+        ref.f = from_le<decltype(ref.f)>(u, sizeof ref.f);                                   \
+        off += sizeof ref.f;                                                                 \
     }
-#define FUZZ_REF_BYTES(f, N)             \
-    memcpy(ref.f, payload + off, N);     \
+#define FUZZ_REF_BYTES(f, N)                                                                 \
+    memcpy(ref.f, payload + off, N);                                                         \
     off += N;
-#define FUZZ_WITHIN(f, lo, hi, bad)                                                        \
-    within = within && static_cast<long long>(ref.f) >= static_cast<long long>(lo) &&      \
-             static_cast<long long>(ref.f) <= static_cast<long long>(hi) &&                \
+#define FUZZ_WITHIN(f, lo, hi, bad)                                                          \
+    within = within && static_cast<long long>(ref.f) >= static_cast<long long>(lo) &&        \
+             static_cast<long long>(ref.f) <= static_cast<long long>(hi) &&                  \
              (static_cast<unsigned long long>(static_cast<long long>(ref.f)) & (bad)) == 0u;
 #define FUZZ_SAME_INT(f) REQUIRE(m.f == ref.f);
 #define FUZZ_SAME_BYTES(f, N) REQUIRE(memcmp(m.f, ref.f, N) == 0);
 
 // A frame came through: decode it, compare with the reference decoder, and if that succeeds
 // re-encode it every way.
-#define FUZZ_CHECK_MESSAGE(NAME, Type, name)                                               \
-    case MSG_##NAME: {                                                                     \
-        Type ref;                                                                          \
-        fill_sentinel(&ref);                                                               \
-        size_t off = 0;                                                                    \
-        DAFTC_FIELDS_##NAME(FUZZ_REF_INT, FUZZ_REF_BYTES)                                  \
-        REQUIRE(off == len && len == NAME##_PAYLOAD_SIZE);                                 \
-        bool within = true;                                                                \
-        DAFTC_LIMITS_##NAME(FUZZ_WITHIN)                                                   \
-        Type m;                                                                            \
-        fill_sentinel(&m);                                                                 \
-        Type before;                                                                       \
-        memcpy(static_cast<void*>(&before), &m, sizeof m);                                 \
-        const Status st = name##_decode(payload, len, &m);                                 \
-        if (!within) REQUIRE(st == STATUS_ERR_RANGE);                                      \
-        if (within && DAFTC_LIMITS_EXACT) REQUIRE(st == STATUS_OK);                        \
-        if (st != STATUS_OK) {                                                             \
-            REQUIRE(st == STATUS_ERR_RANGE); /* the length was checked by the decoder */   \
-            REQUIRE(memcmp(&m, &before, sizeof m) == 0);                                   \
-            REQUIRE(name##_validate(ref) == STATUS_ERR_RANGE);                             \
-            return;                                                                        \
-        }                                                                                  \
-        DAFTC_FIELDS_##NAME(FUZZ_SAME_INT, FUZZ_SAME_BYTES)                                \
-        REQUIRE(name##_validate(m) == STATUS_OK);                                          \
-        uint8_t re[MAX_PAYLOAD];                                                           \
-        size_t nr = 0;                                                                     \
-        REQUIRE(name##_encode(m, re, sizeof re, &nr) == STATUS_OK);                        \
-        REQUIRE(nr == len && memcmp(re, payload, len) == 0);                               \
-        uint8_t frame[MAX_ENCODED_FRAME];                                                  \
-        size_t nf = 0;                                                                     \
-        REQUIRE(name##_frame_encode(m, frame, sizeof frame, &nf) == STATUS_OK);            \
-        REQUIRE(nf == len + FRAME_OVERHEAD + 2u && nf <= MAX_ENCODED_FRAME);               \
-        reencoded_frame_decodes(frame, nf, MSG_##NAME, payload, len);                      \
-        radio_roundtrip(m, payload, len);                                                  \
-        return;                                                                            \
+#define FUZZ_CHECK_MESSAGE(NAME, Type, name)                                                 \
+    case MSG_##NAME: {                                                                       \
+        Type ref;                                                                            \
+        fill_sentinel(&ref);                                                                 \
+        size_t off = 0;                                                                      \
+        DAFTC_FIELDS_##NAME(FUZZ_REF_INT, FUZZ_REF_BYTES)                                    \
+        REQUIRE(off == len && len == NAME##_PAYLOAD_SIZE);                                   \
+        bool within = true;                                                                  \
+        DAFTC_LIMITS_##NAME(FUZZ_WITHIN)                                                     \
+        Type m;                                                                              \
+        fill_sentinel(&m);                                                                   \
+        Type before;                                                                         \
+        memcpy(static_cast<void*>(&before), &m, sizeof m);                                   \
+        const Status st = name##_decode(payload, len, &m);                                   \
+        if (!within) REQUIRE(st == STATUS_ERR_RANGE);                                        \
+        if (within && DAFTC_LIMITS_EXACT) REQUIRE(st == STATUS_OK);                          \
+        if (st != STATUS_OK) {                                                               \
+            REQUIRE(st == STATUS_ERR_RANGE); /* the length was checked by the decoder */     \
+            REQUIRE(memcmp(&m, &before, sizeof m) == 0);                                     \
+            REQUIRE(name##_validate(ref) == STATUS_ERR_RANGE);                               \
+            return;                                                                          \
+        }                                                                                    \
+        DAFTC_FIELDS_##NAME(FUZZ_SAME_INT, FUZZ_SAME_BYTES)                                  \
+        REQUIRE(name##_validate(m) == STATUS_OK);                                            \
+        uint8_t re[MAX_PAYLOAD];                                                             \
+        size_t nr = 0;                                                                       \
+        REQUIRE(name##_encode(m, re, sizeof re, &nr) == STATUS_OK);                          \
+        REQUIRE(nr == len && memcmp(re, payload, len) == 0);                                 \
+        uint8_t frame[MAX_ENCODED_FRAME];                                                    \
+        size_t nf = 0;                                                                       \
+        REQUIRE(name##_frame_encode(m, frame, sizeof frame, &nf) == STATUS_OK);              \
+        REQUIRE(nf == len + FRAME_OVERHEAD + 2u && nf <= MAX_ENCODED_FRAME);                 \
+        reencoded_frame_decodes(frame, nf, MSG_##NAME, payload, len);                        \
+        radio_roundtrip(m, payload, len);                                                    \
+        return;                                                                              \
     }
 
 void reencoded_frame_decodes(const uint8_t* frame, size_t n, uint8_t id, const uint8_t* payload, size_t len);
@@ -244,22 +244,22 @@ void valid_frame_still_decodes(FrameDecoder* d) {
 #ifndef DAFTC_FUZZ_STRUCTURED
 // ---- raw mode -----------------------------------------------------------------------------------
 
-#define FUZZ_RADIO_DECODE(NAME, Type, name)                                               \
-    case MSG_##NAME: {                                                                    \
-        Type m;                                                                           \
-        fill_sentinel(&m);                                                                \
-        Type before;                                                                      \
-        memcpy(static_cast<void*>(&before), &m, sizeof m);                                \
-        const Status st = name##_radio_decode(data, size, &m);                            \
-        if (st != STATUS_OK) {                                                            \
-            REQUIRE(st == STATUS_ERR_RANGE && memcmp(&m, &before, sizeof m) == 0);        \
-            return;                                                                       \
-        }                                                                                 \
-        uint8_t body[RADIO_MAX_BODY];                                                     \
-        size_t nb = 0;                                                                    \
-        REQUIRE(name##_radio_encode(m, body, sizeof body, &nb) == STATUS_OK);             \
-        REQUIRE(nb == size && memcmp(body, data, size) == 0);                             \
-        return;                                                                           \
+#define FUZZ_RADIO_DECODE(NAME, Type, name)                                                  \
+    case MSG_##NAME: {                                                                       \
+        Type m;                                                                              \
+        fill_sentinel(&m);                                                                   \
+        Type before;                                                                         \
+        memcpy(static_cast<void*>(&before), &m, sizeof m);                                   \
+        const Status st = name##_radio_decode(data, size, &m);                               \
+        if (st != STATUS_OK) {                                                               \
+            REQUIRE(st == STATUS_ERR_RANGE && memcmp(&m, &before, sizeof m) == 0);           \
+            return;                                                                          \
+        }                                                                                    \
+        uint8_t body[RADIO_MAX_BODY];                                                        \
+        size_t nb = 0;                                                                       \
+        REQUIRE(name##_radio_encode(m, body, sizeof body, &nb) == STATUS_OK);                \
+        REQUIRE(nb == size && memcmp(body, data, size) == 0);                                \
+        return;                                                                              \
     }
 
 void check_radio_body(const uint8_t* data, size_t size) {
