@@ -25,7 +25,7 @@ def sat(x: float) -> float:
     return -1.0 if x < -1.0 else 1.0 if x > 1.0 else x
 
 
-@dataclass
+@dataclass(slots=True)
 class SmcOutput:
     duty: tuple[float, float]  # (right, left) in [−1, 1]
     torque: tuple[float, float]  # N·m, after the limit
@@ -52,27 +52,37 @@ class DistributedSmc:
              gamma: tuple[float, float], theta: tuple[float, float], dt: float) -> SmcOutput:
         """One tick; theta (θ̂_R, θ̂_L) is used only with compensate_effectiveness."""
         c = self.cfg
-        if self.prev_ref is None:
-            ref_dot = (0.0, 0.0)
-        else:
-            ref_dot = ((eta_ref[0] - self.prev_ref[0]) / dt, (eta_ref[1] - self.prev_ref[1]) / dt)
+        prev = self.prev_ref
         self.prev_ref = eta_ref
-        old_e, old_g = list(self.int_e), list(self.int_g)
-        acc = [0.0, 0.0]
-        surf = [0.0, 0.0]
-        for m in range(2):
-            self.int_e[m] += e[m] * dt
-            self.int_g[m] += gamma[m] * dt
-            surf[m] = c.C * e[m] + c.lam * self.int_e[m] + c.beta * self.int_g[m]
-            acc[m] = ref_dot[m] - (c.lam * e[m] + c.beta * gamma[m] + c.K * sat(surf[m] / c.phi)) / c.C
-        ma, mb = self.dyn.mass_times(acc[0], acc[1])
-        va, vb = self.dyn.coriolis_times(eta_out[0], eta_out[1])
+        rd0, rd1 = (0.0, 0.0) if prev is None else ((eta_ref[0] - prev[0]) / dt, (eta_ref[1] - prev[1]) / dt)
+        e0, e1 = e
+        g0, g1 = gamma
+        ie, ig = self.int_e, self.int_g
+        ie0, ie1, ig0, ig1 = ie[0] + e0 * dt, ie[1] + e1 * dt, ig[0] + g0 * dt, ig[1] + g1 * dt
+        s0 = c.C * e0 + c.lam * ie0 + c.beta * ig0
+        s1 = c.C * e1 + c.lam * ie1 + c.beta * ig1
+        a0 = rd0 - (c.lam * e0 + c.beta * g0 + c.K * sat(s0 / c.phi)) / c.C
+        a1 = rd1 - (c.lam * e1 + c.beta * g1 + c.K * sat(s1 / c.phi)) / c.C
+        dyn = self.dyn
+        w0, w1 = eta_out
+        gv = dyn.cv * dyn.rho * (w0 - w1)  # V̄ η = gv (ω_L, −ω_R)
         lim = c.tau_limit
-        tau = (min(max(va + ma, -lim), lim), min(max(vb + mb, -lim), lim))
-        duty = [0.0, 0.0]
-        for m in range(2):
-            th = max(theta[m], c.theta_min) if c.compensate_effectiveness else 1.0
-            duty[m] = duty_for_torque(tau[m], eta_out[m], self.motor, min(th, 1.0), eta_ref[m])
-            if c.anti_windup and abs(duty[m]) >= 1.0:
-                self.int_e[m], self.int_g[m] = old_e[m], old_g[m]
-        return SmcOutput((duty[0], duty[1]), tau, (surf[0], surf[1]))
+        t0 = gv * w1 + dyn.m11 * a0 + dyn.m12 * a1
+        t1 = -gv * w0 + dyn.m12 * a0 + dyn.m11 * a1
+        t0 = -lim if t0 < -lim else lim if t0 > lim else t0
+        t1 = -lim if t1 < -lim else lim if t1 > lim else t1
+        if c.compensate_effectiveness:
+            th0 = min(max(theta[0], c.theta_min), 1.0)
+            th1 = min(max(theta[1], c.theta_min), 1.0)
+        else:
+            th0 = th1 = 1.0
+        d0 = duty_for_torque(t0, w0, self.motor, th0, eta_ref[0])
+        d1 = duty_for_torque(t1, w1, self.motor, th1, eta_ref[1])
+        if c.anti_windup:  # hold a saturated wheel's integrals
+            if abs(d0) >= 1.0:
+                ie0, ig0 = ie[0], ig[0]
+            if abs(d1) >= 1.0:
+                ie1, ig1 = ie[1], ig[1]
+        self.int_e = [ie0, ie1]
+        self.int_g = [ig0, ig1]
+        return SmcOutput((d0, d1), (t0, t1), (s0, s1))

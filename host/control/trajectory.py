@@ -17,7 +17,7 @@ from host.errors import ControlError
 from host.estimation.config_dict import ConfigBase, require
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class PathSample:
     x: float
     y: float
@@ -27,6 +27,7 @@ class PathSample:
     ddy: float
     psi: float  # path heading, rad
     psi_rate: float  # dψ/ds, rad per nominal second
+    psi_acc: float = 0.0  # d²ψ/ds²
 
 
 class TeamPath(Protocol):
@@ -35,9 +36,13 @@ class TeamPath(Protocol):
     def sample(self, s: float) -> PathSample: ...
 
 
-def _moving(x: float, y: float, dx: float, dy: float, ddx: float, ddy: float) -> PathSample:
+def _moving(x: float, y: float, dx: float, dy: float, ddx: float, ddy: float, dddx: float,
+            dddy: float) -> PathSample:
     n2 = dx * dx + dy * dy
-    return PathSample(x, y, dx, dy, ddx, ddy, math.atan2(dy, dx), (dx * ddy - dy * ddx) / n2)
+    cross = dx * ddy - dy * ddx
+    rate = cross / n2
+    acc = (dx * dddy - dy * dddx) / n2 - cross * 2.0 * (dx * ddx + dy * ddy) / (n2 * n2)
+    return PathSample(x, y, dx, dy, ddx, ddy, math.atan2(dy, dx), rate, acc)
 
 
 @dataclass(frozen=True)
@@ -131,7 +136,9 @@ class WaypointPath:
         dy = (d00 * y0 + d10 * h * m0y + d01 * y1 + d11 * h * m1y) / h
         ddx = (e00 * x0 + e10 * h * m0x + e01 * x1 + e11 * h * m1x) / h**2
         ddy = (e00 * y0 + e10 * h * m0y + e01 * y1 + e11 * h * m1y) / h**2
-        return _moving(x, y, dx, dy, ddx, ddy)
+        dddx = (12 * x0 + 6 * h * m0x - 12 * x1 + 6 * h * m1x) / h**3
+        dddy = (12 * y0 + 6 * h * m0y - 12 * y1 + 6 * h * m1y) / h**3
+        return _moving(x, y, dx, dy, ddx, ddy, dddx, dddy)
 
 
 @dataclass(frozen=True)

@@ -206,9 +206,10 @@ class BatchedBank:
     def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray) -> None:
         if len(rows) == 0:
             return
-        X = self.X[rows]  # (k, 3, 4)
-        P = self.P[rows]  # (k, 3, 4, 4)
-        u = u_mean[rows]  # (k, 2)
+        full = len(rows) == self.n_robots  # all rows: work on the arrays themselves, no gather
+        X = self.X if full else self.X[rows]  # (k, 3, 4)
+        P = self.P if full else self.P[rows]  # (k, 3, 4, 4)
+        u = u_mean if full else u_mean[rows]  # (k, 2)
         phi = X[:, :, 2]
         theta = X[:, :, 3]
         ur, ul = self._effective(theta, u)
@@ -229,22 +230,27 @@ class BatchedBank:
         Xn[:, :, 1] = X[:, :, 1] + dt * v * s
         Xn[:, :, 2] = phi + dt * w
         Xn[:, 0, 3] = 1.0
-        self.X[rows] = Xn
-        self.P[rows] = F @ P @ np.swapaxes(F, -1, -2) + self._q(dt)
+        Pn = F @ P @ np.swapaxes(F, -1, -2) + self._q(dt)
+        if full:
+            self.X, self.P = Xn, Pn
+        else:
+            self.X[rows] = Xn
+            self.P[rows] = Pn
 
     def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray) -> np.ndarray:
         if len(rows) == 0:
             return np.empty((0, pm.N_FILTERS))
-        X = self.X[rows]  # (k, 3, 4)
-        P = self.P[rows]  # (k, 3, 4, 4)
-        yy = y[rows]  # (k, M)
+        full = len(rows) == self.n_robots
+        X = self.X if full else self.X[rows]  # (k, 3, 4)
+        P = self.P if full else self.P[rows]  # (k, 3, 4, 4)
+        yy = y if full else y[rows]  # (k, M)
         k = len(rows)
         m = self.R.shape[0]
         H = np.broadcast_to(self._H_pose, (k, pm.N_FILTERS, m, 4)).copy()
         hx = np.empty((k, pm.N_FILTERS, m))
         hx[..., :3] = X[..., :3]
         if self.cfg.measure_wheel_speeds:
-            ue = u_end[rows]
+            ue = u_end if full else u_end[rows]
             ur, ul = self._effective(X[:, :, 3], ue)
             hx[..., 3] = ur
             hx[..., 4] = ul
@@ -261,8 +267,11 @@ class BatchedBank:
         X[:, 1:, 3] = np.clip(X[:, 1:, 3], self.cfg.theta_min, self.cfg.theta_max)
         I_KH = np.eye(4) - K @ H
         P = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ self.R @ np.swapaxes(K, -1, -2)
-        self.X[rows] = X
-        self.P[rows] = P
+        if full:
+            self.X, self.P = X, P
+        else:
+            self.X[rows] = X
+            self.P[rows] = P
         return gaussian_loglik(res, S)
 
     def states(self) -> np.ndarray:

@@ -38,9 +38,9 @@ from host.estimation.severity import Severity, classify
 NO_FAULT, RIGHT_WHEEL, LEFT_WHEEL = 0, 1, 2
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Diagnosis:
-    """One robot's estimator output for one tick (a snapshot; arrays are copies)."""
+    """One robot's estimator output for one tick: a read-only snapshot (slots, not frozen, for speed)."""
 
     robot: int  # row index in the estimator
     initialised: bool  # a first measurement has arrived

@@ -49,7 +49,7 @@ from host.team.health import TeamView
 from host.team.messages import ErrorMessage, StatusMessage
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class WheelCommand:
     """What goes into one COMMAND: integer duties in −255..255 and the enable flag."""
 
@@ -58,7 +58,7 @@ class WheelCommand:
     enable: bool
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class AgentStatus:
     """One robot's team-level state after a tick, for logging."""
 
@@ -99,6 +99,7 @@ class RobotAgent:
         self._sent_tick = 0
         bus.subscribe_errors(robot, graph.neighbours(robot, team))
         self.status: AgentStatus | None = None
+        self._nr = tuple(self.view.health_vector())
 
     def readmit(self) -> None:
         """Operator decision: clear a latched exclusion (the caller also resets the estimator row)."""
@@ -144,6 +145,7 @@ class RobotAgent:
             changed = True
         if changed:
             self._update_members()
+            self._nr = tuple(self.view.health_vector())
         zeta_team = self.view.zeta_team
         s = self.clock.advance(dt, zeta_team)
         own_zeta = diag.zeta if diag.severity != Severity.HEALTHY else 0.0
@@ -151,11 +153,11 @@ class RobotAgent:
             e = (0.0, 0.0)
             self._publish_status(own_zeta, 0 if self.excluded else 1)
             self.bus.publish(ErrorMessage(self.robot, self.tick_no, e))
-            self.status = AgentStatus(self.excluded, self.members, tuple(self.view.health_vector()), own_zeta,
+            self.status = AgentStatus(self.excluded, self.members, self._nr, own_zeta,
                                       zeta_team, s, None, (0.0, 0.0), e, (0.0, 0.0), (0.0, 0.0))
             return WheelCommand(0, 0, not self.excluded)
         cfg = self.cfg
-        ref = robot_reference(self.path, s, self.clock.rate, self.offset(), cfg.formation.heading_step)
+        ref = robot_reference(self.path, s, self.clock.rate, self.offset())
         x, y, phi = diag.pose_tuple
         v, w = kanayama(ref, x, y, phi, cfg.tracker)
         eta_ref = wheel_speeds(v, w, cfg.robot.r, cfg.robot.L, cfg.tracker.wheel_speed_limit)
@@ -177,6 +179,6 @@ class RobotAgent:
         out = self.smc.step(eta_out, eta_ref, e, (g0, g1), theta, dt)
         self._publish_status(own_zeta, 1)
         self.bus.publish(ErrorMessage(self.robot, self.tick_no, e))
-        self.status = AgentStatus(False, self.members, tuple(self.view.health_vector()), own_zeta,
+        self.status = AgentStatus(False, self.members, self._nr, own_zeta,
                                   zeta_team, s, ref, eta_ref, e, (g0, g1), out.torque)
         return WheelCommand(quantise_duty(out.duty[0]), quantise_duty(out.duty[1]), True)

@@ -14,6 +14,7 @@ No clock is read: time is the sum of the dt arguments, and Measurement.stamp is 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -42,7 +43,7 @@ class Measurement:
     stamp: float  # s, when the sample was taken, on the controller's time scale (sum of dt)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class RobotDiagnostics:
     diagnosis: Diagnosis
     status: AgentStatus | None
@@ -85,31 +86,41 @@ class TeamController:
         self.tick_no += 1
         self.t += dt
         u_mean, u_end = self.twin.advance(self.duty, dt)
-        n = len(self.robots)
-        y = np.full((n, self._dim_y), np.nan)
-        measured = np.zeros(n, dtype=bool)
-        for r, k in self.index.items():
+        rows: list[tuple[float, ...]] = []
+        flags: list[bool] = []
+        nan_row = (math.nan,) * self._dim_y
+        accept, t, tick_no, dim = self.link.accept, self.t, self.tick_no, self._dim_y
+        for k, r in enumerate(self.robots):
             m = measurements.get(r)
-            if self.link.accept(k, None if m is None else m.stamp, self.t, self.tick_no):
-                assert m is not None
-                row = (m.x, m.y, m.phi, m.omega_r, m.omega_l)
-                y[k] = row[: self._dim_y]
-                measured[k] = True
-        self.estimator.step(y, measured, u_mean, u_end, dt)
+            if m is not None and accept(k, m.stamp, t, tick_no):
+                rows.append((m.x, m.y, m.phi, m.omega_r, m.omega_l)[:dim])
+                flags.append(True)
+            else:
+                if m is None:
+                    accept(k, None, t, tick_no)
+                rows.append(nan_row)
+                flags.append(False)
+        self.estimator.step(np.array(rows), np.array(flags), u_mean, u_end, dt)
         commands: dict[int, WheelCommand] = {}
-        for r, k in self.index.items():
+        duties: list[tuple[float, float]] = []
+        u_end_list, u_mean_list = u_end.tolist(), u_mean.tolist()
+        for k, r in enumerate(self.robots):
             diag = self.estimator.diagnosis(k)
             m = measurements.get(r)
-            if measured[k] and m is not None:
+            if flags[k] and m is not None:
                 eta_out = (m.omega_r, m.omega_l)
             else:  # predict the wheels: healthy response scaled by θ̂ of the isolated wheel
-                th = (diag.theta_hat[0] if diag.isolated == 1 else 1.0,
-                      diag.theta_hat[1] if diag.isolated == 2 else 1.0)
-                eta_out = (float(u_end[k, 0] * th[0]), float(u_end[k, 1] * th[1]))
-            cmd = self.agents[r].tick(diag, eta_out, dt)
+                th = diag.theta_tuple
+                ue = u_end_list[k]
+                eta_out = (ue[0] * (th[0] if diag.isolated == 1 else 1.0),
+                           ue[1] * (th[1] if diag.isolated == 2 else 1.0))
+            agent = self.agents[r]
+            cmd = agent.tick(diag, eta_out, dt)
             commands[r] = cmd
-            self.duty[k] = (cmd.duty_right / DUTY_STEPS, cmd.duty_left / DUTY_STEPS) if cmd.enable else (0, 0)
-            self.diagnostics[r] = RobotDiagnostics(diag, self.agents[r].status,
-                                                   (float(u_mean[k, 0]), float(u_mean[k, 1])))
+            duties.append((cmd.duty_right / DUTY_STEPS, cmd.duty_left / DUTY_STEPS) if cmd.enable
+                          else (0.0, 0.0))
+            um = u_mean_list[k]
+            self.diagnostics[r] = RobotDiagnostics(diag, agent.status, (um[0], um[1]))
+        self.duty = np.array(duties)
         self.bus.deliver()
         return commands

@@ -25,7 +25,8 @@ class ErrorMessage:
     error: tuple[float, float]  # e_i = η_out − η_υ, rad/s, (right, left)
 
     def __post_init__(self) -> None:
-        if len(self.error) != 2 or not all(math.isfinite(v) for v in self.error):
+        e = self.error
+        if len(e) != 2 or not (math.isfinite(e[0]) and math.isfinite(e[1])):
             raise BusError(f"message from {self.sender}: error must be two finite numbers, "
                            f"got {self.error!r}")
 

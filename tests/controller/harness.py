@@ -76,7 +76,7 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
                  np.zeros(n_ticks, dtype=bool)) for r in robots}
     states: dict[int, RobotState] = {}
     for r in robots:
-        ref = robot_reference(ctl.path, 0.0, 1.0, ctl.agents[r].offset(), cfg.formation.heading_step)
+        ref = robot_reference(ctl.path, 0.0, 1.0, ctl.agents[r].offset())
         states[r] = RobotState(ref.x, ref.y, ref.phi, 0.0, 0.0)
     hist = {r: [] for r in robots}
     det: dict[int, float | None] = dict.fromkeys(robots)
@@ -157,7 +157,7 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         a = ctl.agents[r]
         if a.excluded:
             continue
-        ref = robot_reference(ctl.path, a.clock.s, 0.0, a.offset(), cfg.formation.heading_step)
+        ref = robot_reference(ctl.path, a.clock.s, 0.0, a.offset())
         final[r] = math.hypot(states[r].x - ref.x, states[r].y - ref.y)
     return RunResult(ts, hist, det, iso, zeta, theta, pf, rate, ferr, terr, exc, members_hist, final,
                      {r: ctl.link.gap_count[ctl.index[r]] for r in robots})

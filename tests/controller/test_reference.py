@@ -32,6 +32,21 @@ def test_derivatives_match_finite_differences(path) -> None:
         assert p.ddy == pytest.approx((b.dy - a.dy) / (2 * h), abs=1e-4)
         assert p.psi == pytest.approx(math.atan2(p.dy, p.dx))
         assert p.psi_rate == pytest.approx(math.remainder(b.psi - a.psi, 2 * math.pi) / (2 * h), abs=1e-4)
+        assert p.psi_acc == pytest.approx((b.psi_rate - a.psi_rate) / (2 * h), abs=1e-3)
+
+
+@pytest.mark.parametrize("path", PATHS)
+@pytest.mark.parametrize("offset", [(0.3, 0.0), (0.0, -0.3), (-0.2, 0.25)])
+def test_offset_reference_heading_speed_and_turn_rate_match_finite_differences(path, offset) -> None:
+    h, rate = 1e-5, 0.7
+    for s in (0.3, 4.1, 11.7):
+        if s + h >= path.duration:
+            continue
+        a, b, r = (robot_reference(path, s + d, rate, offset) for d in (-h, h, 0.0))
+        vx, vy = (b.x - a.x) / (2 * h), (b.y - a.y) / (2 * h)
+        assert r.v == pytest.approx(math.hypot(vx, vy) * rate, rel=1e-5)
+        assert r.phi == pytest.approx(math.atan2(vy, vx), abs=1e-6)
+        assert r.omega == pytest.approx(math.remainder(b.phi - a.phi, 2 * math.pi) / (2 * h) * rate, abs=1e-4)
 
 
 def test_waypoints_pass_through_their_points_and_stop_at_the_end() -> None:
@@ -48,8 +63,8 @@ def test_waypoints_pass_through_their_points_and_stop_at_the_end() -> None:
 
 def test_circle_offsets_change_speed_with_the_radius() -> None:
     path = CirclePath(0.0, 0.0, 1.5, 0.2, ccw=True)
-    inner = robot_reference(path, 3.0, 1.0, (0.0, 0.3), 0.01)  # left of a ccw circle: inside
-    outer = robot_reference(path, 3.0, 1.0, (0.0, -0.3), 0.01)
+    inner = robot_reference(path, 3.0, 1.0, (0.0, 0.3))  # left of a ccw circle: inside
+    outer = robot_reference(path, 3.0, 1.0, (0.0, -0.3))
     assert inner.v == pytest.approx(0.2 * 1.2 / 1.5, rel=1e-9)
     assert outer.v == pytest.approx(0.2 * 1.8 / 1.5, rel=1e-9)
     assert inner.omega == pytest.approx(0.2 / 1.5, rel=1e-4)
@@ -62,7 +77,7 @@ def test_time_scaling_slows_the_reference_and_the_clock() -> None:
     for _ in range(100):
         clock.advance(0.01, zeta_team=0.4)
     assert clock.s == pytest.approx(0.6)
-    ref = robot_reference(path, clock.s, clock.rate, (0.0, 0.0), 0.01)
+    ref = robot_reference(path, clock.s, clock.rate, (0.0, 0.0))
     assert ref.v == pytest.approx(0.2 * 0.6) and ref.x == pytest.approx(0.12)
 
 

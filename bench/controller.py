@@ -1,0 +1,130 @@
+"""Benchmark the team controller's compute per tick (FDI + SMC), batched bank vs filterpy objects.
+
+    python bench/controller.py [--ticks N] [--warmup W] [--sizes 4,16,64] [--json]
+
+For each team size it runs the controller in closed loop with sim_robot.physics (physics, noise and
+bookkeeping are outside the timed region) twice in the same process: once with the batched numpy
+EKF bank (the default) and once with the naive bank of one filterpy ``ExtendedKalmanFilter`` object
+per filter (3 per robot).  It times every ``TeamController.tick`` call (the whole per-tick work:
+healthy-motor twin, link check, EKF banks, hypothesis tests, references, trackers, SMCs, messages)
+and, inside it, the estimator step alone.  Figures are medians and 99th percentiles in ms over N
+timed ticks after W warm-up ticks.  The controller is single-threaded (BLAS threads forced to 1), so
+it uses one core; --cpu N pins it to core N as well.
+Target: 64 robots at p99 ≤ 5 ms per tick.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from dataclasses import replace  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np  # noqa: E402
+
+from host.control.formation import robot_reference  # noqa: E402
+from host.team.config import TeamControllerConfig  # noqa: E402
+from host.team.controller import Measurement, TeamController  # noqa: E402
+from sim_robot.physics import RobotParams, RobotState, step_robot  # noqa: E402
+
+
+def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0) -> dict[str, float]:
+    base = TeamControllerConfig()
+    cfg = replace(base, estimator=replace(base.estimator, backend=backend),
+                  formation=replace(base.formation, radius=0.3 * max(1.0, math.sqrt(n_robots / 4))))
+    ids = list(range(1, n_robots + 1))
+    ctl = TeamController(ids, cfg)
+    params = RobotParams()
+    rng = np.random.default_rng(seed)
+    sd = np.sqrt([cfg.estimator.ekf.r_xy, cfg.estimator.ekf.r_xy, cfg.estimator.ekf.r_phi])
+    states = {}
+    for r in ids:
+        ref = robot_reference(ctl.path, 0.0, 1.0, ctl.agents[r].offset())
+        states[r] = RobotState(ref.x, ref.y, ref.phi, 0.0, 0.0)
+    est_time = []
+    inner = ctl.estimator.step
+
+    def timed_step(*args, **kwargs):  # the estimator step alone, inside the tick
+        t0 = time.perf_counter()
+        inner(*args, **kwargs)
+        est_time.append(time.perf_counter() - t0)
+
+    ctl.estimator.step = timed_step  # type: ignore[method-assign]
+    tick_time = []
+    dt = 0.01
+    for k in range(warmup + ticks):
+        t = (k + 1) * dt
+        noise = rng.standard_normal((n_robots, 5))
+        meas = {}
+        for i, r in enumerate(ids):
+            st = states[r]
+            nz = noise[i]
+            meas[r] = Measurement(st.x + sd[0] * nz[0], st.y + sd[1] * nz[1], st.phi + sd[2] * nz[2],
+                                  st.omega_r + 0.05 * nz[3], st.omega_l + 0.05 * nz[4], t)
+        t0 = time.perf_counter()
+        cmds = ctl.tick(meas, dt)
+        tick_time.append(time.perf_counter() - t0)
+        for r in ids:
+            c = cmds[r]
+            states[r] = step_robot(states[r], c.duty_right / 255, c.duty_left / 255, params, dt)
+    tt = np.array(tick_time[warmup:]) * 1e3
+    et = np.array(est_time[warmup:]) * 1e3
+    return {"tick_median_ms": float(np.median(tt)), "tick_p99_ms": float(np.percentile(tt, 99)),
+            "estimator_median_ms": float(np.median(et)), "estimator_p99_ms": float(np.percentile(et, 99))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ticks", type=int, default=500)
+    ap.add_argument("--warmup", type=int, default=100)
+    ap.add_argument("--sizes", default="4,16,64")
+    ap.add_argument("--cpu", type=int, default=None, help="pin the process to this core")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    if args.cpu is not None:
+        os.sched_setaffinity(0, {args.cpu})
+    sizes = [int(s) for s in args.sizes.split(",")]
+    results = {}
+    for n in sizes:
+        batched = run_case(n, "batched", args.ticks, args.warmup)
+        naive = run_case(n, "filterpy", args.ticks, args.warmup)
+        results[str(n)] = {
+            "batched": batched, "filterpy": naive,
+            "ratio_tick_median": naive["tick_median_ms"] / batched["tick_median_ms"],
+            "ratio_estimator_median": naive["estimator_median_ms"] / batched["estimator_median_ms"],
+            "target_met": n != 64 or batched["tick_p99_ms"] <= 5.0,
+        }
+    out = {"benchmark": "controller", "ticks": args.ticks, "warmup": args.warmup,
+           "python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
+           "results": results}
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"controller tick (FDI + SMC), {args.ticks} timed ticks after {args.warmup} warm-up, one core, ms")
+    print(f"{'robots':>6} | {'batched tick med':>16} {'p99':>7} | {'filterpy tick med':>17} {'p99':>7} | "
+          f"{'ratio':>6} | {'est. batched':>12} {'est. filterpy':>13} {'ratio':>6}")
+    for n, r in results.items():
+        b, f = r["batched"], r["filterpy"]
+        print(f"{n:>6} | {b['tick_median_ms']:>16.3f} {b['tick_p99_ms']:>7.3f} | "
+              f"{f['tick_median_ms']:>17.3f} {f['tick_p99_ms']:>7.3f} | {r['ratio_tick_median']:>5.1f}x | "
+              f"{b['estimator_median_ms']:>12.3f} {f['estimator_median_ms']:>13.3f} "
+              f"{r['ratio_estimator_median']:>5.1f}x")
+    if "64" in results:
+        ok = results["64"]["target_met"]
+        print(f"target 64 robots p99 <= 5 ms (batched): {'met' if ok else 'NOT met'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
