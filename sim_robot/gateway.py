@@ -54,12 +54,15 @@ Clocks (who advances time) -- see :mod:`sim_robot.endpoints` for the endpoints:
 
 ``explicit``  time moves only through :meth:`Gateway.advance` / :meth:`Gateway.tick`
               (the in-process endpoint's ``advance(dt)``, the real-time server loop).
-``host``      lockstep driven by the host's frames: a tick runs as soon as a COMMAND has
-              been received for every team robot since the last tick (one "batch").  A
-              second COMMAND for a robot already in the batch first runs the tick for the
-              batch so far (so a host that stops commanding one robot still advances
-              time, one COMMAND later); an ESTOP runs a tick at once.  A host that wants
-              time to pass without driving sends COMMANDs without the enable flag.
+``host``      lockstep driven by the host's frames: a tick runs as soon as the COMMANDs
+              received since the last tick (one "batch") cover the robots of the
+              previous batch (at first, and after a CONFIG: every team robot).  A second
+              COMMAND for a robot already in the batch first runs the tick for the batch
+              so far and makes that smaller set the new expectation, so a host that stops
+              commanding a robot (e.g. one excluded after a severe fault) loses one tick,
+              not the lockstep; a robot that comes back joins the next batch.  An ESTOP
+              runs a tick at once.  A host that wants time to pass without driving sends
+              COMMANDs without the enable flag.
 """
 
 from __future__ import annotations
@@ -196,6 +199,7 @@ class Gateway:
         self._estop_pending: set[int] = set()
         self._ghosts: dict[int, _GhostLink] = {}
         self._batch: set[int] = set()
+        self._expected: frozenset[int] | None = None  # robots of the last batch (None: the whole team)
         self._refused: ErrorCode | None = None
         self._rr_radio = 0
         self._rr_stats = 0
@@ -282,12 +286,15 @@ class Gateway:
             return
         self.counters["commands"] += 1
         if self.policy == "host" and cmd.robot in self._batch:
+            self._expected = frozenset(self._batch)  # the host has dropped the missing robots
             self.tick()
         self._held[cmd.robot] = _Held(cmd.pack_radio(), cmd.seq, self.now_us + cmd.expiry_ms * 1000)
         self._estop_pending.discard(cmd.robot)
         if self.policy == "host":
             self._batch.add(cmd.robot)
-            if self._batch.issuperset(self._team_frozen()):
+            expected = self._expected if self._expected is not None else self._team_frozen()
+            if self._batch.issuperset(expected):
+                self._expected = frozenset(self._batch)
                 self.tick()
 
     def _on_estop(self) -> None:
@@ -315,6 +322,7 @@ class Gateway:
             if robot not in team:
                 del self._held[robot]
         self._batch &= team
+        self._expected = None
         self._reply_error(ErrorCode.OK, Config.MSG_ID, 0, 0, force=True)
 
     def _on_robot_address(self, msg: RobotAddress) -> None:

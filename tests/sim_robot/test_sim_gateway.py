@@ -257,10 +257,22 @@ def test_lockstep_host_policy_ticks_when_every_robot_has_a_command() -> None:
     assert gw.now_us == 0
     gw.receive(command(4, 1))
     assert gw.now_us == 10_000
-    gw.receive(command(1, 2) + command(1, 3))  # robot 1 twice: the batch closes without 2-4
+    gw.receive(command(1, 2) + command(3, 2))  # the host drops robots 2 and 4 ...
+    assert gw.now_us == 10_000
+    gw.receive(command(1, 3))  # ... robot 1's repeat closes the batch {1, 3}
     assert gw.now_us == 20_000
-    gw.receive(protocol.encode_frame(protocol.Estop(reason=0)))
+    gw.receive(command(3, 3))  # {1, 3} is now expected: complete at once
     assert gw.now_us == 30_000
+    gw.receive(command(1, 4) + command(3, 4))
+    assert gw.now_us == 40_000
+    gw.receive(command(2, 5) + command(1, 5) + command(3, 5))  # robot 2 is back: it joins
+    assert gw.now_us == 50_000
+    gw.receive(command(1, 6) + command(2, 6))
+    assert gw.now_us == 50_000  # {1, 2, 3} expected now
+    gw.receive(command(3, 6))
+    assert gw.now_us == 60_000
+    gw.receive(protocol.encode_frame(protocol.Estop(reason=0)))
+    assert gw.now_us == 70_000
 
 
 @pytest.mark.parametrize("link", [LinkParams(), LinkParams(retries=15, retry_delay=15)])
