@@ -185,3 +185,31 @@ def test_parse_port(spec: str, kind: str, host: str, port: int) -> None:
 def test_bad_ports_are_refused(spec: str) -> None:
     with pytest.raises(EndpointError, match="--port"):
         parse_port(spec)
+
+
+def test_serve_runs_until_the_scenario_end_on_its_clock() -> None:
+    from sim_robot.server import serve
+
+    now = [0.0]
+
+    def clock() -> float:
+        now[0] += 0.004  # every read of the clock moves it 4 ms: a fake, deterministic wall clock
+        return now[0]
+
+    ep = SocketEndpoint("127.0.0.1", 0)
+    lines: list[str] = []
+    try:
+        server = serve(
+            gateway(),
+            ep,
+            realtime=True,
+            until_s=0.1,
+            on_status=lines.append,
+            status_interval=0.02,
+            poll_interval=0.0,
+            clock=clock,
+        )
+    finally:
+        ep.close()
+    assert server.gateway.now_us == 100_000
+    assert lines and lines[-1].startswith("t=")
