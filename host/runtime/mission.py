@@ -45,6 +45,15 @@ from host.runtime.runlog import RunLogWriter
 from host.team.controller import TeamController
 
 WHEELS = {0: None, 1: "right", 2: "left"}
+#: TELEMETRY status bits meaning the robot is not applying our commands
+_INPUT_UNKNOWN_STATUS = int(
+    protocol.TelemetryStatus.FAILSAFE | protocol.TelemetryStatus.COMMAND_EXPIRED
+    | protocol.TelemetryStatus.ESTOP_LATCHED
+)
+#: the robot's last applied COMMAND may trail ours by this many (radio and ACK-payload latency)
+MAX_COMMAND_LAG = 3
+#: after this many ticks with unknown input, a robot's filters restart at the next measurement
+REINIT_AFTER_GAP_TICKS = 5
 ESTOP_OPERATOR, ESTOP_ERROR, ESTOP_EXIT = 0, 1, 2
 
 
@@ -131,6 +140,10 @@ class Mission:
         self._next_reconnect = 0.0
         self._next_progress = 0.0
         self.completed = False
+        self._telemetry_now: dict[int, tuple[int, int]] = {}  # robot -> (last_command_seq, status), this tick
+        self.input_gap = dict.fromkeys(self.robots, 0)  # ticks in a row whose applied input is unknown
+        self.gated = dict.fromkeys(self.robots, 0)  # measurements withheld from the estimator, total
+        self.reinitialised = dict.fromkeys(self.robots, 0)
 
     # -- helpers -----------------------------------------------------------------------------
 
@@ -159,6 +172,7 @@ class Mission:
             if isinstance(m, protocol.Telemetry):
                 if m.robot in self.records:
                     self.records[m.robot].telemetry_received += 1
+                    self._telemetry_now[m.robot] = (m.last_command_seq, m.status)
                 self.odometry.on_telemetry(m, t_ctrl)
                 if m.robot in self.odometry.state:
                     self.telemetry_ages.append(self.odometry.age(m.robot))
@@ -315,14 +329,59 @@ class Mission:
                 )
             log.write("/team", t, {"k": k, "members": list(members), "formation_error": err})
 
+    def _input_known(self, robot: int) -> bool:
+        """Did the robot apply the commands the controller thinks it applied?
+
+        Yes only if this tick brought its TELEMETRY (the radio exchange worked), the robot
+        reports no failsafe, expiry or E-STOP, and it has applied one of our last few commands.
+        Otherwise its motion over the tick is unknown (MODEL.md §10: link awareness), and a pose
+        measurement must not be weighed against a prediction from commands it never got.
+        """
+        seen = self._telemetry_now.get(robot)
+        if seen is None:
+            return False
+        last_seq, status = seen
+        if status & _INPUT_UNKNOWN_STATUS:
+            return False
+        lag = (self.seq[robot] - last_seq) & 0xFFFF
+        return lag <= MAX_COMMAND_LAG
+
+    def _gate(self, meas: dict[int, Any]) -> dict[int, Any]:
+        """Withhold measurements whose input is unknown; restart a robot's filters after a long gap."""
+        est = self.controller.estimator
+        for r in self.robots:
+            if not self._input_known(r):
+                if meas.get(r) is not None:
+                    self.gated[r] += 1
+                meas[r] = None
+                self.input_gap[r] += 1
+                continue
+            m = meas.get(r)
+            if m is None:
+                continue
+            if self.input_gap[r] >= REINIT_AFTER_GAP_TICKS:
+                k = self.controller.index[r]
+                if int(est.isolated[k]) == 0 and est.initialised[k]:
+                    # the robot drifted from the prediction while its input was unknown: restart
+                    # its three filters at this measurement (probabilities kept), and the healthy
+                    # motor twin at its measured wheel speeds
+                    est.initialised[k] = False
+                    self.controller.twin.reset(k, (m.omega_r, m.omega_l))
+                    self.reinitialised[r] += 1
+            self.input_gap[r] = 0
+        self._telemetry_now.clear()
+        return meas
+
     def _reconnect(self, t: float) -> None:
-        now = time.monotonic()
+        now = self.clock.now()
         if now < self._next_reconnect:
             return
         self._next_reconnect = now + self.opts.reconnect_interval_s
         try:
             self.transport.close()
             self.transport = open_transport(self.opts.port, baudrate=self.cfg.gateway.baudrate)
+            if isinstance(self.clock, SimClock) and hasattr(self.transport, "advance_to"):
+                self.clock.advance_hooks[:] = [self.transport.advance_to]
             self.session = GatewaySession(self.transport, self.clock, self.robots, self.cfg.radio_settings())
             self.session.handshake(timeout_s=self.cfg.gateway.handshake_timeout_s)
         except LinkError as exc:
@@ -361,7 +420,7 @@ class Mission:
         except LinkLostError as exc:
             self.link_up = False
             self._event(t, "link_lost", str(exc))
-        meas = self.odometry.take()
+        meas = self._gate(self.odometry.take())
         if self.log is not None:
             self.log.write(
                 "/measurement",

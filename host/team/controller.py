@@ -4,7 +4,9 @@
     commands = ctl.tick({1: Measurement(...), 2: None, ...}, dt=0.01)   # dict[id, WheelCommand]
     ctl.diagnostics[2]                                                   # RobotDiagnostics for logging
 
-Per tick: (1) the healthy-motor twin integrates the previous commands over dt into η_in;
+Per tick: (1) the healthy-motor twin integrates the previous commands (or, where a measurement
+reports it, the duty the robot actually applied: a lost or expired command must not look like a
+fault) over dt into η_in;
 (2) the link monitor decides which measurements are usable (missing / stale ones are gaps);
 (3) the fault estimator steps all robots (batched; row i sees only robot i's data);
 (4) each robot's agent runs on its own diagnosis and its bus inbox and publishes its message;
@@ -41,6 +43,9 @@ class Measurement:
     omega_r: float  # rad/s
     omega_l: float  # rad/s
     stamp: float  # s, when the sample was taken, on the controller's time scale (sum of dt)
+    applied_duty: tuple[float, float] | None = None  # (right, left) duty fractions the robot actually
+    # applied over the interval ending at this sample (from TELEMETRY.last_command_seq and its failsafe
+    # flag: (0, 0) when its motors were off); None: assume the last command was applied
 
 
 @dataclass(slots=True)
@@ -85,6 +90,10 @@ class TeamController:
                 raise TeamError(f"measurement for unknown robot {r!r}")
         self.tick_no += 1
         self.t += dt
+        for k, r in enumerate(self.robots):  # what the robots report they applied beats what we sent
+            m = measurements.get(r)
+            if m is not None and m.applied_duty is not None:
+                self.duty[k] = m.applied_duty
         u_mean, u_end = self.twin.advance(self.duty, dt)
         rows: list[tuple[float, ...]] = []
         flags: list[bool] = []
