@@ -477,6 +477,7 @@ class Mission:
                 compute_timer=time.perf_counter if self.mode == "lockstep" else None,
             )
             stats = loop.run(self._tick)
+            self.stats_for_bench = stats
             self.completed = True
         except BaseException as exc:
             error = exc
