@@ -65,8 +65,13 @@ class RunResult:
 def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fault, ...] = (),
         robots: tuple[int, ...] = (1, 2, 3, 4), dt: float = 0.01, loss: float = 0.0,
         burst_ticks: float = 5.0, wheel_noise: float = 0.05,
-        params: RobotParams | None = None, metrics: bool = True) -> RunResult:
-    """Run the team for duration seconds; metrics=False skips the formation-error bookkeeping."""
+        params: RobotParams | None = None, metrics: bool = True, downlink_loss: float = 0.0,
+        report_applied: bool = True) -> RunResult:
+    """Run the team for duration seconds; metrics=False skips the formation-error bookkeeping.
+
+    downlink_loss drops commands (Gilbert-Elliott, same burst length): a robot then keeps applying
+    the last command it received; report_applied tells the controller what was applied.
+    """
     params = params or RobotParams()
     rng = np.random.default_rng(seed)
     ctl = TeamController(list(robots), cfg)
@@ -74,6 +79,9 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
     sd = np.sqrt([cfg.estimator.ekf.r_xy, cfg.estimator.ekf.r_xy, cfg.estimator.ekf.r_phi])
     drops = {r: (gilbert_elliott_mask(rng, n_ticks, loss, burst_ticks) if loss > 0 else
                  np.zeros(n_ticks, dtype=bool)) for r in robots}
+    cmd_drops = {r: (gilbert_elliott_mask(rng, n_ticks, downlink_loss, burst_ticks) if downlink_loss > 0
+                     else np.zeros(n_ticks, dtype=bool)) for r in robots}
+    applied = dict.fromkeys(robots, (0.0, 0.0))
     states: dict[int, RobotState] = {}
     for r in robots:
         ref = robot_reference(ctl.path, 0.0, 1.0, ctl.agents[r].offset())
@@ -101,7 +109,8 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
                 continue
             meas[r] = Measurement(st.x + sd[0] * noise[0], st.y + sd[1] * noise[1],
                                   math.remainder(st.phi + sd[2] * noise[2], 2 * math.pi),
-                                  st.omega_r + wheel_noise * noise[3], st.omega_l + wheel_noise * noise[4], t)
+                                  st.omega_r + wheel_noise * noise[3], st.omega_l + wheel_noise * noise[4], t,
+                                  applied[r] if report_applied else None)
         cmds = ctl.tick(meas, dt)
         for r in robots:
             th = {"right": 1.0, "left": 1.0}
@@ -109,7 +118,9 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
                 if f.robot == r and f.start <= t < f.end:
                     th[f.wheel] = f.theta
             c = cmds[r]
-            dr, dl = (c.duty_right / 255.0, c.duty_left / 255.0) if c.enable else (0.0, 0.0)
+            if not cmd_drops[r][k]:
+                applied[r] = (c.duty_right / 255.0, c.duty_left / 255.0) if c.enable else (0.0, 0.0)
+            dr, dl = applied[r]
             states[r] = step_robot(states[r], dr, dl, params, dt, th["right"], th["left"])
             hist[r].append(states[r])
             d = ctl.diagnostics[r]

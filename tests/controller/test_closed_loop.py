@@ -122,3 +122,16 @@ def test_gilbert_elliott_mask_statistics() -> None:
     n = min(len(starts), len(ends))
     bursts = ends[1:n] - starts[1:n] if ends[0] < starts[0] else ends[:n] - starts[:n]
     assert bursts.mean() == pytest.approx(5.0, rel=0.05)  # 50 ms at 10 ms ticks
+
+
+def test_lost_commands_reported_by_the_robot_give_no_false_alarm() -> None:
+    """20 % of the commands lost in 50 ms bursts: the robot keeps its last command and says so."""
+    res = run(CFG, 30.0, seed=300, downlink_loss=0.2, metrics=False)
+    assert all(v is None for v in res.detected_at.values())
+    assert all(float(res.p_fault[r][10:].max()) < 0.5 for r in res.p_fault)
+
+
+def test_lost_commands_not_reported_would_look_like_faults() -> None:
+    """The contrast that makes the previous test meaningful: the harness really loses commands."""
+    res = run(CFG, 10.0, seed=300, downlink_loss=0.2, metrics=False, report_applied=False)
+    assert any(v is not None for v in res.detected_at.values())
