@@ -41,6 +41,10 @@ controller:
   formation:
     radius: 0.3                 # robots on a polygon of this radius around the team reference
   estimator:
+    ekf:
+      # pose-only, the paper's variant: TELEMETRY's wheel speeds are two radio exchanges old,
+      # and weighing them as same-time measurements raises false alarms on every acceleration
+      measure_wheel_speeds: false
     hypothesis:
       probability_floor: 0.001
       isolate_samples: 5
