@@ -34,12 +34,20 @@ controller:
   robot:                        # MODEL.md §2 [guess] values: measure your robots
     r: 0.033
     L: 0.07
+  # The team reference starts at (0, 0) heading +x.  Place the robots on their slots before the
+  # start: abreast, 0.5 m apart, robot 1 at y = +0.75 ... robot 4 at y = -0.75, all facing +x
+  # (as the emulator's scenarios do).  A robot far from its slot saturates its motors while it
+  # converges, and the estimator may flag that transient.
   trajectory:
-    kind: circle                # line, circle or waypoints
-    speed: 0.2                  # m/s
-    radius: 1.5
-  formation:
-    radius: 0.3                 # robots on a polygon of this radius around the team reference
+    kind: line                  # line, circle or waypoints
+    speed: 0.15                 # m/s: 9 m in 60 s; shorten loop.duration_s for a small lab
+    heading: 0.0
+  formation:                    # plans[n-1]: the slots (forward, left) in m for n robots
+    plans:
+      - [[0.0, 0.0]]
+      - [[0.0, 0.25], [0.0, -0.25]]
+      - [[0.0, 0.5], [0.0, 0.0], [0.0, -0.5]]                        # after one exclusion
+      - [[0.0, 0.75], [0.0, 0.25], [0.0, -0.25], [0.0, -0.75]]       # the four robots abreast
   estimator:
     ekf:
       # pose-only, the paper's variant: TELEMETRY's wheel speeds are two radio exchanges old,
