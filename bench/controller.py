@@ -9,7 +9,9 @@ per filter (3 per robot).  It times every ``TeamController.tick`` call (the whol
 healthy-motor twin, link check, EKF banks, hypothesis tests, references, trackers, SMCs, messages)
 and, inside it, the estimator step alone.  Figures are medians and 99th percentiles in ms over N
 timed ticks after W warm-up ticks.  The controller is single-threaded (BLAS threads forced to 1), so
-it uses one core; --cpu N pins it to core N as well.
+it uses one core; --cpu N pins it to core N as well.  The garbage collector stays on; the objects
+built during setup are frozen (gc.freeze) first, as the real-time loop should do.  On a shared
+machine the p99 mostly measures preemption: compare medians, and quote p99 from a quiet machine.
 Target: 64 robots at p99 ≤ 5 ms per tick.
 """
 
@@ -21,6 +23,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import gc  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
@@ -61,6 +64,8 @@ def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0
         est_time.append(time.perf_counter() - t0)
 
     ctl.estimator.step = timed_step  # type: ignore[method-assign]
+    gc.collect()
+    gc.freeze()  # what a real-time loop does after setup: long-lived objects leave the GC's scans
     tick_time = []
     dt = 0.01
     for k in range(warmup + ticks):

@@ -27,8 +27,8 @@ def _convert(value: Any, hint: Any, key: str) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(key, f"expected a number, got {value!r}")
-        if not math.isfinite(float(value)):
-            raise ConfigError(key, f"expected a finite number, got {value!r}")
+        if math.isnan(float(value)):
+            raise ConfigError(key, f"expected a number, got {value!r}")
         return float(value)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):

@@ -121,6 +121,7 @@ def test_trajectory_config_from_dict_names_bad_keys() -> None:
     cfg = TrajectoryConfig.from_dict({"kind": "waypoints", "waypoints": [[0, 0], [1, 0]], "speed": 0.1})
     assert cfg.waypoints == ((0.0, 0.0), (1.0, 0.0))
     assert cfg.build().sample(5.0).x == pytest.approx(0.5)
+    assert TrajectoryConfig.from_dict({"kind": "line", "length": float("inf")}).build().duration == math.inf
     with pytest.raises(ConfigError, match=r"TrajectoryConfig\.sped"):
         TrajectoryConfig.from_dict({"sped": 0.1})
     with pytest.raises(ConfigError, match=r"trajectory\.kind"):
