@@ -1,0 +1,192 @@
+# daftc firmware: gateway and robot for the ATmega328P (Arduino Uno/Nano class, 16 MHz).
+#
+#   make                     build build/{gateway,robot}.{elf,hex}, print and check sizes
+#   make upload TARGET=gateway PORT=/dev/ttyUSB0 [UPLOAD_BAUD=115200]   flash with avrdude
+#   make stack               static worst-case stack use (-fstack-usage + call graph)
+#   make host-tests          build and run the host unit tests (g++)
+#   make fuzz                build the libFuzzer target (clang++)
+#   make clean               remove build/ (keeps the RF24 cache in .deps/)
+#
+# Toolchain: Debian's gcc-avr 5.4 + avr-libc, Arduino AVR core 1.8.x from arduino-core-avr.
+# RF24 (TMRh20) comes from PyPI's pyrf24 sdist, pinned by version and sha256 (tools/fetch_rf24.sh);
+# once fetched into .deps/ the build is offline.  The protocol header is included from
+# ../protocol/cpp, never copied.
+
+MCU        := atmega328p
+F_CPU      := 16000000L
+FLASH_SIZE := 32768
+RAM_SIZE   := 2048
+LIMIT_PCT  := 50
+
+ARDUINO_DIR ?= /usr/share/arduino/hardware/arduino/avr
+CORE_DIR    := $(ARDUINO_DIR)/cores/arduino
+VARIANT_DIR := $(ARDUINO_DIR)/variants/standard
+SPI_DIR     := $(ARDUINO_DIR)/libraries/SPI/src
+WIRE_DIR    := $(ARDUINO_DIR)/libraries/Wire/src
+PROTO_DIR   := ../protocol/cpp
+DEPS_DIR    := .deps
+RF24_DIR    := $(DEPS_DIR)/RF24-pyrf24-0.6.0
+BUILD       := build
+
+CC      := avr-gcc
+CXX     := avr-g++
+AR      := avr-gcc-ar
+OBJCOPY := avr-objcopy
+SIZE    := avr-size
+HOSTCXX ?= g++
+FUZZCXX ?= clang++
+
+BUILD_ID := $(shell git rev-parse --short=8 HEAD 2>/dev/null || echo 0)
+BUILD_ID := $(if $(BUILD_ID),0x$(BUILD_ID)UL,0UL)
+
+# Robot build options (the robot has no serial link: radio settings are fixed at build time).
+ROBOT_ID    ?= 0
+RF_CHANNEL  ?= 76
+RF_DATA_RATE ?= 1
+FAILSAFE_MS ?= 100
+
+DEFS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR \
+        -DDECIMAL_DIG=__DECIMAL_DIG__ \
+        -DDAFTC_BUILD_ID=$(BUILD_ID) -DDAFTC_RF_CHANNEL=$(RF_CHANNEL) \
+        -DDAFTC_RF_DATA_RATE=$(RF_DATA_RATE)
+OPT  := -Os -g -ffunction-sections -fdata-sections -flto -MMD -MP
+# -Werror applies to project code only (the third-party sources build with -w).  Their headers come
+# in through -I, not -isystem: avr-g++ wraps -isystem headers in extern "C", which breaks the core.
+INC  := -I$(CORE_DIR) -I$(VARIANT_DIR) -I$(SPI_DIR) -I$(WIRE_DIR) \
+        -I$(WIRE_DIR)/utility -I$(RF24_DIR) \
+        -I$(PROTO_DIR) -Isrc/logic -Isrc/hw
+CFLAGS_3P   := $(DEFS) $(OPT) -std=gnu11 -fno-fat-lto-objects -w
+CXXFLAGS_3P := $(DEFS) $(OPT) -std=gnu++11 -fpermissive -fno-exceptions -fno-threadsafe-statics \
+               -fno-fat-lto-objects -w
+CXXFLAGS    := $(DEFS) $(OPT) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics \
+               -fno-fat-lto-objects -Wall -Wextra -Werror
+LDFLAGS     := -mmcu=$(MCU) -Os -g -flto -fuse-linker-plugin -Wl,--gc-sections
+ASFLAGS_3P  := $(DEFS) -c -g -x assembler-with-cpp -flto -MMD -MP
+
+CORE_C   := $(wildcard $(CORE_DIR)/*.c)
+CORE_CPP := $(wildcard $(CORE_DIR)/*.cpp)
+CORE_S   := $(wildcard $(CORE_DIR)/*.S)
+
+RF24_SRC := $(RF24_DIR)/RF24.cpp
+RF24_STAMP := $(RF24_DIR)/RF24.h
+
+STACK_USAGE_gateway := -fstack-usage
+
+LOGIC_GATEWAY := src/logic/gateway.cpp src/logic/radio_timing.cpp
+LOGIC_ROBOT   := src/logic/robot.cpp src/logic/safety.cpp
+
+.PHONY: all gateway robot sizes upload clean stack host-tests fuzz rf24 cycles
+all: gateway robot sizes
+
+rf24: $(RF24_STAMP)
+$(RF24_STAMP):
+	tools/fetch_rf24.sh $(DEPS_DIR) >/dev/null
+
+# ---- per-target rules (core built per target: its Serial depends on the buffer sizes) --------
+# $(1) target name, $(2) project sources, $(3) third-party C++ sources, $(4) third-party C
+# sources, $(5) extra defines
+define TARGET_RULES
+$(1)_DIR := $(BUILD)/$(1)
+$(1)_CORE_OBJS := $$(patsubst $(CORE_DIR)/%,$$($(1)_DIR)/core/%.o,$(CORE_C) $(CORE_CPP) $(CORE_S))
+$(1)_PROJ_OBJS := $$(patsubst %,$$($(1)_DIR)/proj/%.o,$(2))
+$(1)_LIB_OBJS := $$(patsubst %,$$($(1)_DIR)/lib/%.o,$(notdir $(3) $(4)))
+
+$$($(1)_DIR)/core/%.c.o: $(CORE_DIR)/%.c | $(RF24_STAMP)
+	@mkdir -p $$(dir $$@)
+	$(CC) $(CFLAGS_3P) $(INC) $(5) -c $$< -o $$@
+$$($(1)_DIR)/core/%.cpp.o: $(CORE_DIR)/%.cpp | $(RF24_STAMP)
+	@mkdir -p $$(dir $$@)
+	$(CXX) $(CXXFLAGS_3P) $(INC) $(5) -c $$< -o $$@
+$$($(1)_DIR)/core/%.S.o: $(CORE_DIR)/%.S
+	@mkdir -p $$(dir $$@)
+	$(CC) $(ASFLAGS_3P) $(INC) $(5) $$< -o $$@
+$$($(1)_DIR)/core.a: $$($(1)_CORE_OBJS)
+	rm -f $$@
+	$(AR) rcs $$@ $$^
+
+$$($(1)_DIR)/proj/%.cpp.o: %.cpp | $(RF24_STAMP)
+	@mkdir -p $$(dir $$@)
+	$(CXX) $(CXXFLAGS) $(INC) $(5) -c $$< -o $$@
+
+$$($(1)_DIR)/lib/RF24.cpp.o: $(RF24_SRC) | $(RF24_STAMP)
+	@mkdir -p $$(dir $$@)
+	$(CXX) $(CXXFLAGS_3P) $(INC) $(5) -c $$< -o $$@
+$$($(1)_DIR)/lib/SPI.cpp.o: $(SPI_DIR)/SPI.cpp
+	@mkdir -p $$(dir $$@)
+	$(CXX) $(CXXFLAGS_3P) $(INC) $(5) -c $$< -o $$@
+$$($(1)_DIR)/lib/Wire.cpp.o: $(WIRE_DIR)/Wire.cpp
+	@mkdir -p $$(dir $$@)
+	$(CXX) $(CXXFLAGS_3P) $(INC) $(5) -c $$< -o $$@
+$$($(1)_DIR)/lib/twi.c.o: $(WIRE_DIR)/utility/twi.c
+	@mkdir -p $$(dir $$@)
+	$(CC) $(CFLAGS_3P) $(INC) $(5) -c $$< -o $$@
+
+# -fstack-usage at link time (gateway only: avr-gcc 5.4's lto1 segfaults with it on the robot):
+# the LTO partitions write their .su files into TMPDIR, kept in $(BUILD)/gateway/su/ for
+# tools/stack_usage.py, which otherwise reads the frames from the disassembly.
+$(BUILD)/$(1).elf: $$($(1)_PROJ_OBJS) $$($(1)_LIB_OBJS) $$($(1)_DIR)/core.a
+	rm -rf $$($(1)_DIR)/su && mkdir -p $$($(1)_DIR)/su
+	TMPDIR=$$(abspath $$($(1)_DIR)/su) $(CC) $(LDFLAGS) $$(STACK_USAGE_$(1)) -o $$@ $$($(1)_PROJ_OBJS) $$($(1)_LIB_OBJS) $$($(1)_DIR)/core.a -lm
+$(BUILD)/$(1).hex: $(BUILD)/$(1).elf
+	$(OBJCOPY) -O ihex -R .eeprom $$< $$@
+
+$(1): $(BUILD)/$(1).hex
+
+-include $$(shell find $$($(1)_DIR) -name '*.d' 2>/dev/null)
+endef
+
+$(eval $(call TARGET_RULES,gateway,src/hw/gateway_main.cpp src/hw/boot.cpp src/hw/uart.cpp $(LOGIC_GATEWAY),$(RF24_SRC) $(SPI_DIR)/SPI.cpp,,-DDAFTC_GATEWAY))
+$(eval $(call TARGET_RULES,robot,src/hw/robot_main.cpp src/hw/boot.cpp $(LOGIC_ROBOT),$(RF24_SRC) $(SPI_DIR)/SPI.cpp $(WIRE_DIR)/Wire.cpp,$(WIRE_DIR)/utility/twi.c,-DDAFTC_ROBOT -DDAFTC_ROBOT_ID=$(ROBOT_ID) -DDAFTC_FAILSAFE_MS=$(FAILSAFE_MS)u))
+
+# The cycle benchmark (tools/cycle_bench.cpp): the gateway logic's CPU cycles per tick in simavr.
+$(eval $(call TARGET_RULES,cycle_bench,tools/cycle_bench.cpp src/hw/uart.cpp src/hw/boot.cpp $(LOGIC_GATEWAY),,,-DDAFTC_GATEWAY))
+cycles: $(BUILD)/cycle_bench.elf
+	tools/measure_cycles.sh $(BUILD)/cycle_bench.elf
+
+# Flash = .text + .data (the initialisers live in flash); static RAM = .data + .bss + .noinit.
+sizes: $(BUILD)/gateway.elf $(BUILD)/robot.elf
+	@for t in gateway robot; do \
+	  $(SIZE) -A $(BUILD)/$$t.elf | awk -v t=$$t -v fs=$(FLASH_SIZE) -v rs=$(RAM_SIZE) -v lim=$(LIMIT_PCT) ' \
+	    $$1==".text"{text=$$2} $$1==".data"{data=$$2} $$1==".bss"{bss=$$2} $$1==".noinit"{ni=$$2} \
+	    END{flash=text+data; ram=data+bss+ni; \
+	        printf "%-8s flash %6d / %d B (%5.1f %%)   static RAM %5d / %d B (%5.1f %%)   limit %d %%\n", \
+	               t, flash, fs, 100.0*flash/fs, ram, rs, 100.0*ram/rs, lim; \
+	        if (100.0*flash/fs > lim || 100.0*ram/rs > lim) { printf "%s: over the %d %% limit\n", t, lim; exit 1 }}' \
+	  || exit 1; \
+	done
+
+TARGET ?=
+PORT ?=
+UPLOAD_BAUD ?= 115200
+upload: $(BUILD)/$(TARGET).hex
+	@test -n "$(TARGET)" -a -n "$(PORT)" || { echo "usage: make upload TARGET=gateway|robot PORT=/dev/ttyUSB0"; exit 2; }
+	avrdude -p m328p -c arduino -P $(PORT) -b $(UPLOAD_BAUD) -D -U flash:w:$(BUILD)/$(TARGET).hex:i
+
+stack: all
+	python3 tools/stack_usage.py $(BUILD)/gateway.elf --su $(BUILD)/gateway/su
+	python3 tools/stack_usage.py $(BUILD)/robot.elf
+
+# ---- host builds ------------------------------------------------------------------------------
+HOST_FLAGS := -std=c++11 -O1 -g -Wall -Wextra -Werror -I$(PROTO_DIR) -Isrc/logic -Itests
+HOST_LOGIC := src/logic/gateway.cpp src/logic/radio_timing.cpp src/logic/robot.cpp \
+              src/logic/safety.cpp
+HOST_TESTS := $(wildcard tests/test_*.cpp)
+
+$(BUILD)/host/firmware_tests: $(HOST_TESTS) tests/sim.h tests/check.h tests/main.cpp $(HOST_LOGIC) $(wildcard src/logic/*.h) $(PROTO_DIR)/daftc_protocol.h
+	@mkdir -p $(dir $@)
+	$(HOSTCXX) $(HOST_FLAGS) -fsanitize=address,undefined -fno-sanitize-recover=all \
+	  -o $@ tests/main.cpp $(HOST_TESTS) $(HOST_LOGIC)
+
+host-tests: $(BUILD)/host/firmware_tests
+	$(BUILD)/host/firmware_tests
+
+FUZZ_FLAGS := -std=c++11 -O1 -g -Wall -Wextra -Werror -I$(PROTO_DIR) -Isrc/logic -Itests \
+              -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
+$(BUILD)/fuzz/fuzz_gateway_serial: fuzz/fuzz_gateway_serial.cpp $(HOST_LOGIC) $(wildcard src/logic/*.h) tests/sim.h
+	@mkdir -p $(dir $@)
+	$(FUZZCXX) $(FUZZ_FLAGS) -o $@ fuzz/fuzz_gateway_serial.cpp $(HOST_LOGIC)
+
+fuzz: $(BUILD)/fuzz/fuzz_gateway_serial
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,224 @@
+// robot_main.cpp: the robot's Arduino entry points and its thin hardware layer: TB6612FNG motors
+// on Timer0 PWM, quadrature encoders on INT0/INT1, MPU-6050 over Wire, battery on ADC7, RF24 as a
+// receiver with ACK payloads.  All the logic is in src/logic/robot.cpp and safety.cpp.
+#include <Arduino.h>
+#include <RF24.h>
+#include <Wire.h>
+#include <avr/eeprom.h>
+#include <avr/interrupt.h>
+
+#include "boot.h"
+#include "fw_config.h"
+#include "pins.h"
+#include "robot.h"
+#include "robot_io.h"
+
+using daftc::fw::MotorDrive;
+using daftc::fw::Robot;
+using daftc::fw::Sensors;
+
+namespace {
+
+RF24 g_radio(PIN_RADIO_CE, PIN_RADIO_CSN);
+Robot g_robot;
+Sensors g_sensors;
+volatile int16_t g_enc_left;
+volatile int16_t g_enc_right;
+bool g_radio_up;
+bool g_imu_up;
+uint32_t g_last_imu_ms;
+uint32_t g_last_radio_try_ms;
+
+// ---- encoders: every edge of channel A; PD2/PD4 left, PD3/PD7 right --------------------------
+}  // namespace
+
+ISR(INT0_vect) {
+    const uint8_t d = PIND;
+    g_enc_left = static_cast<int16_t>(
+        g_enc_left + daftc::fw::quadrature_step((d & _BV(PD2)) != 0u, (d & _BV(PD4)) != 0u, false));
+}
+
+ISR(INT1_vect) {
+    const uint8_t d = PIND;
+    g_enc_right = static_cast<int16_t>(
+        g_enc_right + daftc::fw::quadrature_step((d & _BV(PD3)) != 0u, (d & _BV(PD7)) != 0u, true));
+}
+
+namespace {
+
+void encoders_begin() {
+    pinMode(PIN_ENC_LEFT_A, INPUT_PULLUP);
+    pinMode(PIN_ENC_LEFT_B, INPUT_PULLUP);
+    pinMode(PIN_ENC_RIGHT_A, INPUT_PULLUP);
+    pinMode(PIN_ENC_RIGHT_B, INPUT_PULLUP);
+    EICRA = _BV(ISC00) | _BV(ISC10);  // any logical change
+    EIFR = _BV(INTF0) | _BV(INTF1);
+    EIMSK = _BV(INT0) | _BV(INT1);
+}
+
+void encoders_read(int16_t* left, int16_t* right) {
+    const uint8_t sreg = SREG;
+    cli();
+    *left = g_enc_left;
+    *right = g_enc_right;
+    SREG = sreg;
+}
+
+// ---- motors -----------------------------------------------------------------------------------
+void motor_channel(uint8_t pwm_pin, uint8_t in1_pin, uint8_t in2_pin, int16_t duty) {
+    const MotorDrive d = daftc::fw::motor_drive(duty);
+    digitalWrite(in1_pin, d.in1 ? HIGH : LOW);
+    digitalWrite(in2_pin, d.in2 ? HIGH : LOW);
+    analogWrite(pwm_pin, d.pwm);  // Timer0 fast PWM; 0 and 255 become plain digital levels
+}
+
+void motors_apply(bool enabled, int16_t left, int16_t right) {
+    if (!enabled) {
+        left = 0;
+        right = 0;
+    }
+    motor_channel(PIN_MOTOR_LEFT_PWM, PIN_MOTOR_LEFT_IN1, PIN_MOTOR_LEFT_IN2, left);
+    motor_channel(PIN_MOTOR_RIGHT_PWM, PIN_MOTOR_RIGHT_IN1, PIN_MOTOR_RIGHT_IN2, right);
+    digitalWrite(PIN_MOTOR_STBY, enabled ? HIGH : LOW);
+}
+
+// ---- MPU-6050 -----------------------------------------------------------------------------------
+bool imu_write(uint8_t reg, uint8_t value) {
+    Wire.beginTransmission(MPU6050_ADDRESS);
+    if (Wire.write(reg) != 1u || Wire.write(value) != 1u) return false;
+    return Wire.endTransmission() == 0u;
+}
+
+bool imu_begin() {
+    Wire.begin();
+    Wire.setClock(400000UL);
+    return imu_write(0x6B, 0x00)      // PWR_MGMT_1: wake, internal clock
+           && imu_write(0x1A, 0x03)   // CONFIG: DLPF 44 Hz
+           && imu_write(0x1B, 0x00)   // GYRO_CONFIG: +-250 deg/s
+           && imu_write(0x1C, 0x00);  // ACCEL_CONFIG: +-2 g
+}
+
+bool imu_read(Sensors* s) {
+    Wire.beginTransmission(MPU6050_ADDRESS);
+    if (Wire.write(static_cast<uint8_t>(0x3B)) != 1u) return false;  // ACCEL_XOUT_H
+    if (Wire.endTransmission(false) != 0u) return false;
+    const uint8_t want = 14u;
+    if (Wire.requestFrom(static_cast<uint8_t>(MPU6050_ADDRESS), want) != want) return false;
+    uint8_t b[14];
+    for (uint8_t i = 0; i < want; ++i) {
+        const int v = Wire.read();
+        if (v < 0) return false;
+        b[i] = static_cast<uint8_t>(v);
+    }
+    for (uint8_t i = 0; i < 3u; ++i) {
+        s->accel[i] = static_cast<int16_t>((static_cast<uint16_t>(b[2 * i]) << 8) | b[2 * i + 1]);
+        s->gyro[i] =
+            static_cast<int16_t>((static_cast<uint16_t>(b[8 + 2 * i]) << 8) | b[9 + 2 * i]);
+    }
+    return true;
+}
+
+// ---- radio ------------------------------------------------------------------------------------
+rf24_datarate_e rf24_rate(uint8_t data_rate) {
+    switch (data_rate) {
+        case daftc::DATA_RATE_RATE_1MBPS: return RF24_1MBPS;
+        case daftc::DATA_RATE_RATE_250KBPS: return RF24_250KBPS;
+        default: return RF24_2MBPS;
+    }
+}
+
+void preload_ack(uint32_t now_ms) {
+    uint8_t ack[daftc::RADIO_MAX_PAYLOAD];
+    const uint8_t len = g_robot.build_ack(g_sensors, now_ms, ack, sizeof ack);
+    if (len == 0u) return;
+    g_radio.flush_tx();  // keep exactly one, fresh, ACK payload queued
+    if (!g_radio.writeAckPayload(1, ack, len)) g_radio.flush_tx();
+}
+
+bool radio_begin(uint32_t now_ms) {
+    if (!g_radio.begin() || !g_radio.isChipConnected()) return false;
+    const uint8_t address[5] = {DAFTC_ADDRESS_BASE0, DAFTC_ADDRESS_BASE1, DAFTC_ADDRESS_BASE2,
+                                DAFTC_ADDRESS_BASE3, g_robot.robot_id()};
+    g_radio.setAddressWidth(5);
+    g_radio.setChannel(DAFTC_RF_CHANNEL);
+    if (!g_radio.setDataRate(rf24_rate(DAFTC_RF_DATA_RATE))) return false;
+    g_radio.setCRCLength(RF24_CRC_16);
+    g_radio.setAutoAck(true);
+    g_radio.enableDynamicPayloads();
+    g_radio.enableAckPayload();
+    g_radio.openReadingPipe(1, address);
+    g_radio.startListening();
+    preload_ack(now_ms);  // READY
+    return true;
+}
+
+void radio_poll(uint32_t now_ms) {
+    uint8_t pipe = 0u;
+    while (g_radio.available(&pipe)) {
+        const uint8_t n = g_radio.getDynamicPayloadSize();  // 0 (and flushed) if corrupt
+        if (n == 0u) continue;
+        uint8_t body[daftc::RADIO_MAX_PAYLOAD];
+        g_radio.read(body, n);
+        g_robot.on_radio(body, n, now_ms);
+        encoders_read(&g_sensors.encoder_left, &g_sensors.encoder_right);
+        preload_ack(now_ms);
+    }
+}
+
+uint8_t robot_id_from_eeprom() {
+    const uint8_t id = eeprom_read_byte(reinterpret_cast<const uint8_t*>(0));
+    return id <= 31u ? id : static_cast<uint8_t>(DAFTC_ROBOT_ID);
+}
+
+}  // namespace
+
+void setup() {
+    // boot.cpp has already driven the motor pins low; set them up as the core expects.
+    pinMode(PIN_MOTOR_STBY, OUTPUT);
+    pinMode(PIN_MOTOR_LEFT_IN1, OUTPUT);
+    pinMode(PIN_MOTOR_LEFT_IN2, OUTPUT);
+    pinMode(PIN_MOTOR_RIGHT_IN1, OUTPUT);
+    pinMode(PIN_MOTOR_RIGHT_IN2, OUTPUT);
+    pinMode(PIN_MOTOR_LEFT_PWM, OUTPUT);
+    pinMode(PIN_MOTOR_RIGHT_PWM, OUTPUT);
+    motors_apply(false, 0, 0);
+    encoders_begin();
+    g_imu_up = imu_begin();
+    uint16_t caps = daftc::CAPABILITIES_MOTORS | daftc::CAPABILITIES_ENCODERS;
+    if (g_imu_up) caps |= daftc::CAPABILITIES_IMU;
+    caps |= daftc::CAPABILITIES_RADIO;
+    g_robot.init(robot_id_from_eeprom(), daftc::fw::boot_reset_status(), DAFTC_FAILSAFE_MS, caps);
+    g_sensors = Sensors();
+    g_sensors.imu_ok = g_imu_up;
+    const uint32_t now = millis();
+    g_radio_up = radio_begin(now);
+    g_last_radio_try_ms = now;
+    g_last_imu_ms = now;
+    daftc::fw::watchdog_start();
+}
+
+void loop() {
+    if (!daftc::fw::stack_canary_ok()) {
+        motors_apply(false, 0, 0);
+        for (;;) {
+        }  // the stack reached static RAM: motors off, let the watchdog reset the board
+    }
+    daftc::fw::watchdog_kick();
+    const uint32_t now = millis();
+    if (g_radio_up) {
+        radio_poll(now);
+    } else if (now - g_last_radio_try_ms >= 500u) {
+        g_last_radio_try_ms = now;
+        g_radio_up = radio_begin(now);
+    }
+    g_robot.update(now);
+    const daftc::fw::Safety& s = g_robot.safety();
+    motors_apply(s.motors_enabled(), s.duty_left(), s.duty_right());
+    if (now - g_last_imu_ms >= DAFTC_IMU_PERIOD_MS) {
+        g_last_imu_ms = now;
+        g_sensors.imu_ok = g_imu_up && imu_read(&g_sensors);
+        g_sensors.battery = daftc::fw::battery_code(static_cast<uint16_t>(analogRead(PIN_BATTERY)),
+                                                    BATTERY_DIVIDER);
+        encoders_read(&g_sensors.encoder_left, &g_sensors.encoder_right);
+    }
+}

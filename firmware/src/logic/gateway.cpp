@@ -1,0 +1,491 @@
+// gateway.cpp: see gateway.h.
+#include "gateway.h"
+
+#include "radio_timing.h"
+
+namespace daftc {
+namespace fw {
+
+static uint8_t popcount32(uint32_t v) {
+    uint8_t n = 0u;
+    while (v != 0u) {
+        v &= v - 1u;
+        ++n;
+    }
+    return n;
+}
+
+static void copy(uint8_t* dst, const uint8_t* src, uint8_t n) {
+    for (uint8_t i = 0; i < n; ++i) dst[i] = src[i];
+}
+
+void Gateway::begin() {
+    frame_decoder_init(&dec_);
+    counters_ = GatewayCounters();
+    n_ = 0u;
+    rr_ = 0u;
+    stats_rr_ = 0u;
+    estop_reason_ = 0u;
+    configured_ = false;
+    config_pending_ = false;
+    pending_cfg_ = nullptr;
+    estop_now_ = false;
+    ready_pending_ = false;
+    Config c;
+    c.channel = DAFTC_RF_CHANNEL;
+    c.data_rate = DAFTC_RF_DATA_RATE;
+    c.tick_us = DAFTC_TICK_US;
+    c.retries = DAFTC_RF_RETRIES;
+    c.retry_delay = DAFTC_RF_RETRY_DELAY;
+    c.robot_mask = 0u;
+    c.address_base[0] = DAFTC_ADDRESS_BASE0;
+    c.address_base[1] = DAFTC_ADDRESS_BASE1;
+    c.address_base[2] = DAFTC_ADDRESS_BASE2;
+    c.address_base[3] = DAFTC_ADDRESS_BASE3;
+    apply_config(c, false);
+    configured_ = false;
+    next_tick_us_ = clock_.micros();
+    send_ready();
+}
+
+void Gateway::poll() {
+    if (config_pending_) {
+        Config c;
+        const Status st = config_decode(pending_cfg_, CONFIG_PAYLOAD_SIZE, &c);
+        config_pending_ = false;  // the decoder may run again: pending_cfg_ is dead from here
+        if (st == STATUS_OK) apply_config(c, true);
+    }
+    drain_serial();
+    if (ready_pending_) send_ready();
+    const uint32_t now = clock_.micros();
+    if (estop_now_) {
+        run_tick(now);  // an extra tick, the regular schedule is unchanged
+        return;
+    }
+    if (static_cast<int32_t>(now - next_tick_us_) >= 0) {
+        if (static_cast<uint32_t>(now - next_tick_us_) >= tick_us_) {
+            ++counters_.tick_overruns;  // a whole period late: restart the schedule from now
+            next_tick_us_ = now;
+        }
+        next_tick_us_ += tick_us_;
+        run_tick(now);
+    }
+}
+
+// ---- serial ---------------------------------------------------------------------------------
+
+void Gateway::drain_serial() {
+    const uint16_t lost = serial_.take_overruns();
+    counters_.overruns = static_cast<uint16_t>(counters_.overruns + lost);
+    // A waiting CONFIG stops the reading: the frames after it must see the new team, and its
+    // payload stays in the decoder's buffer (valid until the next push) until poll() applies it.
+    while (!config_pending_) {
+        const int16_t b = serial_.read();
+        if (b < 0) break;
+        uint8_t id = 0u;
+        const uint8_t* payload = nullptr;
+        size_t len = 0u;
+        const Status st =
+            frame_decoder_push(&dec_, static_cast<uint8_t>(b), &id, &payload, &len);
+        if (st == STATUS_OK) {
+            handle_frame(id, payload, len);
+        } else if (st == STATUS_ERR_VERSION) {
+            ready_pending_ = true;  // READY's frozen prefix names our version to the sender
+        }
+        // every other status is NEED_MORE or an error the decoder has already counted
+    }
+}
+
+void Gateway::handle_frame(uint8_t msg_id, const uint8_t* payload, size_t len) {
+    switch (msg_id) {
+        case MSG_HELLO: {
+            Hello h;
+            if (hello_decode(payload, len, &h) != STATUS_OK) {
+                ++counters_.range_errors;
+                send_error(ERROR_CODE_OUT_OF_RANGE, msg_id, 0u, 0u);
+                return;
+            }
+            ready_pending_ = true;
+            return;
+        }
+        case MSG_COMMAND: handle_command(payload, len); return;
+        case MSG_ESTOP: handle_estop(payload, len); return;
+        case MSG_CONFIG: handle_config(payload, len); return;
+        case MSG_ROBOT_ADDRESS: handle_robot_address(payload, len); return;
+        default:
+            // READY, TELEMETRY, POSE, LINK_STATS, ERROR travel gateway -> host only
+            ++counters_.wrong_direction;
+            send_error(ERROR_CODE_UNKNOWN_MESSAGE, msg_id, 0u, 0u);
+            return;
+    }
+}
+
+void Gateway::handle_command(const uint8_t* payload, size_t len) {
+    Command c;
+    if (command_decode(payload, len, &c) != STATUS_OK) {
+        ++counters_.range_errors;
+        send_error(ERROR_CODE_OUT_OF_RANGE, MSG_COMMAND, 0u, 0u);
+        return;
+    }
+    Slot* s = find_slot(c.robot);
+    if (s == nullptr) {
+        send_error(configured_ ? ERROR_CODE_UNKNOWN_ROBOT : ERROR_CODE_NOT_CONFIGURED,
+                   MSG_COMMAND, c.seq, c.robot);
+        return;
+    }
+    s->cmd.seq = c.seq;
+    s->cmd.duty_left = c.duty_left;
+    s->cmd.duty_right = c.duty_right;
+    s->cmd.flags = c.flags;
+    s->cmd.expiry_ms = c.expiry_ms;
+    s->received_ms = static_cast<uint16_t>(clock_.millis());
+    s->state = static_cast<uint8_t>(s->state | SLOT_HELD);
+}
+
+void Gateway::handle_estop(const uint8_t* payload, size_t len) {
+    Estop e;
+    if (estop_decode(payload, len, &e) != STATUS_OK) {
+        e.reason = 0u;  // cannot happen (no range on reason); stop anyway
+    }
+    estop_reason_ = e.reason;
+    for (uint8_t i = 0; i < n_; ++i) {
+        slots_[i].state =
+            static_cast<uint8_t>((slots_[i].state & ~SLOT_HELD) | SLOT_ESTOP_PENDING);
+    }
+    estop_now_ = true;
+}
+
+void Gateway::handle_config(const uint8_t* payload, size_t len) {
+    Config c;
+    if (config_decode(payload, len, &c) != STATUS_OK) {
+        ++counters_.range_errors;
+        send_error(ERROR_CODE_OUT_OF_RANGE, MSG_CONFIG, 0u, 0u);
+        return;
+    }
+    const uint8_t n = popcount32(c.robot_mask);
+    if (n > GATEWAY_MAX_ROBOTS) {
+        send_error(ERROR_CODE_OUT_OF_RANGE, MSG_CONFIG, 0u, n);
+        return;
+    }
+    pending_cfg_ = payload;  // points into dec_.buf; no byte is pushed until it is applied
+    config_pending_ = true;  // applied by poll() between ticks
+}
+
+void Gateway::handle_robot_address(const uint8_t* payload, size_t len) {
+    RobotAddress a;
+    if (robot_address_decode(payload, len, &a) != STATUS_OK) {
+        ++counters_.range_errors;
+        send_error(ERROR_CODE_OUT_OF_RANGE, MSG_ROBOT_ADDRESS, 0u, 0u);
+        return;
+    }
+    Slot* s = find_slot(a.robot);
+    if (s == nullptr) {
+        send_error(configured_ ? ERROR_CODE_UNKNOWN_ROBOT : ERROR_CODE_NOT_CONFIGURED,
+                   MSG_ROBOT_ADDRESS, 0u, a.robot);
+        return;
+    }
+    copy(s->address, a.address, 5u);
+    s->state = static_cast<uint8_t>(s->state | SLOT_ADDRESS_SET);
+    send_error(ERROR_CODE_OK, MSG_ROBOT_ADDRESS, 0u, a.robot);
+}
+
+// ---- team and radio settings --------------------------------------------------------------------
+
+void Gateway::apply_config(const Config& c, bool answer) {
+    // Robots that stay in the team keep their counters and address override.  Both tables are
+    // sorted by robot address, so this is done in place (no second table on the stack): first
+    // drop the robots that left, then merge the new ones in from the back.
+    uint8_t kept = 0u;
+    for (uint8_t i = 0; i < n_; ++i) {
+        if ((c.robot_mask & (static_cast<uint32_t>(1u) << slots_[i].robot)) != 0u) {
+            if (kept != i) slots_[kept] = slots_[i];
+            ++kept;
+        }
+    }
+    uint8_t n = popcount32(c.robot_mask);
+    if (n > GATEWAY_MAX_ROBOTS) n = GATEWAY_MAX_ROBOTS;  // handle_config refuses such a CONFIG
+    int16_t j = static_cast<int16_t>(kept) - 1;
+    int16_t p = static_cast<int16_t>(n) - 1;
+    for (int16_t robot = 31; robot >= 0 && p >= 0; --robot) {
+        if ((c.robot_mask & (static_cast<uint32_t>(1u) << robot)) == 0u) continue;
+        Slot& s = slots_[p];
+        if (j >= 0 && slots_[j].robot == robot) {
+            if (p != j) s = slots_[j];
+            --j;
+        } else {
+            s = Slot();
+            s.robot = static_cast<uint8_t>(robot);
+        }
+        if ((s.state & SLOT_ADDRESS_SET) == 0u) {  // derived from the base
+            copy(s.address, c.address_base, 4u);
+            s.address[4] = s.robot;
+        }
+        --p;
+    }
+    n_ = n;
+    rr_ = 0u;
+    stats_rr_ = 0u;
+    tick_us_ = c.tick_us;
+    const uint8_t ack_len = static_cast<uint8_t>(TELEMETRY_RADIO_BODY_SIZE);
+    const uint8_t tx_len = static_cast<uint8_t>(COMMAND_RADIO_BODY_SIZE);
+    const uint8_t min_ard = radio_min_retry_delay(c.data_rate, ack_len);
+    retry_delay_eff_ = c.retry_delay < min_ard ? min_ard : c.retry_delay;
+    const uint32_t cpu = GATEWAY_TICK_RESERVE_US + GATEWAY_CPU_PER_ROBOT_US * n_;
+    const uint32_t budget = tick_us_ > cpu ? tick_us_ - cpu : 0u;
+    retries_eff_ = radio_clamp_retries(c.data_rate, retry_delay_eff_, c.retries, n_, tx_len,
+                                       ack_len, budget);
+    worst_us_ = radio_worst_us(c.data_rate, retry_delay_eff_, retries_eff_, tx_len, ack_len);
+    RadioSettings rs;
+    rs.channel = c.channel;
+    rs.data_rate = c.data_rate;
+    rs.retries = retries_eff_;
+    rs.retry_delay = retry_delay_eff_;
+    radio_ok_ = radio_.configure(rs);
+    configured_ = true;
+    next_tick_us_ = clock_.micros();
+    if (answer) {
+        send_error(ERROR_CODE_OK, MSG_CONFIG, 0u,
+                   static_cast<uint16_t>(retries_eff_ | (retry_delay_eff_ << 8)));
+    }
+}
+
+Slot* Gateway::find_slot(uint8_t robot) {
+    for (uint8_t i = 0; i < n_; ++i) {
+        if (slots_[i].robot == robot) return &slots_[i];
+    }
+    return nullptr;
+}
+
+const Slot* Gateway::slot_for_robot(uint8_t robot) const {
+    for (uint8_t i = 0; i < n_; ++i) {
+        if (slots_[i].robot == robot) return &slots_[i];
+    }
+    return nullptr;
+}
+
+// ---- radio schedule -------------------------------------------------------------------------
+
+bool Gateway::build_body(Slot& s, uint32_t now_ms, uint8_t* body, uint8_t* len, bool* is_estop) {
+    size_t written = 0u;
+    if ((s.state & SLOT_ESTOP_PENDING) != 0u) {
+        Estop e;
+        e.reason = estop_reason_;
+        *is_estop = true;
+        if (estop_radio_encode(e, body, RADIO_MAX_BODY, &written) != STATUS_OK) return false;
+        *len = static_cast<uint8_t>(written);
+        return true;
+    }
+    *is_estop = false;
+    if ((s.state & SLOT_HELD) == 0u) return false;
+    const uint16_t age = static_cast<uint16_t>(static_cast<uint16_t>(now_ms) - s.received_ms);
+    if (age >= s.cmd.expiry_ms) {  // never send a command past its expiry
+        s.state = static_cast<uint8_t>(s.state & ~SLOT_HELD);
+        ++counters_.expired;
+        return false;
+    }
+    Command c;
+    c.robot = s.robot;
+    c.seq = s.cmd.seq;
+    c.duty_left = s.cmd.duty_left;
+    c.duty_right = s.cmd.duty_right;
+    c.flags = s.cmd.flags;
+    c.expiry_ms = static_cast<uint16_t>(s.cmd.expiry_ms - age);  // what remains, >= 1
+    if (command_radio_encode(c, body, RADIO_MAX_BODY, &written) != STATUS_OK) return false;
+    *len = static_cast<uint8_t>(written);
+    return true;
+}
+
+void Gateway::tick_idle(void* ctx) {
+    TickIdle* t = static_cast<TickIdle*>(ctx);
+    t->gateway->flush_pending(t);
+    t->gateway->drain_serial();
+}
+
+void Gateway::flush_pending(TickIdle* t) {
+    if (t->slot == nullptr) return;
+    Slot* s = t->slot;
+    t->slot = nullptr;
+    handle_ack(*s, t->result->ack, t->result->ack_len);
+}
+
+void Gateway::run_tick(uint32_t start_us) {
+    estop_now_ = false;
+    ++counters_.ticks;
+    const uint8_t n = n_;
+    const uint8_t first = rr_;
+    rr_ = static_cast<uint8_t>(n == 0u ? 0u : (first + 1u >= n ? 0u : first + 1u));
+    // The ACK payload of transaction k is relayed while transaction k + 1 is on the air (from
+    // the radio's idle calls), so its encoding overlaps the radio's waiting.
+    RadioResult results[2];
+    uint8_t cur = 0u;
+    TickIdle pending;
+    pending.gateway = this;
+    pending.slot = nullptr;
+    pending.result = nullptr;
+    IdleHook idle;
+    idle.fn = &Gateway::tick_idle;
+    idle.ctx = &pending;
+    uint8_t started = 0u;
+    for (uint8_t k = 0; k < n && !config_pending_; ++k) {
+        uint8_t i = static_cast<uint8_t>(first + k);
+        if (i >= n) i = static_cast<uint8_t>(i - n);
+        Slot& s = slots_[i];
+        uint8_t body[RADIO_MAX_BODY];
+        uint8_t len = 0u;
+        bool is_estop = false;
+        if (!build_body(s, clock_.millis(), body, &len, &is_estop)) continue;
+        // Start only what ends, even in the worst case, within the tick (the first always).
+        const uint32_t elapsed = clock_.micros() - start_us;
+        if (started > 0u && elapsed + worst_us_ > tick_us_) {
+            ++counters_.deferred;
+            continue;
+        }
+        ++started;
+        RadioResult& r = results[cur];
+        r.acked = false;
+        r.timed_out = false;
+        r.arc = 0u;
+        r.rpd = 0u;
+        r.ack_len = 0u;
+        radio_.transact(s.address, body, len, worst_us_ + GATEWAY_RADIO_MARGIN_US, &idle, &r);
+        flush_pending(&pending);  // if the radio never called idle
+        account(s, r, is_estop);
+        if (r.acked && r.ack_len > 0u) {
+            pending.slot = &s;
+            pending.result = &r;
+            cur ^= 1u;
+        }
+        drain_serial();
+    }
+    flush_pending(&pending);
+    send_link_stats();
+}
+
+void Gateway::account(Slot& s, const RadioResult& r, bool is_estop) {
+    ++s.sent;
+    s.state = static_cast<uint8_t>(r.rpd != 0u ? (s.state | SLOT_SIGNAL_OK)
+                                               : (s.state & ~SLOT_SIGNAL_OK));
+    if (r.acked) {
+        ++s.acked;
+        s.retries += r.arc;
+        if (is_estop) s.state = static_cast<uint8_t>(s.state & ~SLOT_ESTOP_PENDING);
+    } else {
+        ++s.lost;
+        s.retries += r.timed_out ? 0u : retries_eff_;
+    }
+}
+
+void Gateway::handle_ack(Slot& s, const uint8_t* ack, uint8_t len) {
+    uint8_t id = 0u;
+    if (radio_body_check(ack, len, &id) != STATUS_OK) {
+        ++counters_.ack_errors;
+        return;
+    }
+    if (id == MSG_TELEMETRY) {
+        Telemetry t;
+        if (telemetry_radio_decode(ack, len, &t) != STATUS_OK) {
+            ++counters_.ack_errors;
+            return;
+        }
+        t.robot = s.robot;
+        uint8_t payload[TELEMETRY_PAYLOAD_SIZE];
+        size_t written = 0u;
+        if (telemetry_encode(t, payload, sizeof payload, &written) != STATUS_OK) {
+            ++counters_.ack_errors;
+            return;
+        }
+        send_frame(MSG_TELEMETRY, payload, written);
+        ++counters_.telemetry;
+    } else if (id == MSG_READY) {
+        Ready r;
+        if (ready_radio_decode(ack, len, &r) != STATUS_OK) {
+            ++counters_.ack_errors;
+            return;
+        }
+        s.state = static_cast<uint8_t>(s.state | SLOT_READY_SEEN);
+        if (r.protocol_version != PROTOCOL_VERSION) {
+            send_error(ERROR_CODE_VERSION_MISMATCH, MSG_READY, 0u, s.robot);
+        } else if (r.schema_hash != SCHEMA_HASH) {
+            send_error(ERROR_CODE_SCHEMA_MISMATCH, MSG_READY, 0u, s.robot);
+        }
+    } else {
+        ++counters_.ack_errors;  // COMMAND/ESTOP never travel robot -> gateway
+    }
+}
+
+// ---- sending ------------------------------------------------------------------------------------
+
+void Gateway::send_frame(uint8_t msg_id, const uint8_t* payload, size_t len) {
+    uint8_t out[MAX_ENCODED_FRAME];
+    size_t written = 0u;
+    if (frame_encode(msg_id, payload, len, out, sizeof out, &written) != STATUS_OK) {
+        ++counters_.tx_dropped;
+        return;
+    }
+    if (serial_.write(out, written) != written) ++counters_.tx_dropped;
+}
+
+void Gateway::send_ready() {
+    ready_pending_ = false;
+    Ready r;
+    r.protocol_version = PROTOCOL_VERSION;
+    r.schema_hash = SCHEMA_HASH;
+    r.build_id = DAFTC_BUILD_ID;
+    r.role = ROLE_GATEWAY;
+    r.capabilities = radio_ok_ ? CAPABILITIES_RADIO : 0u;
+    r.max_robots = GATEWAY_MAX_ROBOTS;
+    uint8_t payload[READY_PAYLOAD_SIZE];
+    size_t written = 0u;
+    if (ready_encode(r, payload, sizeof payload, &written) != STATUS_OK) {
+        ++counters_.tx_dropped;
+        return;
+    }
+    send_frame(MSG_READY, payload, written);
+}
+
+void Gateway::send_error(uint8_t code, uint8_t ref_id, uint16_t ref_seq, uint16_t detail) {
+    Error e;
+    e.code = code;
+    e.ref_id = ref_id;
+    e.ref_seq = ref_seq;
+    e.detail = detail;
+    uint8_t payload[ERROR_PAYLOAD_SIZE];
+    size_t written = 0u;
+    if (error_encode(e, payload, sizeof payload, &written) != STATUS_OK) {
+        ++counters_.tx_dropped;
+        return;
+    }
+    send_frame(MSG_ERROR, payload, written);
+}
+
+void Gateway::send_link_stats() {
+    if (n_ == 0u) return;
+    if (stats_rr_ >= n_) stats_rr_ = 0u;
+    const Slot& s = slots_[stats_rr_];
+    stats_rr_ = static_cast<uint8_t>(stats_rr_ + 1u >= n_ ? 0u : stats_rr_ + 1u);
+    const DecoderCounters& d = dec_.counters;
+    LinkStats m;
+    m.robot = s.robot;
+    m.sent = s.sent;
+    m.acked = s.acked;
+    m.retries = s.retries;
+    m.lost = s.lost;
+    m.signal_ok = (s.state & SLOT_SIGNAL_OK) != 0u ? 1u : 0u;
+    m.serial_crc_errors = d.crc;
+    m.serial_framing_errors = static_cast<uint16_t>(d.cobs + d.oversize + d.truncated +
+                                                    d.bad_length + counters_.range_errors);
+    m.serial_unknown =
+        static_cast<uint16_t>(d.unknown_id + d.version + counters_.wrong_direction);
+    m.serial_overruns = counters_.overruns;
+    m.uptime_ms = clock_.millis();
+    uint8_t payload[LINK_STATS_PAYLOAD_SIZE];
+    size_t written = 0u;
+    if (link_stats_encode(m, payload, sizeof payload, &written) != STATUS_OK) {
+        ++counters_.tx_dropped;
+        return;
+    }
+    send_frame(MSG_LINK_STATS, payload, written);
+}
+
+}  // namespace fw
+}  // namespace daftc

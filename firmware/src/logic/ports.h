@@ -1,0 +1,73 @@
+// ports.h: the few interfaces between the host-testable logic and the hardware layer.
+//
+// The firmware implements them over Arduino's Serial, TMRh20's RF24 and millis()/micros()
+// (src/hw/); the host tests implement them over simulated time (firmware/tests/).  No heap: every
+// implementation is a static object.
+#ifndef DAFTC_FW_PORTS_H
+#define DAFTC_FW_PORTS_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "daftc_protocol.h"
+
+namespace daftc {
+namespace fw {
+
+class Clock {
+public:
+    virtual uint32_t micros() = 0;  // wraps every 2^32 us
+    virtual uint32_t millis() = 0;  // wraps every 2^32 ms
+protected:
+    ~Clock() {}
+};
+
+class SerialPort {
+public:
+    virtual int16_t read() = 0;  // next received byte, or -1 when none is waiting
+    virtual size_t write(const uint8_t* data, size_t len) = 0;  // bytes accepted
+    // Receive bytes dropped because the receive buffer was full since the last call.
+    virtual uint16_t take_overruns() = 0;
+protected:
+    ~SerialPort() {}
+};
+
+// Called by a radio port while it waits for the air (so the gateway can drain the serial line).
+struct IdleHook {
+    void (*fn)(void* ctx);
+    void* ctx;
+    void operator()() const { fn(ctx); }
+};
+
+struct RadioSettings {
+    uint8_t channel;      // 0..125
+    uint8_t data_rate;    // DATA_RATE_*
+    uint8_t retries;      // ARC 0..15
+    uint8_t retry_delay;  // ARD 0..15, (n + 1) * 250 us
+};
+
+struct RadioResult {
+    bool acked;        // the robot acknowledged
+    bool timed_out;    // neither TX_DS nor MAX_RT within the timeout (radio broken or absent)
+    uint8_t arc;       // retransmissions used (ARC_CNT)
+    uint8_t rpd;       // received power detector, 0 or 1
+    uint8_t ack_len;   // bytes of ACK payload in ack (0: none)
+    uint8_t ack[RADIO_MAX_PAYLOAD];
+};
+
+class RadioPort {
+public:
+    // false when the radio does not answer (absent or broken).
+    virtual bool configure(const RadioSettings& s) = 0;
+    // One bounded transaction to `address` (5 bytes, as written to TX_ADDR).  Must return within
+    // about timeout_us; may call (*idle)() (if idle is not null) while it waits.
+    virtual void transact(const uint8_t* address, const uint8_t* body, uint8_t len,
+                          uint32_t timeout_us, const IdleHook* idle, RadioResult* out) = 0;
+protected:
+    ~RadioPort() {}
+};
+
+}  // namespace fw
+}  // namespace daftc
+
+#endif  // DAFTC_FW_PORTS_H
