@@ -85,6 +85,7 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
             log_path=log_path,
             scenario=scenario,
             on_progress=_Status(),
+            on_warning=lambda note: print(f"daftc: warning: {note}", file=sys.stderr),
         )
     )
     summary = result.summary

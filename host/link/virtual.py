@@ -24,7 +24,7 @@ _LOCK = threading.Lock()
 
 
 class VirtualTransport(Transport):
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, **_: object) -> None:  # serial options (baudrate) do not apply
         super().__init__(url)
         name = url.partition("://")[2]
         if not name:

@@ -89,6 +89,7 @@ class MissionOptions:
     scenario: str = ""
     metadata: dict[str, str] = field(default_factory=dict)
     on_progress: Callable[[float, str], None] | None = None
+    on_warning: Callable[[str], None] | None = None  # e.g. an FTDI latency timer above 1 ms
     progress_every_s: float = 1.0
     stream_tick_timeout_s: float = 2.0
     reconnect_interval_s: float = 0.5
@@ -108,6 +109,9 @@ class Mission:
         self.robots = list(cfg.robots)
         self.transport: Transport = open_transport(opts.port, baudrate=cfg.gateway.baudrate)
         self.inprocess = hasattr(self.transport, "advance")
+        for note in getattr(self.transport, "warnings", ()):
+            if opts.on_warning is not None:
+                opts.on_warning(note)
         mode = opts.clock
         if mode == "auto":
             mode = "lockstep" if self.inprocess else "wall"
