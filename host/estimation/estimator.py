@@ -19,7 +19,14 @@ About η_in (MODEL.md §10): the caller passes the wheel speed a *healthy* motor
 actually commanded (:class:`host.control.motor_model.HealthyMotorTwin`, first-order electro-mechanical
 lag included), not the SMC's speed setpoint.  A setpoint would make θ̂ drift back to 1 as soon as the
 SMC compensates (actual speed = setpoint ⇒ "healthy"); the healthy response to the duty keeps
-actual ≈ θ · η_in whatever the duty, so θ̂ stays at the true effectiveness.
+actual ≈ θ · η_in whatever the duty, so θ̂ stays at the true effectiveness.  The duty is the one the
+robot reports it applied when its telemetry says so (Measurement.applied_duty), so a lost or
+expired command is not mistaken for a loss of effectiveness.
+
+Measurement variants (EkfConfig.measure_wheel_speeds): by default y = (x, y, φ, ω_R, ω_L), the
+encoders measuring η_out directly (MODEL.md §10, "beyond the paper"); in the closed-loop tests this
+detects a 40 % fault in 40 ms instead of 120 ms and never isolates the wrong side first.  False
+selects the paper's pose-only y = (x, y, φ); both run on the same code and the same tests.
 """
 
 from __future__ import annotations

@@ -15,6 +15,11 @@ command has arrived), the host waits each tick for the gateway's LINK_STATS, the
 last frame of a gateway tick.  ``wall`` runs on the monotonic clock (real hardware,
 ``daftc sim --realtime``).
 
+Telemetry age: a TELEMETRY sample is taken when a COMMAND reaches the robot and names that
+command (``last_command_seq``), so its age when the host reads it is at most the time since
+the host sent that command.  ``telemetry_age_p99_ms`` is that bound: 20 ms on a clean link at
+100 Hz (one tick to the robot, one ACK payload back), more when exchanges are retried or lost.
+
 Safety: on any error, Ctrl-C, or the end of the mission, ESTOP goes to every robot
 before the link is closed.  A lost link (USB unplugged) is reopened by URL every
 ``reconnect_interval_s``; meanwhile the robots stop by their own failsafe (their
@@ -144,6 +149,8 @@ class Mission:
         self._next_reconnect = 0.0
         self._next_progress = 0.0
         self.completed = False
+        self._tick_t = 0.0  # mission time of the tick in progress
+        self._sent_at: dict[int, dict[int, float]] = {r: {} for r in self.robots}  # robot -> seq -> t sent
         self._telemetry_now: dict[int, tuple[int, int]] = {}  # robot -> (last_command_seq, status), this tick
         self.input_gap = dict.fromkeys(self.robots, 0)  # ticks in a row whose applied input is unknown
         self.gated = dict.fromkeys(self.robots, 0)  # measurements withheld from the estimator, total
@@ -178,8 +185,9 @@ class Mission:
                     self.records[m.robot].telemetry_received += 1
                     self._telemetry_now[m.robot] = (m.last_command_seq, m.status)
                 self.odometry.on_telemetry(m, t_ctrl)
-                if m.robot in self.odometry.state:
-                    self.telemetry_ages.append(self.odometry.age(m.robot))
+                sent = self._sent_at.get(m.robot, {}).get(m.last_command_seq)
+                if sent is not None:  # sampled when that command arrived: its age is an upper bound
+                    self.telemetry_ages.append(t - sent)
                 if log is not None:
                     log.write(
                         "/telemetry",
@@ -232,9 +240,13 @@ class Mission:
     def _commands(self, wheel_cmds: dict[int, Any]) -> list[protocol.Message]:
         out: list[protocol.Message] = []
         expiry = self.cfg.loop.command_expiry_ms
+        t = self._tick_t
         for r in self.robots:
             c = wheel_cmds[r]
             self.seq[r] = (self.seq[r] + 1) & 0xFFFF
+            sent = self._sent_at[r]
+            sent[self.seq[r]] = t
+            sent.pop((self.seq[r] - 256) & 0xFFFF, None)
             flags = protocol.CommandFlags.ENABLE if c.enable else 0
             out.append(
                 protocol.Command(
@@ -416,6 +428,7 @@ class Mission:
 
     def _tick(self, k: int, t_sched: float) -> bool:
         t = k * self.period
+        self._tick_t = t
         t_ctrl = self.controller.t + self.period
         if not self.link_up:
             self._reconnect(t)
