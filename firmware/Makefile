@@ -188,5 +188,10 @@ $(BUILD)/fuzz/fuzz_gateway_serial: fuzz/fuzz_gateway_serial.cpp $(HOST_LOGIC) $(
 
 fuzz: $(BUILD)/fuzz/fuzz_gateway_serial
 
+# A tiny libsimavr runner for the firmware tests (tests/firmware/test_simavr_firmware.py).
+$(BUILD)/host/simavr_run: tools/simavr_run.c
+	@mkdir -p $(dir $@)
+	cc -std=c11 -O1 -Wall -Wextra -Werror $$(pkg-config --cflags simavr) -o $@ $< $$(pkg-config --libs simavr) -lelf
+
 clean:
 	rm -rf $(BUILD)

@@ -240,12 +240,37 @@ TEST(gateway_estop_is_resent_until_acked) {
         CHECK((s1->state & SLOT_ESTOP_PENDING) != 0);
         CHECK(s1->lost >= 4);
     }
-    w.radio.robots[1].alive = true;  // back in range: gets the ESTOP first
+    w.radio.robots[1].alive = true;  // back in range: gets the ESTOP first, then the command
+    const uint32_t commands_before = w.radio.robots[1].commands;
     command_at(w, 61 * MS, 1, 2, 80);
     w.step_until(75 * MS);
     CHECK_EQ(w.radio.robots[1].estops, 1);
-    CHECK((w.radio.robots[1].robot.safety().status() & TELEMETRY_STATUS_ESTOP_LATCHED) == 0 ||
-          w.radio.robots[1].commands >= 2);
+    CHECK(w.radio.robots[1].commands > commands_before);
+    CHECK_EQ(w.radio.robots[1].robot.safety().last_seq(), 2);
+    CHECK(w.radio.robots[1].robot.safety().motors_enabled());  // the newer enabled command
+    if (s1 != nullptr) CHECK((w.gateway.slot_for_robot(1)->state & SLOT_ESTOP_PENDING) == 0);
+}
+
+TEST(gateway_tick_too_short_still_serves_everyone_in_turn) {
+    World& w = fresh_world();
+    w.radio.add_robot(0);
+    w.radio.add_robot(1);
+    w.radio.add_robot(2);
+    w.begin();
+    configure(w, 0, 0x7u, 1000, 5, 1);  // 1 ms: not even one transaction fits the budget
+    for (int k = 0; k < 20; ++k) {
+        for (uint8_t i = 0; i < 3; ++i) command_at(w, (2 + 10 * k) * MS, i, static_cast<uint16_t>(k + 1), 50);
+    }
+    w.step_until(210 * MS);
+    CHECK_EQ(w.gateway.effective_retries(), 0);
+    uint32_t total = 0;
+    for (uint8_t i = 0; i < 3; ++i) {
+        CHECK(w.radio.robots[i].commands >= 20);  // the first transaction of a tick always runs
+        CHECK_EQ(w.radio.robots[i].robot.safety().last_seq(), 20);
+        total += w.radio.robots[i].commands;
+    }
+    CHECK(w.gateway.counters().deferred > 0);
+    METRIC("transactions", total);
 }
 
 TEST(gateway_dead_robot_does_not_stall_the_others) {

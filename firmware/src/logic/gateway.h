@@ -65,7 +65,7 @@ struct HeldCommand {
     uint16_t expiry_ms;
 };
 
-// One robot of the team (38 bytes on the AVR: RAM is what limits the team size).
+// One robot of the team (34 bytes on the AVR: RAM is what limits the team size).
 struct Slot {
     uint8_t robot;         // team address 0..31
     uint8_t state;         // SlotState bits
