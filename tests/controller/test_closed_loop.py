@@ -135,3 +135,20 @@ def test_lost_commands_not_reported_would_look_like_faults() -> None:
     """The contrast that makes the previous test meaningful: the harness really loses commands."""
     res = run(CFG, 10.0, seed=300, downlink_loss=0.2, metrics=False, report_applied=False)
     assert any(v is not None for v in res.detected_at.values())
+
+
+def test_two_faults_in_sequence_partial_then_severe() -> None:
+    """Robot 2 loses 40 % on the right at 10 s, robot 4 70 % on the left at 16 s: the team keeps robot
+    2's pace, excludes robot 4 and re-forms with 1, 2, 3."""
+    res = run(CFG, 28.0, seed=5, faults=(Fault(2, "right", 0.6, 10.0), Fault(4, "left", 0.3, 16.0)))
+    assert res.isolated_at[2][1] == RIGHT_WHEEL and res.isolated_at[4][1] == LEFT_WHEEL
+    assert res.excluded[4] is not None and res.excluded[2] is None
+    assert res.members[-1] == (1, 2, 3)
+    late = res.t >= 24.0
+    assert np.all(np.abs(res.path_rate[late] - 0.6) < 0.05)  # robot 2 still sets the pace
+    assert res.formation_error[late].max() < 0.02
+    assert res.detected_at[1] is None and res.detected_at[3] is None
+    _report("two faults", robot2_isolated_s=round(res.isolated_at[2][0] - 10.0, 3),
+            robot4_excluded_s=round(res.excluded[4] - 16.0, 3),
+            pace=round(float(res.path_rate[late].mean()), 4),
+            formation_error_max_late_m=round(float(res.formation_error[late].max()), 4))
