@@ -36,8 +36,11 @@ SIZE    := avr-size
 HOSTCXX ?= g++
 FUZZCXX ?= clang++
 
-BUILD_ID := $(shell git rev-parse --short=8 HEAD 2>/dev/null || echo 0)
+# READY's build_id: the first 4 bytes of the git hash, in a header that is rewritten only when
+# the hash changes (so a commit rebuilds what uses it, and nothing else).
+BUILD_ID := $(shell git rev-parse --short=8 HEAD 2>/dev/null)
 BUILD_ID := $(if $(BUILD_ID),0x$(BUILD_ID)UL,0UL)
+BUILD_ID_H := $(BUILD)/build_id.h
 
 # Robot build options (the robot has no serial link: radio settings are fixed at build time).
 ROBOT_ID    ?= 0
@@ -47,7 +50,7 @@ FAILSAFE_MS ?= 100
 
 DEFS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR \
         -DDECIMAL_DIG=__DECIMAL_DIG__ \
-        -DDAFTC_BUILD_ID=$(BUILD_ID) -DDAFTC_RF_CHANNEL=$(RF_CHANNEL) \
+        -DDAFTC_RF_CHANNEL=$(RF_CHANNEL) \
         -DDAFTC_RF_DATA_RATE=$(RF_DATA_RATE)
 OPT  := -Os -g -ffunction-sections -fdata-sections -flto -MMD -MP
 # -Werror applies to project code only (the third-party sources build with -w).  Their headers come
@@ -59,7 +62,7 @@ CFLAGS_3P   := $(DEFS) $(OPT) -std=gnu11 -fno-fat-lto-objects -w
 CXXFLAGS_3P := $(DEFS) $(OPT) -std=gnu++11 -fpermissive -fno-exceptions -fno-threadsafe-statics \
                -fno-fat-lto-objects -w
 CXXFLAGS    := $(DEFS) $(OPT) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics \
-               -fno-fat-lto-objects -Wall -Wextra -Werror
+               -fno-fat-lto-objects -Wall -Wextra -Werror -include $(BUILD_ID_H)
 LDFLAGS     := -mmcu=$(MCU) -Os -g -flto -fuse-linker-plugin -Wl,--gc-sections
 ASFLAGS_3P  := $(DEFS) -c -g -x assembler-with-cpp -flto -MMD -MP
 
@@ -75,8 +78,14 @@ STACK_USAGE_gateway := -fstack-usage
 LOGIC_GATEWAY := src/logic/gateway.cpp src/logic/radio_timing.cpp
 LOGIC_ROBOT   := src/logic/robot.cpp src/logic/safety.cpp
 
-.PHONY: all gateway robot sizes upload clean stack host-tests fuzz rf24 cycles
+.PHONY: all gateway robot sizes upload clean stack host-tests fuzz rf24 cycles FORCE
 all: gateway robot sizes
+
+$(BUILD_ID_H): FORCE
+	@mkdir -p $(dir $@)
+	@echo '#define DAFTC_BUILD_ID $(BUILD_ID)' > $@.tmp
+	@cmp -s $@.tmp $@ || mv $@.tmp $@
+	@rm -f $@.tmp
 
 rf24: $(RF24_STAMP)
 $(RF24_STAMP):
@@ -104,7 +113,7 @@ $$($(1)_DIR)/core.a: $$($(1)_CORE_OBJS)
 	rm -f $$@
 	$(AR) rcs $$@ $$^
 
-$$($(1)_DIR)/proj/%.cpp.o: %.cpp | $(RF24_STAMP)
+$$($(1)_DIR)/proj/%.cpp.o: %.cpp | $(RF24_STAMP) $(BUILD_ID_H)
 	@mkdir -p $$(dir $$@)
 	$(CXX) $(CXXFLAGS) $(INC) $(5) -c $$< -o $$@
 
@@ -158,8 +167,8 @@ sizes: $(BUILD)/gateway.elf $(BUILD)/robot.elf
 TARGET ?=
 PORT ?=
 UPLOAD_BAUD ?= 115200
-upload: $(BUILD)/$(TARGET).hex
-	@test -n "$(TARGET)" -a -n "$(PORT)" || { echo "usage: make upload TARGET=gateway|robot PORT=/dev/ttyUSB0"; exit 2; }
+upload: $(if $(filter gateway robot,$(TARGET)),$(BUILD)/$(TARGET).hex)
+	@test -n "$(filter gateway robot,$(TARGET))" -a -n "$(PORT)" || { echo "usage: make upload TARGET=gateway|robot PORT=/dev/ttyUSB0 [UPLOAD_BAUD=115200]"; exit 2; }
 	avrdude -p m328p -c arduino -P $(PORT) -b $(UPLOAD_BAUD) -D -U flash:w:$(BUILD)/$(TARGET).hex:i
 
 stack: all

@@ -159,7 +159,8 @@ public:
         r.sensors.accel[2] = 16384;
         r.sensors.gyro[2] = static_cast<int16_t>(id);
         r.sensors.battery = 150;
-        r.ack_len = r.robot.build_ack(r.sensors, clock->millis(), r.ack, sizeof r.ack);
+        r.sensors.sample_ms = clock->millis();
+        r.ack_len = r.robot.build_ack(r.sensors, r.ack, sizeof r.ack);
     }
 
     bool configure(const RadioSettings& s) override {
@@ -205,7 +206,8 @@ public:
             r->last_rx_ns = clock->now_ns;
             if (on_body != nullptr) on_body(on_body_ctx, id, body, len);
             r->robot.on_radio(body, len, rx_ms);
-            r->ack_len = r->robot.build_ack(r->sensors, rx_ms, r->ack, sizeof r->ack);
+            r->sensors.sample_ms = rx_ms;
+            r->ack_len = r->robot.build_ack(r->sensors, r->ack, sizeof r->ack);
         } else {
             out->arc = settings.retries;
         }

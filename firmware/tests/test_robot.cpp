@@ -42,7 +42,7 @@ TEST(robot_first_ack_is_ready_then_telemetry) {
     Robot r;
     r.init(7, TELEMETRY_STATUS_WATCHDOG_RESET, 100, CAPABILITIES_RADIO | CAPABILITIES_MOTORS);
     uint8_t ack[32];
-    uint8_t n = r.build_ack(sample(), 0, ack, sizeof ack);
+    uint8_t n = r.build_ack(sample(), ack, sizeof ack);
     CHECK_EQ(n, READY_RADIO_BODY_SIZE);
     Ready ready;
     CHECK_EQ(ready_radio_decode(ack, n, &ready), STATUS_OK);
@@ -53,7 +53,9 @@ TEST(robot_first_ack_is_ready_then_telemetry) {
     uint8_t body[24];
     const uint8_t bl = command_body(5, 10, 20, COMMAND_FLAG_ENABLE, 100, body);
     CHECK_EQ(r.on_radio(body, bl, 3), RX_COMMAND_APPLIED);
-    n = r.build_ack(sample(), 0x12345, ack, sizeof ack);
+    Sensors later = sample();
+    later.sample_ms = 0x12345;  // the IMU sample's time, mod 2^16
+    n = r.build_ack(later, ack, sizeof ack);
     CHECK_EQ(n, TELEMETRY_RADIO_BODY_SIZE);
     Telemetry t;
     t.robot = 99;
@@ -70,7 +72,7 @@ TEST(robot_first_ack_is_ready_then_telemetry) {
     CHECK((t.status & TELEMETRY_STATUS_MOTORS_ENABLED) != 0);
     CHECK((t.status & TELEMETRY_STATUS_WATCHDOG_RESET) != 0);
     CHECK((t.status & TELEMETRY_STATUS_IMU_ERROR) == 0);
-    n = r.build_ack(sample(), 0, ack, sizeof ack);
+    n = r.build_ack(sample(), ack, sizeof ack);
     CHECK_EQ(telemetry_radio_decode(ack, n, &t), STATUS_OK);
     CHECK_EQ(t.seq, 1);  // telemetry seq counts samples
 }
@@ -83,7 +85,7 @@ TEST(robot_imu_error_flag) {
     Sensors s = sample();
     s.imu_ok = false;
     uint8_t ack[32];
-    const uint8_t n = r.build_ack(s, 0, ack, sizeof ack);
+    const uint8_t n = r.build_ack(s, ack, sizeof ack);
     Telemetry t;
     CHECK_EQ(telemetry_radio_decode(ack, n, &t), STATUS_OK);
     CHECK((t.status & TELEMETRY_STATUS_IMU_ERROR) != 0);
@@ -104,7 +106,7 @@ TEST(robot_rejects_bad_bodies_and_counts_them) {
     CHECK(!r.safety().motors_enabled());
     CHECK_EQ(r.counters().bad, 4);
     uint8_t tel[32];
-    const uint8_t tn = r.build_ack(sample(), 0, tel, sizeof tel);
+    const uint8_t tn = r.build_ack(sample(), tel, sizeof tel);
     CHECK_EQ(r.on_radio(tel, tn, 0), RX_BAD);  // a robot never receives READY/TELEMETRY
 }
 

@@ -92,3 +92,13 @@ def test_static_stack_analysis_fits_in_free_ram(build_output: str) -> None:
     assert {name for name, _, _ in found} == {"gateway", "robot"}
     for _, stack, free in found:
         assert 50 < int(stack) < int(free)
+
+
+def test_upload_rule_needs_target_and_port_and_calls_avrdude(build_output: str) -> None:
+    bad = make("upload")
+    assert bad.returncode != 0
+    assert "usage: make upload TARGET=gateway|robot PORT=" in bad.stdout
+    dry = make("-n", "upload", "TARGET=robot", "PORT=/dev/ttyUSB1", "UPLOAD_BAUD=57600")
+    assert dry.returncode == 0
+    expected = "avrdude -p m328p -c arduino -P /dev/ttyUSB1 -b 57600 -D -U flash:w:build/robot.hex:i"
+    assert expected in dry.stdout

@@ -62,11 +62,15 @@ typedef struct nrf24 {
 	struct nrf24 *res_rx;     /* the receiver the attempt was handed to */
 	nrf_packet air;           /* the packet on air (copied at attempt start) */
 	uint8_t air_pid;
+	int air_target;           /* index of the radio it was handed to, or -1 */
 	/* PRX duplicate detection and the last ACK payload per pipe */
 	int16_t last_pid[6];
 	uint16_t last_crc[6];
 	nrf_packet last_ack[6];
 	uint8_t last_ack_valid[6];
+	/* timed SPI (this radio is the only SPI slave of its MCU) */
+	uint8_t spi_rx;
+	uint8_t spi_hang;
 	/* counters */
 	uint32_t n_tx_attempts, n_rx_packets, n_acks_sent;
 } nrf24;

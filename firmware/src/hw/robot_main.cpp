@@ -127,15 +127,15 @@ rf24_datarate_e rf24_rate(uint8_t data_rate) {
     }
 }
 
-void preload_ack(uint32_t now_ms) {
+void preload_ack() {
     uint8_t ack[daftc::RADIO_MAX_PAYLOAD];
-    const uint8_t len = g_robot.build_ack(g_sensors, now_ms, ack, sizeof ack);
+    const uint8_t len = g_robot.build_ack(g_sensors, ack, sizeof ack);
     if (len == 0u) return;
     g_radio.flush_tx();  // keep exactly one, fresh, ACK payload queued
     if (!g_radio.writeAckPayload(1, ack, len)) g_radio.flush_tx();
 }
 
-bool radio_begin(uint32_t now_ms) {
+bool radio_begin() {
     if (!g_radio.begin() || !g_radio.isChipConnected()) return false;
     const uint8_t address[5] = {DAFTC_ADDRESS_BASE0, DAFTC_ADDRESS_BASE1, DAFTC_ADDRESS_BASE2,
                                 DAFTC_ADDRESS_BASE3, g_robot.robot_id()};
@@ -148,7 +148,7 @@ bool radio_begin(uint32_t now_ms) {
     g_radio.enableAckPayload();
     g_radio.openReadingPipe(1, address);
     g_radio.startListening();
-    preload_ack(now_ms);  // READY
+    preload_ack();  // READY
     return true;
 }
 
@@ -161,7 +161,7 @@ void radio_poll(uint32_t now_ms) {
         g_radio.read(body, n);
         g_robot.on_radio(body, n, now_ms);
         encoders_read(&g_sensors.encoder_left, &g_sensors.encoder_right);
-        preload_ack(now_ms);
+        preload_ack();
     }
 }
 
@@ -191,7 +191,8 @@ void setup() {
     g_sensors = Sensors();
     g_sensors.imu_ok = g_imu_up;
     const uint32_t now = millis();
-    g_radio_up = radio_begin(now);
+    g_sensors.sample_ms = now;
+    g_radio_up = radio_begin();
     g_last_radio_try_ms = now;
     g_last_imu_ms = now;
     daftc::fw::watchdog_start();
@@ -209,7 +210,7 @@ void loop() {
         radio_poll(now);
     } else if (now - g_last_radio_try_ms >= 500u) {
         g_last_radio_try_ms = now;
-        g_radio_up = radio_begin(now);
+        g_radio_up = radio_begin();
     }
     g_robot.update(now);
     const daftc::fw::Safety& s = g_robot.safety();
@@ -217,6 +218,7 @@ void loop() {
     if (now - g_last_imu_ms >= DAFTC_IMU_PERIOD_MS) {
         g_last_imu_ms = now;
         g_sensors.imu_ok = g_imu_up && imu_read(&g_sensors);
+        if (g_sensors.imu_ok) g_sensors.sample_ms = now;
         g_sensors.battery = daftc::fw::battery_code(static_cast<uint16_t>(analogRead(PIN_BATTERY)),
                                                     BATTERY_DIVIDER);
         encoders_read(&g_sensors.encoder_left, &g_sensors.encoder_right);

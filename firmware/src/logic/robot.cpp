@@ -58,7 +58,7 @@ RxKind Robot::on_radio(const uint8_t* body, uint8_t len, uint32_t now_ms) {
     return RX_BAD;
 }
 
-uint8_t Robot::build_ack(const Sensors& s, uint32_t now_ms, uint8_t* out, uint8_t cap) {
+uint8_t Robot::build_ack(const Sensors& s, uint8_t* out, uint8_t cap) {
     size_t written = 0u;
     if (!got_packet_) {
         Ready r;
@@ -72,7 +72,7 @@ uint8_t Robot::build_ack(const Sensors& s, uint32_t now_ms, uint8_t* out, uint8_
         return static_cast<uint8_t>(written);
     }
     uint8_t len = 0u;
-    if (telemetry_pack(s, telemetry_seq_, static_cast<uint16_t>(now_ms & 0xFFFFu),
+    if (telemetry_pack(s, telemetry_seq_, static_cast<uint16_t>(s.sample_ms & 0xFFFFu),
                        safety_.last_seq(), safety_.status(), out, cap, &len) != STATUS_OK) {
         return 0u;
     }

@@ -21,6 +21,7 @@ struct Sensors {
     int16_t encoder_left;
     int16_t encoder_right;
     uint8_t battery;   // TELEMETRY.battery code
+    uint32_t sample_ms;  // millis() when the IMU sample was taken (TELEMETRY.timestamp_ms)
 };
 
 enum RxKind : uint8_t {
@@ -44,7 +45,7 @@ public:
     RxKind on_radio(const uint8_t* body, uint8_t len, uint32_t now_ms);
     void update(uint32_t now_ms) { safety_.update(now_ms); }
     // The next ACK payload (radio body) into out; returns its length (0 on error).
-    uint8_t build_ack(const Sensors& s, uint32_t now_ms, uint8_t* out, uint8_t cap);
+    uint8_t build_ack(const Sensors& s, uint8_t* out, uint8_t cap);
 
     const Safety& safety() const { return safety_; }
     const RobotCounters& counters() const { return counters_; }

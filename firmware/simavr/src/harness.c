@@ -1,0 +1,685 @@
+/* fil_harness: the daftc gateway and N robots, from their exact .elf files, in one simavr process.
+ *
+ *   fil_harness --gateway build/gateway.elf --robot build/robot.elf --robots N
+ *               [--script FILE] [--log FILE] [--until-ms T] [--pty] [--wall]
+ *               [--chunk-us 100] [--seed S] [--loss R:DOWN:UP] [--physics]
+ *
+ * All MCUs run at 16 MHz in lockstep chunks (gateway first, then robots 0..N-1): cycle numbers
+ * are common time.  Robot i is robot.elf with EEPROM byte 0 = i (its robot id).
+ *
+ * Gateway UART: bytes for the gateway are queued with the cycle they arrive at and enter the
+ * USART one per byte time (simavr's frame time at the configured UBRR); a byte that arrives
+ * while two received bytes are still unread is what the real chip would lose (DOR), logged as
+ * `overrun`.  Sources: the script (deterministic) or a pty (--pty: its path is the first line on
+ * stdout; the simulation starts once a client has opened it; with --wall it is paced to the wall
+ * clock, which is what a host expects from a serial port).
+ *
+ * Script lines (`#` comments): `<cycle> <hex bytes>` (bytes for the gateway UART),
+ * `<cycle> loss <robot> <down%> <up%>`, `<cycle> spi_hang <robot>` (the robot's SPI never
+ * completes a byte: its loop hangs in SPI.transfer), `<cycle> enc <robot> <left cps> <right cps>`
+ * (encoder edge rates), `<cycle> end`.
+ *
+ * Event log (one line per event, `<cycle> <kind> ...`, byte-identical run after run in script
+ * mode): `uart_tx <hex>` (gateway output, one line per chunk), `pwm <robot> <left> <right>`
+ * (signed duty -255..255 from OCR0A/OCR0B, COM0x, IN1/IN2 and STBY, on change, sampled at
+ * chunk ends), `baud gw <ubrr> <u2x> <baud>`, `overrun gw <unread>`, `reset <mcu> <mcusr>`,
+ * `radio <kind> <robot> <attempt>`, `crash <mcu> <state>`, `end`.
+ *
+ * --physics: the coupling to sim_robot (sim_robot/fil.py) over stdin/stdout, see physics.h.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <poll.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "avr_eeprom.h"
+#include "avr_extint.h"
+#include "avr_ioport.h"
+#include "avr_uart.h"
+#include "sim_avr.h"
+#include "sim_elf.h"
+#include "sim_io.h"
+#include "mpu6050.h"
+#include "nrf24.h"
+
+#define F_CPU 16000000u
+#define MAX_ROBOTS 12
+#define QUEUE_SIZE (1u << 16)
+
+typedef struct encoder {
+	int32_t count;      /* quadrature position (2x decoding: one count per A edge) */
+	double rate;        /* counts per second */
+	double pos;         /* fractional position */
+	uint8_t a, b;
+} encoder;
+
+typedef struct mcu {
+	avr_t *avr;
+	const char *name;
+	int robot;          /* -1 for the gateway */
+	nrf24 radio;
+	mpu6050 imu;
+	int pwm_left, pwm_right;
+	int crashed;
+	uint8_t seen_pc0;   /* a reset has been seen (pc == 0 after start) */
+	encoder enc[2];     /* left, right */
+	avr_irq_t *enc_pin[4];  /* PD2 A left, PD4 B left, PD3 A right, PD7 B right */
+} mcu;
+
+typedef struct script_ev {
+	uint64_t cycle;
+	int kind;           /* 0 bytes, 1 loss, 2 spi_hang, 3 enc, 4 end */
+	int robot, a, b;
+	double ra, rb;
+	uint32_t off, len;  /* bytes in script_bytes */
+} script_ev;
+
+static struct {
+	mcu gw;
+	mcu robots[MAX_ROBOTS];
+	int n_robots;
+	nrf_ether ether;
+	FILE *log;
+	int out_fd;         /* our stdout (the library's printf goes to stderr) */
+	uint64_t chunk;     /* cycles */
+	uint64_t until;     /* cycles, 0 = forever */
+	/* gateway UART */
+	avr_irq_t *uart_in;
+	avr_uart_t *uart;
+	uint8_t q[QUEUE_SIZE];
+	uint64_t q_cycle[QUEUE_SIZE];
+	uint32_t q_head, q_tail;
+	uint8_t tx_buf[4096];
+	uint32_t tx_len;
+	uint64_t tx_cycle;
+	uint32_t ubrr_logged;
+	uint64_t overruns, rx_bytes, tx_bytes;
+	/* script */
+	script_ev *ev;
+	size_t n_ev, next_ev;
+	uint8_t *script_bytes;
+	size_t script_len;
+	/* pty */
+	int pty;
+	int wall;
+	int physics;
+} H;
+
+static void logf_(uint64_t cycle, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void logf_(uint64_t cycle, const char *fmt, ...)
+{
+	if (!H.log)
+		return;
+	va_list ap;
+	va_start(ap, fmt);
+	fprintf(H.log, "%llu ", (unsigned long long)cycle);
+	vfprintf(H.log, fmt, ap);
+	fputc('\n', H.log);
+	va_end(ap);
+}
+
+static void die(const char *fmt, ...) __attribute__((format(printf, 1, 2), noreturn));
+static void die(const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	fprintf(stderr, "fil_harness: ");
+	vfprintf(stderr, fmt, ap);
+	fputc('\n', stderr);
+	va_end(ap);
+	exit(2);
+}
+
+static void quiet_logger(avr_t *avr, const int level, const char *fmt, va_list ap)
+{
+	(void)avr;
+	if (level <= LOG_ERROR) {
+		fprintf(stderr, "simavr: ");
+		vfprintf(stderr, fmt, ap);
+	}
+}
+
+static void no_sleep(avr_t *avr, avr_cycle_count_t how_long)
+{
+	(void)avr; (void)how_long;
+}
+
+/* ---- gateway UART ------------------------------------------------------------------------------ */
+
+static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+	(void)irq; (void)param;
+	if (H.tx_len == 0)
+		H.tx_cycle = H.gw.avr->cycle;
+	if (H.tx_len < sizeof H.tx_buf)
+		H.tx_buf[H.tx_len++] = (uint8_t)value;
+	H.tx_bytes++;
+}
+
+static void queue_byte(uint8_t b, uint64_t cycle)
+{
+	const uint32_t next = (H.q_tail + 1u) & (QUEUE_SIZE - 1u);
+	if (next == H.q_head)
+		die("gateway input queue full (%u bytes)", QUEUE_SIZE);
+	H.q[H.q_tail] = b;
+	H.q_cycle[H.q_tail] = cycle;
+	H.q_tail = next;
+}
+
+static avr_uart_t *find_uart(avr_t *avr)
+{
+	for (avr_io_t *p = avr->io_port; p; p = p->next) {
+		if (p->kind && strcmp(p->kind, "uart") == 0 && ((avr_uart_t *)p)->name == '0')
+			return (avr_uart_t *)p;
+	}
+	return NULL;
+}
+
+/* One byte per frame time, as on the wire. */
+static avr_cycle_count_t uart_pacer(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)param;
+	avr_cycle_count_t period = H.uart->cycles_per_byte;
+	if (period == 0 || !(avr->data[0xC1] & 0x10))  /* RXEN0 off: nothing arrives */
+		return when + 160;
+	if (H.q_head != H.q_tail && H.q_cycle[H.q_head] <= when) {
+		const uint32_t unread = (uint32_t)((H.uart->input.write - H.uart->input.read) & 63u);
+		if (unread >= 2) {
+			H.overruns++;
+			logf_(when, "overrun gw %u", unread);
+		}
+		avr_raise_irq(H.uart_in, H.q[H.q_head]);
+		H.q_head = (H.q_head + 1u) & (QUEUE_SIZE - 1u);
+		H.rx_bytes++;
+	}
+	return when + period;
+}
+
+static void log_baud(void)
+{
+	avr_t *avr = H.gw.avr;
+	const uint32_t ubrr = (uint32_t)avr->data[0xC4] | ((uint32_t)(avr->data[0xC5] & 0x0F) << 8);
+	const uint32_t u2x = (avr->data[0xC0] >> 1) & 1u;
+	const uint32_t key = 0x10000u | (u2x << 12) | ubrr;
+	if (!(avr->data[0xC1] & 0x18) || key == H.ubrr_logged)
+		return;
+	H.ubrr_logged = key;
+	const uint32_t baud = F_CPU / ((u2x ? 8u : 16u) * (ubrr + 1u));
+	logf_(avr->cycle, "baud gw %u %u %u", ubrr, u2x, baud);
+}
+
+static void flush_tx_log(void)
+{
+	if (H.tx_len == 0)
+		return;
+	if (H.log) {
+		fprintf(H.log, "%llu uart_tx ", (unsigned long long)H.tx_cycle);
+		for (uint32_t i = 0; i < H.tx_len; i++)
+			fprintf(H.log, "%02x", H.tx_buf[i]);
+		fputc('\n', H.log);
+	}
+	if (H.pty >= 0) {
+		uint32_t off = 0;
+		while (off < H.tx_len) {
+			const ssize_t n = write(H.pty, H.tx_buf + off, H.tx_len - off);
+			if (n < 0) {
+				if (errno == EAGAIN || errno == EINTR) {
+					struct pollfd p = {.fd = H.pty, .events = POLLOUT};
+					poll(&p, 1, 10);
+					continue;
+				}
+				break;  /* the client went away: drop */
+			}
+			off += (uint32_t)n;
+		}
+	}
+	H.tx_len = 0;
+}
+
+/* ---- robots: PWM readout, encoders ------------------------------------------------------------- */
+
+static int channel_duty(avr_t *avr, int pwm_bit, int com_bit, uint8_t ocr_addr, int in1, int in2)
+{
+	const uint8_t tccr0a = avr->data[0x44];
+	const uint8_t portd = avr->data[0x2B], portc = avr->data[0x28], portb = avr->data[0x25];
+	if (!(portb & 1))
+		return 0;  /* STBY low: both channels off */
+	int mag;
+	if (tccr0a & (1u << com_bit))
+		mag = avr->data[ocr_addr];           /* fast PWM, non-inverting: OCR0x */
+	else
+		mag = (portd & (1u << pwm_bit)) ? 255 : 0;  /* plain digital level */
+	const int a = (portc >> in1) & 1, b = (portc >> in2) & 1;
+	if (a && !b) return mag;
+	if (b && !a) return -mag;
+	return 0;
+}
+
+static void check_pwm(mcu *m)
+{
+	const int l = channel_duty(m->avr, 6, 7, 0x47, 0, 1);
+	const int r = channel_duty(m->avr, 5, 5, 0x48, 2, 3);
+	if (l != m->pwm_left || r != m->pwm_right) {
+		m->pwm_left = l;
+		m->pwm_right = r;
+		logf_(m->avr->cycle, "pwm %d %d %d", m->robot, l, r);
+	}
+}
+
+static avr_cycle_count_t enc_tick(avr_t *avr, avr_cycle_count_t when, void *param);
+
+/* Quadrature for 2x decoding on A: forward = A leads B, so after the A edge a != b. */
+static void enc_step(mcu *m, int w, int dir)
+{
+	encoder *e = &m->enc[w];
+	const int invert = (w == 1);  /* the mirrored right wheel counts the other way */
+	const int fwd = invert ? -dir : dir;
+	/* one A edge: the new A level; B chosen so that quadrature_step gives +1 for fwd */
+	e->a ^= 1u;
+	e->b = (uint8_t)(fwd > 0 ? !e->a : e->a);
+	avr_raise_irq(m->enc_pin[2 * w + 1], e->b);
+	avr_raise_irq(m->enc_pin[2 * w], e->a);
+	e->count += dir;
+}
+
+static avr_cycle_count_t enc_tick(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)avr;
+	mcu *m = (mcu *)param;
+	/* every 20 us: advance both wheels, one edge at most per wheel per tick (<= 50k edges/s) */
+	for (int w = 0; w < 2; w++) {
+		encoder *e = &m->enc[w];
+		e->pos += e->rate * 20e-6;
+		const int32_t target = (int32_t)(e->pos >= 0 ? e->pos : e->pos - 1.0);
+		if (target > e->count) enc_step(m, w, +1);
+		else if (target < e->count) enc_step(m, w, -1);
+	}
+	return when + 320;
+}
+
+/* ---- setup ---------------------------------------------------------------------------------- */
+
+static void on_radio(void *ctx, const char *kind, int tx, int rx, int value)
+{
+	(void)ctx; (void)tx;
+	logf_(H.gw.avr->cycle, "radio %s %d %d", kind, rx > 0 ? rx - 1 : -1, value);
+}
+
+static void load_mcu(mcu *m, const char *elf, const char *name, int robot)
+{
+	elf_firmware_t fw;
+	memset(&fw, 0, sizeof fw);
+	if (elf_read_firmware(elf, &fw) != 0)
+		die("cannot read %s", elf);
+	m->avr = avr_make_mcu_by_name("atmega328p");
+	if (!m->avr)
+		die("simavr has no atmega328p");
+	avr_init(m->avr);
+	m->avr->frequency = F_CPU;
+	fw.frequency = F_CPU;
+	avr_load_firmware(m->avr, &fw);
+	m->avr->frequency = F_CPU;
+	m->avr->sleep = no_sleep;
+	m->avr->log = LOG_ERROR;
+	avr_extint_set_strict_lvl_trig(m->avr, 0, 0);
+	avr_extint_set_strict_lvl_trig(m->avr, 1, 0);
+	m->name = name;
+	m->robot = robot;
+	nrf24_attach(&m->radio, &H.ether, m->avr);
+	if (robot >= 0) {
+		uint8_t id = (uint8_t)robot;
+		avr_eeprom_desc_t d = {.ee = &id, .offset = 0, .size = 1};
+		avr_ioctl(m->avr, AVR_IOCTL_EEPROM_SET, &d);  /* (its return value is not meaningful) */
+		uint8_t back = 0xFF;
+		avr_eeprom_desc_t g = {.ee = &back, .offset = 0, .size = 1};
+		avr_ioctl(m->avr, AVR_IOCTL_EEPROM_GET, &g);
+		if (g.ee && g.ee[0] != id)
+			die("cannot set the EEPROM of robot %d", robot);
+		if (mpu6050_attach(&m->imu, m->avr) != 0)
+			die("robot %d: no TWI", robot);
+		const int pins[4] = {2, 4, 3, 7};
+		for (int i = 0; i < 4; i++)
+			m->enc_pin[i] = avr_io_getirq(m->avr, AVR_IOCTL_IOPORT_GETIRQ('D'), pins[i]);
+		avr_cycle_timer_register(m->avr, 320, enc_tick, m);
+	}
+}
+
+static void setup_gateway_uart(void)
+{
+	avr_t *avr = H.gw.avr;
+	uint32_t f = 0;
+	avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &f);
+	f &= ~(uint32_t)(AVR_UART_FLAG_STDIO | AVR_UART_FLAG_POLL_SLEEP);
+	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &f);
+	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out_hook, NULL);
+	H.uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+	H.uart = find_uart(avr);
+	if (!H.uart || !H.uart_in)
+		die("gateway: no USART0");
+	avr_cycle_timer_register(avr, 160, uart_pacer, NULL);
+}
+
+/* ---- script ----------------------------------------------------------------------------------- */
+
+static int hexval(int c)
+{
+	if (c >= '0' && c <= '9') return c - '0';
+	if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+	if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+	return -1;
+}
+
+static void load_script(const char *path)
+{
+	FILE *f = fopen(path, "r");
+	if (!f)
+		die("cannot open script %s", path);
+	char *line = NULL;
+	size_t cap = 0, cap_ev = 0, cap_b = 0;
+	ssize_t n;
+	int lineno = 0;
+	uint64_t last = 0;
+	while ((n = getline(&line, &cap, f)) >= 0) {
+		lineno++;
+		char *p = line;
+		while (*p == ' ' || *p == '\t') p++;
+		if (*p == '#' || *p == '\n' || *p == 0)
+			continue;
+		char *end;
+		const unsigned long long cyc = strtoull(p, &end, 10);
+		if (end == p)
+			die("%s:%d: a line starts with its cycle number", path, lineno);
+		if (cyc < last)
+			die("%s:%d: cycle %llu goes back in time", path, lineno, cyc);
+		last = cyc;
+		p = end;
+		while (*p == ' ' || *p == '\t') p++;
+		if (H.n_ev == cap_ev) {
+			cap_ev = cap_ev ? 2 * cap_ev : 256;
+			H.ev = realloc(H.ev, cap_ev * sizeof *H.ev);
+			if (!H.ev) die("out of memory");
+		}
+		script_ev *e = &H.ev[H.n_ev];
+		memset(e, 0, sizeof *e);
+		e->cycle = cyc;
+		if (strncmp(p, "loss", 4) == 0) {
+			e->kind = 1;
+			if (sscanf(p + 4, "%d %d %d", &e->robot, &e->a, &e->b) != 3)
+				die("%s:%d: loss <robot> <down%%> <up%%>", path, lineno);
+		} else if (strncmp(p, "spi_hang", 8) == 0) {
+			e->kind = 2;
+			if (sscanf(p + 8, "%d", &e->robot) != 1)
+				die("%s:%d: spi_hang <robot>", path, lineno);
+		} else if (strncmp(p, "enc", 3) == 0) {
+			e->kind = 3;
+			if (sscanf(p + 3, "%d %lf %lf", &e->robot, &e->ra, &e->rb) != 3)
+				die("%s:%d: enc <robot> <left counts/s> <right counts/s>", path, lineno);
+		} else if (strncmp(p, "end", 3) == 0) {
+			e->kind = 4;
+		} else {
+			e->kind = 0;
+			e->off = (uint32_t)H.script_len;
+			for (;;) {
+				while (*p == ' ' || *p == '\t') p++;
+				if (*p == '\n' || *p == 0 || *p == '#') break;
+				const int hi = hexval(p[0]), lo = hexval(p[1]);
+				if (hi < 0 || lo < 0)
+					die("%s:%d: bad hex byte '%.2s'", path, lineno, p);
+				if (H.script_len == cap_b) {
+					cap_b = cap_b ? 2 * cap_b : 4096;
+					H.script_bytes = realloc(H.script_bytes, cap_b);
+					if (!H.script_bytes) die("out of memory");
+				}
+				H.script_bytes[H.script_len++] = (uint8_t)(hi * 16 + lo);
+				p += 2;
+			}
+			e->len = (uint32_t)(H.script_len - e->off);
+		}
+		for (int i = 0; i < 1; i++) {
+			if ((e->kind == 1 || e->kind == 2 || e->kind == 3) && (e->robot < 0 || e->robot >= H.n_robots))
+				die("%s:%d: no robot %d", path, lineno, e->robot);
+		}
+		H.n_ev++;
+	}
+	free(line);
+	fclose(f);
+}
+
+/* Script events up to (and including) cycle `upto`. */
+static int run_script(uint64_t upto)
+{
+	while (H.next_ev < H.n_ev && H.ev[H.next_ev].cycle <= upto) {
+		const script_ev *e = &H.ev[H.next_ev++];
+		switch (e->kind) {
+		case 0:
+			for (uint32_t i = 0; i < e->len; i++)
+				queue_byte(H.script_bytes[e->off + i], e->cycle);
+			break;
+		case 1:
+			H.ether.loss_down[e->robot + 1] = (uint8_t)e->a;
+			H.ether.loss_up[e->robot + 1] = (uint8_t)e->b;
+			logf_(e->cycle, "loss %d %d %d", e->robot, e->a, e->b);
+			break;
+		case 2:
+			nrf24_set_spi_hang(&H.robots[e->robot].radio, 1);
+			logf_(e->cycle, "spi_hang %d", e->robot);
+			break;
+		case 3:
+			H.robots[e->robot].enc[0].rate = e->ra;
+			H.robots[e->robot].enc[1].rate = e->rb;
+			break;
+		case 4:
+			return 1;
+		}
+	}
+	return 0;
+}
+
+/* ---- pty ---------------------------------------------------------------------------------------- */
+
+static int open_pty(char *path, size_t cap)
+{
+	const int m = posix_openpt(O_RDWR | O_NOCTTY);
+	if (m < 0 || grantpt(m) != 0 || unlockpt(m) != 0)
+		die("cannot open a pty: %s", strerror(errno));
+	const char *name = ptsname(m);
+	if (!name)
+		die("ptsname: %s", strerror(errno));
+	snprintf(path, cap, "%s", name);
+	const int s = open(name, O_RDWR | O_NOCTTY);
+	if (s < 0)
+		die("cannot open %s: %s", name, strerror(errno));
+	struct termios t;
+	if (tcgetattr(s, &t) == 0) {
+		cfmakeraw(&t);
+		tcsetattr(s, TCSANOW, &t);
+	}
+	close(s);  /* from now on POLLHUP on the master until a client opens the slave */
+	fcntl(m, F_SETFL, fcntl(m, F_GETFL) | O_NONBLOCK);
+	return m;
+}
+
+static void wait_for_client(void)
+{
+	for (;;) {
+		struct pollfd p = {.fd = H.pty, .events = POLLIN};
+		const int r = poll(&p, 1, 20);
+		if (r >= 0 && !(p.revents & POLLHUP))
+			break;
+		struct timespec ts = {0, 20 * 1000 * 1000};
+		nanosleep(&ts, NULL);
+	}
+}
+
+static void pump_pty(uint64_t cycle)
+{
+	uint8_t buf[4096];
+	for (;;) {
+		const ssize_t n = read(H.pty, buf, sizeof buf);
+		if (n <= 0)
+			break;
+		for (ssize_t i = 0; i < n; i++)
+			queue_byte(buf[i], cycle);
+	}
+}
+
+static double wall_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
+/* ---- main loop ------------------------------------------------------------------------------- */
+
+static int run_mcu(mcu *m, uint64_t target)
+{
+	avr_t *avr = m->avr;
+	if (m->crashed)
+		return 0;
+	while (avr->cycle < target) {
+		const int st = avr_run(avr);
+		if (st == cpu_Done || st == cpu_Crashed) {
+			m->crashed = 1;
+			logf_(avr->cycle, "crash %s %d", m->name, st);
+			return -1;
+		}
+		if (avr->pc == 0 && avr->cycle > 16) {
+			/* a reset (watchdog): log once per reset, restart our models' SPI state */
+			if (!m->seen_pc0) {
+				m->seen_pc0 = 1;
+				logf_(avr->cycle, "reset %s %u", m->name, avr->data[0x54]);
+				nrf24_mcu_reset(&m->radio);
+				if (m->robot >= 0 && !avr_cycle_timer_status(avr, enc_tick, m))
+					avr_cycle_timer_register(avr, 320, enc_tick, m);
+				if (m->robot < 0 && !avr_cycle_timer_status(avr, uart_pacer, NULL))
+					avr_cycle_timer_register(avr, 160, uart_pacer, NULL);
+			}
+		} else {
+			m->seen_pc0 = 0;
+		}
+	}
+	return 0;
+}
+
+static void usage(void)
+{
+	fprintf(stderr,
+	        "usage: fil_harness --gateway G.elf --robot R.elf [--robots N] [--script FILE] [--log FILE]\n"
+	        "                   [--until-ms T] [--pty] [--wall] [--chunk-us US] [--seed S]\n"
+	        "                   [--loss ROBOT:DOWN:UP]\n");
+	exit(2);
+}
+
+int main(int argc, char **argv)
+{
+	const char *gw_elf = NULL, *robot_elf = NULL, *script = NULL, *log_path = NULL;
+	double until_ms = 0, chunk_us = 100;
+	unsigned long long seed = 1;
+	int want_pty = 0;
+	H.n_robots = 1;
+	H.pty = -1;
+	struct { int robot, down, up; } losses[MAX_ROBOTS];
+	int n_losses = 0;
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i];
+		const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+		if (!strcmp(a, "--gateway") && v) { gw_elf = v; i++; }
+		else if (!strcmp(a, "--robot") && v) { robot_elf = v; i++; }
+		else if (!strcmp(a, "--robots") && v) { H.n_robots = atoi(v); i++; }
+		else if (!strcmp(a, "--script") && v) { script = v; i++; }
+		else if (!strcmp(a, "--log") && v) { log_path = v; i++; }
+		else if (!strcmp(a, "--until-ms") && v) { until_ms = atof(v); i++; }
+		else if (!strcmp(a, "--chunk-us") && v) { chunk_us = atof(v); i++; }
+		else if (!strcmp(a, "--seed") && v) { seed = strtoull(v, NULL, 10); i++; }
+		else if (!strcmp(a, "--loss") && v && n_losses < MAX_ROBOTS) {
+			if (sscanf(v, "%d:%d:%d", &losses[n_losses].robot, &losses[n_losses].down, &losses[n_losses].up) != 3)
+				die("--loss ROBOT:DOWN%%:UP%%, got '%s'", v);
+			n_losses++;
+			i++;
+		}
+		else if (!strcmp(a, "--pty")) want_pty = 1;
+		else if (!strcmp(a, "--wall")) H.wall = 1;
+		else if (!strcmp(a, "--physics")) H.physics = 1;
+		else usage();
+	}
+	if (!gw_elf || (H.n_robots > 0 && !robot_elf))
+		usage();
+	if (H.n_robots < 0 || H.n_robots > MAX_ROBOTS)
+		die("--robots must be 0..%d", MAX_ROBOTS);
+	if (chunk_us < 1 || chunk_us > 125)
+		die("--chunk-us must be 1..125 (the radio hand-over needs chunks <= 125 us)");
+	/* our stdout is for the pty path; simavr's own printf goes to stderr */
+	H.out_fd = dup(1);
+	dup2(2, 1);
+	avr_global_logger_set(quiet_logger);
+	H.chunk = (uint64_t)(chunk_us * (F_CPU / 1000000u));
+	H.until = (uint64_t)(until_ms * (F_CPU / 1000u));
+	if (log_path) {
+		H.log = strcmp(log_path, "-") == 0 ? fdopen(dup(H.out_fd), "w") : fopen(log_path, "w");
+		if (!H.log)
+			die("cannot write %s", log_path);
+	}
+	nrf_ether_init(&H.ether, seed);
+	H.ether.on_event = on_radio;
+	load_mcu(&H.gw, gw_elf, "gw", -1);
+	setup_gateway_uart();
+	static char names[MAX_ROBOTS][16];
+	for (int i = 0; i < H.n_robots; i++) {
+		snprintf(names[i], sizeof names[i], "r%d", i);
+		load_mcu(&H.robots[i], robot_elf, names[i], i);
+	}
+	for (int i = 0; i < n_losses; i++) {
+		if (losses[i].robot < 0 || losses[i].robot >= H.n_robots)
+			die("--loss: no robot %d", losses[i].robot);
+		H.ether.loss_down[losses[i].robot + 1] = (uint8_t)losses[i].down;
+		H.ether.loss_up[losses[i].robot + 1] = (uint8_t)losses[i].up;
+	}
+	if (script)
+		load_script(script);
+	if (want_pty) {
+		char path[256];
+		H.pty = open_pty(path, sizeof path);
+		dprintf(H.out_fd, "%s\n", path);
+		wait_for_client();
+	}
+	const double wall0 = wall_now();
+	uint64_t t = 0;
+	for (;;) {
+		const uint64_t next = t + H.chunk;
+		if (H.until && t >= H.until)
+			break;
+		if (run_script(next))
+			break;
+		if (H.pty >= 0) {
+			if (H.wall) {
+				const double ahead = (double)t / F_CPU - (wall_now() - wall0);
+				if (ahead > 0.001) {
+					struct pollfd p = {.fd = H.pty, .events = POLLIN};
+					poll(&p, 1, (int)(ahead * 1000));
+				}
+			}
+			pump_pty(t);
+		}
+		run_mcu(&H.gw, next);
+		for (int i = 0; i < H.n_robots; i++) {
+			run_mcu(&H.robots[i], next);
+			check_pwm(&H.robots[i]);
+		}
+		log_baud();
+		flush_tx_log();
+		t = next;
+	}
+	logf_(t, "end rx=%llu tx=%llu overruns=%llu wall_s=%.3f", (unsigned long long)H.rx_bytes,
+	      (unsigned long long)H.tx_bytes, (unsigned long long)H.overruns, wall_now() - wall0);
+	if (H.log)
+		fclose(H.log);
+	return 0;
+}
