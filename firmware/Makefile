@@ -90,6 +90,8 @@ $(BUILD_ID_H): FORCE
 rf24: $(RF24_STAMP)
 $(RF24_STAMP):
 	tools/fetch_rf24.sh $(DEPS_DIR) >/dev/null
+$(RF24_SRC): | $(RF24_STAMP)
+	@:
 
 # ---- per-target rules (core built per target: its Serial depends on the buffer sizes) --------
 # $(1) target name, $(2) project sources, $(3) third-party C++ sources, $(4) third-party C

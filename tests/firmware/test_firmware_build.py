@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import hashlib
+import os
 import re
+import shutil
 import subprocess
+from pathlib import Path
 
 import pytest
 from fw_build import BUILD, FIRMWARE, make
@@ -81,7 +84,10 @@ def test_rf24_comes_from_the_pinned_sdist(build_output: str) -> None:
 def test_a_second_build_is_offline_and_up_to_date(build_output: str) -> None:
     proc = make("all")
     assert proc.returncode == 0
-    assert "avr-g++" not in proc.stdout and "pip" not in proc.stdout  # nothing rebuilt or fetched
+    # nothing fetched, no third-party code rebuilt (project files may rebuild if HEAD moved:
+    # the build id follows the commit)
+    assert "fetch_rf24" not in proc.stdout and "pip" not in proc.stdout
+    assert "RF24.cpp -o" not in proc.stdout and "/core/" not in proc.stdout
 
 
 def test_static_stack_analysis_fits_in_free_ram(build_output: str) -> None:
@@ -102,3 +108,33 @@ def test_upload_rule_needs_target_and_port_and_calls_avrdude(build_output: str) 
     assert dry.returncode == 0
     expected = "avrdude -p m328p -c arduino -P /dev/ttyUSB1 -b 57600 -D -U flash:w:build/robot.hex:i"
     assert expected in dry.stdout
+
+
+def fetch(deps: Path, pip: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [str(FIRMWARE / "tools" / "fetch_rf24.sh"), str(deps)],
+        capture_output=True, text=True, timeout=120, check=False, env={**os.environ, "PIP": pip},
+    )
+
+
+def test_rf24_extracts_offline_from_the_cache(build_output: str, tmp_path: Path) -> None:
+    shutil.copytree(FIRMWARE / ".deps" / "cache", tmp_path / "cache")
+    proc = fetch(tmp_path, "/bin/false")  # any attempt to download would fail
+    assert proc.returncode == 0, proc.stderr
+    out = Path(proc.stdout.strip())
+    assert (out / "RF24.cpp").stat().st_size > 10_000
+    assert (out / "RF24.h").read_text() == (
+        FIRMWARE / ".deps" / out.name / "RF24.h"
+    ).read_text()
+
+
+def test_rf24_sha256_mismatch_is_refused(build_output: str, tmp_path: Path) -> None:
+    shutil.copytree(FIRMWARE / ".deps" / "cache", tmp_path / "cache")
+    sdist = next((tmp_path / "cache").glob("pyrf24-*.tar.gz"))
+    data = bytearray(sdist.read_bytes())
+    data[1000] ^= 0xFF
+    sdist.write_bytes(bytes(data))
+    proc = fetch(tmp_path, "/bin/false")
+    assert proc.returncode != 0
+    assert "sha256 mismatch" in proc.stderr
+    assert not sdist.exists()  # the bad file is removed, the next build fetches again

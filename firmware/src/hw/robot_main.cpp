@@ -154,7 +154,9 @@ bool radio_begin() {
 
 void radio_poll(uint32_t now_ms) {
     uint8_t pipe = 0u;
-    while (g_radio.available(&pipe)) {
+    // at most the RX FIFO's depth per pass: a radio that fails and reads all zeroes cannot
+    // keep the loop here
+    for (uint8_t k = 0; k < 3u && g_radio.available(&pipe); ++k) {
         const uint8_t n = g_radio.getDynamicPayloadSize();  // 0 (and flushed) if corrupt
         if (n == 0u) continue;
         uint8_t body[daftc::RADIO_MAX_PAYLOAD];
