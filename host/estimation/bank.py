@@ -9,9 +9,10 @@ After each update a fault filter's θ is projected onto [theta_min, theta_max] (
 of effectiveness cannot make a wheel faster.
 
 * :class:`BatchedBank` - the same equations on stacked numpy arrays, shape (B, 3, ...), so a tick
-  costs a few dozen numpy calls whatever B is.  It performs filterpy's operations in filterpy's
-  order (Joseph-form covariance update included) and is checked against :class:`FilterpyBank` to
-  1e-9 over long runs (tests/controller/test_bank_equivalence.py).
+  costs a few dozen numpy calls whatever B is.  Its update processes the measurement one scalar
+  component at a time (exact here: R diagonal, h linear in z), which avoids batched LAPACK calls on
+  tiny matrices; it is checked against :class:`FilterpyBank` to 1e-9 over long runs
+  (tests/controller/test_bank_equivalence.py).
 
 Row i of every array belongs to robot i and depends only on robot i's inputs: batching is a memory
 layout, not communication between robots.
@@ -181,11 +182,9 @@ class BatchedBank:
         self.R = measurement_noise(cfg)
         self._p0 = initial_covariance(cfg)
         self._q_cache: tuple[float, np.ndarray] = (cfg.nominal_dt, process_noise(cfg, cfg.nominal_dt))
-        m = self.R.shape[0]
         # masks selecting which filter scales which wheel: shape (3,)
         self._on_r = np.array([0.0, 1.0, 0.0])
         self._on_l = np.array([0.0, 0.0, 1.0])
-        self._H_pose = np.eye(m, 4)
 
     def _q(self, dt: float) -> np.ndarray:
         if dt != self._q_cache[0]:
@@ -238,41 +237,50 @@ class BatchedBank:
             self.P[rows] = Pn
 
     def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Measurement update of rows; returns log N(innovation; 0, S) per filter, shape (k, 3).
+
+        Processes the M measurement components one scalar at a time.  R is diagonal and h is linear
+        in z (pose rows pick x, y, φ; a wheel row is c·θ + offset with c = u_m for the filter that
+        owns wheel m and 0 otherwise), so this is exactly the joint update, and the sum of the scalar
+        log-likelihoods is exactly the joint one (chain rule), without any batched LAPACK call.
+        """
         if len(rows) == 0:
             return np.empty((0, pm.N_FILTERS))
-        full = len(rows) == self.n_robots
-        X = self.X if full else self.X[rows]  # (k, 3, 4)
-        P = self.P if full else self.P[rows]  # (k, 3, 4, 4)
+        full = len(rows) == self.n_robots  # all rows: no gather
+        X = (self.X if full else self.X[rows]).copy()  # (k, 3, 4)
+        P = (self.P if full else self.P[rows]).copy()  # (k, 3, 4, 4)
         yy = y if full else y[rows]  # (k, M)
-        k = len(rows)
-        m = self.R.shape[0]
-        H = np.broadcast_to(self._H_pose, (k, pm.N_FILTERS, m, 4)).copy()
-        hx = np.empty((k, pm.N_FILTERS, m))
-        hx[..., :3] = X[..., :3]
+        r_diag = np.diag(self.R)
+        loglik = np.zeros(X.shape[:2])  # (k, 3)
+        for i in range(3):  # pose components: h = e_i
+            S = P[..., i, i] + r_diag[i]  # (k, 3)
+            innov = yy[:, i : i + 1] - X[..., i]  # (k, 3)
+            if i == 2:
+                innov = pm.wrap_angles(innov)
+            K = P[..., :, i] / S[..., None]  # (k, 3, 4)
+            X += K * innov[..., None]
+            P -= K[..., :, None] * P[..., i : i + 1, :]
+            loglik -= 0.5 * (innov * innov / S + np.log(S) + _LOG_2PI)
         if self.cfg.measure_wheel_speeds:
-            ue = u_end if full else u_end[rows]
-            ur, ul = self._effective(X[:, :, 3], ue)
-            hx[..., 3] = ur
-            hx[..., 4] = ul
-            H[..., 3, 3] = ue[:, 0:1] * self._on_r
-            H[..., 4, 3] = ue[:, 1:2] * self._on_l
-        Ht = np.swapaxes(H, -1, -2)
-        PHT = P @ Ht  # (k, 3, 4, M)
-        S = H @ PHT + self.R  # (k, 3, M, M)
-        K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHT, -1, -2)), -1, -2)  # (k, 3, 4, M)
-        res = yy[:, None, :] - hx  # (k, 3, M)
-        res[..., 2] = pm.wrap_angles(res[..., 2])
-        X = X + (K @ res[..., None])[..., 0]
+            ue = u_end if full else u_end[rows]  # (k, 2)
+            for w, owner in ((0, self._on_r), (1, self._on_l)):
+                c = ue[:, w : w + 1] * owner  # (k, 3): coefficient of θ in this row
+                offset = ue[:, w : w + 1] * (1.0 - owner)  # (k, 3): the state-free part
+                S = c * c * P[..., 3, 3] + r_diag[3 + w]
+                innov = yy[:, 3 + w : 4 + w] - (c * X[..., 3] + offset)
+                K = P[..., :, 3] * (c / S)[..., None]  # (k, 3, 4)
+                X += K * innov[..., None]
+                P -= K[..., :, None] * (c[..., None] * P[..., 3, :])[..., None, :]
+                loglik -= 0.5 * (innov * innov / S + np.log(S) + _LOG_2PI)
         X[..., 2] = pm.wrap_angles(X[..., 2])
         X[:, 1:, 3] = np.clip(X[:, 1:, 3], self.cfg.theta_min, self.cfg.theta_max)
-        I_KH = np.eye(4) - K @ H
-        P = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ self.R @ np.swapaxes(K, -1, -2)
+        P = 0.5 * (P + np.swapaxes(P, -1, -2))  # keep it exactly symmetric
         if full:
             self.X, self.P = X, P
         else:
             self.X[rows] = X
             self.P[rows] = P
-        return gaussian_loglik(res, S)
+        return loglik
 
     def states(self) -> np.ndarray:
         return self.X
