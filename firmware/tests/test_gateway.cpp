@@ -374,3 +374,26 @@ TEST(gateway_robot_ready_mismatch_is_reported) {
     const Slot* s = w.gateway.slot_for_robot(6);
     CHECK(s != nullptr && (s->state & SLOT_READY_SEEN) != 0);
 }
+
+TEST(gateway_command_held_behind_an_estop_still_expires) {
+    World& w = fresh_world();
+    w.radio.add_robot(0);
+    w.begin();
+    configure(w, 0, 0x1u);
+    w.step_until(3 * MS);
+    w.radio.robots[0].alive = false;
+    uint8_t f[MAX_ENCODED_FRAME];
+    size_t n = 0;
+    Estop e;
+    e.reason = 0;
+    CHECK_EQ(estop_frame_encode(e, f, sizeof f, &n), STATUS_OK);
+    w.send_at(4 * MS, f, n);
+    command_at(w, 6 * MS, 0, 7, 90, COMMAND_FLAG_ENABLE, 30);  // held behind the ESTOP
+    w.step_until(100 * MS);
+    w.radio.robots[0].alive = true;
+    w.step_until(150 * MS);
+    CHECK_EQ(w.radio.robots[0].estops, 1);
+    CHECK_EQ(w.radio.robots[0].commands, 0);  // expired while the robot was away: never sent
+    CHECK_EQ(w.gateway.counters().expired, 1);
+    CHECK(!w.radio.robots[0].robot.safety().motors_enabled());
+}

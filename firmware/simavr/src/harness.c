@@ -67,6 +67,8 @@ typedef struct mcu {
 	nrf24 radio;
 	mpu6050 imu;
 	int pwm_left, pwm_right;
+	int cand_left, cand_right;  /* a new reading, emitted once it has held for two samples */
+	uint64_t cand_cycle;
 	int crashed;
 	uint8_t seen_pc0;   /* a reset has been seen (pc == 0 after start) */
 	encoder enc[2];     /* left, right */
@@ -266,11 +268,22 @@ static void check_pwm(mcu *m)
 {
 	const int l = channel_duty(m->avr, 6, 7, 0x47, 0, 1);
 	const int r = channel_duty(m->avr, 5, 5, 0x48, 2, 3);
-	if (l != m->pwm_left || r != m->pwm_right) {
+	/* the firmware writes one channel after the other: a reading is taken as the applied duty
+	 * once two consecutive chunk-end samples agree, and dated by the first of them */
+	if (l == m->pwm_left && r == m->pwm_right) {
+		m->cand_left = l;
+		m->cand_right = r;
+		return;
+	}
+	if (l == m->cand_left && r == m->cand_right) {
 		m->pwm_left = l;
 		m->pwm_right = r;
-		logf_(m->avr->cycle, "pwm %d %d %d", m->robot, l, r);
+		logf_(m->cand_cycle, "pwm %d %d %d", m->robot, l, r);
+		return;
 	}
+	m->cand_left = l;
+	m->cand_right = r;
+	m->cand_cycle = m->avr->cycle;
 }
 
 static avr_cycle_count_t enc_tick(avr_t *avr, avr_cycle_count_t when, void *param);

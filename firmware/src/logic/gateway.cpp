@@ -267,6 +267,13 @@ const Slot* Gateway::slot_for_robot(uint8_t robot) const {
 
 bool Gateway::build_body(Slot& s, uint32_t now_ms, uint8_t* body, uint8_t* len, bool* is_estop) {
     size_t written = 0u;
+    // Expiry first, every tick, for every held command (also behind a pending ESTOP): the age is
+    // a 16-bit millisecond difference, exact as long as it is looked at within 65 s.
+    const uint16_t age = static_cast<uint16_t>(static_cast<uint16_t>(now_ms) - s.received_ms);
+    if ((s.state & SLOT_HELD) != 0u && age >= s.cmd.expiry_ms) {  // never past its expiry
+        s.state = static_cast<uint8_t>(s.state & ~SLOT_HELD);
+        ++counters_.expired;
+    }
     if ((s.state & SLOT_ESTOP_PENDING) != 0u) {
         Estop e;
         e.reason = estop_reason_;
@@ -277,12 +284,6 @@ bool Gateway::build_body(Slot& s, uint32_t now_ms, uint8_t* body, uint8_t* len, 
     }
     *is_estop = false;
     if ((s.state & SLOT_HELD) == 0u) return false;
-    const uint16_t age = static_cast<uint16_t>(static_cast<uint16_t>(now_ms) - s.received_ms);
-    if (age >= s.cmd.expiry_ms) {  // never send a command past its expiry
-        s.state = static_cast<uint8_t>(s.state & ~SLOT_HELD);
-        ++counters_.expired;
-        return false;
-    }
     Command c;
     c.robot = s.robot;
     c.seq = s.cmd.seq;
