@@ -114,8 +114,7 @@ class FilLog:
 
     def pwm(self, robot: int) -> list[tuple[int, int, int]]:
         """(cycle, left, right) each time the robot's applied duty changed (-255..255)."""
-        return [(e.cycle, int(e.args[1]), int(e.args[2])) for e in self.of("pwm")
-                if int(e.args[0]) == robot]
+        return [(e.cycle, int(e.args[1]), int(e.args[2])) for e in self.of("pwm") if int(e.args[0]) == robot]
 
     def resets(self, mcu: str) -> list[tuple[int, int]]:
         """(cycle, MCUSR) of each reset of "gw" or "r<i>" after power-on."""
@@ -126,7 +125,7 @@ class FilLog:
         b = self.of("baud")
         if not b:
             raise FilError("the gateway never enabled its USART")
-        ubrr, u2x, baud = b[-1].args
+        ubrr, u2x, baud = b[-1].args[1:]
         return int(ubrr), int(u2x), int(baud)
 
     def overruns(self) -> int:
@@ -159,10 +158,27 @@ def parse_log(text: str) -> FilLog:
     return FilLog(events)
 
 
-def harness_command(robots: int, until_ms: float | None = None, *, seed: int = 1,
-                    chunk_us: float = 100.0, extra: tuple[str, ...] = ()) -> list[str]:
-    cmd = [str(HARNESS), "--gateway", str(GATEWAY_ELF), "--robot", str(ROBOT_ELF),
-           "--robots", str(robots), "--seed", str(seed), "--chunk-us", f"{chunk_us:g}"]
+def harness_command(
+    robots: int,
+    until_ms: float | None = None,
+    *,
+    seed: int = 1,
+    chunk_us: float = 100.0,
+    extra: tuple[str, ...] = (),
+) -> list[str]:
+    cmd = [
+        str(HARNESS),
+        "--gateway",
+        str(GATEWAY_ELF),
+        "--robot",
+        str(ROBOT_ELF),
+        "--robots",
+        str(robots),
+        "--seed",
+        str(seed),
+        "--chunk-us",
+        f"{chunk_us:g}",
+    ]
     if until_ms is not None:
         cmd += ["--until-ms", f"{until_ms:g}"]
     return cmd + list(extra)
@@ -174,16 +190,24 @@ def check_built() -> None:
             raise FilError(f"{p} is missing: run `make -C firmware` and `make -C firmware/simavr`")
 
 
-def run(script: Script, robots: int, until_ms: float, *, seed: int = 1,
-        chunk_us: float = 100.0, timeout_s: float = 600.0) -> FilLog:
+def run(
+    script: Script,
+    robots: int,
+    until_ms: float,
+    *,
+    seed: int = 1,
+    chunk_us: float = 100.0,
+    timeout_s: float = 600.0,
+) -> FilLog:
     """Runs the harness on ``script`` for ``until_ms`` simulated milliseconds."""
     check_built()
     with tempfile.TemporaryDirectory(prefix="daftc_fil_") as tmp:
         sp = Path(tmp) / "script.txt"
         lp = Path(tmp) / "events.log"
         sp.write_text(script.text())
-        cmd = harness_command(robots, until_ms, seed=seed, chunk_us=chunk_us,
-                              extra=("--script", str(sp), "--log", str(lp)))
+        cmd = harness_command(
+            robots, until_ms, seed=seed, chunk_us=chunk_us, extra=("--script", str(sp), "--log", str(lp))
+        )
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, check=False)
         if proc.returncode != 0:
             raise FilError(f"fil_harness exited with {proc.returncode}: {proc.stderr.strip()}")

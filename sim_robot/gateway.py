@@ -69,7 +69,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 from protocol import (
     PROTOCOL_VERSION,
@@ -113,6 +113,7 @@ _ID_BY_NAME = {c.NAME: c.MSG_ID for c in MESSAGE_CLASSES}
 _TELEMETRY_ID = Telemetry.MSG_ID
 _READY_ID = Ready.MSG_ID
 _POSE_PACK = Pose.STRUCT.pack
+_LINK_STATS_PACK = LinkStats.STRUCT.pack
 _ESTOP_BODY = Estop(reason=0).pack_radio()
 
 
@@ -130,8 +131,7 @@ class RadioSettings:
     addresses: dict[int, bytes] = field(default_factory=dict)
 
 
-@dataclass
-class _Held:
+class _Held(NamedTuple):
     body: bytes
     seq: int
     deadline_us: int  # the gateway stops sending at this time
@@ -404,7 +404,8 @@ class Gateway:
         return list(self._team)
 
     def _team_frozen(self) -> frozenset[int]:
-        self.team()
+        if self.settings.robot_mask != self._team_mask:
+            self.team()
         return self._team_set
 
     def advance(self, dt: float) -> int:
@@ -450,7 +451,9 @@ class Gateway:
         t0 = self.now_us
         T = s.tick_us
         t1 = t0 + T
-        team = self.team()
+        if s.robot_mask != self._team_mask:
+            self.team()
+        team = self._team
         self._batch.clear()
         self._error_budget = self.max_error_replies
         k = self._rr_radio % len(team) if team else 0
@@ -528,29 +531,33 @@ class Gateway:
         if team:
             addr = team[self._rr_stats % len(team)]
             self._rr_stats = (self._rr_stats + 1) % len(team)
-            frames.append(encode_frame(self.link_stats(addr)))
+            frames.append(
+                build_frame(version, LinkStats.MSG_ID, _LINK_STATS_PACK(*self._link_stats_fields(addr)))
+            )
         self._write(b"".join(frames))
 
-    def link_stats(self, addr: int) -> LinkStats:
-        """The LINK_STATS message for one team address now."""
+    def _link_stats_fields(self, addr: int) -> tuple[int, ...]:
         robot = self.robots.get(addr)
         link = robot.link if robot is not None else self._ghosts.get(addr, _GhostLink())
         c = self.decoder.counters
         m32, m16 = 0xFFFFFFFF, 0xFFFF
-        return LinkStats(
-            robot=addr,
-            sent=link.sent & m32,
-            acked=link.acked & m32,
-            retries=link.retries_total & m32,
-            lost=link.lost & m32,
-            signal_ok=link.signal_ok,
-            serial_crc_errors=c["crc"] & m16,
-            serial_framing_errors=(c["cobs"] + c["oversize"] + c["truncated"] + c["bad_length"] + c["range"])
-            & m16,
-            serial_unknown=(c["unknown_id"] + c["version"]) & m16,
-            serial_overruns=self.counters["tx_dropped"] & m16,
-            uptime_ms=(self.now_us // 1000) & m32,
+        return (
+            addr,
+            link.sent & m32,
+            link.acked & m32,
+            link.retries_total & m32,
+            link.lost & m32,
+            link.signal_ok,
+            c["crc"] & m16,
+            (c["cobs"] + c["oversize"] + c["truncated"] + c["bad_length"] + c["range"]) & m16,
+            (c["unknown_id"] + c["version"]) & m16,
+            self.counters["tx_dropped"] & m16,
+            (self.now_us // 1000) & m32,
         )
+
+    def link_stats(self, addr: int) -> LinkStats:
+        """The LINK_STATS message for one team address now (what the tick emits, validated)."""
+        return LinkStats(*self._link_stats_fields(addr))
 
     # -- observation ------------------------------------------------------------------------------
     def status_line(self) -> str:

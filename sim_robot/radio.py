@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -118,8 +119,7 @@ class LinkParams:
         return (1.0 - f) * self.loss + f * self.burst.loss
 
 
-@dataclass(frozen=True)
-class Exchange:
+class Exchange(NamedTuple):
     """The outcome of one exchange (all times in µs from the exchange's start)."""
 
     attempts: int  # transmissions made, 1..retries+1

@@ -108,6 +108,7 @@ class RobotFirmware:
         self.estop = False
         self.expired = False
         self.telemetry_seq = 0
+        self._battery_raw = round(params.battery_v / BATTERY_SCALE)
         # counters
         self.accepted = 0
         self.duplicates = 0
@@ -226,7 +227,12 @@ class RobotFirmware:
         self, t_us: int, imu: tuple[int, int, int, int, int, int], encoders: tuple[int, int]
     ) -> None:
         """Take a sample at t_us and load it as the next ACK payload."""
-        battery = round(self.params.battery_v / BATTERY_SCALE)
+        status = (
+            (_ST_FAILSAFE if self.failsafe else 0)
+            | (_ST_ESTOP if self.estop else 0)
+            | (_ST_MOTORS if self.driving else 0)
+            | (_ST_EXPIRED if self.expired else 0)
+        )
         self.ack_payload = _TELEMETRY_ID + _TELEMETRY_PACK(
             self.telemetry_seq,
             ((t_us - self.boot_us) // 1000) & 0xFFFF,
@@ -234,7 +240,7 @@ class RobotFirmware:
             *imu,
             encoders[0],
             encoders[1],
-            battery,
-            self.status,
+            self._battery_raw,
+            status,
         )
         self.telemetry_seq = (self.telemetry_seq + 1) & 0xFF

@@ -146,46 +146,69 @@ class NormalStream:
         return self._buf[i : i + n]
 
 
+_IMU_BLOCK = 128  # IMU samples drawn per block
+
+
 class RobotSensors:
     """One robot's sensors.
 
     ``imu_rng`` draws the IMU biases (once, here) and the IMU noise; ``pose_rng`` the pose
-    noise, so switching POSE off or on does not change the IMU's samples.
+    noise, so switching POSE off or on does not change the IMU's samples.  The IMU noise
+    is drawn ``_IMU_BLOCK`` samples at a time and the axes that carry no motion term
+    (accel z, gyro x, gyro y) are quantised in the same numpy pass.
     """
 
     def __init__(
         self, params: SensorParams, imu_rng: np.random.Generator, pose_rng: np.random.Generator
     ) -> None:
         self.params = params
-        self._noise = NormalStream(imu_rng)
+        self._imu_rng = imu_rng
         self._pose_noise = NormalStream(pose_rng)
         imu = params.imu
-        draw = self._noise.take(6)
+        draw = imu_rng.standard_normal(6).tolist()
         self.accel_bias: tuple[float, float, float] = tuple(  # type: ignore[assignment]
             imu.accel_bias[i] + imu.accel_bias_std * draw[i] for i in range(3)
         )
         self.gyro_bias: tuple[float, float, float] = tuple(  # type: ignore[assignment]
             imu.gyro_bias[i] + imu.gyro_bias_std * draw[3 + i] for i in range(3)
         )
+        self._imu_rows: list[list[float]] = []
+        self._imu_i = 0
+        self._k_enc = params.encoders.ticks_per_rev / (2.0 * math.pi)
+
+    def _refill_imu(self) -> None:
+        """Next block of IMU noise, shape (_IMU_BLOCK, 6), in raw units with the biases.
+
+        Columns 0, 1, 5 (accel x, y, gyro z) are offsets still to be added to the motion
+        term; columns 2, 3, 4 (accel z with gravity, gyro x, gyro y) are final raw values.
+        """
+        imu = self.params.imu
+        n = self._imu_rng.standard_normal((_IMU_BLOCK, 6))  # shape (_IMU_BLOCK, 6)
+        scale = np.array([_INV_ACCEL] * 3 + [_INV_GYRO] * 3)  # shape (6,)
+        sigma = np.array([imu.accel_noise] * 3 + [imu.gyro_noise] * 3)  # shape (6,)
+        bias = np.array([*self.accel_bias, *self.gyro_bias])  # shape (6,)
+        bias[2] += imu.gravity
+        raw = (bias + sigma * n) * scale  # shape (_IMU_BLOCK, 6)
+        raw[:, 2:5] = np.clip(np.rint(raw[:, 2:5]), -32768, 32767)
+        self._imu_rows = raw.tolist()
+        self._imu_i = 0
 
     def imu_raw(self, v: float, v_dot: float, phi_dot: float) -> tuple[int, int, int, int, int, int]:
         """(accel_x, accel_y, accel_z, gyro_x, gyro_y, gyro_z) raw, for forward speed v (m/s),
         forward acceleration v_dot (m/s²) and turn rate phi_dot (rad/s); saturated to int16."""
-        imu = self.params.imu
-        n0, n1, n2, n3, n4, n5 = self._noise.take(6)
-        ab, gb = self.accel_bias, self.gyro_bias
-        an, gn = imu.accel_noise, imu.gyro_noise
-        raw = (
-            round((v_dot + ab[0] + an * n0) * _INV_ACCEL),
-            round((v * phi_dot + ab[1] + an * n1) * _INV_ACCEL),
-            round((imu.gravity + ab[2] + an * n2) * _INV_ACCEL),
-            round((gb[0] + gn * n3) * _INV_GYRO),
-            round((gb[1] + gn * n4) * _INV_GYRO),
-            round((phi_dot + gb[2] + gn * n5) * _INV_GYRO),
-        )
-        if min(raw) >= -32768 and max(raw) <= 32767:
-            return raw
-        return tuple(-32768 if r < -32768 else 32767 if r > 32767 else r for r in raw)  # type: ignore[return-value]
+        i = self._imu_i
+        if i >= len(self._imu_rows):
+            self._refill_imu()
+            i = 0
+        self._imu_i = i + 1
+        o0, o1, az, gx, gy, o5 = self._imu_rows[i]
+        ax = round(v_dot * _INV_ACCEL + o0)
+        ay = round(v * phi_dot * _INV_ACCEL + o1)
+        gz = round(phi_dot * _INV_GYRO + o5)
+        if -32768 <= ax <= 32767 and -32768 <= ay <= 32767 and -32768 <= gz <= 32767:
+            return ax, ay, int(az), int(gx), int(gy), gz
+        ax, ay, gz = (-32768 if r < -32768 else 32767 if r > 32767 else r for r in (ax, ay, gz))
+        return ax, ay, int(az), int(gx), int(gy), gz
 
     def encoders_raw(self, state: RobotState) -> tuple[int, int]:
         """(encoder_left, encoder_right) as the int16 wire values."""
@@ -193,7 +216,7 @@ class RobotSensors:
 
     def encoders_from_angles(self, angle_l: float, angle_r: float) -> tuple[int, int]:
         """(encoder_left, encoder_right) int16 wire values for the wheel angles (rad)."""
-        k = self.params.encoders.ticks_per_rev / (2.0 * math.pi)
+        k = self._k_enc
         return (
             ((math.floor(angle_l * k) + 0x8000) & 0xFFFF) - 0x8000,
             ((math.floor(angle_r * k) + 0x8000) & 0xFFFF) - 0x8000,
