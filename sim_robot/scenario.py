@@ -23,9 +23,9 @@ Format (every key except ``robots`` is optional; units SI unless the key says ms
       link:                           # sim_robot.radio.LinkParams
         loss: 0.0                     #   attempt failure probability, good state
         burst: {fraction: 0.2, mean_ms: 50, loss: 1.0}   # Gilbert–Elliott bad state (or null)
-        retries: 3                    #   ARC; CONFIG overrides
-        retry_delay: 1                #   ARD code, (n+1)*250 us
-        data_rate: 2mbps              #   1mbps | 2mbps | 250kbps
+        retries: 3                    #   ARC; CONFIG overrides          } gateway-wide: taken
+        retry_delay: 1                #   ARD code, (n+1)*250 us         } from the first robot
+        data_rate: 2mbps              #   1mbps | 2mbps | 250kbps        } (set them in defaults)
         processing_us: 100
       firmware: {failsafe_ms: 100, battery_v: 6.0, build_id: 0}
     robots:
