@@ -11,7 +11,8 @@ and, inside it, the estimator step alone.  Figures are medians and 99th percenti
 timed ticks after W warm-up ticks.  The controller is single-threaded (BLAS threads forced to 1), so
 it uses one core; --cpu N pins it to core N as well.  The garbage collector stays on; the objects
 built during setup are frozen (gc.freeze) first, as the real-time loop should do.  On a shared
-machine the p99 mostly measures preemption: compare medians, and quote p99 from a quiet machine.
+machine the wall-clock p99 mostly measures preemption by other processes, so the thread's CPU time
+per tick (time.thread_time) is reported beside it.
 Target: 64 robots at p99 ≤ 5 ms per tick.
 """
 
@@ -67,6 +68,7 @@ def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0
     gc.collect()
     gc.freeze()  # what a real-time loop does after setup: long-lived objects leave the GC's scans
     tick_time = []
+    tick_cpu = []
     dt = 0.01
     for k in range(warmup + ticks):
         t = (k + 1) * dt
@@ -77,15 +79,19 @@ def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0
             nz = noise[i]
             meas[r] = Measurement(st.x + sd[0] * nz[0], st.y + sd[1] * nz[1], st.phi + sd[2] * nz[2],
                                   st.omega_r + 0.05 * nz[3], st.omega_l + 0.05 * nz[4], t)
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         cmds = ctl.tick(meas, dt)
         tick_time.append(time.perf_counter() - t0)
+        tick_cpu.append(time.thread_time() - c0)
         for r in ids:
             c = cmds[r]
             states[r] = step_robot(states[r], c.duty_right / 255, c.duty_left / 255, params, dt)
     tt = np.array(tick_time[warmup:]) * 1e3
     et = np.array(est_time[warmup:]) * 1e3
+    ct = np.array(tick_cpu[warmup:]) * 1e3
     return {"tick_median_ms": float(np.median(tt)), "tick_p99_ms": float(np.percentile(tt, 99)),
+            "tick_cpu_median_ms": float(np.median(ct)), "tick_cpu_p99_ms": float(np.percentile(ct, 99)),
             "estimator_median_ms": float(np.median(et)), "estimator_p99_ms": float(np.percentile(et, 99))}
 
 
@@ -117,17 +123,20 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(out, indent=2))
         return 0
     print(f"controller tick (FDI + SMC), {args.ticks} timed ticks after {args.warmup} warm-up, one core, ms")
-    print(f"{'robots':>6} | {'batched tick med':>16} {'p99':>7} | {'filterpy tick med':>17} {'p99':>7} | "
-          f"{'ratio':>6} | {'est. batched':>12} {'est. filterpy':>13} {'ratio':>6}")
+    print(f"{'robots':>6} | {'batched tick med':>16} {'p99':>7} {'cpu p99':>7} | {'filterpy tick med':>17} "
+          f"{'p99':>7} | {'ratio':>6} | {'est. batched':>12} {'est. filterpy':>13} {'ratio':>6}")
     for n, r in results.items():
         b, f = r["batched"], r["filterpy"]
-        print(f"{n:>6} | {b['tick_median_ms']:>16.3f} {b['tick_p99_ms']:>7.3f} | "
+        print(f"{n:>6} | {b['tick_median_ms']:>16.3f} {b['tick_p99_ms']:>7.3f} "
+              f"{b['tick_cpu_p99_ms']:>7.3f} | "
               f"{f['tick_median_ms']:>17.3f} {f['tick_p99_ms']:>7.3f} | {r['ratio_tick_median']:>5.1f}x | "
               f"{b['estimator_median_ms']:>12.3f} {f['estimator_median_ms']:>13.3f} "
               f"{r['ratio_estimator_median']:>5.1f}x")
     if "64" in results:
         ok = results["64"]["target_met"]
-        print(f"target 64 robots p99 <= 5 ms (batched): {'met' if ok else 'NOT met'}")
+        cpu = results["64"]["batched"]["tick_cpu_p99_ms"]
+        print(f"target 64 robots p99 <= 5 ms (batched, wall clock): {'met' if ok else 'NOT met'}; "
+              f"p99 of the thread's CPU time (immune to preemption by other processes): {cpu:.3f} ms")
     return 0
 
 
