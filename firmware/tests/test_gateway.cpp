@@ -55,6 +55,14 @@ TEST(gateway_ready_at_boot_and_on_hello) {
     w.step_until(7 * MS);
     CHECK_EQ(w.host.by_id[MSG_READY], 3);
     CHECK_EQ(w.gateway.decoder_counters().version, 1);
+    CHECK(find_error(w.host, MSG_HELLO, ERROR_CODE_SCHEMA_MISMATCH) == nullptr);
+    // same version, another schema hash: READY and ERROR(schema_mismatch)
+    h.schema_hash = SCHEMA_HASH ^ 0x00010000u;
+    CHECK_EQ(hello_frame_encode(h, f, sizeof f, &n), STATUS_OK);
+    w.send_at(8 * MS, f, n);
+    w.step_until(10 * MS);
+    CHECK_EQ(w.host.by_id[MSG_READY], 4);
+    CHECK(find_error(w.host, MSG_HELLO, ERROR_CODE_SCHEMA_MISMATCH) != nullptr);
 }
 
 TEST(gateway_config_and_robot_address_answer_ok) {

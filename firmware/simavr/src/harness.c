@@ -53,10 +53,12 @@
 #define MAX_ROBOTS 12
 #define QUEUE_SIZE (1u << 16)
 
+struct mcu;
 typedef struct encoder {
+	struct mcu *owner;
+	int wheel;          /* 0 left, 1 right */
 	int32_t count;      /* quadrature position (2x decoding: one count per A edge) */
-	double rate;        /* counts per second */
-	double pos;         /* fractional position */
+	double rate;        /* counts per second (signed) */
 	uint8_t a, b;
 } encoder;
 
@@ -103,6 +105,8 @@ static struct {
 	uint64_t tx_cycle;
 	uint32_t ubrr_logged;
 	uint64_t overruns, rx_bytes, tx_bytes;
+	int pacer_armed;
+	uint64_t last_push;
 	/* script */
 	script_ev *ev;
 	size_t n_ev, next_ev;
@@ -173,6 +177,7 @@ static void queue_byte(uint8_t b, uint64_t cycle)
 	H.q[H.q_tail] = b;
 	H.q_cycle[H.q_tail] = cycle;
 	H.q_tail = next;
+	arm_pacer();
 }
 
 static avr_uart_t *find_uart(avr_t *avr)
@@ -184,24 +189,54 @@ static avr_uart_t *find_uart(avr_t *avr)
 	return NULL;
 }
 
+static avr_cycle_count_t uart_pacer(avr_t *avr, avr_cycle_count_t when, void *param);
+
+static avr_cycle_count_t byte_period(void)
+{
+	const avr_cycle_count_t p = H.uart->cycles_per_byte;
+	return p ? p : 160;
+}
+
+/* Arms the pacer for the queue's head (not before its cycle, one frame time after the last). */
+static void arm_pacer(void)
+{
+	if (H.pacer_armed || H.q_head == H.q_tail)
+		return;
+	avr_t *avr = H.gw.avr;
+	uint64_t at = H.q_cycle[H.q_head];
+	if (H.last_push && at < H.last_push + byte_period())
+		at = H.last_push + byte_period();
+	H.pacer_armed = 1;
+	avr_cycle_timer_register(avr, at > avr->cycle ? at - avr->cycle : 1, uart_pacer, NULL);
+}
+
 /* One byte per frame time, as on the wire. */
 static avr_cycle_count_t uart_pacer(avr_t *avr, avr_cycle_count_t when, void *param)
 {
 	(void)param;
-	avr_cycle_count_t period = H.uart->cycles_per_byte;
-	if (period == 0 || !(avr->data[0xC1] & 0x10))  /* RXEN0 off: nothing arrives */
+	if (!(avr->data[0xC1] & 0x10))  /* RXEN0 off: the bytes wait (the host retries anyway) */
 		return when + 160;
-	if (H.q_head != H.q_tail && H.q_cycle[H.q_head] <= when) {
-		const uint32_t unread = (uint32_t)((H.uart->input.write - H.uart->input.read) & 63u);
-		if (unread >= 2) {
-			H.overruns++;
-			logf_(when, "overrun gw %u", unread);
-		}
-		avr_raise_irq(H.uart_in, H.q[H.q_head]);
-		H.q_head = (H.q_head + 1u) & (QUEUE_SIZE - 1u);
-		H.rx_bytes++;
+	if (H.q_head == H.q_tail) {
+		H.pacer_armed = 0;
+		return 0;
 	}
-	return when + period;
+	if (H.q_cycle[H.q_head] > when)
+		return H.q_cycle[H.q_head];
+	const uint32_t unread = (uint32_t)((H.uart->input.write - H.uart->input.read) & 63u);
+	if (unread >= 2) {
+		H.overruns++;
+		logf_(when, "overrun gw %u", unread);
+	}
+	avr_raise_irq(H.uart_in, H.q[H.q_head]);
+	H.q_head = (H.q_head + 1u) & (QUEUE_SIZE - 1u);
+	H.rx_bytes++;
+	H.last_push = when;
+	if (H.q_head == H.q_tail) {
+		H.pacer_armed = 0;
+		return 0;
+	}
+	const uint64_t next = H.q_cycle[H.q_head] > when + byte_period() ? H.q_cycle[H.q_head] : when + byte_period();
+	return next;
 }
 
 static void log_baud(void)
@@ -286,15 +321,12 @@ static void check_pwm(mcu *m)
 	m->cand_cycle = m->avr->cycle;
 }
 
-static avr_cycle_count_t enc_tick(avr_t *avr, avr_cycle_count_t when, void *param);
-
 /* Quadrature for 2x decoding on A: forward = A leads B, so after the A edge a != b. */
 static void enc_step(mcu *m, int w, int dir)
 {
 	encoder *e = &m->enc[w];
 	const int invert = (w == 1);  /* the mirrored right wheel counts the other way */
 	const int fwd = invert ? -dir : dir;
-	/* one A edge: the new A level; B chosen so that quadrature_step gives +1 for fwd */
 	e->a ^= 1u;
 	e->b = (uint8_t)(fwd > 0 ? !e->a : e->a);
 	avr_raise_irq(m->enc_pin[2 * w + 1], e->b);
@@ -302,19 +334,35 @@ static void enc_step(mcu *m, int w, int dir)
 	e->count += dir;
 }
 
-static avr_cycle_count_t enc_tick(avr_t *avr, avr_cycle_count_t when, void *param)
+/* One edge per call, every F_CPU / |rate| cycles (at most one per 20 us); idle at rate 0. */
+static avr_cycle_count_t enc_edge(avr_t *avr, avr_cycle_count_t when, void *param)
 {
 	(void)avr;
-	mcu *m = (mcu *)param;
-	/* every 20 us: advance both wheels, one edge at most per wheel per tick (<= 50k edges/s) */
-	for (int w = 0; w < 2; w++) {
-		encoder *e = &m->enc[w];
-		e->pos += e->rate * 20e-6;
-		const int32_t target = (int32_t)(e->pos >= 0 ? e->pos : e->pos - 1.0);
-		if (target > e->count) enc_step(m, w, +1);
-		else if (target < e->count) enc_step(m, w, -1);
+	encoder *e = (encoder *)param;
+	if (e->rate == 0.0)
+		return 0;
+	enc_step(e->owner, e->wheel, e->rate > 0 ? +1 : -1);
+	double period = (double)F_CPU / (e->rate > 0 ? e->rate : -e->rate);
+	if (period < 320.0)
+		period = 320.0;
+	return when + (avr_cycle_count_t)period;
+}
+
+static void enc_set_rate(mcu *m, int w, double rate)
+{
+	encoder *e = &m->enc[w];
+	const int was_idle = (e->rate == 0.0);
+	e->rate = rate;
+	if (rate == 0.0) {
+		avr_cycle_timer_cancel(m->avr, enc_edge, e);
+		return;
 	}
-	return when + 320;
+	if (was_idle || !avr_cycle_timer_status(m->avr, enc_edge, e)) {
+		double period = (double)F_CPU / (rate > 0 ? rate : -rate);
+		if (period < 320.0)
+			period = 320.0;
+		avr_cycle_timer_register(m->avr, (avr_cycle_count_t)period, enc_edge, e);
+	}
 }
 
 /* ---- setup ---------------------------------------------------------------------------------- */
@@ -360,7 +408,10 @@ static void load_mcu(mcu *m, const char *elf, const char *name, int robot)
 		const int pins[4] = {2, 4, 3, 7};
 		for (int i = 0; i < 4; i++)
 			m->enc_pin[i] = avr_io_getirq(m->avr, AVR_IOCTL_IOPORT_GETIRQ('D'), pins[i]);
-		avr_cycle_timer_register(m->avr, 320, enc_tick, m);
+		for (int w = 0; w < 2; w++) {
+			m->enc[w].owner = m;
+			m->enc[w].wheel = w;
+		}
 	}
 }
 
@@ -376,7 +427,6 @@ static void setup_gateway_uart(void)
 	H.uart = find_uart(avr);
 	if (!H.uart || !H.uart_in)
 		die("gateway: no USART0");
-	avr_cycle_timer_register(avr, 160, uart_pacer, NULL);
 }
 
 /* ---- script ----------------------------------------------------------------------------------- */
@@ -485,8 +535,8 @@ static int run_script(uint64_t upto)
 			logf_(e->cycle, "spi_hang %d", e->robot);
 			break;
 		case 3:
-			H.robots[e->robot].enc[0].rate = e->ra;
-			H.robots[e->robot].enc[1].rate = e->rb;
+			enc_set_rate(&H.robots[e->robot], 0, e->ra);
+			enc_set_rate(&H.robots[e->robot], 1, e->rb);
 			break;
 		case 4:
 			return 1;
@@ -570,10 +620,13 @@ static int run_mcu(mcu *m, uint64_t target)
 				m->seen_pc0 = 1;
 				logf_(avr->cycle, "reset %s %u", m->name, avr->data[0x54]);
 				nrf24_mcu_reset(&m->radio);
-				if (m->robot >= 0 && !avr_cycle_timer_status(avr, enc_tick, m))
-					avr_cycle_timer_register(avr, 320, enc_tick, m);
-				if (m->robot < 0 && !avr_cycle_timer_status(avr, uart_pacer, NULL))
-					avr_cycle_timer_register(avr, 160, uart_pacer, NULL);
+				if (m->robot >= 0) {
+					for (int w = 0; w < 2; w++)
+						enc_set_rate(m, w, m->enc[w].rate);
+				} else {
+					H.pacer_armed = 0;
+					arm_pacer();
+				}
 			}
 		} else {
 			m->seen_pc0 = 0;

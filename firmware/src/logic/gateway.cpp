@@ -106,6 +106,9 @@ void Gateway::handle_frame(uint8_t msg_id, const uint8_t* payload, size_t len) {
                 return;
             }
             ready_pending_ = true;
+            if (h.schema_hash != SCHEMA_HASH) {  // same version, other definition: say so too
+                send_error(ERROR_CODE_SCHEMA_MISMATCH, MSG_HELLO, 0u, 0u);
+            }
             return;
         }
         case MSG_COMMAND: handle_command(payload, len); return;

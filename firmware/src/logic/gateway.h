@@ -2,7 +2,8 @@
 //
 // Serial (host <-> gateway):
 //   * READY at begin() and in answer to HELLO (and to a frame with another protocol version, whose
-//     sender can still read READY's frozen prefix).
+//     sender can still read READY's frozen prefix); a HELLO with another schema hash also gets
+//     ERROR(schema_mismatch).
 //   * COMMAND: held per robot (newest received wins) until its expiry.
 //   * ESTOP: every held command dropped, an ESTOP body queued for every robot and sent at once
 //     (an immediate extra tick); resent every tick to each robot until that robot ACKs it; held
