@@ -169,6 +169,8 @@ static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 	H.tx_bytes++;
 }
 
+static void arm_pacer(void);
+
 static void queue_byte(uint8_t b, uint64_t cycle)
 {
 	const uint32_t next = (H.q_tail + 1u) & (QUEUE_SIZE - 1u);
