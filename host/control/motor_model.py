@@ -47,7 +47,8 @@ class HealthyMotorTwin:
     sign as constant over a tick; then M̄ η̇ = drive_gain·duty − damping·η − τ_c sgn(η) is linear and
     splits into the sum mode (inertia m11 + m12) and the difference mode (m11 − m12), each solved
     exactly over the tick.  Gives the mean speed over the tick (for the EKF's prediction) and the
-    end speed.
+    end speed.  The torque limit is not modelled (the stall torque at full duty equals it, so it
+    only binds when reversing at full duty).
     """
 
     def __init__(self, n_robots: int, motor: MotorModelConfig, dyn: WheelDynamics) -> None:
@@ -61,8 +62,13 @@ class HealthyMotorTwin:
 
     def advance(self, duty: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Apply duties (B, 2) in [−1, 1] for dt seconds; returns (mean, end) speeds, each (B, 2)."""
+        mean, end = self.step(self.omega, duty, dt)
+        self.omega = end
+        return mean, end
+
+    def step(self, w0: np.ndarray, duty: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Pure: from speeds w0 (B, 2) under duties (B, 2) for dt seconds -> (mean, end), each (B, 2)."""
         m = self.motor
-        w0 = self.omega
         drive = m.drive_gain * np.clip(duty, -1.0, 1.0)
         moving = np.abs(w0) > 1e-9
         sgn = np.where(moving, np.sign(w0), np.sign(drive) * (np.abs(drive) > m.tau_coulomb))
@@ -82,5 +88,4 @@ class HealthyMotorTwin:
         # a wheel whose speed would cross zero while the drive cannot beat static friction stops
         stuck = (np.abs(drive) <= m.tau_coulomb) & (end * w0 < 0.0)
         end = np.where(stuck, 0.0, end)
-        self.omega = end
         return mean, end

@@ -79,11 +79,14 @@ class SeverityConfig(ConfigBase):
 class LinkConfig(ConfigBase):
     """Link awareness: how old a measurement may be before it counts as missing."""
 
-    max_age: float = 0.015  # s; a measurement whose stamp is older than now − max_age is stale
+    max_age: float = 0.015  # s; stale if its stamp is older than (now − latency) − max_age
     gap_history: int = 256  # how many of the latest tick numbers without a measurement are kept
+    latency_ticks: int = 0  # how many ticks old a sample is on arrival (1 on the radio link: it rides
+    # in the ACK payload); the EKF runs at the sample's time and is carried forward for control
 
     def __post_init__(self) -> None:
         require(self.max_age > 0, "link.max_age", "must be > 0")
+        require(self.latency_ticks >= 0, "link.latency_ticks", "must be >= 0")
         require(self.gap_history >= 1, "link.gap_history", "must be >= 1")
 
 

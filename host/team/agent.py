@@ -134,9 +134,11 @@ class RobotAgent:
             self._sent = (zeta, health)
             self._sent_tick = self.tick_no
 
-    def tick(self, diag: Diagnosis, eta_out: tuple[float, float], dt: float) -> WheelCommand:
+    def tick(self, diag: Diagnosis, eta_out: tuple[float, float], dt: float,
+             pose: tuple[float, float, float] | list[float] | None = None) -> WheelCommand:
         """One control tick: diag is this robot's diagnosis, eta_out its wheel speeds (measured or
-        predicted), dt the tick length in seconds."""
+        predicted), dt the tick length in seconds, pose the estimate carried to the present (None:
+        the diagnosis's pose is current)."""
         self.tick_no += 1
         self.t += dt
         changed = self.view.apply(self.bus.status_events(self.robot))
@@ -158,7 +160,7 @@ class RobotAgent:
             return WheelCommand(0, 0, not self.excluded)
         cfg = self.cfg
         ref = robot_reference(self.path, s, self.clock.rate, self.offset())
-        x, y, phi = diag.pose_tuple
+        x, y, phi = diag.pose_tuple if pose is None else pose
         v, w = kanayama(ref, x, y, phi, cfg.tracker)
         eta_ref = wheel_speeds(v, w, cfg.robot.r, cfg.robot.L, cfg.tracker.wheel_speed_limit)
         e = (eta_out[0] - eta_ref[0], eta_out[1] - eta_ref[1])

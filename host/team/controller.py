@@ -8,7 +8,9 @@ Per tick: (1) the healthy-motor twin integrates the previous commands (or, where
 reports it, the duty the robot actually applied: a lost or expired command must not look like a
 fault) over dt into η_in;
 (2) the link monitor decides which measurements are usable (missing / stale ones are gaps);
-(3) the fault estimator steps all robots (batched; row i sees only robot i's data);
+(3) the fault estimator steps all robots (batched; row i sees only robot i's data) at the samples'
+time, ``link.latency_ticks`` ticks ago, and the pose and wheel speeds are carried forward to now
+(host.estimation.latency);
 (4) each robot's agent runs on its own diagnosis and its bus inbox and publishes its message;
 (5) the bus delivers, so every agent sees the same messages next tick.
 No clock is read: time is the sum of the dt arguments, and Measurement.stamp is on the same scale.
@@ -26,6 +28,7 @@ from host.control.dynamics import WheelDynamics
 from host.control.motor_model import DUTY_STEPS, HealthyMotorTwin
 from host.errors import TeamError
 from host.estimation.estimator import Diagnosis, FaultEstimator
+from host.estimation.latency import DelayedInputs, predict_pose
 from host.estimation.link import LinkMonitor
 from host.team.agent import AgentStatus, RobotAgent, WheelCommand
 from host.team.bus import Bus, InProcessBus
@@ -69,6 +72,8 @@ class TeamController:
         self.graph = TeamGraph(self.robots, cfg.graph)
         dyn = WheelDynamics.from_config(cfg.robot)
         self.twin = HealthyMotorTwin(n, cfg.robot.motor, dyn)
+        self.inputs = DelayedInputs(self.twin, n, cfg.estimator.link.latency_ticks)
+        self._zeros = np.zeros((n, 2))
         self.estimator = FaultEstimator(n, cfg.estimator, cfg.robot.r, cfg.robot.L)
         self.link = LinkMonitor(n, cfg.estimator.link)
         self.agents = {r: RobotAgent(r, self.robots, cfg, self.bus, self.path, self.graph)
@@ -90,41 +95,61 @@ class TeamController:
                 raise TeamError(f"measurement for unknown robot {r!r}")
         self.tick_no += 1
         self.t += dt
+        inputs = self.inputs
+        inputs.push(self.duty, dt)
+        changed = False
         for k, r in enumerate(self.robots):  # what the robots report they applied beats what we sent
             m = measurements.get(r)
             if m is not None and m.applied_duty is not None:
-                self.duty[k] = m.applied_duty
-        u_mean, u_end = self.twin.advance(self.duty, dt)
+                changed = inputs.override(k, m.applied_duty) or changed
+        if changed:
+            inputs.reintegrate()
+        sampled, newer = inputs.sampled(), inputs.newer()
+        zeros = self._zeros
+        u_mean, u_end, dt_s = (sampled.mean, sampled.end, sampled.dt) if sampled else (zeros, zeros, dt)
         rows: list[tuple[float, ...]] = []
         flags: list[bool] = []
         nan_row = (math.nan,) * self._dim_y
-        accept, t, tick_no, dim = self.link.accept, self.t, self.tick_no, self._dim_y
+        accept, tick_no, dim = self.link.accept, self.tick_no, self._dim_y
+        t_sample = self.t - sum(iv.dt for iv in newer)
         for k, r in enumerate(self.robots):
             m = measurements.get(r)
-            if m is not None and accept(k, m.stamp, t, tick_no):
+            if m is not None and accept(k, m.stamp, t_sample, tick_no):
                 rows.append((m.x, m.y, m.phi, m.omega_r, m.omega_l)[:dim])
                 flags.append(True)
             else:
                 if m is None:
-                    accept(k, None, t, tick_no)
+                    accept(k, None, t_sample, tick_no)
                 rows.append(nan_row)
                 flags.append(False)
-        self.estimator.step(np.array(rows), np.array(flags), u_mean, u_end, dt)
+        est = self.estimator
+        est.step(np.array(rows), np.array(flags), u_mean, u_end, dt_s)
+        # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
+        iso = est.isolated
+        theta = est.bank.states()[:, 1:, 3]
+        scale = np.ones((len(self.robots), 2))
+        scale[:, 0] = np.where(iso == 1, theta[:, 0], 1.0)
+        scale[:, 1] = np.where(iso == 2, theta[:, 1], 1.0)
+        if newer:  # carry the estimate from the sample's time to now
+            poses = predict_pose(est.pose, scale, newer, self.cfg.robot.r, self.cfg.robot.L).tolist()
+        else:
+            poses = None
+        model_now = (inputs.now * scale).tolist()
+        model_sampled = (u_end * scale).tolist()
         commands: dict[int, WheelCommand] = {}
         duties: list[tuple[float, float]] = []
-        u_end_list, u_mean_list = u_end.tolist(), u_mean.tolist()
+        u_mean_list = u_mean.tolist()
         for k, r in enumerate(self.robots):
-            diag = self.estimator.diagnosis(k)
+            diag = est.diagnosis(k)
             m = measurements.get(r)
-            if flags[k] and m is not None:
-                eta_out = (m.omega_r, m.omega_l)
-            else:  # predict the wheels: healthy response scaled by θ̂ of the isolated wheel
-                th = diag.theta_tuple
-                ue = u_end_list[k]
-                eta_out = (ue[0] * (th[0] if diag.isolated == 1 else 1.0),
-                           ue[1] * (th[1] if diag.isolated == 2 else 1.0))
+            now = model_now[k]
+            if flags[k] and m is not None:  # measured speeds, carried forward by the model's change
+                then = model_sampled[k]
+                eta_out = (m.omega_r + now[0] - then[0], m.omega_l + now[1] - then[1])
+            else:  # predicted: healthy response scaled by θ̂ of the isolated wheel
+                eta_out = (now[0], now[1])
             agent = self.agents[r]
-            cmd = agent.tick(diag, eta_out, dt)
+            cmd = agent.tick(diag, eta_out, dt, None if poses is None else poses[k])
             commands[r] = cmd
             duties.append((cmd.duty_right / DUTY_STEPS, cmd.duty_left / DUTY_STEPS) if cmd.enable
                           else (0.0, 0.0))

@@ -66,11 +66,13 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         robots: tuple[int, ...] = (1, 2, 3, 4), dt: float = 0.01, loss: float = 0.0,
         burst_ticks: float = 5.0, wheel_noise: float = 0.05,
         params: RobotParams | None = None, metrics: bool = True, downlink_loss: float = 0.0,
-        report_applied: bool = True) -> RunResult:
+        report_applied: bool = True, latency_ticks: int = 0) -> RunResult:
     """Run the team for duration seconds; metrics=False skips the formation-error bookkeeping.
 
     downlink_loss drops commands (Gilbert-Elliott, same burst length): a robot then keeps applying
     the last command it received; report_applied tells the controller what was applied.
+    latency_ticks delivers each sample that many ticks late (stamped with its own time), as the
+    radio's ACK payloads do.
     """
     params = params or RobotParams()
     rng = np.random.default_rng(seed)
@@ -87,6 +89,7 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         ref = robot_reference(ctl.path, 0.0, 1.0, ctl.agents[r].offset())
         states[r] = RobotState(ref.x, ref.y, ref.phi, 0.0, 0.0)
     hist = {r: [] for r in robots}
+    delayed: dict[int, list[tuple[RobotState, tuple[float, float], float]]] = {r: [] for r in robots}
     det: dict[int, float | None] = dict.fromkeys(robots)
     iso: dict[int, tuple[float, int] | None] = dict.fromkeys(robots)
     exc: dict[int, float | None] = dict.fromkeys(robots)
@@ -102,15 +105,19 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         t = ts[k]
         meas: dict[int, Measurement | None] = {}
         for r in robots:
-            st = states[r]
             noise = rng.standard_normal(5)
+            delayed[r].append((states[r], applied[r], t))
+            if len(delayed[r]) <= latency_ticks:
+                meas[r] = None
+                continue
+            st, app, stamp = delayed[r].pop(0)
             if drops[r][k]:
                 meas[r] = None
                 continue
             meas[r] = Measurement(st.x + sd[0] * noise[0], st.y + sd[1] * noise[1],
                                   math.remainder(st.phi + sd[2] * noise[2], 2 * math.pi),
-                                  st.omega_r + wheel_noise * noise[3], st.omega_l + wheel_noise * noise[4], t,
-                                  applied[r] if report_applied else None)
+                                  st.omega_r + wheel_noise * noise[3], st.omega_l + wheel_noise * noise[4],
+                                  stamp, app if report_applied else None)
         cmds = ctl.tick(meas, dt)
         for r in robots:
             th = {"right": 1.0, "left": 1.0}

@@ -152,3 +152,17 @@ def test_two_faults_in_sequence_partial_then_severe() -> None:
             robot4_excluded_s=round(res.excluded[4] - 16.0, 3),
             pace=round(float(res.path_rate[late].mean()), 4),
             formation_error_max_late_m=round(float(res.formation_error[late].max()), 4))
+
+
+def test_one_tick_telemetry_latency_is_compensated() -> None:
+    """Samples arrive one tick late (ACK payloads); with link.latency_ticks = 1 the EKF runs at the
+    sample's time and the partial case still meets its bounds, with no false alarm elsewhere."""
+    cfg = replace(CFG, estimator=replace(CFG.estimator, link=replace(CFG.estimator.link, latency_ticks=1)))
+    res = run(cfg, 26.0, seed=1, faults=(Fault(2, "right", 0.6, 20.0),), latency_ticks=1)
+    assert res.detected_at[2] is not None and res.detected_at[2] - 20.0 <= 0.1 + 1e-9
+    assert res.isolated_at[2][1] == RIGHT_WHEEL
+    assert np.all(np.abs(res.zeta[2][res.t >= 23.0] - 0.40) <= 0.05)
+    assert all(res.detected_at[r] is None for r in (1, 3, 4))
+    assert res.formation_error[res.t >= 20.0].max() < 0.05
+    _report("partial with 1-tick latency", detection_delay_s=round(res.detected_at[2] - 20.0, 3),
+            formation_error_max_after_fault_m=round(float(res.formation_error[res.t >= 20.0].max()), 4))

@@ -1,0 +1,89 @@
+"""Telemetry latency: run the EKF banks at the measurement's time, control at the present.
+
+Telemetry rides in the radio ACK payload, so a sample is ``lag`` ticks old when it reaches the
+host (ARCHITECTURE.md, timing budget; lag = 1 on the real link, 0 for in-process emulation).
+:class:`DelayedInputs` keeps the healthy-motor twin's inputs for the last lag + 1 intervals: the
+oldest (ending at the sample time) feeds the EKF prediction, so the model and the measurement refer
+to the same instant; the newer ones carry the estimate forward to the present for the controller
+(:func:`predict_pose`).  Where a robot reports the duty it really applied over the sampled
+interval, that interval is corrected and the twin re-integrated from there (lag + 1 short steps).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.control.motor_model import HealthyMotorTwin
+
+
+@dataclass(slots=True)
+class Interval:
+    omega0: np.ndarray  # (B, 2) twin speeds at the start
+    duty: np.ndarray  # (B, 2) duties applied, fractions in [−1, 1]
+    dt: float  # s
+    mean: np.ndarray  # (B, 2) twin speeds averaged over the interval
+    end: np.ndarray  # (B, 2) twin speeds at the end
+
+
+class DelayedInputs:
+    def __init__(self, twin: HealthyMotorTwin, n_robots: int, lag: int) -> None:
+        self.twin = twin
+        self.lag = lag
+        self.n = n_robots
+        self.window: deque[Interval] = deque(maxlen=lag + 1)
+        self._now = np.zeros((n_robots, 2))  # (B, 2) twin speeds at the present
+
+    def push(self, duty: np.ndarray, dt: float) -> None:
+        """A new interval, ending now, with the duties commanded at its start (B, 2)."""
+        mean, end = self.twin.step(self._now, duty, dt)
+        self.window.append(Interval(self._now, duty.copy(), dt, mean, end))
+        self._now = end
+
+    def sampled(self) -> Interval | None:
+        """The interval ending at the newest sample's time (None while fewer than lag + 1 exist)."""
+        return self.window[0] if len(self.window) == self.lag + 1 else None
+
+    def newer(self) -> list[Interval]:
+        """The intervals after the sampled one, oldest first (lag of them once the window is full)."""
+        return list(self.window)[1:] if len(self.window) == self.lag + 1 else list(self.window)
+
+    def override(self, robot: int, duty: tuple[float, float]) -> bool:
+        """The robot says it applied duty over the sampled interval; True if that changed anything."""
+        iv = self.sampled()
+        if iv is None or (iv.duty[robot, 0] == duty[0] and iv.duty[robot, 1] == duty[1]):
+            return False
+        iv.duty[robot] = duty
+        return True
+
+    def reintegrate(self) -> None:
+        """Recompute the twin over the window from the sampled interval's start."""
+        omega = self.window[0].omega0
+        for iv in self.window:
+            iv.omega0 = omega
+            iv.mean, iv.end = self.twin.step(omega, iv.duty, iv.dt)
+            omega = iv.end
+        self._now = omega
+
+    @property
+    def now(self) -> np.ndarray:
+        """Twin wheel speeds at the present, (B, 2)."""
+        return self._now
+
+
+def predict_pose(pose: np.ndarray, scale: np.ndarray, intervals: list[Interval], r: float,
+                 L: float) -> np.ndarray:
+    """Carry poses (B, 3) forward over intervals with wheel speeds mean ⊙ scale (scale (B, 2) = θ̂ of
+    the isolated wheel, else 1), with the EKF's own kinematic step; returns (B, 3)."""
+    out = pose.copy()
+    for iv in intervals:
+        u = iv.mean * scale
+        v = 0.5 * r * (u[:, 0] + u[:, 1])
+        w = r / (2.0 * L) * (u[:, 0] - u[:, 1])
+        out[:, 0] += iv.dt * v * np.cos(out[:, 2])
+        out[:, 1] += iv.dt * v * np.sin(out[:, 2])
+        out[:, 2] += iv.dt * w
+    out[:, 2] = np.remainder(out[:, 2] + np.pi, 2 * np.pi) - np.pi
+    return out
