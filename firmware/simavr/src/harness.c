@@ -25,7 +25,17 @@
  * chunk ends), `baud gw <ubrr> <u2x> <baud>`, `overrun gw <unread>`, `reset <mcu> <mcusr>`,
  * `radio <kind> <robot> <attempt>`, `crash <mcu> <state>`, `end`.
  *
- * --physics: the coupling to sim_robot (sim_robot/fil.py) over stdin/stdout, see physics.h.
+ * --ids 1,2,3,4: the robots' ids (EEPROM byte 0; default 0..N-1); logs and scripts use the ids
+ * for `pwm` and `radio`, the robot's index (0..N-1) for `loss`, `spi_hang` and `enc`.
+ *
+ * --physics [--physics-us 2000]: the coupling to sim_robot (sim_robot/fil.py), a line protocol on
+ * stdout/stdin (after the pty line, if any).  Every physics period, before running on, the
+ * harness writes `S <cycle> <left0> <right0> ... <leftN-1> <rightN-1>` (the duties the motor
+ * pins apply now, -255..255) and waits for one line
+ * `R <hex|-> <encL0> <encR0> <ax0> <ay0> <az0> <gx0> <gy0> <gz0> ...`: the hex bytes (POSE
+ * frames of the lab's localisation) go to the host between two gateway frames; the encoder
+ * counts are where each wheel must be at the next exchange (the edges are spread evenly over
+ * the period, one count per edge of channel A); the six IMU values are the MPU-6050's sample.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -116,8 +126,14 @@ static struct {
 	int pty;
 	int wall;
 	int physics;
+	uint64_t phys_period;   /* cycles between physics exchanges */
+	uint8_t extra[8192];    /* bytes from the physics side for the host (POSE), sent between frames */
+	uint32_t extra_len;
+	int tx_at_boundary;     /* the gateway's last byte to the pty was a frame delimiter */
+	int ids[MAX_ROBOTS];
 } H;
 
+static int hexval(int c);
 static void logf_(uint64_t cycle, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 static void logf_(uint64_t cycle, const char *fmt, ...)
 {
@@ -254,6 +270,8 @@ static void log_baud(void)
 	logf_(avr->cycle, "baud gw %u %u %u", ubrr, u2x, baud);
 }
 
+static void write_pty(const uint8_t *buf, uint32_t len);
+
 static void flush_tx_log(void)
 {
 	if (H.tx_len == 0)
@@ -264,10 +282,34 @@ static void flush_tx_log(void)
 			fprintf(H.log, "%02x", H.tx_buf[i]);
 		fputc('\n', H.log);
 	}
-	if (H.pty >= 0) {
+	if (H.pty >= 0)
+		write_pty(H.tx_buf, H.tx_len);
+	if (H.tx_len)
+		H.tx_at_boundary = H.tx_buf[H.tx_len - 1] == 0x00;
+	H.tx_len = 0;
+}
+
+static void flush_extra(void)
+{
+	if (H.extra_len == 0 || !H.tx_at_boundary)
+		return;
+	if (H.pty >= 0)
+		write_pty(H.extra, H.extra_len);
+	if (H.log) {
+		fprintf(H.log, "%llu extra_tx ", (unsigned long long)H.gw.avr->cycle);
+		for (uint32_t i = 0; i < H.extra_len; i++)
+			fprintf(H.log, "%02x", H.extra[i]);
+		fputc('\n', H.log);
+	}
+	H.extra_len = 0;
+}
+
+static void write_pty(const uint8_t *buf, uint32_t len)
+{
+	{
 		uint32_t off = 0;
-		while (off < H.tx_len) {
-			const ssize_t n = write(H.pty, H.tx_buf + off, H.tx_len - off);
+		while (off < len) {
+			const ssize_t n = write(H.pty, buf + off, len - off);
 			if (n < 0) {
 				if (errno == EAGAIN || errno == EINTR) {
 					struct pollfd p = {.fd = H.pty, .events = POLLOUT};
@@ -279,7 +321,6 @@ static void flush_tx_log(void)
 			off += (uint32_t)n;
 		}
 	}
-	H.tx_len = 0;
 }
 
 /* ---- robots: PWM readout, encoders ------------------------------------------------------------- */
@@ -315,7 +356,7 @@ static void check_pwm(mcu *m)
 	if (l == m->cand_left && r == m->cand_right) {
 		m->pwm_left = l;
 		m->pwm_right = r;
-		logf_(m->cand_cycle, "pwm %d %d %d", m->robot, l, r);
+		logf_(m->cand_cycle, "pwm %d %d %d", H.ids[m->robot], l, r);
 		return;
 	}
 	m->cand_left = l;
@@ -372,7 +413,7 @@ static void enc_set_rate(mcu *m, int w, double rate)
 static void on_radio(void *ctx, const char *kind, int tx, int rx, int value)
 {
 	(void)ctx; (void)tx;
-	logf_(H.gw.avr->cycle, "radio %s %d %d", kind, rx > 0 ? rx - 1 : -1, value);
+	logf_(H.gw.avr->cycle, "radio %s %d %d", kind, rx > 0 ? H.ids[rx - 1] : -1, value);
 }
 
 static void load_mcu(mcu *m, const char *elf, const char *name, int robot)
@@ -397,7 +438,7 @@ static void load_mcu(mcu *m, const char *elf, const char *name, int robot)
 	m->robot = robot;
 	nrf24_attach(&m->radio, &H.ether, m->avr);
 	if (robot >= 0) {
-		uint8_t id = (uint8_t)robot;
+		uint8_t id = (uint8_t)H.ids[robot];
 		avr_eeprom_desc_t d = {.ee = &id, .offset = 0, .size = 1};
 		avr_ioctl(m->avr, AVR_IOCTL_EEPROM_SET, &d);  /* (its return value is not meaningful) */
 		uint8_t back = 0xFF;
@@ -413,6 +454,8 @@ static void load_mcu(mcu *m, const char *elf, const char *name, int robot)
 		for (int w = 0; w < 2; w++) {
 			m->enc[w].owner = m;
 			m->enc[w].wheel = w;
+			m->enc[w].a = 1;  /* the inputs idle high (INPUT_PULLUP) */
+			m->enc[w].b = 1;
 		}
 	}
 }
@@ -602,6 +645,55 @@ static double wall_now(void)
 	return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
+/* ---- physics coupling (see physics protocol in the header comment) ---------------------- */
+
+static void physics_exchange(uint64_t t)
+{
+	char line[65536];
+	int n = snprintf(line, sizeof line, "S %llu", (unsigned long long)t);
+	for (int i = 0; i < H.n_robots; i++) {
+		mcu *m = &H.robots[i];
+		const int l = channel_duty(m->avr, 6, 7, 0x47, 0, 1);
+		const int r = channel_duty(m->avr, 5, 5, 0x48, 2, 3);
+		n += snprintf(line + n, sizeof line - (size_t)n, " %d %d", l, r);
+	}
+	line[n++] = '\n';
+	if (write(H.out_fd, line, (size_t)n) != n)
+		die("physics: cannot write to stdout");
+	if (!fgets(line, sizeof line, stdin))
+		die("physics: stdin closed");
+	char *p = line;
+	if (p[0] != 'R' || p[1] != ' ')
+		die("physics: expected 'R ...', got '%.40s'", line);
+	p += 2;
+	if (*p == '-') {
+		p++;
+	} else {
+		while (hexval(p[0]) >= 0 && hexval(p[1]) >= 0) {
+			if (H.extra_len < sizeof H.extra)
+				H.extra[H.extra_len++] = (uint8_t)(hexval(p[0]) * 16 + hexval(p[1]));
+			p += 2;
+		}
+	}
+	const double period_s = (double)H.phys_period / F_CPU;
+	for (int i = 0; i < H.n_robots; i++) {
+		mcu *m = &H.robots[i];
+		long v[8];
+		for (int k = 0; k < 8; k++) {
+			char *end;
+			v[k] = strtol(p, &end, 10);
+			if (end == p)
+				die("physics: robot %d needs 8 numbers (encL encR ax ay az gx gy gz)", i);
+			p = end;
+		}
+		for (int w = 0; w < 2; w++)
+			enc_set_rate(m, w, (double)(v[w] - m->enc[w].count) / period_s);
+		const int16_t a[3] = {(int16_t)v[2], (int16_t)v[3], (int16_t)v[4]};
+		const int16_t g[3] = {(int16_t)v[5], (int16_t)v[6], (int16_t)v[7]};
+		mpu6050_set_sample(&m->imu, a, g, 0);
+	}
+}
+
 /* ---- main loop ------------------------------------------------------------------------------- */
 
 static int run_mcu(mcu *m, uint64_t target)
@@ -656,6 +748,8 @@ int main(int argc, char **argv)
 	H.pty = -1;
 	struct { int robot, down, up; } losses[MAX_ROBOTS];
 	int n_losses = 0;
+	double phys_us = 2000;
+	int ids[MAX_ROBOTS], n_ids = 0;
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i];
 		const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -676,6 +770,17 @@ int main(int argc, char **argv)
 		else if (!strcmp(a, "--pty")) want_pty = 1;
 		else if (!strcmp(a, "--wall")) H.wall = 1;
 		else if (!strcmp(a, "--physics")) H.physics = 1;
+		else if (!strcmp(a, "--physics-us") && v) { phys_us = atof(v); i++; }
+		else if (!strcmp(a, "--ids") && v) {
+			char *q = (char *)v;
+			n_ids = 0;
+			while (*q && n_ids < MAX_ROBOTS) {
+				ids[n_ids++] = (int)strtol(q, &q, 10);
+				if (*q == ',') q++;
+				else break;
+			}
+			i++;
+		}
 		else usage();
 	}
 	if (!gw_elf || (H.n_robots > 0 && !robot_elf))
@@ -684,12 +789,22 @@ int main(int argc, char **argv)
 		die("--robots must be 0..%d", MAX_ROBOTS);
 	if (chunk_us < 1 || chunk_us > 125)
 		die("--chunk-us must be 1..125 (the radio hand-over needs chunks <= 125 us)");
+	for (int i = 0; i < H.n_robots; i++)
+		H.ids[i] = i < n_ids ? ids[i] : (n_ids ? ids[n_ids - 1] + (i - n_ids + 1) : i);
+	for (int i = 0; i < H.n_robots; i++)
+		if (H.ids[i] < 0 || H.ids[i] > 31)
+			die("--ids: robot ids are 0..31");
+	if (phys_us < chunk_us || phys_us > 100000)
+		die("--physics-us must be >= --chunk-us and <= 100000");
+	H.tx_at_boundary = 1;
 	/* our stdout is for the pty path; simavr's own printf goes to stderr */
 	H.out_fd = dup(1);
 	dup2(2, 1);
 	avr_global_logger_set(quiet_logger);
 	H.chunk = (uint64_t)(chunk_us * (F_CPU / 1000000u));
 	H.until = (uint64_t)(until_ms * (F_CPU / 1000u));
+	H.phys_period = (uint64_t)(phys_us * (F_CPU / 1000000u));
+	H.phys_period -= H.phys_period % H.chunk;
 	if (log_path) {
 		H.log = strcmp(log_path, "-") == 0 ? fdopen(dup(H.out_fd), "w") : fopen(log_path, "w");
 		if (!H.log)
@@ -736,6 +851,8 @@ int main(int argc, char **argv)
 			}
 			pump_pty(t);
 		}
+		if (H.physics && t % H.phys_period == 0)
+			physics_exchange(t);
 		run_mcu(&H.gw, next);
 		for (int i = 0; i < H.n_robots; i++) {
 			run_mcu(&H.robots[i], next);
@@ -743,6 +860,7 @@ int main(int argc, char **argv)
 		}
 		log_baud();
 		flush_tx_log();
+		flush_extra();
 		t = next;
 	}
 	logf_(t, "end rx=%llu tx=%llu overruns=%llu wall_s=%.3f", (unsigned long long)H.rx_bytes,
