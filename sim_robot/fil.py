@@ -9,6 +9,14 @@ module is its deterministic, scripted side:
   encoder edge rates; :meth:`Script.text` is the harness's script file format.
 * :func:`run` runs the harness on a script and returns a :class:`FilLog`, the parsed event
   log (gateway output, PWM changes, resets, radio events, the baud registers).
+* :class:`Plant` is the robots' physics for the harness's ``--physics`` line protocol (see
+  harness.c): each period it takes the duties the robots' motor pins apply (from OCR0A/OCR0B,
+  COM0x and the direction pins), integrates :func:`sim_robot.physics.integrate` with the
+  scenario's faults, and answers the wheel encoders' target counts, the MPU-6050 sample and,
+  every tick, the lab localisation's POSE frames (injected between gateway frames).
+* :func:`serve` (``python -m sim_robot.fil --scenario partial_fault``) runs the harness on a pty
+  with the plant, paced to the wall clock, and prints the pty's path: the host then runs
+  ``daftc run --config host/demo.yaml --port <path> --clock wall``.
 
 Errors (module-local, documented here as protocol/errors.py asks)::
 
@@ -19,13 +27,23 @@ Errors (module-local, documented here as protocol/errors.py asks)::
 
 from __future__ import annotations
 
+import argparse
+import math
 import subprocess
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 import protocol
 from sim_robot.errors import SimRobotError
+from sim_robot.faults import FaultSchedule
+from sim_robot.physics import StateTuple, integrate, state_tuple
+from sim_robot.scenario import Scenario, builtin_scenarios, load_scenario
+from sim_robot.sensors import RobotSensors
+from sim_robot.world import RobotSpec, robot_streams
 
 ROOT = Path(__file__).resolve().parent.parent
 HARNESS = ROOT / "firmware" / "simavr" / "build" / "fil_harness"
@@ -212,3 +230,154 @@ def run(
         if proc.returncode != 0:
             raise FilError(f"fil_harness exited with {proc.returncode}: {proc.stderr.strip()}")
         return parse_log(lp.read_text())
+
+
+# ---- physics coupling ----------------------------------------------------------------------------
+
+
+class _PlantRobot:
+    """One robot's physics, sensors and faults (the emulator's, without its firmware model)."""
+
+    def __init__(self, spec: RobotSpec, faults: FaultSchedule, seed: int) -> None:
+        self.spec = spec
+        self.address = spec.address
+        self.values: StateTuple = state_tuple(spec.initial)
+        self.faults = faults.for_robot(spec.address)
+        _radio, imu_rng, pose_rng = robot_streams(seed, spec.address)
+        self.sensors = RobotSensors(spec.sensors, imu_rng, pose_rng)
+        self.k_enc = spec.sensors.encoders.ticks_per_rev / (2.0 * math.pi)
+        self.half_r = spec.params.r / 2.0
+        self.rho = spec.params.r / (2.0 * spec.params.L)
+
+    def step(self, t: float, pwm_left: int, pwm_right: int, dt: float) -> list[int]:
+        """Integrate dt seconds from t with the applied duties; returns the reply's 8 numbers."""
+        duty_r, duty_l = pwm_right / 255.0, pwm_left / 255.0
+        duty_r, duty_l = self.faults.duties(self.address, t, duty_r, duty_l)
+        theta_r, theta_l = self.faults.effectiveness(self.address, t)
+        before = self.values
+        self.values = now = integrate(before, duty_r, duty_l, theta_r, theta_l, self.spec.params, dt)
+        v = self.half_r * (now[3] + now[4])
+        v_dot = (v - self.half_r * (before[3] + before[4])) / dt
+        phi_dot = self.rho * (now[3] - now[4])
+        imu = self.sensors.imu_raw(v, v_dot, phi_dot)
+        enc = [math.floor(now[6] * self.k_enc), math.floor(now[5] * self.k_enc)]  # left, right
+        return enc + list(imu)
+
+    def pose(self, t_ms: int) -> bytes:
+        x, y, h = self.sensors.pose_from_values(self.values)
+        return protocol.encode_frame(protocol.Pose(robot=self.address, timestamp_ms=t_ms & 0xFFFF,
+                                                   x=x, y=y, heading=h))
+
+
+class Plant:
+    """The robots of a scenario behind the harness's ``--physics`` protocol."""
+
+    def __init__(self, scenario: Scenario, seed: int | None = None, period_us: int = 2000) -> None:
+        self.scenario = scenario
+        s = scenario.seed if seed is None else seed
+        self.robots = [_PlantRobot(spec, scenario.faults, s) for spec in scenario.robots]
+        self.period_s = period_us * 1e-6
+        self.tick_cycles = scenario.tick_us * F_CPU // 1_000_000
+        self.exchanges = 0
+
+    @property
+    def ids(self) -> list[int]:
+        return [r.address for r in self.robots]
+
+    def answer(self, line: str) -> str:
+        """One ``S <cycle> <l0> <r0> ...`` line in, the ``R ...`` line out (with its newline)."""
+        parts = line.split()
+        if not parts or parts[0] != "S" or len(parts) != 2 + 2 * len(self.robots):
+            raise FilError(f"physics: unexpected line from the harness: {line.strip()!r}")
+        cycle = int(parts[1])
+        duties = np.array(parts[2:], dtype=np.int64).reshape(len(self.robots), 2)  # (n, [left, right])
+        t = cycle / F_CPU
+        pose = b""
+        if self.scenario.send_pose and cycle % self.tick_cycles == 0:
+            t_ms = cycle // CYCLES_PER_MS
+            pose = b"".join(r.pose(t_ms) for r in self.robots if r.spec.sensors.pose.enabled)
+        out = ["R", pose.hex() if pose else "-"]
+        for r, (left, right) in zip(self.robots, duties, strict=True):
+            out += [str(v) for v in r.step(t, int(left), int(right), self.period_s)]
+        self.exchanges += 1
+        return " ".join(out) + "\n"
+
+
+def run_coupled(script: Script, plant: Plant, until_ms: float, *, period_us: int = 2000,
+                timeout_s: float = 600.0) -> FilLog:
+    """:func:`run` with the plant answering the harness's physics exchanges (deterministic)."""
+    check_built()
+    with tempfile.TemporaryDirectory(prefix="daftc_fil_") as tmp:
+        sp = Path(tmp) / "script.txt"
+        lp = Path(tmp) / "events.log"
+        sp.write_text(script.text())
+        cmd = harness_command(len(plant.robots), until_ms, seed=plant.scenario.seed, extra=(
+            "--script", str(sp), "--log", str(lp), "--physics", "--physics-us", str(period_us),
+            "--ids", ",".join(str(i) for i in plant.ids)))
+        with subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, bufsize=1) as proc:
+            assert proc.stdin is not None and proc.stdout is not None and proc.stderr is not None
+            for line in proc.stdout:
+                proc.stdin.write(plant.answer(line))
+                proc.stdin.flush()
+            proc.stdin.close()
+            err = proc.stderr.read()
+            if proc.wait(timeout=timeout_s) != 0:
+                raise FilError(f"fil_harness exited with {proc.returncode}: {err.strip()}")
+        return parse_log(lp.read_text())
+
+
+def serve_command(plant: Plant, *, wall: bool = True, period_us: int = 2000,
+                  until_ms: float | None = None, log: Path | None = None) -> list[str]:
+    extra = ["--pty", "--physics", "--physics-us", str(period_us),
+             "--ids", ",".join(str(i) for i in plant.ids)]
+    if wall:
+        extra.append("--wall")
+    if log is not None:
+        extra += ["--log", str(log)]
+    return harness_command(len(plant.robots), until_ms, seed=plant.scenario.seed, extra=tuple(extra))
+
+
+def serve(scenario: Scenario, *, seed: int | None = None, wall: bool = True,
+          until_ms: float | None = None, log: Path | None = None, out=sys.stdout) -> int:
+    """Runs the harness on a pty with the scenario's physics; writes the pty path to ``out``."""
+    check_built()
+    plant = Plant(scenario, seed)
+    cmd = serve_command(plant, wall=wall, until_ms=until_ms, log=log)
+    with subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                          bufsize=1) as proc:
+        assert proc.stdin is not None and proc.stdout is not None
+        path = proc.stdout.readline().strip()
+        if not path:
+            raise FilError(f"fil_harness did not open a pty (exit {proc.wait()})")
+        out.write(path + "\n")
+        out.flush()
+        try:
+            for line in proc.stdout:
+                proc.stdin.write(plant.answer(line))
+                proc.stdin.flush()
+        except (BrokenPipeError, KeyboardInterrupt):
+            pass
+        finally:
+            if proc.poll() is None:
+                proc.terminate()
+        return proc.wait()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m sim_robot.fil", description=serve.__doc__)
+    p.add_argument("--scenario", default="partial_fault",
+                   help=f"a scenario file or one of: {', '.join(builtin_scenarios())}")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--until-ms", type=float, default=None, help="stop after this much simulated time")
+    p.add_argument("--log", type=Path, default=None, help="the harness's event log")
+    a = p.parse_args(argv)
+    try:
+        return serve(load_scenario(a.scenario), seed=a.seed, until_ms=a.until_ms, log=a.log)
+    except FilError as exc:
+        sys.stderr.write(f"{exc}\n")
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

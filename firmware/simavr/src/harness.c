@@ -372,6 +372,12 @@ static void enc_step(mcu *m, int w, int dir)
 	const int fwd = invert ? -dir : dir;
 	e->a ^= 1u;
 	e->b = (uint8_t)(fwd > 0 ? !e->a : e->a);
+	/* the encoder drives these inputs: tell simavr, or its pull-up emulation restores them to 1
+	 * at the firmware's next PORTD write */
+	const encoder *l = &m->enc[0], *r = &m->enc[1];
+	avr_ioport_external_t ext = {.name = 'D', .mask = 0x9C,
+	                             .value = (uint8_t)((l->a << 2) | (r->a << 3) | (l->b << 4) | (r->b << 7))};
+	avr_ioctl(m->avr, AVR_IOCTL_IOPORT_SET_EXTERNAL('D'), &ext);
 	avr_raise_irq(m->enc_pin[2 * w + 1], e->b);
 	avr_raise_irq(m->enc_pin[2 * w], e->a);
 	e->count += dir;
