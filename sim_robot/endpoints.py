@@ -16,7 +16,8 @@ The pty and socket endpoints share one small interface used by :mod:`sim_robot.s
 ``fileno()`` (to poll), ``accept() -> bool`` (True when a new client just connected),
 ``connected``, ``receive() -> bytes`` (what the client sent; empty if nothing; a
 disconnect sets ``connected`` False), ``send(data)`` (non-blocking; bytes that do not fit
-wait in a bounded queue, the overflow is counted in ``dropped``) and ``close()``.
+wait in a bounded queue; a chunk that does not fit is dropped whole and counted in
+``dropped``) and ``close()``.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from typing import Protocol
 from sim_robot.errors import EndpointError
 from sim_robot.gateway import Gateway
 
-MAX_PENDING = 1 << 16  # bytes queued for a slow client before dropping
+MAX_PENDING = 1 << 20  # bytes queued for a slow client before dropping (whole chunks)
 
 
 class StreamEndpoint(Protocol):
@@ -130,15 +131,17 @@ def open_in_process(scenario: str, seed: int | None = None, policy: str = "expli
 
 
 class _Pending:
+    """Bytes waiting for a slow client.  Chunks are whole frames: one that does not fit is
+    dropped whole (counted), so the client never sees a torn frame."""
+
     def __init__(self) -> None:
         self.buf = bytearray()
         self.dropped = 0
 
     def add(self, data: bytes) -> None:
-        room = MAX_PENDING - len(self.buf)
-        if len(data) > room:
-            self.dropped += len(data) - max(room, 0)
-            data = data[: max(room, 0)]
+        if len(self.buf) + len(data) > MAX_PENDING:
+            self.dropped += len(data)
+            return
         self.buf += data
 
 

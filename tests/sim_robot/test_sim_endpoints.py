@@ -213,3 +213,32 @@ def test_serve_runs_until_the_scenario_end_on_its_clock() -> None:
         ep.close()
     assert server.gateway.now_us == 100_000
     assert lines and lines[-1].startswith("t=")
+
+
+def test_a_slow_client_loses_whole_frames_never_torn_ones(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sim_robot.endpoints as endpoints
+
+    monkeypatch.setattr(endpoints, "MAX_PENDING", 4096)
+    ep = PtyEndpoint()
+    port = serial.Serial(ep.path, timeout=0)
+    try:
+        assert ep.accept()
+        chunk = b"".join(
+            protocol.encode_frame(protocol.Pose(robot=1, timestamp_ms=k, x=k, y=-k, heading=0))
+            for k in range(10)
+        )
+        for _ in range(400):  # far more than the kernel buffer and the queue hold
+            ep.send(chunk)
+        assert ep.dropped > 0 and ep.dropped % len(chunk) == 0
+        dec = protocol.FrameDecoder()
+        got = 0
+        deadline = time.monotonic() + TIMEOUT
+        while time.monotonic() < deadline and got < 400 * 10 - ep.dropped // len(chunk) * 10:
+            ep.flush()
+            if select.select([port.fileno()], [], [], 0.02)[0]:
+                got += len(dec.feed(port.read(65536)))
+        assert dec.errors == 0
+        assert got == 400 * 10 - ep.dropped // len(chunk) * 10
+    finally:
+        port.close()
+        ep.close()
