@@ -399,37 +399,47 @@ def integrate(
     stat_l = a_l - (-tc if a_l < -tc else tc if a_l > tc else a_l)
     stick_r = -tc <= a_r <= tc  # the static friction can hold the wheel
     stick_l = -tc <= a_l <= tc
-    rho, half_r, cvr = c.rho, c.half_r, c.cv * c.rho
-    i11, i12, i21, i22 = c.inv11, c.inv12, c.inv21, c.inv22
+    cvr = c.cv * c.rho
+    # h folded into the constants: each substep is a handful of multiply-adds
+    hi11, hi12, hi21, hi22 = h * c.inv11, h * c.inv12, h * c.inv21, h * c.inv22
+    hv, hphi, hphi_mid = h * c.half_r, h * c.rho, 0.5 * h * c.rho
+    fwd_r, back_r = a_r - tc, a_r + tc  # drive minus Coulomb friction, turning forward / backward
+    fwd_l, back_l = a_l - tc, a_l + tc
     cos, sin = math.cos, math.sin
 
     x, y, phi, wr, wl, ar, al = values
     for _ in range(n):
         # wheel torques (motor_torque, inlined)
         if wr > 0.0:
-            tr = a_r - kd * wr - tc
+            tr = fwd_r - kd * wr
         elif wr < 0.0:
-            tr = a_r - kd * wr + tc
+            tr = back_r - kd * wr
         else:
             tr = stat_r
-        tr = -tmax if tr < -tmax else tmax if tr > tmax else tr
+        if tr > tmax:
+            tr = tmax
+        elif tr < -tmax:
+            tr = -tmax
         if (wr >= wmax and tr > 0.0) or (wr <= -wmax and tr < 0.0):
             tr = 0.0
         if wl > 0.0:
-            tl = a_l - kd * wl - tc
+            tl = fwd_l - kd * wl
         elif wl < 0.0:
-            tl = a_l - kd * wl + tc
+            tl = back_l - kd * wl
         else:
             tl = stat_l
-        tl = -tmax if tl < -tmax else tmax if tl > tmax else tl
+        if tl > tmax:
+            tl = tmax
+        elif tl < -tmax:
+            tl = -tmax
         if (wl >= wmax and tl > 0.0) or (wl <= -wmax and tl < 0.0):
             tl = 0.0
         # η̇ = M̄⁻¹ (τ − V̄ η),  V̄ η = cv φ̇ (ω_L, −ω_R)
         g = cvr * (wr - wl)
         fr = tr - g * wl
         fl = tl + g * wr
-        wr_new = wr + h * (i11 * fr + i12 * fl)
-        wl_new = wl + h * (i21 * fr + i22 * fl)
+        wr_new = wr + (hi11 * fr + hi12 * fl)  # grouped: equal inputs give exactly equal wheels
+        wl_new = wl + (hi21 * fr + hi22 * fl)
         # a wheel that crosses zero inside the static band stops
         if stick_r and wr_new * wr < 0.0:
             wr_new = 0.0
@@ -438,12 +448,12 @@ def integrate(
         wr = -wmax if wr_new < -wmax else wmax if wr_new > wmax else wr_new
         wl = -wmax if wl_new < -wmax else wmax if wl_new > wmax else wl_new
         # pose from the new speeds, midpoint heading
-        v = half_r * (wr + wl)
-        phid = rho * (wr - wl)
-        phim = phi + 0.5 * h * phid
-        x += h * v * cos(phim)
-        y += h * v * sin(phim)
-        phi += h * phid
+        d = wr - wl
+        step = hv * (wr + wl)
+        phim = phi + hphi_mid * d
+        x += step * cos(phim)
+        y += step * sin(phim)
+        phi += hphi * d
         ar += h * wr
         al += h * wl
     return (x, y, phi, wr, wl, ar, al)
