@@ -33,6 +33,8 @@ class EkfConfig(ConfigBase):
     # False is the paper's pose-only variant
     r_wheel: float = 0.1**2  # variance of a measured wheel speed, encoder noise plus the healthy-motor
     # model's error (rad/s)^2 [guess]
+    wheel_speed_average: bool = False  # True when ω comes from encoder counts over the tick (the mean
+    # speed over the interval); False when it is the speed at the sample instant
 
     def __post_init__(self) -> None:
         for name in ("r_xy", "r_phi", "q_pose", "q_theta", "p0_pose_scale", "p0_theta", "nominal_dt",

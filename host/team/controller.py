@@ -123,7 +123,8 @@ class TeamController:
                 rows.append(nan_row)
                 flags.append(False)
         est = self.estimator
-        est.step(np.array(rows), np.array(flags), u_mean, u_end, dt_s)
+        u_wheel = u_mean if self.cfg.estimator.ekf.wheel_speed_average else u_end
+        est.step(np.array(rows), np.array(flags), u_mean, u_wheel, dt_s)
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
         iso = est.isolated
         theta = est.bank.states()[:, 1:, 3]
@@ -135,7 +136,7 @@ class TeamController:
         else:
             poses = None
         model_now = (inputs.now * scale).tolist()
-        model_sampled = (u_end * scale).tolist()
+        model_sampled = (u_wheel * scale).tolist()
         commands: dict[int, WheelCommand] = {}
         duties: list[tuple[float, float]] = []
         u_mean_list = u_mean.tolist()

@@ -7,7 +7,7 @@ only noisy measurements, exactly as a runtime would.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -66,13 +66,14 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         robots: tuple[int, ...] = (1, 2, 3, 4), dt: float = 0.01, loss: float = 0.0,
         burst_ticks: float = 5.0, wheel_noise: float = 0.05,
         params: RobotParams | None = None, metrics: bool = True, downlink_loss: float = 0.0,
-        report_applied: bool = True, latency_ticks: int = 0) -> RunResult:
+        report_applied: bool = True, latency_ticks: int = 0, encoder_speeds: bool = False) -> RunResult:
     """Run the team for duration seconds; metrics=False skips the formation-error bookkeeping.
 
     downlink_loss drops commands (Gilbert-Elliott, same burst length): a robot then keeps applying
     the last command it received; report_applied tells the controller what was applied.
     latency_ticks delivers each sample that many ticks late (stamped with its own time), as the
-    radio's ACK payloads do.
+    radio's ACK payloads do.  encoder_speeds reports the mean wheel speed over the last tick
+    (wheel-angle difference / dt, as encoder counts give it) instead of the instantaneous one.
     """
     params = params or RobotParams()
     rng = np.random.default_rng(seed)
@@ -89,6 +90,7 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         ref = robot_reference(ctl.path, 0.0, 1.0, ctl.agents[r].offset())
         states[r] = RobotState(ref.x, ref.y, ref.phi, 0.0, 0.0)
     hist = {r: [] for r in robots}
+    initial = dict(states)
     delayed: dict[int, list[tuple[RobotState, tuple[float, float], float]]] = {r: [] for r in robots}
     det: dict[int, float | None] = dict.fromkeys(robots)
     iso: dict[int, tuple[float, int] | None] = dict.fromkeys(robots)
@@ -106,7 +108,16 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         meas: dict[int, Measurement | None] = {}
         for r in robots:
             noise = rng.standard_normal(5)
-            delayed[r].append((states[r], applied[r], t))
+            st = states[r]
+            if encoder_speeds:
+                prev = hist[r][-2] if len(hist[r]) >= 2 else (initial[r] if hist[r] else None)
+                if prev is None:
+                    w_r, w_l = st.omega_r, st.omega_l
+                else:
+                    w_r = (st.wheel_angle_r - prev.wheel_angle_r) / dt
+                    w_l = (st.wheel_angle_l - prev.wheel_angle_l) / dt
+                st = replace(st, omega_r=w_r, omega_l=w_l)
+            delayed[r].append((st, applied[r], t))
             if len(delayed[r]) <= latency_ticks:
                 meas[r] = None
                 continue

@@ -166,3 +166,18 @@ def test_one_tick_telemetry_latency_is_compensated() -> None:
     assert res.formation_error[res.t >= 20.0].max() < 0.05
     _report("partial with 1-tick latency", detection_delay_s=round(res.detected_at[2] - 20.0, 3),
             formation_error_max_after_fault_m=round(float(res.formation_error[res.t >= 20.0].max()), 4))
+
+
+def test_encoder_mean_wheel_speeds() -> None:
+    """Wheel speeds from encoder counts are means over the tick: with ekf.wheel_speed_average the
+    EKF compares them with the twin's mean; the partial case still meets its bounds."""
+    ekf = replace(CFG.estimator.ekf, wheel_speed_average=True)
+    cfg = replace(CFG, estimator=replace(CFG.estimator, ekf=ekf))
+    res = run(cfg, 26.0, seed=4, faults=(Fault(2, "right", 0.6, 20.0),), encoder_speeds=True)
+    assert res.detected_at[2] is not None and res.detected_at[2] - 20.0 <= 0.1 + 1e-9
+    assert res.isolated_at[2][1] == RIGHT_WHEEL
+    assert np.all(np.abs(res.zeta[2][res.t >= 23.0] - 0.40) <= 0.05)
+    assert all(res.detected_at[r] is None for r in (1, 3, 4))
+    assert all(float(res.p_fault[r][10:1999].max()) < 0.5 for r in res.p_fault)
+    _report("partial, encoder mean speeds", detection_delay_s=round(res.detected_at[2] - 20.0, 3),
+            zeta_hat_mean=round(float(res.zeta[2][res.t >= 23.0].mean()), 4))
