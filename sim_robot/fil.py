@@ -265,8 +265,9 @@ class _PlantRobot:
 
     def pose(self, t_ms: int) -> bytes:
         x, y, h = self.sensors.pose_from_values(self.values)
-        return protocol.encode_frame(protocol.Pose(robot=self.address, timestamp_ms=t_ms & 0xFFFF,
-                                                   x=x, y=y, heading=h))
+        return protocol.encode_frame(
+            protocol.Pose(robot=self.address, timestamp_ms=t_ms & 0xFFFF, x=x, y=y, heading=h)
+        )
 
 
 class Plant:
@@ -303,19 +304,34 @@ class Plant:
         return " ".join(out) + "\n"
 
 
-def run_coupled(script: Script, plant: Plant, until_ms: float, *, period_us: int = 2000,
-                timeout_s: float = 600.0) -> FilLog:
+def run_coupled(
+    script: Script, plant: Plant, until_ms: float, *, period_us: int = 2000, timeout_s: float = 600.0
+) -> FilLog:
     """:func:`run` with the plant answering the harness's physics exchanges (deterministic)."""
     check_built()
     with tempfile.TemporaryDirectory(prefix="daftc_fil_") as tmp:
         sp = Path(tmp) / "script.txt"
         lp = Path(tmp) / "events.log"
         sp.write_text(script.text())
-        cmd = harness_command(len(plant.robots), until_ms, seed=plant.scenario.seed, extra=(
-            "--script", str(sp), "--log", str(lp), "--physics", "--physics-us", str(period_us),
-            "--ids", ",".join(str(i) for i in plant.ids)))
-        with subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True, bufsize=1) as proc:
+        cmd = harness_command(
+            len(plant.robots),
+            until_ms,
+            seed=plant.scenario.seed,
+            extra=(
+                "--script",
+                str(sp),
+                "--log",
+                str(lp),
+                "--physics",
+                "--physics-us",
+                str(period_us),
+                "--ids",
+                ",".join(str(i) for i in plant.ids),
+            ),
+        )
+        with subprocess.Popen(
+            cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1
+        ) as proc:
             assert proc.stdin is not None and proc.stdout is not None and proc.stderr is not None
             for line in proc.stdout:
                 proc.stdin.write(plant.answer(line))
@@ -327,10 +343,22 @@ def run_coupled(script: Script, plant: Plant, until_ms: float, *, period_us: int
         return parse_log(lp.read_text())
 
 
-def serve_command(plant: Plant, *, wall: bool = True, period_us: int = 2000,
-                  until_ms: float | None = None, log: Path | None = None) -> list[str]:
-    extra = ["--pty", "--physics", "--physics-us", str(period_us),
-             "--ids", ",".join(str(i) for i in plant.ids)]
+def serve_command(
+    plant: Plant,
+    *,
+    wall: bool = True,
+    period_us: int = 2000,
+    until_ms: float | None = None,
+    log: Path | None = None,
+) -> list[str]:
+    extra = [
+        "--pty",
+        "--physics",
+        "--physics-us",
+        str(period_us),
+        "--ids",
+        ",".join(str(i) for i in plant.ids),
+    ]
     if wall:
         extra.append("--wall")
     if log is not None:
@@ -338,14 +366,20 @@ def serve_command(plant: Plant, *, wall: bool = True, period_us: int = 2000,
     return harness_command(len(plant.robots), until_ms, seed=plant.scenario.seed, extra=tuple(extra))
 
 
-def serve(scenario: Scenario, *, seed: int | None = None, wall: bool = True,
-          until_ms: float | None = None, log: Path | None = None, out=sys.stdout) -> int:
+def serve(
+    scenario: Scenario,
+    *,
+    seed: int | None = None,
+    wall: bool = True,
+    until_ms: float | None = None,
+    log: Path | None = None,
+    out=sys.stdout,
+) -> int:
     """Runs the harness on a pty with the scenario's physics; writes the pty path to ``out``."""
     check_built()
     plant = Plant(scenario, seed)
     cmd = serve_command(plant, wall=wall, until_ms=until_ms, log=log)
-    with subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                          bufsize=1) as proc:
+    with subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1) as proc:
         assert proc.stdin is not None and proc.stdout is not None
         path = proc.stdout.readline().strip()
         if not path:
@@ -366,8 +400,11 @@ def serve(scenario: Scenario, *, seed: int | None = None, wall: bool = True,
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m sim_robot.fil", description=serve.__doc__)
-    p.add_argument("--scenario", default="partial_fault",
-                   help=f"a scenario file or one of: {', '.join(builtin_scenarios())}")
+    p.add_argument(
+        "--scenario",
+        default="partial_fault",
+        help=f"a scenario file or one of: {', '.join(builtin_scenarios())}",
+    )
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--until-ms", type=float, default=None, help="stop after this much simulated time")
     p.add_argument("--log", type=Path, default=None, help="the harness's event log")

@@ -144,9 +144,6 @@ class _GhostLink:
         self.sent = self.acked = self.retries_total = self.lost = 0
         self.signal_ok = 0
 
-    def advance_channel(self, dt_us: int) -> None:
-        return None
-
 
 class Gateway:
     """The gateway and its team, with no transport: bytes in (:meth:`receive`), bytes out (:meth:`read`)."""
@@ -464,8 +461,10 @@ class Gateway:
         acks: list[tuple[int, bytes]] = []
         for addr in order:
             robot = self.robots.get(addr)
-            link = robot.link if robot is not None else self._ghosts.setdefault(addr, _GhostLink())
-            link.advance_channel(T)
+            if robot is None:
+                self._ghosts.setdefault(addr, _GhostLink())
+            elif robot.link.params.burst is not None:
+                robot.link.advance_channel(T)
             body = _ESTOP_BODY if addr in self._estop_pending else None
             if body is None:
                 held = self._held.get(addr)

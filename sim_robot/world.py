@@ -98,6 +98,8 @@ class SimRobot:
         pending = body is not None and arrival_us is not None and t0_us <= arrival_us <= t1_us
         faulty = self._has_faults
         while True:
+            if t >= t1_us and not pending:
+                break  # the deadlines reached exactly at t1 are applied by the next advance
             dl = fw.update_and_next(t)
             if pending and t == arrival_us:
                 fw.receive(body, t)  # type: ignore[arg-type]
