@@ -8,6 +8,10 @@
 //   SimRadio   nRF24L01 + robots: each transaction advances the clock (the modelled time, or
 //              the worst case: "the radio blocks"), delivers the body to a Robot (the real robot
 //              logic) and returns its preloaded ACK payload, then lets it preload the next one.
+//              In the modelled mode the SPI part keeps the CPU busy and the idle hook runs
+//              during the air time only; checked against the real images in the issue-7
+//              simavr harness (firmware/simavr): 12 robots are all served every tick from an
+//              18 ms tick on, 6 robots at 10 ms.
 //   World      all of the above around a Gateway; step_until() runs the gateway loop.
 // Host-side helpers encode frames and decode the gateway's output with the same protocol header.
 // Everything is fixed-size (static arrays) and deterministic.
@@ -214,6 +218,9 @@ public:
         const uint64_t start = clock->now_ns;
         const uint64_t end = start + dt_us * 1000u;
         if (call_idle && mode == RADIO_MODELLED && idle != nullptr) {
+            // the SPI work (address, payload, status polls, ACK read) keeps the CPU busy; only
+            // the wait for the air leaves it to the idle hook
+            clock->advance_ns(static_cast<uint64_t>(RADIO_SPI_OVERHEAD_US) * 1000u);
             while (clock->now_ns + 50000u < end) {  // poll the STATUS register every ~50 us
                 clock->advance_ns(50000u);
                 (*idle)();

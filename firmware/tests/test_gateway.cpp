@@ -283,17 +283,17 @@ TEST(gateway_tick_too_short_still_serves_everyone_in_turn) {
 
 TEST(gateway_dead_robot_does_not_stall_the_others) {
     World& w = fresh_world();
-    for (uint8_t i = 0; i < 8; ++i) w.radio.add_robot(i);
+    for (uint8_t i = 0; i < 6; ++i) w.radio.add_robot(i);
     w.radio.robots[3].alive = false;
     w.begin();
-    configure(w, 0, 0xFFu, 10000, 15, 1);  // asks for 15 retries: clamped
+    configure(w, 0, 0x3Fu, 10000, 15, 1);  // asks for 15 retries: clamped
     const int ticks = 100;
     for (int k = 0; k < ticks; ++k) {
-        for (uint8_t i = 0; i < 8; ++i) command_at(w, (5 + 10 * k) * MS, i, static_cast<uint16_t>(k + 1), 90);
+        for (uint8_t i = 0; i < 6; ++i) command_at(w, (5 + 10 * k) * MS, i, static_cast<uint16_t>(k + 1), 90);
     }
     w.step_until((10 * ticks + 10) * MS);
-    CHECK_EQ(w.gateway.effective_retries(), 0);  // 8 robots leave no room for retries
-    for (uint8_t i = 0; i < 8; ++i) {
+    CHECK_EQ(w.gateway.effective_retries(), 0);  // 6 robots leave no room for retries
+    for (uint8_t i = 0; i < 6; ++i) {
         if (i == 3) continue;
         CHECK_EQ(w.radio.robots[i].robot.safety().last_seq(), ticks);
         CHECK(w.radio.robots[i].commands >= static_cast<uint32_t>(ticks) - 1u);

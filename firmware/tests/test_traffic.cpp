@@ -162,7 +162,7 @@ static void report(const Run& r) {
     METRIC("expiry_violations", r.expiry_violations);
 }
 
-// Every robot, every tick: the CPU time fits (4 robots at 100 Hz, 12 robots at a 16 ms tick).
+// Every robot, every tick: the CPU time fits (4 robots at 100 Hz, 12 robots at an 18 ms tick).
 static void every_tick(uint8_t n, uint16_t tick_us, const char* dump) {
     const Run r = run_traffic(n, RADIO_MODELLED, 3 * MS, 2, dump, tick_us);
     report(r);
@@ -176,7 +176,7 @@ static void every_tick(uint8_t n, uint16_t tick_us, const char* dump) {
 }
 
 TEST(traffic_4_robots_100hz_every_tick) { every_tick(4, 10000, "gateway_out_4"); }
-TEST(traffic_12_robots_16ms_tick_every_tick) { every_tick(12, 16000, nullptr); }
+TEST(traffic_12_robots_18ms_tick_every_tick) { every_tick(12, 18000, nullptr); }
 
 // 12 robots at 100 Hz: more CPU work than a 10 ms tick holds.  Nothing is lost, the newest
 // command always gets through, and the rotation shares the radio fairly.
