@@ -182,8 +182,11 @@ def harness_command(
     *,
     seed: int = 1,
     chunk_us: float = 100.0,
+    threads: int = 1,
     extra: tuple[str, ...] = (),
 ) -> list[str]:
+    """The harness's command line (``threads``: robots run on that many threads per chunk; the
+    event log is the same for any thread count)."""
     cmd = [
         str(HARNESS),
         "--gateway",
@@ -196,6 +199,8 @@ def harness_command(
         str(seed),
         "--chunk-us",
         f"{chunk_us:g}",
+        "--threads",
+        str(threads),
     ]
     if until_ms is not None:
         cmd += ["--until-ms", f"{until_ms:g}"]
@@ -215,6 +220,7 @@ def run(
     *,
     seed: int = 1,
     chunk_us: float = 100.0,
+    threads: int = 1,
     timeout_s: float = 600.0,
 ) -> FilLog:
     """Runs the harness on ``script`` for ``until_ms`` simulated milliseconds."""
@@ -224,7 +230,12 @@ def run(
         lp = Path(tmp) / "events.log"
         sp.write_text(script.text())
         cmd = harness_command(
-            robots, until_ms, seed=seed, chunk_us=chunk_us, extra=("--script", str(sp), "--log", str(lp))
+            robots,
+            until_ms,
+            seed=seed,
+            chunk_us=chunk_us,
+            threads=threads,
+            extra=("--script", str(sp), "--log", str(lp)),
         )
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, check=False)
         if proc.returncode != 0:
@@ -350,6 +361,7 @@ def serve_command(
     period_us: int = 2000,
     until_ms: float | None = None,
     log: Path | None = None,
+    threads: int = 2,
 ) -> list[str]:
     extra = [
         "--pty",
@@ -363,7 +375,9 @@ def serve_command(
         extra.append("--wall")
     if log is not None:
         extra += ["--log", str(log)]
-    return harness_command(len(plant.robots), until_ms, seed=plant.scenario.seed, extra=tuple(extra))
+    return harness_command(
+        len(plant.robots), until_ms, seed=plant.scenario.seed, threads=threads, extra=tuple(extra)
+    )
 
 
 def serve(

@@ -4,7 +4,7 @@
 CC      ?= cc
 CFLAGS  ?= -O2 -g
 CFLAGS  += -std=gnu11 -Wall -Wextra -Werror $(shell pkg-config --cflags simavr libelf)
-LDLIBS  += $(shell pkg-config --libs simavr libelf) -lutil
+LDLIBS  += $(shell pkg-config --libs simavr libelf) -lpthread
 BUILD   := build
 SRCS    := src/harness.c src/nrf24.c src/mpu6050.c
 OBJS    := $(patsubst src/%.c,$(BUILD)/%.o,$(SRCS))

@@ -17,8 +17,15 @@ def config(robots: list[int], retries: int = 2) -> protocol.Config:
     mask = 0
     for r in robots:
         mask |= 1 << r
-    return protocol.Config(channel=76, data_rate=int(protocol.DataRate.RATE_2MBPS), tick_us=TICK_US,
-                           retries=retries, retry_delay=1, robot_mask=mask, address_base=ADDRESS_BASE)
+    return protocol.Config(
+        channel=76,
+        data_rate=int(protocol.DataRate.RATE_2MBPS),
+        tick_us=TICK_US,
+        retries=retries,
+        retry_delay=1,
+        robot_mask=mask,
+        address_base=ADDRESS_BASE,
+    )
 
 
 def session(robots: list[int], at_ms: float = 20.0) -> fil.Script:
@@ -30,5 +37,11 @@ def session(robots: list[int], at_ms: float = 20.0) -> fil.Script:
 
 
 def command(robot: int, seq: int, left: int, right: int, expiry_ms: int = 200) -> protocol.Command:
-    return protocol.Command(robot=robot, seq=seq, duty_left=left, duty_right=right,
-                            flags=int(protocol.CommandFlags.ENABLE), expiry_ms=expiry_ms)
+    return protocol.Command(
+        robot=robot,
+        seq=seq,
+        duty_left=left,
+        duty_right=right,
+        flags=int(protocol.CommandFlags.ENABLE),
+        expiry_ms=expiry_ms,
+    )

@@ -32,8 +32,7 @@ def test_pwm_drives_the_physics_and_the_encoders_come_back() -> None:
         assert abs(last.encoder_left - want_l) <= 0.05 * want_l + 5
         assert abs(last.encoder_right - want_r) <= 0.05 * want_r + 5
         assert last.gyro_z > 0  # the MPU-6050 model sees the left turn
-    poses = [m for e in log.of("extra_tx")
-             for m in protocol.FrameDecoder().feed(bytes.fromhex(e.args[0]))]
+    poses = [m for e in log.of("extra_tx") for m in protocol.FrameDecoder().feed(bytes.fromhex(e.args[0]))]
     assert {p.robot for p in poses} == set(ids)
     assert log.gateway_frames()[1]["crc"] == 0  # POSE went in between the gateway's frames
 

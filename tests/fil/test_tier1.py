@@ -127,12 +127,13 @@ def test_failsafe_stops_the_motors_within_100_ms_and_not_before(two_robots) -> N
 
 def test_garbage_is_counted_and_the_gateway_keeps_working() -> None:
     s = session([0])
-    s.raw(fil.ms(30), bytes(range(1, 200)) + b"\x00")                    # noise, one delimiter
+    s.raw(fil.ms(30), bytes(range(1, 200)) + b"\x00")  # noise, one delimiter
     raw = bytes([protocol.PROTOCOL_VERSION, protocol.Command.MSG_ID]) + protocol.encode_payload(
-        command(0, 1, 10, 10))
-    crc = (crc16(raw) ^ 0x0001).to_bytes(2, "big")                        # a CRC error
+        command(0, 1, 10, 10)
+    )
+    crc = (crc16(raw) ^ 0x0001).to_bytes(2, "big")  # a CRC error
     s.raw(fil.ms(35), cobs_encode(raw + crc) + b"\x00")
-    s.raw(fil.ms(38), b"\x02\x05\x00")                                    # a truncated frame
+    s.raw(fil.ms(38), b"\x02\x05\x00")  # a truncated frame
     good = command(0, 2, 77, 66)
     s.send(fil.ms(45), good)
     log = fil.run(s, robots=1, until_ms=80)
@@ -149,8 +150,7 @@ def test_full_100hz_traffic_for_12_robots_loses_no_byte() -> None:
     s = session(robots)
     n_ticks = 25
     for k in range(n_ticks):
-        burst = b"".join(protocol.encode_frame(command(r, k + 1, 20 + r + k, -(20 + r)))
-                         for r in robots)
+        burst = b"".join(protocol.encode_frame(command(r, k + 1, 20 + r + k, -(20 + r))) for r in robots)
         s.raw(fil.ms(40 + 10 * k), burst)  # 12 frames back to back at the line rate
     tail_ms = 150  # the gateway serves a full team of 12 within 12 ticks (its deadline rule)
     log = fil.run(s, robots=12, until_ms=40 + 10 * n_ticks + tail_ms)
@@ -199,6 +199,18 @@ def test_runs_are_deterministic() -> None:
     strip = [e for e in a.events if e.kind != "end"]
     assert strip == [e for e in b.events if e.kind != "end"]
     assert any(e.kind == "radio" and e.args[0] in ("lost", "ack_lost") for e in strip)
+
+
+def test_threads_give_the_same_event_log() -> None:
+    s = session([0, 1, 2])
+    for k in range(8):
+        for r in (0, 1, 2):
+            s.send(fil.ms(30 + 10 * k), command(r, k + 1, 40 + k, 40 - k))
+    s.loss(fil.ms(30), 1, 30, 30)
+    one = fil.run(s, robots=3, until_ms=150, seed=5, threads=1)
+    two = fil.run(s, robots=3, until_ms=150, seed=5, threads=2)
+    assert [e for e in one.events if e.kind != "end"] == [e for e in two.events if e.kind != "end"]
+    assert len(one.pwm(2)) >= 8
 
 
 def test_radio_loss_is_retried_and_counted() -> None:

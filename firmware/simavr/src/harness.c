@@ -41,6 +41,10 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <poll.h>
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
+#include <stdint.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -63,6 +67,11 @@
 #define MAX_ROBOTS 12
 #define QUEUE_SIZE (1u << 16)
 
+typedef struct logbuf {
+	char *p;
+	size_t len, cap;
+} logbuf;
+
 struct mcu;
 typedef struct encoder {
 	struct mcu *owner;
@@ -84,6 +93,7 @@ typedef struct mcu {
 	int crashed;
 	uint8_t seen_pc0;   /* a reset has been seen (pc == 0 after start) */
 	encoder enc[2];     /* left, right */
+	logbuf log;         /* events of this MCU's chunk (robot threads) */
 	avr_irq_t *enc_pin[4];  /* PD2 A left, PD4 B left, PD3 A right, PD7 B right */
 } mcu;
 
@@ -135,16 +145,36 @@ static struct {
 
 static int hexval(int c);
 static void logf_(uint64_t cycle, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+/* While robots run in worker threads, each MCU's events go to its own buffer, which the main
+ * thread writes out in robot order after the chunk: the log stays byte-identical. */
+static __thread logbuf *t_logbuf;
+
 static void logf_(uint64_t cycle, const char *fmt, ...)
 {
 	if (!H.log)
 		return;
+	char line[512];
+	int n = snprintf(line, sizeof line, "%llu ", (unsigned long long)cycle);
 	va_list ap;
 	va_start(ap, fmt);
-	fprintf(H.log, "%llu ", (unsigned long long)cycle);
-	vfprintf(H.log, fmt, ap);
-	fputc('\n', H.log);
+	n += vsnprintf(line + n, sizeof line - (size_t)n - 1, fmt, ap);
 	va_end(ap);
+	if (n > (int)sizeof line - 2)
+		n = (int)sizeof line - 2;
+	line[n++] = '\n';
+	logbuf *b = t_logbuf;
+	if (!b) {
+		fwrite(line, 1, (size_t)n, H.log);
+		return;
+	}
+	if (b->len + (size_t)n > b->cap) {
+		b->cap = (b->cap + (size_t)n) * 2;
+		b->p = realloc(b->p, b->cap);
+		if (!b->p)
+			abort();
+	}
+	memcpy(b->p + b->len, line, (size_t)n);
+	b->len += (size_t)n;
 }
 
 static void die(const char *fmt, ...) __attribute__((format(printf, 1, 2), noreturn));
@@ -416,10 +446,10 @@ static void enc_set_rate(mcu *m, int w, double rate)
 
 /* ---- setup ---------------------------------------------------------------------------------- */
 
-static void on_radio(void *ctx, const char *kind, int tx, int rx, int value)
+static void on_radio(void *ctx, uint64_t cycle, const char *kind, int tx, int rx, int value)
 {
 	(void)ctx; (void)tx;
-	logf_(H.gw.avr->cycle, "radio %s %d %d", kind, rx > 0 ? H.ids[rx - 1] : -1, value);
+	logf_(cycle, "radio %s %d %d", kind, rx > 0 ? H.ids[rx - 1] : -1, value);
 }
 
 static void load_mcu(mcu *m, const char *elf, const char *name, int robot)
@@ -735,12 +765,97 @@ static int run_mcu(mcu *m, uint64_t target)
 	return 0;
 }
 
+/* ---- robot worker threads --------------------------------------------------------------------
+ * Per chunk the gateway runs alone (it hands radio packets to the robots' timers), then the
+ * robots run in parallel: thread k (0 = main) runs robots k, k + T, ...  A robot touches only
+ * its own MCU, its radio and, when it is the addressed receiver, the gateway radio's result
+ * fields; events go to per-MCU buffers written out in robot order. */
+#define MAX_THREADS 8
+static struct {
+	int n;
+	pthread_t th[MAX_THREADS];
+	atomic_uint_fast64_t go;
+	atomic_int done;
+	uint64_t target;
+	volatile int quit;
+} W;
+
+static void run_robots(int k, uint64_t target)
+{
+	for (int i = k; i < H.n_robots; i += W.n) {
+		t_logbuf = &H.robots[i].log;
+		run_mcu(&H.robots[i], target);
+	}
+	t_logbuf = NULL;
+}
+
+static void *worker(void *arg)
+{
+	const int k = (int)(intptr_t)arg;
+	uint_fast64_t seen = 0;
+	for (;;) {
+		uint_fast64_t g;
+		int spins = 0;
+		while ((g = atomic_load_explicit(&W.go, memory_order_acquire)) == seen) {
+			if (++spins > 200)
+				sched_yield();
+		}
+		seen = g;
+		if (W.quit)
+			return NULL;
+		run_robots(k, W.target);
+		atomic_fetch_add_explicit(&W.done, 1, memory_order_acq_rel);
+	}
+}
+
+static void run_all_robots(uint64_t target)
+{
+	if (W.n > 1) {
+		W.target = target;
+		atomic_store_explicit(&W.done, 0, memory_order_relaxed);
+		atomic_fetch_add_explicit(&W.go, 1, memory_order_acq_rel);
+		run_robots(0, target);
+		int spins = 0;
+		while (atomic_load_explicit(&W.done, memory_order_acquire) < W.n - 1) {
+			if (++spins > 200)
+				sched_yield();
+		}
+	} else {
+		run_robots(0, target);
+	}
+	for (int i = 0; i < H.n_robots; i++) {
+		logbuf *b = &H.robots[i].log;
+		if (b->len && H.log)
+			fwrite(b->p, 1, b->len, H.log);
+		b->len = 0;
+	}
+}
+
+static void start_workers(int n)
+{
+	W.n = n < 1 ? 1 : (n > MAX_THREADS ? MAX_THREADS : n);
+	if (W.n > H.n_robots)
+		W.n = H.n_robots > 0 ? H.n_robots : 1;
+	for (int k = 1; k < W.n; k++)
+		if (pthread_create(&W.th[k], NULL, worker, (void *)(intptr_t)k) != 0)
+			die("cannot start a worker thread");
+}
+
+static void stop_workers(void)
+{
+	W.quit = 1;
+	atomic_fetch_add_explicit(&W.go, 1, memory_order_acq_rel);
+	for (int k = 1; k < W.n; k++)
+		pthread_join(W.th[k], NULL);
+}
+
 static void usage(void)
 {
 	fprintf(stderr,
 	        "usage: fil_harness --gateway G.elf --robot R.elf [--robots N] [--script FILE] [--log FILE]\n"
 	        "                   [--until-ms T] [--pty] [--wall] [--chunk-us US] [--seed S]\n"
-	        "                   [--loss ROBOT:DOWN:UP]\n");
+	        "                   [--loss ROBOT:DOWN:UP] [--ids 1,2,..] [--threads T]\n"
+	        "                   [--physics [--physics-us US]]\n");
 	exit(2);
 }
 
@@ -755,6 +870,7 @@ int main(int argc, char **argv)
 	struct { int robot, down, up; } losses[MAX_ROBOTS];
 	int n_losses = 0;
 	double phys_us = 2000;
+	int n_threads = 1;
 	int ids[MAX_ROBOTS], n_ids = 0;
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i];
@@ -776,6 +892,7 @@ int main(int argc, char **argv)
 		else if (!strcmp(a, "--pty")) want_pty = 1;
 		else if (!strcmp(a, "--wall")) H.wall = 1;
 		else if (!strcmp(a, "--physics")) H.physics = 1;
+		else if (!strcmp(a, "--threads") && v) { n_threads = atoi(v); i++; }
 		else if (!strcmp(a, "--physics-us") && v) { phys_us = atof(v); i++; }
 		else if (!strcmp(a, "--ids") && v) {
 			char *q = (char *)v;
@@ -839,6 +956,7 @@ int main(int argc, char **argv)
 		dprintf(H.out_fd, "%s\n", path);
 		wait_for_client();
 	}
+	start_workers(n_threads);
 	const double wall0 = wall_now();
 	uint64_t t = 0;
 	for (;;) {
@@ -860,15 +978,15 @@ int main(int argc, char **argv)
 		if (H.physics && t % H.phys_period == 0)
 			physics_exchange(t);
 		run_mcu(&H.gw, next);
-		for (int i = 0; i < H.n_robots; i++) {
-			run_mcu(&H.robots[i], next);
+		run_all_robots(next);
+		for (int i = 0; i < H.n_robots; i++)
 			check_pwm(&H.robots[i]);
-		}
 		log_baud();
 		flush_tx_log();
 		flush_extra();
 		t = next;
 	}
+	stop_workers();
 	logf_(t, "end rx=%llu tx=%llu overruns=%llu wall_s=%.3f", (unsigned long long)H.rx_bytes,
 	      (unsigned long long)H.tx_bytes, (unsigned long long)H.overruns, wall_now() - wall0);
 	if (H.log)

@@ -31,34 +31,32 @@ enum {
 
 #define US(avr, us) ((avr_cycle_count_t)(us) * ((avr)->frequency / 1000000u))
 
-static uint32_t rng_next(nrf_ether *e)
+static uint32_t rng_next(nrf24 *r)
 {
-	/* xorshift64*: seeded, one stream for the whole ether, drawn in simulation order */
-	e->rng ^= e->rng >> 12;
-	e->rng ^= e->rng << 25;
-	e->rng ^= e->rng >> 27;
-	return (uint32_t)((e->rng * 0x2545F4914F6CDD1DULL) >> 32);
+	/* xorshift64*: one stream per receiving radio, drawn in its simulation order */
+	r->rng ^= r->rng >> 12;
+	r->rng ^= r->rng << 25;
+	r->rng ^= r->rng >> 27;
+	return (uint32_t)((r->rng * 0x2545F4914F6CDD1DULL) >> 32);
 }
 
-static int lost(nrf_ether *e, uint8_t pct)
+static int lost(nrf24 *r, uint8_t pct)
 {
 	if (pct == 0)
 		return 0;
-	return (rng_next(e) % 100u) < pct;
+	return (rng_next(r) % 100u) < pct;
 }
 
 void nrf_ether_init(nrf_ether *e, uint64_t seed)
 {
 	memset(e, 0, sizeof *e);
-	e->rng = seed * 0x9E3779B97F4A7C15ULL + 0x1234567ULL;
-	if (e->rng == 0)
-		e->rng = 1;
+	e->seed = seed;
 }
 
-static void emit(nrf24 *r, const char *kind, int rx, int value)
+static void emit(nrf24 *r, uint64_t cycle, const char *kind, int rx, int value)
 {
 	if (r->ether->on_event)
-		r->ether->on_event(r->ether->ctx, kind, r->index, rx, value);
+		r->ether->on_event(r->ether->ctx, cycle, kind, r->index, rx, value);
 }
 
 /* ---- registers ------------------------------------------------------------------------------ */
@@ -260,8 +258,8 @@ static avr_cycle_count_t rx_arrive(avr_t *avr, avr_cycle_count_t when, void *par
 	rx->n_acks_sent++;
 	if (rx->last_ack_valid[pipe])
 		rx->reg[R_STATUS] |= ST_TX_DS;
-	if (lost(rx->ether, rx->ether->loss_up[rx->index])) {
-		emit(tx, "ack_lost", rx->index, tx->attempt);
+	if (lost(rx, rx->ether->loss_up[rx->index])) {
+		emit(tx, rx->avr->cycle, "ack_lost", rx->index, tx->attempt);
 		return 0;
 	}
 	tx->res_acked = 1;
@@ -294,7 +292,7 @@ static avr_cycle_count_t attempt_check(avr_t *avr, avr_cycle_count_t when, void 
 			fifo_push(&r->rx, &a);
 			r->reg[R_STATUS] |= ST_RX_DR;
 		}
-		emit(r, "acked", r->air_target, r->attempt);
+		emit(r, avr->cycle, "acked", r->air_target, r->attempt);
 		r->busy = 0;
 		r->pid = (uint8_t)((r->pid + 1) & 3);
 		if (r->ce && r->tx.n)
@@ -316,7 +314,7 @@ static avr_cycle_count_t attempt_check(avr_t *avr, avr_cycle_count_t when, void 
 		r->reg[R_OBSERVE_TX] = (uint8_t)(r->reg[R_OBSERVE_TX] + 0x10);
 	r->reg[R_RPD] = 0;
 	r->reg[R_STATUS] |= ST_MAX_RT;
-	emit(r, "max_rt", r->air_target, r->attempt);
+	emit(r, avr->cycle, "max_rt", r->air_target, r->attempt);
 	r->busy = 0;
 	return 0;
 }
@@ -350,12 +348,12 @@ static avr_cycle_count_t attempt_start(avr_t *avr, avr_cycle_count_t when, void 
 		}
 	}
 	r->air_target = target ? target->index : -1;
-	if (target && !lost(r->ether, r->ether->loss_down[target->index])) {
+	if (target && !lost(target, r->ether->loss_down[target->index])) {
 		target->res_rx = r;
 		const avr_cycle_count_t tnow = target->avr->cycle;
 		avr_cycle_timer_register(target->avr, r->t_end > tnow ? r->t_end - tnow : 1, rx_arrive, target);
 	} else if (target) {
-		emit(r, "lost", target->index, r->attempt);
+		emit(r, avr->cycle, "lost", target->index, r->attempt);
 	}
 	/* keep a pointer for the log; rx_arrive clears target->res_rx itself */
 	avr_cycle_timer_register(avr, r->t_end + US(avr, 130) - now, attempt_check, r);
@@ -508,6 +506,9 @@ void nrf24_attach(nrf24 *r, nrf_ether *e, avr_t *avr)
 	r->index = e->n;
 	e->radio[e->n++] = r;
 	r->csn = 1;
+	r->rng = (e->seed + 1u) * 0x9E3779B97F4A7C15ULL + (uint64_t)r->index * 0xBF58476D1CE4E5B9ULL;
+	if (r->rng == 0)
+		r->rng = 1;
 	reset_regs(r);
 	/* replace simavr's SPI data register handlers: our transfers take 8 SPI clocks */
 	const avr_io_addr_t io = AVR_DATA_TO_IO(SPDR_ADDR);

@@ -71,6 +71,7 @@ typedef struct nrf24 {
 	/* timed SPI (this radio is the only SPI slave of its MCU) */
 	uint8_t spi_rx;
 	uint8_t spi_hang;
+	uint64_t rng;       /* this radio's loss draws (packets to it and its ACKs) */
 	/* counters */
 	uint32_t n_tx_attempts, n_rx_packets, n_acks_sent;
 } nrf24;
@@ -81,8 +82,9 @@ typedef struct nrf_ether {
 	/* per-link loss, percent, 0..100 (index = receiving radio): packets to it, ACKs from it */
 	uint8_t loss_down[NRF_MAX_RADIOS];
 	uint8_t loss_up[NRF_MAX_RADIOS];
-	uint64_t rng;
-	void (*on_event)(void *ctx, const char *kind, int tx, int rx, int value);
+	uint64_t seed;       /* the run's seed: each radio derives its own stream */
+	/* radio events; called from the thread running the MCU whose timer fired (cycle = its time) */
+	void (*on_event)(void *ctx, uint64_t cycle, const char *kind, int tx, int rx, int value);
 	void *ctx;
 } nrf_ether;
 
