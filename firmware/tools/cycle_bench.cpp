@@ -67,6 +67,9 @@ public:
     }
 };
 
+uint16_t g_sp_at_poll = 0xFFFFu;  // lowest stack pointer seen right before Gateway::poll()
+extern "C" uint8_t __heap_start;
+
 BenchClock g_clock;
 BenchSerial g_serial;
 BenchRadio g_radio;
@@ -141,6 +144,7 @@ void bench(uint8_t n) {
         // a whole tick (waits until it is due, then the tick itself)
         const uint32_t ticks0 = g_gateway.counters().ticks;
         while (g_gateway.counters().ticks == ticks0) {
+            if (SP < g_sp_at_poll) g_sp_at_poll = SP;
             a = t1();
             g_gateway.poll();
             b = t1();
@@ -205,6 +209,11 @@ void setup() {
     bench(4);
     bench(12);
     print_line("stack_unused_bytes", 0, stack_unused_bytes());
+    // stack used by Gateway::poll() and below (the gateway's own depth, without the bench's
+    // frames above it): from the stack pointer at the call down to the deepest byte written
+    const uint16_t lowest = static_cast<uint16_t>(reinterpret_cast<uintptr_t>(&__heap_start) +
+                                                  stack_unused_bytes());
+    print_line("stack_bytes_below_poll", 0, static_cast<uint16_t>(g_sp_at_poll - lowest + 1u));
     print_str("done\n");
     uart::flush();
     cli();
