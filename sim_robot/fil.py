@@ -14,9 +14,10 @@ module is its deterministic, scripted side:
   COM0x and the direction pins), integrates :func:`sim_robot.physics.integrate` with the
   scenario's faults, and answers the wheel encoders' target counts, the MPU-6050 sample and,
   every tick, the lab localisation's POSE frames (injected between gateway frames).
-* :func:`serve` (``python -m sim_robot.fil --scenario partial_fault``) runs the harness on a pty
-  with the plant, paced to the wall clock, and prints the pty's path: the host then runs
-  ``daftc run --config host/demo.yaml --port <path> --clock wall``.
+* :func:`serve` (``python -m sim_robot.fil --scenario partial_fault [--clock lockstep]``) runs
+  the harness on a pty with the plant, paced to the wall clock or in lockstep with the host,
+  and prints the pty's path: the host then runs
+  ``daftc run --config CONFIG --port <path> --clock wall|lockstep``.
 
 Errors (module-local, documented here as protocol/errors.py asks)::
 
@@ -371,8 +372,7 @@ def serve_command(
         "--ids",
         ",".join(str(i) for i in plant.ids),
     ]
-    if wall:
-        extra.append("--wall")
+    extra.append("--wall" if wall else "--lockstep")
     if log is not None:
         extra += ["--log", str(log)]
     return harness_command(
@@ -420,11 +420,20 @@ def main(argv: list[str] | None = None) -> int:
         help=f"a scenario file or one of: {', '.join(builtin_scenarios())}",
     )
     p.add_argument("--seed", type=int, default=None)
+    p.add_argument(
+        "--clock",
+        choices=("wall", "lockstep"),
+        default="wall",
+        help="wall: paced to real time (daftc run --clock wall); lockstep: time stops while the "
+        "host thinks (daftc run --clock lockstep, deterministic)",
+    )
     p.add_argument("--until-ms", type=float, default=None, help="stop after this much simulated time")
     p.add_argument("--log", type=Path, default=None, help="the harness's event log")
     a = p.parse_args(argv)
     try:
-        return serve(load_scenario(a.scenario), seed=a.seed, until_ms=a.until_ms, log=a.log)
+        return serve(
+            load_scenario(a.scenario), seed=a.seed, wall=a.clock == "wall", until_ms=a.until_ms, log=a.log
+        )
     except FilError as exc:
         sys.stderr.write(f"{exc}\n")
         return 2

@@ -25,6 +25,9 @@
  * chunk ends), `baud gw <ubrr> <u2x> <baud>`, `overrun gw <unread>`, `reset <mcu> <mcusr>`,
  * `radio <kind> <robot> <attempt>`, `crash <mcu> <state>`, `end`.
  *
+ * --pty --lockstep: time stops whenever the gateway has answered all the host's input (see
+ * lockstep_wait); for `daftc run --clock lockstep`, deterministic whatever the CPU speed.
+ *
  * --ids 1,2,3,4: the robots' ids (EEPROM byte 0; default 0..N-1); logs and scripts use the ids
  * for `pwm` and `radio`, the robot's index (0..N-1) for `loss`, `spi_hang` and `enc`.
  *
@@ -141,6 +144,10 @@ static struct {
 	uint32_t extra_len;
 	int tx_at_boundary;     /* the gateway's last byte to the pty was a frame delimiter */
 	int ids[MAX_ROBOTS];
+	/* --lockstep */
+	int lockstep;
+	uint8_t frame_pos, frame_code, frame_id;
+	int turn_done;          /* the gateway finished a LINK_STATS/READY/ERROR since the input ran out */
 } H;
 
 static int hexval(int c);
@@ -205,9 +212,30 @@ static void no_sleep(avr_t *avr, avr_cycle_count_t how_long)
 
 /* ---- gateway UART ------------------------------------------------------------------------------ */
 
+/* Lockstep pacing watches the gateway's frames: the message id of a COBS frame is its third
+ * encoded byte when the first code byte is >= 3 (no zero in version and id). */
+static void track_frame(uint8_t b)
+{
+	if (b == 0x00) {
+		const uint8_t id = H.frame_id;
+		if (id == 0x20 || id == 0x02 || id == 0x7F)  /* LINK_STATS, READY, ERROR: a turn ends */
+			H.turn_done = 1;
+		H.frame_pos = 0;
+		H.frame_id = 0;
+		return;
+	}
+	if (H.frame_pos == 0)
+		H.frame_code = b;
+	else if (H.frame_pos == 2 && H.frame_code >= 3)
+		H.frame_id = b;
+	if (H.frame_pos < 255)
+		H.frame_pos++;
+}
+
 static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 {
 	(void)irq; (void)param;
+	track_frame((uint8_t)value);
 	if (H.tx_len == 0)
 		H.tx_cycle = H.gw.avr->cycle;
 	if (H.tx_len < sizeof H.tx_buf)
@@ -279,6 +307,7 @@ static avr_cycle_count_t uart_pacer(avr_t *avr, avr_cycle_count_t when, void *pa
 	H.q_head = (H.q_head + 1u) & (QUEUE_SIZE - 1u);
 	H.rx_bytes++;
 	H.last_push = when;
+	H.turn_done = 0;  /* a turn ends with an answer after the last byte */
 	if (H.q_head == H.q_tail) {
 		H.pacer_armed = 0;
 		return 0;
@@ -674,6 +703,34 @@ static void pump_pty(uint64_t cycle)
 	}
 }
 
+/* --lockstep: once the host's bytes have all entered the UART and the gateway has answered
+ * with a LINK_STATS (one per tick), READY or ERROR, time stops until the host writes again; the
+ * bytes of one turn (read until the host has been quiet for 2 ms) are stamped with the cycle
+ * time stopped at.  The simulated time a turn takes depends only on the byte stream, so a
+ * lockstep host gets the same run whatever the CPU speed. */
+static void lockstep_wait(uint64_t t)
+{
+	if (H.q_head != H.q_tail || !H.turn_done)
+		return;
+	struct pollfd p = {.fd = H.pty, .events = POLLIN};
+	for (;;) {
+		const int r = poll(&p, 1, 1000);
+		if (r > 0 && (p.revents & POLLIN))
+			break;
+		if (r > 0 && (p.revents & POLLHUP)) {
+			struct timespec ts = {0, 20 * 1000 * 1000};
+			nanosleep(&ts, NULL);  /* no client (yet, or any more): wait for one */
+		}
+	}
+	for (;;) {
+		pump_pty(t);
+		const int r = poll(&p, 1, 2);
+		if (r <= 0 || !(p.revents & POLLIN))
+			break;
+	}
+	H.turn_done = 0;
+}
+
 static double wall_now(void)
 {
 	struct timespec ts;
@@ -855,7 +912,7 @@ static void usage(void)
 	        "usage: fil_harness --gateway G.elf --robot R.elf [--robots N] [--script FILE] [--log FILE]\n"
 	        "                   [--until-ms T] [--pty] [--wall] [--chunk-us US] [--seed S]\n"
 	        "                   [--loss ROBOT:DOWN:UP] [--ids 1,2,..] [--threads T]\n"
-	        "                   [--physics [--physics-us US]]\n");
+	        "                   [--physics [--physics-us US]] [--lockstep]\n");
 	exit(2);
 }
 
@@ -891,6 +948,7 @@ int main(int argc, char **argv)
 		}
 		else if (!strcmp(a, "--pty")) want_pty = 1;
 		else if (!strcmp(a, "--wall")) H.wall = 1;
+		else if (!strcmp(a, "--lockstep")) H.lockstep = 1;
 		else if (!strcmp(a, "--physics")) H.physics = 1;
 		else if (!strcmp(a, "--threads") && v) { n_threads = atoi(v); i++; }
 		else if (!strcmp(a, "--physics-us") && v) { phys_us = atof(v); i++; }
@@ -973,6 +1031,8 @@ int main(int argc, char **argv)
 					poll(&p, 1, (int)(ahead * 1000));
 				}
 			}
+			if (H.lockstep)
+				lockstep_wait(t);
 			pump_pty(t);
 		}
 		if (H.physics && t % H.phys_period == 0)
