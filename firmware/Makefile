@@ -3,6 +3,7 @@
 #   make                     build build/{gateway,robot}.{elf,hex}, print and check sizes
 #   make upload TARGET=gateway PORT=/dev/ttyUSB0 [UPLOAD_BAUD=115200]   flash with avrdude
 #   make stack               static worst-case stack use (-fstack-usage + call graph)
+#   make cycles              the gateway logic's CPU cycles per tick, measured in simavr
 #   make host-tests          build and run the host unit tests (g++)
 #   make fuzz                build the libFuzzer target (clang++)
 #   make clean               remove build/ (keeps the RF24 cache in .deps/)
