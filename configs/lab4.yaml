@@ -6,14 +6,15 @@ robots: [1, 2, 3, 4]            # team addresses; robot i of the paper is addres
 
 gateway:
   port: /dev/ttyUSB0            # the gateway's USB serial port (daftc run --port overrides it)
-  baudrate: 500000              # the gateway firmware's rate (firmware/README.md)
+  baudrate: 1000000             # the gateway firmware's rate, exact at 16 MHz (firmware/README.md)
   handshake_timeout_s: 5.0      # how long to wait for READY (an Arduino resets when the port opens)
   radio:
     channel: 76                 # 2476 MHz
     data_rate: 2mbps            # 250kbps, 1mbps or 2mbps
     retries: 3                  # auto-retransmits per exchange
     retry_delay: 1              # (n + 1) * 250 us between retransmits
-    address_base: DFTC          # robot i listens on address "DFTC" + byte i
+    address_base: daft          # robot i listens on "daft" + byte i (the robot firmware's default:
+                                # channel, rate and base are fixed when the robot is built)
     # addresses: {2: "e7e7e7e7e7"}   # explicit 5-byte addresses, hex, where a robot differs
 
 loop:

@@ -57,7 +57,7 @@ class RadioConfig(ConfigBase):
     data_rate: str = "2mbps"  # 250kbps, 1mbps or 2mbps
     retries: int = 3  # auto-retransmit count (0..15)
     retry_delay: int = 1  # (n + 1) * 250 us (0..15)
-    address_base: str = "DFTC"  # 4 ASCII characters; robot i's address is these + the byte i
+    address_base: str = "daft"  # 4 ASCII characters; robot i listens on these + the byte i
     addresses: tuple[tuple[int, str], ...] = ()  # explicit [robot, 10 hex digits] overrides
 
     def __post_init__(self) -> None:
@@ -76,7 +76,7 @@ class RadioConfig(ConfigBase):
 @dataclass(frozen=True)
 class GatewayConfig(ConfigBase):
     port: str = "sim://partial_fault"  # /dev/ttyUSB0, socket://HOST:PORT, or sim://SCENARIO (emulator)
-    baudrate: int = 500_000  # the firmware's rate (firmware/README.md)
+    baudrate: int = 1_000_000  # the gateway firmware's rate, exact at 16 MHz (firmware/README.md)
     handshake_timeout_s: float = 5.0
     radio: RadioConfig = field(default_factory=RadioConfig)
 

@@ -23,9 +23,10 @@ class MotorModelConfig(ConfigBase):
     tau_coulomb: float = 2.0e-3  # N·m
     tau_max: float = 0.15  # N·m
     omega_max: float = 10.47  # rad/s
+    battery_filter_time: float = 0.5  # s, time constant of the low-pass on the reported battery voltage
 
     def __post_init__(self) -> None:
-        for name in ("v_supply", "k_e", "k_t", "r_a", "tau_max", "omega_max"):
+        for name in ("v_supply", "k_e", "k_t", "r_a", "tau_max", "omega_max", "battery_filter_time"):
             require(getattr(self, name) > 0, f"motor.{name}", "must be > 0")
         for name in ("b_viscous", "tau_coulomb"):
             require(getattr(self, name) >= 0, f"motor.{name}", "must be >= 0")

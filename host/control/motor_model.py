@@ -22,15 +22,17 @@ DUTY_STEPS = 255  # COMMAND.duty_* is an integer in −255..255
 
 
 def duty_for_torque(tau: float, omega: float, motor: MotorModelConfig, theta: float = 1.0,
-                    direction_hint: float = 0.0) -> float:
+                    direction_hint: float = 0.0, supply: float | None = None) -> float:
     """Duty in [−1, 1] giving net wheel torque tau at wheel speed omega with effectiveness theta.
 
-    The Coulomb friction sign is sgn(omega), or sgn(direction_hint) when the wheel is at rest.
+    The Coulomb friction sign is sgn(omega), or sgn(direction_hint) when the wheel is at rest;
+    supply is the measured battery voltage (None: the nominal v_supply).
     """
     sgn = math.copysign(1.0, omega) if omega != 0.0 else (
         math.copysign(1.0, direction_hint) if direction_hint != 0.0 else 0.0)
     needed = tau + motor.damping * omega + motor.tau_coulomb * sgn
-    duty = needed / (motor.drive_gain * theta)
+    gain = motor.drive_gain if supply is None else motor.k_t * supply / motor.r_a
+    duty = needed / (gain * theta)
     return -1.0 if duty < -1.0 else 1.0 if duty > 1.0 else duty
 
 
@@ -60,16 +62,22 @@ class HealthyMotorTwin:
     def reset(self, robot: int, omega: tuple[float, float] = (0.0, 0.0)) -> None:
         self.omega[robot] = omega
 
-    def advance(self, duty: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def advance(self, duty: np.ndarray, dt: float, supply: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
         """Apply duties (B, 2) in [−1, 1] for dt seconds; returns (mean, end) speeds, each (B, 2)."""
-        mean, end = self.step(self.omega, duty, dt)
+        mean, end = self.step(self.omega, duty, dt, supply)
         self.omega = end
         return mean, end
 
-    def step(self, w0: np.ndarray, duty: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Pure: from speeds w0 (B, 2) under duties (B, 2) for dt seconds -> (mean, end), each (B, 2)."""
+    def step(self, w0: np.ndarray, duty: np.ndarray, dt: float, supply: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """Pure: from speeds w0 (B, 2) under duties (B, 2) for dt seconds -> (mean, end), each (B, 2).
+
+        supply (B,) is each robot's battery voltage (None: the nominal v_supply for all).
+        """
         m = self.motor
-        drive = m.drive_gain * np.clip(duty, -1.0, 1.0)
+        gain = m.drive_gain if supply is None else (m.k_t / m.r_a) * supply[:, None]
+        drive = gain * np.clip(duty, -1.0, 1.0)
         moving = np.abs(w0) > 1e-9
         sgn = np.where(moving, np.sign(w0), np.sign(drive) * (np.abs(drive) > m.tau_coulomb))
         force = np.where(moving | (np.abs(drive) > m.tau_coulomb), drive - m.tau_coulomb * sgn, 0.0)

@@ -49,8 +49,10 @@ class DistributedSmc:
         self.prev_ref = None
 
     def step(self, eta_out: tuple[float, float], eta_ref: tuple[float, float], e: tuple[float, float],
-             gamma: tuple[float, float], theta: tuple[float, float], dt: float) -> SmcOutput:
-        """One tick; theta (θ̂_R, θ̂_L) is used only with compensate_effectiveness."""
+             gamma: tuple[float, float], theta: tuple[float, float], dt: float,
+             supply: float | None = None) -> SmcOutput:
+        """One tick; theta (θ̂_R, θ̂_L) is used only with compensate_effectiveness; supply is the
+        battery voltage for the inverse motor model (None: nominal)."""
         c = self.cfg
         prev = self.prev_ref
         self.prev_ref = eta_ref
@@ -76,8 +78,8 @@ class DistributedSmc:
             th1 = min(max(theta[1], c.theta_min), 1.0)
         else:
             th0 = th1 = 1.0
-        d0 = duty_for_torque(t0, w0, self.motor, th0, eta_ref[0])
-        d1 = duty_for_torque(t1, w1, self.motor, th1, eta_ref[1])
+        d0 = duty_for_torque(t0, w0, self.motor, th0, eta_ref[0], supply)
+        d1 = duty_for_torque(t1, w1, self.motor, th1, eta_ref[1], supply)
         if c.anti_windup:  # hold a saturated wheel's integrals
             if abs(d0) >= 1.0:
                 ie0, ig0 = ie[0], ig[0]

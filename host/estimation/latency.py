@@ -24,6 +24,7 @@ class Interval:
     omega0: np.ndarray  # (B, 2) twin speeds at the start
     duty: np.ndarray  # (B, 2) duties applied, fractions in [−1, 1]
     dt: float  # s
+    supply: np.ndarray | None  # (B,) battery voltages (None: nominal)
     mean: np.ndarray  # (B, 2) twin speeds averaged over the interval
     end: np.ndarray  # (B, 2) twin speeds at the end
 
@@ -36,10 +37,12 @@ class DelayedInputs:
         self.window: deque[Interval] = deque(maxlen=lag + 1)
         self._now = np.zeros((n_robots, 2))  # (B, 2) twin speeds at the present
 
-    def push(self, duty: np.ndarray, dt: float) -> None:
-        """A new interval, ending now, with the duties commanded at its start (B, 2)."""
-        mean, end = self.twin.step(self._now, duty, dt)
-        self.window.append(Interval(self._now, duty.copy(), dt, mean, end))
+    def push(self, duty: np.ndarray, dt: float, supply: np.ndarray | None = None) -> None:
+        """A new interval, ending now, with the duties commanded at its start (B, 2) and the battery
+        voltages (B,) (None: nominal)."""
+        sup = None if supply is None else supply.copy()
+        mean, end = self.twin.step(self._now, duty, dt, sup)
+        self.window.append(Interval(self._now, duty.copy(), dt, sup, mean, end))
         self._now = end
 
     def sampled(self) -> Interval | None:
@@ -63,7 +66,7 @@ class DelayedInputs:
         omega = self.window[0].omega0
         for iv in self.window:
             iv.omega0 = omega
-            iv.mean, iv.end = self.twin.step(omega, iv.duty, iv.dt)
+            iv.mean, iv.end = self.twin.step(omega, iv.duty, iv.dt, iv.supply)
             omega = iv.end
         self._now = omega
 

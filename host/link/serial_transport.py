@@ -10,7 +10,7 @@ from host.link.errors import LinkLostError, TransportError
 from host.link.ftdi import latency_warning
 from host.link.transport import Transport
 
-DEFAULT_BAUDRATE = 500_000
+DEFAULT_BAUDRATE = 1_000_000  # the gateway firmware (firmware/README.md)
 READ_CHUNK = 4096
 
 

@@ -35,7 +35,7 @@ class RadioSettings:
     tick_us: int = 10_000
     retries: int = 3
     retry_delay: int = 1
-    address_base: bytes = b"DFTC"
+    address_base: bytes = b"daft"  # the robot firmware's build-time default
     robot_addresses: dict[int, bytes] = field(default_factory=dict)  # robot -> 5-byte address
 
     def config_messages(self, robots: Iterable[int]) -> list[protocol.Message]:

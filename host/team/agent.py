@@ -135,10 +135,11 @@ class RobotAgent:
             self._sent_tick = self.tick_no
 
     def tick(self, diag: Diagnosis, eta_out: tuple[float, float], dt: float,
-             pose: tuple[float, float, float] | list[float] | None = None) -> WheelCommand:
+             pose: tuple[float, float, float] | list[float] | None = None,
+             supply: float | None = None) -> WheelCommand:
         """One control tick: diag is this robot's diagnosis, eta_out its wheel speeds (measured or
         predicted), dt the tick length in seconds, pose the estimate carried to the present (None:
-        the diagnosis's pose is current)."""
+        the diagnosis's pose is current), supply the robot's battery voltage (None: nominal)."""
         self.tick_no += 1
         self.t += dt
         changed = self.view.apply(self.bus.status_events(self.robot))
@@ -178,7 +179,7 @@ class RobotAgent:
             theta = (diag.theta_tuple[0], 1.0)
         elif diag.isolated == LEFT_WHEEL:
             theta = (1.0, diag.theta_tuple[1])
-        out = self.smc.step(eta_out, eta_ref, e, (g0, g1), theta, dt)
+        out = self.smc.step(eta_out, eta_ref, e, (g0, g1), theta, dt, supply)
         self._publish_status(own_zeta, 1)
         self.bus.publish(ErrorMessage(self.robot, self.tick_no, e))
         self.status = AgentStatus(False, self.members, self._nr, own_zeta,

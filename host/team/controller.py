@@ -46,6 +46,8 @@ class Measurement:
     omega_r: float  # rad/s
     omega_l: float  # rad/s
     stamp: float  # s, when the sample was taken, on the controller's time scale (sum of dt)
+    battery_voltage: float | None = None  # V, from TELEMETRY.battery; the twin and the inverse motor
+    # model scale their drive with it (None: keep the last value, initially motor.v_supply)
     applied_duty: tuple[float, float] | None = None  # (right, left) duty fractions the robot actually
     # applied over the interval ending at this sample (from TELEMETRY.last_command_seq and its failsafe
     # flag: (0, 0) when its motors were off); None: assume the last command was applied
@@ -74,6 +76,8 @@ class TeamController:
         self.twin = HealthyMotorTwin(n, cfg.robot.motor, dyn)
         self.inputs = DelayedInputs(self.twin, n, cfg.estimator.link.latency_ticks)
         self._zeros = np.zeros((n, 2))
+        self.supply = np.full(n, cfg.robot.motor.v_supply)  # (B,) low-passed battery voltages, V
+        self._supply_seen = [False] * n  # the first report sets the filter, later ones low-pass
         self.estimator = FaultEstimator(n, cfg.estimator, cfg.robot.r, cfg.robot.L)
         self.link = LinkMonitor(n, cfg.estimator.link)
         self.agents = {r: RobotAgent(r, self.robots, cfg, self.bus, self.path, self.graph)
@@ -96,7 +100,16 @@ class TeamController:
         self.tick_no += 1
         self.t += dt
         inputs = self.inputs
-        inputs.push(self.duty, dt)
+        alpha = min(dt / self.cfg.robot.motor.battery_filter_time, 1.0)
+        for k, r in enumerate(self.robots):
+            m = measurements.get(r)
+            if m is not None and m.battery_voltage is not None and m.battery_voltage > 0:
+                if self._supply_seen[k]:
+                    self.supply[k] += alpha * (m.battery_voltage - self.supply[k])
+                else:
+                    self.supply[k] = m.battery_voltage
+                    self._supply_seen[k] = True
+        inputs.push(self.duty, dt, self.supply)
         changed = False
         for k, r in enumerate(self.robots):  # what the robots report they applied beats what we sent
             m = measurements.get(r)
@@ -140,6 +153,7 @@ class TeamController:
         commands: dict[int, WheelCommand] = {}
         duties: list[tuple[float, float]] = []
         u_mean_list = u_mean.tolist()
+        supply = self.supply.tolist()
         for k, r in enumerate(self.robots):
             diag = est.diagnosis(k)
             m = measurements.get(r)
@@ -150,7 +164,7 @@ class TeamController:
             else:  # predicted: healthy response scaled by θ̂ of the isolated wheel
                 eta_out = (now[0], now[1])
             agent = self.agents[r]
-            cmd = agent.tick(diag, eta_out, dt, None if poses is None else poses[k])
+            cmd = agent.tick(diag, eta_out, dt, None if poses is None else poses[k], supply[k])
             commands[r] = cmd
             duties.append((cmd.duty_right / DUTY_STEPS, cmd.duty_left / DUTY_STEPS) if cmd.enable
                           else (0.0, 0.0))

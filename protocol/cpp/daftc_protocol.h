@@ -18,6 +18,9 @@
 
 #include <stddef.h>
 #include <stdint.h>
+#if defined(__AVR__)
+#include <util/crc16.h>
+#endif
 
 namespace daftc {
 
@@ -361,12 +364,18 @@ static inline void copy_bytes(uint8_t* dst, const uint8_t* src, size_t n) {
     for (size_t i = 0; i < n; ++i) dst[i] = src[i];
 }
 static inline uint16_t crc16_update(uint16_t crc, uint8_t byte) {
+#if defined(__AVR__)
+    // avr-libc's hand-written update for the same polynomial (0x1021, no reflection): about
+    // a quarter of the cycles of the loop below on the ATmega328
+    return _crc_xmodem_update(crc, byte);
+#else
     crc = static_cast<uint16_t>(crc ^ (static_cast<uint16_t>(byte) << 8));
     for (uint8_t bit = 0; bit < 8u; ++bit) {
         crc = (crc & 0x8000u) ? static_cast<uint16_t>((crc << 1) ^ 0x1021u)
                               : static_cast<uint16_t>(crc << 1);
     }
     return crc;
+#endif
 }
 }  // namespace detail
 
