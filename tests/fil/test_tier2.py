@@ -1,0 +1,103 @@
+"""Tier 2: the paper's partial-fault mission, the host controller talking to the emulated gateway
+firmware through a pty, sim_robot's physics behind the robots' PWM and encoders, in lockstep.
+
+The summary must agree with the pure-emulator run of the same scenario (`daftc run` on
+sim://partial_fault): the same robot detected, isolated on the same wheel, with a close severity
+estimate at a close time, and a comparable formation error.  The mission is cut at 24 s (the
+fault is at 20 s) to keep the run at about a minute.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytestmark = pytest.mark.usefixtures("fil_built")
+
+ROOT = Path(__file__).resolve().parents[2]
+DURATION_S = 24.0
+# The robots' radio address is fixed when robot.elf is built (fw_config.h: "daft" + id); the
+# host's default address_base differs, so the lab config must state it (see the FIL README).
+FIRMWARE_ADDRESS_BASE = "daft"
+
+
+def _daftc(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-c", "import sys; from host.cli import main; sys.exit(main())", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
+    )
+
+
+def test_partial_fault_mission_through_the_firmware_matches_the_emulator(tmp_path: Path) -> None:
+    cfg = yaml.safe_load((ROOT / "host" / "demo.yaml").read_text())
+    cfg.setdefault("gateway", {})["radio"] = {"address_base": FIRMWARE_ADDRESS_BASE}
+    cfg_path = tmp_path / "demo_firmware.yaml"
+    cfg_path.write_text(yaml.safe_dump(cfg))
+
+    serve = subprocess.Popen(
+        [sys.executable, "-m", "sim_robot.fil", "--scenario", "partial_fault", "--clock", "lockstep"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert serve.stdout is not None
+        pty = serve.stdout.readline().strip()
+        assert pty.startswith("/dev/"), pty
+        fil = _daftc(
+            "run",
+            "--config",
+            str(cfg_path),
+            "--port",
+            pty,
+            "--clock",
+            "lockstep",
+            "--duration",
+            str(DURATION_S),
+            "--out",
+            str(tmp_path / "fil"),
+            "--no-plots",
+        )
+    finally:
+        serve.terminate()
+        serve.wait(timeout=30)
+    assert fil.returncode == 0, fil.stdout + fil.stderr
+    emu = _daftc(
+        "run",
+        "--config",
+        str(ROOT / "host" / "demo.yaml"),
+        "--duration",
+        str(DURATION_S),
+        "--out",
+        str(tmp_path / "emu"),
+        "--no-plots",
+    )
+    assert emu.returncode == 0, emu.stdout + emu.stderr
+
+    got = json.loads((tmp_path / "fil" / "summary.json").read_text())
+    want = json.loads((tmp_path / "emu" / "summary.json").read_text())
+    assert got["completed"] and want["completed"]
+    assert got["link"]["serial_errors"] == 0
+    by_id = {r["id"]: r for r in got["robots"]}
+    ref = {r["id"]: r for r in want["robots"]}
+    assert ref[2]["severity"] == "partial"  # the reference run is the paper's case
+    for rid, r in by_id.items():
+        assert r["severity"] == ref[rid]["severity"], rid
+        assert r["isolated"] == ref[rid]["isolated"], rid
+        assert r["excluded"] == ref[rid]["excluded"], rid
+        assert r["telemetry_received"] >= 0.98 * ref[rid]["telemetry_received"], rid
+    assert abs(by_id[2]["fault_detected_at_s"] - ref[2]["fault_detected_at_s"]) <= 0.2
+    assert abs(by_id[2]["zeta_hat"] - ref[2]["zeta_hat"]) <= 0.03
+    rms, ref_rms = got["team"]["formation_error_rms_m"], want["team"]["formation_error_rms_m"]
+    assert rms <= 1.5 * ref_rms + 0.001
+    assert got["team"]["formation_error_max_m"] <= 1.5 * want["team"]["formation_error_max_m"] + 0.002
