@@ -66,7 +66,8 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         robots: tuple[int, ...] = (1, 2, 3, 4), dt: float = 0.01, loss: float = 0.0,
         burst_ticks: float = 5.0, wheel_noise: float = 0.05,
         params: RobotParams | None = None, metrics: bool = True, downlink_loss: float = 0.0,
-        report_applied: bool = True, latency_ticks: int = 0, encoder_speeds: bool = False) -> RunResult:
+        report_applied: bool = True, latency_ticks: int = 0, encoder_speeds: bool = False,
+        report_battery: bool = True) -> RunResult:
     """Run the team for duration seconds; metrics=False skips the formation-error bookkeeping.
 
     downlink_loss drops commands (Gilbert-Elliott, same burst length): a robot then keeps applying
@@ -74,6 +75,7 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
     latency_ticks delivers each sample that many ticks late (stamped with its own time), as the
     radio's ACK payloads do.  encoder_speeds reports the mean wheel speed over the last tick
     (wheel-angle difference / dt, as encoder counts give it) instead of the instantaneous one.
+    report_battery sends the battery voltage (params.motor.v_supply, in the protocol's 50 mV steps).
     """
     params = params or RobotParams()
     rng = np.random.default_rng(seed)
@@ -86,6 +88,7 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
                      else np.zeros(n_ticks, dtype=bool)) for r in robots}
     applied = dict.fromkeys(robots, (0.0, 0.0))
     states: dict[int, RobotState] = {}
+    battery = round(params.motor.v_supply / 0.05) * 0.05
     for r in robots:
         ref = robot_reference(ctl.path, 0.0, 1.0, ctl.agents[r].offset())
         states[r] = RobotState(ref.x, ref.y, ref.phi, 0.0, 0.0)
@@ -128,7 +131,7 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
             meas[r] = Measurement(st.x + sd[0] * noise[0], st.y + sd[1] * noise[1],
                                   math.remainder(st.phi + sd[2] * noise[2], 2 * math.pi),
                                   st.omega_r + wheel_noise * noise[3], st.omega_l + wheel_noise * noise[4],
-                                  stamp, app if report_applied else None)
+                                  stamp, battery if report_battery else None, app if report_applied else None)
         cmds = ctl.tick(meas, dt)
         for r in robots:
             th = {"right": 1.0, "left": 1.0}

@@ -12,6 +12,7 @@ import pytest
 from host.control.trajectory import TrajectoryConfig
 from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL
 from host.team.config import TeamControllerConfig
+from sim_robot.physics import MotorParams, RobotParams
 from tests.controller.harness import Fault, gilbert_elliott_mask, run
 
 CFG = TeamControllerConfig()
@@ -181,3 +182,17 @@ def test_encoder_mean_wheel_speeds() -> None:
     assert all(float(res.p_fault[r][10:1999].max()) < 0.5 for r in res.p_fault)
     _report("partial, encoder mean speeds", detection_delay_s=round(res.detected_at[2] - 20.0, 3),
             zeta_hat_mean=round(float(res.zeta[2][res.t >= 23.0].mean()), 4))
+
+
+def test_a_sagging_battery_reported_in_telemetry_is_not_a_fault() -> None:
+    """Batteries at 5.7 V instead of 6 V: with the voltage reported (TELEMETRY.battery) the twin and
+    the inverse motor model scale their drive; no false alarm, and the partial case is unbiased."""
+    params = RobotParams(motor=replace(MotorParams(), v_supply=5.7))
+    res = run(CFG, 26.0, seed=6, faults=(Fault(2, "right", 0.6, 20.0),), params=params, metrics=False)
+    assert all(float(res.p_fault[r][10:1999].max()) < 0.5 for r in res.p_fault)
+    assert res.detected_at[2] is not None and res.detected_at[2] - 20.0 <= 0.1 + 1e-9
+    assert np.all(np.abs(res.zeta[2][res.t >= 23.0] - 0.40) <= 0.05)
+    assert all(res.detected_at[r] is None for r in (1, 3, 4))
+    # the contrast: the same sag, not reported, looks like a loss of effectiveness on every robot
+    blind = run(CFG, 2.0, seed=6, params=params, metrics=False, report_battery=False)
+    assert all(v is not None for v in blind.detected_at.values())
