@@ -101,20 +101,24 @@ class TeamController:
         self.t += dt
         inputs = self.inputs
         alpha = min(dt / self.cfg.robot.motor.battery_filter_time, 1.0)
+        reported: list[tuple[int, tuple[float, float]]] = []
         for k, r in enumerate(self.robots):
             m = measurements.get(r)
-            if m is not None and m.battery_voltage is not None and m.battery_voltage > 0:
+            if m is None:
+                continue
+            v = m.battery_voltage
+            if v is not None and v > 0:
                 if self._supply_seen[k]:
-                    self.supply[k] += alpha * (m.battery_voltage - self.supply[k])
+                    self.supply[k] += alpha * (v - self.supply[k])
                 else:
-                    self.supply[k] = m.battery_voltage
+                    self.supply[k] = v
                     self._supply_seen[k] = True
+            if m.applied_duty is not None:
+                reported.append((k, m.applied_duty))
         inputs.push(self.duty, dt, self.supply)
         changed = False
-        for k, r in enumerate(self.robots):  # what the robots report they applied beats what we sent
-            m = measurements.get(r)
-            if m is not None and m.applied_duty is not None:
-                changed = inputs.override(k, m.applied_duty) or changed
+        for k, duty in reported:  # what the robots report they applied beats what we sent
+            changed = inputs.override(k, duty) or changed
         if changed:
             inputs.reintegrate()
         sampled, newer = inputs.sampled(), inputs.newer()
