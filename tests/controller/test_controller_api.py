@@ -68,3 +68,15 @@ def test_bad_inputs_are_refused() -> None:
     ctl = TeamController([1, 2])
     with pytest.raises(TeamError, match="unknown robot 5"):
         ctl.tick({5: meas(0.01)}, 0.01)
+
+
+def test_readmit_clears_the_exclusion_and_restarts_the_estimator() -> None:
+    ctl = TeamController([1, 2])
+    for k in range(1, 4):
+        ctl.tick({1: meas(k * 0.01), 2: meas(k * 0.01)}, 0.01)
+    ctl.agents[2].excluded = True  # as after a confirmed severe fault
+    ctl.readmit(2)
+    assert not ctl.agents[2].excluded
+    assert not ctl.estimator.initialised[1] and ctl.estimator.initialised[0]
+    ctl.tick({1: meas(0.04), 2: meas(0.04)}, 0.01)
+    assert ctl.diagnostics[2].diagnosis.initialised
