@@ -5,14 +5,16 @@ Two interchangeable backends with one interface (:class:`EkfBank`):
 * :class:`FilterpyBank` - one filterpy 2.0.0 ``ExtendedKalmanFilter`` object per filter (3B objects),
   with ``predict_x`` overridden by the nonlinear model, ``F`` set before ``predict()`` and the
   heading wrap passed as ``residual=``.  The reference implementation.
-After each update a fault filter's θ is projected onto [theta_min, theta_max] (EkfConfig): a loss
-of effectiveness cannot make a wheel faster.
-
 * :class:`BatchedBank` - the same equations on stacked numpy arrays, shape (B, 3, ...), so a tick
   costs a few dozen numpy calls whatever B is.  Its update processes the measurement one scalar
   component at a time (exact here: R diagonal, h linear in z), which avoids batched LAPACK calls on
   tiny matrices; it is checked against :class:`FilterpyBank` to 1e-9 over long runs
   (tests/controller/test_bank_equivalence.py).
+
+In both, after each update a fault filter's θ is projected onto [theta_min, theta_max] (EkfConfig):
+a loss of effectiveness cannot make a wheel faster, and without the bound the right filter explains
+a left fault by θ_R > 1 for the first few samples and wins isolation.  The batched backend is the
+default (EstimatorConfig.backend); "filterpy" stays selectable.
 
 Row i of every array belongs to robot i and depends only on robot i's inputs: batching is a memory
 layout, not communication between robots.
