@@ -33,8 +33,10 @@ import math
 import subprocess
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -380,6 +382,85 @@ def serve_command(
     )
 
 
+class Serving:
+    """The harness on a pty with a scenario's physics, answered from a background thread.
+
+    ``with Serving(load_scenario("partial_fault"), clock="lockstep") as fw: ... fw.pty ...``
+    gives the pty path for ``daftc run --port``; leaving the block stops the harness.  This is
+    what ``daftc demo --firmware`` needs (with ``gateway.radio.address_base`` = the robots'
+    build-time base, ``FIRMWARE_ADDRESS_BASE``).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        *,
+        seed: int | None = None,
+        clock: str = "lockstep",
+        until_ms: float | None = None,
+        log: Path | None = None,
+    ) -> None:
+        if clock not in ("wall", "lockstep"):
+            raise FilError(f"clock must be wall or lockstep, got {clock!r}")
+        check_built()
+        self.plant = Plant(scenario, seed)
+        self.cmd = serve_command(self.plant, wall=clock == "wall", until_ms=until_ms, log=log)
+        self.proc: subprocess.Popen[str] | None = None
+        self.pty = ""
+        self._thread: threading.Thread | None = None
+
+    def __enter__(self) -> Serving:
+        self.proc = subprocess.Popen(
+            self.cmd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+        )
+        assert self.proc.stdout is not None
+        self.pty = self.proc.stdout.readline().strip()
+        if not self.pty:
+            self.stop()
+            raise FilError(f"fil_harness did not open a pty: {self.stderr()}")
+        self._thread = threading.Thread(target=self._answer, name="fil-physics", daemon=True)
+        self._thread.start()
+        return self
+
+    def _answer(self) -> None:
+        proc = self.proc
+        assert proc is not None and proc.stdin is not None and proc.stdout is not None
+        try:
+            for line in proc.stdout:
+                proc.stdin.write(self.plant.answer(line))
+                proc.stdin.flush()
+        except (BrokenPipeError, OSError, ValueError):
+            pass  # the harness stopped
+
+    def stderr(self) -> str:
+        if self.proc is None or self.proc.poll() is None or self.proc.stderr is None:
+            return ""
+        return self.proc.stderr.read().strip()
+
+    def stop(self) -> int:
+        proc = self.proc
+        if proc is None:
+            return 0
+        if proc.poll() is None:
+            proc.terminate()
+        code = proc.wait(timeout=30)
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        return code
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+#: the robots' radio address base as robot.elf is built (fw_config.h DAFTC_ADDRESS_BASE0..3)
+FIRMWARE_ADDRESS_BASE = "daft"
+
+
 def serve(
     scenario: Scenario,
     *,
@@ -387,29 +468,17 @@ def serve(
     wall: bool = True,
     until_ms: float | None = None,
     log: Path | None = None,
-    out=sys.stdout,
+    out: TextIO = sys.stdout,
 ) -> int:
     """Runs the harness on a pty with the scenario's physics; writes the pty path to ``out``."""
-    check_built()
-    plant = Plant(scenario, seed)
-    cmd = serve_command(plant, wall=wall, until_ms=until_ms, log=log)
-    with subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1) as proc:
-        assert proc.stdin is not None and proc.stdout is not None
-        path = proc.stdout.readline().strip()
-        if not path:
-            raise FilError(f"fil_harness did not open a pty (exit {proc.wait()})")
-        out.write(path + "\n")
+    with Serving(scenario, seed=seed, clock="wall" if wall else "lockstep", until_ms=until_ms, log=log) as fw:
+        out.write(fw.pty + "\n")
         out.flush()
         try:
-            for line in proc.stdout:
-                proc.stdin.write(plant.answer(line))
-                proc.stdin.flush()
-        except (BrokenPipeError, KeyboardInterrupt):
-            pass
-        finally:
-            if proc.poll() is None:
-                proc.terminate()
-        return proc.wait()
+            assert fw.proc is not None
+            return fw.proc.wait()
+        except KeyboardInterrupt:
+            return 0
 
 
 def main(argv: list[str] | None = None) -> int:

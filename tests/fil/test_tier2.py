@@ -17,13 +17,13 @@ from pathlib import Path
 import pytest
 import yaml
 
+from sim_robot import fil
+from sim_robot.scenario import load_scenario
+
 pytestmark = pytest.mark.usefixtures("fil_built")
 
 ROOT = Path(__file__).resolve().parents[2]
 DURATION_S = 24.0
-# The robots' radio address is fixed when robot.elf is built (fw_config.h: "daft" + id); the
-# host's default address_base differs, so the lab config must state it (see the FIL README).
-FIRMWARE_ADDRESS_BASE = "daft"
 
 
 def _daftc(*args: str) -> subprocess.CompletedProcess[str]:
@@ -39,27 +39,18 @@ def _daftc(*args: str) -> subprocess.CompletedProcess[str]:
 
 def test_partial_fault_mission_through_the_firmware_matches_the_emulator(tmp_path: Path) -> None:
     cfg = yaml.safe_load((ROOT / "host" / "demo.yaml").read_text())
-    cfg.setdefault("gateway", {})["radio"] = {"address_base": FIRMWARE_ADDRESS_BASE}
+    cfg.setdefault("gateway", {})["radio"] = {"address_base": fil.FIRMWARE_ADDRESS_BASE}
     cfg_path = tmp_path / "demo_firmware.yaml"
     cfg_path.write_text(yaml.safe_dump(cfg))
 
-    serve = subprocess.Popen(
-        [sys.executable, "-m", "sim_robot.fil", "--scenario", "partial_fault", "--clock", "lockstep"],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert serve.stdout is not None
-        pty = serve.stdout.readline().strip()
-        assert pty.startswith("/dev/"), pty
-        fil = _daftc(
+    with fil.Serving(load_scenario("partial_fault"), clock="lockstep") as fw:
+        assert fw.pty.startswith("/dev/"), fw.pty
+        run = _daftc(
             "run",
             "--config",
             str(cfg_path),
             "--port",
-            pty,
+            fw.pty,
             "--clock",
             "lockstep",
             "--duration",
@@ -68,10 +59,7 @@ def test_partial_fault_mission_through_the_firmware_matches_the_emulator(tmp_pat
             str(tmp_path / "fil"),
             "--no-plots",
         )
-    finally:
-        serve.terminate()
-        serve.wait(timeout=30)
-    assert fil.returncode == 0, fil.stdout + fil.stderr
+    assert run.returncode == 0, run.stdout + run.stderr
     emu = _daftc(
         "run",
         "--config",
