@@ -89,9 +89,10 @@ class Script:
         """From ``cycle``: lose this share of packets to the robot and of its ACKs."""
         self._add(cycle, f"loss {robot} {down_pct} {up_pct}")
 
-    def spi_hang(self, cycle: int, robot: int) -> None:
-        """From ``cycle`` no SPI byte of this robot completes: its main loop hangs."""
-        self._add(cycle, f"spi_hang {robot}")
+    def spi_hang(self, cycle: int, robot: int | None) -> None:
+        """From ``cycle`` no SPI byte of this robot (None: the gateway) completes: its main
+        loop hangs (until the watchdog resets the MCU, which clears the fault)."""
+        self._add(cycle, f"spi_hang {'gw' if robot is None else robot}")
 
     def encoders(self, cycle: int, robot: int, left_cps: float, right_cps: float) -> None:
         """Encoder edge rates (counts per second, signed) from ``cycle`` on."""

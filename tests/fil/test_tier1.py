@@ -223,3 +223,42 @@ def test_radio_loss_is_retried_and_counted() -> None:
     assert stats.retries > 0
     assert stats.acked > 0
     assert stats.sent >= stats.acked
+
+
+def test_hung_gateway_resets_and_says_ready_again_while_the_robots_fail_safe() -> None:
+    s = session([0, 1])
+    for k in range(10):
+        for r in (0, 1):
+            s.send(fil.ms(30 + 10 * k), command(r, k + 1, 90, 90, expiry_ms=1000))
+    hang = fil.ms(100)
+    s.spi_hang(hang, None)
+    log = fil.run(s, robots=2, until_ms=500)
+    resets = log.resets("gw")
+    assert len(resets) == 1 and resets[0][1] & 0x08  # a watchdog reset of the gateway
+    reset_at = resets[0][0]
+    assert 0 < (reset_at - hang) / fil.CYCLES_PER_MS <= 262
+    ready = [c for c, _ in log.messages(protocol.Ready)]
+    assert any(c > reset_at for c in ready)  # it came back and announced itself
+    for r in (0, 1):  # meanwhile the robots stopped on their own failsafe, before the reset
+        off = [c for c, left, right in log.pwm(r) if (left, right) == (0, 0)]
+        assert off and hang < off[0] < reset_at
+
+
+def test_estop_reaches_every_robot() -> None:
+    s = session([0, 1, 2])
+    for k in range(5):
+        for r in (0, 1, 2):
+            s.send(fil.ms(30 + 10 * k), command(r, k + 1, 100, 100, expiry_ms=1000))
+    at = fil.ms(85)
+    s.send(at, protocol.Estop(reason=1))
+    for k in range(4):  # commands without the enable flag: the stop stays latched
+        for r in (0, 1, 2):
+            c = protocol.Command(robot=r, seq=10 + k, duty_left=100, duty_right=100, flags=0, expiry_ms=1000)
+            s.send(fil.ms(100 + 10 * k), c)
+    log = fil.run(s, robots=3, until_ms=150)
+    for r in (0, 1, 2):
+        off = [c for c, left, right in log.pwm(r) if (left, right) == (0, 0) and c > at]
+        assert off and (off[0] - at) / fil.CYCLES_PER_MS <= 5.0, r  # the immediate extra tick
+        assert log.pwm(r)[-1][1:] == (0, 0)
+        tel = [m for c, m in log.messages(protocol.Telemetry) if m.robot == r and c > fil.ms(120)]
+        assert tel and tel[-1].status & protocol.TelemetryStatus.ESTOP_LATCHED, r

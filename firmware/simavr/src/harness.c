@@ -15,7 +15,7 @@
  * clock, which is what a host expects from a serial port).
  *
  * Script lines (`#` comments): `<cycle> <hex bytes>` (bytes for the gateway UART),
- * `<cycle> loss <robot> <down%> <up%>`, `<cycle> spi_hang <robot>` (the robot's SPI never
+ * `<cycle> loss <robot> <down%> <up%>`, `<cycle> spi_hang <robot>|gw` (the MCU's SPI never
  * completes a byte: its loop hangs in SPI.transfer), `<cycle> enc <robot> <left cps> <right cps>`
  * (encoder edge rates), `<cycle> end`.
  *
@@ -588,8 +588,12 @@ static void load_script(const char *path)
 				die("%s:%d: loss <robot> <down%%> <up%%>", path, lineno);
 		} else if (strncmp(p, "spi_hang", 8) == 0) {
 			e->kind = 2;
-			if (sscanf(p + 8, "%d", &e->robot) != 1)
-				die("%s:%d: spi_hang <robot>", path, lineno);
+			const char *q = p + 8;
+			while (*q == ' ' || *q == '\t') q++;
+			if (strncmp(q, "gw", 2) == 0)
+				e->robot = -1;  /* the gateway */
+			else if (sscanf(q, "%d", &e->robot) != 1)
+				die("%s:%d: spi_hang <robot>|gw", path, lineno);
 		} else if (strncmp(p, "enc", 3) == 0) {
 			e->kind = 3;
 			if (sscanf(p + 3, "%d %lf %lf", &e->robot, &e->ra, &e->rb) != 3)
@@ -615,10 +619,9 @@ static void load_script(const char *path)
 			}
 			e->len = (uint32_t)(H.script_len - e->off);
 		}
-		for (int i = 0; i < 1; i++) {
-			if ((e->kind == 1 || e->kind == 2 || e->kind == 3) && (e->robot < 0 || e->robot >= H.n_robots))
-				die("%s:%d: no robot %d", path, lineno, e->robot);
-		}
+		if ((e->kind == 1 || e->kind == 3 || (e->kind == 2 && e->robot != -1)) &&
+		    (e->robot < 0 || e->robot >= H.n_robots))
+			die("%s:%d: no robot %d", path, lineno, e->robot);
 		H.n_ev++;
 	}
 	free(line);
@@ -641,8 +644,13 @@ static int run_script(uint64_t upto)
 			logf_(e->cycle, "loss %d %d %d", e->robot, e->a, e->b);
 			break;
 		case 2:
-			nrf24_set_spi_hang(&H.robots[e->robot].radio, 1);
-			logf_(e->cycle, "spi_hang %d", e->robot);
+			if (e->robot < 0) {
+				nrf24_set_spi_hang(&H.gw.radio, 1);
+				logf_(e->cycle, "spi_hang gw");
+			} else {
+				nrf24_set_spi_hang(&H.robots[e->robot].radio, 1);
+				logf_(e->cycle, "spi_hang %d", e->robot);
+			}
 			break;
 		case 3:
 			enc_set_rate(&H.robots[e->robot], 0, e->ra);
