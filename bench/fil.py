@@ -30,12 +30,11 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "fil"))
 
-from fil_scenarios import command, session
 
 import protocol
 from sim_robot import fil
+from sim_robot.fil import command, session
 
 TEAMS = (0, 1, 2, 4)
 THREADS = (1, 2)

@@ -54,6 +54,9 @@ GATEWAY_ELF = ROOT / "firmware" / "build" / "gateway.elf"
 ROBOT_ELF = ROOT / "firmware" / "build" / "robot.elf"
 F_CPU = 16_000_000
 CYCLES_PER_MS = F_CPU // 1000
+#: the robots' radio address base as robot.elf is built (fw_config.h DAFTC_ADDRESS_BASE0..3); a
+#: host talking to these robots needs gateway.radio.address_base set to it (its default differs)
+FIRMWARE_ADDRESS_BASE = "daft"
 
 
 class FilError(SimRobotError):
@@ -245,6 +248,52 @@ def run(
         if proc.returncode != 0:
             raise FilError(f"fil_harness exited with {proc.returncode}: {proc.stderr.strip()}")
         return parse_log(lp.read_text())
+
+
+# ---- the host's side of a session, as script input ------------------------------------------------
+
+TICK_US = 10_000
+
+
+def hello() -> protocol.Hello:
+    """HELLO with this protocol's version and schema hash."""
+    return protocol.Hello(protocol_version=protocol.PROTOCOL_VERSION, schema_hash=protocol.SCHEMA_HASH)
+
+
+def config(robots: list[int], retries: int = 2) -> protocol.Config:
+    """CONFIG for this team on the robots' build-time radio settings (channel 76, 2 Mbps)."""
+    mask = 0
+    for r in robots:
+        mask |= 1 << r
+    return protocol.Config(
+        channel=76,
+        data_rate=int(protocol.DataRate.RATE_2MBPS),
+        tick_us=TICK_US,
+        retries=retries,
+        retry_delay=1,
+        robot_mask=mask,
+        address_base=FIRMWARE_ADDRESS_BASE.encode(),
+    )
+
+
+def session(robots: list[int], at_ms: float = 20.0) -> Script:
+    """HELLO then CONFIG for this team."""
+    s = Script()
+    s.send(ms(at_ms), hello())
+    s.send(ms(at_ms + 2), config(robots))
+    return s
+
+
+def command(robot: int, seq: int, left: int, right: int, expiry_ms: int = 200) -> protocol.Command:
+    """An enabled COMMAND."""
+    return protocol.Command(
+        robot=robot,
+        seq=seq,
+        duty_left=left,
+        duty_right=right,
+        flags=int(protocol.CommandFlags.ENABLE),
+        expiry_ms=expiry_ms,
+    )
 
 
 # ---- physics coupling ----------------------------------------------------------------------------
@@ -456,10 +505,6 @@ class Serving:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
-
-
-#: the robots' radio address base as robot.elf is built (fw_config.h DAFTC_ADDRESS_BASE0..3)
-FIRMWARE_ADDRESS_BASE = "daft"
 
 
 def serve(
