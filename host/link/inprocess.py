@@ -48,10 +48,8 @@ class InProcessTransport(Transport):
         self._endpoint.advance(dt)
 
     def advance_to(self, t: float) -> None:
-        """Run the emulator until its clock reads ``t`` seconds."""
-        dt = t - self._endpoint.time
-        if dt > 0:
-            self._endpoint.advance(dt)
+        """Run every emulator tick that completes by ``t`` seconds of simulated time."""
+        self._endpoint.advance_to(t)
 
     def _write_internal(self, data: bytes) -> None:
         self._endpoint.write(data)
