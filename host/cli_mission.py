@@ -108,19 +108,44 @@ def _run(args: argparse.Namespace) -> int:
     return _mission(cfg, text, port, args, scenario)
 
 
+def _build_firmware() -> None:
+    """``make -C firmware`` and ``make -C firmware/simavr`` (quick when nothing changed)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    for target in ("firmware", "firmware/simavr"):
+        print(f"daftc: make -C {target}")
+        done = subprocess.run(
+            ["make", "-s", "-C", str(root / target)], capture_output=True, text=True, check=False
+        )
+        if done.returncode != 0:
+            from host.errors import HostError
+
+            raise HostError(f"make -C {target} failed:\n{done.stdout}{done.stderr}")
+
+
 def _demo(args: argparse.Namespace) -> int:
+    from sim_robot.scenario import load_scenario
+
     text = DEMO_CONFIG.read_text(encoding="utf-8")
     cfg = parse_lab_config(text, str(DEMO_CONFIG))
     scenario = args.scenario
-    port = f"sim://{scenario}" + (f"?seed={args.seed}" if args.seed is not None else "")
+    name = Path(scenario).stem
     if args.out is None:
-        args.out = str(Path("out") / f"demo-{Path(scenario).stem}")
+        args.out = str(Path("out") / f"demo-{name}{'-firmware' if args.firmware else ''}")
+    loaded = load_scenario(scenario)
     if args.duration is None:
-        from sim_robot.scenario import load_scenario
-
-        args.duration = load_scenario(scenario).duration or cfg.loop.duration_s
+        args.duration = loaded.duration or cfg.loop.duration_s
     args.clock = "lockstep"
-    return _mission(cfg, text, port, args, Path(scenario).stem)
+    if not args.firmware:
+        port = f"sim://{scenario}" + (f"?seed={args.seed}" if args.seed is not None else "")
+        return _mission(cfg, text, port, args, name)
+    # the real gateway and robot firmware in simavr, its robots' wheels driven by sim_robot's physics
+    from sim_robot.fil import Serving
+
+    _build_firmware()
+    with Serving(loaded, seed=args.seed, clock="lockstep") as fw:
+        return _mission(cfg, text, fw.pty, args, f"{name} (firmware in the loop)")
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -191,6 +216,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help=f"a shipped scenario ({', '.join(SCENARIOS)}) or a scenario file (default partial_fault)",
     )
     d.add_argument("--seed", type=int, help="override the scenario's seed")
+    d.add_argument(
+        "--firmware",
+        action="store_true",
+        help="run the real gateway and robot firmware (.elf) in simavr instead of the emulator "
+        "(builds them first; about 2-3x slower than real time)",
+    )
     _common(d)
     d.set_defaults(func=_demo, out=None)
 

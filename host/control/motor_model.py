@@ -75,13 +75,35 @@ class HealthyMotorTwin:
 
         supply (B,) is each robot's battery voltage (None: the nominal v_supply for all).
         """
+        mean, end, _, _ = self.step_parts(w0, w0, duty, dt, supply)
+        return mean, end
+
+    def step_parts(self, w0: np.ndarray, wd0: np.ndarray, duty: np.ndarray, dt: float,
+                   supply: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+        """Like :meth:`step`, plus the drive-induced part of the speeds.
+
+        The model is linear in its inputs, so the speed splits into the response to the drive alone
+        (drive_gain·duty, from wd0) and the response to the gear friction; a loss of effectiveness θ
+        scales only the first (MODEL.md §10).  Returns (mean, end, drive_mean, drive_end), each (B, 2).
+        """
         m = self.motor
         gain = m.drive_gain if supply is None else (m.k_t / m.r_a) * supply[:, None]
         drive = gain * np.clip(duty, -1.0, 1.0)
         moving = np.abs(w0) > 1e-9
         sgn = np.where(moving, np.sign(w0), np.sign(drive) * (np.abs(drive) > m.tau_coulomb))
         force = np.where(moving | (np.abs(drive) > m.tau_coulomb), drive - m.tau_coulomb * sgn, 0.0)
-        w_inf = force / m.damping  # (B, 2) steady speeds per wheel
+        mean, end = self._modes(w0, force / m.damping, dt)
+        d_mean, d_end = self._modes(wd0, drive / m.damping, dt)
+        wmax = m.omega_max
+        end = np.clip(end, -wmax, wmax)
+        mean = np.clip(mean, -wmax, wmax)
+        # a wheel whose speed would cross zero while the drive cannot beat static friction stops
+        stuck = (np.abs(drive) <= m.tau_coulomb) & (end * w0 < 0.0)
+        end = np.where(stuck, 0.0, end)
+        return mean, end, d_mean, d_end
+
+    def _modes(self, w0: np.ndarray, w_inf: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact solution over dt of the sum and difference modes from w0 towards w_inf, (B, 2) each."""
         s0, d0 = w0[:, 0] + w0[:, 1], w0[:, 0] - w0[:, 1]
         s_inf, d_inf = w_inf[:, 0] + w_inf[:, 1], w_inf[:, 0] - w_inf[:, 1]
         es, ed = math.exp(-dt / self.tau_sum), math.exp(-dt / self.tau_diff)
@@ -90,10 +112,4 @@ class HealthyMotorTwin:
         s_mean, d_mean = s_inf + (s0 - s_inf) * fs, d_inf + (d0 - d_inf) * fd
         end = np.stack([0.5 * (s_end + d_end), 0.5 * (s_end - d_end)], axis=1)
         mean = np.stack([0.5 * (s_mean + d_mean), 0.5 * (s_mean - d_mean)], axis=1)
-        wmax = m.omega_max
-        end = np.clip(end, -wmax, wmax)
-        mean = np.clip(mean, -wmax, wmax)
-        # a wheel whose speed would cross zero while the drive cannot beat static friction stops
-        stuck = (np.abs(drive) <= m.tau_coulomb) & (end * w0 < 0.0)
-        end = np.where(stuck, 0.0, end)
         return mean, end

@@ -82,11 +82,15 @@ class EkfBank(Protocol):
     def initialise(self, robot: int, pose: np.ndarray) -> None:
         """Start robot's three filters at pose (shape (3,)), θ = 1, P = P0."""
 
-    def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray) -> None:
-        """Predict the robots in rows (int indices, shape (k,)) with mean wheel inputs u_mean (B, 2)."""
+    def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray, d_mean: np.ndarray | None = None
+                ) -> None:
+        """Predict the robots in rows (int indices, shape (k,)) with mean wheel inputs u_mean (B, 2)
+        and their drive-induced parts d_mean (B, 2) (None: d = u, the paper's model)."""
 
-    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """Update rows with y (B, M) (u_end (B, 2) for the wheel rows); returns log-likelihoods (k, 3)."""
+    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray, d_end: np.ndarray | None = None
+               ) -> np.ndarray:
+        """Update rows with y (B, M) (u_end, d_end (B, 2) for the wheel rows); returns log-likelihoods
+        (k, 3)."""
 
     def states(self) -> np.ndarray:
         """Posterior states, shape (B, 3, 4)."""
@@ -149,18 +153,22 @@ class FilterpyBank:
             f.x = np.array([[pose[0]], [pose[1]], [pm.wrap_angle(float(pose[2]))], [1.0]])
             f.P = self._p0[j].copy()
 
-    def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray) -> None:
+    def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray, d_mean: np.ndarray | None = None
+                ) -> None:
         q = self._q(dt)
         for i in rows:
+            u = u_mean[i] if d_mean is None else np.stack([u_mean[i], d_mean[i]])  # (2,) or (2, 2)
             for j, f in enumerate(self.filters[i]):
-                f.step_predict(u_mean[i], dt, q[j])
+                f.step_predict(u, dt, q[j])
 
-    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray, d_end: np.ndarray | None = None
+               ) -> np.ndarray:
         out = np.empty((len(rows), pm.N_FILTERS))
         wheels = self.cfg.measure_wheel_speeds
         for k, i in enumerate(rows):
+            u = None if not wheels else u_end[i] if d_end is None else np.stack([u_end[i], d_end[i]])
             for j, f in enumerate(self.filters[i]):
-                out[k, j] = f.step_update(y[i], u_end[i] if wheels else None)
+                out[k, j] = f.step_update(y[i], u)
         return out
 
     def states(self) -> np.ndarray:
@@ -198,22 +206,24 @@ class BatchedBank:
         self.X[robot, :, 3] = 1.0
         self.P[robot] = self._p0
 
-    def _effective(self, theta: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """u_e per filter: theta (k, 3), u (k, 2) -> (k, 3), (k, 3)."""
-        ur = u[:, 0:1] * (1.0 + self._on_r * (theta - 1.0))
-        ul = u[:, 1:2] * (1.0 + self._on_l * (theta - 1.0))
+    def _effective(self, theta: np.ndarray, u: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """u_e per filter: theta (k, 3), u and its drive part d (k, 2) -> (k, 3), (k, 3)."""
+        ur = u[:, 0:1] + self._on_r * (theta - 1.0) * d[:, 0:1]
+        ul = u[:, 1:2] + self._on_l * (theta - 1.0) * d[:, 1:2]
         return ur, ul
 
-    def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray) -> None:
+    def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray, d_mean: np.ndarray | None = None
+                ) -> None:
         if len(rows) == 0:
             return
         full = len(rows) == self.n_robots  # all rows: work on the arrays themselves, no gather
         X = self.X if full else self.X[rows]  # (k, 3, 4)
         P = self.P if full else self.P[rows]  # (k, 3, 4, 4)
         u = u_mean if full else u_mean[rows]  # (k, 2)
+        d = u if d_mean is None else d_mean if full else d_mean[rows]  # (k, 2)
         phi = X[:, :, 2]
         theta = X[:, :, 3]
-        ur, ul = self._effective(theta, u)
+        ur, ul = self._effective(theta, u, d)
         v = 0.5 * self.r * (ur + ul)
         w = self.r / (2.0 * self.L) * (ur - ul)
         c, s = np.cos(phi), np.sin(phi)
@@ -221,7 +231,7 @@ class BatchedBank:
         F[..., 0, 0] = F[..., 1, 1] = F[..., 2, 2] = F[..., 3, 3] = 1.0
         F[..., 0, 2] = -dt * v * s
         F[..., 1, 2] = dt * v * c
-        um = u[:, 0:1] * self._on_r + u[:, 1:2] * self._on_l  # (k, 3): the filter's wheel input
+        um = d[:, 0:1] * self._on_r + d[:, 1:2] * self._on_l  # (k, 3): drive part of the filter's wheel
         sign = self._on_r - self._on_l
         F[..., 0, 3] = dt * 0.5 * self.r * c * um
         F[..., 1, 3] = dt * 0.5 * self.r * s * um
@@ -238,13 +248,15 @@ class BatchedBank:
             self.X[rows] = Xn
             self.P[rows] = Pn
 
-    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray, d_end: np.ndarray | None = None
+               ) -> np.ndarray:
         """Measurement update of rows; returns log N(innovation; 0, S) per filter, shape (k, 3).
 
         Processes the M measurement components one scalar at a time.  R is diagonal and h is linear
-        in z (pose rows pick x, y, φ; a wheel row is c·θ + offset with c = u_m for the filter that
-        owns wheel m and 0 otherwise), so this is exactly the joint update, and the sum of the scalar
-        log-likelihoods is exactly the joint one (chain rule), without any batched LAPACK call.
+        in z (pose rows pick x, y, φ; a wheel row is c·θ + offset with c = d_m, the drive part of
+        u_m, for the filter that owns wheel m and 0 otherwise), so this is exactly the joint update,
+        and the sum of the scalar log-likelihoods is exactly the joint one (chain rule), without any
+        batched LAPACK call.
         """
         if len(rows) == 0:
             return np.empty((0, pm.N_FILTERS))
@@ -265,9 +277,10 @@ class BatchedBank:
             loglik -= 0.5 * (innov * innov / S + np.log(S) + _LOG_2PI)
         if self.cfg.measure_wheel_speeds:
             ue = u_end if full else u_end[rows]  # (k, 2)
+            de = ue if d_end is None else d_end if full else d_end[rows]  # (k, 2)
             for w, owner in ((0, self._on_r), (1, self._on_l)):
-                c = ue[:, w : w + 1] * owner  # (k, 3): coefficient of θ in this row
-                offset = ue[:, w : w + 1] * (1.0 - owner)  # (k, 3): the state-free part
+                c = de[:, w : w + 1] * owner  # (k, 3): coefficient of θ in this row
+                offset = ue[:, w : w + 1] - c  # (k, 3): the state-free part
                 S = c * c * P[..., 3, 3] + r_diag[3 + w]
                 innov = yy[:, 3 + w : 4 + w] - (c * X[..., 3] + offset)
                 K = P[..., :, 3] * (c / S)[..., None]  # (k, 3, 4)

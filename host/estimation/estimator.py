@@ -103,12 +103,13 @@ class FaultEstimator:
             arr[robot] = 0
 
     def step(self, y: np.ndarray, measured: np.ndarray, u_mean: np.ndarray, u_end: np.ndarray,
-             dt: float) -> None:
+             dt: float, d_mean: np.ndarray | None = None, d_end: np.ndarray | None = None) -> None:
         """Advance every robot by dt.
 
         y (B, M) measurements (rows where measured is False are ignored), measured (B,) bool,
         u_mean (B, 2) healthy-motor wheel speeds averaged over the interval, u_end (B, 2) the same
-        at its end (used only with wheel-speed measurements), dt > 0 seconds.
+        at its end (used only with wheel-speed measurements), dt > 0 seconds; d_mean, d_end (B, 2) the
+        drive-induced parts of u_mean, u_end (None: the paper's model, θ scales all of η_in).
         """
         if y.shape != (self.n, self.dim_y) or measured.shape != (self.n,) or u_mean.shape != (self.n, 2):
             raise EstimatorError(
@@ -120,7 +121,7 @@ class FaultEstimator:
         self.measured = measured.copy()
         self.gap_count += ~measured
         running = np.nonzero(self.initialised)[0]
-        self.bank.predict(u_mean, dt, running)
+        self.bank.predict(u_mean, dt, running, d_mean)
         first = np.nonzero(measured & ~self.initialised)[0]
         for i in first:
             self.bank.initialise(int(i), y[i, :3])
@@ -128,7 +129,7 @@ class FaultEstimator:
         rows = np.nonzero(measured & self.initialised)[0]
         rows = np.setdiff1d(rows, first, assume_unique=True)
         if len(rows):
-            loglik = self.bank.update(y, u_end, rows)
+            loglik = self.bank.update(y, u_end, rows, d_end)
             self.sigma[rows] = update_probabilities(self.sigma[rows], loglik,
                                                     self.cfg.hypothesis.probability_floor)
             self._decide(rows)

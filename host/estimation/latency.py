@@ -27,6 +27,9 @@ class Interval:
     supply: np.ndarray | None  # (B,) battery voltages (None: nominal)
     mean: np.ndarray  # (B, 2) twin speeds averaged over the interval
     end: np.ndarray  # (B, 2) twin speeds at the end
+    drive0: np.ndarray  # (B, 2) drive-induced part of omega0 (θ scales only this part)
+    drive_mean: np.ndarray  # (B, 2) drive-induced part of mean
+    drive_end: np.ndarray  # (B, 2) drive-induced part of end
 
 
 class DelayedInputs:
@@ -36,14 +39,16 @@ class DelayedInputs:
         self.n = n_robots
         self.window: deque[Interval] = deque(maxlen=lag + 1)
         self._now = np.zeros((n_robots, 2))  # (B, 2) twin speeds at the present
+        self._now_drive = np.zeros((n_robots, 2))  # (B, 2) their drive-induced part
 
     def push(self, duty: np.ndarray, dt: float, supply: np.ndarray | None = None) -> None:
         """A new interval, ending now, with the duties commanded at its start (B, 2) and the battery
         voltages (B,) (None: nominal)."""
         sup = None if supply is None else supply.copy()
-        mean, end = self.twin.step(self._now, duty, dt, sup)
-        self.window.append(Interval(self._now, duty.copy(), dt, sup, mean, end))
-        self._now = end
+        mean, end, d_mean, d_end = self.twin.step_parts(self._now, self._now_drive, duty, dt, sup)
+        self.window.append(Interval(self._now, duty.copy(), dt, sup, mean, end, self._now_drive, d_mean,
+                                    d_end))
+        self._now, self._now_drive = end, d_end
 
     def sampled(self) -> Interval | None:
         """The interval ending at the newest sample's time (None while fewer than lag + 1 exist)."""
@@ -63,26 +68,32 @@ class DelayedInputs:
 
     def reintegrate(self) -> None:
         """Recompute the twin over the window from the sampled interval's start."""
-        omega = self.window[0].omega0
+        omega, drive = self.window[0].omega0, self.window[0].drive0
         for iv in self.window:
-            iv.omega0 = omega
-            iv.mean, iv.end = self.twin.step(omega, iv.duty, iv.dt, iv.supply)
-            omega = iv.end
-        self._now = omega
+            iv.omega0, iv.drive0 = omega, drive
+            iv.mean, iv.end, iv.drive_mean, iv.drive_end = self.twin.step_parts(omega, drive, iv.duty, iv.dt,
+                                                                               iv.supply)
+            omega, drive = iv.end, iv.drive_end
+        self._now, self._now_drive = omega, drive
 
     @property
     def now(self) -> np.ndarray:
         """Twin wheel speeds at the present, (B, 2)."""
         return self._now
 
+    @property
+    def now_drive(self) -> np.ndarray:
+        """Their drive-induced part, (B, 2)."""
+        return self._now_drive
+
 
 def predict_pose(pose: np.ndarray, scale: np.ndarray, intervals: list[Interval], r: float,
                  L: float) -> np.ndarray:
-    """Carry poses (B, 3) forward over intervals with wheel speeds mean ⊙ scale (scale (B, 2) = θ̂ of
-    the isolated wheel, else 1), with the EKF's own kinematic step; returns (B, 3)."""
+    """Carry poses (B, 3) forward over intervals with wheel speeds mean + (scale − 1) ⊙ drive_mean
+    (scale (B, 2) = θ̂ of the isolated wheel, else 1), with the EKF's own kinematic step; (B, 3)."""
     out = pose.copy()
     for iv in intervals:
-        u = iv.mean * scale
+        u = iv.mean + (scale - 1.0) * iv.drive_mean
         v = 0.5 * r * (u[:, 0] + u[:, 1])
         w = r / (2.0 * L) * (u[:, 0] - u[:, 1])
         out[:, 0] += iv.dt * v * np.cos(out[:, 2])

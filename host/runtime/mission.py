@@ -150,6 +150,7 @@ class Mission:
         self._next_progress = 0.0
         self.completed = False
         self._tick_t = 0.0  # mission time of the tick in progress
+        self._waited = 0.0  # wall seconds spent waiting for a lockstep stream gateway's tick
         self._sent_at: dict[int, dict[int, float]] = {r: {} for r in self.robots}  # robot -> seq -> t sent
         self._telemetry_now: dict[int, tuple[int, int]] = {}  # robot -> (last_command_seq, status), this tick
         self.input_gap = dict.fromkeys(self.robots, 0)  # ticks in a row whose applied input is unknown
@@ -169,6 +170,7 @@ class Mission:
             return
         msgs = self.session.poll()
         if self.stream_lockstep and t > 0:
+            waited = time.perf_counter()
             deadline = time.monotonic() + self.opts.stream_tick_timeout_s
             while not any(isinstance(m, protocol.LinkStats) for m in msgs):
                 if time.monotonic() > deadline:
@@ -176,8 +178,8 @@ class Mission:
                         f"{self.transport.url}: the lockstep gateway did not finish its tick "
                         f"within {self.opts.stream_tick_timeout_s:g} s"
                     )
-                self.session.decoder.feed(b"")
                 msgs += self.session.decoder.feed(self.transport.read(0.05))
+            self._waited += time.perf_counter() - waited
         log = self.log
         for m in msgs:
             if isinstance(m, protocol.Telemetry):
@@ -491,7 +493,7 @@ class Mission:
                 self.clock,
                 self.period,
                 on_slow_tick=self._on_slow_tick,
-                compute_timer=time.perf_counter if self.mode == "lockstep" else None,
+                compute_timer=self._compute_time if self.mode == "lockstep" else None,
             )
             stats = loop.run(self._tick)
             self.stats_for_bench = stats
@@ -507,6 +509,10 @@ class Mission:
                 self.log.close()
             self.transport.close()
         return MissionResult(summary, opts.log_path)
+
+    def _compute_time(self) -> float:
+        """The host's own time in lockstep: wall time minus waiting for the gateway's tick."""
+        return time.perf_counter() - self._waited
 
     def _on_slow_tick(self, k: int, duration: float, missed: int) -> None:
         self._event(

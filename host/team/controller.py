@@ -123,7 +123,12 @@ class TeamController:
             inputs.reintegrate()
         sampled, newer = inputs.sampled(), inputs.newer()
         zeros = self._zeros
-        u_mean, u_end, dt_s = (sampled.mean, sampled.end, sampled.dt) if sampled else (zeros, zeros, dt)
+        if sampled is None:
+            u_mean = u_end = d_mean = d_end = zeros
+            dt_s = dt
+        else:
+            u_mean, u_end, dt_s = sampled.mean, sampled.end, sampled.dt
+            d_mean, d_end = sampled.drive_mean, sampled.drive_end
         rows: list[tuple[float, ...]] = []
         flags: list[bool] = []
         nan_row = (math.nan,) * self._dim_y
@@ -140,8 +145,9 @@ class TeamController:
                 rows.append(nan_row)
                 flags.append(False)
         est = self.estimator
-        u_wheel = u_mean if self.cfg.estimator.ekf.wheel_speed_average else u_end
-        est.step(np.array(rows), np.array(flags), u_mean, u_wheel, dt_s)
+        average = self.cfg.estimator.ekf.wheel_speed_average
+        u_wheel, d_wheel = (u_mean, d_mean) if average else (u_end, d_end)
+        est.step(np.array(rows), np.array(flags), u_mean, u_wheel, dt_s, d_mean, d_wheel)
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
         iso = est.isolated
         theta = est.bank.states()[:, 1:, 3]
@@ -152,8 +158,8 @@ class TeamController:
             poses = predict_pose(est.pose, scale, newer, self.cfg.robot.r, self.cfg.robot.L).tolist()
         else:
             poses = None
-        model_now = (inputs.now * scale).tolist()
-        model_sampled = (u_wheel * scale).tolist()
+        model_now = (inputs.now + (scale - 1.0) * inputs.now_drive).tolist()
+        model_sampled = (u_wheel + (scale - 1.0) * d_wheel).tolist()
         commands: dict[int, WheelCommand] = {}
         duties: list[tuple[float, float]] = []
         u_mean_list = u_mean.tolist()
