@@ -6,7 +6,8 @@ Motor at the wheel (same form as the emulator's, MODEL.md §2/§10):
 
 :func:`duty_for_torque` inverts it for the SMC; :class:`HealthyMotorTwin` integrates what a *healthy*
 pair of motors on this robot would do for the commanded duties, which is the EKF's η_in (see
-host.estimation.estimator for why it is not the SMC setpoint).
+host.estimation.estimator for why it is not the SMC setpoint), together with its drive-induced part
+(the share a loss of effectiveness scales).
 """
 
 from __future__ import annotations

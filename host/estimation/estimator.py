@@ -19,9 +19,13 @@ About η_in (MODEL.md §10): the caller passes the wheel speed a *healthy* motor
 actually commanded (:class:`host.control.motor_model.HealthyMotorTwin`, first-order electro-mechanical
 lag included), not the SMC's speed setpoint.  A setpoint would make θ̂ drift back to 1 as soon as the
 SMC compensates (actual speed = setpoint ⇒ "healthy"); the healthy response to the duty keeps
-actual ≈ θ · η_in whatever the duty, so θ̂ stays at the true effectiveness.  The duty is the one the
-robot reports it applied when its telemetry says so (Measurement.applied_duty), so a lost or
-expired command is not mistaken for a loss of effectiveness.
+actual ≈ θ · η_in whatever the duty, so θ̂ stays at the true effectiveness.  The twin also gives
+the drive-induced part of η_in (d_mean, d_end): θ then scales that part only and the gear friction's
+share is left alone, which removes the small downward bias friction puts on θ̂ (ζ̂ 0.411 → 0.400
+for a 40 % fault in the closed-loop test); without it the model is the paper's u_e = θ u.
+The duty is the one the robot reports it applied when its telemetry says so
+(Measurement.applied_duty), so a lost or expired command is not mistaken for a loss of
+effectiveness.
 
 Measurement variants (EkfConfig.measure_wheel_speeds): by default y = (x, y, φ, ω_R, ω_L), the
 encoders measuring η_out directly (MODEL.md §10, "beyond the paper"); in the closed-loop tests this

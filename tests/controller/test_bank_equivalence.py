@@ -23,8 +23,9 @@ def test_batched_matches_filterpy_over_a_long_run_with_faults_and_gaps(wheels: b
     for k, (u, y, measured) in enumerate(run_synthetic(n_ticks, 5, fault=(1, 0.4, 1200), drop=drop,
                                                        n_robots=n_robots)):
         dt = DT * (1.0 + 0.2 * np.sin(k))  # uneven ticks too
+        d = 1.05 * u + 0.1  # drive parts: the friction share u − d is about −0.1 − 5 %
         for e in est.values():
-            e.step(y[:, :m], measured, u, u, dt)
+            e.step(y[:, :m], measured, u, u, dt, d, d)
         a, b = est["filterpy"], est["batched"]
         worst = max(worst, float(np.abs(a.bank.states() - b.bank.states()).max()),
                     float(np.abs(a.bank.covariances() - b.bank.covariances()).max()),

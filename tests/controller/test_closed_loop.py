@@ -31,7 +31,8 @@ def test_partial_fault_is_detected_isolated_estimated_and_the_team_slows() -> No
     late = res.t >= 25.0
     zeta = res.zeta[2][late]
     assert np.all(np.abs(zeta - 0.40) <= 0.05)
-    assert np.all(np.abs(res.path_rate[late] - (1 - zeta)) < 0.011)  # team slowed to 1 − ζ̂ (quantum 0.01)
+    # team slowed to 1 − ζ̂ (ζ is re-broadcast when it moved by the 0.01 quantum, one tick late)
+    assert np.all(np.abs(res.path_rate[late] - (1 - zeta)) < 0.015)
     assert np.all(res.path_rate[res.t < 19.99] == 1.0)
     assert all(res.detected_at[r] is None for r in (1, 3, 4))
     assert not any(res.excluded.values())

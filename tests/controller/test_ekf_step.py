@@ -18,14 +18,16 @@ R_WHEEL, L_HALF = 0.033, 0.07
 DT = 0.01
 
 
-def hand_predict(j: int, z: np.ndarray, u: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-    """x⁺ and F by hand: j = 0 fault-free, 1 right, 2 left."""
+def hand_predict(j: int, z: np.ndarray, u: tuple[float, float],
+                 d: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """x⁺ and F by hand: j = 0 fault-free, 1 right, 2 left; θ scales the drive part d of u."""
     x, y, phi, th = z
     ur, ul = u
+    dr, dl = d
     if j == 1:
-        ur_e, ul_e, um, sign = th * ur, ul, ur, 1.0
+        ur_e, ul_e, um, sign = ur - (1 - th) * dr, ul, dr, 1.0
     elif j == 2:
-        ur_e, ul_e, um, sign = ur, th * ul, ul, -1.0
+        ur_e, ul_e, um, sign = ur, ul - (1 - th) * dl, dl, -1.0
     else:
         ur_e, ul_e, um, sign = ur, ul, 0.0, 0.0
     v = R_WHEEL / 2 * (ur_e + ul_e)
@@ -43,7 +45,8 @@ def hand_predict(j: int, z: np.ndarray, u: tuple[float, float]) -> tuple[np.ndar
 
 @pytest.mark.parametrize("backend", [FilterpyBank, BatchedBank])
 @pytest.mark.parametrize("wheels", [False, True])
-def test_one_step_each_filter_matches_hand_computation(backend: type, wheels: bool) -> None:
+@pytest.mark.parametrize("drive", [False, True])
+def test_one_step_each_filter_matches_hand_computation(backend: type, wheels: bool, drive: bool) -> None:
     cfg = EkfConfig(measure_wheel_speeds=wheels)
     bank = backend(1, cfg, R_WHEEL, L_HALF)
     pose = np.array([0.4, -0.2, 3.1])
@@ -59,10 +62,14 @@ def test_one_step_each_filter_matches_hand_computation(backend: type, wheels: bo
         for j in (1, 2):
             bank.filters[0][j].x[3, 0] = theta0[j]
     u = np.array([[8.0, 6.5]])
-    bank.predict(u, DT, np.array([0]))
+    d = np.array([[8.3, 6.9]]) if drive else None  # drive parts (the friction share is u − d)
+    bank.predict(u, DT, np.array([0]), d)
     u_end = np.array([[7.5, 6.0]])
+    d_end = np.array([[7.8, 6.35]]) if drive else None
     y = np.array([[0.41, -0.195, -3.13, 5.1, 6.2]])[:, : 5 if wheels else 3]
-    loglik = bank.update(y, u_end, np.array([0]))
+    loglik = bank.update(y, u_end, np.array([0]), d_end)
+    dd = (8.3, 6.9) if drive else (8.0, 6.5)
+    de = (7.8, 6.35) if drive else (7.5, 6.0)
 
     P0 = np.zeros((4, 4))
     P0[0, 0] = P0[1, 1] = cfg.r_xy
@@ -73,18 +80,19 @@ def test_one_step_each_filter_matches_hand_computation(backend: type, wheels: bo
         P[3, 3] = cfg.p0_theta if j else 0.0
         Q = np.diag([cfg.q_pose] * 3 + [cfg.q_theta if j else 0.0])
         z0 = np.array([*pose, theta0[j]])
-        xp, F = hand_predict(j, z0, (8.0, 6.5))
+        xp, F = hand_predict(j, z0, (8.0, 6.5), dd)
         Pp = F @ P @ F.T + Q
         # measurement model by hand
         if wheels:
             th = xp[3]
-            h = np.array([xp[0], xp[1], xp[2], 7.5 * (th if j == 1 else 1.0), 6.0 * (th if j == 2 else 1.0)])
+            h = np.array([xp[0], xp[1], xp[2], 7.5 - (1 - th) * de[0] * (j == 1),
+                          6.0 - (1 - th) * de[1] * (j == 2)])
             H = np.zeros((5, 4))
             H[:3, :3] = np.eye(3)
             if j == 1:
-                H[3, 3] = 7.5
+                H[3, 3] = de[0]
             if j == 2:
-                H[4, 3] = 6.0
+                H[4, 3] = de[1]
         else:
             h = xp[:3]
             H = np.eye(3, 4)

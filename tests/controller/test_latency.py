@@ -46,7 +46,9 @@ def test_predict_pose_by_hand() -> None:
     iv = d.window[-1]
     pose = np.array([[1.0, 2.0, 0.3]])
     out = predict_pose(pose, np.array([[0.5, 1.0]]), [iv], 0.033, 0.07)
-    ur, ul = 0.5 * iv.mean[0, 0], iv.mean[0, 1]
+    # θ̂ = 0.5 scales the drive-induced part of the right wheel only
+    ur, ul = iv.mean[0, 0] - 0.5 * iv.drive_mean[0, 0], iv.mean[0, 1]
+    assert iv.drive_mean[0, 0] > iv.mean[0, 0] > 0  # the friction share slows the wheel
     v, w = 0.033 / 2 * (ur + ul), 0.033 / 0.14 * (ur - ul)
     expected = [1.0 + 0.01 * v * math.cos(0.3), 2.0 + 0.01 * v * math.sin(0.3), 0.3 + 0.01 * w]
     assert out[0] == pytest.approx(expected)
