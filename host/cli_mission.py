@@ -21,8 +21,8 @@ SCENARIOS = ("partial_fault", "severe_fault", "fault_free", "lossy_link")
 class _Status:
     """One screen of live status on a terminal (redrawn in place), one line per second elsewhere."""
 
-    def __init__(self, stream: Any = sys.stdout) -> None:
-        self.stream = stream
+    def __init__(self, stream: Any = None) -> None:
+        self.stream = sys.stdout if stream is None else stream
         self.tty = bool(getattr(stream, "isatty", lambda: False)())
         self.lines = 0
 

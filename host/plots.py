@@ -89,21 +89,25 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
     ax.legend()
     save(fig, "trajectories")
 
-    fig, axes = plt.subplots(len(robots), 1, figsize=(9, 2.2 * len(robots)), sharex=True, squeeze=False)
-    for ax, r in zip(axes[:, 0], robots, strict=True):
+    def per_robot(name: str, title: str, draw: Any, legend: dict[str, Any]) -> None:
+        """One row of axes per robot, drawn by ``draw(ax, robot)``."""
+        fig, axes = plt.subplots(len(robots), 1, figsize=(9, 2.2 * len(robots)), sharex=True, squeeze=False)
+        for ax, r in zip(axes[:, 0], robots, strict=True):
+            draw(ax, r)
+        axes[0, 0].legend(**legend)
+        axes[-1, 0].set_xlabel("t (s)")
+        fig.suptitle(title)
+        save(fig, name)
+
+    def probabilities(ax: Any, r: int) -> None:
         ts = [t for t, _ in est[r]]
-        for j, name in enumerate(("σ0 fault-free", "σR right", "σL left")):
-            ax.plot(ts, [rec["p"][j] for _, rec in est[r]], label=name)
+        for j, label in enumerate(("σ0 fault-free", "σR right", "σL left")):
+            ax.plot(ts, [rec["p"][j] for _, rec in est[r]], label=label)
         _marks(ax, [e for e in events if e["robot"] == r])
         ax.set_ylabel(f"robot {r}")
         ax.set_ylim(-0.05, 1.05)
-    axes[0, 0].legend(loc="center left", ncol=3)
-    axes[-1, 0].set_xlabel("t (s)")
-    fig.suptitle("Fault hypothesis probabilities")
-    save(fig, "probabilities")
 
-    fig, axes = plt.subplots(len(robots), 1, figsize=(9, 2.2 * len(robots)), sharex=True, squeeze=False)
-    for ax, r in zip(axes[:, 0], robots, strict=True):
+    def theta_zeta(ax: Any, r: int) -> None:
         ts = [t for t, _ in est[r]]
         ax.plot(ts, [rec["theta_hat"][0] for _, rec in est[r]], label="θ̂R (right filter)")
         ax.plot(ts, [rec["theta_hat"][1] for _, rec in est[r]], label="θ̂L (left filter)")
@@ -111,13 +115,8 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
         ax.axhline(0.65, color="grey", ls=":", lw=0.8)
         ax.set_ylabel(f"robot {r}")
         ax.set_ylim(-0.05, 1.25)
-    axes[0, 0].legend(loc="center left", ncol=3)
-    axes[-1, 0].set_xlabel("t (s)")
-    fig.suptitle("Estimated effectiveness θ̂ and LOCE factor ζ̂ (dotted: severe threshold 0.65)")
-    save(fig, "theta_zeta")
 
-    fig, axes = plt.subplots(len(robots), 1, figsize=(9, 2.2 * len(robots)), sharex=True, squeeze=False)
-    for ax, r in zip(axes[:, 0], robots, strict=True):
+    def wheel_speeds(ax: Any, r: int) -> None:
         m = data["meas"].get(r, [])
         ax.plot([t for t, _ in m], [v[3] for _, v in m], label="ωR measured", lw=0.8)
         ax.plot([t for t, _ in m], [v[4] for _, v in m], label="ωL measured", lw=0.8)
@@ -126,10 +125,13 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
         ax.plot([t for t, _ in refs], [w[1] for _, w in refs], ls="--", label="ωL reference")
         _marks(ax, events)
         ax.set_ylabel(f"robot {r} (rad/s)")
-    axes[0, 0].legend(loc="lower left", ncol=4, fontsize=8)
-    axes[-1, 0].set_xlabel("t (s)")
-    fig.suptitle("Wheel speeds before and after reconfiguration (red: fault detected, black: excluded)")
-    save(fig, "wheel_speeds")
+
+    per_robot("probabilities", "Fault hypothesis probabilities", probabilities,
+              {"loc": "center left", "ncol": 3})
+    per_robot("theta_zeta", "Estimated effectiveness θ̂ and LOCE factor ζ̂ (dotted: severe threshold 0.65)",
+              theta_zeta, {"loc": "center left", "ncol": 3})
+    per_robot("wheel_speeds", "Wheel speeds before and after reconfiguration (red: fault detected, "
+              "black: excluded)", wheel_speeds, {"loc": "lower left", "ncol": 4, "fontsize": 8})
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     a1.plot([t for t, _ in data["team"]], [e for _, e in data["team"]])
