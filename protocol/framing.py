@@ -27,8 +27,15 @@ def crc16(data: bytes | bytearray | memoryview, crc: int = CRC_INIT) -> int:
     return crc_hqx(data, crc)
 
 
+#: the one-byte COBS codes, ``_CODE[k]`` = ``bytes((k + 1,))`` for a block of k data bytes
+_CODE = tuple(bytes((k + 1,)) for k in range(0xFE))
+
+
 def cobs_encode(data: bytes) -> bytes:
     """Consistent Overhead Byte Stuffing: the result holds no 0x00 byte."""
+    if len(data) < 0xFE:  # no block can reach 254 bytes: one code per zero-delimited part
+        code = _CODE
+        return b"".join([code[len(part)] + part for part in data.split(b"\x00")])
     out = bytearray()
     for part in data.split(b"\x00"):
         while len(part) >= 0xFE:
@@ -42,9 +49,22 @@ def cobs_encode(data: bytes) -> bytes:
 
 def cobs_decode(data: bytes | bytearray) -> bytes:
     """Undo :func:`cobs_encode`; raises :class:`CobsError` on a 0x00 or a code past the end."""
+    n = len(data)
+    if n < 0xFF:  # no 0xFF code can fit: the codes become the zeros, the first is dropped
+        buf = bytearray(data)
+        i = 0
+        while i < n:
+            code = buf[i]
+            if code == 0:
+                raise CobsError(f"COBS: zero byte at offset {i} inside a frame")
+            end = i + code
+            if end > n:
+                raise CobsError(f"COBS: block at offset {i} claims {code - 1} bytes, {n - i - 1} left")
+            buf[i] = 0
+            i = end
+        return bytes(buf[1:])
     out = bytearray()
     i = 0
-    n = len(data)
     while i < n:
         code = data[i]
         if code == 0:
@@ -62,5 +82,10 @@ def cobs_decode(data: bytes | bytearray) -> bytes:
 def build_frame(version: int, msg_id: int, payload: bytes) -> bytes:
     """Frame arbitrary bytes (no validation): used by the codec and to craft test frames."""
     raw = bytes((version, msg_id)) + payload
-    crc = crc_hqx(raw, CRC_INIT)
-    return cobs_encode(raw + bytes((crc >> 8, crc & 0xFF))) + b"\x00"
+    raw += crc_hqx(raw, CRC_INIT).to_bytes(2, "big")
+    if len(raw) < 0xFE:  # cobs_encode's short path, with the delimiter in the same join
+        code = _CODE
+        parts = [code[len(part)] + part for part in raw.split(b"\x00")]
+        parts.append(b"\x00")
+        return b"".join(parts)
+    return cobs_encode(raw) + b"\x00"
