@@ -7,7 +7,8 @@ instead (stamped when it was received; it also resets the dead reckoning).
 While POSE messages keep coming, they produce the measurements and TELEMETRY
 only refreshes the wheel speeds; when they stop for ``max_pose_age_s``, dead
 reckoning from TELEMETRY takes over.  Wheel speeds come from the encoder
-deltas over the robot's own sample interval.
+deltas over the robot's own sample interval; the battery voltage (TELEMETRY.battery) rides along,
+so the controller scales its motor model with it.
 
 Time: the robot stamps each sample with ``millis() mod 2^16``.  The tracker
 unwraps it and maps it onto host time with the smallest observed
@@ -28,6 +29,7 @@ from host.team.controller import Measurement
 
 _GYRO_SCALE = 0.00013323124  # rad/s per LSB, TELEMETRY.gyro_z (definition.yaml)
 _POSE_SCALE = 0.0001  # m and rad per LSB, POSE.x/y/heading
+_BATTERY_SCALE = 0.05  # V per LSB, TELEMETRY.battery
 
 
 def _unwrap(prev_raw: int, raw: int, bits: int) -> int:
@@ -49,6 +51,7 @@ class _RobotOdometry:
     offset: float | None = None  # host_time - robot_time, smallest seen
     telemetry_seq: int | None = None
     pose_time: float | None = None  # host receive time of the newest POSE
+    battery: float | None = None  # V, newest TELEMETRY.battery
     omega_r: float = 0.0  # newest wheel speeds from the encoders, rad/s
     omega_l: float = 0.0
     pending: Measurement | None = None
@@ -77,7 +80,7 @@ class OdometryTracker:
         st.x, st.y, st.phi = msg.x * _POSE_SCALE, msg.y * _POSE_SCALE, msg.heading * _POSE_SCALE
         st.pose_time = host_time
         st.last_age = 0.0
-        st.pending = Measurement(st.x, st.y, st.phi, st.omega_r, st.omega_l, host_time)
+        st.pending = Measurement(st.x, st.y, st.phi, st.omega_r, st.omega_l, host_time, st.battery)
 
     def on_telemetry(self, msg: protocol.Telemetry, host_time: float) -> None:
         st = self.state.get(msg.robot)
@@ -87,6 +90,8 @@ class OdometryTracker:
             st.duplicates += 1
             return
         st.telemetry_seq = msg.seq
+        if msg.battery:
+            st.battery = msg.battery * _BATTERY_SCALE
         if st.enc_r is None:  # first sample: only the references
             st.enc_r, st.enc_l, st.ts_raw = msg.encoder_right, msg.encoder_left, msg.timestamp_ms
             st.robot_time = msg.timestamp_ms / 1000.0
@@ -120,7 +125,7 @@ class OdometryTracker:
         st.phi = math.atan2(math.sin(st.phi + dphi), math.cos(st.phi + dphi))
         stamp = st.robot_time + st.offset
         st.last_age = host_time - stamp
-        st.pending = Measurement(st.x, st.y, st.phi, st.omega_r, st.omega_l, stamp)
+        st.pending = Measurement(st.x, st.y, st.phi, st.omega_r, st.omega_l, stamp, st.battery)
 
     def take(self) -> dict[int, Measurement | None]:
         """The newest measurement per robot since the last call (None where nothing came)."""
