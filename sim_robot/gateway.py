@@ -459,8 +459,11 @@ class Gateway:
         first_skipped: int | None = None
         deliveries: dict[int, tuple[int, bytes]] = {}
         acks: list[tuple[int, bytes]] = []
+        robots = self.robots
+        attempt_cache = self._attempt_cache
+        rate, delay = s.data_rate, s.retry_delay
         for addr in order:
-            robot = self.robots.get(addr)
+            robot = robots.get(addr)
             if robot is None:
                 self._ghosts.setdefault(addr, _GhostLink())
             elif robot.link.params.burst is not None:
@@ -476,7 +479,10 @@ class Gateway:
             if body is None:
                 continue
             ack_payload = robot.firmware.ack_payload if robot is not None else b""
-            if offset + self._attempt_us(len(body), max(len(ack_payload), 1)) > T:
+            attempt = attempt_cache.get((len(body), len(ack_payload) or 1, rate, delay))
+            if attempt is None:
+                attempt = self._attempt_us(len(body), max(len(ack_payload), 1))
+            if offset + attempt > T:
                 self.counters["exchanges_skipped"] += 1
                 if first_skipped is None:
                     first_skipped = team.index(addr)
@@ -524,7 +530,7 @@ class Gateway:
         if self.send_pose:
             for addr in team:
                 robot = self.robots.get(addr)
-                if robot is not None and robot.spec.sensors.pose.enabled:
+                if robot is not None and robot.pose_enabled:
                     x, y, h = robot.pose_raw()
                     frames.append(build_frame(version, Pose.MSG_ID, _POSE_PACK(addr, ms, x, y, h)))
         if team:

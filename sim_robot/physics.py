@@ -149,6 +149,11 @@ class MotorParams:
         )
 
 
+#: the per-call drive constants of :func:`integrate`:
+#: (stat_r, stat_l, stick_r, stick_l, fwd_r, back_r, fwd_l, back_l)
+DriveTerms = tuple[float, float, bool, bool, float, float, float, float]
+
+
 @dataclass(frozen=True)
 class _Coefficients:
     """Constants of the substep loop, derived once per RobotParams."""
@@ -165,6 +170,11 @@ class _Coefficients:
     tc: float  # motor tau_coulomb
     tmax: float  # motor tau_max
     wmax: float  # motor omega_max
+    cvr: float = 0.0  # cv * rho
+    #: (duty_r, duty_l, theta_r, theta_l) -> the drive constants of integrate (a cache)
+    drive_cache: dict[tuple[float, float, float, float], DriveTerms] = field(
+        default_factory=dict, compare=False, repr=False
+    )
 
 
 @dataclass(frozen=True)
@@ -225,10 +235,12 @@ class RobotParams:
     def _coefficients(self) -> _Coefficients:
         (a, b), (c, d) = self.mass_matrix().tolist()
         det = a * d - b * c
+        rho = self.r / (2.0 * self.L)
+        cv = self.r**2 * self.m_c * self.d / (2.0 * self.L)
         return _Coefficients(
-            rho=self.r / (2.0 * self.L),
+            rho=rho,
             half_r=self.r / 2.0,
-            cv=self.r**2 * self.m_c * self.d / (2.0 * self.L),
+            cv=cv,
             inv11=d / det,
             inv12=-b / det,
             inv21=-c / det,
@@ -238,6 +250,7 @@ class RobotParams:
             tc=self.motor.tau_coulomb,
             tmax=self.motor.tau_max,
             wmax=self.motor.omega_max,
+            cvr=cv * rho,
         )
 
 
@@ -334,6 +347,42 @@ def wheel_accelerations(
     return c.inv11 * fr + c.inv12 * fl, c.inv21 * fr + c.inv22 * fl
 
 
+_DRIVE_CACHE_SIZE = 1024  # entries of _Coefficients.drive_cache before it is emptied
+
+
+def _drive_terms(
+    c: _Coefficients, duty_r: float, duty_l: float, theta_r: float, theta_l: float
+) -> DriveTerms:
+    """The drive constants of one (duties, θ) input, stored in ``c.drive_cache``.
+
+    The emulator repeats few inputs (a command is held for a tick or more, and the
+    segment before a radio arrival reuses the previous command), so they are cached.
+    """
+    key = (duty_r, duty_l, theta_r, theta_l)
+    theta_r = 0.0 if theta_r < 0.0 else 1.0 if theta_r > 1.0 else theta_r
+    theta_l = 0.0 if theta_l < 0.0 else 1.0 if theta_l > 1.0 else theta_l
+    duty_r = -1.0 if duty_r < -1.0 else 1.0 if duty_r > 1.0 else duty_r
+    duty_l = -1.0 if duty_l < -1.0 else 1.0 if duty_l > 1.0 else duty_l
+    a_r = c.gain * theta_r * duty_r
+    a_l = c.gain * theta_l * duty_l
+    tc = c.tc
+    terms = (
+        a_r - (-tc if a_r < -tc else tc if a_r > tc else a_r),  # drive left over at standstill
+        a_l - (-tc if a_l < -tc else tc if a_l > tc else a_l),
+        -tc <= a_r <= tc,  # the static friction can hold the wheel
+        -tc <= a_l <= tc,
+        a_r - tc,  # drive minus Coulomb friction, turning forward / backward
+        a_r + tc,
+        a_l - tc,
+        a_l + tc,
+    )
+    cache = c.drive_cache
+    if len(cache) >= _DRIVE_CACHE_SIZE:
+        cache.clear()
+    cache[key] = terms
+    return terms
+
+
 def _substeps(dt: float, max_substep: float) -> int:
     if not (math.isfinite(dt) and dt >= 0.0):
         raise ParameterError(f"dt must be a finite number >= 0, got {dt!r}")
@@ -381,34 +430,28 @@ def integrate(
     """
     if 0.0 < dt <= max_substep <= MAX_SUBSTEP:  # one substep: the common cut at a radio arrival
         n = 1
+    elif 0.0 < dt < math.inf and 0.0 < max_substep <= MAX_SUBSTEP:
+        n = math.ceil(dt / max_substep - 1e-9)  # as _substeps, without the checks just made
+        if n < 1:
+            n = 1
     else:
-        n = _substeps(dt, max_substep)
-        if dt == 0.0:
-            return values
+        n = _substeps(dt, max_substep)  # raises, unless dt == 0
+        return values
     h = dt / n
     c = params._coefficients
     # constant over the call ("substep caching"): drive torques, friction, limits
-    theta_r = 0.0 if theta_r < 0.0 else 1.0 if theta_r > 1.0 else theta_r
-    theta_l = 0.0 if theta_l < 0.0 else 1.0 if theta_l > 1.0 else theta_l
-    duty_r = -1.0 if duty_r < -1.0 else 1.0 if duty_r > 1.0 else duty_r
-    duty_l = -1.0 if duty_l < -1.0 else 1.0 if duty_l > 1.0 else duty_l
-    a_r = c.gain * theta_r * duty_r
-    a_l = c.gain * theta_l * duty_l
-    kd, tc, tmax, wmax = c.kd, c.tc, c.tmax, c.wmax
-    stat_r = a_r - (-tc if a_r < -tc else tc if a_r > tc else a_r)  # drive left over at standstill
-    stat_l = a_l - (-tc if a_l < -tc else tc if a_l > tc else a_l)
-    stick_r = -tc <= a_r <= tc  # the static friction can hold the wheel
-    stick_l = -tc <= a_l <= tc
-    cvr = c.cv * c.rho
+    drive = c.drive_cache.get((duty_r, duty_l, theta_r, theta_l))
+    if drive is None:
+        drive = _drive_terms(c, duty_r, duty_l, theta_r, theta_l)
+    stat_r, stat_l, stick_r, stick_l, fwd_r, back_r, fwd_l, back_l = drive
+    kd, tmax, wmax, cvr = c.kd, c.tmax, c.wmax, c.cvr
     # h folded into the constants: each substep is a handful of multiply-adds
     hi11, hi12, hi21, hi22 = h * c.inv11, h * c.inv12, h * c.inv21, h * c.inv22
     hv, hphi, hphi_mid = h * c.half_r, h * c.rho, 0.5 * h * c.rho
-    fwd_r, back_r = a_r - tc, a_r + tc  # drive minus Coulomb friction, turning forward / backward
-    fwd_l, back_l = a_l - tc, a_l + tc
     cos, sin = math.cos, math.sin
 
     x, y, phi, wr, wl, ar, al = values
-    for _ in range(n):
+    for i in range(n):
         # wheel torques (motor_torque, inlined)
         if wr > 0.0:
             tr = fwd_r - kd * wr
@@ -445,8 +488,10 @@ def integrate(
             wr_new = 0.0
         if stick_l and wl_new * wl < 0.0:
             wl_new = 0.0
-        wr = -wmax if wr_new < -wmax else wmax if wr_new > wmax else wr_new
-        wl = -wmax if wl_new < -wmax else wmax if wl_new > wmax else wl_new
+        wr_new = -wmax if wr_new < -wmax else wmax if wr_new > wmax else wr_new
+        wl_new = -wmax if wl_new < -wmax else wmax if wl_new > wmax else wl_new
+        steady = wr_new == wr and wl_new == wl
+        wr, wl = wr_new, wl_new
         # pose from the new speeds, midpoint heading
         d = wr - wl
         step = hv * (wr + wl)
@@ -456,6 +501,19 @@ def integrate(
         phi += hphi * d
         ar += h * wr
         al += h * wl
+        if steady:
+            # the speeds are a fixed point of the substep (a pure function of them and
+            # the constants above): every later substep repeats them exactly, so only
+            # the pose moves, by the same operations as above
+            dm, dd, dar, dal = hphi_mid * d, hphi * d, h * wr, h * wl
+            for _ in range(n - 1 - i):
+                phim = phi + dm
+                x += step * cos(phim)
+                y += step * sin(phim)
+                phi += dd
+                ar += dar
+                al += dal
+            break
     return (x, y, phi, wr, wl, ar, al)
 
 

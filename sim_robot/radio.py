@@ -129,6 +129,19 @@ class Exchange(NamedTuple):
     duration_us: int  # radio time the exchange used
 
 
+#: (body_len, ack_len, data_rate) -> (arrival, duration) µs of a clean first attempt
+_TIMING: dict[tuple[int, int, int], tuple[int, int]] = {}
+
+
+def _timing(body_len: int, ack_len: int, data_rate: int) -> tuple[int, int]:
+    """The times of :data:`_TIMING` (computed once per key; an unknown data rate raises)."""
+    pkt = air_time_us(body_len, data_rate)
+    ack = air_time_us(ack_len, data_rate)
+    timing = (SETTLE_US + pkt, SETTLE_US + pkt + TURNAROUND_US + ack)
+    _TIMING[(body_len, ack_len, data_rate)] = timing
+    return timing
+
+
 class UniformStream:
     """Uniform [0, 1) numbers from a Generator, drawn in blocks (same sequence as one draw each).
 
@@ -202,6 +215,15 @@ class RadioLink:
         the exchange never runs past the tick.
         """
         p = self.params.burst.loss if (self.bad and self.params.burst is not None) else self.params.loss
+        if p == 0.0:  # a perfect link: the first attempt goes through both ways
+            timing = _TIMING.get((body_len, ack_len, data_rate))
+            if timing is None:
+                timing = _timing(body_len, ack_len, data_rate)
+            t = self.params.processing_us
+            self.sent += 1
+            self.attempts_total += 1
+            self.acked += 1
+            return Exchange(1, True, t + timing[0], True, t + timing[1])
         p_dir = 1.0 - math.sqrt(1.0 - p)
         pkt = air_time_us(body_len, data_rate)
         ack = air_time_us(ack_len, data_rate)

@@ -68,6 +68,7 @@ class SimRobot:
         self.sensors = RobotSensors(spec.sensors, imu_rng, pose_rng)
         self.firmware = RobotFirmware(spec.firmware, boot_us)
         self._has_faults = bool(self.faults.faults)
+        self.pose_enabled = spec.sensors.pose.enabled  # the gateway's per-tick POSE check
         self._half_r = spec.params.r / 2.0
         self._rho = spec.params.r / (2.0 * spec.params.L)
 
