@@ -94,8 +94,11 @@ class FrameDecoder:
         data = bytes(data)
         out: list[Message] = []
         buf = self._buf
-        start = 0
         n = len(data)
+        if not buf and not self._discarding and 1 < n <= _MAX_BODY + 1 and data.find(b"\x00") == n - 1:
+            self._frame(data[:-1], out)  # exactly one whole frame: the common chunk
+            return out
+        start = 0
         while start < n:
             end = data.find(b"\x00", start)
             if end < 0:

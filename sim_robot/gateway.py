@@ -112,6 +112,7 @@ MAX_ROBOTS = 32  # the address space of COMMAND.robot (0..31)
 _ID_BY_NAME = {c.NAME: c.MSG_ID for c in MESSAGE_CLASSES}
 _TELEMETRY_ID = Telemetry.MSG_ID
 _READY_ID = Ready.MSG_ID
+_POSE_ID = Pose.MSG_ID
 _POSE_PACK = Pose.STRUCT.pack
 _LINK_STATS_PACK = LinkStats.STRUCT.pack
 _ESTOP_BODY = Estop(reason=0).pack_radio()
@@ -135,6 +136,9 @@ class _Held(NamedTuple):
     body: bytes
     seq: int
     deadline_us: int  # the gateway stops sending at this time
+
+
+_new_held = tuple.__new__  # _Held from a tuple without the NamedTuple's Python-level __new__
 
 
 class _GhostLink:
@@ -241,7 +245,10 @@ class Gateway:
             if dec.last_error is not before:
                 self._on_bad_frame(dec.last_error)
             for msg in messages:
-                self._dispatch(msg)
+                if type(msg) is Command:  # the common frame, without the dispatch call
+                    self._on_command(msg)
+                else:
+                    self._dispatch(msg)
             start = stop
 
     def _dispatch(self, msg: object) -> None:
@@ -285,7 +292,9 @@ class Gateway:
         if self.policy == "host" and cmd.robot in self._batch:
             self._expected = frozenset(self._batch)  # the host has dropped the missing robots
             self.tick()
-        self._held[cmd.robot] = _Held(cmd.pack_radio(), cmd.seq, self.now_us + cmd.expiry_ms * 1000)
+        self._held[cmd.robot] = _new_held(
+            _Held, (cmd.pack_radio(), cmd.seq, self.now_us + cmd.expiry_ms * 1000)
+        )
         self._estop_pending.discard(cmd.robot)
         if self.policy == "host":
             self._batch.add(cmd.robot)
@@ -462,20 +471,22 @@ class Gateway:
         robots = self.robots
         attempt_cache = self._attempt_cache
         rate, delay = s.data_rate, s.retry_delay
+        held_bodies = self._held
+        estop_pending = self._estop_pending
         for addr in order:
             robot = robots.get(addr)
             if robot is None:
                 self._ghosts.setdefault(addr, _GhostLink())
             elif robot.link.params.burst is not None:
                 robot.link.advance_channel(T)
-            body = _ESTOP_BODY if addr in self._estop_pending else None
+            body = _ESTOP_BODY if addr in estop_pending else None
             if body is None:
-                held = self._held.get(addr)
+                held = held_bodies.get(addr)
                 if held is not None:
                     if t0 < held.deadline_us:
                         body = held.body
                     else:
-                        del self._held[addr]
+                        del held_bodies[addr]
             if body is None:
                 continue
             ack_payload = robot.firmware.ack_payload if robot is not None else b""
@@ -495,18 +506,18 @@ class Gateway:
                 ghost.retries_total += tries - 1
                 offset += used
                 continue
-            ex = robot.link.exchange(
-                len(body), len(ack_payload), s.retries, s.retry_delay, s.data_rate, budget_us=T - offset
+            _, delivered, arrival_us, acked, duration_us = robot.link.exchange(
+                len(body), len(ack_payload), s.retries, delay, rate, budget_us=T - offset
             )
-            if ex.delivered:
-                deliveries[addr] = (t0 + offset + ex.arrival_us, body)
-            if ex.acked:
+            if delivered:
+                deliveries[addr] = (t0 + offset + arrival_us, body)
+            if acked:
                 acks.append((addr, ack_payload))
                 if body is _ESTOP_BODY:
-                    self._estop_pending.discard(addr)
-            offset += ex.duration_us
+                    estop_pending.discard(addr)
+            offset += duration_us
         self._rr_radio = first_skipped if first_skipped is not None else 0
-        for addr, robot in self.robots.items():
+        for addr, robot in robots.items():
             arrival = deliveries.get(addr)
             if arrival is None:
                 robot.advance(t0, t1)
@@ -520,19 +531,23 @@ class Gateway:
     def _emit(self, acks: Iterable[tuple[int, bytes]], team: list[int], t_us: int) -> None:
         version = PROTOCOL_VERSION
         frames: list[bytes] = []
+        append = frames.append
+        relayed = 0
         for addr, payload in acks:
             if payload and payload[0] == _TELEMETRY_ID:
-                self.counters["telemetry_relayed"] += 1
-                frames.append(build_frame(version, _TELEMETRY_ID, bytes((addr,)) + payload[1:]))
+                relayed += 1
+                append(build_frame(version, _TELEMETRY_ID, bytes((addr,)) + payload[1:]))
             elif payload and payload[0] == _READY_ID:
                 self.robot_ready[addr] = True
+        if relayed:
+            self.counters["telemetry_relayed"] += relayed
         ms = (t_us // 1000) & 0xFFFF
         if self.send_pose:
+            robots = self.robots
             for addr in team:
-                robot = self.robots.get(addr)
+                robot = robots.get(addr)
                 if robot is not None and robot.pose_enabled:
-                    x, y, h = robot.pose_raw()
-                    frames.append(build_frame(version, Pose.MSG_ID, _POSE_PACK(addr, ms, x, y, h)))
+                    append(build_frame(version, _POSE_ID, _POSE_PACK(addr, ms, *robot.pose_raw())))
         if team:
             addr = team[self._rr_stats % len(team)]
             self._rr_stats = (self._rr_stats + 1) % len(team)

@@ -171,6 +171,8 @@ class _Coefficients:
     tmax: float  # motor tau_max
     wmax: float  # motor omega_max
     cvr: float = 0.0  # cv * rho
+    #: (kd, tmax, wmax, cvr, inv11, inv12, inv21, inv22, half_r, rho), read by integrate at once
+    kernel: tuple[float, ...] = field(default=(), compare=False, repr=False)
     #: (duty_r, duty_l, theta_r, theta_l) -> the drive constants of integrate (a cache)
     drive_cache: dict[tuple[float, float, float, float], DriveTerms] = field(
         default_factory=dict, compare=False, repr=False
@@ -237,20 +239,24 @@ class RobotParams:
         det = a * d - b * c
         rho = self.r / (2.0 * self.L)
         cv = self.r**2 * self.m_c * self.d / (2.0 * self.L)
+        m = self.motor
+        inv = (d / det, -b / det, -c / det, a / det)
+        kernel = (m.damping, m.tau_max, m.omega_max, cv * rho, *inv, self.r / 2.0, rho)
         return _Coefficients(
             rho=rho,
             half_r=self.r / 2.0,
             cv=cv,
-            inv11=d / det,
-            inv12=-b / det,
-            inv21=-c / det,
-            inv22=a / det,
-            gain=self.motor.drive_gain,
-            kd=self.motor.damping,
-            tc=self.motor.tau_coulomb,
-            tmax=self.motor.tau_max,
-            wmax=self.motor.omega_max,
-            cvr=cv * rho,
+            inv11=inv[0],
+            inv12=inv[1],
+            inv21=inv[2],
+            inv22=inv[3],
+            gain=m.drive_gain,
+            kd=kernel[0],
+            tc=m.tau_coulomb,
+            tmax=m.tau_max,
+            wmax=m.omega_max,
+            cvr=kernel[3],
+            kernel=kernel,
         )
 
 
@@ -444,10 +450,10 @@ def integrate(
     if drive is None:
         drive = _drive_terms(c, duty_r, duty_l, theta_r, theta_l)
     stat_r, stat_l, stick_r, stick_l, fwd_r, back_r, fwd_l, back_l = drive
-    kd, tmax, wmax, cvr = c.kd, c.tmax, c.wmax, c.cvr
+    kd, tmax, wmax, cvr, inv11, inv12, inv21, inv22, half_r, rho = c.kernel
     # h folded into the constants: each substep is a handful of multiply-adds
-    hi11, hi12, hi21, hi22 = h * c.inv11, h * c.inv12, h * c.inv21, h * c.inv22
-    hv, hphi, hphi_mid = h * c.half_r, h * c.rho, 0.5 * h * c.rho
+    hi11, hi12, hi21, hi22 = h * inv11, h * inv12, h * inv21, h * inv22
+    hv, hphi, hphi_mid = h * half_r, h * rho, 0.5 * h * rho
     cos, sin = math.cos, math.sin
 
     x, y, phi, wr, wl, ar, al = values

@@ -129,17 +129,18 @@ class Exchange(NamedTuple):
     duration_us: int  # radio time the exchange used
 
 
-#: (body_len, ack_len, data_rate) -> (arrival, duration) µs of a clean first attempt
-_TIMING: dict[tuple[int, int, int], tuple[int, int]] = {}
+#: (body_len, ack_len, data_rate, processing_us) -> the Exchange of a clean first attempt
+_CLEAN: dict[tuple[int, int, int, int], Exchange] = {}
 
 
-def _timing(body_len: int, ack_len: int, data_rate: int) -> tuple[int, int]:
-    """The times of :data:`_TIMING` (computed once per key; an unknown data rate raises)."""
+def _clean_exchange(body_len: int, ack_len: int, data_rate: int, processing_us: int) -> Exchange:
+    """The entries of :data:`_CLEAN` (made once per key; an unknown data rate raises)."""
     pkt = air_time_us(body_len, data_rate)
     ack = air_time_us(ack_len, data_rate)
-    timing = (SETTLE_US + pkt, SETTLE_US + pkt + TURNAROUND_US + ack)
-    _TIMING[(body_len, ack_len, data_rate)] = timing
-    return timing
+    t = processing_us
+    clean = Exchange(1, True, t + SETTLE_US + pkt, True, t + SETTLE_US + pkt + TURNAROUND_US + ack)
+    _CLEAN[(body_len, ack_len, data_rate, processing_us)] = clean
+    return clean
 
 
 class UniformStream:
@@ -216,14 +217,14 @@ class RadioLink:
         """
         p = self.params.burst.loss if (self.bad and self.params.burst is not None) else self.params.loss
         if p == 0.0:  # a perfect link: the first attempt goes through both ways
-            timing = _TIMING.get((body_len, ack_len, data_rate))
-            if timing is None:
-                timing = _timing(body_len, ack_len, data_rate)
             t = self.params.processing_us
+            clean = _CLEAN.get((body_len, ack_len, data_rate, t))
+            if clean is None:
+                clean = _clean_exchange(body_len, ack_len, data_rate, t)
             self.sent += 1
             self.attempts_total += 1
             self.acked += 1
-            return Exchange(1, True, t + timing[0], True, t + timing[1])
+            return clean
         p_dir = 1.0 - math.sqrt(1.0 - p)
         pkt = air_time_us(body_len, data_rate)
         ack = air_time_us(ack_len, data_rate)

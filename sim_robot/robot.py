@@ -153,7 +153,8 @@ class RobotFirmware:
     def _command(
         self, seq: int, duty_left: int, duty_right: int, flags: int, expiry_ms: int, t_us: int
     ) -> None:
-        if self.last_seq is not None and not seq_is_newer(seq, self.last_seq):
+        last = self.last_seq
+        if last is not None and not 1 <= ((seq - last) & 0xFFFF) <= 32767:  # seq_is_newer, inlined
             self.duplicates += 1
             return
         self.accepted += 1

@@ -36,7 +36,7 @@ import numpy as np
 
 from protocol.schema import load_definition
 from sim_robot.errors import ParameterError
-from sim_robot.physics import RobotState, wrap_angle
+from sim_robot.physics import RobotState
 
 _TELEMETRY = {f.name: f for f in load_definition().by_name["TELEMETRY"].fields}
 _POSE = {f.name: f for f in load_definition().by_name["POSE"].fields}
@@ -56,6 +56,8 @@ _INV_HEADING = 1.0 / POSE_HEADING_SCALE
 _INV_GYRO = 1.0 / GYRO_SCALE
 _HEADING_MAX = int(_POSE["heading"].hi or 0)
 _I32 = (-(2**31), 2**31 - 1)
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
 
 
 def _positive_or_zero(owner: str, **values: float) -> None:
@@ -230,9 +232,11 @@ class RobotSensors:
         """:meth:`pose_raw` from (x, y, phi, ...) floats (phi need not be wrapped)."""
         p = self.params.pose
         n0, n1, n2 = self._pose_noise.take(3)
-        x = round((values[0] + p.noise_xy * n0) * _INV_XY)
-        y = round((values[1] + p.noise_xy * n1) * _INV_XY)
-        h = round(wrap_angle(values[2] + p.noise_heading * n2) * _INV_HEADING)
+        noise_xy = p.noise_xy
+        x = round((values[0] + noise_xy * n0) * _INV_XY)
+        y = round((values[1] + noise_xy * n1) * _INV_XY)
+        a = values[2] + p.noise_heading * n2
+        h = round((a - _TWO_PI * math.ceil((a - _PI) / _TWO_PI)) * _INV_HEADING)  # wrap_angle, inlined
         if -_HEADING_MAX <= h <= _HEADING_MAX and _I32[0] <= x <= _I32[1] and _I32[0] <= y <= _I32[1]:
             return x, y, h
         lo, hi = _I32
