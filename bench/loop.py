@@ -94,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{s['jitter_p50_ms']:>8.3f}ms {s['jitter_p99_ms']:>8.3f}ms "
               f"{s['tick_compute_p50_ms']:>9.3f}ms {s['tick_compute_p99_ms']:>9.3f}ms")
     print(f"telemetry age p99 {report['mission']['telemetry_age_p99_ms']:.2f} ms "
-          f"(beyond the least-delayed sample); {report['mission']['telemetry_received']} samples received")
+          f"(upper bound: time since the command the sample names); "
+          f"{report['mission']['telemetry_received']} samples received")
     return 0
 
 

@@ -28,6 +28,7 @@ last command expires) and the estimators predict through the gap.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -489,6 +490,8 @@ class Mission:
                     0.0,
                     {"yaml": opts.config_text, "duration_s": self.duration, "lab": _plain(self.cfg)},
                 )
+            gc.collect()
+            gc.freeze()  # what exists now lives to the end: keep it out of the collector's tick-time scans
             loop = FixedRateLoop(
                 self.clock,
                 self.period,
