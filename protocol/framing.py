@@ -14,6 +14,7 @@ frame is 0 (the residue of a non-reflected CRC with xorout 0).
 from __future__ import annotations
 
 from binascii import crc_hqx
+from collections.abc import Iterable
 
 from protocol.errors import CobsError
 
@@ -89,3 +90,21 @@ def build_frame(version: int, msg_id: int, payload: bytes) -> bytes:
         parts.append(b"\x00")
         return b"".join(parts)
     return cobs_encode(raw) + b"\x00"
+
+
+def build_frames(version: int, frames: Iterable[tuple[int, bytes]]) -> bytes:
+    """The concatenation of :func:`build_frame` over ``(msg_id, payload)`` pairs, in one call.
+
+    For a sender that writes several frames at once (the emulated gateway's tick).
+    """
+    code = _CODE
+    out: list[bytes] = []
+    for msg_id, payload in frames:
+        raw = bytes((version, msg_id)) + payload
+        raw += crc_hqx(raw, CRC_INIT).to_bytes(2, "big")
+        if len(raw) < 0xFE:
+            out += [code[len(part)] + part for part in raw.split(b"\x00")]
+            out.append(b"\x00")
+        else:
+            out.append(cobs_encode(raw) + b"\x00")
+    return b"".join(out)

@@ -98,7 +98,7 @@ from protocol.errors import (
     ValidationError,
     VersionMismatchError,
 )
-from protocol.framing import build_frame
+from protocol.framing import build_frames
 from protocol.messages import MESSAGE_CLASSES
 from sim_robot.errors import ParameterError
 from sim_robot.faults import FaultSchedule
@@ -529,14 +529,13 @@ class Gateway:
         self._emit(acks, team, t1)
 
     def _emit(self, acks: Iterable[tuple[int, bytes]], team: list[int], t_us: int) -> None:
-        version = PROTOCOL_VERSION
-        frames: list[bytes] = []
+        frames: list[tuple[int, bytes]] = []  # (msg_id, payload)
         append = frames.append
         relayed = 0
         for addr, payload in acks:
             if payload and payload[0] == _TELEMETRY_ID:
                 relayed += 1
-                append(build_frame(version, _TELEMETRY_ID, bytes((addr,)) + payload[1:]))
+                append((_TELEMETRY_ID, bytes((addr,)) + payload[1:]))
             elif payload and payload[0] == _READY_ID:
                 self.robot_ready[addr] = True
         if relayed:
@@ -547,14 +546,12 @@ class Gateway:
             for addr in team:
                 robot = robots.get(addr)
                 if robot is not None and robot.pose_enabled:
-                    append(build_frame(version, _POSE_ID, _POSE_PACK(addr, ms, *robot.pose_raw())))
+                    append((_POSE_ID, _POSE_PACK(addr, ms, *robot.pose_raw())))
         if team:
             addr = team[self._rr_stats % len(team)]
             self._rr_stats = (self._rr_stats + 1) % len(team)
-            frames.append(
-                build_frame(version, LinkStats.MSG_ID, _LINK_STATS_PACK(*self._link_stats_fields(addr)))
-            )
-        self._write(b"".join(frames))
+            append((LinkStats.MSG_ID, _LINK_STATS_PACK(*self._link_stats_fields(addr))))
+        self._write(build_frames(PROTOCOL_VERSION, frames))
 
     def _link_stats_fields(self, addr: int) -> tuple[int, ...]:
         robot = self.robots.get(addr)
