@@ -36,46 +36,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 import protocol
 from host.config import LabConfig
-from host.estimation.severity import Severity
 from host.link import LinkLostError, Transport, open_transport
 from host.link.errors import LinkError
 from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock, WallClock
+from host.runtime.input_gate import InputGate
 from host.runtime.loop import FixedRateLoop
+from host.runtime.mission_record import MissionRecord
 from host.runtime.odometry import OdometryTracker
 from host.runtime.runlog import RunLogWriter
 from host.team.controller import TeamController
 
-WHEELS = {0: None, 1: "right", 2: "left"}
-#: TELEMETRY status bits meaning the robot is not applying our commands
-_INPUT_UNKNOWN_STATUS = int(
-    protocol.TelemetryStatus.FAILSAFE | protocol.TelemetryStatus.COMMAND_EXPIRED
-    | protocol.TelemetryStatus.ESTOP_LATCHED
-)
-#: the robot's last applied COMMAND may trail ours by this many (radio and ACK-payload latency)
-MAX_COMMAND_LAG = 3
-#: after this many ticks with unknown input, a robot's filters restart at the next measurement
-REINIT_AFTER_GAP_TICKS = 5
 ESTOP_OPERATOR, ESTOP_ERROR, ESTOP_EXIT = 0, 1, 2
-
-
-@dataclass
-class RobotRecord:
-    """What the summary says of one robot."""
-
-    id: int
-    fault_detected_at_s: float | None = None
-    isolated: str | None = None
-    zeta_hat: float | None = None
-    severity: str = "healthy"
-    excluded: bool = False
-    excluded_at_s: float | None = None
-    telemetry_received: int = 0
-    measurement_gaps: int = 0
 
 
 @dataclass
@@ -99,10 +73,6 @@ class MissionOptions:
     progress_every_s: float = 1.0
     stream_tick_timeout_s: float = 2.0
     reconnect_interval_s: float = 0.5
-
-
-def _severity_name(sev: Severity) -> str:
-    return str(getattr(sev, "name", sev)).lower()
 
 
 class Mission:
@@ -139,11 +109,14 @@ class Mission:
             self.robots, cfg.odometry, cfg.controller.robot.r, cfg.controller.robot.L
         )
         self.seq = dict.fromkeys(self.robots, 0)
-        self.records = {r: RobotRecord(r) for r in self.robots}
+        self.record = MissionRecord(self.robots, self.controller, self.period)
+        self.records = self.record.records
+        self.events = self.record.events
+        self.formation_errors = self.record.formation_errors
+        self.telemetry_ages = self.record.telemetry_ages
+        self.gate = InputGate(self.robots)
+        self.gated = self.gate.gated
         self.link_stats: dict[int, protocol.LinkStats] = {}
-        self.telemetry_ages: list[float] = []
-        self.formation_errors: list[float] = []
-        self.events: list[dict[str, Any]] = []
         self.log: RunLogWriter | None = None
         self.link_up = True
         self.reconnects = 0
@@ -153,18 +126,8 @@ class Mission:
         self._tick_t = 0.0  # mission time of the tick in progress
         self._waited = 0.0  # wall seconds spent waiting for a lockstep stream gateway's tick
         self._sent_at: dict[int, dict[int, float]] = {r: {} for r in self.robots}  # robot -> seq -> t sent
-        self._telemetry_now: dict[int, tuple[int, int]] = {}  # robot -> (last_command_seq, status), this tick
-        self.input_gap = dict.fromkeys(self.robots, 0)  # ticks in a row whose applied input is unknown
-        self.gated = dict.fromkeys(self.robots, 0)  # measurements withheld from the estimator, total
-        self.reinitialised = dict.fromkeys(self.robots, 0)
 
     # -- helpers -----------------------------------------------------------------------------
-
-    def _event(self, t: float, kind: str, text: str, robot: int | None = None) -> None:
-        ev = {"t": t, "kind": kind, "robot": robot, "text": text}
-        self.events.append(ev)
-        if self.log is not None:
-            self.log.write("/event", t, ev)
 
     def _collect(self, t_ctrl: float, t: float) -> None:
         if not self.link_up:
@@ -186,7 +149,7 @@ class Mission:
             if isinstance(m, protocol.Telemetry):
                 if m.robot in self.records:
                     self.records[m.robot].telemetry_received += 1
-                    self._telemetry_now[m.robot] = (m.last_command_seq, m.status)
+                    self.gate.saw_telemetry(m.robot, m.last_command_seq, m.status)
                 self.odometry.on_telemetry(m, t_ctrl)
                 sent = self._sent_at.get(m.robot, {}).get(m.last_command_seq)
                 if sent is not None:  # sampled when that command arrived: its age is an upper bound
@@ -233,7 +196,7 @@ class Mission:
                         },
                     )
             elif isinstance(m, protocol.Error) and m.code != protocol.ErrorCode.OK:
-                self._event(
+                self.record.event(
                     t,
                     "nack",
                     f"gateway: {protocol.ErrorCode(m.code).name.lower()} for message "
@@ -263,134 +226,6 @@ class Mission:
             )
         return out
 
-    def _account(self, k: int, t: float, cmds: list[protocol.Message]) -> None:
-        ctl = self.controller
-        log = self.log
-        refs: dict[int, np.ndarray] = {}
-        poses: dict[int, np.ndarray] = {}
-        members: tuple[int, ...] = ()
-        for r in self.robots:
-            d = ctl.diagnostics[r]
-            diag, status = d.diagnosis, d.status
-            rec = self.records[r]
-            if diag.detected and rec.fault_detected_at_s is None:
-                rec.fault_detected_at_s = t
-                self._event(t, "detected", f"robot {r}: fault detected (P(fault) = {diag.p_fault:.3f})", r)
-            wheel = WHEELS.get(int(diag.isolated))
-            if wheel is not None and rec.isolated != wheel:
-                rec.isolated = wheel
-                self._event(t, "isolated", f"robot {r}: {wheel} motor, zeta = {diag.zeta:.3f}", r)
-            if wheel is not None and not rec.excluded:  # frozen at exclusion: the motors are off then
-                rec.zeta_hat = float(diag.zeta)
-            sev = _severity_name(diag.severity)
-            if sev != rec.severity and sev in ("healthy", "partial", "severe"):
-                self._event(t, "severity", f"robot {r}: {rec.severity} -> {sev}", r)
-                rec.severity = sev
-            rec.measurement_gaps = int(diag.gap_count)
-            if status is not None:
-                if status.excluded and not rec.excluded:
-                    rec.excluded = True
-                    rec.excluded_at_s = t
-                    self._event(t, "excluded", f"robot {r}: excluded from the team, motors off", r)
-                if not status.excluded:
-                    members = status.members
-                if status.reference is not None:
-                    refs[r] = np.array([status.reference.x, status.reference.y])
-            poses[r] = np.asarray(diag.pose[:2], dtype=float)
-            if log is not None:
-                log.write(
-                    "/estimate",
-                    t,
-                    {
-                        "robot": r,
-                        "k": k,
-                        "measured": bool(diag.measured),
-                        "p": [float(v) for v in diag.probabilities],
-                        "p_fault": float(diag.p_fault),
-                        "detected": bool(diag.detected),
-                        "isolated": wheel,
-                        "theta_hat": [float(v) for v in diag.theta_hat],
-                        "zeta": float(diag.zeta),
-                        "severity": sev,
-                        "pose": [float(v) for v in diag.pose],
-                        "eta_in": list(d.eta_in),
-                        "excluded": bool(status.excluded) if status else False,
-                        "members": list(status.members) if status else [],
-                        "reference": [float(status.reference.x), float(status.reference.y)]
-                        if status and status.reference is not None
-                        else None,
-                        "wheel_reference": list(status.wheel_reference) if status else None,
-                        "zeta_team": float(status.zeta_team) if status else 0.0,
-                        "path_s": float(status.path_s) if status else 0.0,
-                    },
-                )
-        # formation error: max over member pairs of |(p_i - p_j) - (r_i - r_j)|
-        ids = [r for r in members if r in refs and r in poses]
-        err = 0.0
-        for a in range(len(ids)):
-            for b in range(a + 1, len(ids)):
-                i, j = ids[a], ids[b]
-                err = max(err, float(np.linalg.norm((poses[i] - poses[j]) - (refs[i] - refs[j]))))
-        self.formation_errors.append(err)
-        if log is not None:
-            for c in cmds:
-                assert isinstance(c, protocol.Command)
-                log.write(
-                    "/command",
-                    t,
-                    {
-                        "robot": c.robot,
-                        "seq": c.seq,
-                        "duty_right": c.duty_right,
-                        "duty_left": c.duty_left,
-                        "flags": c.flags,
-                    },
-                )
-            log.write("/team", t, {"k": k, "members": list(members), "formation_error": err})
-
-    def _input_known(self, robot: int) -> bool:
-        """Did the robot apply the commands the controller thinks it applied?
-
-        Yes only if this tick brought its TELEMETRY (the radio exchange worked), the robot
-        reports no failsafe, expiry or E-STOP, and it has applied one of our last few commands.
-        Otherwise its motion over the tick is unknown (MODEL.md §10: link awareness), and a pose
-        measurement must not be weighed against a prediction from commands it never got.
-        """
-        seen = self._telemetry_now.get(robot)
-        if seen is None:
-            return False
-        last_seq, status = seen
-        if status & _INPUT_UNKNOWN_STATUS:
-            return False
-        lag = (self.seq[robot] - last_seq) & 0xFFFF
-        return lag <= MAX_COMMAND_LAG
-
-    def _gate(self, meas: dict[int, Any]) -> dict[int, Any]:
-        """Withhold measurements whose input is unknown; restart a robot's filters after a long gap."""
-        est = self.controller.estimator
-        for r in self.robots:
-            if not self._input_known(r):
-                if meas.get(r) is not None:
-                    self.gated[r] += 1
-                meas[r] = None
-                self.input_gap[r] += 1
-                continue
-            m = meas.get(r)
-            if m is None:
-                continue
-            if self.input_gap[r] >= REINIT_AFTER_GAP_TICKS:
-                k = self.controller.index[r]
-                if int(est.isolated[k]) == 0 and est.initialised[k]:
-                    # the robot drifted from the prediction while its input was unknown: restart
-                    # its three filters at this measurement (probabilities kept), and the healthy
-                    # motor twin at its measured wheel speeds
-                    est.initialised[k] = False
-                    self.controller.twin.reset(k, (m.omega_r, m.omega_l))
-                    self.reinitialised[r] += 1
-            self.input_gap[r] = 0
-        self._telemetry_now.clear()
-        return meas
-
     def _reconnect(self, t: float) -> None:
         now = self.clock.now()
         if now < self._next_reconnect:
@@ -404,11 +239,11 @@ class Mission:
             self.session = GatewaySession(self.transport, self.clock, self.robots, self.cfg.radio_settings())
             self.session.handshake(timeout_s=self.cfg.gateway.handshake_timeout_s)
         except LinkError as exc:
-            self._event(t, "reconnect_failed", str(exc))
+            self.record.event(t, "reconnect_failed", str(exc))
             return
         self.link_up = True
         self.reconnects += 1
-        self._event(t, "reconnected", f"{self.opts.port}: link restored, gateway re-configured")
+        self.record.event(t, "reconnected", f"{self.opts.port}: link restored, gateway re-configured")
 
     def _progress(self, t: float) -> None:
         cb = self.opts.on_progress
@@ -439,8 +274,8 @@ class Mission:
             self._collect(t_ctrl, t)
         except LinkLostError as exc:
             self.link_up = False
-            self._event(t, "link_lost", str(exc))
-        meas = self._gate(self.odometry.take())
+            self.record.event(t, "link_lost", str(exc))
+        meas = self.gate.apply(self.odometry.take(), self.seq, self.controller)
         if self.log is not None:
             self.log.write(
                 "/measurement",
@@ -460,8 +295,8 @@ class Mission:
                 self.session.send(cmds)
             except LinkLostError as exc:
                 self.link_up = False
-                self._event(t, "link_lost", str(exc))
-        self._account(k, t, cmds)
+                self.record.event(t, "link_lost", str(exc))
+        self.record.tick(k, t, cmds)
         if self.log is not None:
             self.log.write("/tick", t, {"k": k, "link_up": self.link_up})
         self._progress(t)
@@ -485,6 +320,7 @@ class Mission:
             self.session.handshake(timeout_s=self.cfg.gateway.handshake_timeout_s)
             if opts.log_path is not None:
                 self.log = RunLogWriter(opts.log_path, self.cfg.log.flush_every_s, metadata=meta)
+                self.record.log = self.log
                 self.log.write(
                     "/config",
                     0.0,
@@ -518,7 +354,7 @@ class Mission:
         return time.perf_counter() - self._waited
 
     def _on_slow_tick(self, k: int, duration: float, missed: int) -> None:
-        self._event(
+        self.record.event(
             k * self.period,
             "slow_tick",
             f"tick {k} took {duration * 1e3:.1f} ms; {missed} deadline(s) passed without a tick",
@@ -536,54 +372,16 @@ class Mission:
             pass
 
     def _summary(self, stats: Any) -> dict[str, Any]:
-        fe = np.asarray(self.formation_errors[round(1.0 / self.period) :] or [0.0])
-        loop = (
-            stats.summary()
-            if stats is not None
-            else {"ticks": 0, "overruns": 0, "tick_compute_p50_ms": 0.0, "tick_compute_p99_ms": 0.0}
-        )
-        ages = np.asarray(self.telemetry_ages or [0.0])
-        return {
-            "scenario": self.opts.scenario,
-            "completed": bool(self.completed and any(not r.excluded for r in self.records.values())),
-            "robots": [
-                {
-                    "id": r.id,
-                    "fault_detected_at_s": r.fault_detected_at_s,
-                    "isolated": r.isolated,
-                    "zeta_hat": r.zeta_hat,
-                    "severity": r.severity,
-                    "excluded": r.excluded,
-                    "excluded_at_s": r.excluded_at_s,
-                    "telemetry_received": r.telemetry_received,
-                    "measurement_gaps": r.measurement_gaps,
-                }
-                for r in self.records.values()
-            ],
-            "team": {
-                "formation_error_rms_m": float(math.sqrt(float(np.mean(fe**2)))),
-                "formation_error_max_m": float(np.max(fe)),
+        link = {
+            "serial_errors": int(self.session.decoder.errors),
+            "gateway_resets": self.session.gateway_resets,
+            "reconnects": self.reconnects,
+            "per_robot": {
+                str(r): {"sent": s.sent, "acked": s.acked, "lost": s.lost, "retries": s.retries}
+                for r, s in sorted(self.link_stats.items())
             },
-            "loop": {
-                "ticks": int(loop["ticks"]),
-                "overruns": int(loop["overruns"]),
-                "tick_compute_p50_ms": float(loop["tick_compute_p50_ms"]),
-                "tick_compute_p99_ms": float(loop["tick_compute_p99_ms"]),
-                "telemetry_age_p99_ms": float(np.percentile(ages, 99) * 1e3),
-                "clock": self.mode,
-                "skipped_slots": int(loop.get("skipped_slots", 0)),
-            },
-            "link": {
-                "serial_errors": int(self.session.decoder.errors),
-                "gateway_resets": self.session.gateway_resets,
-                "reconnects": self.reconnects,
-                "per_robot": {
-                    str(r): {"sent": s.sent, "acked": s.acked, "lost": s.lost, "retries": s.retries}
-                    for r, s in sorted(self.link_stats.items())
-                },
-            },
-            "events": len(self.events),
         }
+        return self.record.summary(self.opts.scenario, self.completed, self.mode, stats, link)
 
 
 def _plain(obj: Any) -> Any:
@@ -602,8 +400,3 @@ def _plain(obj: Any) -> Any:
 def run_mission(opts: MissionOptions) -> MissionResult:
     """Build and run a mission; see :class:`Mission`."""
     return Mission(opts).run()
-
-
-def default_log_dir(out: Path) -> Path:
-    out.mkdir(parents=True, exist_ok=True)
-    return out

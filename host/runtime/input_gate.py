@@ -1,0 +1,87 @@
+"""Which measurements may the estimator weigh: the robot's input must be known.
+
+MODEL.md §10 and issue 4's link awareness: a robot whose radio exchange failed did not get
+this tick's COMMAND (it kept applying an older one, or stopped by its failsafe), so its
+pose over the tick does not follow from the commands the controller integrated.  Weighing
+that pose against the prediction would look exactly like a loss of effectiveness.  The gate
+withholds such measurements (the estimator then predicts through the gap and records it),
+and after a long gap restarts the robot's filters at the next good measurement.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import protocol
+from host.team.controller import TeamController
+
+#: TELEMETRY status bits meaning the robot is not applying our commands
+INPUT_UNKNOWN_STATUS = int(
+    protocol.TelemetryStatus.FAILSAFE
+    | protocol.TelemetryStatus.COMMAND_EXPIRED
+    | protocol.TelemetryStatus.ESTOP_LATCHED
+)
+#: the robot's last applied COMMAND may trail ours by this many (radio and ACK-payload latency)
+MAX_COMMAND_LAG = 3
+#: after this many ticks with unknown input, a robot's filters restart at the next measurement
+REINIT_AFTER_GAP_TICKS = 5
+
+
+class InputGate:
+    """Per robot: was the input known this tick?  Counts what it withheld and restarted."""
+
+    def __init__(self, robots: list[int]) -> None:
+        self.robots = robots
+        self._telemetry_now: dict[int, tuple[int, int]] = {}  # robot -> (last_command_seq, status)
+        self.input_gap = dict.fromkeys(robots, 0)  # ticks in a row whose applied input is unknown
+        self.gated = dict.fromkeys(robots, 0)  # measurements withheld from the estimator, total
+        self.reinitialised = dict.fromkeys(robots, 0)  # filter restarts after a gap, total
+
+    def saw_telemetry(self, robot: int, last_command_seq: int, status: int) -> None:
+        """A TELEMETRY of ``robot`` arrived this tick."""
+        self._telemetry_now[robot] = (last_command_seq, status)
+
+    def input_known(self, robot: int, our_seq: int) -> bool:
+        """Did the robot apply the commands the controller thinks it applied?
+
+        Yes only if this tick brought its TELEMETRY (the radio exchange worked), the robot
+        reports no failsafe, expiry or E-STOP, and it has applied one of our last few commands.
+        Otherwise its motion over the tick is unknown (MODEL.md §10: link awareness), and a pose
+        measurement must not be weighed against a prediction from commands it never got.
+        """
+        seen = self._telemetry_now.get(robot)
+        if seen is None:
+            return False
+        last_seq, status = seen
+        if status & INPUT_UNKNOWN_STATUS:
+            return False
+        lag = (our_seq - last_seq) & 0xFFFF
+        return lag <= MAX_COMMAND_LAG
+
+    def apply(
+        self, meas: dict[int, Any], our_seq: dict[int, int], controller: TeamController
+    ) -> dict[int, Any]:
+        """Withhold measurements whose input is unknown; restart a robot's filters after a long gap."""
+        est = controller.estimator
+        for r in self.robots:
+            if not self.input_known(r, our_seq[r]):
+                if meas.get(r) is not None:
+                    self.gated[r] += 1
+                meas[r] = None
+                self.input_gap[r] += 1
+                continue
+            m = meas.get(r)
+            if m is None:
+                continue
+            if self.input_gap[r] >= REINIT_AFTER_GAP_TICKS:
+                k = controller.index[r]
+                if int(est.isolated[k]) == 0 and est.initialised[k]:
+                    # the robot drifted from the prediction while its input was unknown: restart
+                    # its three filters at this measurement (probabilities kept), and the healthy
+                    # motor twin at its measured wheel speeds
+                    est.initialised[k] = False
+                    controller.twin.reset(k, (m.omega_r, m.omega_l))
+                    self.reinitialised[r] += 1
+            self.input_gap[r] = 0
+        self._telemetry_now.clear()
+        return meas
