@@ -85,18 +85,60 @@ class SimRobot:
         self, t0_us: int, t1_us: int, arrival_us: int | None = None, body: bytes | None = None
     ) -> None:
         """Move the robot from t0_us to t1_us; ``body`` reaches its firmware at arrival_us."""
+        common = body is not None and arrival_us is not None and t0_us < arrival_us < t1_us
+        if common and not self._has_faults:
+            # the common tick: one arrival inside it, no fault; what _run does, unrolled
+            fw = self.firmware
+            dl = fw.update_and_next(t0_us)
+            if dl is None or dl >= arrival_us:
+                if fw.driving:
+                    duty_r, duty_l = fw.duty_right / 255, fw.duty_left / 255
+                else:
+                    duty_r = duty_l = 0.0
+                start = self._values
+                seg_dt = (arrival_us - t0_us) * 1e-6
+                values = integrate(start, duty_r, duty_l, 1.0, 1.0, self.params, seg_dt)
+                fw.update_and_next(arrival_us)
+                fw.receive(body, arrival_us)
+                self._sample(arrival_us, start, values, seg_dt)
+                dl = fw.update_and_next(arrival_us)
+                if dl is None or dl >= t1_us:
+                    if fw.driving:
+                        duty_r, duty_l = fw.duty_right / 255, fw.duty_left / 255
+                    else:
+                        duty_r = duty_l = 0.0
+                    seg_dt = (t1_us - arrival_us) * 1e-6
+                    values = integrate(values, duty_r, duty_l, 1.0, 1.0, self.params, seg_dt)
+                else:  # a deadline inside the rest of the tick
+                    values = self._run(arrival_us, t1_us, values, start, seg_dt, False, None, None)
+                self._values = values
+                self._state = None
+                return
+        pending = body is not None and arrival_us is not None and t0_us <= arrival_us <= t1_us
+        self._values = self._run(t0_us, t1_us, self._values, self._values, 0.0, pending, arrival_us, body)
+        self._state = None
+
+    def _run(
+        self,
+        t: int,
+        t1_us: int,
+        values: StateTuple,
+        seg_start: StateTuple,
+        seg_dt: float,
+        pending: bool,
+        arrival_us: int | None,
+        body: bytes | None,
+    ) -> StateTuple:
+        """The general stepping loop of :meth:`advance` from t (µs) to t1_us; returns the state at t1_us.
+
+        seg_start and seg_dt describe the last integration segment (for the IMU's mean
+        acceleration); ``pending``: ``body`` is still to arrive at arrival_us.
+        """
         cuts: list[int] = []
         if self._has_faults:
-            cuts = [
-                math.ceil(b * 1e6) for b in self.faults.breakpoints(self.address, t0_us * 1e-6, t1_us * 1e-6)
-            ]
-        t = t0_us
+            cuts = [math.ceil(b * 1e6) for b in self.faults.breakpoints(self.address, t * 1e-6, t1_us * 1e-6)]
         fw = self.firmware
         params = self.params
-        values = self._values
-        seg_start = values
-        seg_dt = 0.0
-        pending = body is not None and arrival_us is not None and t0_us <= arrival_us <= t1_us
         faulty = self._has_faults
         while True:
             if t >= t1_us and not pending:
@@ -129,8 +171,7 @@ class SimRobot:
             seg_dt = (t_next - t) * 1e-6
             values = integrate(values, duty_r, duty_l, theta_r, theta_l, params, seg_dt)
             t = t_next
-        self._values = values
-        self._state = None
+        return values
 
     def _sample(self, t_us: int, before: StateTuple, now: StateTuple, dt: float) -> None:
         """Sample the sensors now and load the sample as the next ACK payload.
