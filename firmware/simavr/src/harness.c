@@ -65,6 +65,7 @@
 #include "sim_io.h"
 #include "mpu6050.h"
 #include "nrf24.h"
+#include "timer_hold.h"
 
 #define F_CPU 16000000u
 #define MAX_ROBOTS 12
@@ -98,6 +99,7 @@ typedef struct mcu {
 	encoder enc[2];     /* left, right */
 	logbuf log;         /* events of this MCU's chunk (robot threads) */
 	avr_irq_t *enc_pin[4];  /* PD2 A left, PD4 B left, PD3 A right, PD7 B right */
+	timer_hold hold[2];     /* Timer1, Timer2 (see timer_hold.h) */
 } mcu;
 
 typedef struct script_ev {
@@ -502,6 +504,8 @@ static void load_mcu(mcu *m, const char *elf, const char *name, int robot)
 	m->name = name;
 	m->robot = robot;
 	nrf24_attach(&m->radio, &H.ether, m->avr);
+	if (timer_hold_attach(&m->hold[0], m->avr, '1') != 0 || timer_hold_attach(&m->hold[1], m->avr, '2') != 0)
+		die("%s: no Timer1/Timer2", name);
 	if (robot >= 0) {
 		uint8_t id = (uint8_t)H.ids[robot];
 		avr_eeprom_desc_t d = {.ee = &id, .offset = 0, .size = 1};
@@ -815,6 +819,8 @@ static int run_mcu(mcu *m, uint64_t target)
 				m->seen_pc0 = 1;
 				logf_(avr->cycle, "reset %s %u", m->name, avr->data[0x54]);
 				nrf24_mcu_reset(&m->radio);
+				timer_hold_reset(&m->hold[0]);
+				timer_hold_reset(&m->hold[1]);
 				if (m->robot >= 0) {
 					for (int w = 0; w < 2; w++)
 						enc_set_rate(m, w, m->enc[w].rate);
