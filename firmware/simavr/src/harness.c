@@ -801,13 +801,31 @@ static void physics_exchange(uint64_t t)
 
 /* ---- main loop ------------------------------------------------------------------------------- */
 
+/* The chunk's end as a cycle timer: simavr's core then runs instructions back to back inside one
+ * avr_run until the next timer (run_cycle_limit, 1 by default, lets it), and stops on the same
+ * instruction boundary as one avr_run per instruction would: a timer registered by an
+ * instruction (every SPI byte) re-clamps the run, a pending interrupt ends it.  Nothing happens
+ * at this timer; it only bounds the run. */
+static avr_cycle_count_t chunk_end(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)avr; (void)when; (void)param;
+	return 0;
+}
+
+#define RUN_CYCLE_LIMIT (1u << 30)
+
 static int run_mcu(mcu *m, uint64_t target)
 {
 	avr_t *avr = m->avr;
-	if (m->crashed)
+	if (m->crashed || avr->cycle >= target)
 		return 0;
+	avr->run_cycle_limit = RUN_CYCLE_LIMIT;  /* (avr_reset sets it back to 1) */
+	avr_cycle_timer_register(avr, target - avr->cycle, chunk_end, NULL);
 	while (avr->cycle < target) {
-		const int st = avr_run(avr);
+		avr->run(avr);  /* (not cached: simavr's watchdog swaps it for one call to reset the MCU) */
+		if (__builtin_expect(avr->pc != 0 && !m->seen_pc0 && avr->state < cpu_Done, 1))
+			continue;
+		const int st = avr->state;
 		if (st == cpu_Done || st == cpu_Crashed) {
 			m->crashed = 1;
 			logf_(avr->cycle, "crash %s %d", m->name, st);
@@ -828,6 +846,9 @@ static int run_mcu(mcu *m, uint64_t target)
 					H.pacer_armed = 0;
 					arm_pacer();
 				}
+				avr->run_cycle_limit = RUN_CYCLE_LIMIT;
+				if (avr->cycle < target && !avr_cycle_timer_status(avr, chunk_end, NULL))
+					avr_cycle_timer_register(avr, target - avr->cycle, chunk_end, NULL);
 			}
 		} else {
 			m->seen_pc0 = 0;
