@@ -19,6 +19,7 @@ import sys
 from collections.abc import Iterable
 from pathlib import Path
 
+from protocol.generated import write_or_check
 from protocol.schema import INT_TYPES, Definition, FieldDef, MessageDef, load_definition
 
 HEADER_PATH = Path(__file__).parent / "cpp" / "daftc_protocol.h"
@@ -839,17 +840,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="exit 1 if the header is stale, write nothing")
     parser.add_argument("--output", type=Path, default=HEADER_PATH, help="header path (default: %(default)s)")
     args = parser.parse_args(argv)
-    text = render(load_definition())
-    path: Path = args.output
-    if args.check:
-        current = path.read_text(encoding="utf-8") if path.exists() else None
-        if current != text:
-            sys.stderr.write(f"{path} is stale: run `python -m protocol.gen_cpp`\n")
-            return 1
-        return 0
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
-    return 0
+    return write_or_check({args.output: render(load_definition())}, args.check, "python -m protocol.gen_cpp")
 
 
 if __name__ == "__main__":

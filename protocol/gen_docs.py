@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from protocol.gen_python import class_name
+from protocol.generated import write_or_check
 from protocol.schema import Definition, FieldDef, load_definition
 
 README = Path(__file__).with_name("README.md")
@@ -94,15 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Rewrite the generated tables in protocol/README.md.")
     parser.add_argument("--check", action="store_true", help="exit 1 if the committed tables are stale")
     args = parser.parse_args(argv)
-    current = README.read_text(encoding="utf-8")
-    text = render(load_definition(), current)
-    if args.check:
-        if text != current:
-            print(f"{README} is stale: run python -m protocol.gen_docs", file=sys.stderr)
-            return 1
-        return 0
-    README.write_text(text, encoding="utf-8")
-    return 0
+    text = render(load_definition(), README.read_text(encoding="utf-8"))
+    return write_or_check({README: text}, args.check, "python -m protocol.generate")
 
 
 if __name__ == "__main__":

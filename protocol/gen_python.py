@@ -11,6 +11,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+from protocol.generated import write_or_check
 from protocol.schema import INT_TYPES, Definition, FieldDef, MessageDef, load_definition
 
 OUTPUT = Path(__file__).with_name("messages.py")
@@ -241,14 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Generate protocol/messages.py from definition.yaml.")
     parser.add_argument("--check", action="store_true", help="exit 1 if the committed file is stale")
     args = parser.parse_args(argv)
-    text = render(load_definition())
-    if args.check:
-        if not OUTPUT.exists() or OUTPUT.read_text(encoding="utf-8") != text:
-            print(f"{OUTPUT} is stale: run python -m protocol.gen_python", file=sys.stderr)
-            return 1
-        return 0
-    OUTPUT.write_text(text, encoding="utf-8")
-    return 0
+    return write_or_check({OUTPUT: render(load_definition())}, args.check, "python -m protocol.generate")
 
 
 if __name__ == "__main__":

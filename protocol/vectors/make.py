@@ -24,6 +24,7 @@ from typing import Any
 
 from protocol.codec import encode_frame, encode_radio
 from protocol.framing import build_frame, cobs_encode, crc16
+from protocol.generated import write_or_check
 from protocol.messages import MESSAGE_CLASSES, PROTOCOL_VERSION, SCHEMA_HASH, Message
 from protocol.schema import FieldDef, MessageDef, load_definition
 
@@ -179,14 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="exit 1 if the committed vectors are stale")
     args = parser.parse_args(argv)
     files = {VALID: _dump(valid_vectors()), INVALID: _dump(invalid_vectors())}
-    stale = [p for p, text in files.items() if not p.exists() or p.read_text(encoding="utf-8") != text]
-    if args.check:
-        for p in stale:
-            print(f"{p} is stale: run python -m protocol.vectors.make", file=sys.stderr)
-        return 1 if stale else 0
-    for p, text in files.items():
-        p.write_text(text, encoding="utf-8")
-    return 0
+    return write_or_check(files, args.check, "python -m protocol.vectors.make")
 
 
 if __name__ == "__main__":
