@@ -14,9 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
-import select
-import subprocess
 import sys
 from pathlib import Path
 
@@ -28,23 +25,7 @@ from host.config import parse_lab_config  # noqa: E402
 from host.runtime.clock import WallClock  # noqa: E402
 from host.runtime.loop import FixedRateLoop  # noqa: E402
 from host.runtime.mission import Mission, MissionOptions  # noqa: E402
-
-
-def _start_sim(scenario: str) -> tuple[subprocess.Popen[str], str]:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "host.cli", "sim", "--scenario", scenario, "--realtime", "--quiet",
-         "--port", "socket://127.0.0.1:0"],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    assert proc.stdout is not None
-    if not select.select([proc.stdout], [], [], 30.0)[0]:
-        proc.kill()
-        raise SystemExit("daftc sim printed no endpoint within 30 s")
-    line = proc.stdout.readline()
-    match = re.search(r"socket://[\w.\-\[\]:]+", line)
-    if not match:
-        proc.kill()
-        raise SystemExit(f"cannot find the socket URL in: {line!r}")
-    return proc, match.group(0)
+from sim_robot.spawn import SimProcess  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,14 +41,11 @@ def main(argv: list[str] | None = None) -> int:
     base_ticks = max(100, round(min(args.duration, 10.0) / cfg.loop.period_s))
     base = baseline.run(lambda k, t: True, max_ticks=base_ticks)
 
-    proc, url = _start_sim(args.scenario)
-    try:
+    with SimProcess(args.scenario, "socket://127.0.0.1:0", "--realtime") as sim:
+        url = sim.endpoint
         mission = Mission(MissionOptions(cfg, url, config_text=text, clock="wall", duration_s=args.duration))
         summary = mission.run().summary
-        stats = mission.stats_for_bench  # type: ignore[attr-defined]
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
+        stats = mission.stats_for_bench
     b = base.summary()
     loop = stats.summary()
     report = {

@@ -9,12 +9,7 @@ LINK_STATS, garbage counted.  Backends: ``sim://`` (in-process), and a separate
 
 from __future__ import annotations
 
-import re
-import select
-import subprocess
-import sys
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
@@ -22,31 +17,16 @@ import protocol
 from host.link import Transport, open_transport
 from host.link.session import GatewaySession
 from host.runtime.clock import SimClock
+from sim_robot.spawn import SimProcess
 
-ROOT = Path(__file__).resolve().parents[2]
 ROBOTS = [1, 2, 3, 4]
 
 
 def _sim_process(port: str) -> Iterator[tuple[Transport, SimClock, float]]:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "host.cli", "sim", "--scenario", "fault_free", "--quiet", "--port", port],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert proc.stdout is not None
-        assert select.select([proc.stdout], [], [], 30.0)[0], "daftc sim printed no endpoint"
-        line = proc.stdout.readline()
-        url = re.search(r"(/dev/pts/\d+|socket://[\w.:\[\]]+)", line)
-        assert url, line
-        t = open_transport(url.group(1))
+    with SimProcess("fault_free", port) as sim:
+        t = open_transport(sim.endpoint)
         yield t, SimClock(), 0.05
         t.close()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
 
 
 def _inprocess() -> Iterator[tuple[Transport, SimClock, float]]:

@@ -7,10 +7,6 @@ robot's COMMAND has arrived.
 
 from __future__ import annotations
 
-import re
-import select
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -24,10 +20,10 @@ from host.link.inprocess import InProcessTransport
 from host.link.transport import BACKENDS
 from host.replay import replay
 from host.runtime.mission import Mission, MissionOptions
+from sim_robot.spawn import SimProcess
 
 TEXT = DEMO_CONFIG.read_text()
 CFG = parse_lab_config(TEXT, str(DEMO_CONFIG))
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def _run(port: str, duration: float | None = None, log: Path | None = None, **kw: Any) -> Mission:
@@ -204,21 +200,9 @@ def test_garbage_on_the_line_is_counted() -> None:
 
 
 def test_the_mission_through_a_pty_against_a_separate_sim_process() -> None:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "host.cli", "sim", "--scenario", "partial_fault", "--quiet"],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert proc.stdout is not None
-        ready, _, _ = select.select([proc.stdout], [], [], 30.0)
-        assert ready, "daftc sim printed no endpoint"
-        line = proc.stdout.readline()
-        match = re.search(r"(/dev/pts/\d+)", line)
-        assert match, line
-        m = _run(match.group(1), duration=21.5, clock="lockstep")
+    with SimProcess("partial_fault", "pty") as sim:
+        assert sim.endpoint.startswith("/dev/pts/")
+        m = _run(sim.endpoint, duration=21.5, clock="lockstep")
         robots = _robots(m)
         assert m.mode == "lockstep" and m.stream_lockstep
         assert robots[2]["isolated"] == "right" and 20.0 < robots[2]["fault_detected_at_s"] <= 20.2
@@ -226,6 +210,3 @@ def test_the_mission_through_a_pty_against_a_separate_sim_process() -> None:
         assert all(robots[r]["fault_detected_at_s"] is None for r in (1, 3, 4))
         assert m.session.decoder.errors == 0 and m.session.ready is not None
         assert m.session.ready.capabilities & protocol.Capabilities.EMULATED
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
