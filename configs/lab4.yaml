@@ -21,6 +21,11 @@ loop:
   period_s: 0.01                # 100 Hz, as in the paper
   command_expiry_ms: 100        # a robot stops when it has no newer command for this long
   duration_s: 60.0              # mission length
+  realtime:                     # wall-clock runs only (daftc run); lockstep runs ignore it
+    priority: 50                # SCHED_FIFO priority 1..99 (0: normal); needs root, CAP_SYS_NICE or an rtprio limit
+    cpus: []                    # pin the loop to these CPUs, e.g. [2]; []: any
+    lock_memory: true           # mlockall, when locked memory is unlimited (root or memlock unlimited)
+    required: false             # false: warn and run on when a setting is refused; true: refuse to start
 
 odometry:
   ticks_per_rev: 1440           # encoder counts per wheel revolution

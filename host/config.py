@@ -8,7 +8,8 @@ configs/lab4.yaml)::
 
     robots:     [1, 2, 3, 4]          team addresses (0..31); MODEL.md's robot i is address i
     gateway:    port, baudrate, handshake_timeout_s, radio: {channel, data_rate, ...}
-    loop:       period_s, command_expiry_ms, duration_s
+    loop:       period_s, command_expiry_ms, duration_s,
+                realtime: {priority, cpus, lock_memory, required}   (host.runtime.realtime)
     odometry:   ticks_per_rev, use_pose, max_pose_age_s, gyro_weight
     log:        flush_every_s
     controller: the controller's nested configuration (host.team.config.TeamControllerConfig):
@@ -30,6 +31,7 @@ import protocol
 from host.errors import ConfigError
 from host.estimation.config_dict import ConfigBase, require
 from host.link.session import RadioSettings
+from host.runtime.realtime import RealtimeRequest
 from host.team.config import TeamControllerConfig
 
 DATA_RATES = {"1mbps": protocol.DataRate.RATE_1MBPS, "2mbps": protocol.DataRate.RATE_2MBPS,
@@ -90,6 +92,7 @@ class LoopConfig(ConfigBase):
     period_s: float = 0.01  # the control tick
     command_expiry_ms: int = 100  # how long a robot may keep applying one command
     duration_s: float = 60.0  # mission length in mission time
+    realtime: RealtimeRequest = field(default_factory=RealtimeRequest)  # wall-clock runs only
 
     def __post_init__(self) -> None:
         require(0.001 <= self.period_s <= 0.06, "loop.period_s", "must lie in [0.001, 0.06]")

@@ -46,6 +46,7 @@ from host.runtime.input_gate import InputGate
 from host.runtime.loop import FixedRateLoop
 from host.runtime.mission_record import MissionRecord
 from host.runtime.odometry import OdometryTracker
+from host.runtime.realtime import RealtimeState, apply_realtime
 from host.runtime.runlog import RunLogWriter
 from host.team.controller import TeamController
 
@@ -126,6 +127,7 @@ class Mission:
         self._tick_t = 0.0  # mission time of the tick in progress
         self._waited = 0.0  # wall seconds spent waiting for a lockstep stream gateway's tick
         self._sent_at: dict[int, dict[int, float]] = {r: {} for r in self.robots}  # robot -> seq -> t sent
+        self.realtime = RealtimeState()  # what loop.realtime got from the OS (wall clock only)
 
     # -- helpers -----------------------------------------------------------------------------
 
@@ -326,6 +328,12 @@ class Mission:
                     0.0,
                     {"yaml": opts.config_text, "duration_s": self.duration, "lab": _plain(self.cfg)},
                 )
+            if self.mode == "wall" and self.cfg.loop.realtime.wanted:
+                self.realtime = apply_realtime(self.cfg.loop.realtime)
+                for note in self.realtime.warnings:
+                    self.record.event(0.0, "realtime", note)
+                    if opts.on_warning is not None:
+                        opts.on_warning(note)
             gc.collect()
             gc.freeze()  # what exists now lives to the end: keep it out of the collector's tick-time scans
             loop = FixedRateLoop(
@@ -342,6 +350,7 @@ class Mission:
             raise
         finally:
             self._safe_stop(ESTOP_EXIT if error is None else ESTOP_ERROR)
+            self.realtime.restore()
             summary = self._summary(stats)
             if self.log is not None:
                 self.log.write("/summary", len(self.formation_errors) * self.period, summary)
@@ -381,7 +390,9 @@ class Mission:
                 for r, s in sorted(self.link_stats.items())
             },
         }
-        return self.record.summary(self.opts.scenario, self.completed, self.mode, stats, link)
+        summary = self.record.summary(self.opts.scenario, self.completed, self.mode, stats, link)
+        summary["loop"]["realtime"] = self.realtime.summary()
+        return summary
 
 
 def _plain(obj: Any) -> Any:

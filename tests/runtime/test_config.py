@@ -30,6 +30,8 @@ def test_the_shipped_lab_file_is_valid_and_matches_the_paper() -> None:
         ("robots: [1]\ncontroller:\n  estimator:\n    hypothesis:\n      detect_probability: 2\n", 5,
          "hypothesis.detect_probability", "[0.5, 1)"),
         ("robots: [1, 1]\n", 1, "robots", "distinct"),
+        ("robots: [1]\nloop:\n  realtime:\n    priority: 120\n", 4, "loop.realtime.priority", "0..99"),
+        ("robots: [1]\nloop:\n  realtime:\n    cpus: 0\n", 4, "loop.realtime.cpus", "expected a list"),
         ("robots: [1]\nspeed: 3\n", 2, "speed", "unknown key"),
         ("robots: [1\n", 2, "(file)", "not valid YAML"),
         ("- 1\n- 2\n", 1, "(file)", "mapping"),

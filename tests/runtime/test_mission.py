@@ -210,3 +210,19 @@ def test_the_mission_through_a_pty_against_a_separate_sim_process() -> None:
         assert all(robots[r]["fault_detected_at_s"] is None for r in (1, 3, 4))
         assert m.session.decoder.errors == 0 and m.session.ready is not None
         assert m.session.ready.capabilities & protocol.Capabilities.EMULATED
+
+
+def test_lockstep_runs_never_change_the_process_scheduling(monkeypatch: pytest.MonkeyPatch) -> None:
+    import host.runtime.mission as mission_module
+
+    def refuse(req: object) -> None:
+        raise AssertionError("apply_realtime called in a lockstep run")
+
+    monkeypatch.setattr(mission_module, "apply_realtime", refuse)
+    text = TEXT.replace("loop:\n", "loop:\n  realtime: {priority: 50, lock_memory: true}\n", 1)
+    cfg = parse_lab_config(text)
+    assert cfg.loop.realtime.priority == 50
+    m = Mission(MissionOptions(cfg, "sim://fault_free", config_text=text, duration_s=0.2))
+    summary = m.run().summary
+    assert summary["loop"]["ticks"] == 20
+    assert summary["loop"]["realtime"] == {"priority": 0, "cpus": [], "memory_locked": False, "warnings": []}
