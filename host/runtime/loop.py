@@ -3,9 +3,12 @@
 Tick k is due at ``start + k * period``.  The loop records, per tick, its start
 lateness (jitter) and its compute time.  A tick whose compute time exceeds the
 period is an *overrun*; when a tick ends after the next deadline has fully passed,
-the missed deadlines are counted as ``skipped_slots`` and reported through
-``on_slow_tick`` (the runtime logs it) — a slow tick is never silently skipped,
-and the grid is kept, so the loop never drifts.
+the missed deadlines are counted as ``skipped_slots``.  Every overrun or tick that
+skipped deadlines becomes a :class:`SlowTick`, kept in ``LoopStats.slow_ticks`` and
+reported through ``on_slow_tick`` (the runtime logs it) — a slow tick is never silently
+skipped, and the grid is kept, so the loop never drifts.  With a ``usage`` probe
+(:class:`host.runtime.thread_usage.ThreadUsageProbe`) each slow tick also says what the
+OS did to the thread meanwhile (CPU time, waiting for the CPU, page faults).
 """
 
 from __future__ import annotations
@@ -16,6 +19,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from host.runtime.clock import Clock
+from host.runtime.thread_usage import ThreadUsage
+
+MAX_SLOW_TICKS_KEPT = 1000
+
+
+@dataclass(frozen=True)
+class SlowTick:
+    k: int  # the tick's index
+    duration_s: float  # its compute time
+    missed: int  # deadlines that passed without a tick because of it
+    usage: ThreadUsage | None = None  # what the OS did to the thread during it, if probed
+
+    def describe(self) -> str:
+        text = f"tick {self.k} took {self.duration_s * 1e3:.1f} ms"
+        if self.usage is not None:
+            text += f" ({self.usage.describe()})"
+        return text + f"; {self.missed} deadline(s) passed without a tick"
 
 
 @dataclass
@@ -28,6 +48,7 @@ class LoopStats:
     skipped_slots: int = 0
     jitter: list[float] = field(default_factory=list)  # start - deadline, >= 0
     compute: list[float] = field(default_factory=list)  # tick function duration
+    slow_ticks: list[SlowTick] = field(default_factory=list)  # the first MAX_SLOW_TICKS_KEPT
 
     def percentiles_ms(self, values: list[float], qs: tuple[float, ...] = (50, 99)) -> list[float]:
         if not values:
@@ -58,8 +79,9 @@ class FixedRateLoop:
         self,
         clock: Clock,
         period: float,
-        on_slow_tick: Callable[[int, float, int], None] | None = None,
+        on_slow_tick: Callable[[SlowTick], None] | None = None,
         compute_timer: Callable[[], float] | None = None,
+        usage: Callable[[], ThreadUsage] | None = None,
     ) -> None:
         if not period > 0:
             raise ValueError("period must be > 0")
@@ -71,6 +93,8 @@ class FixedRateLoop:
         #: runtime passes time.perf_counter, so compute is real CPU-side time while the schedule
         #: stays simulated.
         self.compute_timer = compute_timer or clock.now
+        #: samples the thread's OS-level usage around every tick (a few us), for slow-tick reports
+        self.usage = usage
         self._stop = False
 
     def stop(self) -> None:
@@ -78,28 +102,34 @@ class FixedRateLoop:
         self._stop = True
 
     def run(self, tick: TickFn, max_ticks: int | None = None) -> LoopStats:
-        clock, period, stats = self.clock, self.period, self.stats
+        clock, period, stats, usage = self.clock, self.period, self.stats, self.usage
         start = clock.now()
         k = 0
         while not self._stop and (max_ticks is None or stats.ticks < max_ticks):
             deadline = start + k * period
             clock.sleep_until(deadline)
+            u0 = usage() if usage is not None else None
             t0 = clock.now()
             c0 = self.compute_timer()
             keep_going = tick(k, deadline)
             compute = self.compute_timer() - c0
             t1 = clock.now()
+            u1 = usage() if usage is not None else None
             stats.ticks += 1
             stats.jitter.append(max(0.0, t0 - deadline))
             stats.compute.append(compute)
-            if compute > period:
+            overrun = compute > period
+            if overrun:
                 stats.overruns += 1
             next_k = k + 1
-            late_slots = int((t1 - start) / period) - next_k  # whole deadlines already gone
-            if late_slots > 0:
-                stats.skipped_slots += late_slots
+            late_slots = max(0, int((t1 - start) / period) - next_k)  # whole deadlines already gone
+            if overrun or late_slots:
+                slow = SlowTick(k, compute, late_slots, None if u0 is None or u1 is None else u1 - u0)
+                if len(stats.slow_ticks) < MAX_SLOW_TICKS_KEPT:
+                    stats.slow_ticks.append(slow)
                 if self.on_slow_tick is not None:
-                    self.on_slow_tick(k, t1 - t0, late_slots)
+                    self.on_slow_tick(slow)
+                stats.skipped_slots += late_slots
                 next_k += late_slots
             k = next_k
             if not keep_going:

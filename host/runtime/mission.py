@@ -43,11 +43,12 @@ from host.link.errors import LinkError
 from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock, WallClock
 from host.runtime.input_gate import InputGate
-from host.runtime.loop import FixedRateLoop
+from host.runtime.loop import FixedRateLoop, SlowTick
 from host.runtime.mission_record import MissionRecord
 from host.runtime.odometry import OdometryTracker
 from host.runtime.realtime import RealtimeState, apply_realtime
 from host.runtime.runlog import RunLogWriter
+from host.runtime.thread_usage import ThreadUsageProbe
 from host.team.controller import TeamController
 
 ESTOP_OPERATOR, ESTOP_ERROR, ESTOP_EXIT = 0, 1, 2
@@ -334,6 +335,7 @@ class Mission:
                     self.record.event(0.0, "realtime", note)
                     if opts.on_warning is not None:
                         opts.on_warning(note)
+            probe = ThreadUsageProbe() if self.mode == "wall" else None  # lockstep: no OS to blame
             gc.collect()
             gc.freeze()  # what exists now lives to the end: keep it out of the collector's tick-time scans
             loop = FixedRateLoop(
@@ -341,8 +343,13 @@ class Mission:
                 self.period,
                 on_slow_tick=self._on_slow_tick,
                 compute_timer=self._compute_time if self.mode == "lockstep" else None,
+                usage=probe.now if probe is not None else None,
             )
-            stats = loop.run(self._tick)
+            try:
+                stats = loop.run(self._tick)
+            finally:
+                if probe is not None:
+                    probe.close()
             self.stats_for_bench = stats
             self.completed = True
         except BaseException as exc:
@@ -362,12 +369,8 @@ class Mission:
         """The host's own time in lockstep: wall time minus waiting for the gateway's tick."""
         return time.perf_counter() - self._waited
 
-    def _on_slow_tick(self, k: int, duration: float, missed: int) -> None:
-        self.record.event(
-            k * self.period,
-            "slow_tick",
-            f"tick {k} took {duration * 1e3:.1f} ms; {missed} deadline(s) passed without a tick",
-        )
+    def _on_slow_tick(self, slow: SlowTick) -> None:
+        self.record.event(slow.k * self.period, "slow_tick", slow.describe())
 
     def _safe_stop(self, reason: int) -> None:
         if not self.link_up or self.transport.closed:
@@ -392,7 +395,16 @@ class Mission:
         }
         summary = self.record.summary(self.opts.scenario, self.completed, self.mode, stats, link)
         summary["loop"]["realtime"] = self.realtime.summary()
+        slow = stats.slow_ticks[:20] if stats is not None else []
+        summary["loop"]["slow_ticks"] = [_slow_tick_record(t) for t in slow]
         return summary
+
+
+def _slow_tick_record(slow: SlowTick) -> dict[str, Any]:
+    out: dict[str, Any] = {"k": slow.k, "ms": slow.duration_s * 1e3, "missed": slow.missed}
+    if slow.usage is not None:
+        out.update(slow.usage.as_dict())
+    return out
 
 
 def _plain(obj: Any) -> Any:
