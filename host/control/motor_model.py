@@ -20,6 +20,7 @@ from host.control.config import MotorModelConfig
 from host.control.dynamics import WheelDynamics
 
 DUTY_STEPS = 255  # COMMAND.duty_* is an integer in −255..255
+_PLUS_MINUS = np.array([1.0, -1.0])  # (2,) forms (a + b, a − b) as a + b·(1, −1)
 
 
 def duty_for_torque(tau: float, omega: float, motor: MotorModelConfig, theta: float = 1.0,
@@ -59,6 +60,9 @@ class HealthyMotorTwin:
         self.omega = np.zeros((n_robots, 2))  # (B, 2) twin speeds
         self.tau_sum = (dyn.m11 + dyn.m12) / motor.damping  # s
         self.tau_diff = (dyn.m11 - dyn.m12) / motor.damping
+        self._damping = motor.damping
+        self._factors_dt = math.nan  # the dt of the cached factors (NaN: none yet)
+        self._end_factor = self._mean_factor = np.ones(2)  # (2,) sum, difference mode; see _factors
 
     def reset(self, robot: int, omega: tuple[float, float] = (0.0, 0.0)) -> None:
         self.omega[robot] = omega
@@ -89,28 +93,45 @@ class HealthyMotorTwin:
         """
         m = self.motor
         gain = m.drive_gain if supply is None else (m.k_t / m.r_a) * supply[:, None]
-        drive = gain * np.clip(duty, -1.0, 1.0)
+        drive = gain * duty.clip(-1.0, 1.0)
+        abs_drive = np.abs(drive)
         moving = np.abs(w0) > 1e-9
-        sgn = np.where(moving, np.sign(w0), np.sign(drive) * (np.abs(drive) > m.tau_coulomb))
-        force = np.where(moving | (np.abs(drive) > m.tau_coulomb), drive - m.tau_coulomb * sgn, 0.0)
-        mean, end = self._modes(w0, force / m.damping, dt)
-        d_mean, d_end = self._modes(wd0, drive / m.damping, dt)
+        breaks_away = abs_drive > m.tau_coulomb  # the drive beats static friction
+        sgn = np.where(moving, np.sign(w0), np.sign(drive) * breaks_away)
+        force = np.where(moving | breaks_away, drive - m.tau_coulomb * sgn, 0.0)
+        mean, end = self._modes(w0, force / self._damping, dt)
+        d_mean, d_end = self._modes(wd0, drive / self._damping, dt)
         wmax = m.omega_max
-        end = np.clip(end, -wmax, wmax)
-        mean = np.clip(mean, -wmax, wmax)
+        end = end.clip(-wmax, wmax)
+        mean = mean.clip(-wmax, wmax)
         # a wheel whose speed would cross zero while the drive cannot beat static friction stops
-        stuck = (np.abs(drive) <= m.tau_coulomb) & (end * w0 < 0.0)
+        stuck = (abs_drive <= m.tau_coulomb) & (end * w0 < 0.0)
         end = np.where(stuck, 0.0, end)
         return mean, end, d_mean, d_end
 
+    def _factors(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(e^{−dt/τ}, τ/dt (1 − e^{−dt/τ})) of the (sum, difference) modes, each (2,); cached per dt."""
+        if dt != self._factors_dt:
+            es, ed = math.exp(-dt / self.tau_sum), math.exp(-dt / self.tau_diff)
+            self._end_factor = np.array([es, ed])
+            self._mean_factor = np.array([self.tau_sum / dt * (1.0 - es), self.tau_diff / dt * (1.0 - ed)])
+            self._factors_dt = dt
+        return self._end_factor, self._mean_factor
+
     def _modes(self, w0: np.ndarray, w_inf: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Exact solution over dt of the sum and difference modes from w0 towards w_inf, (B, 2) each."""
-        s0, d0 = w0[:, 0] + w0[:, 1], w0[:, 0] - w0[:, 1]
-        s_inf, d_inf = w_inf[:, 0] + w_inf[:, 1], w_inf[:, 0] - w_inf[:, 1]
-        es, ed = math.exp(-dt / self.tau_sum), math.exp(-dt / self.tau_diff)
-        fs, fd = self.tau_sum / dt * (1.0 - es), self.tau_diff / dt * (1.0 - ed)
-        s_end, d_end = s_inf + (s0 - s_inf) * es, d_inf + (d0 - d_inf) * ed
-        s_mean, d_mean = s_inf + (s0 - s_inf) * fs, d_inf + (d0 - d_inf) * fd
-        end = np.stack([0.5 * (s_end + d_end), 0.5 * (s_end - d_end)], axis=1)
-        mean = np.stack([0.5 * (s_mean + d_mean), 0.5 * (s_mean - d_mean)], axis=1)
+        """Exact solution over dt of the sum and difference modes from w0 towards w_inf, (B, 2) each.
+
+        Column 0 of a mode array is the sum mode (ω_R + ω_L), column 1 the difference mode
+        (ω_R − ω_L): a + b·(1, −1) forms both with one operation, and a·(1, −1) is exact, so these
+        are the same floats as computing each mode on its own.
+        """
+        e_end, e_mean = self._factors(dt)
+        pm = _PLUS_MINUS
+        m0 = w0[:, :1] + w0[:, 1:] * pm  # (B, 2) sum and difference modes at the start
+        m_inf = w_inf[:, :1] + w_inf[:, 1:] * pm  # ... and where they tend to
+        gap = m0 - m_inf
+        m_end = m_inf + gap * e_end
+        m_mean = m_inf + gap * e_mean
+        end = 0.5 * (m_end[:, :1] + m_end[:, 1:] * pm)  # back to (right, left) = ((s + d)/2, (s − d)/2)
+        mean = 0.5 * (m_mean[:, :1] + m_mean[:, 1:] * pm)
         return mean, end

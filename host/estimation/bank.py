@@ -192,9 +192,13 @@ class BatchedBank:
         self.R = measurement_noise(cfg)
         self._p0 = initial_covariance(cfg)
         self._q_cache: tuple[float, np.ndarray] = (cfg.nominal_dt, process_noise(cfg, cfg.nominal_dt))
+        self._r_diag = tuple(float(v) for v in np.diag(self.R))  # R's diagonal as Python floats, (M,)
         # masks selecting which filter scales which wheel: shape (3,)
         self._on_r = np.array([0.0, 1.0, 0.0])
         self._on_l = np.array([0.0, 0.0, 1.0])
+        self._sign = self._on_r - self._on_l  # (3,) +1 right filter, −1 left filter, 0 fault-free
+        self._turn_cache: tuple[float, np.ndarray] = (math.nan, self._sign)  # (dt, sign·dt·r/(2L))
+        self._f_cache: dict[int, np.ndarray] = {}  # k -> F buffer (k, 3, 4, 4); see _jacobian_buffer
 
     def _q(self, dt: float) -> np.ndarray:
         if dt != self._q_cache[0]:
@@ -206,10 +210,28 @@ class BatchedBank:
         self.X[robot, :, 3] = 1.0
         self.P[robot] = self._p0
 
+    def _turn(self, dt: float) -> np.ndarray:
+        """sign·dt·r/(2L) per filter, shape (3,): ∂φ⁺/∂θ per unit drive; cached per dt."""
+        if dt != self._turn_cache[0]:
+            self._turn_cache = (dt, self._sign * dt * self.r / (2.0 * self.L))
+        return self._turn_cache[1]
+
+    def _jacobian_buffer(self, k: int) -> np.ndarray:
+        """F for k robots, shape (k, 3, 4, 4), reused every tick: the unit diagonal and the zeros are
+        set once; predict() overwrites the five state-dependent entries (0,2), (1,2), (0,3), (1,3),
+        (2,3) of every filter on every call."""
+        F = self._f_cache.get(k)
+        if F is None:
+            F = np.zeros((k, pm.N_FILTERS, 4, 4))
+            F[..., 0, 0] = F[..., 1, 1] = F[..., 2, 2] = F[..., 3, 3] = 1.0
+            self._f_cache[k] = F
+        return F
+
     def _effective(self, theta: np.ndarray, u: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """u_e per filter: theta (k, 3), u and its drive part d (k, 2) -> (k, 3), (k, 3)."""
-        ur = u[:, 0:1] + self._on_r * (theta - 1.0) * d[:, 0:1]
-        ul = u[:, 1:2] + self._on_l * (theta - 1.0) * d[:, 1:2]
+        loss = theta - 1.0
+        ur = u[:, 0:1] + self._on_r * loss * d[:, 0:1]
+        ul = u[:, 1:2] + self._on_l * loss * d[:, 1:2]
         return ur, ul
 
     def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray, d_mean: np.ndarray | None = None
@@ -227,18 +249,18 @@ class BatchedBank:
         v = 0.5 * self.r * (ur + ul)
         w = self.r / (2.0 * self.L) * (ur - ul)
         c, s = np.cos(phi), np.sin(phi)
-        F = np.zeros(P.shape)
-        F[..., 0, 0] = F[..., 1, 1] = F[..., 2, 2] = F[..., 3, 3] = 1.0
-        F[..., 0, 2] = -dt * v * s
-        F[..., 1, 2] = dt * v * c
+        step = dt * v  # (k, 3) distance driven
+        dx, dy = step * c, step * s
+        F = self._jacobian_buffer(len(rows))
+        F[..., 0, 2] = -dy  # −dt v sin φ ((−a)·b = −(a·b) exactly)
+        F[..., 1, 2] = dx
         um = d[:, 0:1] * self._on_r + d[:, 1:2] * self._on_l  # (k, 3): drive part of the filter's wheel
-        sign = self._on_r - self._on_l
         F[..., 0, 3] = dt * 0.5 * self.r * c * um
         F[..., 1, 3] = dt * 0.5 * self.r * s * um
-        F[..., 2, 3] = sign * dt * self.r / (2.0 * self.L) * um
+        F[..., 2, 3] = self._turn(dt) * um
         Xn = X.copy()
-        Xn[:, :, 0] = X[:, :, 0] + dt * v * c
-        Xn[:, :, 1] = X[:, :, 1] + dt * v * s
+        Xn[:, :, 0] = X[:, :, 0] + dx
+        Xn[:, :, 1] = X[:, :, 1] + dy
         Xn[:, :, 2] = phi + dt * w
         Xn[:, 0, 3] = 1.0
         Pn = F @ P @ np.swapaxes(F, -1, -2) + self._q(dt)
@@ -264,7 +286,7 @@ class BatchedBank:
         X = (self.X if full else self.X[rows]).copy()  # (k, 3, 4)
         P = (self.P if full else self.P[rows]).copy()  # (k, 3, 4, 4)
         yy = y if full else y[rows]  # (k, M)
-        r_diag = np.diag(self.R)
+        r_diag = self._r_diag
         loglik = np.zeros(X.shape[:2])  # (k, 3)
         for i in range(3):  # pose components: h = e_i
             S = P[..., i, i] + r_diag[i]  # (k, 3)
@@ -288,7 +310,7 @@ class BatchedBank:
                 P -= K[..., :, None] * (c[..., None] * P[..., 3, :])[..., None, :]
                 loglik -= 0.5 * (innov * innov / S + np.log(S) + _LOG_2PI)
         X[..., 2] = pm.wrap_angles(X[..., 2])
-        X[:, 1:, 3] = np.clip(X[:, 1:, 3], self.cfg.theta_min, self.cfg.theta_max)
+        X[:, 1:, 3] = X[:, 1:, 3].clip(self.cfg.theta_min, self.cfg.theta_max)
         P = 0.5 * (P + np.swapaxes(P, -1, -2))  # keep it exactly symmetric
         if full:
             self.X, self.P = X, P

@@ -95,6 +95,7 @@ class FaultEstimator:
         self.gap_count = np.zeros(n_robots, dtype=int)
         self.pose = np.zeros((n_robots, 3))
         self.pose_cov = np.zeros((n_robots, 3, 3))
+        self._all_rows = np.arange(n_robots)
         self._snapshot()
 
     def reset_robot(self, robot: int) -> None:
@@ -122,33 +123,34 @@ class FaultEstimator:
         if not dt > 0:
             raise EstimatorError(f"dt must be > 0, got {dt!r}")
         measured = measured & np.isfinite(y).all(axis=1)
-        self.measured = measured.copy()
+        self.measured = measured
         self.gap_count += ~measured
-        running = np.nonzero(self.initialised)[0]
+        was_initialised = self.initialised.copy()
+        running = np.nonzero(was_initialised)[0]
         self.bank.predict(u_mean, dt, running, d_mean)
-        first = np.nonzero(measured & ~self.initialised)[0]
+        first = np.nonzero(measured & ~was_initialised)[0]
         for i in first:
             self.bank.initialise(int(i), y[i, :3])
         self.initialised[first] = True
-        rows = np.nonzero(measured & self.initialised)[0]
-        rows = np.setdiff1d(rows, first, assume_unique=True)
+        rows = np.nonzero(measured & was_initialised)[0]  # measured, and not initialised just now
+        zeta = None
         if len(rows):
             loglik = self.bank.update(y, u_end, rows, d_end)
             self.sigma[rows] = update_probabilities(self.sigma[rows], loglik,
                                                     self.cfg.hypothesis.probability_floor)
-            self._decide(rows)
-        self._snapshot()
+            zeta = self._decide(rows)
+        self._snapshot(zeta)
 
-    def _snapshot(self) -> None:
-        """Freeze this tick's outputs for all robots (diagnosis() only slices them)."""
+    def _snapshot(self, zeta: np.ndarray | None = None) -> None:
+        """Freeze this tick's outputs for all robots (diagnosis() only slices them); zeta (B,) is
+        :meth:`_zeta` of the current state if the caller has it already."""
         states = self.bank.states()
         mean, cov = mix(states, self.bank.covariances(), self.sigma)
         self.pose = mean[:, :3]
         self.pose_cov = cov[:, :3, :3]
         self._sigma_out = self.sigma.copy()
         self._theta_out = states[:, 1:, 3].copy()  # (B, 2): right filter's θ_R, left filter's θ_L
-        all_rows = np.arange(self.n)
-        self._zeta_out = self._zeta(all_rows)
+        self._zeta_out = self._zeta() if zeta is None else zeta
         self._pose_list = self.pose.tolist()
         self._theta_list = self._theta_out.tolist()
         self._zeta_list = self._zeta_out.tolist()
@@ -157,33 +159,39 @@ class FaultEstimator:
         self._isolated_list = self.isolated.tolist()
         self._p_fault_list = (1.0 - self.sigma[:, 0]).tolist()
 
-    def _decide(self, rows: np.ndarray) -> None:
+    def _decide(self, rows: np.ndarray) -> np.ndarray:
+        """Advance the decisions of rows (int indices, shape (k,)); returns :meth:`_zeta` of all
+        robots after the new isolation, shape (B,)."""
+        # all robots (the usual tick): views instead of gathers, the same values
+        sel: slice | np.ndarray = slice(None) if len(rows) == self.n else rows
         h = self.cfg.hypothesis
-        s = self.sigma[rows]  # (k, 3)
+        s = self.sigma[sel]  # (k, 3)
         p_fault = 1.0 - s[:, 0]
         det = p_fault >= h.detect_probability
-        self.detect_run[rows] = np.where(det, self.detect_run[rows] + 1, 0)
-        detected = self.detect_run[rows] >= h.detect_samples
+        self.detect_run[sel] = np.where(det, self.detect_run[sel] + 1, 0)
+        detected = self.detect_run[sel] >= h.detect_samples
         cand = np.where(s[:, 1] >= s[:, 2], RIGHT_WHEEL, LEFT_WHEEL)
-        cand_ok = detected & (s[np.arange(len(rows)), cand] >= h.isolate_probability)
-        same = cand == self.iso_candidate[rows]
-        self.iso_run[rows] = np.where(cand_ok, np.where(same, self.iso_run[rows] + 1, 1), 0)
-        self.iso_candidate[rows] = np.where(cand_ok, cand, NO_FAULT)
-        newly = self.iso_run[rows] >= h.isolate_samples
-        isolated = np.where(newly, self.iso_candidate[rows], self.isolated[rows])
-        self.clear_run[rows] = np.where(detected, 0, self.clear_run[rows] + 1)
-        isolated = np.where(self.clear_run[rows] >= h.recover_samples, NO_FAULT, isolated)
-        self.isolated[rows] = isolated
-        zeta = self._zeta(rows)
+        cand_ok = detected & (s[np.arange(len(s)), cand] >= h.isolate_probability)
+        same = cand == self.iso_candidate[sel]
+        self.iso_run[sel] = np.where(cand_ok, np.where(same, self.iso_run[sel] + 1, 1), 0)
+        self.iso_candidate[sel] = np.where(cand_ok, cand, NO_FAULT)
+        newly = self.iso_run[sel] >= h.isolate_samples
+        isolated = np.where(newly, self.iso_candidate[sel], self.isolated[sel])
+        self.clear_run[sel] = np.where(detected, 0, self.clear_run[sel] + 1)
+        isolated = np.where(self.clear_run[sel] >= h.recover_samples, NO_FAULT, isolated)
+        self.isolated[sel] = isolated
+        zeta_all = self._zeta()
         sev = self.cfg.severity
-        severe = (isolated != NO_FAULT) & (zeta > sev.severe_threshold)
-        self.severe_run[rows] = np.where(severe, self.severe_run[rows] + 1, 0)
+        severe = (isolated != NO_FAULT) & (zeta_all[sel] > sev.severe_threshold)
+        self.severe_run[sel] = np.where(severe, self.severe_run[sel] + 1, 0)
+        return zeta_all
 
-    def _zeta(self, rows: np.ndarray) -> np.ndarray:
+    def _zeta(self) -> np.ndarray:
+        """ζ of every robot, shape (B,): 1 − θ̂ of its isolated filter, clipped to [0, 1]; 0 if none."""
         states = self.bank.states()
-        iso = self.isolated[rows]
-        theta = states[rows, np.maximum(iso, 1), 3]
-        return np.where(iso != NO_FAULT, np.clip(1.0 - theta, 0.0, 1.0), 0.0)
+        iso = self.isolated
+        theta = states[self._all_rows, np.maximum(iso, 1), 3]
+        return np.where(iso != NO_FAULT, (1.0 - theta).clip(0.0, 1.0), 0.0)
 
     def diagnosis(self, robot: int) -> Diagnosis:
         """Robot's outputs after the latest step (arrays are views of this tick's snapshot)."""
