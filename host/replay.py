@@ -11,6 +11,7 @@ a difference (a changed estimator, a different numpy, a corrupted log).
 
 from __future__ import annotations
 
+import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +34,7 @@ class ReplayResult:
     ticks: int = 0
     compared: int = 0  # individual values compared
     mismatches: list[str] = field(default_factory=list)
+    tick_seconds: dict[int, float] = field(default_factory=dict)  # tick k -> replayed controller time
 
     @property
     def exact(self) -> bool:
@@ -79,7 +81,9 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
     for k in sorted(measurements):
         raw = measurements[k]
         meas = {int(r): None if v is None else Measurement(*v) for r, v in raw.items()}
+        t0 = time.perf_counter()
         cmds = ctl.tick(meas, dt)
+        out.tick_seconds[k] = time.perf_counter() - t0
         out.ticks += 1
         for r, rec in estimates.get(k, {}).items():
             got = _decisions(ctl, r)

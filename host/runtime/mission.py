@@ -6,7 +6,8 @@ Per tick k (mission time t_k = k · period, controller time t_k + period):
    measurements (:mod:`host.runtime.odometry`);
 2. run every robot's agent (:class:`host.team.controller.TeamController`);
 3. send one COMMAND per robot (sequence number, enable flag, expiry) in one write;
-4. log everything to the run log (:mod:`host.runtime.runlog`).
+4. log everything to the run log (:mod:`host.runtime.runlog`), handed once per tick to the
+   child process that writes it (:mod:`host.runtime.runlog_process`).
 
 Clocks: ``lockstep`` runs on a :class:`SimClock`.  With the in-process emulator
 (``sim://``) the clock advances the emulator directly.  With a stream (a pty or
@@ -47,7 +48,8 @@ from host.runtime.loop import FixedRateLoop, SlowTick
 from host.runtime.mission_record import MissionRecord
 from host.runtime.odometry import OdometryTracker
 from host.runtime.realtime import RealtimeState, apply_realtime
-from host.runtime.runlog import RunLogWriter
+from host.runtime.runlog import RunLog
+from host.runtime.runlog_process import RunLogProcess
 from host.runtime.thread_usage import ThreadUsageProbe
 from host.team.controller import TeamController
 
@@ -119,7 +121,7 @@ class Mission:
         self.gate = InputGate(self.robots)
         self.gated = self.gate.gated
         self.link_stats: dict[int, protocol.LinkStats] = {}
-        self.log: RunLogWriter | None = None
+        self.log: RunLog | None = None
         self.link_up = True
         self.reconnects = 0
         self._next_reconnect = 0.0
@@ -302,6 +304,7 @@ class Mission:
         self.record.tick(k, t, cmds)
         if self.log is not None:
             self.log.write("/tick", t, {"k": k, "link_up": self.link_up})
+            self.log.sync()
         self._progress(t)
         return (k + 1) * self.period < self.duration - 1e-9
 
@@ -322,7 +325,8 @@ class Mission:
         try:
             self.session.handshake(timeout_s=self.cfg.gateway.handshake_timeout_s)
             if opts.log_path is not None:
-                self.log = RunLogWriter(opts.log_path, self.cfg.log.flush_every_s, metadata=meta)
+                # written by a child process: chunk compression and disk writes stay out of the ticks
+                self.log = RunLogProcess(opts.log_path, self.cfg.log.flush_every_s, metadata=meta)
                 self.record.log = self.log
                 self.log.write(
                     "/config",

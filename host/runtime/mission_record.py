@@ -15,7 +15,7 @@ import numpy as np
 
 import protocol
 from host.estimation.severity import Severity
-from host.runtime.runlog import RunLogWriter
+from host.runtime.runlog import RunLog
 from host.team.controller import TeamController
 
 WHEELS = {0: None, 1: "right", 2: "left"}
@@ -51,7 +51,7 @@ class MissionRecord:
         self.events: list[dict[str, Any]] = []
         self.formation_errors: list[float] = []
         self.telemetry_ages: list[float] = []
-        self.log: RunLogWriter | None = None
+        self.log: RunLog | None = None
 
     def event(self, t: float, kind: str, text: str, robot: int | None = None) -> None:
         ev = {"t": t, "kind": kind, "robot": robot, "text": text}

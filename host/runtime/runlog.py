@@ -16,7 +16,7 @@ import json
 import struct
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Metadata
@@ -32,6 +32,22 @@ _SCHEMA = json.dumps({"type": "object"}).encode()
 
 class RunLogError(HostError):
     """A run log cannot be written or read."""
+
+
+class RunLog(Protocol):
+    """What the mission writes to: :class:`RunLogWriter`, or the process-backed
+    :class:`host.runtime.runlog_process.RunLogProcess` that real-time runs use."""
+
+    def write(self, topic: str, t: float, record: dict[str, Any]) -> None: ...
+
+    def sync(self) -> None: ...
+
+    def close(self) -> None: ...
+
+
+def encode_record(record: dict[str, Any]) -> bytes:
+    """A record as the log stores it: compact JSON (floats round-trip exactly through ``repr``)."""
+    return json.dumps(record, separators=(",", ":"), allow_nan=True).encode()
 
 
 class RunLogWriter:
@@ -56,19 +72,25 @@ class RunLogWriter:
 
     def write(self, topic: str, t: float, record: dict[str, Any]) -> None:
         """Add ``record`` on ``topic`` at log time ``t`` seconds."""
+        self.write_encoded(topic, round(t * 1e9), encode_record(record))
+
+    def write_encoded(self, topic: str, ns: int, data: bytes) -> None:
+        """Add an already encoded record (:func:`encode_record`) at log time ``ns`` nanoseconds."""
         channel = self._channels.get(topic)
         if channel is None:
             channel = self._writer.register_channel(
                 topic=topic, message_encoding="json", schema_id=self._schema
             )
             self._channels[topic] = channel
-        ns = round(t * 1e9)
-        data = json.dumps(record, separators=(",", ":"), allow_nan=True).encode()
         self._writer.add_message(channel_id=channel, log_time=ns, data=data, publish_time=ns)
         self.records += 1
         if ns >= self._next_flush_ns:
             self._writer.flush()
             self._next_flush_ns = ns + self._flush_every_ns
+
+    def sync(self) -> None:
+        """Nothing to do: records are in the writer as soon as ``write`` returns (the
+        process-backed writer, :class:`host.runtime.runlog_process.RunLogProcess`, sends here)."""
 
     def close(self) -> None:
         if not self.closed:

@@ -82,6 +82,8 @@ def test_the_log_replays_bit_exactly(partial: tuple[Mission, Path]) -> None:
     result = replay(log)
     assert result.ticks == 6000 and result.compared > 100_000
     assert result.exact, result.mismatches
+    assert sorted(result.tick_seconds) == list(range(6000))  # every tick's replayed controller time
+    assert all(s > 0 for s in result.tick_seconds.values())
 
 
 def test_severe_fault_excludes_robot_2_and_the_others_reform() -> None:

@@ -1,0 +1,220 @@
+"""The run log written by a separate process, so that building, compressing and writing MCAP
+chunks never runs inside a control tick.
+
+    log = RunLogProcess("out/log.mcap", flush_every_s=1.0, metadata={...})
+    log.write("/tick", t, {"k": k})       # encodes the record (JSON) and queues it
+    log.sync()                            # once per tick: the queued records go down the pipe
+    log.close()                           # the writer finishes the file and exits
+
+The tick only encodes its records as JSON (as :class:`~host.runtime.runlog.RunLogWriter`
+does) and hands them, once per tick, to a pipe in one ``write``.  A child process
+(``python -m host.runtime.runlog_process PATH FLUSH_S``) runs a ``RunLogWriter`` on them:
+same records, same bytes, same chunking by log time.  Measured in a 20 s in-process demo,
+writing in the tick cost 0.33 ms per tick plus 2.7 ms (median) for each 1 s chunk flush; a
+flush inside a real-time tick made it overrun.
+
+Crashes: when the parent dies, however it dies, the child reads end-of-file and finishes the
+file properly, so only records not yet synced (at most one tick) are lost; the child ignores
+Ctrl-C (it is in its own session) and stops only at end-of-file.  A child that cannot create
+the file reports it before the constructor returns; one that dies later makes the next
+``sync`` raise :class:`~host.runtime.runlog.RunLogError`.
+
+Pipe framing (little-endian), parent to child::
+
+    b"A" u32 len, JSON object      the metadata record (first frame, exactly once)
+    b"C" u16 id, u16 len, topic    a topic is given a channel id
+    b"M" u16 id, i64 ns, u32 len   a record (len bytes of encoded JSON follow)
+
+The child answers on its stdout with one line: ``ready`` or ``error <message>``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import select
+import signal
+import struct
+import subprocess
+import sys
+from pathlib import Path
+from typing import IO, Any
+
+from host.runtime.runlog import RunLogError, RunLogWriter, encode_record
+
+ROOT = Path(__file__).resolve().parents[2]
+_F_SETPIPE_SZ = 1031
+_AUTO_SYNC_BYTES = 256 * 1024
+_META = struct.Struct("<cI")
+_CHANNEL = struct.Struct("<cHH")
+_MESSAGE = struct.Struct("<cHqI")
+
+
+class RunLogProcess:
+    """Same interface as :class:`RunLogWriter` (``write``, ``sync``, ``close``), written by a child."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        flush_every_s: float = 1.0,
+        metadata: dict[str, str] | None = None,
+        ready_timeout_s: float = 60.0,
+    ) -> None:
+        self.path = Path(path).resolve()
+        self.records = 0
+        self.closed = False
+        self._channels: dict[str, int] = {}
+        self._buf = bytearray()
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "host.runtime.runlog_process", str(self.path), repr(flush_every_s)],
+            cwd=ROOT,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            start_new_session=True,  # Ctrl-C at the terminal stops the mission, not its log
+        )
+        assert self._proc.stdin is not None and self._proc.stdout is not None
+        self._fd = self._proc.stdin.fileno()
+        with contextlib.suppress(OSError):  # a larger pipe rides out a slow disk
+            import fcntl
+
+            fcntl.fcntl(self._fd, _F_SETPIPE_SZ, 1 << 20)
+        meta = json.dumps(metadata or {}).encode()
+        self._buf += _META.pack(b"A", len(meta)) + meta
+        self.sync()
+        ready, _, _ = select.select([self._proc.stdout], [], [], ready_timeout_s)
+        line = self._proc.stdout.readline().decode(errors="replace").strip() if ready else ""
+        if line != "ready":
+            self._kill()
+            detail = line.removeprefix("error ") if line else f"no answer within {ready_timeout_s:g} s"
+            raise RunLogError(f"{self.path}: the log writer did not start: {detail}")
+
+    def write(self, topic: str, t: float, record: dict[str, Any]) -> None:
+        """Queue ``record`` on ``topic`` at log time ``t`` seconds (sent at the next ``sync``)."""
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._channels[topic] = len(self._channels)
+            name = topic.encode()
+            self._buf += _CHANNEL.pack(b"C", channel, len(name)) + name
+        data = encode_record(record)
+        self._buf += _MESSAGE.pack(b"M", channel, round(t * 1e9), len(data))
+        self._buf += data
+        self.records += 1
+        if len(self._buf) >= _AUTO_SYNC_BYTES:
+            self.sync()
+
+    def sync(self) -> None:
+        """Send the queued records to the writer (one ``write`` unless the pipe is full)."""
+        view = memoryview(self._buf)
+        try:
+            while view:
+                view = view[os.write(self._fd, view) :]
+        except OSError as exc:
+            raise RunLogError(f"{self.path}: the log writer stopped: {exc}; {self._stderr()}") from exc
+        finally:
+            view.release()
+        self._buf.clear()
+
+    def close(self) -> None:
+        """Send what is queued, let the writer finish the file, and check that it did."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.sync()
+        finally:
+            assert self._proc.stdin is not None
+            with contextlib.suppress(OSError):
+                self._proc.stdin.close()
+            try:
+                code = self._proc.wait(timeout=120)
+            except subprocess.TimeoutExpired:
+                self._kill()
+                code = -1
+        if code != 0:
+            raise RunLogError(f"{self.path}: the log writer failed (exit {code}): {self._stderr()}")
+
+    def _stderr(self) -> str:
+        if self._proc.poll() is None or self._proc.stderr is None:
+            return "the writer is still running"
+        text = self._proc.stderr.read().decode(errors="replace").strip()
+        return text.splitlines()[-1] if text else "no message"
+
+    def _kill(self) -> None:
+        self._proc.kill()
+        self._proc.wait()
+
+    def __enter__(self) -> RunLogProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _read_exact(stream: IO[bytes], n: int) -> bytes | None:
+    """``n`` bytes, or None at end-of-file (a frame cut short by a dying parent is dropped)."""
+    data = stream.read(n)
+    return data if data is not None and len(data) == n else None
+
+
+def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str]) -> int:
+    """The child: read frames from ``stdin`` until end-of-file, write them with a RunLogWriter."""
+    head = _read_exact(stdin, _META.size)
+    if head is None or head[:1] != b"A":
+        stdout.write("error no metadata frame\n")
+        stdout.flush()
+        return 2
+    _, n = _META.unpack(head)
+    meta_bytes = _read_exact(stdin, n)
+    metadata = json.loads(meta_bytes) if meta_bytes else {}
+    try:
+        writer = RunLogWriter(path, flush_every_s, metadata=metadata or None)
+    except RunLogError as exc:
+        stdout.write(f"error {exc}\n")
+        stdout.flush()
+        return 1
+    stdout.write("ready\n")
+    stdout.flush()
+    topics: dict[int, str] = {}
+    try:
+        while True:
+            kind = _read_exact(stdin, 1)
+            if kind == b"M":
+                rest = _read_exact(stdin, _MESSAGE.size - 1)
+                if rest is None:
+                    break
+                _, channel, ns, n = _MESSAGE.unpack(kind + rest)
+                data = _read_exact(stdin, n)
+                if data is None:
+                    break
+                writer.write_encoded(topics[channel], ns, data)
+            elif kind == b"C":
+                rest = _read_exact(stdin, _CHANNEL.size - 1)
+                if rest is None:
+                    break
+                _, channel, n = _CHANNEL.unpack(kind + rest)
+                name = _read_exact(stdin, n)
+                if name is None:
+                    break
+                topics[channel] = name.decode()
+            elif kind is None:
+                break
+            else:
+                raise RunLogError(f"{path}: the log writer got an unknown frame {kind!r}")
+    finally:
+        writer.close()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 2:
+        sys.stderr.write("usage: python -m host.runtime.runlog_process PATH FLUSH_EVERY_S\n")
+        return 2
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # stop at end-of-file only, never half-way
+    return serve(args[0], float(args[1]), sys.stdin.buffer, sys.stdout)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
