@@ -34,7 +34,13 @@ class SlowTick:
     def describe(self) -> str:
         text = f"tick {self.k} took {self.duration_s * 1e3:.1f} ms"
         if self.usage is not None:
-            text += f" ({self.usage.describe()})"
+            u = self.usage
+            lost = self.duration_s - u.cpu_s - u.wait_s
+            text += f" ({u.describe()}"
+            if lost > 1e-3:  # neither running nor runnable: blocked, or the VM's CPU taken away
+                text += (f"; {lost * 1e3:.1f} ms neither running nor waiting: "
+                         + ("blocked" if u.voluntary_switches else "stolen by the machine (VM host)"))
+            text += ")"
         return text + f"; {self.missed} deadline(s) passed without a tick"
 
 

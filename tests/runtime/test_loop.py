@@ -94,4 +94,5 @@ def test_an_overrun_is_reported_with_what_the_os_did_meanwhile() -> None:
     assert (slow.k, slow.missed) == (2, 0)
     assert slow.duration_s == pytest.approx(0.012)
     assert slow.usage == ThreadUsage(cpu_s=pytest.approx(1e-3), minor_faults=1)
-    assert "(CPU 1.0 ms, waited 0.0 ms for the CPU, 0 preemptions, 1 page faults)" in slow.describe()
+    assert "(CPU 1.0 ms, waited 0.0 ms for the CPU, 0 preemptions, 1 page faults; 11.0 ms neither " \
+        "running nor waiting: stolen by the machine (VM host))" in slow.describe()
