@@ -59,6 +59,19 @@ def _print_summary(summary: dict[str, Any], out: Path | None) -> None:
         f"{team['formation_error_max_m'] * 1e3:.1f} mm; {loop['ticks']} ticks, {loop['overruns']} overruns, "
         f"compute p50 {loop['tick_compute_p50_ms']:.2f} ms p99 {loop['tick_compute_p99_ms']:.2f} ms"
     )
+    if loop.get("clock") == "wall":
+        rt = loop["realtime"]
+        sched = f"SCHED_FIFO {rt['priority']}" if rt["priority"] else "normal scheduling"
+        pinned = f", CPUs {rt['cpus']}" if rt["cpus"] else ""
+        print(f"loop: {sched}{pinned}, memory {'locked' if rt['memory_locked'] else 'not locked'}; "
+              f"{loop['skipped_slots']} deadlines skipped")
+    for slow in loop.get("slow_ticks", [])[:5]:
+        os_view = ""
+        if "cpu_ms" in slow:
+            lost = slow["ms"] - slow["cpu_ms"] - slow["wait_ms"]
+            os_view = (f": CPU {slow['cpu_ms']:.1f} ms, waited {slow['wait_ms']:.1f} ms, lost {lost:.1f} ms, "
+                       f"{slow['minor_faults'] + slow['major_faults']} page faults")
+        print(f"  slow tick {slow['k']}: {slow['ms']:.1f} ms{os_view}")
     if out is not None:
         print(f"wrote {out}/log.mcap, {out}/summary.json and the figures in {out}/")
 

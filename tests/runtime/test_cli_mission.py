@@ -57,3 +57,20 @@ def test_replay_detects_a_tampered_log(tmp_path: Path, capsys: pytest.CaptureFix
 def test_unknown_scenario_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["demo", "--scenario", "no_such_thing", "--no-plots"]) == 2
     assert "not a shipped scenario" in capsys.readouterr().err
+
+
+def test_a_wall_clock_summary_shows_the_real_time_settings_and_slow_ticks(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from host.cli_mission import _print_summary
+
+    loop = {"ticks": 6000, "overruns": 1, "tick_compute_p50_ms": 1.1, "tick_compute_p99_ms": 2.0,
+            "clock": "wall", "skipped_slots": 0,
+            "realtime": {"priority": 50, "cpus": [1], "memory_locked": True, "warnings": []},
+            "slow_ticks": [{"k": 436, "ms": 16.9, "missed": 0, "cpu_ms": 3.2, "wait_ms": 0.0,
+                            "minor_faults": 0, "major_faults": 0}]}
+    team = {"formation_error_rms_m": 0.002, "formation_error_max_m": 0.009}
+    _print_summary({"scenario": "", "completed": True, "robots": [], "team": team, "loop": loop}, None)
+    out = capsys.readouterr().out
+    assert "loop: SCHED_FIFO 50, CPUs [1], memory locked; 0 deadlines skipped" in out
+    assert "slow tick 436: 16.9 ms: CPU 3.2 ms, waited 0.0 ms, lost 13.7 ms, 0 page faults" in out
