@@ -99,8 +99,11 @@ class HealthyMotorTwin:
         breaks_away = abs_drive > m.tau_coulomb  # the drive beats static friction
         sgn = np.where(moving, np.sign(w0), np.sign(drive) * breaks_away)
         force = np.where(moving | breaks_away, drive - m.tau_coulomb * sgn, 0.0)
-        mean, end = self._modes(w0, force / self._damping, dt)
-        d_mean, d_end = self._modes(wd0, drive / self._damping, dt)
+        # both responses in one pass over 2B rows: the full speeds, then their drive-induced parts
+        mean_both, end_both = self._modes(np.concatenate((w0, wd0)),
+                                          np.concatenate((force, drive)) / self._damping, dt)
+        n = len(w0)
+        mean, end, d_mean, d_end = mean_both[:n], end_both[:n], mean_both[n:], end_both[n:]
         wmax = m.omega_max
         end = end.clip(-wmax, wmax)
         mean = mean.clip(-wmax, wmax)
@@ -119,7 +122,7 @@ class HealthyMotorTwin:
         return self._end_factor, self._mean_factor
 
     def _modes(self, w0: np.ndarray, w_inf: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Exact solution over dt of the sum and difference modes from w0 towards w_inf, (B, 2) each.
+        """Exact solution over dt of the sum and difference modes from w0 towards w_inf, (N, 2) each.
 
         Column 0 of a mode array is the sum mode (ω_R + ω_L), column 1 the difference mode
         (ω_R − ω_L): a + b·(1, −1) forms both with one operation, and a·(1, −1) is exact, so these

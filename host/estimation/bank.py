@@ -196,6 +196,7 @@ class BatchedBank:
         # masks selecting which filter scales which wheel: shape (3,)
         self._on_r = np.array([0.0, 1.0, 0.0])
         self._on_l = np.array([0.0, 0.0, 1.0])
+        self._on = np.stack([self._on_r, self._on_l], axis=1)  # (3, 2): filter j scales wheel w
         self._sign = self._on_r - self._on_l  # (3,) +1 right filter, −1 left filter, 0 fault-free
         self._turn_cache: tuple[float, np.ndarray] = (math.nan, self._sign)  # (dt, sign·dt·r/(2L))
         self._f_cache: dict[int, np.ndarray] = {}  # k -> F buffer (k, 3, 4, 4); see _jacobian_buffer
@@ -227,12 +228,9 @@ class BatchedBank:
             self._f_cache[k] = F
         return F
 
-    def _effective(self, theta: np.ndarray, u: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """u_e per filter: theta (k, 3), u and its drive part d (k, 2) -> (k, 3), (k, 3)."""
-        loss = theta - 1.0
-        ur = u[:, 0:1] + self._on_r * loss * d[:, 0:1]
-        ul = u[:, 1:2] + self._on_l * loss * d[:, 1:2]
-        return ur, ul
+    def _effective(self, theta: np.ndarray, u: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """u_e per filter: theta (k, 3), u and its drive part d (k, 2) -> (k, 3, 2) (right, left)."""
+        return u[:, None, :] + (theta - 1.0)[:, :, None] * self._on * d[:, None, :]
 
     def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray, d_mean: np.ndarray | None = None
                 ) -> None:
@@ -245,7 +243,8 @@ class BatchedBank:
         d = u if d_mean is None else d_mean if full else d_mean[rows]  # (k, 2)
         phi = X[:, :, 2]
         theta = X[:, :, 3]
-        ur, ul = self._effective(theta, u, d)
+        ue = self._effective(theta, u, d)
+        ur, ul = ue[..., 0], ue[..., 1]
         v = 0.5 * self.r * (ur + ul)
         w = self.r / (2.0 * self.L) * (ur - ul)
         c, s = np.cos(phi), np.sin(phi)
@@ -254,7 +253,8 @@ class BatchedBank:
         F = self._jacobian_buffer(len(rows))
         F[..., 0, 2] = -dy  # −dt v sin φ ((−a)·b = −(a·b) exactly)
         F[..., 1, 2] = dx
-        um = d[:, 0:1] * self._on_r + d[:, 1:2] * self._on_l  # (k, 3): drive part of the filter's wheel
+        owned = d[:, None, :] * self._on  # (k, 3, 2): drive parts, masked to the filter's wheel
+        um = owned[..., 0] + owned[..., 1]  # (k, 3): drive part of the filter's wheel
         F[..., 0, 3] = dt * 0.5 * self.r * c * um
         F[..., 1, 3] = dt * 0.5 * self.r * s * um
         F[..., 2, 3] = self._turn(dt) * um
@@ -263,7 +263,7 @@ class BatchedBank:
         Xn[:, :, 1] = X[:, :, 1] + dy
         Xn[:, :, 2] = phi + dt * w
         Xn[:, 0, 3] = 1.0
-        Pn = F @ P @ np.swapaxes(F, -1, -2) + self._q(dt)
+        Pn = F @ P @ F.swapaxes(-1, -2) + self._q(dt)
         if full:
             self.X, self.P = Xn, Pn
         else:
@@ -311,7 +311,7 @@ class BatchedBank:
                 loglik -= 0.5 * (innov * innov / S + np.log(S) + _LOG_2PI)
         X[..., 2] = pm.wrap_angles(X[..., 2])
         X[:, 1:, 3] = X[:, 1:, 3].clip(self.cfg.theta_min, self.cfg.theta_max)
-        P = 0.5 * (P + np.swapaxes(P, -1, -2))  # keep it exactly symmetric
+        P = 0.5 * (P + P.swapaxes(-1, -2))  # keep it exactly symmetric
         if full:
             self.X, self.P = X, P
         else:

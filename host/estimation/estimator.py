@@ -126,18 +126,22 @@ class FaultEstimator:
         self.measured = measured
         self.gap_count += ~measured
         was_initialised = self.initialised.copy()
-        running = np.nonzero(was_initialised)[0]
+        running = was_initialised.nonzero()[0]
         self.bank.predict(u_mean, dt, running, d_mean)
-        first = np.nonzero(measured & ~was_initialised)[0]
-        for i in first:
-            self.bank.initialise(int(i), y[i, :3])
-        self.initialised[first] = True
-        rows = np.nonzero(measured & was_initialised)[0]  # measured, and not initialised just now
+        first = (measured & ~was_initialised).nonzero()[0]
+        if len(first):
+            for i in first:
+                self.bank.initialise(int(i), y[i, :3])
+            self.initialised[first] = True
+        rows = (measured & was_initialised).nonzero()[0]  # measured, and not initialised just now
         zeta = None
         if len(rows):
             loglik = self.bank.update(y, u_end, rows, d_end)
-            self.sigma[rows] = update_probabilities(self.sigma[rows], loglik,
-                                                    self.cfg.hypothesis.probability_floor)
+            floor = self.cfg.hypothesis.probability_floor
+            if len(rows) == self.n:  # every robot (the usual tick): no gather, the same values
+                self.sigma = update_probabilities(self.sigma, loglik, floor)
+            else:
+                self.sigma[rows] = update_probabilities(self.sigma[rows], loglik, floor)
             zeta = self._decide(rows)
         self._snapshot(zeta)
 
@@ -168,17 +172,30 @@ class FaultEstimator:
         s = self.sigma[sel]  # (k, 3)
         p_fault = 1.0 - s[:, 0]
         det = p_fault >= h.detect_probability
-        self.detect_run[sel] = np.where(det, self.detect_run[sel] + 1, 0)
-        detected = self.detect_run[sel] >= h.detect_samples
-        cand = np.where(s[:, 1] >= s[:, 2], RIGHT_WHEEL, LEFT_WHEEL)
-        cand_ok = detected & (s[np.arange(len(s)), cand] >= h.isolate_probability)
+        if not det.any() and not self.isolated[sel].any():
+            # the usual tick of a healthy team: nothing detected, nothing isolated; the general rules
+            # below then reduce to exactly these assignments (the *_samples counts are >= 1)
+            self.detect_run[sel] = 0
+            self.iso_run[sel] = 0
+            self.iso_candidate[sel] = NO_FAULT
+            self.clear_run[sel] += 1
+            self.severe_run[sel] = 0
+            return self._zeta()
+        detect_run = np.where(det, self.detect_run[sel] + 1, 0)
+        self.detect_run[sel] = detect_run
+        detected = detect_run >= h.detect_samples
+        right_first = s[:, 1] >= s[:, 2]
+        cand = np.where(right_first, RIGHT_WHEEL, LEFT_WHEEL)
+        cand_ok = detected & (np.where(right_first, s[:, 1], s[:, 2]) >= h.isolate_probability)
         same = cand == self.iso_candidate[sel]
-        self.iso_run[sel] = np.where(cand_ok, np.where(same, self.iso_run[sel] + 1, 1), 0)
-        self.iso_candidate[sel] = np.where(cand_ok, cand, NO_FAULT)
-        newly = self.iso_run[sel] >= h.isolate_samples
-        isolated = np.where(newly, self.iso_candidate[sel], self.isolated[sel])
-        self.clear_run[sel] = np.where(detected, 0, self.clear_run[sel] + 1)
-        isolated = np.where(self.clear_run[sel] >= h.recover_samples, NO_FAULT, isolated)
+        iso_run = np.where(cand_ok, np.where(same, self.iso_run[sel] + 1, 1), 0)
+        self.iso_run[sel] = iso_run
+        iso_candidate = np.where(cand_ok, cand, NO_FAULT)
+        self.iso_candidate[sel] = iso_candidate
+        isolated = np.where(iso_run >= h.isolate_samples, iso_candidate, self.isolated[sel])
+        clear_run = np.where(detected, 0, self.clear_run[sel] + 1)
+        self.clear_run[sel] = clear_run
+        isolated = np.where(clear_run >= h.recover_samples, NO_FAULT, isolated)
         self.isolated[sel] = isolated
         zeta_all = self._zeta()
         sev = self.cfg.severity
@@ -188,8 +205,10 @@ class FaultEstimator:
 
     def _zeta(self) -> np.ndarray:
         """ζ of every robot, shape (B,): 1 − θ̂ of its isolated filter, clipped to [0, 1]; 0 if none."""
-        states = self.bank.states()
         iso = self.isolated
+        if not iso.any():
+            return np.zeros(self.n)  # what the general expression gives when nothing is isolated
+        states = self.bank.states()
         theta = states[self._all_rows, np.maximum(iso, 1), 3]
         return np.where(iso != NO_FAULT, (1.0 - theta).clip(0.0, 1.0), 0.0)
 

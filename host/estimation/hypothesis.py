@@ -17,10 +17,11 @@ import numpy as np
 
 def apply_floor(sigma: np.ndarray, floor: float) -> np.ndarray:
     """Project probabilities (k, 3) onto {σ >= floor, Σσ = 1}: floored entries fixed, the rest rescaled."""
-    fixed = np.zeros(sigma.shape, dtype=bool)
+    fixed = sigma < floor
     out = sigma
-    for _ in range(sigma.shape[-1]):
-        fixed = fixed | (out < floor)
+    for iteration in range(sigma.shape[-1]):
+        if iteration:  # a rescale may have pushed more entries below the floor
+            fixed = fixed | (out < floor)
         free_mass = 1.0 - floor * fixed.sum(axis=-1, keepdims=True)
         free_sum = np.where(fixed, 0.0, out).sum(axis=-1, keepdims=True)
         out = np.where(fixed, floor, out * free_mass / free_sum)

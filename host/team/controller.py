@@ -27,7 +27,7 @@ import numpy as np
 from host.control.dynamics import WheelDynamics
 from host.control.motor_model import DUTY_STEPS, HealthyMotorTwin
 from host.errors import TeamError
-from host.estimation.estimator import Diagnosis, FaultEstimator
+from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis, FaultEstimator
 from host.estimation.latency import DelayedInputs, predict_pose
 from host.estimation.link import LinkMonitor
 from host.team.agent import AgentStatus, RobotAgent, WheelCommand
@@ -35,6 +35,7 @@ from host.team.bus import Bus, InProcessBus
 from host.team.config import TeamControllerConfig
 from host.team.graph import TeamGraph
 
+_WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
 
 @dataclass(frozen=True)
 class Measurement:
@@ -82,6 +83,7 @@ class TeamController:
         self.link = LinkMonitor(n, cfg.estimator.link)
         self.agents = {r: RobotAgent(r, self.robots, cfg, self.bus, self.path, self.graph)
                        for r in self.robots}
+        self._agent_rows = [self.agents[r] for r in self.robots]  # the agents in row order
         self.duty = np.zeros((n, 2))  # (B, 2) last commanded duties as fractions, (right, left)
         self.t = 0.0
         self.tick_no = 0
@@ -101,9 +103,9 @@ class TeamController:
         self.t += dt
         inputs = self.inputs
         alpha = min(dt / self.cfg.robot.motor.battery_filter_time, 1.0)
+        ms = [measurements.get(r) for r in self.robots]  # (B,) each row's measurement or None
         reported: list[tuple[int, tuple[float, float]]] = []
-        for k, r in enumerate(self.robots):
-            m = measurements.get(r)
+        for k, m in enumerate(ms):
             if m is None:
                 continue
             v = m.battery_voltage
@@ -134,10 +136,9 @@ class TeamController:
         nan_row = (math.nan,) * self._dim_y
         accept, tick_no, dim = self.link.accept, self.tick_no, self._dim_y
         t_sample = self.t - sum(iv.dt for iv in newer)
-        for k, r in enumerate(self.robots):
-            m = measurements.get(r)
+        for k, m in enumerate(ms):
             if m is not None and accept(k, m.stamp, t_sample, tick_no):
-                rows.append((m.x, m.y, m.phi, m.omega_r, m.omega_l)[:dim])
+                rows.append((m.x, m.y, m.phi, m.omega_r, m.omega_l) if dim == 5 else (m.x, m.y, m.phi))
                 flags.append(True)
             else:
                 if m is None:
@@ -149,31 +150,29 @@ class TeamController:
         u_wheel, d_wheel = (u_mean, d_mean) if average else (u_end, d_end)
         est.step(np.array(rows), np.array(flags), u_mean, u_wheel, dt_s, d_mean, d_wheel)
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
-        iso = est.isolated
-        theta = est.bank.states()[:, 1:, 3]
-        scale = np.ones((len(self.robots), 2))
-        scale[:, 0] = np.where(iso == 1, theta[:, 0], 1.0)
-        scale[:, 1] = np.where(iso == 2, theta[:, 1], 1.0)
+        theta = est.bank.states()[:, 1:, 3]  # (B, 2) θ_R of the right filter, θ_L of the left one
+        scale = np.where(est.isolated[:, None] == _WHEELS, theta, 1.0)
         if newer:  # carry the estimate from the sample's time to now
             poses = predict_pose(est.pose, scale, newer, self.cfg.robot.r, self.cfg.robot.L).tolist()
         else:
             poses = None
-        model_now = (inputs.now + (scale - 1.0) * inputs.now_drive).tolist()
-        model_sampled = (u_wheel + (scale - 1.0) * d_wheel).tolist()
+        loss = scale - 1.0
+        model_now = (inputs.now + loss * inputs.now_drive).tolist()
+        model_sampled = (u_wheel + loss * d_wheel).tolist()
         commands: dict[int, WheelCommand] = {}
         duties: list[tuple[float, float]] = []
         u_mean_list = u_mean.tolist()
         supply = self.supply.tolist()
         for k, r in enumerate(self.robots):
             diag = est.diagnosis(k)
-            m = measurements.get(r)
+            m = ms[k]
             now = model_now[k]
             if flags[k] and m is not None:  # measured speeds, carried forward by the model's change
                 then = model_sampled[k]
                 eta_out = (m.omega_r + now[0] - then[0], m.omega_l + now[1] - then[1])
             else:  # predicted: healthy response scaled by θ̂ of the isolated wheel
                 eta_out = (now[0], now[1])
-            agent = self.agents[r]
+            agent = self._agent_rows[k]
             cmd = agent.tick(diag, eta_out, dt, None if poses is None else poses[k], supply[k])
             commands[r] = cmd
             duties.append((cmd.duty_right / DUTY_STEPS, cmd.duty_left / DUTY_STEPS) if cmd.enable
