@@ -96,6 +96,21 @@ def stall_probe(seconds: float, burst_s: float = 0.5, rest_s: float = 0.02) -> d
     }
 
 
+def cpu_steal_s(cpu: int | None) -> float:
+    """Time the VM's host took from ``cpu`` (all CPUs if None) since boot, from /proc/stat's steal
+    column; 0 where the kernel does not report it."""
+    name = "cpu" if cpu is None else f"cpu{cpu}"
+    try:
+        with open("/proc/stat") as f:
+            for line in f:
+                fields = line.split()
+                if fields and fields[0] == name:
+                    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
+    except OSError:
+        pass
+    return 0.0
+
+
 def _cause(slow: SlowTick, live_ms: float | None, replay_ms: float | None, usual_ms: float) -> str:
     """Why a tick was slow, from what the OS saw and from replaying its work."""
     u = slow.usage
@@ -171,7 +186,10 @@ def main(argv: list[str] | None = None) -> int:
 
         mission.controller.tick = timed_tick  # type: ignore[method-assign]
         say(f"mission: {args.duration:g} s real time against daftc sim --realtime ...")
+        loop_cpu = args.cpu if args.cpu >= 0 else None
+        steal0 = cpu_steal_s(loop_cpu)
         summary = mission.run().summary
+        stolen_s = cpu_steal_s(loop_cpu) - steal0
         stats = mission.stats_for_bench
         replayed = replay(log).tick_seconds if log is not None else {}
 
@@ -203,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
                     "telemetry_received": sum(r["telemetry_received"] for r in summary["robots"]),
                     "controller_p50_ms": usual_ms},
         "overruns_by_cause": causes,
+        "steal_during_mission_ms": {"cpu": loop_cpu, "ms": stolen_s * 1e3},
         "slow_ticks": slow_rows,
         "baseline_empty_loop": b,
         "jitter_p99_ratio_vs_baseline": (
@@ -243,6 +262,9 @@ def _print_table(r: dict[str, Any], url: str) -> None:
     print(f"telemetry age p99 {m['telemetry_age_p99_ms']:.2f} ms (upper bound: time since the command "
           f"the sample names); {m['telemetry_received']} samples received; "
           f"controller p50 {m['controller_p50_ms']:.3f} ms")
+    st = r["steal_during_mission_ms"]
+    where = f"CPU {st['cpu']}" if st["cpu"] is not None else "all CPUs"
+    print(f"time the VM host took from {where} during the mission (/proc/stat steal): {st['ms']:.0f} ms")
     p = r["stall_probe"]
     if p is not None:
         g, u = p["gaps_over_ms"], p["unexplained_gaps_over_ms"]

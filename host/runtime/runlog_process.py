@@ -6,12 +6,12 @@ chunks never runs inside a control tick.
     log.sync()                            # once per tick: the queued records go down the pipe
     log.close()                           # the writer finishes the file and exits
 
-The tick only encodes its records as JSON (as :class:`~host.runtime.runlog.RunLogWriter`
-does) and hands them, once per tick, to a pipe in one ``write``.  A child process
-(``python -m host.runtime.runlog_process PATH FLUSH_S``) runs a ``RunLogWriter`` on them:
-same records, same bytes, same chunking by log time.  Measured in a 20 s in-process demo,
-writing in the tick cost 0.33 ms per tick plus 2.7 ms (median) for each 1 s chunk flush; a
-flush inside a real-time tick made it overrun.
+The tick only queues its records and, once per tick, pickles the batch and hands it to a
+pipe in one ``write``.  A child process (``python -m host.runtime.runlog_process PATH
+FLUSH_S``) encodes them as JSON and runs a ``RunLogWriter`` on them: same records, same
+bytes, same chunking by log time.  Measured in a 20 s in-process demo, writing in the tick
+cost 0.33 ms per tick plus 2.7 ms (median) for each 1 s chunk flush, and a flush inside a
+real-time tick made it overrun; JSON-encoding alone in the tick cost 0.19 ms per tick.
 
 Crashes: when the parent dies, however it dies, the child reads end-of-file and finishes the
 file properly, so only records not yet synced (at most one tick) are lost; the child ignores
@@ -22,8 +22,9 @@ the file reports it before the constructor returns; one that dies later makes th
 Pipe framing (little-endian), parent to child::
 
     b"A" u32 len, JSON object      the metadata record (first frame, exactly once)
-    b"C" u16 id, u16 len, topic    a topic is given a channel id
-    b"M" u16 id, i64 ns, u32 len   a record (len bytes of encoded JSON follow)
+    b"B" u32 len, pickle           a batch: a list of (topic, log time ns, record) tuples
+
+(pickle is safe here: both ends are this program, over an anonymous pipe.)
 
 The child answers on its stdout with one line: ``ready`` or ``error <message>``.
 """
@@ -33,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import pickle
 import select
 import signal
 import struct
@@ -45,10 +47,8 @@ from host.runtime.runlog import RunLogError, RunLogWriter, encode_record
 
 ROOT = Path(__file__).resolve().parents[2]
 _F_SETPIPE_SZ = 1031
-_AUTO_SYNC_BYTES = 256 * 1024
-_META = struct.Struct("<cI")
-_CHANNEL = struct.Struct("<cHH")
-_MESSAGE = struct.Struct("<cHqI")
+_AUTO_SYNC_RECORDS = 4096
+_FRAME = struct.Struct("<cI")
 
 
 class RunLogProcess:
@@ -64,7 +64,7 @@ class RunLogProcess:
         self.path = Path(path).resolve()
         self.records = 0
         self.closed = False
-        self._channels: dict[str, int] = {}
+        self._batch: list[tuple[str, int, dict[str, Any]]] = []
         self._buf = bytearray()
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "host.runtime.runlog_process", str(self.path), repr(flush_every_s)],
@@ -81,7 +81,7 @@ class RunLogProcess:
 
             fcntl.fcntl(self._fd, _F_SETPIPE_SZ, 1 << 20)
         meta = json.dumps(metadata or {}).encode()
-        self._buf += _META.pack(b"A", len(meta)) + meta
+        self._buf += _FRAME.pack(b"A", len(meta)) + meta
         self.sync()
         ready, _, _ = select.select([self._proc.stdout], [], [], ready_timeout_s)
         line = self._proc.stdout.readline().decode(errors="replace").strip() if ready else ""
@@ -91,21 +91,21 @@ class RunLogProcess:
             raise RunLogError(f"{self.path}: the log writer did not start: {detail}")
 
     def write(self, topic: str, t: float, record: dict[str, Any]) -> None:
-        """Queue ``record`` on ``topic`` at log time ``t`` seconds (sent at the next ``sync``)."""
-        channel = self._channels.get(topic)
-        if channel is None:
-            channel = self._channels[topic] = len(self._channels)
-            name = topic.encode()
-            self._buf += _CHANNEL.pack(b"C", channel, len(name)) + name
-        data = encode_record(record)
-        self._buf += _MESSAGE.pack(b"M", channel, round(t * 1e9), len(data))
-        self._buf += data
+        """Queue ``record`` on ``topic`` at log time ``t`` seconds (sent at the next ``sync``).
+
+        The record must not be changed afterwards until ``sync`` (the mission builds a new
+        dict for every record)."""
+        self._batch.append((topic, round(t * 1e9), record))
         self.records += 1
-        if len(self._buf) >= _AUTO_SYNC_BYTES:
+        if len(self._batch) >= _AUTO_SYNC_RECORDS:
             self.sync()
 
     def sync(self) -> None:
         """Send the queued records to the writer (one ``write`` unless the pipe is full)."""
+        if self._batch:
+            data = pickle.dumps(self._batch, protocol=pickle.HIGHEST_PROTOCOL)
+            self._buf += _FRAME.pack(b"B", len(data)) + data
+            self._batch.clear()
         view = memoryview(self._buf)
         try:
             while view:
@@ -160,13 +160,12 @@ def _read_exact(stream: IO[bytes], n: int) -> bytes | None:
 
 def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str]) -> int:
     """The child: read frames from ``stdin`` until end-of-file, write them with a RunLogWriter."""
-    head = _read_exact(stdin, _META.size)
+    head = _read_exact(stdin, _FRAME.size)
     if head is None or head[:1] != b"A":
         stdout.write("error no metadata frame\n")
         stdout.flush()
         return 2
-    _, n = _META.unpack(head)
-    meta_bytes = _read_exact(stdin, n)
+    meta_bytes = _read_exact(stdin, _FRAME.unpack(head)[1])
     metadata = json.loads(meta_bytes) if meta_bytes else {}
     try:
         writer = RunLogWriter(path, flush_every_s, metadata=metadata or None)
@@ -176,32 +175,16 @@ def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str]) ->
         return 1
     stdout.write("ready\n")
     stdout.flush()
-    topics: dict[int, str] = {}
     try:
-        while True:
-            kind = _read_exact(stdin, 1)
-            if kind == b"M":
-                rest = _read_exact(stdin, _MESSAGE.size - 1)
-                if rest is None:
-                    break
-                _, channel, ns, n = _MESSAGE.unpack(kind + rest)
-                data = _read_exact(stdin, n)
-                if data is None:
-                    break
-                writer.write_encoded(topics[channel], ns, data)
-            elif kind == b"C":
-                rest = _read_exact(stdin, _CHANNEL.size - 1)
-                if rest is None:
-                    break
-                _, channel, n = _CHANNEL.unpack(kind + rest)
-                name = _read_exact(stdin, n)
-                if name is None:
-                    break
-                topics[channel] = name.decode()
-            elif kind is None:
-                break
-            else:
+        while (head := _read_exact(stdin, _FRAME.size)) is not None:
+            kind, n = _FRAME.unpack(head)
+            if kind != b"B":
                 raise RunLogError(f"{path}: the log writer got an unknown frame {kind!r}")
+            data = _read_exact(stdin, n)
+            if data is None:
+                break
+            for topic, ns, record in pickle.loads(data):
+                writer.write_encoded(topic, ns, encode_record(record))
     finally:
         writer.close()
     return 0
