@@ -130,7 +130,7 @@ class HealthyMotorTwin:
         """
         e_end, e_mean = self._factors(dt)
         pm = _PLUS_MINUS
-        m0 = w0[:, :1] + w0[:, 1:] * pm  # (B, 2) sum and difference modes at the start
+        m0 = w0[:, :1] + w0[:, 1:] * pm  # (N, 2) sum and difference modes at the start
         m_inf = w_inf[:, :1] + w_inf[:, 1:] * pm  # ... and where they tend to
         gap = m0 - m_inf
         m_end = m_inf + gap * e_end

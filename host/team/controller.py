@@ -37,6 +37,7 @@ from host.team.graph import TeamGraph
 
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
 
+
 @dataclass(frozen=True)
 class Measurement:
     """One robot's telemetry as the estimator uses it (dead-reckoned pose, encoder wheel speeds)."""
