@@ -62,7 +62,7 @@ class HealthyMotorTwin:
         self.tau_diff = (dyn.m11 - dyn.m12) / motor.damping
         self._damping = motor.damping
         self._factors_dt = math.nan  # the dt of the cached factors (NaN: none yet)
-        self._end_factor = self._mean_factor = np.ones(2)  # (2,) sum, difference mode; see _factors
+        self._factors_cache = np.ones((2, 1, 2))  # see _factors
 
     def reset(self, robot: int, omega: tuple[float, float] = (0.0, 0.0)) -> None:
         self.omega[robot] = omega
@@ -97,44 +97,40 @@ class HealthyMotorTwin:
         abs_drive = np.abs(drive)
         moving = np.abs(w0) > 1e-9
         breaks_away = abs_drive > m.tau_coulomb  # the drive beats static friction
-        sgn = np.where(moving, np.sign(w0), np.sign(drive) * breaks_away)
+        # friction opposes the motion, or the drive at rest (where the drive cannot break away the
+        # force is 0 whatever the sign)
+        sgn = np.where(moving, np.sign(w0), np.sign(drive))
         force = np.where(moving | breaks_away, drive - m.tau_coulomb * sgn, 0.0)
         # both responses in one pass over 2B rows: the full speeds, then their drive-induced parts
-        mean_both, end_both = self._modes(np.concatenate((w0, wd0)),
-                                          np.concatenate((force, drive)) / self._damping, dt)
+        both = self._modes(np.concatenate((w0, wd0)), np.concatenate((force, drive)) / self._damping, dt)
         n = len(w0)
-        mean, end, d_mean, d_end = mean_both[:n], end_both[:n], mean_both[n:], end_both[n:]
         wmax = m.omega_max
-        end = end.clip(-wmax, wmax)
-        mean = mean.clip(-wmax, wmax)
+        mean, end = both[:, :n].clip(-wmax, wmax)
         # a wheel whose speed would cross zero while the drive cannot beat static friction stops
         stuck = (abs_drive <= m.tau_coulomb) & (end * w0 < 0.0)
         end = np.where(stuck, 0.0, end)
-        return mean, end, d_mean, d_end
+        return mean, end, both[0, n:], both[1, n:]
 
-    def _factors(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """(e^{−dt/τ}, τ/dt (1 − e^{−dt/τ})) of the (sum, difference) modes, each (2,); cached per dt."""
+    def _factors(self, dt: float) -> np.ndarray:
+        """Shape (2, 1, 2): [0] τ/dt (1 − e^{−dt/τ}) (mean over dt), [1] e^{−dt/τ} (end of dt), for the
+        (sum, difference) modes; cached per dt."""
         if dt != self._factors_dt:
             es, ed = math.exp(-dt / self.tau_sum), math.exp(-dt / self.tau_diff)
-            self._end_factor = np.array([es, ed])
-            self._mean_factor = np.array([self.tau_sum / dt * (1.0 - es), self.tau_diff / dt * (1.0 - ed)])
+            mean = (self.tau_sum / dt * (1.0 - es), self.tau_diff / dt * (1.0 - ed))
+            self._factors_cache = np.array([[mean], [(es, ed)]])
             self._factors_dt = dt
-        return self._end_factor, self._mean_factor
+        return self._factors_cache
 
-    def _modes(self, w0: np.ndarray, w_inf: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Exact solution over dt of the sum and difference modes from w0 towards w_inf, (N, 2) each.
+    def _modes(self, w0: np.ndarray, w_inf: np.ndarray, dt: float) -> np.ndarray:
+        """Exact solution over dt of the sum and difference modes from w0 towards w_inf, both (N, 2);
+        returns shape (2, N, 2): [0] the mean (right, left) speeds over dt, [1] those at its end.
 
         Column 0 of a mode array is the sum mode (ω_R + ω_L), column 1 the difference mode
         (ω_R − ω_L): a + b·(1, −1) forms both with one operation, and a·(1, −1) is exact, so these
-        are the same floats as computing each mode on its own.
+        are the same floats as computing each mode, and the mean and the end, on its own.
         """
-        e_end, e_mean = self._factors(dt)
         pm = _PLUS_MINUS
         m0 = w0[:, :1] + w0[:, 1:] * pm  # (N, 2) sum and difference modes at the start
         m_inf = w_inf[:, :1] + w_inf[:, 1:] * pm  # ... and where they tend to
-        gap = m0 - m_inf
-        m_end = m_inf + gap * e_end
-        m_mean = m_inf + gap * e_mean
-        end = 0.5 * (m_end[:, :1] + m_end[:, 1:] * pm)  # back to (right, left) = ((s + d)/2, (s − d)/2)
-        mean = 0.5 * (m_mean[:, :1] + m_mean[:, 1:] * pm)
-        return mean, end
+        modes = m_inf + (m0 - m_inf) * self._factors(dt)  # (2, N, 2) mean, end
+        return 0.5 * (modes[..., :1] + modes[..., 1:] * pm)  # (right, left) = ((s + d)/2, (s − d)/2)

@@ -35,6 +35,7 @@ from host.estimation import process_model as pm
 from host.estimation.config import EkfConfig
 
 _LOG_2PI = math.log(2.0 * math.pi)
+_PLUS_MINUS = np.array([1.0, -1.0])  # (2,) forms (a + b, a − b) as a + b·(1, −1), exactly
 
 
 def measurement_noise(cfg: EkfConfig) -> np.ndarray:
@@ -197,6 +198,7 @@ class BatchedBank:
         self._on_r = np.array([0.0, 1.0, 0.0])
         self._on_l = np.array([0.0, 0.0, 1.0])
         self._on = np.stack([self._on_r, self._on_l], axis=1)  # (3, 2): filter j scales wheel w
+        self._vw_gain = np.array([0.5 * r, r / (2.0 * L)])  # (2,) (v, ω) per (u_R + u_L, u_R − u_L)
         self._sign = self._on_r - self._on_l  # (3,) +1 right filter, −1 left filter, 0 fault-free
         self._turn_cache: tuple[float, np.ndarray] = (math.nan, self._sign)  # (dt, sign·dt·r/(2L))
         self._f_cache: dict[int, np.ndarray] = {}  # k -> F buffer (k, 3, 4, 4); see _jacobian_buffer
@@ -243,12 +245,12 @@ class BatchedBank:
         d = u if d_mean is None else d_mean if full else d_mean[rows]  # (k, 2)
         phi = X[:, :, 2]
         theta = X[:, :, 3]
-        ue = self._effective(theta, u, d)
-        ur, ul = ue[..., 0], ue[..., 1]
-        v = 0.5 * self.r * (ur + ul)
-        w = self.r / (2.0 * self.L) * (ur - ul)
+        ue = self._effective(theta, u, d)  # (k, 3, 2)
+        # [..., 0] = v = (r/2)(u_R + u_L), [..., 1] = ω = (r/2L)(u_R − u_L), one operation each
+        vw = (ue[..., :1] + ue[..., 1:] * _PLUS_MINUS) * self._vw_gain
         c, s = np.cos(phi), np.sin(phi)
-        step = dt * v  # (k, 3) distance driven
+        moved = dt * vw  # (k, 3, 2): distance driven, angle turned
+        step = moved[..., 0]
         dx, dy = step * c, step * s
         F = self._jacobian_buffer(len(rows))
         F[..., 0, 2] = -dy  # −dt v sin φ ((−a)·b = −(a·b) exactly)
@@ -261,7 +263,7 @@ class BatchedBank:
         Xn = X.copy()
         Xn[:, :, 0] = X[:, :, 0] + dx
         Xn[:, :, 1] = X[:, :, 1] + dy
-        Xn[:, :, 2] = phi + dt * w
+        Xn[:, :, 2] = phi + moved[..., 1]
         Xn[:, 0, 3] = 1.0
         Pn = F @ P @ F.swapaxes(-1, -2) + self._q(dt)
         if full:
