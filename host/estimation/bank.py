@@ -289,28 +289,34 @@ class BatchedBank:
         P = (self.P if full else self.P[rows]).copy()  # (k, 3, 4, 4)
         yy = y if full else y[rows]  # (k, M)
         r_diag = self._r_diag
-        loglik = np.zeros(X.shape[:2])  # (k, 3)
+        # each scalar row's innovation and its variance S, kept for the log-likelihoods below
+        innovs = np.empty((len(r_diag), *X.shape[:2]))  # (M, k, 3)
+        variances = np.empty(innovs.shape)  # (M, k, 3)
         for i in range(3):  # pose components: h = e_i
-            S = P[..., i, i] + r_diag[i]  # (k, 3)
-            innov = yy[:, i : i + 1] - X[..., i]  # (k, 3)
+            S = np.add(P[..., i, i], r_diag[i], out=variances[i])  # (k, 3)
+            innov = np.subtract(yy[:, i : i + 1], X[..., i], out=innovs[i])  # (k, 3)
             if i == 2:
-                innov = pm.wrap_angles(innov)
+                innovs[2] = innov = pm.wrap_angles(innov)
             K = P[..., :, i] / S[..., None]  # (k, 3, 4)
             X += K * innov[..., None]
             P -= K[..., :, None] * P[..., i : i + 1, :]
-            loglik -= 0.5 * (innov * innov / S + np.log(S) + _LOG_2PI)
         if self.cfg.measure_wheel_speeds:
             ue = u_end if full else u_end[rows]  # (k, 2)
             de = ue if d_end is None else d_end if full else d_end[rows]  # (k, 2)
             for w, owner in ((0, self._on_r), (1, self._on_l)):
                 c = de[:, w : w + 1] * owner  # (k, 3): coefficient of θ in this row
                 offset = ue[:, w : w + 1] - c  # (k, 3): the state-free part
-                S = c * c * P[..., 3, 3] + r_diag[3 + w]
-                innov = yy[:, 3 + w : 4 + w] - (c * X[..., 3] + offset)
+                S = np.add(c * c * P[..., 3, 3], r_diag[3 + w], out=variances[3 + w])
+                innov = np.subtract(yy[:, 3 + w : 4 + w], c * X[..., 3] + offset, out=innovs[3 + w])
                 K = P[..., :, 3] * (c / S)[..., None]  # (k, 3, 4)
                 X += K * innov[..., None]
                 P -= K[..., :, None] * (c[..., None] * P[..., 3, :])[..., None, :]
-                loglik -= 0.5 * (innov * innov / S + np.log(S) + _LOG_2PI)
+        # log N(innovation; 0, S) of every row at once (element by element: the same floats as row
+        # by row), then summed in row order
+        terms = 0.5 * (innovs * innovs / variances + np.log(variances) + _LOG_2PI)  # (M, k, 3)
+        loglik = np.zeros(X.shape[:2])  # (k, 3)
+        for term in terms:
+            loglik -= term
         X[..., 2] = pm.wrap_angles(X[..., 2])
         X[:, 1:, 3] = X[:, 1:, 3].clip(self.cfg.theta_min, self.cfg.theta_max)
         P = 0.5 * (P + P.swapaxes(-1, -2))  # keep it exactly symmetric
