@@ -45,7 +45,7 @@ def mix(states: np.ndarray, covs: np.ndarray, sigma: np.ndarray) -> tuple[np.nda
     states (B, 3, n), covs (B, 3, n, n), sigma (B, 3) -> (B, n), (B, n, n).  The heading is mixed
     through the differences to filter 0's heading, wrapped, so ±π does not average to 0.
     """
-    ref = states[:, :1, :].copy()  # (B, 1, n)
+    ref = states[:, :1, :]  # (B, 1, n), a view: nothing below writes into it
     d = states - ref
     d[..., 2] = d[..., 2] - 2.0 * np.pi * np.ceil((d[..., 2] - np.pi) / (2.0 * np.pi))
     mean_d = np.einsum("bj,bjn->bn", sigma, d)
