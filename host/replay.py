@@ -54,9 +54,18 @@ def _decisions(ctl: TeamController, robot: int) -> dict[str, Any]:
     }
 
 
+def _measurement(fields: list[Any]) -> Measurement:
+    """A Measurement from the log's list: x, y, phi, omega_r, omega_l, stamp[, battery, duty]."""
+    values = list(fields)
+    if len(values) > 7 and values[7] is not None:
+        values[7] = tuple(values[7])
+    return Measurement(*values)
+
+
 def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
     config: dict[str, Any] | None = None
     measurements: dict[int, dict[str, Any]] = {}
+    restarts: dict[int, list[int]] = {}
     estimates: dict[int, dict[int, dict[str, Any]]] = defaultdict(dict)
     commands: dict[int, dict[int, tuple[int, int]]] = defaultdict(dict)
     tick_of_time: dict[float, int] = {}
@@ -65,6 +74,7 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
             config = rec
         elif topic == "/measurement":
             measurements[rec["k"]] = rec["m"]
+            restarts[rec["k"]] = rec.get("restart", [])
             tick_of_time[t] = rec["k"]
         elif topic == "/estimate":
             estimates[rec["k"]][rec["robot"]] = rec
@@ -80,7 +90,12 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
     dt = cfg.loop.period_s
     for k in sorted(measurements):
         raw = measurements[k]
-        meas = {int(r): None if v is None else Measurement(*v) for r, v in raw.items()}
+        meas = {int(r): None if v is None else _measurement(v) for r, v in raw.items()}
+        for r in restarts.get(k, []):  # the input gate restarted these filters live
+            m = meas.get(int(r))
+            if m is None:
+                raise ReplayError(f"{path}: tick {k} restarts robot {r}'s filters without a measurement")
+            ctl.restart_filters(int(r), (m.omega_r, m.omega_l))
         t0 = time.perf_counter()
         cmds = ctl.tick(meas, dt)
         out.tick_seconds[k] = time.perf_counter() - t0

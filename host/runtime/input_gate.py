@@ -36,6 +36,7 @@ class InputGate:
         self.input_gap = dict.fromkeys(robots, 0)  # ticks in a row whose applied input is unknown
         self.gated = dict.fromkeys(robots, 0)  # measurements withheld from the estimator, total
         self.reinitialised = dict.fromkeys(robots, 0)  # filter restarts after a gap, total
+        self.restarted_now: list[int] = []  # robots whose filters apply() restarted this tick
 
     def saw_telemetry(self, robot: int, last_command_seq: int, status: int) -> None:
         """A TELEMETRY of ``robot`` arrived this tick."""
@@ -63,6 +64,7 @@ class InputGate:
     ) -> dict[int, Any]:
         """Withhold measurements whose input is unknown; restart a robot's filters after a long gap."""
         est = controller.estimator
+        self.restarted_now = []
         for r in self.robots:
             if not self.input_known(r, our_seq[r]):
                 if meas.get(r) is not None:
@@ -79,9 +81,9 @@ class InputGate:
                     # the robot drifted from the prediction while its input was unknown: restart
                     # its three filters at this measurement (probabilities kept), and the healthy
                     # motor twin at its measured wheel speeds
-                    est.initialised[k] = False
-                    controller.twin.reset(k, (m.omega_r, m.omega_l))
+                    controller.restart_filters(r, (m.omega_r, m.omega_l))
                     self.reinitialised[r] += 1
+                    self.restarted_now.append(r)
             self.input_gap[r] = 0
         self._telemetry_now.clear()
         return meas

@@ -51,7 +51,7 @@ from host.runtime.realtime import RealtimeState, apply_realtime
 from host.runtime.runlog import RunLog
 from host.runtime.runlog_process import RunLogProcess
 from host.runtime.thread_usage import ThreadUsageProbe
-from host.team.controller import TeamController
+from host.team.controller import Measurement, TeamController
 
 ESTOP_OPERATOR, ESTOP_ERROR, ESTOP_EXIT = 0, 1, 2
 
@@ -287,10 +287,8 @@ class Mission:
                 t,
                 {
                     "k": k,
-                    "m": {
-                        str(r): None if m is None else [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp]
-                        for r, m in meas.items()
-                    },
+                    "m": {str(r): None if m is None else _measurement_fields(m) for r, m in meas.items()},
+                    "restart": self.gate.restarted_now,  # filters restarted before this tick
                 },
             )
         wheel_cmds = self.controller.tick(meas, self.period)
@@ -402,6 +400,12 @@ class Mission:
         slow = stats.slow_ticks[:20] if stats is not None else []
         summary["loop"]["slow_ticks"] = [_slow_tick_record(t) for t in slow]
         return summary
+
+
+def _measurement_fields(m: Measurement) -> list[Any]:
+    """Every field of a Measurement, in order, as the run log keeps it (``daftc replay`` rebuilds it)."""
+    duty = None if m.applied_duty is None else list(m.applied_duty)
+    return [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp, m.battery_voltage, duty]
 
 
 def _slow_tick_record(slow: SlowTick) -> dict[str, Any]:

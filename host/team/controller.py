@@ -96,6 +96,15 @@ class TeamController:
         self.agents[robot].readmit()
         self.estimator.reset_robot(self.index[robot])
 
+    def restart_filters(self, robot: int, omega: tuple[float, float]) -> None:
+        """Restart ``robot``'s three filters at its next measurement (probabilities kept) and its
+        healthy-motor twin at the wheel speeds ``omega`` (rad/s, (right, left)).  The runtime's
+        input gate calls this after a long gap with unknown input; the run log records it so
+        ``daftc replay`` does the same."""
+        k = self.index[robot]
+        self.estimator.initialised[k] = False
+        self.twin.reset(k, omega)
+
     def tick(self, measurements: Mapping[int, Measurement | None], dt: float) -> dict[int, WheelCommand]:
         for r in measurements:
             if r not in self.index:

@@ -102,14 +102,17 @@ def test_severe_fault_excludes_robot_2_and_the_others_reform() -> None:
 
 
 @pytest.mark.parametrize("scenario", ["fault_free", "lossy_link"])
-def test_no_false_alarm(scenario: str) -> None:
-    m = _run(f"sim://{scenario}")
+def test_no_false_alarm(scenario: str, tmp_path: Path) -> None:
+    m = _run(f"sim://{scenario}", log=tmp_path / "log.mcap")
     robots = _robots(m)
     for r in robots.values():
         assert r["fault_detected_at_s"] is None and r["severity"] == "healthy" and not r["excluded"]
     if scenario == "lossy_link":
         assert sum(s.lost for s in m.link_stats.values()) > 1000  # the link really was lossy ...
         assert min(m.gated.values()) > 100  # ... and the estimator was told which ticks had no input
+        assert min(m.gate.reinitialised.values()) > 10  # filters restarted after long gaps ...
+        result = replay(tmp_path / "log.mcap")  # ... which the log records, so replay does the same
+        assert result.ticks == 6000 and result.exact, result.mismatches
 
 
 def test_same_seed_same_run() -> None:
