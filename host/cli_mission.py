@@ -44,7 +44,7 @@ def _terminate_as_interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
-def _print_summary(summary: dict[str, Any], out: Path | None) -> None:
+def _print_summary(summary: dict[str, Any], out: Path | None, plots: bool = True) -> None:
     print(f"\nscenario {summary['scenario'] or '-'}: completed={summary['completed']}")
     print(f"{'robot':>5} {'detected at':>12} {'isolated':>9} {'zeta_hat':>9} {'severity':>9} {'excluded':>9}")
     for r in summary["robots"]:
@@ -73,7 +73,8 @@ def _print_summary(summary: dict[str, Any], out: Path | None) -> None:
                        f"{slow['minor_faults'] + slow['major_faults']} page faults")
         print(f"  slow tick {slow['k']}: {slow['ms']:.1f} ms{os_view}")
     if out is not None:
-        print(f"wrote {out}/log.mcap, {out}/summary.json and the figures in {out}/")
+        figures = f" and the figures in {out}/" if plots else ""
+        print(f"wrote {out}/log.mcap and {out}/summary.json{figures}")
 
 
 def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, scenario: str) -> int:
@@ -109,7 +110,7 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
             from host.plots import plot_log
 
             plot_log(log_path, out)  # type: ignore[arg-type]
-    _print_summary(summary, out)
+    _print_summary(summary, out, plots=not args.no_plots)
     return 0 if summary["completed"] else 1
 
 
