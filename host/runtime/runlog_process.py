@@ -40,6 +40,7 @@ import signal
 import struct
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 from typing import IO, Any
 
@@ -66,12 +67,14 @@ class RunLogProcess:
         self.closed = False
         self._batch: list[tuple[str, int, dict[str, Any]]] = []
         self._buf = bytearray()
+        # the child's stderr: a file, so that it can never fill up and stall the child
+        self._errors = tempfile.TemporaryFile()  # noqa: SIM115 (closed in close())
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "host.runtime.runlog_process", str(self.path), repr(flush_every_s)],
             cwd=ROOT,
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
+            stderr=self._errors,
             start_new_session=True,  # Ctrl-C at the terminal stops the mission, not its log
         )
         assert self._proc.stdin is not None and self._proc.stdout is not None
@@ -87,6 +90,7 @@ class RunLogProcess:
         line = self._proc.stdout.readline().decode(errors="replace").strip() if ready else ""
         if line != "ready":
             self._kill()
+            self._errors.close()
             detail = line.removeprefix("error ") if line else f"no answer within {ready_timeout_s:g} s"
             raise RunLogError(f"{self.path}: the log writer did not start: {detail}")
 
@@ -132,13 +136,18 @@ class RunLogProcess:
             except subprocess.TimeoutExpired:
                 self._kill()
                 code = -1
-        if code != 0:
-            raise RunLogError(f"{self.path}: the log writer failed (exit {code}): {self._stderr()}")
+        try:
+            if code != 0:
+                raise RunLogError(f"{self.path}: the log writer failed (exit {code}): {self._stderr()}")
+        finally:
+            self._errors.close()
 
     def _stderr(self) -> str:
-        if self._proc.poll() is None or self._proc.stderr is None:
+        """The last line the child wrote to its stderr (its exception, if it died of one)."""
+        if self._proc.poll() is None:
             return "the writer is still running"
-        text = self._proc.stderr.read().decode(errors="replace").strip()
+        self._errors.seek(0)
+        text = self._errors.read().decode(errors="replace").strip()
         return text.splitlines()[-1] if text else "no message"
 
     def _kill(self) -> None:
