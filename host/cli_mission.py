@@ -73,8 +73,10 @@ def _print_summary(summary: dict[str, Any], out: Path | None, plots: bool = True
                        f"{slow['minor_faults'] + slow['major_faults']} page faults")
         print(f"  slow tick {slow['k']}: {slow['ms']:.1f} ms{os_view}")
     if out is not None:
-        figures = f" and the figures in {out}/" if plots else ""
-        print(f"wrote {out}/log.mcap and {out}/summary.json{figures}")
+        if plots:
+            print(f"wrote {out}/log.mcap, {out}/summary.json and the figures in {out}/")
+        else:
+            print(f"wrote {out}/log.mcap and {out}/summary.json")
 
 
 def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, scenario: str) -> int:
