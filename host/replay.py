@@ -92,10 +92,9 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
         raw = measurements[k]
         meas = {int(r): None if v is None else _measurement(v) for r, v in raw.items()}
         for r in restarts.get(k, []):  # the input gate restarted these filters live
-            m = meas.get(int(r))
-            if m is None:
+            if meas.get(int(r)) is None:
                 raise ReplayError(f"{path}: tick {k} restarts robot {r}'s filters without a measurement")
-            ctl.restart_filters(int(r), (m.omega_r, m.omega_l))
+            ctl.restart_filters(int(r))
         t0 = time.perf_counter()
         cmds = ctl.tick(meas, dt)
         out.tick_seconds[k] = time.perf_counter() - t0

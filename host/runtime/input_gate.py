@@ -79,9 +79,8 @@ class InputGate:
                 k = controller.index[r]
                 if int(est.isolated[k]) == 0 and est.initialised[k]:
                     # the robot drifted from the prediction while its input was unknown: restart
-                    # its three filters at this measurement (probabilities kept), and the healthy
-                    # motor twin at its measured wheel speeds
-                    controller.restart_filters(r, (m.omega_r, m.omega_l))
+                    # its three filters at this measurement (probabilities kept)
+                    controller.restart_filters(r)
                     self.reinitialised[r] += 1
                     self.restarted_now.append(r)
             self.input_gap[r] = 0

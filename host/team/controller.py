@@ -96,14 +96,13 @@ class TeamController:
         self.agents[robot].readmit()
         self.estimator.reset_robot(self.index[robot])
 
-    def restart_filters(self, robot: int, omega: tuple[float, float]) -> None:
-        """Restart ``robot``'s three filters at its next measurement (probabilities kept) and its
-        healthy-motor twin at the wheel speeds ``omega`` (rad/s, (right, left)).  The runtime's
-        input gate calls this after a long gap with unknown input; the run log records it so
-        ``daftc replay`` does the same."""
-        k = self.index[robot]
-        self.estimator.initialised[k] = False
-        self.twin.reset(k, omega)
+    def restart_filters(self, robot: int) -> None:
+        """Restart ``robot``'s three filters at its next measurement (probabilities kept).  The
+        runtime's input gate calls this after a long gap with unknown input; the run log records
+        it so ``daftc replay`` does the same.  The healthy-motor twin keeps its own prediction:
+        restarting it at the measured wheel speeds as well raised the peak P(fault) of a healthy
+        robot on the lossy_link scenario from 0.257 to 0.316 (60 s, seed of the scenario)."""
+        self.estimator.initialised[self.index[robot]] = False
 
     def tick(self, measurements: Mapping[int, Measurement | None], dt: float) -> dict[int, WheelCommand]:
         for r in measurements:
