@@ -20,7 +20,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from protocol.generated import write_or_check
-from protocol.schema import INT_TYPES, Definition, FieldDef, MessageDef, load_definition
+from protocol.schema import INT_TYPES, Definition, FieldDef, MessageDef, describe_field, load_definition
 
 HEADER_PATH = Path(__file__).parent / "cpp" / "daftc_protocol.h"
 
@@ -128,22 +128,9 @@ def _range_conditions(f: FieldDef, expr: str, defn: Definition) -> list[str]:
     return conds
 
 
-def _field_doc(f: FieldDef, defn: Definition) -> str:
-    parts: list[str] = [f.type]
-    if not f.is_bytes:
-        _, _, tlo, thi = INT_TYPES[f.type]
-        if (f.lo, f.hi) != (tlo, thi):
-            parts.append(f"range {f.lo}..{f.hi}")
-    if f.scale is not None:
-        parts.append(f"x {f.scale!r} {f.unit or ''}".rstrip())
-    elif f.unit:
-        parts.append(f.unit)
-    if f.enum:
-        parts.append(f"enum {camel(f.enum)}")
-    if f.flags:
-        parts.append(f"flags {flag_prefix(f.flags)}_*")
-    text = ", ".join(parts)
-    return f"{text}; {f.doc}" if f.doc else text
+def _field_doc(f: FieldDef) -> str:
+    flags = f"{flag_prefix(f.flags)}_*" if f.flags else None
+    return describe_field(f, camel(f.enum) if f.enum else None, flags)
 
 
 class _Writer:
@@ -271,7 +258,7 @@ def _structs(w: _Writer, defn: Definition) -> None:
         w(f"struct {camel(m.name)} {{")
         for f in m.fields:
             decl = f"uint8_t {f.name}[{f.size}];" if f.is_bytes else f"{C_TYPES[f.type]} {f.name};"
-            w(*_comment(_field_doc(f, defn), prefix="    // "))
+            w(*_comment(_field_doc(f), prefix="    // "))
             w(f"    {decl}")
         w("};")
         up = m.name

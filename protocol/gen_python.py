@@ -12,7 +12,7 @@ import textwrap
 from pathlib import Path
 
 from protocol.generated import write_or_check
-from protocol.schema import INT_TYPES, Definition, FieldDef, MessageDef, load_definition
+from protocol.schema import INT_TYPES, Definition, FieldDef, MessageDef, describe_field, load_definition
 
 OUTPUT = Path(__file__).with_name("messages.py")
 
@@ -52,21 +52,7 @@ def _py_type(f: FieldDef) -> str:
 
 
 def _field_comment(f: FieldDef) -> str:
-    parts = [f.type]
-    if f.lo is not None:
-        parts.append(f"[{f.lo}, {f.hi}]")
-    if f.scale is not None:
-        parts.append(f"x {f.scale:g} {f.unit or ''}".rstrip())
-    elif f.unit:
-        parts.append(f.unit)
-    if f.enum:
-        parts.append(f"enum {class_name(f.enum)}")
-    if f.flags:
-        parts.append(f"flags {class_name(f.flags)}")
-    text = ", ".join(parts)
-    if f.doc:
-        text += f"; {f.doc}"
-    return text
+    return describe_field(f, class_name(f.enum) if f.enum else None, class_name(f.flags) if f.flags else None)
 
 
 def _call(head: str, args: list[str]) -> list[str]:

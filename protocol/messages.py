@@ -108,9 +108,9 @@ class Hello:
     opening the port and whenever it loses sync.
     """
 
-    # u8, [0, 255]; the sender's protocol_version
+    # u8; the sender's protocol_version
     protocol_version: int
-    # u32, [0, 4294967295]; the sender's schema hash
+    # u32; the sender's schema hash
     schema_hash: int
 
     MSG_ID: ClassVar[int] = 0x01
@@ -145,17 +145,17 @@ class Ready:
     always name both versions when they disagree.
     """
 
-    # u8, [0, 255]
+    # u8
     protocol_version: int
-    # u32, [0, 4294967295]
+    # u32
     schema_hash: int
-    # u32, [0, 4294967295]; firmware build identifier (first 4 bytes of the build's git hash, or 0)
+    # u32; firmware build identifier (first 4 bytes of the build's git hash, or 0)
     build_id: int
-    # u8, [0, 255], enum Role
+    # u8, enum Role
     role: int
-    # u16, [0, 65535], flags Capabilities
+    # u16, flags Capabilities
     capabilities: int
-    # u8, [0, 32]; how many robots the gateway can schedule (0 for a robot)
+    # u8, range 0..32; how many robots the gateway can schedule (0 for a robot)
     max_robots: int
 
     MSG_ID: ClassVar[int] = 0x02
@@ -223,18 +223,18 @@ class Command:
     its motors when the expiry passes.
     """
 
-    # u8, [0, 31]; team address of the robot
+    # u8, range 0..31; team address of the robot
     robot: int
-    # u16, [0, 65535]; command sequence number, wraps; newer means (seq - last) mod 2^16 in 1..32767
+    # u16; command sequence number, wraps; newer means (seq - last) mod 2^16 in 1..32767
     seq: int
-    # i16, [-255, 255], x 0.00392157 fraction of supply; left motor duty; the full range of the
-    # 8-bit Timer0 PWM, sign is direction
+    # i16, range -255..255, x 0.00392156862745098 fraction of supply; left motor duty; the full
+    # range of the 8-bit Timer0 PWM, sign is direction
     duty_left: int
-    # i16, [-255, 255], x 0.00392157 fraction of supply; right motor duty
+    # i16, range -255..255, x 0.00392156862745098 fraction of supply; right motor duty
     duty_right: int
-    # u8, [0, 255], flags CommandFlags
+    # u8, flags CommandFlags
     flags: int
-    # u16, [1, 1000], ms; how long after reception the robot may keep applying this command
+    # u16, range 1..1000, ms; how long after reception the robot may keep applying this command
     expiry_ms: int
 
     MSG_ID: ClassVar[int] = 0x10
@@ -298,34 +298,33 @@ class Telemetry:
     gateway receives it) and relayed to the host with the robot address in front.
     """
 
-    # u8, [0, 31]
+    # u8, range 0..31
     robot: int
-    # u8, [0, 255]; telemetry sequence number, wraps every 256 samples
+    # u8; telemetry sequence number, wraps every 256 samples
     seq: int
-    # u16, [0, 65535], ms; robot clock (millis() mod 2^16) when the sample was taken; the host
-    # unwraps it
+    # u16, ms; robot clock (millis() mod 2^16) when the sample was taken; the host unwraps it
     timestamp_ms: int
-    # u16, [0, 65535]; seq of the last COMMAND the robot applied
+    # u16; seq of the last COMMAND the robot applied
     last_command_seq: int
-    # i16, [-32768, 32767], x 0.00059855 m/s^2; MPU-6050 raw, +-2 g range: 9.80665/16384
+    # i16, x 0.00059855 m/s^2; MPU-6050 raw, +-2 g range: 9.80665/16384
     accel_x: int
-    # i16, [-32768, 32767], x 0.00059855 m/s^2
+    # i16, x 0.00059855 m/s^2
     accel_y: int
-    # i16, [-32768, 32767], x 0.00059855 m/s^2
+    # i16, x 0.00059855 m/s^2
     accel_z: int
-    # i16, [-32768, 32767], x 0.000133231 rad/s; MPU-6050 raw, +-250 deg/s range: (pi/180)/131
+    # i16, x 0.00013323124 rad/s; MPU-6050 raw, +-250 deg/s range: (pi/180)/131
     gyro_x: int
-    # i16, [-32768, 32767], x 0.000133231 rad/s
+    # i16, x 0.00013323124 rad/s
     gyro_y: int
-    # i16, [-32768, 32767], x 0.000133231 rad/s
+    # i16, x 0.00013323124 rad/s
     gyro_z: int
-    # i16, [-32768, 32767], ticks; left wheel encoder count, wraps; the host unwraps it
+    # i16, ticks; left wheel encoder count, wraps; the host unwraps it
     encoder_left: int
-    # i16, [-32768, 32767], ticks; right wheel encoder count, wraps
+    # i16, ticks; right wheel encoder count, wraps
     encoder_right: int
-    # u8, [0, 255], x 0.05 V; battery voltage in 50 mV steps (0 to 12.75 V)
+    # u8, x 0.05 V; battery voltage in 50 mV steps (0 to 12.75 V)
     battery: int
-    # u8, [0, 255], flags TelemetryStatus
+    # u8, flags TelemetryStatus
     status: int
 
     MSG_ID: ClassVar[int] = 0x11
@@ -430,15 +429,15 @@ class Pose:
     POSE the host dead-reckons the pose from TELEMETRY's encoders and gyro.
     """
 
-    # u8, [0, 31]
+    # u8, range 0..31
     robot: int
-    # u16, [0, 65535], ms; source clock mod 2^16 when the pose was measured
+    # u16, ms; source clock mod 2^16 when the pose was measured
     timestamp_ms: int
-    # i32, [-2147483648, 2147483647], x 0.0001 m
+    # i32, x 0.0001 m
     x: int
-    # i32, [-2147483648, 2147483647], x 0.0001 m
+    # i32, x 0.0001 m
     y: int
-    # i16, [-31416, 31416], x 0.0001 rad; phi, wrapped to [-pi, pi]
+    # i16, range -31416..31416, x 0.0001 rad; phi, wrapped to [-pi, pi]
     heading: int
 
     MSG_ID: ClassVar[int] = 0x12
@@ -484,27 +483,27 @@ class LinkStats:
     robot in round-robin, one per tick. All counters wrap.
     """
 
-    # u8, [0, 31]
+    # u8, range 0..31
     robot: int
-    # u32, [0, 4294967295]; radio transmissions started for this robot
+    # u32; radio transmissions started for this robot
     sent: int
-    # u32, [0, 4294967295]; transmissions acknowledged
+    # u32; transmissions acknowledged
     acked: int
-    # u32, [0, 4294967295]; automatic retransmissions (sum of ARC_CNT)
+    # u32; automatic retransmissions (sum of ARC_CNT)
     retries: int
-    # u32, [0, 4294967295]; transmissions that failed after all retries
+    # u32; transmissions that failed after all retries
     lost: int
-    # u8, [0, 1]; last RPD bit: 1 if the last received power was above -64 dBm
+    # u8, range 0..1; last RPD bit: 1 if the last received power was above -64 dBm
     signal_ok: int
-    # u16, [0, 65535]
+    # u16
     serial_crc_errors: int
-    # u16, [0, 65535]; bad COBS, oversize or bad length
+    # u16; bad COBS, oversize or bad length
     serial_framing_errors: int
-    # u16, [0, 65535]; unknown message id or version
+    # u16; unknown message id or version
     serial_unknown: int
-    # u16, [0, 65535]; bytes dropped because a receive buffer was full
+    # u16; bytes dropped because a receive buffer was full
     serial_overruns: int
-    # u32, [0, 4294967295], ms
+    # u32, ms
     uptime_ms: int
 
     MSG_ID: ClassVar[int] = 0x20
@@ -574,7 +573,7 @@ class Estop:
     drops every held command; a robot switches its motors off and latches until an enabled COMMAND.
     """
 
-    # u8, [0, 255]; free code for the logs (0 operator, 1 host error, 2 host exit)
+    # u8; free code for the logs (0 operator, 1 host error, 2 host exit)
     reason: int
 
     MSG_ID: ClassVar[int] = 0x30
@@ -613,17 +612,17 @@ class Config:
     ERROR(ok).
     """
 
-    # u8, [0, 125]; nRF24L01 RF channel: 2400 + channel MHz
+    # u8, range 0..125; nRF24L01 RF channel: 2400 + channel MHz
     channel: int
-    # u8, [0, 255], enum DataRate
+    # u8, enum DataRate
     data_rate: int
-    # u16, [1000, 60000], us; radio schedule period
+    # u16, range 1000..60000, us; radio schedule period
     tick_us: int
-    # u8, [0, 15]; auto-retransmit count (ARC)
+    # u8, range 0..15; auto-retransmit count (ARC)
     retries: int
-    # u8, [0, 15]; auto-retransmit delay, (n+1)*250 us (ARD)
+    # u8, range 0..15; auto-retransmit delay, (n+1)*250 us (ARD)
     retry_delay: int
-    # u32, [0, 4294967295]; bit i set: robot i is in the team
+    # u32; bit i set: robot i is in the team
     robot_mask: int
     # bytes4
     address_base: bytes
@@ -680,7 +679,7 @@ class RobotAddress:
     Sets one robot's 5-byte radio address explicitly. The gateway answers ERROR(ok).
     """
 
-    # u8, [0, 31]
+    # u8, range 0..31
     robot: int
     # bytes5
     address: bytes
@@ -716,13 +715,13 @@ class Error:
     and ref_seq name the message concerned (ref_seq is the COMMAND seq, or 0).
     """
 
-    # u8, [0, 255], enum ErrorCode
+    # u8, enum ErrorCode
     code: int
-    # u8, [0, 255]
+    # u8
     ref_id: int
-    # u16, [0, 65535]
+    # u16
     ref_seq: int
-    # u16, [0, 65535]; code-specific detail (e.g. the version or robot concerned)
+    # u16; code-specific detail (e.g. the version or robot concerned)
     detail: int
 
     MSG_ID: ClassVar[int] = 0x7F

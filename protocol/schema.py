@@ -306,3 +306,24 @@ def load_definition_text(text: str) -> Definition:
 def load_definition() -> Definition:
     """The definition shipped with this package (cached)."""
     return load_definition_text(DEFINITION_PATH.read_text(encoding="utf-8"))
+
+
+def describe_field(f: FieldDef, enum_name: str | None = None, flags_name: str | None = None) -> str:
+    """One comment for ``f`` in generated code, the same in every language: its wire type, its
+    range when narrower than the type's, scale and unit, the enum or flags type (named as the
+    target language names it), then its doc."""
+    parts = [f.type]
+    if not f.is_bytes:
+        _, _, tlo, thi = INT_TYPES[f.type]
+        if (f.lo, f.hi) != (tlo, thi):
+            parts.append(f"range {f.lo}..{f.hi}")
+    if f.scale is not None:
+        parts.append(f"x {f.scale!r} {f.unit or ''}".rstrip())
+    elif f.unit:
+        parts.append(f.unit)
+    if enum_name:
+        parts.append(f"enum {enum_name}")
+    if flags_name:
+        parts.append(f"flags {flags_name}")
+    text = ", ".join(parts)
+    return f"{text}; {f.doc}" if f.doc else text
