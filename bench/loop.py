@@ -113,9 +113,8 @@ def cpu_steal_s(cpu: int | None) -> float:
 
 def _cause(slow: SlowTick, live_ms: float | None, replay_ms: float | None, usual_ms: float) -> str:
     """Why a tick was slow, from what the OS saw and from replaying its work."""
-    u = slow.usage
-    if u is not None:
-        lost_s = slow.duration_s - u.cpu_s - u.wait_s  # neither running nor waiting for a CPU
+    u, lost_s = slow.usage, slow.lost_s
+    if u is not None and lost_s is not None:
         if u.wait_s > 1e-3:
             return "preempted"
         if u.minor_faults + u.major_faults > 0:
@@ -202,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
             "k": s.k, "tick_ms": s.duration_s * 1e3, "missed": s.missed,
             "overrun": s.duration_s > stats.period,
             **(s.usage.as_dict() if s.usage else {}),
+            "lost_ms": None if s.lost_s is None else s.lost_s * 1e3,
             "controller_live_ms": live_ms, "controller_replayed_ms": rep_ms,
             "cause": _cause(s, live_ms, rep_ms, usual_ms),
         })
@@ -279,11 +279,11 @@ def _print_table(r: dict[str, Any], url: str) -> None:
         for s in r["slow_ticks"]:
             faults = s.get("minor_faults", 0) + s.get("major_faults", 0)
             cause = s["cause"] if s["overrun"] else "(not an overrun)"
-            lost = s["tick_ms"] - s["cpu_ms"] - s["wait_ms"] if "cpu_ms" in s else None
             print(f"  {s['k']:>6} {s['tick_ms']:>7.2f} {s['missed']:>6} {_ms(s.get('cpu_ms')):>6} "
-                  f"{_ms(s.get('wait_ms')):>6} {_ms(lost):>6} {s.get('involuntary_switches', '-'):>7} "
-                  f"{s.get('voluntary_switches', '-'):>6} {faults:>6} "
-                  f"{_ms(s['controller_live_ms']):>9} {_ms(s['controller_replayed_ms']):>8}  {cause}")
+                  f"{_ms(s.get('wait_ms')):>6} {_ms(s['lost_ms']):>6} "
+                  f"{s.get('involuntary_switches', '-'):>7} {s.get('voluntary_switches', '-'):>6} "
+                  f"{faults:>6} {_ms(s['controller_live_ms']):>9} "
+                  f"{_ms(s['controller_replayed_ms']):>8}  {cause}")
     met = r["targets_met"]
     causes = ", ".join(f"{n} {c}" for c, n in r["overruns_by_cause"].items()) or "none"
     print(f"targets: jitter p99 <= 0.5 ms {'met' if met['jitter_p99_ms'] else 'NOT met'}; "

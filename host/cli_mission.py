@@ -68,8 +68,8 @@ def _print_summary(summary: dict[str, Any], out: Path | None, plots: bool = True
     for slow in loop.get("slow_ticks", [])[:5]:
         os_view = ""
         if "cpu_ms" in slow:
-            lost = slow["ms"] - slow["cpu_ms"] - slow["wait_ms"]
-            os_view = (f": CPU {slow['cpu_ms']:.1f} ms, waited {slow['wait_ms']:.1f} ms, lost {lost:.1f} ms, "
+            os_view = (f": CPU {slow['cpu_ms']:.1f} ms, waited {slow['wait_ms']:.1f} ms, "
+                       f"lost {slow['lost_ms']:.1f} ms, "
                        f"{slow['minor_faults'] + slow['major_faults']} page faults")
         print(f"  slow tick {slow['k']}: {slow['ms']:.1f} ms{os_view}")
     if out is not None:

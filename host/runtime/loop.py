@@ -31,13 +31,19 @@ class SlowTick:
     missed: int  # deadlines that passed without a tick because of it
     usage: ThreadUsage | None = None  # what the OS did to the thread during it, if probed
 
+    @property
+    def lost_s(self) -> float | None:
+        """Time neither running nor waiting for a CPU: blocked, or the VM's CPU taken away (None
+        without a usage probe)."""
+        u = self.usage
+        return None if u is None else self.duration_s - u.cpu_s - u.wait_s
+
     def describe(self) -> str:
         text = f"tick {self.k} took {self.duration_s * 1e3:.1f} ms"
-        if self.usage is not None:
-            u = self.usage
-            lost = self.duration_s - u.cpu_s - u.wait_s
+        u, lost = self.usage, self.lost_s
+        if u is not None and lost is not None:
             text += f" ({u.describe()}"
-            if lost > 1e-3:  # neither running nor runnable: blocked, or the VM's CPU taken away
+            if lost > 1e-3:
                 text += (f"; {lost * 1e3:.1f} ms neither running nor waiting: "
                          + ("blocked" if u.voluntary_switches else "stolen by the machine (VM host)"))
             text += ")"

@@ -410,8 +410,9 @@ def _measurement_fields(m: Measurement) -> list[Any]:
 
 def _slow_tick_record(slow: SlowTick) -> dict[str, Any]:
     out: dict[str, Any] = {"k": slow.k, "ms": slow.duration_s * 1e3, "missed": slow.missed}
-    if slow.usage is not None:
+    if slow.usage is not None and slow.lost_s is not None:
         out.update(slow.usage.as_dict())
+        out["lost_ms"] = slow.lost_s * 1e3
     return out
 
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import functools
 import os
 import resource
 from dataclasses import dataclass, field
@@ -99,10 +100,14 @@ class RealtimeState:
             self._unlock = False
 
 
+@functools.cache
+def _libc() -> ctypes.CDLL:
+    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+
+
 def _libc_call(name: str, *args: int) -> int:
     """Call a libc function; returns 0 or the errno."""
-    path = ctypes.util.find_library("c") or "libc.so.6"
-    fn = getattr(ctypes.CDLL(path, use_errno=True), name)
+    fn = getattr(_libc(), name)
     if fn(*args) != 0:
         return ctypes.get_errno() or -1
     return 0

@@ -68,7 +68,7 @@ def test_a_wall_clock_summary_shows_the_real_time_settings_and_slow_ticks(
             "clock": "wall", "skipped_slots": 0,
             "realtime": {"priority": 50, "cpus": [1], "memory_locked": True, "warnings": []},
             "slow_ticks": [{"k": 436, "ms": 16.9, "missed": 0, "cpu_ms": 3.2, "wait_ms": 0.0,
-                            "minor_faults": 0, "major_faults": 0}]}
+                            "lost_ms": 13.7, "minor_faults": 0, "major_faults": 0}]}
     team = {"formation_error_rms_m": 0.002, "formation_error_max_m": 0.009}
     _print_summary({"scenario": "", "completed": True, "robots": [], "team": team, "loop": loop}, None)
     out = capsys.readouterr().out
