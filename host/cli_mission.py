@@ -165,25 +165,27 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from host.replay import replay
+    from host.replay import describe, replay
 
     result = replay(args.log)
-    print(
-        f"{args.log}: replayed {result.ticks} ticks, compared {result.compared} recorded values: "
-        + ("bit-exact" if result.exact else f"{len(result.mismatches)} mismatches")
-    )
-    for m in result.mismatches:
-        print(f"  {m}")
-    return 0 if result.exact else 1
+    for line in describe(args.log, result):
+        print(line)
+    return 0 if result.full else 1
 
 
 def _plot(args: argparse.Namespace) -> int:
     from host.plots import plot_log
 
     out = Path(args.out) if args.out else Path(args.log).parent
-    for p in plot_log(args.log, out):
+    result = plot_log(args.log, out)
+    for p in result.written:
         print(p)
-    return 0
+    for name, why in result.failed.items():
+        print(f"daftc plot: could not draw {name}.png: {why}", file=sys.stderr)
+    if not result.complete:
+        print(f"daftc plot: warning: {result.log_end}; the figures stop at log time "
+              f"{result.last_time_s or 0.0:.2f} s", file=sys.stderr)
+    return 0 if result.ok else 1
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -244,8 +246,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     rp = sub.add_parser(
         "replay",
         help="re-run the controller on a log and check it reproduces the decisions",
-        description="Re-run the estimators and controllers on a recorded run log; exit 1 unless "
-        "every recorded decision is reproduced bit-exactly.",
+        description="Re-run the estimators and controllers on a recorded run log (every CRC "
+        "checked) and say how many of the mission's ticks it covered.  Exit 0: the log is "
+        "complete and every recorded decision is reproduced bit-exactly; 1: a mismatch, or the "
+        "log is incomplete (cut short, no summary, ticks missing: not a full replay); 2: the log "
+        "is damaged, unreadable or holds nothing to replay.",
     )
     rp.add_argument("log", metavar="LOG", help="a log.mcap written by daftc run or daftc demo")
     rp.set_defaults(func=_replay)
@@ -254,7 +259,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "plot",
         help="draw the paper's figures from a log as PNG files",
         description="Draw trajectories, probabilities, θ̂/ζ̂, wheel speeds, formation error "
-        "and link statistics from a run log.",
+        "and link statistics from a run log (every CRC checked first; each PNG written "
+        "atomically).  Exit 0: every figure written from a complete log; 1: figures written, "
+        "but the log is cut short or some figure could not be drawn (named on stderr); 2: "
+        "nothing written: the log is damaged, unreadable or holds nothing to plot.",
     )
     pl.add_argument("log", metavar="LOG", help="a log.mcap written by daftc run or daftc demo")
     pl.add_argument("--out", metavar="DIR", help="where to write the PNGs (default: beside the log)")

@@ -5,11 +5,26 @@
     theta_zeta.png      θ̂_R, θ̂_L and ζ̂ per robot
     wheel_speeds.png    measured wheel speeds and their references, before and after reconfiguration
     formation_link.png  formation error, and per-robot radio delivery from LINK_STATS
+
+The whole log is read (every CRC checked) before anything is drawn: a damaged log raises
+:class:`~host.runtime.runlog.RunLogCorruptError`, and a log with nothing to draw (no
+``/estimate`` record: an empty or header-only log) raises :class:`PlotError`, both before
+a file is written.  A log cut short is drawn as far as it goes (:attr:`PlotResult.log_end`
+says where it ends).  A figure that cannot be drawn from the records is skipped and named in
+:attr:`PlotResult.failed` with the reason; the others are still written.
+
+Every PNG is written atomically: into a temporary file beside it, then ``os.replace``, so a
+crash (or a failing figure) never leaves a half-written PNG, nor spoils an older one.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+import tempfile
 from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -17,33 +32,65 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
-from host.runtime.runlog import read_log
+from host.errors import HostError
+from host.runtime.runlog import RunLogReader
 
 FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link")
+# what a figure's drawing raises on records that lack what it draws
+_DRAW_ERRORS = (KeyError, IndexError, TypeError, ValueError)
 
 
-def _load(path: str | Path) -> dict[str, Any]:
+class PlotError(HostError):
+    """Nothing can be drawn from the log (no estimates in it, records not what daftc writes,
+    an output directory that cannot be created)."""
+
+
+@dataclass
+class PlotResult:
+    """What :func:`plot_log` did: the PNGs written, the figures it could not draw and why."""
+
+    written: list[Path] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)  # figure name -> why it was not drawn
+    complete: bool = True  # the log was finished (not cut short)
+    log_end: str = ""  # how the log ends (RunLogReader.describe_end)
+    last_time_s: float | None = None  # the log time of its last record
+
+    @property
+    def ok(self) -> bool:
+        """Every figure written, from a complete log: what ``daftc plot`` exits 0 for."""
+        return self.complete and not self.failed
+
+
+def _load(path: str | Path, reader: RunLogReader) -> dict[str, Any]:
     est: dict[int, list[tuple[float, dict[str, Any]]]] = defaultdict(list)
     meas: dict[int, list[tuple[float, list[float]]]] = defaultdict(list)
     team: list[tuple[float, float]] = []
     link: dict[int, list[tuple[float, float]]] = defaultdict(list)
     events: list[dict[str, Any]] = []
-    for topic, t, rec in read_log(path):
-        if topic == "/estimate":
-            if rec["measured"] or est[rec["robot"]]:  # from the first measurement on
-                est[rec["robot"]].append((t, rec))
-        elif topic == "/measurement":
-            for r, v in rec["m"].items():
-                if v is not None:
-                    meas[int(r)].append((t, v))
-        elif topic == "/team":
-            team.append((t, rec["formation_error"]))
-        elif topic == "/link_stats":
-            if rec["sent"]:
-                link[rec["robot"]].append((t, rec["acked"] / rec["sent"]))
-        elif topic == "/event":
-            events.append(rec)
+    for topic, t, rec in reader:
+        try:
+            if topic == "/estimate":
+                if rec["measured"] or est[int(rec["robot"])]:  # from the first measurement on
+                    est[int(rec["robot"])].append((t, rec))
+            elif topic == "/measurement":
+                for r, v in rec["m"].items():
+                    if v is not None:
+                        meas[int(r)].append((t, v))
+            elif topic == "/team":
+                team.append((t, float(rec["formation_error"])))
+            elif topic == "/link_stats":
+                if rec["sent"]:
+                    link[int(rec["robot"])].append((t, rec["acked"] / rec["sent"]))
+            elif topic == "/event":
+                if not isinstance(rec.get("kind"), str) or not isinstance(rec.get("t"), int | float):
+                    raise ValueError("an event needs a 'kind' and a time 't'")
+                events.append(rec)
+        except (KeyError, TypeError, ValueError, AttributeError, ZeroDivisionError) as exc:
+            raise PlotError(
+                f"{path}: the {topic} record at log time {t:.3f} s is not what daftc writes ({exc!r})"
+            ) from exc
     return {"est": est, "meas": meas, "team": team, "link": link, "events": events}
 
 
@@ -53,24 +100,10 @@ def _marks(ax: Any, events: list[dict[str, Any]]) -> None:
             ax.axvline(ev["t"], color="red" if ev["kind"] == "detected" else "black", ls="--", lw=0.8)
 
 
-def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
-    """Write the figures of :data:`FIGURES` for the log at ``path`` into ``out_dir``."""
-    data = _load(path)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+def _trajectories(data: dict[str, Any]) -> Figure:
     est, events = data["est"], data["events"]
-    robots = sorted(est)
-    written: list[Path] = []
-
-    def save(fig: Any, name: str) -> None:
-        p = out / f"{name}.png"
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        written.append(p)
-
     fig, ax = plt.subplots(figsize=(9, 5))
-    for r in robots:
+    for r in sorted(est):
         xs = [rec["pose"][0] for _, rec in est[r]]
         ys = [rec["pose"][1] for _, rec in est[r]]
         line = ax.plot(xs, ys, label=f"robot {r}")[0]
@@ -78,7 +111,7 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
         if refs:
             ax.plot([p[0] for p in refs], [p[1] for p in refs], ls=":", color=line.get_color(), lw=0.8)
         for ev in events:
-            if ev["robot"] == r and ev["kind"] in ("detected", "excluded"):
+            if ev.get("robot") == r and ev["kind"] in ("detected", "excluded") and est[r]:
                 k = min(range(len(est[r])), key=lambda i: abs(est[r][i][0] - ev["t"]))
                 ax.plot(xs[k], ys[k], marker="x" if ev["kind"] == "detected" else "s", color="red", ms=9)
     ax.set_xlabel("x (m)")
@@ -87,27 +120,40 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
                  "x: fault detected, square: excluded)")
     ax.axis("equal")
     ax.legend()
-    save(fig, "trajectories")
+    return fig
 
-    def per_robot(name: str, title: str, draw: Any, legend: dict[str, Any]) -> None:
-        """One row of axes per robot, drawn by ``draw(ax, robot)``."""
-        fig, axes = plt.subplots(len(robots), 1, figsize=(9, 2.2 * len(robots)), sharex=True, squeeze=False)
-        for ax, r in zip(axes[:, 0], robots, strict=True):
-            draw(ax, r)
-        axes[0, 0].legend(**legend)
-        axes[-1, 0].set_xlabel("t (s)")
-        fig.suptitle(title)
-        save(fig, name)
 
-    def probabilities(ax: Any, r: int) -> None:
+def _per_robot(data: dict[str, Any], title: str, draw: Callable[[Any, int], None],
+               legend: dict[str, Any]) -> Figure:
+    """One row of axes per robot, drawn by ``draw(ax, robot)``."""
+    robots = sorted(data["est"])
+    fig, axes = plt.subplots(len(robots), 1, figsize=(9, 2.2 * len(robots)), sharex=True, squeeze=False)
+    for ax, r in zip(axes[:, 0], robots, strict=True):
+        draw(ax, r)
+    axes[0, 0].legend(**legend)
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.suptitle(title)
+    return fig
+
+
+def _probabilities(data: dict[str, Any]) -> Figure:
+    est, events = data["est"], data["events"]
+
+    def draw(ax: Any, r: int) -> None:
         ts = [t for t, _ in est[r]]
         for j, label in enumerate(("σ0 fault-free", "σR right", "σL left")):
             ax.plot(ts, [rec["p"][j] for _, rec in est[r]], label=label)
-        _marks(ax, [e for e in events if e["robot"] == r])
+        _marks(ax, [e for e in events if e.get("robot") == r])
         ax.set_ylabel(f"robot {r}")
         ax.set_ylim(-0.05, 1.05)
 
-    def theta_zeta(ax: Any, r: int) -> None:
+    return _per_robot(data, "Fault hypothesis probabilities", draw, {"loc": "center left", "ncol": 3})
+
+
+def _theta_zeta(data: dict[str, Any]) -> Figure:
+    est = data["est"]
+
+    def draw(ax: Any, r: int) -> None:
         ts = [t for t, _ in est[r]]
         ax.plot(ts, [rec["theta_hat"][0] for _, rec in est[r]], label="θ̂R (right filter)")
         ax.plot(ts, [rec["theta_hat"][1] for _, rec in est[r]], label="θ̂L (left filter)")
@@ -116,7 +162,14 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
         ax.set_ylabel(f"robot {r}")
         ax.set_ylim(-0.05, 1.25)
 
-    def wheel_speeds(ax: Any, r: int) -> None:
+    return _per_robot(data, "Estimated effectiveness θ̂ and LOCE factor ζ̂ (dotted: severe threshold 0.65)",
+                      draw, {"loc": "center left", "ncol": 3})
+
+
+def _wheel_speeds(data: dict[str, Any]) -> Figure:
+    est, events = data["est"], data["events"]
+
+    def draw(ax: Any, r: int) -> None:
         m = data["meas"].get(r, [])
         ax.plot([t for t, _ in m], [v[3] for _, v in m], label="ωR measured", lw=0.8)
         ax.plot([t for t, _ in m], [v[4] for _, v in m], label="ωL measured", lw=0.8)
@@ -126,17 +179,15 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
         _marks(ax, events)
         ax.set_ylabel(f"robot {r} (rad/s)")
 
-    per_robot("probabilities", "Fault hypothesis probabilities", probabilities,
-              {"loc": "center left", "ncol": 3})
-    per_robot("theta_zeta", "Estimated effectiveness θ̂ and LOCE factor ζ̂ (dotted: severe threshold 0.65)",
-              theta_zeta, {"loc": "center left", "ncol": 3})
-    per_robot("wheel_speeds", "Wheel speeds before and after reconfiguration (red: fault detected, "
-              "black: excluded)", wheel_speeds, {"loc": "lower left", "ncol": 4, "fontsize": 8})
+    return _per_robot(data, "Wheel speeds before and after reconfiguration (red: fault detected, "
+                      "black: excluded)", draw, {"loc": "lower left", "ncol": 4, "fontsize": 8})
 
+
+def _formation_link(data: dict[str, Any]) -> Figure:
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     a1.plot([t for t, _ in data["team"]], [e for _, e in data["team"]])
     a1.set_ylabel("formation error (m)")
-    _marks(a1, events)
+    _marks(a1, data["events"])
     for r, pts in sorted(data["link"].items()):
         a2.plot([t for t, _ in pts], [100 * v for _, v in pts], label=f"robot {r}")
     a2.set_ylabel("radio delivered (%)")
@@ -144,5 +195,65 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
     if data["link"]:
         a2.legend()
     fig.suptitle("Formation error (max over member pairs) and link statistics")
-    save(fig, "formation_link")
-    return written
+    return fig
+
+
+_DRAW: dict[str, Callable[[dict[str, Any]], Figure]] = {
+    "trajectories": _trajectories,
+    "probabilities": _probabilities,
+    "theta_zeta": _theta_zeta,
+    "wheel_speeds": _wheel_speeds,
+    "formation_link": _formation_link,
+}
+
+
+def save_figure(fig: Figure, path: Path) -> None:
+    """Write ``fig`` as a PNG at ``path`` atomically: a temporary file beside it, synced, then
+    renamed over ``path``; on any failure the temporary file is removed and ``path`` is untouched."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png.part")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format="png", dpi=110)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def plot_log(path: str | Path, out_dir: str | Path) -> PlotResult:
+    """Write the figures of :data:`FIGURES` for the log at ``path`` into ``out_dir``."""
+    reader = RunLogReader(path)
+    data = _load(path, reader)
+    result = PlotResult(complete=reader.finished, log_end=reader.describe_end(),
+                        last_time_s=reader.last_time_s)
+    if not any(data["est"].values()):
+        raise PlotError(
+            f"{path}: nothing to plot: the log holds no /estimate record of a measured robot "
+            f"({result.log_end}); no figure was written"
+        )
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise PlotError(f"{out}: cannot create the output directory: {exc}") from exc
+    for name in FIGURES:
+        try:
+            fig = _DRAW[name](data)
+        except _DRAW_ERRORS as exc:
+            result.failed[name] = f"the records lack what it draws ({type(exc).__name__}: {exc})"
+            plt.close("all")
+            continue
+        p = out / f"{name}.png"
+        try:
+            fig.tight_layout()
+            save_figure(fig, p)
+        except OSError as exc:
+            result.failed[name] = f"cannot write {p}: {exc}"
+            continue
+        finally:
+            plt.close(fig)
+        result.written.append(p)
+    return result

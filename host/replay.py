@@ -7,10 +7,19 @@ and robot, every recorded decision: the hypothesis probabilities, detection, iso
 ζ̂, severity, exclusion and the commanded duties.  Floats are compared for equality,
 not closeness: the controller is deterministic, so a replay is bit-exact or it has found
 a difference (a changed estimator, a different numpy, a corrupted log).
+
+Coverage is part of the answer.  The log is read with every CRC checked
+(:class:`host.runtime.runlog.RunLogReader`); a damaged log raises
+:class:`~host.runtime.runlog.RunLogCorruptError` before anything is compared.  A log cut
+short (the run crashed), one without its ``/summary`` record, or one missing ticks is
+replayed as far as it goes, and :attr:`ReplayResult.incomplete` says why that is not a
+full replay.  The ticks the mission had come from ``/summary`` (``loop.ticks``, what ran)
+and ``/config`` (``duration_s`` over the loop period, what was planned).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -19,26 +28,64 @@ from typing import Any
 
 from host.config import parse_lab_config
 from host.errors import HostError
-from host.runtime.runlog import read_log
+from host.runtime.runlog import RunLogReader
 from host.team.controller import Measurement, TeamController
 
 WHEELS = {0: None, 1: "right", 2: "left"}
 
 
 class ReplayError(HostError):
-    """The log cannot be replayed (no configuration or measurements in it)."""
+    """The log cannot be replayed (no configuration or measurements in it, or records that
+    are not what daftc writes)."""
+
+
+def planned_ticks(duration_s: float, period_s: float) -> int:
+    """How many ticks a mission of ``duration_s`` runs: the mission loop goes on while
+    ``(k + 1) * period < duration - 1e-9`` (host.runtime.mission)."""
+    n = max(1, math.ceil((duration_s - 1e-9) / period_s))
+    while n > 1 and (n - 1) * period_s >= duration_s - 1e-9:
+        n -= 1
+    while n * period_s < duration_s - 1e-9:
+        n += 1
+    return n
 
 
 @dataclass
 class ReplayResult:
-    ticks: int = 0
+    ticks: int = 0  # ticks replayed
     compared: int = 0  # individual values compared
     mismatches: list[str] = field(default_factory=list)
     tick_seconds: dict[int, float] = field(default_factory=dict)  # tick k -> replayed controller time
+    planned_ticks: int | None = None  # from /config: duration_s over the loop period
+    ran_ticks: int | None = None  # from /summary loop.ticks; None when the log has no summary
+    log_end: str = ""  # how the file ends (RunLogReader.describe_end)
+    incomplete: list[str] = field(default_factory=list)  # why this is not a full replay; [] if it is
 
     @property
     def exact(self) -> bool:
+        """Every tick replayed reproduced every recorded decision (says nothing of coverage)."""
         return self.ticks > 0 and not self.mismatches
+
+    @property
+    def complete(self) -> bool:
+        """The log is whole: finished file, a summary, every tick the mission ran."""
+        return self.ticks > 0 and not self.incomplete
+
+    @property
+    def full(self) -> bool:
+        """A full bit-exact replay: what ``daftc replay`` exits 0 for."""
+        return self.exact and self.complete
+
+    @property
+    def mission_ticks(self) -> int | None:
+        """The ticks the mission had: what ran (its summary), else what was planned (its config).
+
+        A summary that says fewer ticks ran than the log holds is not believed."""
+        return _mission_ticks(self.ran_ticks, self.planned_ticks, self.ticks)
+
+
+def _mission_ticks(ran: int | None, planned: int | None, logged: int) -> int | None:
+    return ran if ran is not None and ran >= logged else planned
 
 
 def _decisions(ctl: TeamController, robot: int) -> dict[str, Any]:
@@ -62,36 +109,102 @@ def _measurement(fields: list[Any]) -> Measurement:
     return Measurement(*values)
 
 
-def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
+@dataclass
+class _Recorded:
+    """What replay takes from the log."""
+
     config: dict[str, Any] | None = None
-    measurements: dict[int, dict[str, Any]] = {}
-    restarts: dict[int, list[int]] = {}
-    estimates: dict[int, dict[int, dict[str, Any]]] = defaultdict(dict)
-    commands: dict[int, dict[int, tuple[int, int]]] = defaultdict(dict)
+    summary: dict[str, Any] | None = None
+    measurements: dict[int, dict[str, Any]] = field(default_factory=dict)
+    restarts: dict[int, list[int]] = field(default_factory=dict)
+    estimates: dict[int, dict[int, dict[str, Any]]] = field(default_factory=lambda: defaultdict(dict))
+    commands: dict[int, dict[int, tuple[int, int]]] = field(default_factory=lambda: defaultdict(dict))
+    tick_ends: set[int] = field(default_factory=set)  # ticks whose closing /tick record is in the log
+
+
+def _collect(path: str | Path, reader: RunLogReader) -> _Recorded:
+    got = _Recorded()
     tick_of_time: dict[float, int] = {}
-    for topic, t, rec in read_log(path):
-        if topic == "/config":
-            config = rec
-        elif topic == "/measurement":
-            measurements[rec["k"]] = rec["m"]
-            restarts[rec["k"]] = rec.get("restart", [])
-            tick_of_time[t] = rec["k"]
-        elif topic == "/estimate":
-            estimates[rec["k"]][rec["robot"]] = rec
-        elif topic == "/command" and t in tick_of_time:
-            commands[tick_of_time[t]][rec["robot"]] = (rec["duty_right"], rec["duty_left"])
-    if config is None or not config.get("yaml"):
-        raise ReplayError(f"{path}: the log holds no configuration; was it written by daftc run/demo?")
-    if not measurements:
-        raise ReplayError(f"{path}: the log holds no measurements")
-    cfg = parse_lab_config(config["yaml"], f"{path}:/config")
+    for topic, t, rec in reader:
+        try:
+            if topic == "/config":
+                got.config = rec
+            elif topic == "/summary":
+                got.summary = rec
+            elif topic == "/measurement":
+                k = int(rec["k"])
+                got.measurements[k] = dict(rec["m"])
+                got.restarts[k] = list(rec.get("restart", []))
+                tick_of_time[t] = k
+            elif topic == "/estimate":
+                got.estimates[int(rec["k"])][int(rec["robot"])] = rec
+            elif topic == "/command" and t in tick_of_time:
+                got.commands[tick_of_time[t]][int(rec["robot"])] = (rec["duty_right"], rec["duty_left"])
+            elif topic == "/tick":
+                got.tick_ends.add(int(rec["k"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ReplayError(
+                f"{path}: the {topic} record at log time {t:.3f} s is not what daftc writes ({exc!r})"
+            ) from exc
+    return got
+
+
+def _coverage(got: _Recorded, reader: RunLogReader, out: ReplayResult, period: float) -> None:
+    """Fill ``out``'s planned and ran ticks, and say why the log does not cover the mission."""
+    if got.config is not None and isinstance(got.config.get("duration_s"), int | float):
+        out.planned_ticks = planned_ticks(float(got.config["duration_s"]), period)
+    if got.summary is not None:
+        ran = got.summary.get("loop", {}).get("ticks") if isinstance(got.summary.get("loop"), dict) else None
+        out.ran_ticks = int(ran) if isinstance(ran, int) else None
+    out.log_end = reader.describe_end()
+    if not reader.finished:
+        out.incomplete.append(out.log_end)
+    if got.summary is None:
+        out.incomplete.append("the log holds no /summary record (the mission's log was never closed)")
+    ks = sorted(got.measurements)
+    missing = sorted(set(range(ks[-1] + 1)) - set(ks)) if ks else []
+    if missing:
+        out.incomplete.append(
+            f"{len(missing)} ticks have no /measurement record (the first: tick {missing[0]})"
+        )
+    unclosed = [k for k in ks if k not in got.tick_ends]
+    if unclosed:
+        out.incomplete.append(
+            f"{len(unclosed)} ticks lack their closing /tick record (the first: tick {unclosed[0]}): "
+            "their records may be partial"
+        )
+    want = _mission_ticks(out.ran_ticks, out.planned_ticks, len(ks))
+    if want is not None and len(ks) < want:
+        source = "ran (its summary)" if want == out.ran_ticks else "was planned for (its config)"
+        out.incomplete.append(f"the log holds {len(ks)} of the {want} ticks the mission {source}")
+
+
+def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
+    """Replay the log at ``path``; see the module docstring for what is compared and reported."""
+    reader = RunLogReader(path)
+    got = _collect(path, reader)
+    ending = "" if reader.finished else f" ({reader.describe_end()})"
+    if got.config is None or not got.config.get("yaml"):
+        raise ReplayError(
+            f"{path}: the log holds no configuration; was it written by daftc run/demo?{ending}"
+        )
+    if not got.measurements:
+        raise ReplayError(f"{path}: the log holds no measurements{ending}")
+    cfg = parse_lab_config(got.config["yaml"], f"{path}:/config")
     ctl = TeamController(list(cfg.robots), cfg.controller)
     out = ReplayResult()
     dt = cfg.loop.period_s
-    for k in sorted(measurements):
-        raw = measurements[k]
-        meas = {int(r): None if v is None else _measurement(v) for r, v in raw.items()}
-        for r in restarts.get(k, []):  # the input gate restarted these filters live
+    _coverage(got, reader, out, dt)
+    for k in sorted(got.measurements):
+        try:
+            meas = {
+                int(r): None if v is None else _measurement(v) for r, v in got.measurements[k].items()
+            }
+        except (TypeError, ValueError) as exc:
+            raise ReplayError(
+                f"{path}: tick {k}'s /measurement record is not what daftc writes ({exc})"
+            ) from exc
+        for r in got.restarts.get(k, []):  # the input gate restarted these filters live
             if meas.get(int(r)) is None:
                 raise ReplayError(f"{path}: tick {k} restarts robot {r}'s filters without a measurement")
             ctl.restart_filters(int(r))
@@ -99,18 +212,46 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
         cmds = ctl.tick(meas, dt)
         out.tick_seconds[k] = time.perf_counter() - t0
         out.ticks += 1
-        for r, rec in estimates.get(k, {}).items():
-            got = _decisions(ctl, r)
-            for key, value in got.items():
+        for r, rec in got.estimates.get(k, {}).items():
+            if r not in ctl.diagnostics:
+                raise ReplayError(f"{path}: tick {k} has an /estimate for robot {r}, not in the config")
+            replayed = _decisions(ctl, r)
+            for key, value in replayed.items():
                 out.compared += 1
                 if rec.get(key) != value and len(out.mismatches) < max_mismatches:
                     out.mismatches.append(
                         f"tick {k} robot {r} {key}: recorded {rec.get(key)!r}, replayed {value!r}"
                     )
-        for r, duties in commands.get(k, {}).items():
-            c = cmds[r]
-            replayed = (int(c.duty_right), int(c.duty_left)) if c.enable else (0, 0)
+        for r, duties in got.commands.get(k, {}).items():
+            c = cmds.get(r)
+            if c is None:
+                raise ReplayError(f"{path}: tick {k} has a /command for robot {r}, not in the config")
+            replayed_duties = (int(c.duty_right), int(c.duty_left)) if c.enable else (0, 0)
             out.compared += 1
-            if replayed != tuple(duties) and len(out.mismatches) < max_mismatches:
-                out.mismatches.append(f"tick {k} robot {r} duties: recorded {duties}, replayed {replayed}")
+            if replayed_duties != tuple(duties) and len(out.mismatches) < max_mismatches:
+                out.mismatches.append(
+                    f"tick {k} robot {r} duties: recorded {duties}, replayed {replayed_duties}"
+                )
     return out
+
+
+def describe(path: str | Path, result: ReplayResult) -> list[str]:
+    """What ``daftc replay`` prints: the verdict first, then why."""
+    values = f"{result.compared} recorded values compared"
+    of = f" of {result.mission_ticks}" if result.mission_ticks is not None else ""
+    if result.full:
+        lines = [f"{path}: replayed {result.ticks}{of} ticks (the whole mission), {values}: bit-exact"]
+    elif result.complete:
+        lines = [f"{path}: replayed {result.ticks}{of} ticks, {values}: {len(result.mismatches)} mismatches"]
+    else:
+        verdict = (f"{len(result.mismatches)} mismatches" if result.mismatches
+                   else "no mismatch in the ticks replayed")
+        lines = [f"{path}: INCOMPLETE: replayed {result.ticks}{of} ticks, {values}: {verdict}; "
+                 "not a full replay:"]
+        lines += [f"  {why}" for why in result.incomplete]
+    if (result.ran_ticks is not None and result.planned_ticks is not None
+            and result.ticks <= result.ran_ticks < result.planned_ticks):
+        lines.append(f"  note: the mission itself stopped after {result.ran_ticks} of its "
+                     f"{result.planned_ticks} planned ticks")
+    lines += [f"  {m}" for m in result.mismatches]
+    return lines

@@ -4,7 +4,14 @@ from pathlib import Path
 
 import pytest
 
-from host.runtime.runlog import RunLogError, RunLogWriter, read_log, read_metadata
+from host.runtime.runlog import (
+    RunLogError,
+    RunLogReader,
+    RunLogTruncatedError,
+    RunLogWriter,
+    read_log,
+    read_metadata,
+)
 
 
 def test_records_round_trip_exactly(tmp_path: Path) -> None:
@@ -26,9 +33,14 @@ def test_a_crashed_run_loses_at_most_the_last_second(tmp_path: Path) -> None:
     log = RunLogWriter(path, flush_every_s=1.0)
     for i in range(1000):  # 10 s of 100 Hz records; then the process "dies": no close()
         log.write("/tick", i * 0.01, {"k": i})
-    got = [rec["k"] for _, _, rec in read_log(path)]
+    got = [rec["k"] for _, _, rec in read_log(path, allow_truncated=True)]
     assert got == list(range(len(got)))
     assert got[-1] >= 999 - 100
+    with pytest.raises(RunLogTruncatedError, match=r"cut short at byte \d+ of \d+"):
+        list(read_log(path))  # by default an unfinished file is an error, after its last record
+    reader = RunLogReader(path)
+    assert [rec["k"] for _, _, rec in reader] == got
+    assert not reader.finished and reader.cut is not None and reader.cut.offset == path.stat().st_size
 
 
 def test_unreadable_files_are_clear_errors(tmp_path: Path) -> None:
