@@ -101,11 +101,24 @@ def _decisions(ctl: TeamController, robot: int) -> dict[str, Any]:
     }
 
 
-def _measurement(fields: list[Any]) -> Measurement:
-    """A Measurement from the log's list: x, y, phi, omega_r, omega_l, stamp[, battery, duty]."""
+def _number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _measurement(fields: Any) -> Measurement:
+    """A Measurement from the log's list: x, y, phi, omega_r, omega_l, stamp[, battery, duty].
+
+    Raises ValueError for anything else (a log not written by daftc)."""
+    if not isinstance(fields, list) or not 6 <= len(fields) <= 8 or not all(map(_number, fields[:6])):
+        raise ValueError(f"a measurement is a list of 6 to 8 numbers, not {fields!r}")
     values = list(fields)
+    if len(values) > 6 and values[6] is not None and not _number(values[6]):
+        raise ValueError(f"a measurement's battery voltage is a number, not {values[6]!r}")
     if len(values) > 7 and values[7] is not None:
-        values[7] = tuple(values[7])
+        duty = values[7]
+        if not isinstance(duty, list) or len(duty) != 2 or not all(map(_number, duty)):
+            raise ValueError(f"a measurement's applied duty is two numbers, not {duty!r}")
+        values[7] = tuple(duty)
     return Measurement(*values)
 
 
@@ -134,7 +147,7 @@ def _collect(path: str | Path, reader: RunLogReader) -> _Recorded:
             elif topic == "/measurement":
                 k = int(rec["k"])
                 got.measurements[k] = dict(rec["m"])
-                got.restarts[k] = list(rec.get("restart", []))
+                got.restarts[k] = [int(r) for r in rec.get("restart", [])]
                 tick_of_time[t] = k
             elif topic == "/estimate":
                 got.estimates[int(rec["k"])][int(rec["robot"])] = rec
