@@ -8,8 +8,13 @@ All derive from :class:`protocol.errors.DaftcError` (see protocol/errors.py)::
         │                          the message names the dotted key (e.g. ``smc.K``)
         ├── EstimatorError         the estimator was given inputs of the wrong shape or non-finite values
         ├── ControlError           a controller or reference input is unusable (e.g. an empty waypoint list)
-        └── TeamError              team logic misuse: an unknown robot id, a robot missing from the graph
-            └── BusError           a message bus was used wrongly (unknown subscriber, bad message)
+        ├── TeamError              team logic misuse: an unknown robot id, a robot missing from the graph
+        │   └── BusError           a message bus was used wrongly (unknown subscriber, bad message)
+        ├── RunLogError            a run log cannot be written or read (host.runtime.runlog)
+        │   ├── RunLogCorruptError    its bytes are damaged; names the byte offset (and topic if known)
+        │   └── RunLogTruncatedError  it ends before its footer (the run crashed); names where
+        ├── ReplayError            a log holds nothing to replay, or records daftc does not write
+        └── PlotError              a log holds nothing to plot, or records daftc does not write
 
 Lost or stale telemetry is never an error: the estimator predicts through the gap and counts it.
 """

@@ -52,3 +52,27 @@ def test_unreadable_files_are_clear_errors(tmp_path: Path) -> None:
         list(read_log(bad))
     with pytest.raises(RunLogError, match="cannot create"):
         RunLogWriter(tmp_path / "no" / "such" / "dir.mcap")
+
+
+def test_a_finished_log_is_read_with_every_crc_checked(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with RunLogWriter(path, flush_every_s=0.1, metadata={"scenario": "x"}) as log:
+        for i in range(100):
+            log.write("/tick", i * 0.01, {"k": i})
+    reader = RunLogReader(path)
+    assert [rec["k"] for _, _, rec in reader] == list(range(100))
+    assert reader.finished and reader.cut is None and reader.data_crc_checked
+    assert reader.chunks == 10 and reader.messages == 100 and reader.last_time_s == 0.99
+    size = path.stat().st_size
+    assert reader.describe_end() == f"the log is complete ({size} bytes, 10 chunks, every CRC checked)"
+
+
+def test_a_record_that_is_not_a_json_object_names_its_topic(tmp_path: Path) -> None:
+    from host.runtime.runlog import RunLogCorruptError
+
+    path = tmp_path / "odd.mcap"
+    with RunLogWriter(path) as log:
+        log.write("/tick", 0.0, {"k": 0})
+        log.write_encoded("/event", 10_000_000, b"[1, 2]")
+    with pytest.raises(RunLogCorruptError, match=r"record 1 on /event at log time 0\.010 s is not a JSON"):
+        list(read_log(path))

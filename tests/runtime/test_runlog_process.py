@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from host.runtime.runlog import RunLogError, RunLogWriter, read_log, read_metadata
+from host.runtime.runlog import RunLogError, RunLogReader, RunLogWriter, read_log, read_metadata
 from host.runtime.runlog_process import RunLogProcess
 
 
@@ -36,6 +36,8 @@ def test_the_child_writes_the_same_records_as_the_in_process_writer(tmp_path: Pa
     assert list(read_log(tmp_path / "b.mcap")) == list(read_log(tmp_path / "a.mcap"))
     assert read_metadata(tmp_path / "b.mcap") == meta
     assert _finished(tmp_path / "b.mcap")
+    reader = RunLogReader(tmp_path / "b.mcap")
+    assert sum(1 for _ in reader) == b.records and reader.finished and reader.data_crc_checked
 
 
 def test_a_parent_that_dies_leaves_a_finished_file_with_everything_synced(tmp_path: Path) -> None:
