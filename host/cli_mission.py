@@ -111,7 +111,9 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
         if not args.no_plots:
             from host.plots import plot_log
 
-            plot_log(log_path, out)  # type: ignore[arg-type]
+            plotted = plot_log(log_path, out)  # type: ignore[arg-type]
+            for name, why in plotted.failed.items():
+                print(f"daftc: could not draw {name}.png: {why}", file=sys.stderr)
     _print_summary(summary, out, plots=not args.no_plots)
     return 0 if summary["completed"] else 1
 
