@@ -37,7 +37,7 @@ log:
   flush_every_s: 1.0            # a crash loses at most this much of the run log
 
 controller:
-  robot:                        # MODEL.md §2 [guess] values: measure your robots
+  robot:                        # docs/model.md §2 [guess] values: measure your robots
     r: 0.033
     L: 0.07
   # The team reference starts at (0, 0) heading +x.  Place the robots on their slots before the

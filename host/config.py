@@ -6,7 +6,7 @@
 Top-level sections (all optional except ``robots``; every default is documented in
 configs/lab4.yaml)::
 
-    robots:     [1, 2, 3, 4]          team addresses (0..31); MODEL.md's robot i is address i
+    robots:     [1, 2, 3, 4]          team addresses (0..31); docs/model.md's robot i is address i
     gateway:    port, baudrate, handshake_timeout_s, radio: {channel, data_rate, ...}
     loop:       period_s, command_expiry_ms, duration_s,
                 realtime: {priority, cpus, lock_memory, required}   (host.runtime.realtime)

@@ -2,7 +2,7 @@
 
 Modules, from the bottom up:
 
-``physics``    one robot's dynamics (MODEL.md §1-2) with two DC gear motors; pure
+``physics``    one robot's dynamics (docs/model.md §1-2) with two DC gear motors; pure
 ``faults``     actuator faults (LOCE abrupt/incipient, dead, stuck) as a pure schedule
 ``sensors``    IMU, encoders and the external pose measurement, as raw wire integers
 ``radio``      the nRF24L01 leg: random + Gilbert–Elliott loss, retries, latency

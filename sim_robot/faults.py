@@ -3,7 +3,7 @@
 A fault acts on one wheel of one robot from ``start`` (s, simulated time):
 
 ``loce``   loss of control effectiveness ζ in [0, 1]: the effectiveness θ = 1 − ζ
-           multiplies the motor's drive voltage (MODEL.md §10), so in steady state the
+           multiplies the motor's drive voltage (docs/model.md §10), so in steady state the
            wheel turns at about θ × the healthy speed for the commanded duty.  With
            ``ramp`` = 0 it is abrupt (a step at ``start``); with ``ramp`` > 0 it is
            incipient: ζ grows linearly from 0 at ``start`` to its value at ``start + ramp``.

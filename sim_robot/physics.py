@@ -2,9 +2,9 @@
 
 Pure and deterministic: no RNG, no clock, no I/O; every function takes what it
 needs and returns new values.  Order convention everywhere: (right, left),
-matching MODEL.md's η = (ω_R, ω_L).
+matching docs/model.md's η = (ω_R, ω_L).
 
-Model (shared/design/MODEL.md §1-2 and §10)
+Model (docs/model.md §1-2 and §10)
 -------------------------------------------
 Kinematics at the axle middle::
 
@@ -19,7 +19,7 @@ with M̄ and V̄ from :meth:`RobotParams.mass_matrix` / :meth:`RobotParams.corio
 DC motor, referred to the wheel shaft (gearbox included in k_e, k_t, friction)::
 
     V     = θ · clip(duty, −1, 1) · v_supply        drive voltage; θ ∈ [0, 1] is the
-                                                    actuator effectiveness (1 healthy, MODEL.md §10)
+                                                    actuator effectiveness (1 healthy, docs/model.md §10)
     i     = (V − k_e ω) / r_a                       winding current (inductance neglected:
                                                     L_a/r_a ≪ the 1 ms substep)
     τ_em  = k_t i
@@ -34,7 +34,7 @@ gives ω ≈ θ × (healthy speed for the same duty), which is the paper's LOCE 
 Default motor constants (a 6 V / 100 rpm gear motor)
 ---------------------------------------------------
 Chosen so that the free wheel reaches the rated no-load speed and the stall torque
-equals the 0.15 N·m limit of MODEL.md §2:
+equals the 0.15 N·m limit of docs/model.md §2:
 
     k_t = k_e = 0.5614 V·s/rad (= N·m/A)     r_a = 22.456 Ω     (k_t/r_a · 6 V = 0.1500 N·m stall)
     b = 1.0e-4 N·m·s/rad                     τ_c = 2.0e-3 N·m
@@ -181,7 +181,7 @@ class _Coefficients:
 
 @dataclass(frozen=True)
 class RobotParams:
-    """Geometry and inertia of one robot (MODEL.md §2 defaults, SI units)."""
+    """Geometry and inertia of one robot (docs/model.md §2 defaults, SI units)."""
 
     r: float = 0.033  # wheel radius, m
     L: float = 0.07  # half the axle length, m

@@ -1,6 +1,6 @@
 """The robot firmware's command handling, as the emulator applies it (times in integer µs).
 
-Rules (the robot owns safety, ARCHITECTURE.md principle 4):
+Rules (the robot owns safety, docs/architecture.md principle 4):
 
 1. **Newer-seq rule.**  A COMMAND is accepted only if it is the first since boot or its
    ``seq`` is newer than the last accepted one: (seq − last) mod 2¹⁶ in 1..32767.  Anything

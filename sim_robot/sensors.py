@@ -22,7 +22,7 @@ Pose measurement (the lab's localisation)
     one POSE message per robot per tick on the serial leg (the capability bit
     ``pose_source`` in READY says so).  A real lab injects POSE from its camera or motion
     capture on the same stream; without POSE the host dead-reckons from TELEMETRY.
-    Defaults σ_xy = 5 mm, σ_φ = 0.01 rad, the R of MODEL.md §4.
+    Defaults σ_xy = 5 mm, σ_φ = 0.01 rad, the R of docs/model.md §4.
 
 Randomness comes only from the numpy Generators passed in (seeded by the world).
 """

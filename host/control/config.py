@@ -1,6 +1,6 @@
-"""Configuration of the reference, tracker and distributed SMC (MODEL.md §1-2, §7).
+"""Configuration of the reference, tracker and distributed SMC (docs/model.md §1-2, §7).
 
-Defaults are MODEL.md's values; [guess] values live here so a real robot can override them
+Defaults are docs/model.md's values; [guess] values live here so a real robot can override them
 (``ControlConfig.from_dict(mapping)``).
 """
 
@@ -13,7 +13,7 @@ from host.estimation.config_dict import ConfigBase, require
 
 @dataclass(frozen=True)
 class MotorModelConfig(ConfigBase):
-    """The host's model of one DC gear motor referred to the wheel [guess; MODEL.md §2, §10]."""
+    """The host's model of one DC gear motor referred to the wheel [guess; docs/model.md §2, §10]."""
 
     v_supply: float = 6.0  # V at duty 1
     k_e: float = 0.5614  # back-EMF constant, V·s/rad
@@ -44,7 +44,7 @@ class MotorModelConfig(ConfigBase):
 
 @dataclass(frozen=True)
 class RobotModelConfig(ConfigBase):
-    """Geometry and inertia of a robot [guess except r; MODEL.md §2]."""
+    """Geometry and inertia of a robot [guess except r; docs/model.md §2]."""
 
     r: float = 0.033  # wheel radius, m
     L: float = 0.07  # half axle length, m
@@ -80,7 +80,7 @@ class TrackerConfig(ConfigBase):
 
 @dataclass(frozen=True)
 class SmcConfig(ConfigBase):
-    """Distributed sliding-mode control gains (MODEL.md §7) [guess]."""
+    """Distributed sliding-mode control gains (docs/model.md §7) [guess]."""
 
     C: float = 1.0
     lam: float = 5.0  # λ

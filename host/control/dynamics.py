@@ -1,4 +1,4 @@
-"""The reduced wheel-speed dynamics M̄ η̇ + V̄ η = τ (MODEL.md §2), host side.
+"""The reduced wheel-speed dynamics M̄ η̇ + V̄ η = τ (docs/model.md §2), host side.
 
 Order (right, left).  Scalars are returned as Python floats for the per-tick SMC.
 """

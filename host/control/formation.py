@@ -5,7 +5,7 @@ p_i(s) = p(s) + R(ψ(s)) o_i; its reference heading is the direction of dp_i/ds 
 robot must drive along its own path), its reference speed |dp_i/ds|·ṡ and its turn rate dφ_i/ds·ṡ,
 all in closed form from the path's derivatives.
 
-Pre-planned formations (MODEL.md §8): ``plans[n−1]`` holds the n slots used when n robots remain;
+Pre-planned formations (docs/model.md §8): ``plans[n−1]`` holds the n slots used when n robots remain;
 the remaining robots take the slots in increasing id order, so after robot 2 is excluded from
 [1, 2, 3, 4] robot 3 moves to the second slot, and so on.  Without explicit plans, n robots sit on
 a regular polygon of radius ``radius`` with slot 0 ahead of the team centre.  When the set of

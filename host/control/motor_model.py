@@ -1,6 +1,6 @@
 """The host's DC-motor model: torque → duty (inverse model) and the healthy-motor twin for η_in.
 
-Motor at the wheel (same form as the emulator's, MODEL.md §2/§10):
+Motor at the wheel (same form as the emulator's, docs/model.md §2/§10):
     τ = drive_gain · θ · duty − damping · ω − τ_c sgn(ω),   drive_gain = k_t V / r_a,
     damping = k_t k_e / r_a + b.
 
@@ -89,7 +89,7 @@ class HealthyMotorTwin:
 
         The model is linear in its inputs, so the speed splits into the response to the drive alone
         (drive_gain·duty, from wd0) and the response to the gear friction; a loss of effectiveness θ
-        scales only the first (MODEL.md §10).  Returns (mean, end, drive_mean, drive_end), each (B, 2).
+        scales only the first (docs/model.md §10).  Returns (mean, end, drive_mean, drive_end), each (B, 2).
         """
         m = self.motor
         gain = m.drive_gain if supply is None else (m.k_t / m.r_a) * supply[:, None]

@@ -1,4 +1,4 @@
-"""Distributed sliding-mode control of one robot's wheel speeds (MODEL.md §7).
+"""Distributed sliding-mode control of one robot's wheel speeds (docs/model.md §7).
 
     e_i = η_out,i − η_υ,i                         wheel-speed tracking error, (2,)
     γ_i = Σ_j a_ij (e_i − e_j)                    neighbourhood error (neighbours' e_j from messages)

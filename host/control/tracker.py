@@ -1,4 +1,4 @@
-"""Kanayama's kinematic tracker and the inverse kinematics to wheel-speed references (MODEL.md §1).
+"""Kanayama's kinematic tracker and the inverse kinematics to wheel-speed references (docs/model.md §1).
 
 Errors in the robot frame:  e_x = cos φ Δx + sin φ Δy,  e_y = −sin φ Δx + cos φ Δy,  e_φ = wrap(φ_r − φ)
     v = v_r cos e_φ + k_x e_x,   ω = ω_r + v_r (k_y e_y + k_φ sin e_φ)

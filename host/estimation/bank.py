@@ -101,7 +101,7 @@ class EkfBank(Protocol):
 
 
 class ActuatorEkf(ExtendedKalmanFilter):
-    """One filter of the bank on filterpy: ``predict_x`` is MODEL.md §4's nonlinear model."""
+    """One filter of the bank on filterpy: ``predict_x`` is docs/model.md §4's nonlinear model."""
 
     def __init__(self, j: int, r: float, L: float, cfg: EkfConfig) -> None:
         super().__init__(dim_x=4, dim_z=5 if cfg.measure_wheel_speeds else 3)

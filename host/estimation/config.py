@@ -1,6 +1,6 @@
-"""Configuration of the fault estimator (MODEL.md §4-6); every default is MODEL.md's value.
+"""Configuration of the fault estimator (docs/model.md §4-6); every default is docs/model.md's value.
 
-Values marked [guess] in MODEL.md are here so that a real robot can override them from YAML
+Values marked [guess] in docs/model.md are here so that a real robot can override them from YAML
 (``EstimatorConfig.from_dict(mapping)``); nothing in the estimator hard-codes them.
 """
 
@@ -13,7 +13,7 @@ from host.estimation.config_dict import ConfigBase, require
 
 @dataclass(frozen=True)
 class EkfConfig(ConfigBase):
-    """Noise settings of each EKF of the bank [guess, MODEL.md §4].
+    """Noise settings of each EKF of the bank [guess, docs/model.md §4].
 
     Process noises are variances per ``nominal_dt`` step and scale linearly with the actual dt,
     so a tick of a different length (or a gap) gets the matching amount of noise.
@@ -29,7 +29,7 @@ class EkfConfig(ConfigBase):
     theta_min: float = 0.0  # θ̂ of a fault filter is projected onto [theta_min, theta_max] after each
     theta_max: float = 1.02  # update: a LOCE cannot make a wheel faster, so a fault filter may not
     # explain the other wheel's fault by θ > 1 (which would isolate the wrong side in pose-only mode)
-    measure_wheel_speeds: bool = True  # MODEL.md §10 "beyond the paper": y = pose + (ω_R, ω_L);
+    measure_wheel_speeds: bool = True  # docs/model.md §10 "beyond the paper": y = pose + (ω_R, ω_L);
     # False is the paper's pose-only variant
     r_wheel: float = 0.1**2  # variance of a measured wheel speed, encoder noise plus the healthy-motor
     # model's error (rad/s)^2 [guess]
@@ -46,9 +46,9 @@ class EkfConfig(ConfigBase):
 
 @dataclass(frozen=True)
 class HypothesisConfig(ConfigBase):
-    """Recursive Bayesian hypothesis test (MODEL.md §5)."""
+    """Recursive Bayesian hypothesis test (docs/model.md §5)."""
 
-    probability_floor: float = 1e-3  # each σ_j is kept >= this (MODEL: 1e-3 … 5e-2)
+    probability_floor: float = 1e-3  # each σ_j is kept >= this (docs/model.md §5: 1e-3 … 5e-2)
     detect_probability: float = 0.9  # detection when 1 − σ_0 >= this ...
     detect_samples: int = 3  # ... for this many consecutive measured samples
     isolate_probability: float = 0.9  # isolation when σ_m >= this and σ_m is the larger fault hypothesis ...
@@ -65,7 +65,7 @@ class HypothesisConfig(ConfigBase):
 
 @dataclass(frozen=True)
 class SeverityConfig(ConfigBase):
-    """LOCE severity classes (MODEL.md §6; thresholds from the paper)."""
+    """LOCE severity classes (docs/model.md §6; thresholds from the paper)."""
 
     dead_band: float = 0.1  # ζ below this counts as healthy (keeps noise from raising alarms)
     severe_threshold: float = 0.65  # ζ above this is severe, otherwise partial

@@ -1,4 +1,4 @@
-"""Fault detection, isolation and LOCE estimation for B robots (MODEL.md §4-6, link-aware).
+"""Fault detection, isolation and LOCE estimation for B robots (docs/model.md §4-6, link-aware).
 
 Per tick, for every robot: predict its three EKFs with the healthy-motor wheel speeds η_in; if a
 usable measurement arrived, update them, multiply the hypothesis probabilities by the innovation
@@ -15,7 +15,7 @@ Decisions (all counters count *measured* samples only):
 * severity  - :func:`host.estimation.severity.classify` of ζ; severe_confirmed once severe held for
   severe_samples consecutive samples.
 
-About η_in (MODEL.md §10): the caller passes the wheel speed a *healthy* motor reaches for the duty
+About η_in (docs/model.md §10): the caller passes the wheel speed a *healthy* motor reaches for the duty
 actually commanded (:class:`host.control.motor_model.HealthyMotorTwin`, first-order electro-mechanical
 lag included), not the SMC's speed setpoint.  A setpoint would make θ̂ drift back to 1 as soon as the
 SMC compensates (actual speed = setpoint ⇒ "healthy"); the healthy response to the duty keeps
@@ -28,7 +28,7 @@ The duty is the one the robot reports it applied when its telemetry says so
 effectiveness.
 
 Measurement variants (EkfConfig.measure_wheel_speeds): by default y = (x, y, φ, ω_R, ω_L), the
-encoders measuring η_out directly (MODEL.md §10, "beyond the paper"); in the closed-loop tests this
+encoders measuring η_out directly (docs/model.md §10, "beyond the paper"); in the closed-loop tests this
 detects a 40 % fault in 40 ms instead of 120 ms and never isolates the wrong side first.  False
 selects the paper's pose-only y = (x, y, φ); both run on the same code and the same tests.
 """

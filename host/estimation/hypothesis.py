@@ -1,4 +1,4 @@
-"""Recursive Bayesian hypothesis test over the bank (MODEL.md §5), for B robots at once.
+"""Recursive Bayesian hypothesis test over the bank (docs/model.md §5), for B robots at once.
 
     log σ_j(k) = log σ_j(k−1) + log p_j(k) − log Σ_l exp(log σ_l(k−1) + log p_l(k))
 

@@ -1,7 +1,7 @@
 """Telemetry latency: run the EKF banks at the measurement's time, control at the present.
 
 Telemetry rides in the radio ACK payload, so a sample is ``lag`` ticks old when it reaches the
-host (ARCHITECTURE.md, timing budget; lag = 1 on the real link, 0 for in-process emulation).
+host (docs/timing.md; lag = 1 on the real link, 0 for in-process emulation).
 :class:`DelayedInputs` keeps the healthy-motor twin's inputs for the last lag + 1 intervals: the
 oldest (ending at the sample time) feeds the EKF prediction, so the model and the measurement refer
 to the same instant; the newer ones carry the estimate forward to the present for the controller

@@ -1,4 +1,4 @@
-"""The EKF bank's process and measurement model (MODEL.md §4), for one filter or a batch.
+"""The EKF bank's process and measurement model (docs/model.md §4), for one filter or a batch.
 
 Filter index j: 0 fault-free (θ fixed at 1), 1 right-actuator, 2 left-actuator.
 State z = (x, y, φ, θ_m), shape (4,); input η_in = (u_R, u_L) wheel speeds in rad/s, shape (2,).
@@ -7,7 +7,7 @@ State z = (x, y, φ, θ_m), shape (4,); input η_in = (u_R, u_L) wheel speeds in
     v_e = (r/2)(u_e,R + u_e,L),  ω_e = (r/2L)(u_e,R − u_e,L)
     x⁺ = x + Ts v_e cos φ,  y⁺ = y + Ts v_e sin φ,  φ⁺ = φ + Ts ω_e,  θ⁺ = θ
 
-Generalisation (MODEL.md §10, "apply θ to the motor's drive"): when the caller also gives the
+Generalisation (docs/model.md §10, "apply θ to the motor's drive"): when the caller also gives the
 drive-induced part d_m of η_in,m (the healthy twin's response to the duty alone, without the gear
 friction), θ scales only that part, u_e,m = u_m + (θ − 1) d_m, and the θ column of F uses d_m.
 Without d (d = u) this is exactly the paper's u_e,m = θ u_m.  With Coulomb friction the paper's form
@@ -19,7 +19,7 @@ biases θ̂ low by about τ_c / (damping · ω), e.g. ζ̂ ≈ 0.41 for a true 0
          [0, 0,  0,           1                  ]]
 
 Measurement y = (x, y, φ) (pose-only, the paper's variant) or (x, y, φ, ω_R, ω_L) when the
-wheel speeds are measured too (MODEL.md §10); the wheel-speed rows are h = u_e at the end of the
+wheel speeds are measured too (docs/model.md §10); the wheel-speed rows are h = u_e at the end of the
 interval.  The heading residual is wrapped to (−π, π].
 """
 
@@ -48,7 +48,7 @@ def effective_input(j: int, theta: float, u_r: float, u_l: float, d_r: float | N
                     d_l: float | None = None) -> tuple[float, float]:
     """u_e for filter j: the wheel speeds the filter believes the robot turned at.
 
-    θ scales the drive-induced part d of the filter's wheel (d = u when none is given, MODEL.md §4's
+    θ scales the drive-induced part d of the filter's wheel (d = u when none is given, docs/model.md §4's
     u_e = θ u); the rest, u − d (the gear friction's share), is not affected by a LOCE.
     """
     if j == RIGHT:

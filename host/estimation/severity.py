@@ -1,4 +1,4 @@
-"""LOCE severity classes (MODEL.md §6).
+"""LOCE severity classes (docs/model.md §6).
 
 ζ < dead_band: healthy (noise must not raise alarms); dead_band ≤ ζ ≤ severe_threshold: partial;
 ζ > severe_threshold: severe.  The paper's threshold is 0.65.

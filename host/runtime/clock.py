@@ -1,4 +1,4 @@
-"""Clocks the runtime reads instead of the system time (ARCHITECTURE.md principle 3).
+"""Clocks the runtime reads instead of the system time (docs/architecture.md principle 3).
 
 ``WallClock`` is the lab's monotonic clock.  ``SimClock`` is simulated lockstep time:
 ``sleep_until`` jumps straight to the deadline and calls the registered advance

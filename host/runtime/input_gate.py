@@ -1,6 +1,6 @@
 """Which measurements may the estimator weigh: the robot's input must be known.
 
-MODEL.md §10 and issue 4's link awareness: a robot whose radio exchange failed did not get
+docs/model.md §10 and issue 4's link awareness: a robot whose radio exchange failed did not get
 this tick's COMMAND (it kept applying an older one, or stopped by its failsafe), so its
 pose over the tick does not follow from the commands the controller integrated.  Weighing
 that pose against the prediction would look exactly like a loss of effectiveness.  The gate
@@ -47,7 +47,7 @@ class InputGate:
 
         Yes only if this tick brought its TELEMETRY (the radio exchange worked), the robot
         reports no failsafe, expiry or E-STOP, and it has applied one of our last few commands.
-        Otherwise its motion over the tick is unknown (MODEL.md §10: link awareness), and a pose
+        Otherwise its motion over the tick is unknown (docs/model.md §10: link awareness), and a pose
         measurement must not be weighed against a prediction from commands it never got.
         """
         seen = self._telemetry_now.get(robot)

@@ -1,6 +1,6 @@
 """From TELEMETRY (and POSE) to the estimator's Measurement, per robot.
 
-MODEL.md §10: the pose the EKF measures is dead-reckoned on the host from the
+docs/model.md §10: the pose the EKF measures is dead-reckoned on the host from the
 wheel encoders (optionally blended with the gyro for the heading rate) and,
 where a localisation source sends POSE messages, taken from the newest POSE
 instead (stamped when it was received; it also resets the dead reckoning).

@@ -4,7 +4,7 @@ Per tick the agent gets its own robot's diagnosis (from the estimator) and wheel
 bus inbox (what every agent published last tick), decides, publishes its own (e_i, ζ_i, NR) and
 returns a wheel command.  It never looks at another agent's objects.
 
-Team rules (MODEL.md §8, extended):
+Team rules (docs/model.md §8, extended):
 
 1. **Health.**  A robot answers NR = 1 until its estimator confirms a severe fault (ζ > 0.65 held for
    ``severity.severe_samples`` measured samples); then it stops its motors (duty 0, enable off) and

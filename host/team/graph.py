@@ -1,4 +1,4 @@
-"""The undirected weighted communication graph a_ij (MODEL.md §7), from configuration.
+"""The undirected weighted communication graph a_ij (docs/model.md §7), from configuration.
 
 Without configured edges the team uses a ring over the robot ids in increasing order, weight 1.
 Excluded robots are dropped by restricting the neighbourhood to the current members (a_ij = 0).

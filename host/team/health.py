@@ -1,4 +1,4 @@
-"""Robot i's view of the team: the health vector NR_i and the broadcast LOCE factors (MODEL.md §8).
+"""Robot i's view of the team: the health vector NR_i and the broadcast LOCE factors (docs/model.md §8).
 
 Health entries start at 1 and follow the newest health answer received from each robot; with
 robot 2 excluded, robot 1 holds {2: 0, 3: 1, 4: 1} (the paper's [0 1 1]).  The team's pace,

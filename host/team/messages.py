@@ -1,4 +1,4 @@
-"""What one robot's agent tells the others (ARCHITECTURE.md principle 5; MODEL.md §7-8).
+"""What one robot's agent tells the others (docs/architecture.md principle 5; docs/model.md §7-8).
 
 Exactly the paper's exchanged quantities, on two topics:
 

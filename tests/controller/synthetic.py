@@ -1,4 +1,4 @@
-"""Synthetic telemetry from the kinematic model (MODEL.md §1, §3) for estimator tests; not a test module.
+"""Synthetic telemetry from the kinematic model (docs/model.md §1, §3) for estimator tests; not a test module.
 
 The robot's wheels turn at θ_m · η_in,m exactly (the paper's LOCE model); pose and wheel speeds are
 measured with Gaussian noise from a seeded generator.

@@ -48,7 +48,7 @@ def test_partial_fault_is_detected_isolated_estimated_and_the_team_slows() -> No
 
 
 def test_partial_fault_pose_only_variant() -> None:
-    """The paper's pose-only measurement: slower, still correct (bound 0.15 s as in MODEL.md §4)."""
+    """The paper's pose-only measurement: slower, still correct (bound 0.15 s as in docs/model.md §4)."""
     ekf = replace(CFG.estimator.ekf, measure_wheel_speeds=False)
     cfg = replace(CFG, estimator=replace(CFG.estimator, ekf=ekf))
     res = run(cfg, 26.0, seed=1, faults=(Fault(2, "right", 0.6, 20.0),))

@@ -1,4 +1,4 @@
-"""Each filter of the bank against one step computed by hand from MODEL.md §4's equations.
+"""Each filter of the bank against one step computed by hand from docs/model.md §4's equations.
 
 The expected numbers are written out here from the equations (scalar formulas for f and F, the
 textbook EKF update), not obtained from the code under test.  Both backends are checked.

@@ -1,4 +1,4 @@
-"""sim_robot.physics: dynamics, DC motor, saturation, LOCE (MODEL.md §1-2, §10)."""
+"""sim_robot.physics: dynamics, DC motor, saturation, LOCE (docs/model.md §1-2, §10)."""
 
 from __future__ import annotations
 
