@@ -9,12 +9,10 @@ Per tick k (mission time t_k = k · period, controller time t_k + period):
 4. log everything to the run log (:mod:`host.runtime.runlog`), handed once per tick to the
    child process that writes it (:mod:`host.runtime.runlog_process`).
 
-Clocks: ``lockstep`` runs on a :class:`SimClock`.  With the in-process emulator
-(``sim://``) the clock advances the emulator directly.  With a stream (a pty or
-``socket://`` to ``daftc sim``, whose lockstep gateway ticks when every robot's
-command has arrived), the host waits each tick for the gateway's LINK_STATS, the
-last frame of a gateway tick.  ``wall`` runs on the monotonic clock (real hardware,
-``daftc sim --realtime``).
+Clocks: :mod:`host.runtime.clock_policy` (lockstep or wall, and how the gateway keeps in step).
+Link loss and reconnect: :mod:`host.runtime.link_policy`.  The run log's records:
+:mod:`host.runtime.mission_log` (received messages, measurements, config) and
+:mod:`host.runtime.mission_record` (decisions, events, the summary).
 
 Telemetry age: a TELEMETRY sample is taken when a COMMAND reaches the robot and names that
 command (``last_command_seq``), so its age when the host reads it is at most the time since
@@ -23,14 +21,12 @@ the host sent that command.  ``telemetry_age_p99_ms`` is that bound: 20 ms on a 
 
 Safety: on any error, Ctrl-C, or the end of the mission, ESTOP goes to every robot
 before the link is closed.  A lost link (USB unplugged) is reopened by URL every
-``reconnect_interval_s``; meanwhile the robots stop by their own failsafe (their
-last command expires) and the estimators predict through the gap.
+``reconnect_interval_s`` (:mod:`host.runtime.link_policy`).
 """
 
 from __future__ import annotations
 
 import gc
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -42,16 +38,19 @@ from host.config import LabConfig
 from host.link import LinkLostError, Transport, open_transport
 from host.link.errors import LinkError
 from host.link.session import GatewaySession
-from host.runtime.clock import Clock, SimClock, WallClock
+from host.runtime.clock import Clock, SimClock
+from host.runtime.clock_policy import choose_clock
 from host.runtime.input_gate import InputGate
+from host.runtime.link_policy import Reconnector
 from host.runtime.loop import FixedRateLoop, SlowTick
+from host.runtime.mission_log import config_record, log_message, measurement_record, slow_tick_record
 from host.runtime.mission_record import MissionRecord
 from host.runtime.odometry import OdometryTracker
 from host.runtime.realtime import RealtimeState, apply_realtime
 from host.runtime.runlog import RunLog
 from host.runtime.runlog_process import RunLogProcess
 from host.runtime.thread_usage import ThreadUsageProbe
-from host.team.controller import Measurement, TeamController
+from host.team.controller import TeamController
 
 ESTOP_OPERATOR, ESTOP_ERROR, ESTOP_EXIT = 0, 1, 2
 
@@ -88,23 +87,14 @@ class Mission:
         self.duration = opts.duration_s if opts.duration_s is not None else cfg.loop.duration_s
         self.robots = list(cfg.robots)
         self.transport: Transport = open_transport(opts.port, baudrate=cfg.gateway.baudrate)
-        self.inprocess = hasattr(self.transport, "advance")
         for note in getattr(self.transport, "warnings", ()):
             if opts.on_warning is not None:
                 opts.on_warning(note)
-        mode = opts.clock
-        if mode == "auto":
-            mode = "lockstep" if self.inprocess else "wall"
-        if mode not in ("lockstep", "wall"):
-            raise LinkError(f"unknown clock {mode!r}: use lockstep or wall")
-        if self.inprocess and mode != "lockstep":
-            raise LinkError(f"{opts.port}: the in-process emulator runs in lockstep only")
-        self.mode = mode
-        self.clock: Clock = SimClock() if mode == "lockstep" else WallClock()
-        if self.inprocess:
-            assert isinstance(self.clock, SimClock)
-            self.clock.advance_hooks.append(self.transport.advance_to)  # type: ignore[attr-defined]
-        self.stream_lockstep = mode == "lockstep" and not self.inprocess
+        self.clock_policy = policy = choose_clock(opts.clock, opts.port, self.transport)
+        self.mode = policy.mode
+        self.clock: Clock = policy.clock
+        self.inprocess = policy.inprocess
+        self.stream_lockstep = policy.stream_lockstep
         self.session = GatewaySession(self.transport, self.clock, self.robots, cfg.radio_settings())
         if self.stream_lockstep:
             self.session.read_timeout = 0.05
@@ -124,7 +114,10 @@ class Mission:
         self.log: RunLog | None = None
         self.link_up = True
         self.reconnects = 0
-        self._next_reconnect = 0.0
+        self.reconnector = Reconnector(
+            opts.port, cfg.gateway.baudrate, self.robots, cfg.radio_settings(),
+            cfg.gateway.handshake_timeout_s, opts.reconnect_interval_s,
+        )
         self._next_progress = 0.0
         self.completed = False
         self._tick_t = 0.0  # mission time of the tick in progress
@@ -151,6 +144,8 @@ class Mission:
             self._waited += time.perf_counter() - waited
         log = self.log
         for m in msgs:
+            if log is not None:
+                log_message(log, t, m)
             if isinstance(m, protocol.Telemetry):
                 if m.robot in self.records:
                     self.records[m.robot].telemetry_received += 1
@@ -159,47 +154,10 @@ class Mission:
                 sent = self._sent_at.get(m.robot, {}).get(m.last_command_seq)
                 if sent is not None:  # sampled when that command arrived: its age is an upper bound
                     self.telemetry_ages.append(t - sent)
-                if log is not None:
-                    log.write(
-                        "/telemetry",
-                        t,
-                        {
-                            "robot": m.robot,
-                            "seq": m.seq,
-                            "timestamp_ms": m.timestamp_ms,
-                            "last_command_seq": m.last_command_seq,
-                            "encoder_right": m.encoder_right,
-                            "encoder_left": m.encoder_left,
-                            "gyro_z": m.gyro_z,
-                            "battery": m.battery,
-                            "status": m.status,
-                        },
-                    )
             elif isinstance(m, protocol.Pose):
                 self.odometry.on_pose(m, t_ctrl)
-                if log is not None:
-                    log.write(
-                        "/pose",
-                        t,
-                        {"robot": m.robot, "x": m.x * 1e-4, "y": m.y * 1e-4, "phi": m.heading * 1e-4},
-                    )
             elif isinstance(m, protocol.LinkStats):
                 self.link_stats[m.robot] = m
-                if log is not None:
-                    log.write(
-                        "/link_stats",
-                        t,
-                        {
-                            "robot": m.robot,
-                            "sent": m.sent,
-                            "acked": m.acked,
-                            "retries": m.retries,
-                            "lost": m.lost,
-                            "serial_crc_errors": m.serial_crc_errors,
-                            "serial_framing_errors": m.serial_framing_errors,
-                            "uptime_ms": m.uptime_ms,
-                        },
-                    )
             elif isinstance(m, protocol.Error) and m.code != protocol.ErrorCode.OK:
                 self.record.event(
                     t,
@@ -232,17 +190,12 @@ class Mission:
         return out
 
     def _reconnect(self, t: float) -> None:
-        now = self.clock.now()
-        if now < self._next_reconnect:
+        if not self.reconnector.due(self.clock.now()):
             return
-        self._next_reconnect = now + self.opts.reconnect_interval_s
         try:
-            self.transport.close()
-            self.transport = open_transport(self.opts.port, baudrate=self.cfg.gateway.baudrate)
-            if isinstance(self.clock, SimClock) and hasattr(self.transport, "advance_to"):
-                self.clock.advance_hooks[:] = [self.transport.advance_to]
-            self.session = GatewaySession(self.transport, self.clock, self.robots, self.cfg.radio_settings())
-            self.session.handshake(timeout_s=self.cfg.gateway.handshake_timeout_s)
+            self.transport, self.session = self.reconnector.reopen(
+                self.transport, self.clock, self.clock_policy.attach
+            )
         except LinkError as exc:
             self.record.event(t, "reconnect_failed", str(exc))
             return
@@ -282,15 +235,7 @@ class Mission:
             self.record.event(t, "link_lost", str(exc))
         meas = self.gate.apply(self.odometry.take(), self.seq, self.controller)
         if self.log is not None:
-            self.log.write(
-                "/measurement",
-                t,
-                {
-                    "k": k,
-                    "m": {str(r): None if m is None else _measurement_fields(m) for r, m in meas.items()},
-                    "restart": self.gate.restarted_now,  # filters restarted before this tick
-                },
-            )
+            self.log.write("/measurement", t, measurement_record(k, meas, self.gate.restarted_now))
         wheel_cmds = self.controller.tick(meas, self.period)
         cmds = self._commands(wheel_cmds)
         if self.link_up:
@@ -326,11 +271,7 @@ class Mission:
                 # written by a child process: chunk compression and disk writes stay out of the ticks
                 self.log = RunLogProcess(opts.log_path, self.cfg.log.flush_every_s, metadata=meta)
                 self.record.log = self.log
-                self.log.write(
-                    "/config",
-                    0.0,
-                    {"yaml": opts.config_text, "duration_s": self.duration, "lab": _plain(self.cfg)},
-                )
+                self.log.write("/config", 0.0, config_record(opts.config_text, self.duration, self.cfg))
             if self.mode == "wall" and self.cfg.loop.realtime.wanted:
                 self.realtime = apply_realtime(self.cfg.loop.realtime)
                 for note in self.realtime.warnings:
@@ -398,35 +339,8 @@ class Mission:
         summary = self.record.summary(self.opts.scenario, self.completed, self.mode, stats, link)
         summary["loop"]["realtime"] = self.realtime.summary()
         slow = stats.slow_ticks[:20] if stats is not None else []
-        summary["loop"]["slow_ticks"] = [_slow_tick_record(t) for t in slow]
+        summary["loop"]["slow_ticks"] = [slow_tick_record(t) for t in slow]
         return summary
-
-
-def _measurement_fields(m: Measurement) -> list[Any]:
-    """Every field of a Measurement, in order, as the run log keeps it (``daftc replay`` rebuilds it)."""
-    duty = None if m.applied_duty is None else list(m.applied_duty)
-    return [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp, m.battery_voltage, duty]
-
-
-def _slow_tick_record(slow: SlowTick) -> dict[str, Any]:
-    out: dict[str, Any] = {"k": slow.k, "ms": slow.duration_s * 1e3, "missed": slow.missed}
-    if slow.usage is not None and slow.lost_s is not None:
-        out.update(slow.usage.as_dict())
-        out["lost_ms"] = slow.lost_s * 1e3
-    return out
-
-
-def _plain(obj: Any) -> Any:
-    """A config dataclass as plain JSON-able data (for the run log)."""
-    import dataclasses
-
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return repr(obj)
-    return obj
 
 
 def run_mission(opts: MissionOptions) -> MissionResult:
