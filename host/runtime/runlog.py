@@ -198,7 +198,7 @@ class Cut:
     def describe(self) -> str:
         where = "in its summary section (every data record is intact)" if self.after_data else self.inside
         return (f"the log is cut short at byte {self.offset} of {self.size}, {where}: "
-                "the run that wrote it did not finish the file")
+                "the run that wrote it did not finish the file (it stopped, or is still running)")
 
 
 def _fmt_s(ns: int) -> str:
@@ -220,6 +220,10 @@ class RunLogReader:
     def __init__(self, path: str | Path, decode: bool = True) -> None:
         self.path = path
         self.decode = decode
+        self._reset()
+
+    def _reset(self) -> None:
+        """The state of one pass over the file (each iteration starts afresh)."""
         self.size = 0
         self.finished = False
         self.cut: Cut | None = None
@@ -308,6 +312,7 @@ class RunLogReader:
     # -- reading -----------------------------------------------------------------------------
 
     def __iter__(self) -> Iterator[tuple[str, float, dict[str, Any]]]:
+        self._reset()
         try:
             f = open(self.path, "rb")  # noqa: SIM115 (closed below)
         except OSError as exc:
@@ -526,8 +531,11 @@ class RunLogReader:
 
     def describe_end(self) -> str:
         """One line on how the file ends (after the iteration)."""
-        if self.finished:
+        if self.finished and self.data_crc_checked:
             return f"the log is complete ({self.size} bytes, {self.chunks} chunks, every CRC checked)"
+        if self.finished:
+            return (f"the log is complete ({self.size} bytes, {self.chunks} chunks; chunk and summary "
+                    "CRCs checked, it has no data-section CRC: written before daftc kept one)")
         if self.cut is not None:
             return self.cut.describe()
         return "the log was not read to its end"
