@@ -114,6 +114,7 @@ class RunLogWriter:
         if metadata:
             self._writer.add_metadata("daftc", metadata)
         self._schema = self._writer.register_schema(name="daftc.record", encoding="jsonschema", data=_SCHEMA)
+        self._file.flush()  # header and metadata reach the file now: a run that dies early is recognisable
         self._channels: dict[str, int] = {}
         self._flush_every_ns = int(flush_every_s * 1e9)
         self._next_flush_ns = self._flush_every_ns
@@ -322,7 +323,10 @@ class RunLogReader:
             self.size = os.fstat(self._fd).st_size
             magic = f.read(len(MAGIC))
             if self.size == 0:
-                raise RunLogError(f"{self.path}: an empty file (0 bytes), not a run log")
+                raise RunLogError(
+                    f"{self.path}: an empty file (0 bytes): not a run log, or its run stopped before "
+                    "writing anything"
+                )
             if magic != MAGIC[: len(magic)] or (len(magic) < len(MAGIC) and self.size >= len(MAGIC)):
                 raise RunLogError(f"{self.path}: not an MCAP log (it starts with {magic[:8]!r})")
             if len(magic) < len(MAGIC):

@@ -76,3 +76,12 @@ def test_a_record_that_is_not_a_json_object_names_its_topic(tmp_path: Path) -> N
         log.write_encoded("/event", 10_000_000, b"[1, 2]")
     with pytest.raises(RunLogCorruptError, match=r"record 1 on /event at log time 0\.010 s is not a JSON"):
         list(read_log(path))
+
+
+def test_a_run_that_dies_before_its_first_chunk_leaves_a_recognisable_log(tmp_path: Path) -> None:
+    path = tmp_path / "early.mcap"
+    log = RunLogWriter(path, metadata={"scenario": "x"})
+    log.write("/tick", 0.0, {"k": 0})  # then the process dies: no chunk was ever flushed
+    reader = RunLogReader(path)
+    assert list(reader) == [] and reader.metadata == {"scenario": "x"}
+    assert reader.cut is not None and reader.cut.offset == path.stat().st_size > 0
