@@ -231,8 +231,8 @@ def plot_log(path: str | Path, out_dir: str | Path) -> PlotResult:
                         last_time_s=reader.last_time_s)
     if not any(data["est"].values()):
         raise PlotError(
-            f"{path}: nothing to plot: the log holds no /estimate record of a measured robot "
-            f"({result.log_end}); no figure was written"
+            f"{path}: nothing to plot, no figure written: the log holds no /estimate record of a "
+            f"measured robot; {result.log_end}"
         )
     out = Path(out_dir)
     try:

@@ -196,12 +196,14 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
     """Replay the log at ``path``; see the module docstring for what is compared and reported."""
     reader = RunLogReader(path)
     got = _collect(path, reader)
-    ending = "" if reader.finished else f" ({reader.describe_end()})"
     if got.config is None or not got.config.get("yaml"):
-        raise ReplayError(
-            f"{path}: the log holds no configuration; was it written by daftc run/demo?{ending}"
-        )
+        if not reader.finished:
+            raise ReplayError(
+                f"{path}: nothing to replay: {reader.describe_end()}, before its /config record"
+            )
+        raise ReplayError(f"{path}: the log holds no configuration; was it written by daftc run/demo?")
     if not got.measurements:
+        ending = "" if reader.finished else f": {reader.describe_end()}"
         raise ReplayError(f"{path}: the log holds no measurements{ending}")
     cfg = parse_lab_config(got.config["yaml"], f"{path}:/config")
     ctl = TeamController(list(cfg.robots), cfg.controller)

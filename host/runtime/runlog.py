@@ -199,7 +199,7 @@ class Cut:
     def describe(self) -> str:
         where = "in its summary section (every data record is intact)" if self.after_data else self.inside
         return (f"the log is cut short at byte {self.offset} of {self.size}, {where}: "
-                "the run that wrote it did not finish the file (it stopped, or is still running)")
+                "its run did not finish the file (it stopped, or is still writing it)")
 
 
 def _fmt_s(ns: int) -> str:

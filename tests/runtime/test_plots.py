@@ -55,7 +55,7 @@ def test_a_log_with_no_estimates_writes_nothing(log: tuple[Path, Records], tmp_p
     _, records = log
     p = _rewrite(records, tmp_path / "config_only.mcap",
                  lambda topic, rec: rec if topic == "/config" else None)
-    with pytest.raises(PlotError, match="nothing to plot: the log holds no /estimate record"):
+    with pytest.raises(PlotError, match="nothing to plot, no figure written: the log holds no /estimate"):
         plot_log(p, tmp_path / "figs")
     assert not (tmp_path / "figs").exists()
 
