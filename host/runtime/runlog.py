@@ -291,14 +291,17 @@ class RunLogReader:
 
     def _parse_failure(self, offset: int, exc: BaseException) -> RunLogCorruptError:
         if isinstance(exc, CRCValidationError) and isinstance(exc.record, DataEnd):
-            suspect = "the data-end record itself"
-            if self._metadata_at is not None:
-                suspect = f"the metadata record at byte {self._metadata_at} or {suspect}"
+            where = f"a record in bytes 0-{offset} is damaged"
+            if self.decode:  # the chunks and their indexes were checked one by one
+                suspect = "the data-end record itself"
+                if self._metadata_at is not None:
+                    suspect = f"the metadata record at byte {self._metadata_at} or {suspect}"
+                where = (f"every chunk, chunk header and message index checks out on its own, so "
+                         f"{suspect} is damaged")
             return self._damaged(
                 offset,
                 f"the data section's CRC does not match (stored 0x{exc.expected:08X}, computed "
-                f"0x{exc.actual:08X} over bytes 0-{offset}); every chunk, chunk header and message "
-                f"index checks out on its own, so {suspect} is damaged",
+                f"0x{exc.actual:08X} over bytes 0-{offset}); {where}",
             )
         if self._footer:
             return self._damaged(offset, f"the closing magic is damaged ({exc})")
