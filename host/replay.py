@@ -60,6 +60,7 @@ class ReplayResult:
     ran_ticks: int | None = None  # from /summary loop.ticks; None when the log has no summary
     log_end: str = ""  # how the file ends (RunLogReader.describe_end)
     incomplete: list[str] = field(default_factory=list)  # why this is not a full replay; [] if it is
+    outcome: str | None = None  # what the mission's summary says of it, when not that it completed
 
     @property
     def exact(self) -> bool:
@@ -169,6 +170,11 @@ def _coverage(got: _Recorded, reader: RunLogReader, out: ReplayResult, period: f
     if got.summary is not None:
         ran = got.summary.get("loop", {}).get("ticks") if isinstance(got.summary.get("loop"), dict) else None
         out.ran_ticks = int(ran) if isinstance(ran, int) else None
+        outcome = got.summary.get("outcome")
+        if isinstance(outcome, str) and outcome != "completed":
+            out.outcome = f"outcome {outcome}"
+        elif outcome is None and got.summary.get("completed") is False:
+            out.outcome = "completed: false"
     out.log_end = reader.describe_end()
     if not reader.finished:
         out.incomplete.append(out.log_end)
@@ -268,5 +274,7 @@ def describe(path: str | Path, result: ReplayResult) -> list[str]:
             and result.ticks <= result.ran_ticks < result.planned_ticks):
         lines.append(f"  note: the mission itself stopped after {result.ran_ticks} of its "
                      f"{result.planned_ticks} planned ticks")
+    if result.outcome is not None:
+        lines.append(f"  note: the mission's summary says {result.outcome}")
     lines += [f"  {m}" for m in result.mismatches]
     return lines

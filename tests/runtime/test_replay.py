@@ -114,7 +114,9 @@ def test_a_mission_that_stopped_early_replays_fully_and_says_it_stopped(
     _, records = log
 
     def short_summary(topic: str, rec: dict[str, Any]) -> dict[str, Any]:
-        return {**rec, "loop": {**rec["loop"], "ticks": 15}} if topic == "/summary" else rec
+        if topic != "/summary":
+            return rec
+        return {**rec, "completed": False, "outcome": "aborted", "loop": {**rec["loop"], "ticks": 15}}
 
     p = _rewrite(records, tmp_path / "stopped.mcap",
                  lambda topic, t, rec: topic in ("/config", "/summary") or t < 0.15 - 1e-9, short_summary)
@@ -122,7 +124,8 @@ def test_a_mission_that_stopped_early_replays_fully_and_says_it_stopped(
     assert (result.ticks, result.ran_ticks, result.planned_ticks) == (15, 15, 30) and result.full
     lines = describe(p, result)
     assert "replayed 15 of 15 ticks" in lines[0]
-    assert lines[1] == "  note: the mission itself stopped after 15 of its 30 planned ticks"
+    assert lines[1:] == ["  note: the mission itself stopped after 15 of its 30 planned ticks",
+                         "  note: the mission's summary says outcome aborted"]
 
 
 def test_a_changed_decision_is_a_mismatch(
