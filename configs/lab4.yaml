@@ -1,8 +1,10 @@
 # The paper's four-robot team, for the lab (daftc run --config configs/lab4.yaml).
-# Every key is optional except `robots`; the values below are the defaults unless marked.
+# Every key is optional except `robots` (marked [required]).  A value marked [not the default: X]
+# is this lab's choice and X is what an absent key means; every other value below is the default.
+# (tests/runtime/test_config.py holds this file to that, line by line.)
 # Check a change with:  daftc config check configs/lab4.yaml
 
-robots: [1, 2, 3, 4]            # team addresses; robot i of the paper is address i
+robots: [1, 2, 3, 4]            # [required] team addresses 0..31; robot i of the paper is address i
 
 gateway:
   port: /dev/ttyUSB0            # the gateway's USB serial port (daftc run --port overrides it)
@@ -22,9 +24,9 @@ loop:
   command_expiry_ms: 100        # a robot stops when it has no newer command for this long
   duration_s: 60.0              # mission length
   realtime:                     # wall-clock runs only (daftc run); lockstep runs ignore it
-    priority: 50                # SCHED_FIFO priority 1..99 (0: normal); needs root, CAP_SYS_NICE or an rtprio limit
+    priority: 50                # [not the default: 0] SCHED_FIFO 1..99, 0: normal; needs root, CAP_SYS_NICE or rtprio
     cpus: []                    # pin the loop to these CPUs, e.g. [2]; []: any
-    lock_memory: true           # mlockall, when locked memory is unlimited (root or memlock unlimited)
+    lock_memory: true           # [not the default: false] mlockall (needs root or memlock unlimited)
     required: false             # false: warn and run on when a setting is refused; true: refuse to start
 
 odometry:
@@ -45,11 +47,11 @@ controller:
   # (as the emulator's scenarios do).  A robot far from its slot saturates its motors while it
   # converges, and the estimator may flag that transient.
   trajectory:
-    kind: line                  # line, circle or waypoints
-    speed: 0.15                 # m/s: 9 m in 60 s; shorten loop.duration_s for a small lab
+    kind: line                  # [not the default: circle] line, circle or waypoints
+    speed: 0.15                 # [not the default: 0.2] m/s: 9 m in 60 s; shorten loop.duration_s for a small lab
     heading: 0.0
-  formation:                    # plans[n-1]: the slots (forward, left) in m for n robots
-    plans:
+  formation:
+    plans:                      # [not the default: []] plans[n-1]: n slots (forward, left) in m; []: a polygon
       - [[0.0, 0.0]]
       - [[0.0, 0.25], [0.0, -0.25]]
       - [[0.0, 0.5], [0.0, 0.0], [0.0, -0.5]]                        # after one exclusion
@@ -58,7 +60,7 @@ controller:
     ekf:
       # pose-only, the paper's variant: TELEMETRY's wheel speeds are two radio exchanges old,
       # and weighing them as same-time measurements raises false alarms on every acceleration
-      measure_wheel_speeds: false
+      measure_wheel_speeds: false   # [not the default: true]
     hypothesis:
       probability_floor: 0.001
       isolate_samples: 5
@@ -66,5 +68,6 @@ controller:
       dead_band: 0.1            # ζ below this counts as healthy
       severe_threshold: 0.65    # the paper's partial/severe boundary
   smc: {C: 1.0, lam: 5.0, beta: 2.0, K: 20.0, phi: 0.5, tau_limit: 0.15}
-  graph:
-    edges: [[1, 2, 1.0], [2, 3, 1.0], [3, 4, 1.0], [4, 1, 1.0]]   # the ring; weights a_ij
+  graph:                        # who couples to whom in the formation (a_ij); must connect the team
+    edges: []                   # []: the ring over the robots in address order, weights 1; here the same as
+                                # [[1, 2, 1.0], [2, 3, 1.0], [3, 4, 1.0], [4, 1, 1.0]]

@@ -3,10 +3,10 @@
     cfg = load_lab_config("configs/lab4.yaml")        # LabConfig, every value checked
     daftc config check configs/lab4.yaml              # the same from the shell
 
-Top-level sections (all optional except ``robots``; every default is documented in
-configs/lab4.yaml)::
+Top-level sections (configs/lab4.yaml shows every one, and marks each value that is not the
+default)::
 
-    robots:     [1, 2, 3, 4]          team addresses (0..31); MODEL.md's robot i is address i
+    robots:     [1, 2, 3, 4]          REQUIRED: team addresses (0..31); MODEL.md's robot i is address i
     gateway:    port, baudrate, handshake_timeout_s, radio: {channel, data_rate, ...}
     loop:       period_s, command_expiry_ms, duration_s,
                 realtime: {priority, cpus, lock_memory, required}   (host.runtime.realtime)
@@ -15,42 +15,47 @@ configs/lab4.yaml)::
     controller: the controller's nested configuration (host.team.config.TeamControllerConfig):
                 robot, estimator, tracker, smc, trajectory, formation, graph, team
 
-A bad file raises :class:`LabConfigError` naming the file, the line and the dotted key.
+The defaults live here and in the controller's config dataclasses, nowhere else;
+tests/runtime/test_config.py checks that configs/lab4.yaml agrees with them line by line.
+
+What a lab file must state.  A key is required when no default can be right for a lab and a
+wrong guess would still give a run that looks fine.  That is ``robots`` alone: which robots are
+switched on and listening is known only to the lab, and a team of defaulted addresses would
+"run" with the missing robots silent.  Everything else has a default that is right or safe:
+
+- ``gateway.port`` defaults to /dev/ttyUSB0, the gateway's USB serial port on Linux, and
+  ``daftc run --port`` overrides it.  It is never an emulator: a lab file that forgets the port
+  must not fly a simulated mission and report it as done.  A wrong port fails the handshake.
+- ``gateway.baudrate`` and ``gateway.radio.*`` default to what the firmware is built with
+  (firmware/README.md); they must match the firmware, so the firmware's value is the default.
+- ``loop.*``, ``odometry.*`` and ``controller.*`` default to the paper's and MODEL.md's values for
+  the reference robot; ``daftc run --duration`` overrides ``loop.duration_s``.  A lab with other
+  robots states their geometry (``controller.robot``) and encoders (``odometry.ticks_per_rev``).
+
+Numbers must be finite (``.inf`` is taken only where a default is infinite, e.g. an endless
+``trajectory.length``), integers must be integers, a repeated key is an error, and a graph edge
+must name robots of the team.  A bad file raises :class:`LabConfigError` naming the file, the
+line and the dotted key; :func:`load_lab_config` never lets a YAML, Unicode or OS error through.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
-
-import yaml
 
 import protocol
+from host.config_yaml import LabConfigError, line_of, read_yaml
 from host.errors import ConfigError
 from host.estimation.config_dict import ConfigBase, require
 from host.link.session import RadioSettings
 from host.runtime.realtime import RealtimeRequest
 from host.team.config import TeamControllerConfig
 
+__all__ = ["DATA_RATES", "GatewayConfig", "LabConfig", "LabConfigError", "LogConfig", "LoopConfig",
+           "OdometryConfig", "RadioConfig", "load_lab_config", "parse_lab_config"]
+
 DATA_RATES = {"1mbps": protocol.DataRate.RATE_1MBPS, "2mbps": protocol.DataRate.RATE_2MBPS,
               "250kbps": protocol.DataRate.RATE_250KBPS}
-
-
-class LabConfigError(ConfigError):
-    """A lab configuration file is invalid: names the file, the line and the key."""
-
-    def __init__(self, source: str, line: int, key: str, detail: str) -> None:
-        self.source = source
-        self.line = line
-        self.detail = detail
-        where = f"{source}:{line}" if line else source
-        ConfigError.__init__(self, key, detail)
-        self.args = (f"{where}: {key}: {detail}",)
-
-    def __str__(self) -> str:
-        return str(self.args[0])
 
 
 @dataclass(frozen=True)
@@ -68,23 +73,29 @@ class RadioConfig(ConfigBase):
                 f"must be one of {', '.join(sorted(DATA_RATES))}")
         require(0 <= self.retries <= 15, "gateway.radio.retries", "must lie in 0..15")
         require(0 <= self.retry_delay <= 15, "gateway.radio.retry_delay", "must lie in 0..15")
-        require(len(self.address_base.encode()) == 4, "gateway.radio.address_base",
-                "must be 4 ASCII characters")
+        require(self.address_base.isascii() and len(self.address_base) == 4, "gateway.radio.address_base",
+                f"must be 4 ASCII characters, got {self.address_base!r}")
+        seen: set[int] = set()
         for robot, hexaddr in self.addresses:
             ok = len(hexaddr) == 10 and all(c in "0123456789abcdefABCDEF" for c in hexaddr)
             require(ok, "gateway.radio.addresses", f"robot {robot}: address must be 10 hex digits")
+            require(robot not in seen, "gateway.radio.addresses", f"robot {robot} is given twice")
+            seen.add(robot)
 
 
 @dataclass(frozen=True)
 class GatewayConfig(ConfigBase):
-    port: str = "sim://partial_fault"  # /dev/ttyUSB0, socket://HOST:PORT, or sim://SCENARIO (emulator)
+    port: str = "/dev/ttyUSB0"  # a serial device, a pty, socket://HOST:PORT, or sim://SCENARIO (emulator)
     baudrate: int = 1_000_000  # the gateway firmware's rate, exact at 16 MHz (firmware/README.md)
     handshake_timeout_s: float = 5.0
     radio: RadioConfig = field(default_factory=RadioConfig)
 
     def __post_init__(self) -> None:
-        require(self.baudrate > 0, "gateway.baudrate", "must be > 0")
-        require(self.handshake_timeout_s > 0, "gateway.handshake_timeout_s", "must be > 0")
+        require(bool(self.port.strip()), "gateway.port", "is empty: give a device such as /dev/ttyUSB0")
+        require(300 <= self.baudrate <= 12_000_000, "gateway.baudrate",
+                f"{self.baudrate} is not a serial rate: must lie in 300..12000000 "
+                "(the gateway firmware runs at 1000000)")
+        require(0 < self.handshake_timeout_s <= 600, "gateway.handshake_timeout_s", "must lie in (0, 600]")
 
 
 @dataclass(frozen=True)
@@ -97,7 +108,12 @@ class LoopConfig(ConfigBase):
     def __post_init__(self) -> None:
         require(0.001 <= self.period_s <= 0.06, "loop.period_s", "must lie in [0.001, 0.06]")
         require(1 <= self.command_expiry_ms <= 1000, "loop.command_expiry_ms", "must lie in 1..1000")
-        require(self.duration_s > 0, "loop.duration_s", "must be > 0")
+        tick_ms = self.period_s * 1e3
+        require(self.command_expiry_ms >= 2 * tick_ms, "loop.command_expiry_ms",
+                f"must cover at least two ticks ({2 * tick_ms:g} ms at loop.period_s {self.period_s:g}), "
+                "or the robots stop between commands")
+        require(self.duration_s >= self.period_s, "loop.duration_s",
+                f"must be at least one tick (loop.period_s = {self.period_s:g} s)")
 
 
 @dataclass(frozen=True)
@@ -123,7 +139,7 @@ class LogConfig(ConfigBase):
 
 @dataclass(frozen=True)
 class LabConfig(ConfigBase):
-    robots: tuple[int, ...] = (1, 2, 3, 4)
+    robots: tuple[int, ...]  # required: no default (see the module docstring)
     gateway: GatewayConfig = field(default_factory=GatewayConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
@@ -133,8 +149,43 @@ class LabConfig(ConfigBase):
     def __post_init__(self) -> None:
         require(len(self.robots) >= 1, "robots", "needs at least one robot")
         require(len(set(self.robots)) == len(self.robots), "robots", "robot addresses must be distinct")
-        for r in self.robots:
-            require(0 <= r <= 31, "robots", f"address {r} outside 0..31")
+        for k, r in enumerate(self.robots):
+            require(0 <= r <= 31, f"robots[{k}]", f"address {r} outside 0..31")
+        team = set(self.robots)
+        for k, (robot, _) in enumerate(self.gateway.radio.addresses):
+            require(robot in team, f"gateway.radio.addresses[{k}]",
+                    f"robot {robot} is not in the team {sorted(team)}")
+        self._check_graph(team)
+        plans = self.controller.formation.plans
+        require(not plans or len(plans) >= len(team), "controller.formation.plans",
+                f"plans for 1..{len(plans)} robots, but the team has {len(team)} "
+                f"(add plans up to {len(team)}, or remove plans to use the polygon)")
+
+    def _check_graph(self, team: set[int]) -> None:
+        """Explicit edges name robots of the team, once each, and connect the whole team."""
+        edges = self.controller.graph.edges
+        if not edges:
+            return  # the default: a ring over the team
+        seen: dict[frozenset[int], int] = {}
+        adjacent: dict[int, set[int]] = {r: set() for r in team}
+        for k, (i, j, _) in enumerate(edges):
+            key = f"controller.graph.edges[{k}]"
+            for end in (i, j):
+                require(end in team, key, f"robot {end} is not in the team (robots: {sorted(team)})")
+            pair = frozenset((i, j))
+            require(pair not in seen, key, f"edge ({i}, {j}) repeats edges[{seen.get(pair)}]")
+            seen[pair] = k
+            adjacent[i].add(j)
+            adjacent[j].add(i)
+        start = min(team)
+        reached, todo = {start}, [start]
+        while todo:
+            for nb in adjacent[todo.pop()] - reached:
+                reached.add(nb)
+                todo.append(nb)
+        require(reached == team, "controller.graph.edges",
+                f"robots {sorted(team - reached)} are not connected to robot {start}: "
+                "the formation needs a connected graph")
 
     def radio_settings(self) -> RadioSettings:
         radio = self.gateway.radio
@@ -149,68 +200,44 @@ class LabConfig(ConfigBase):
         )
 
 
-def _key_lines(node: yaml.Node, prefix: str = "", out: dict[str, int] | None = None) -> dict[str, int]:
-    """Dotted key -> 1-based line, for every mapping key and list item in ``node``."""
-    out = {} if out is None else out
-    if isinstance(node, yaml.MappingNode):
-        for k, v in node.value:
-            key = f"{prefix}.{k.value}" if prefix else str(k.value)
-            out[key] = k.start_mark.line + 1
-            _key_lines(v, key, out)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, v in enumerate(node.value):
-            key = f"{prefix}[{i}]"
-            out[key] = v.start_mark.line + 1
-            _key_lines(v, key, out)
-    return out
-
-
-def _line_of(key: str, lines: Mapping[str, int]) -> int:
-    """The line of ``key``; else of a key it is the tail of (checks inside the controller name
-    keys relative to their section); else of the nearest enclosing key; 0 if none."""
-    probe = key
-    while probe:
-        if probe in lines:
-            return lines[probe]
-        for k, line in lines.items():
-            if k.endswith("." + probe):
-                return line
-        probe = probe.rpartition(".")[0]
-    return 0
-
-
 def parse_lab_config(text: str, source: str = "<config>") -> LabConfig:
-    """Check and build a LabConfig from YAML text."""
-    try:
-        node = yaml.compose(text)
-        data: Any = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else 0
-        problem = getattr(exc, "problem", None) or exc
-        raise LabConfigError(source, line, "(file)", f"not valid YAML: {problem}") from exc
+    """Check and build a LabConfig from YAML text; raises :class:`LabConfigError`."""
+    data, lines = read_yaml(text, source)
     if data is None:
-        data = {}
+        raise LabConfigError(source, 1, "(file)",
+                             "holds no settings (empty, or only comments): a lab configuration must "
+                             "state at least `robots`; start from a copy of configs/lab4.yaml")
     if not isinstance(data, dict):
-        raise LabConfigError(source, 1, "(file)", "the top level must be a mapping of sections")
-    lines = _key_lines(node) if node is not None else {}
-    data = dict(data)
+        raise LabConfigError(source, lines.get("", 1), "(file)",
+                             "the top level must be a mapping of sections (robots:, gateway:, loop: ...)")
     radio = data.get("gateway", {}).get("radio") if isinstance(data.get("gateway"), dict) else None
     if isinstance(radio, dict) and isinstance(radio.get("addresses"), dict):  # {robot: hex} is friendlier
         radio["addresses"] = [[k, v] for k, v in radio["addresses"].items()]
     try:
-        return LabConfig.from_dict(data, where="")
+        return LabConfig.from_dict(data, where="LabConfig")
     except ConfigError as exc:
         key = exc.key.removeprefix("LabConfig").lstrip(".")
         detail = str(exc).partition(": ")[2] or str(exc)
-        raise LabConfigError(source, _line_of(key, lines), key, detail) from exc
+        raise LabConfigError(source, line_of(key, lines), key, detail) from exc
 
 
 def load_lab_config(path: str | Path) -> LabConfig:
-    """Read and check the lab configuration file at ``path``."""
+    """Read and check the lab configuration file at ``path``; raises :class:`LabConfigError`."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        raw = p.read_bytes()
+    except IsADirectoryError as exc:
+        raise LabConfigError(str(p), 0, "(file)", "is a directory, not a configuration file") from exc
+    except FileNotFoundError as exc:
+        raise LabConfigError(str(p), 0, "(file)", "no such file") from exc
     except OSError as exc:
         raise LabConfigError(str(p), 0, "(file)", f"cannot read: {exc.strerror or exc}") from exc
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        col = exc.start - (raw.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise LabConfigError(str(p), line, "(file)",
+                             f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at column {col} "
+                             "(save the file as UTF-8)") from exc
     return parse_lab_config(text, str(p))
