@@ -2,7 +2,7 @@
 
     daftc protocol info              messages, ids, sizes and budgets
     daftc protocol selftest          every golden vector through the Python codec
-    daftc protocol decode HEX|FILE   decode serial frames (hex text, or a raw capture file)
+    daftc protocol decode HEX|FILE   decode serial frames (hex text of any length, or a raw capture file)
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import protocol
+from protocol.errors import ProtocolError
 from protocol.schema import load_definition
 from protocol.vectors.make import INVALID, VALID
 
@@ -65,17 +66,65 @@ def _selftest(_: argparse.Namespace) -> int:
     return 1 if failures else 0
 
 
+class DecodeInputError(ProtocolError):
+    """``daftc protocol decode`` was given something that is neither hex text nor a readable file."""
+
+
+_HEX_DIGITS = frozenset("0123456789abcdefABCDEF")
+
+
+def _not_hex(text: str) -> str:
+    """Why ``text`` (whitespace removed) is not hex, or "" if it is."""
+    for i, c in enumerate(text):
+        if c not in _HEX_DIGITS:
+            return f"{c!r} at position {i} is not a hex digit"
+    return ""
+
+
+def decode_input(arg: str) -> bytes:
+    """The bytes ``daftc protocol decode ARG`` means: hex text (whitespace ignored) when ARG is made
+    of hex digits only, else the raw contents of the file ARG (``./NAME`` for a file named like hex).
+
+    The hex is never probed as a file name first: a long capture is far past the OS's 255-byte
+    limit on a name, which made the probe itself fail.
+    """
+    text = "".join(arg.split())
+    if not text:
+        raise DecodeInputError("nothing to decode: the argument is empty "
+                               "(give hex such as 03010101010101030c0f00, or a capture file)")
+    why = _not_hex(text)
+    if not why:
+        if len(text) % 2:
+            raise DecodeInputError(f"odd number of hex digits ({len(text)}): each byte is two digits")
+        return bytes.fromhex(text)
+    shown = arg if len(arg) <= 60 else arg[:57] + "..."
+    try:
+        data = Path(arg).read_bytes()
+    except FileNotFoundError:
+        if "/" in arg or "." in arg:  # meant as a path
+            raise DecodeInputError(f"{shown}: no such file") from None
+        raise DecodeInputError(f"{shown!r} is neither hex ({why}) nor an existing file") from None
+    except IsADirectoryError:
+        raise DecodeInputError(f"{shown}: is a directory, not a capture file") from None
+    except OSError as exc:
+        raise DecodeInputError(f"{shown!r} is neither hex ({why}) nor a readable file "
+                               f"({exc.strerror or exc})") from None
+    if not data:
+        raise DecodeInputError(f"{shown}: the file is empty, nothing to decode")
+    return data
+
+
 def _decode(args: argparse.Namespace) -> int:
-    src = args.data
-    path = Path(src)
-    data = path.read_bytes() if path.exists() else bytes.fromhex(src.replace(" ", ""))
+    data = decode_input(args.data)
     decoder = protocol.FrameDecoder()
     for msg in decoder.feed(data):
         print(msg)
     bad = {k: v for k, v in decoder.counters.items() if v and k != "frames"}
-    print(f"{decoder.counters['frames']} frames decoded" + (f", errors: {bad}" if bad else ""),
-          file=sys.stderr)
-    return 1 if bad else 0
+    tail = f", {decoder.pending} bytes after the last delimiter not decoded (an unfinished frame)" \
+        if decoder.pending else ""
+    print(f"{decoder.counters['frames']} frames decoded from {len(data)} bytes"
+          + (f", errors: {bad}" if bad else "") + tail, file=sys.stderr)
+    return 1 if bad or decoder.pending else 0
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -86,6 +135,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     ps.add_parser("info", help="list messages, ids, sizes and budgets").set_defaults(func=_info)
     ps.add_parser("selftest", help="run every golden vector through the Python codec").set_defaults(
         func=_selftest)
-    d = ps.add_parser("decode", help="decode serial frames from hex text or a capture file")
+    d = ps.add_parser("decode", help="decode serial frames from hex text or a capture file",
+                      description="Decode serial frames.  An argument of hex digits only (spaces allowed, "
+                      "any length) is hex; anything else is a file of raw captured bytes (write ./NAME "
+                      "for a file whose name looks like hex).  Exit 1 if a frame is bad or unfinished.")
     d.add_argument("data", metavar="HEX|FILE", help="hex string of frames, or a file of raw bytes")
     d.set_defaults(func=_decode)
