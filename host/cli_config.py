@@ -3,14 +3,27 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from host.config import load_lab_config
+
+
+def duration_seconds(text: str) -> float:
+    """argparse type of ``--duration``: a finite number of seconds > 0, as ``loop.duration_s``."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds > 0")
+    return value
 
 
 def _check(args: argparse.Namespace) -> int:
     cfg = load_lab_config(args.file)
     ctl = cfg.controller
-    print(f"{args.file}: OK — {len(cfg.robots)} robots {list(cfg.robots)}, port {cfg.gateway.port} "
+    robots = f"{len(cfg.robots)} robot{'s' if len(cfg.robots) > 1 else ''} {list(cfg.robots)}"
+    print(f"{args.file}: OK — {robots}, port {cfg.gateway.port} "
           f"@ {cfg.gateway.baudrate} baud, {1 / cfg.loop.period_s:g} Hz for {cfg.loop.duration_s:g} s, "
           f"trajectory {ctl.trajectory.kind}, estimator backend {ctl.estimator.backend}")
     return 0

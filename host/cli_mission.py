@@ -11,6 +11,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from host.cli_config import duration_seconds
 from host.config import LabConfig, load_lab_config, parse_lab_config
 from host.runtime.mission import MissionOptions, run_mission
 
@@ -189,7 +190,8 @@ def _plot(args: argparse.Namespace) -> int:
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="DIR", help="write DIR/log.mcap, DIR/summary.json and DIR/*.png")
     p.add_argument(
-        "--duration", type=float, metavar="S", help="mission length in seconds (overrides the config)"
+        "--duration", type=duration_seconds, metavar="S",
+        help="mission length in seconds (overrides the config)",
     )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
 

@@ -64,9 +64,11 @@ class _Walk:
         self.source = source
         self.lines: dict[str, int] = {}
         self.count = 0
+        self.deepest = ""  # the key being walked
 
     def node(self, node: yaml.Node, prefix: str) -> None:
         self.count += 1
+        self.deepest = prefix
         if self.count > MAX_VALUES:  # named by the top-level key being read
             top = re.split(r"[.\[]", prefix)[0]
             raise LabConfigError(self.source, self.lines.get(top, 0), top or "(file)",
@@ -114,6 +116,7 @@ def read_yaml(text: str, source: str) -> tuple[Any, dict[str, int]]:
 
     ``lines[""]`` is the line where the top-level mapping starts (0 when the document is empty).
     """
+    loader: _Loader | None = None
     try:
         loader = _Loader(text)
         try:
@@ -121,14 +124,20 @@ def read_yaml(text: str, source: str) -> tuple[Any, dict[str, int]]:
             walk = _Walk(source)
             if node is not None:
                 walk.lines[""] = node.start_mark.line + 1
-                walk.node(node, "")
+                try:
+                    walk.node(node, "")
+                except RecursionError as exc:  # a recursive alias: &a [*a]
+                    top = re.split(r"[.\[]", walk.deepest)[0]
+                    raise LabConfigError(source, walk.lines.get(top, 0), top or "(file)",
+                                         "refers to itself (a recursive alias)") from exc
             data = loader.construct_document(node) if node is not None else None
         finally:
             loader.dispose()
     except yaml.YAMLError as exc:
         raise _yaml_error(exc, text, source) from exc
-    except RecursionError as exc:  # a recursive alias (&a [*a]) or absurd nesting
-        raise LabConfigError(source, 0, "(file)", "nested too deeply (a recursive alias?)") from exc
+    except RecursionError as exc:  # brackets nested thousands deep
+        line = loader.line + 1 if loader is not None else 0
+        raise LabConfigError(source, line, "(file)", "nested too deeply") from exc
     return data, walk.lines if node is not None else {}
 
 

@@ -215,7 +215,8 @@ BAD = [
      "c: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b, *b]\nd: &d [*c, *c, *c, *c, *c, *c, *c, *c, *c, *c]\n"
      "e: [*d, *d, *d, *d, *d, *d, *d, *d, *d, *d]\n", 5, "e",
      "more than 100000 values"),
-    ("robots: &r [1, *r]\n", 0, "(file)", "nested too deeply"),
+    ("robots: [1]\nloop: &r {realtime: *r}\n", 2, "loop", "recursive alias"),
+    ("robots: " + "[" * 3000 + "]" * 3000 + "\n", 1, "(file)", "nested too deeply"),
 ]
 
 
@@ -300,3 +301,12 @@ def test_run_names_the_file_and_line_of_a_bad_graph_edge(
     cfg.write_text("robots: [1, 2]\ncontroller:\n  graph:\n    edges: [[1, 5, 1.0]]\n")
     assert main(["run", "--config", str(cfg), "--port", "sim://fault_free", "--duration", "0.1"]) == 2
     assert f"{cfg}:4: controller.graph.edges[0]: robot 5 is not in the team" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "-1", "0", "soon"])
+def test_a_duration_override_must_be_finite_seconds(value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """--duration inf would run forever, like loop.duration_s: .inf; nan and <= 0 ran one tick."""
+    with pytest.raises(SystemExit) as info:
+        main(["run", "--config", str(DEMO), "--port", "sim://fault_free", f"--duration={value}"])
+    assert info.value.code == 2
+    assert "--duration" in capsys.readouterr().err
