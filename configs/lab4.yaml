@@ -1,7 +1,10 @@
 # The paper's four-robot team, for the lab (daftc run --config configs/lab4.yaml).
-# Every key is optional except `robots` (marked [required]).  A value marked [not the default: X]
-# is this lab's choice and X is what an absent key means; every other value below is the default.
-# (tests/runtime/test_config.py holds this file to that, line by line.)
+# Every key is optional except `robots` (marked [required]): which robots are on is known only to
+# the lab.  The defaults are the reference robot's and the firmware's values, and an absent
+# gateway.port is /dev/ttyUSB0, never the emulator (host/config.py gives the reasons).
+# A value marked [not the default: X] is this lab's choice and X is what an absent key means;
+# every other value below is the default (tests/runtime/test_config.py checks it line by line).
+# A repeated key, a non-finite number or a float where an integer belongs is an error.
 # Check a change with:  daftc config check configs/lab4.yaml
 
 robots: [1, 2, 3, 4]            # [required] team addresses 0..31; robot i of the paper is address i

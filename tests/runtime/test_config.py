@@ -144,6 +144,21 @@ def test_the_defaults_check_catches_a_disagreement(tmp_path: Path, monkeypatch: 
             test_lab4_states_exactly_the_dataclass_defaults_unless_marked()
 
 
+def test_the_radio_defaults_are_the_ones_the_robot_firmware_is_built_with() -> None:
+    """A robot has no serial link: its channel, data rate and address are fixed when it is built
+    (firmware/src/logic/fw_config.h), so the host's defaults must be those values."""
+    from host.config import DATA_RATES, GatewayConfig, LoopConfig, RadioConfig
+
+    text = (ROOT / "firmware" / "src" / "logic" / "fw_config.h").read_text()
+    fw = {m[1]: int(m[2], 0) for m in re.finditer(r"#define (DAFTC_\w+) (0x[0-9a-fA-F]+|\d+)", text)}
+    radio, gateway, loop = RadioConfig(), GatewayConfig(), LoopConfig()
+    assert radio.channel == fw["DAFTC_RF_CHANNEL"]
+    assert DATA_RATES[radio.data_rate] == fw["DAFTC_RF_DATA_RATE"]
+    assert radio.address_base.encode() == bytes(fw[f"DAFTC_ADDRESS_BASE{i}"] for i in range(4))
+    assert gateway.baudrate == fw["DAFTC_SERIAL_BAUD"]
+    assert round(loop.period_s * 1e6) == fw["DAFTC_TICK_US"]
+
+
 # --- every bad input: file:line:key -----------------------------------------------------------------
 
 BAD = [
