@@ -6,7 +6,7 @@
 Top-level sections (configs/lab4.yaml shows every one, and marks each value that is not the
 default)::
 
-    robots:     [1, 2, 3, 4]          REQUIRED: team addresses (0..31); MODEL.md's robot i is address i
+    robots:     [1, 2, 3, 4]          REQUIRED: team addresses (0..31); docs/model.md's robot i is address i
     gateway:    port, baudrate, handshake_timeout_s, radio: {channel, data_rate, ...}
     loop:       period_s, command_expiry_ms, duration_s,
                 realtime: {priority, cpus, lock_memory, required}   (host.runtime.realtime)
@@ -28,7 +28,7 @@ switched on and listening is known only to the lab, and a team of defaulted addr
   must not fly a simulated mission and report it as done.  A wrong port fails the handshake.
 - ``gateway.baudrate`` and ``gateway.radio.*`` default to what the firmware is built with
   (firmware/README.md); they must match the firmware, so the firmware's value is the default.
-- ``loop.*``, ``odometry.*`` and ``controller.*`` default to the paper's and MODEL.md's values for
+- ``loop.*``, ``odometry.*`` and ``controller.*`` default to the paper's values (docs/model.md) for
   the reference robot; ``daftc run --duration`` overrides ``loop.duration_s``.  A lab with other
   robots states their geometry (``controller.robot``) and encoders (``odometry.ticks_per_rev``).
 
