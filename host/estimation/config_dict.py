@@ -168,7 +168,7 @@ class ConfigBase:
             kwargs[key] = _convert(value, hints[key], f"{where}.{key}", _allows_inf(fields[key]))
         for name, f in fields.items():
             if name not in kwargs and not _has_default(f) and f.init:
-                raise ConfigError(f"{where}.{name}", "required: this key has no default and must be stated")
+                raise ConfigError(f"{where}.{name}", "missing: this key is required (it has no default)")
         try:
             return cls(**kwargs)
         except ConfigError as exc:
