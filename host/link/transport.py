@@ -14,7 +14,12 @@ URLs (pyserial's ``serial_for_url`` style):
 ``virtual://NAME``            an in-process pipe: two transports opened on the
                               same NAME are the two ends (tests)
 ``sim://SCENARIO?seed=N``     the emulator in this process, in lockstep with the
-                              mission's simulated clock (host/link/inprocess.py)
+                              mission's simulated clock (host/link/inprocess.py);
+                              ``&clock=host``: its gateway ticks on the host's
+                              COMMANDs, as ``daftc sim`` does over a stream
+``hostile:K=V,...:URL``       a seeded damaging line (bit flips, lost, doubled
+                              and garbage bytes and frames) in front of URL
+                              (host/link/hostile.py)
 ============================  ==================================================
 """
 
@@ -105,9 +110,15 @@ def _virtual(url: str, **kwargs: Any) -> Transport:
 
 
 def _inprocess(url: str, **kwargs: Any) -> Transport:
-    from host.link.inprocess import InProcessTransport
+    from host.link.inprocess import open_sim
 
-    return InProcessTransport(url, **kwargs)
+    return open_sim(url, **kwargs)
+
+
+def _hostile(url: str, **kwargs: Any) -> Transport:
+    from host.link.hostile import HostileTransport
+
+    return HostileTransport(url, **kwargs)
 
 
 #: URL scheme -> opener; a URL without a scheme is a serial device path
@@ -117,10 +128,13 @@ BACKENDS: dict[str, Opener] = {
     "loop": _serial,
     "virtual": _virtual,
     "sim": _inprocess,
+    "hostile": _hostile,
 }
 
 
 def scheme_of(url: str) -> str:
+    if url.lower().startswith("hostile:"):  # hostile:PARAMS:INNER_URL (no "//" after the scheme)
+        return "hostile"
     head, sep, _ = url.partition("://")
     return head.lower() if sep else "serial"
 
@@ -132,6 +146,6 @@ def open_transport(url: str, **kwargs: Any) -> Transport:
     scheme = scheme_of(url)
     opener = BACKENDS.get(scheme)
     if opener is None:
-        known = ", ".join(f"{s}://" for s in BACKENDS if s != "serial")
+        known = ", ".join(f"{s}:" if s == "hostile" else f"{s}://" for s in BACKENDS if s != "serial")
         raise TransportError(f"{url}: unknown scheme {scheme!r}; use a device path or one of {known}")
     return opener(url, **kwargs)

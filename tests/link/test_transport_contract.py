@@ -1,8 +1,10 @@
 """One contract, every transport backend (python-can's back-to-back tests are the model).
 
 Each backend is opened against a peer that the test drives itself, in this thread:
-a pty master, a loopback TCP server socket, the other end of a virtual channel, or
-pyserial's loop:// (which is its own peer).  The peer echoes what it receives.
+a pty master, a loopback TCP server socket, the other end of a virtual channel,
+pyserial's loop:// (which is its own peer), the in-process emulator (``sim://``, whose
+gateway is made to echo), and the hostile wrapper with every rate 0 (``hostile:``, in front
+of a virtual channel), which must then be transparent.  The peer echoes what it receives.
 """
 
 from __future__ import annotations
@@ -92,7 +94,30 @@ def _loop() -> Iterator[tuple[Transport, Peer]]:
     t.close()
 
 
-BACKENDS = {"pty": _pty, "socket": _socket, "virtual": _virtual, "loop": _loop}
+def _sim() -> Iterator[tuple[Transport, Peer]]:
+    t = open_transport("sim://fault_free")
+    gateway = t.gateway  # type: ignore[attr-defined]
+    gateway.read()  # its boot READY: the gateway is now only the echoing far end of the bytes
+    gateway.receive = lambda data: gateway._write(bytes(data))
+    yield t, Peer(lambda: None, None)
+    t.close()
+
+
+def _hostile() -> Iterator[tuple[Transport, Peer]]:
+    t = open_transport("hostile:flip=0,drop=0,dup=0,garbage=0,seed=5:virtual://contract-hostile")
+    other = open_transport("virtual://contract-hostile")
+
+    def pump() -> None:
+        other.write(other.read(0.0))
+
+    yield t, Peer(pump, other.close)
+    t.close()
+    other.close()
+
+
+BACKENDS = {"pty": _pty, "socket": _socket, "virtual": _virtual, "loop": _loop, "sim": _sim,
+            "hostile": _hostile}
+UNDYING = ("loop://", "sim://")  # their peer is this process: it cannot go away
 
 
 @pytest.fixture(params=sorted(BACKENDS))
@@ -147,7 +172,7 @@ def test_close_is_idempotent_and_use_after_close_is_refused(pair: tuple[Transpor
 def test_peer_going_away_is_link_lost(pair: tuple[Transport, Peer]) -> None:
     t, peer = pair
     if peer.hang_up is None:
-        assert t.url == "loop://"  # loop:// is its own peer: it cannot go away
+        assert t.url.startswith(UNDYING)  # a backend that is its own peer cannot lose it
         return
     peer.hang_up()
     with pytest.raises(LinkLostError):
@@ -159,7 +184,13 @@ def test_peer_going_away_is_link_lost(pair: tuple[Transport, Peer]) -> None:
 @pytest.mark.parametrize(
     ("url", "words"),
     [("", "empty port URL"), ("bogus://x", "unknown scheme 'bogus'"), ("/dev/does-not-exist", "cannot open"),
-     ("virtual://", "needs a channel name")],
+     ("virtual://", "needs a channel name"), ("sim://", "needs a scenario"),
+     ("sim://fault_free?speed=2", "unknown parameter"), ("sim://fault_free?clock=wall", "clock must be"),
+     ("sim://no_such_scenario", "no_such_scenario"), ("hostile:flip=1e-4", "expected hostile:"),
+     ("hostile:flip=2:loop://", "flip is a probability"), ("hostile:flop=1:loop://", "unknown hostile parameter"),
+     ("hostile:seed=x:loop://", "seed must be an integer"), ("hostile:flip=nan:loop://", "must lie in 0..1"),
+     ("hostile:dir=up:loop://", "dir must be"), ("hostile:seed=1,seed=2:loop://", "given twice"),
+     ("hostile:seed=1:bogus://x", "unknown scheme 'bogus'")],
 )
 def test_bad_urls_are_clear_errors(url: str, words: str) -> None:
     with pytest.raises(TransportError) as info:
