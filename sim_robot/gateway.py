@@ -54,15 +54,22 @@ Clocks (who advances time) -- see :mod:`sim_robot.endpoints` for the endpoints:
 
 ``explicit``  time moves only through :meth:`Gateway.advance` / :meth:`Gateway.tick`
               (the in-process endpoint's ``advance(dt)``, the real-time server loop).
-``host``      lockstep driven by the host's frames: a tick runs as soon as the COMMANDs
-              received since the last tick (one "batch") cover the robots of the
-              previous batch (at first, and after a CONFIG: every team robot).  A second
-              COMMAND for a robot already in the batch first runs the tick for the batch
-              so far and makes that smaller set the new expectation, so a host that stops
-              commanding a robot (e.g. one excluded after a severe fault) loses one tick,
-              not the lockstep; a robot that comes back joins the next batch.  An ESTOP
-              runs a tick at once.  A host that wants time to pass without driving sends
-              COMMANDs without the enable flag.
+``host``      lockstep driven by the host's frames (protocol/README.md, "Lockstep over a
+              stream", is the specification): a tick runs as soon as the COMMANDs received
+              since the last tick (one "batch") cover the robots of the previous batch (at
+              first, and after a HELLO or CONFIG: every team robot).  A COMMAND whose seq
+              equals the last one accepted for that robot is a copy (a resend, or a frame
+              the line doubled): it is counted in ``duplicate_commands`` and changes
+              nothing, except that once copies of every command the last tick consumed
+              have arrived, that tick's LINK_STATS (the tick marker) is written again
+              (``markers_resent``), so a host whose marker was lost learns the tick ran.
+              A new COMMAND for a robot already in the batch first runs the tick for the
+              batch so far and makes that smaller set the new expectation, so a host that
+              stops commanding a robot (e.g. one excluded after a severe fault) loses one
+              tick, not the lockstep; a robot that comes back joins the next batch.  An
+              ESTOP runs a tick at once.  A host that wants time to pass without driving
+              sends COMMANDs without the enable flag.  A good HELLO starts a new host
+              session: the batch, the expectation and the copies' memory are cleared.
 """
 
 from __future__ import annotations
@@ -201,6 +208,10 @@ class Gateway:
         self._ghosts: dict[int, _GhostLink] = {}
         self._batch: set[int] = set()
         self._expected: frozenset[int] | None = None  # robots of the last batch (None: the whole team)
+        self._last_seq: dict[int, int] = {}  # host policy: robot -> seq of its last accepted COMMAND
+        self._consumed: frozenset[int] = frozenset()  # host policy: the batch the last tick ran
+        self._resent: set[int] = set()  # host policy: consumed robots whose copy came since
+        self._marker_payload = b""  # host policy: the last tick's LINK_STATS payload
         self._refused: ErrorCode | None = None
         self._rr_radio = 0
         self._rr_stats = 0
@@ -226,6 +237,8 @@ class Gateway:
                 "tx_dropped",
                 "exchanges_skipped",
                 "telemetry_relayed",
+                "duplicate_commands",
+                "markers_resent",
             ),
             0,
         )
@@ -277,6 +290,12 @@ class Gateway:
             self._reply_error(ErrorCode.SCHEMA_MISMATCH, Hello.MSG_ID, 0, SCHEMA_HASH & 0xFFFF, force=True)
         else:
             self._refused = None
+            if self.policy == "host":  # a new host session: forget the last one's lockstep state
+                self._batch.clear()
+                self._expected = None
+                self._last_seq.clear()
+                self._consumed = frozenset()
+                self._resent.clear()
             self.announce()
 
     def _on_command(self, cmd: Command) -> None:
@@ -288,6 +307,11 @@ class Gateway:
             self.counters["unknown_robot"] += 1
             self._reply_error(ErrorCode.UNKNOWN_ROBOT, Command.MSG_ID, cmd.seq, cmd.robot)
             return
+        if self.policy == "host":
+            if self._last_seq.get(cmd.robot) == cmd.seq:
+                self._on_copy(cmd.robot)
+                return
+            self._last_seq[cmd.robot] = cmd.seq
         self.counters["commands"] += 1
         if self.policy == "host" and cmd.robot in self._batch:
             self._expected = frozenset(self._batch)  # the host has dropped the missing robots
@@ -302,6 +326,17 @@ class Gateway:
             if self._batch.issuperset(expected):
                 self._expected = frozenset(self._batch)
                 self.tick()
+
+    def _on_copy(self, robot: int) -> None:
+        """A copy of the last COMMAND accepted for ``robot`` (host policy): see the module docstring."""
+        self.counters["duplicate_commands"] += 1
+        if robot in self._batch or robot not in self._consumed:
+            return  # the batch in progress already has it
+        self._resent.add(robot)
+        if self._resent.issuperset(self._consumed):
+            self._resent.clear()
+            self.counters["markers_resent"] += 1
+            self._write(build_frames(PROTOCOL_VERSION, [(LinkStats.MSG_ID, self._marker_payload)]))
 
     def _on_estop(self) -> None:
         self.counters["estops"] += 1
@@ -460,6 +495,9 @@ class Gateway:
         if s.robot_mask != self._team_mask:
             self.team()
         team = self._team
+        if self.policy == "host":
+            self._consumed = frozenset(self._batch)
+            self._resent.clear()
         self._batch.clear()
         self._error_budget = self.max_error_replies
         k = self._rr_radio % len(team) if team else 0
@@ -550,7 +588,9 @@ class Gateway:
         if team:
             addr = team[self._rr_stats % len(team)]
             self._rr_stats = (self._rr_stats + 1) % len(team)
-            append((LinkStats.MSG_ID, _LINK_STATS_PACK(*self._link_stats_fields(addr))))
+            payload = _LINK_STATS_PACK(*self._link_stats_fields(addr))
+            self._marker_payload = payload
+            append((LinkStats.MSG_ID, payload))
         self._write(build_frames(PROTOCOL_VERSION, frames))
 
     def _link_stats_fields(self, addr: int) -> tuple[int, ...]:

@@ -1,29 +1,58 @@
 """The gateway session: the handshake, the radio configuration, and message traffic.
 
-Handshake (protocol/README.md): the host sends HELLO until READY arrives (an
-Arduino resets when its port opens, so the host never trusts a fixed delay),
-checks the protocol version and schema hash, sends CONFIG and one
-ROBOT_ADDRESS per robot, and waits for ERROR(ok) after each.  Waiting goes
-through the injected clock, so the same code runs on the wall clock against a
-real gateway and in simulated lockstep against the emulator.
+Handshake (protocol/README.md): the host sends HELLO until READY arrives (an Arduino resets
+when its port opens, so the host never trusts a fixed delay), checks the protocol version and
+schema hash, then sends CONFIG and one ROBOT_ADDRESS per robot and waits for ERROR(ok) after
+each.  Every step is retried with backoff -- HELLO after 0.25 s, then 0.5 s, then every 1 s;
+CONFIG and ROBOT_ADDRESS after 0.1 s, then 0.2, 0.4, 0.8 s -- and the whole handshake is
+bounded by one total time (the lab config's ``gateway.handshake_timeout_s``).  A lost or
+damaged frame on the way there or back only costs a retry; each is counted in
+:attr:`GatewaySession.counters`.  Waiting goes through the injected clock, so the same code
+runs on the wall clock against a real gateway and in simulated lockstep against the emulator.
 
-After the handshake, :meth:`GatewaySession.poll` decodes what arrived.  A READY
-seen again means the gateway reset: the session re-sends the configuration at
-once and counts ``gateway_resets``.
+After the handshake every read of the link goes through the session:
+
+* :meth:`GatewaySession.poll` decodes what arrived (wall clock and in-process lockstep);
+* :meth:`GatewaySession.wait_tick` waits for the gateway's tick in lockstep over a stream:
+  it returns the messages up to and including the tick's LINK_STATS (the tick marker) and
+  resends the tick's COMMANDs while the line stays quiet (protocol/README.md, "Lockstep
+  over a stream").
+
+Both handle what the link says on the way: a READY seen again means the gateway reset (the
+session re-sends the configuration, retried until acknowledged, and counts
+``gateway_resets``); an ERROR other than ok is kept in :attr:`GatewaySession.nacks` and passed on.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import protocol
-from host.link.errors import HandshakeError, IncompatibleGatewayError, NoGatewayError
+from host.link.errors import HandshakeError, IncompatibleGatewayError, LinkLostError, NoGatewayError
 from host.link.transport import Transport
 from host.runtime.clock import Clock
 
-HELLO_INTERVAL_S = 0.25
+HELLO_INTERVAL_S = 0.25  # the first HELLO retry; doubles up to HELLO_INTERVAL_MAX_S
+HELLO_INTERVAL_MAX_S = 1.0
+CONFIG_RETRY_S = 0.1  # the first CONFIG / ROBOT_ADDRESS retry; doubles up to CONFIG_RETRY_MAX_S
+CONFIG_RETRY_MAX_S = 0.8
 POLL_STEP_S = 0.01
+#: wait_tick resends the tick's COMMANDs after this many reads in a row brought no byte
+#: (on a stream each read waits ``read_timeout``, 50 ms in the mission: 200 ms of silence)
+TICK_RESEND_QUIET_READS = 4
+TICK_MAX_RESENDS = 50  # wait_tick gives up after this many resends (or timeout_s of silence)
+
+COUNTER_NAMES = (
+    "hellos_sent",  # every HELLO written
+    "hello_retries",  # HELLOs after the first of a handshake
+    "config_sent",  # every CONFIG and ROBOT_ADDRESS written
+    "config_retries",  # CONFIG / ROBOT_ADDRESS written again for want of an answer
+    "gateway_resets",  # READY seen after the handshake
+    "tick_resends",  # lockstep ticks' COMMANDs written again (wait_tick)
+    "stale_markers",  # LINK_STATS of a tick already seen (a re-sent or duplicated marker)
+)
 
 
 @dataclass(frozen=True)
@@ -54,6 +83,13 @@ class RadioSettings:
         return msgs
 
 
+def _answers(ans: protocol.Error, msg: protocol.Message) -> bool:
+    """Whether ERROR ``ans`` is the gateway's answer to ``msg`` (ROBOT_ADDRESS: detail = robot)."""
+    if ans.ref_id != msg.MSG_ID:
+        return False
+    return not isinstance(msg, protocol.RobotAddress) or ans.detail == msg.robot
+
+
 class GatewaySession:
     """Owns the decoder and the traffic of one gateway link."""
 
@@ -65,11 +101,23 @@ class GatewaySession:
         self.radio = radio or RadioSettings()
         self.decoder = protocol.FrameDecoder()
         self.ready: protocol.Ready | None = None
-        self.gateway_resets = 0
         self.nacks: list[protocol.Error] = []
-        #: how long a handshake poll waits for bytes in wall time: 0 when the clock itself makes the
+        self.counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
+        #: how long a read waits for bytes in wall time: 0 when the clock itself makes the
         #: gateway answer (in-process emulator), > 0 for a gateway in another process or device
         self.read_timeout = 0.0
+        #: wall seconds spent in wait_tick (the mission's lockstep compute time leaves it out)
+        self.waited_s = 0.0
+        self._held: list[protocol.Message] = []  # decoded after a tick marker: the next call's
+        self._tick_frames: bytes | None = None  # the last COMMAND batch sent, until its marker
+        self._last_marker: int | None = None  # uptime_ms of the last tick marker
+        self._reconfig: list[protocol.Message] = []  # re-sent after a reset, not yet acknowledged
+        self._reconfig_due = 0.0
+        self._reconfig_wait = CONFIG_RETRY_S
+
+    @property
+    def gateway_resets(self) -> int:
+        return self.counters["gateway_resets"]
 
     # -- handshake ---------------------------------------------------------------------------
 
@@ -90,12 +138,14 @@ class GatewaySession:
                                  f"robots, the configuration has {len(self.robots)}")
 
     def handshake(self, timeout_s: float = 5.0) -> protocol.Ready:
-        """READY/HELLO, version check, CONFIG; returns the gateway's READY."""
+        """READY/HELLO, version check, CONFIG, all within ``timeout_s``; returns the gateway's READY."""
         self.transport.write(b"\x00")  # close any partial frame a previous session left
         hello = protocol.encode_frame(protocol.Hello(protocol_version=protocol.PROTOCOL_VERSION,
                                                      schema_hash=protocol.SCHEMA_HASH))
         deadline = self.clock.now() + timeout_s
         next_hello = self.clock.now()
+        interval = HELLO_INTERVAL_S
+        sent = 0
         ready: protocol.Ready | None = None
         while ready is None:
             now = self.clock.now()
@@ -106,11 +156,16 @@ class GatewaySession:
                 got = self.decoder.counters["frames"] + self.decoder.errors
                 raise NoGatewayError(
                     f"{self.transport.url}: no READY from a gateway within {timeout_s:g} s "
-                    f"({self.transport.bytes_read} bytes, {got} frames received): is the gateway "
-                    f"flashed, powered and on this port, at this baud rate?")
+                    f"({sent} HELLO sent, {self.transport.bytes_read} bytes, {got} frames received): "
+                    f"is the gateway flashed, powered and on this port, at this baud rate?")
             if now >= next_hello:
                 self.transport.write(hello)
-                next_hello = now + HELLO_INTERVAL_S
+                self.counters["hellos_sent"] += 1
+                if sent:
+                    self.counters["hello_retries"] += 1
+                sent += 1
+                next_hello = now + interval
+                interval = min(2 * interval, HELLO_INTERVAL_MAX_S)
             for msg in self._wait(POLL_STEP_S):
                 if isinstance(msg, protocol.Ready):
                     ready = msg
@@ -124,53 +179,168 @@ class GatewaySession:
                                                self.decoder.foreign_ready)
         self._check_ready(ready)
         self.ready = ready
-        self.configure(timeout_s=max(0.5, deadline - self.clock.now()))
+        self._configure_until(deadline, timeout_s)
+        self._tick_frames = None  # a new session: no tick outstanding
+        self._last_marker = None
+        self._held.clear()
         return ready
 
     def configure(self, timeout_s: float = 1.0) -> None:
-        """Send CONFIG and ROBOT_ADDRESS, waiting for ERROR(ok) after each."""
+        """Send CONFIG and ROBOT_ADDRESS, each retried until ERROR(ok), all within ``timeout_s``."""
+        self._configure_until(self.clock.now() + timeout_s, timeout_s)
+
+    def _configure_until(self, deadline: float, timeout_s: float) -> None:
         for msg in self.radio.config_messages(self.robots):
-            self.transport.write(protocol.encode_frame(msg))
-            deadline = self.clock.now() + timeout_s
+            frame = protocol.encode_frame(msg)
+            wait = CONFIG_RETRY_S
+            tries = 0
             while True:
-                answers = [m for m in self._wait(POLL_STEP_S) if isinstance(m, protocol.Error)]
-                for ans in answers:
-                    if ans.ref_id != msg.MSG_ID:
-                        continue
-                    if ans.code != protocol.ErrorCode.OK:
-                        raise HandshakeError(f"{self.transport.url}: the gateway refused {msg.NAME}: "
-                                             f"{protocol.ErrorCode(ans.code).name.lower()} "
-                                             f"(detail {ans.detail})")
+                if self.clock.now() >= deadline:
+                    raise HandshakeError(f"{self.transport.url}: no answer to {msg.NAME} within the "
+                                         f"handshake's {timeout_s:g} s ({tries} sent)")
+                self.transport.write(frame)
+                self.counters["config_sent"] += 1
+                if tries:
+                    self.counters["config_retries"] += 1
+                tries += 1
+                if self._await_ok(msg, min(self.clock.now() + wait, deadline)):
                     break
-                else:
-                    if self.clock.now() >= deadline:
-                        raise HandshakeError(f"{self.transport.url}: no answer to {msg.NAME} "
-                                             f"within {timeout_s:g} s")
+                wait = min(2 * wait, CONFIG_RETRY_MAX_S)
+
+    def _await_ok(self, msg: protocol.Message, until: float) -> bool:
+        """Poll until ERROR(ok) answers ``msg`` (True) or ``until`` passes (False); a refusal raises."""
+        while self.clock.now() < until:
+            for ans in self._wait(POLL_STEP_S):
+                if not isinstance(ans, protocol.Error) or not _answers(ans, msg):
                     continue
-                break
+                if ans.code != protocol.ErrorCode.OK:
+                    raise HandshakeError(f"{self.transport.url}: the gateway refused {msg.NAME}: "
+                                         f"{protocol.ErrorCode(ans.code).name.lower()} "
+                                         f"(detail {ans.detail})")
+                return True
+        return False
 
     # -- traffic -----------------------------------------------------------------------------
 
     def send(self, messages: Iterable[protocol.Message]) -> None:
-        """Encode and write ``messages`` in one write."""
-        data = b"".join(protocol.encode_frame(m) for m in messages)
+        """Encode and write ``messages`` in one write.
+
+        A write that holds COMMANDs is a lockstep tick: :meth:`wait_tick` waits for its
+        marker and resends exactly these bytes if the line loses some of them.
+        """
+        msgs = list(messages)
+        data = b"".join(protocol.encode_frame(m) for m in msgs)
         self.transport.write(data)
+        if any(isinstance(m, protocol.Command) for m in msgs):
+            self._tick_frames = data
 
     def estop(self, reason: int = 0) -> None:
         self.transport.write(protocol.encode_frame(protocol.Estop(reason=reason)))
 
     def poll(self) -> list[protocol.Message]:
         """Messages received since the last poll; handles a gateway reset transparently."""
-        msgs = self.decoder.feed(self.transport.read(0.0))
+        out = self._held
+        self._held = []
+        out += self._handle(self.decoder.feed(self.transport.read(0.0)))
+        self._retry_reconfig()
+        return out
+
+    def wait_tick(self, timeout_s: float) -> list[protocol.Message]:
+        """Lockstep over a stream: the messages up to and including the last tick's LINK_STATS.
+
+        The tick is the last :meth:`send` that held COMMANDs; with none outstanding (the
+        first tick, or right after a handshake) this is :meth:`poll`.  Whatever arrived after
+        the marker is kept for the next call.  After TICK_RESEND_QUIET_READS reads in a row
+        without a byte the tick's COMMANDs are written again (the gateway ignores the
+        copies it has and re-sends the marker of a tick it has run: protocol/README.md).
+        READY, re-configuration and NACKs are handled as in :meth:`poll`.
+
+        Raises LinkLostError after ``timeout_s`` of silence -- counted as empty reads of
+        ``read_timeout`` each, so a host that is itself descheduled meanwhile does not give
+        up on bytes that are waiting for it -- or after TICK_MAX_RESENDS resends.
+        """
+        out = self.poll()
+        frames = self._tick_frames
+        if frames is None:
+            return out
+        started = time.perf_counter()
+        try:
+            cut = self._marker(out)
+            quiet = silent_reads = resends = 0
+            while cut is None:
+                data = self.transport.read(self.read_timeout)
+                if data:
+                    quiet = silent_reads = 0
+                    n = len(out)
+                    out += self._handle(self.decoder.feed(data))
+                    cut = self._marker(out, n)
+                    if time.perf_counter() - started > 10 * timeout_s:  # bytes, but never a marker
+                        self._give_up(out, f"{time.perf_counter() - started:.1f} s of bytes without "
+                                           f"its LINK_STATS")
+                    continue
+                self._retry_reconfig()
+                quiet += 1
+                silent_reads += 1
+                if silent_reads * self.read_timeout >= timeout_s or resends >= TICK_MAX_RESENDS:
+                    self._give_up(out, f"{silent_reads * self.read_timeout:.1f} s without a byte, "
+                                       f"{resends} resend(s) of the tick's commands")
+                if quiet >= TICK_RESEND_QUIET_READS:
+                    quiet = 0
+                    resends += 1
+                    self.counters["tick_resends"] += 1
+                    self.transport.write(frames)
+        finally:
+            self.waited_s += time.perf_counter() - started
+        self._held = out[cut + 1:]
+        self._tick_frames = None
+        return out[: cut + 1]
+
+    def _give_up(self, received: list[protocol.Message], why: str) -> None:
+        self._held = received  # what did arrive is still delivered, by the next poll
+        raise LinkLostError(f"{self.transport.url}: the lockstep gateway did not finish its tick: {why}")
+
+    def _marker(self, msgs: list[protocol.Message], start: int = 0) -> int | None:
+        """Index of the first new tick marker in ``msgs[start:]``; stale markers are dropped."""
+        i = start
+        while i < len(msgs):
+            m = msgs[i]
+            if isinstance(m, protocol.LinkStats):
+                if m.uptime_ms == self._last_marker:
+                    self.counters["stale_markers"] += 1
+                    del msgs[i]
+                    continue
+                self._last_marker = m.uptime_ms
+                return i
+            i += 1
+        return None
+
+    def _handle(self, msgs: list[protocol.Message]) -> list[protocol.Message]:
         out: list[protocol.Message] = []
         for m in msgs:
             if isinstance(m, protocol.Ready):
-                self.gateway_resets += 1
+                self.counters["gateway_resets"] += 1
                 self._check_ready(m)
                 self.ready = m
-                self.send(self.radio.config_messages(self.robots))  # the gateway lost its CONFIG
+                self._reconfig = self.radio.config_messages(self.robots)  # the gateway lost its CONFIG
+                self.send(self._reconfig)
+                self.counters["config_sent"] += len(self._reconfig)
+                self._reconfig_wait = CONFIG_RETRY_S
+                self._reconfig_due = self.clock.now() + self._reconfig_wait
                 continue
-            if isinstance(m, protocol.Error) and m.code != protocol.ErrorCode.OK:
-                self.nacks.append(m)
+            if isinstance(m, protocol.Error):
+                if self._reconfig and m.code == protocol.ErrorCode.OK:
+                    self._reconfig = [c for c in self._reconfig if not _answers(m, c)]
+                if m.code != protocol.ErrorCode.OK:
+                    self.nacks.append(m)
             out.append(m)
         return out
+
+    def _retry_reconfig(self) -> None:
+        """Re-send the part of a post-reset configuration the gateway has not acknowledged."""
+        if not self._reconfig or self.clock.now() < self._reconfig_due:
+            return
+        self.send(self._reconfig)
+        self.counters["config_sent"] += len(self._reconfig)
+        self.counters["config_retries"] += len(self._reconfig)
+        self._reconfig_wait = min(2 * self._reconfig_wait, CONFIG_RETRY_MAX_S)
+        self._reconfig_due = self.clock.now() + self._reconfig_wait

@@ -137,18 +137,12 @@ class Mission:
     def _collect(self, t_ctrl: float, t: float) -> None:
         if not self.link_up:
             return
-        msgs = self.session.poll()
-        if self.stream_lockstep and t > 0:
+        if self.stream_lockstep:  # the last tick's messages; resends its COMMANDs if the line lost some
             waited = time.perf_counter()
-            deadline = time.monotonic() + self.opts.stream_tick_timeout_s
-            while not any(isinstance(m, protocol.LinkStats) for m in msgs):
-                if time.monotonic() > deadline:
-                    raise LinkLostError(
-                        f"{self.transport.url}: the lockstep gateway did not finish its tick "
-                        f"within {self.opts.stream_tick_timeout_s:g} s"
-                    )
-                msgs += self.session.decoder.feed(self.transport.read(0.05))
+            msgs = self.session.wait_tick(self.opts.stream_tick_timeout_s)
             self._waited += time.perf_counter() - waited
+        else:
+            msgs = self.session.poll()
         log = self.log
         for m in msgs:
             if isinstance(m, protocol.Telemetry):
@@ -389,6 +383,7 @@ class Mission:
         link = {
             "serial_errors": int(self.session.decoder.errors),
             "gateway_resets": self.session.gateway_resets,
+            "session": dict(self.session.counters),  # handshake retries, tick resends (host/link/session.py)
             "reconnects": self.reconnects,
             "per_robot": {
                 str(r): {"sent": s.sent, "acked": s.acked, "lost": s.lost, "retries": s.retries}

@@ -77,7 +77,9 @@ def test_no_gateway_is_a_clear_error_after_the_timeout() -> None:
     with pytest.raises(NoGatewayError, match="no READY from a gateway within 1 s"):
         session.handshake(timeout_s=1.0)
     assert clock.now() == pytest.approx(1.0, abs=0.02)
-    assert sum(isinstance(m, protocol.Hello) for m in fake.received) == 4  # retried every 0.25 s
+    # retried with backoff: at 0, 0.25 and 0.75 s (the next is due at 1.75 s)
+    assert sum(isinstance(m, protocol.Hello) for m in fake.received) == 3
+    assert session.counters["hellos_sent"] == 3 and session.counters["hello_retries"] == 2
     close()
 
 
@@ -116,3 +118,117 @@ def test_a_gateway_reset_is_detected_and_reconfigured() -> None:
     assert sum(isinstance(m, protocol.Config) for m in fake.received) == 2
     assert session.decoder.errors == 1  # the noise was counted
     close()
+
+
+# -- the lockstep wait (wait_tick) against the gateway's host policy, in one thread -----------------
+
+ROBOTS = [1, 2, 3, 4]
+
+
+def _lockstep(url: str, timeout_s: float = 2.0) -> tuple[GatewaySession, object]:
+    transport = open_transport(url)
+    session = GatewaySession(transport, SimClock(), robots=ROBOTS)
+    session.handshake(timeout_s=timeout_s)
+    inner = getattr(transport, "inner", transport)
+    return session, inner.gateway  # type: ignore[attr-defined]
+
+
+def _tick(session: GatewaySession, seq: int) -> list[protocol.Message]:
+    session.send(protocol.Command(robot=r, seq=seq, duty_left=30, duty_right=30, flags=1, expiry_ms=100)
+                 for r in ROBOTS)
+    return session.wait_tick(timeout_s=1.0)
+
+
+def test_wait_tick_returns_each_tick_up_to_its_marker() -> None:
+    session, gw = _lockstep("sim://fault_free?clock=host")
+    assert session.wait_tick(timeout_s=1.0) == []  # nothing sent yet: nothing to wait for
+    for k in range(1, 6):
+        got = _tick(session, k)
+        assert isinstance(got[-1], protocol.LinkStats) and got[-1].uptime_ms == 10 * k
+        assert sum(isinstance(m, protocol.LinkStats) for m in got) == 1
+    assert gw.counters["ticks"] == 5 and session.counters["tick_resends"] == 0  # type: ignore[attr-defined]
+
+
+def test_wait_tick_resends_what_a_damaged_line_lost_and_every_tick_ends_once() -> None:
+    url = "hostile:flip=1e-3,drop=2e-3,dup=2e-3,dropframe=5e-3,dupframe=0.02,garbage=0.03,seed=4:" \
+          "sim://fault_free?clock=host"
+    session, gw = _lockstep(url)
+    for k in range(1, 301):
+        got = _tick(session, k)
+        markers = [m.uptime_ms for m in got if isinstance(m, protocol.LinkStats)]
+        assert markers == [10 * k]  # exactly this tick's marker: stale and doubled ones are dropped
+    assert gw.counters["ticks"] == 300  # type: ignore[attr-defined]
+    c = session.counters
+    assert c["tick_resends"] > 20 and gw.counters["markers_resent"] > 0  # type: ignore[attr-defined]
+    assert c["stale_markers"] > 0  # the line doubled some markers
+    transport = session.transport
+    assert session.decoder.errors == transport.rx.visible_errors  # type: ignore[attr-defined]
+    assert gw.decoder.errors == transport.tx.visible_errors  # type: ignore[attr-defined]
+
+
+def test_handshake_survives_a_badly_damaged_line_by_retrying() -> None:
+    url = "hostile:flip=1e-3,dropframe=0.25,garbage=0.1,seed={}:sim://fault_free?clock=host"
+    retries = 0
+    for seed in range(6):  # 1 in 4 frames lost each way (and flips): a lost CONFIG once failed 2 starts in 3
+        session, gw = _lockstep(url.format(seed), timeout_s=5.0)  # lab4.yaml's handshake time
+        assert gw.counters["configs"] >= 1  # type: ignore[attr-defined]
+        assert session.counters["config_sent"] == session.counters["config_retries"] + 1
+        retries += session.counters["hello_retries"] + session.counters["config_retries"]
+    assert retries > 0  # at 30 % lost frames some HELLO, READY, CONFIG or ERROR(ok) was lost
+
+
+def test_a_config_lost_every_time_is_a_clear_error_within_the_handshake_time() -> None:
+    session, fake, clock, close = _setup(ready=_ready())
+    clock.advance_hooks[:] = [_answer_hello_only(fake)]  # CONFIG goes unanswered, every time
+    with pytest.raises(HandshakeError, match=r"no answer to CONFIG within the handshake's 2 s \(\d+ sent\)"):
+        session.handshake(timeout_s=2.0)
+    assert clock.now() == pytest.approx(2.0, abs=0.02)  # one total bound, not one per message
+    configs = sum(isinstance(m, protocol.Config) for m in fake.received)
+    assert configs == session.counters["config_sent"] >= 4  # 0.1, 0.2, 0.4, 0.8 s, then every 0.8 s
+    close()
+
+
+def _answer_hello_only(fake: FakeGateway) -> Callable[[float], None]:
+    def step(_t: float) -> None:
+        for msg in fake.decoder.feed(fake.end.read(0.0)):
+            fake.received.append(msg)
+            if isinstance(msg, protocol.Hello) and fake.ready is not None:
+                fake.end.write(protocol.encode_frame(fake.ready))
+    return step
+
+
+def test_wait_tick_handles_a_gateway_reset_and_nacks_like_poll() -> None:
+    session, gw = _lockstep("sim://fault_free?clock=host")
+    _tick(session, 1)
+    gw.announce()  # type: ignore[attr-defined]  # the gateway rebooted: READY comes before the tick
+    gw.settings.robot_mask = 0  # type: ignore[attr-defined]  # ... and it forgot the team
+    session.send([protocol.Command(robot=r, seq=2, duty_left=0, duty_right=0, flags=0, expiry_ms=100)
+                  for r in (*ROBOTS, 9)])  # every one refused until the team is configured again
+    got = session.wait_tick(timeout_s=1.0)
+    assert session.gateway_resets == 1 and gw.counters["configs"] == 2  # type: ignore[attr-defined]
+    assert gw.settings.robot_mask == 0b11110  # type: ignore[attr-defined]
+    assert session.counters["tick_resends"] >= 1  # the tick the reboot refused, sent again
+    assert isinstance(got[-1], protocol.LinkStats) and got[-1].uptime_ms == 20
+    refused = [m.detail for m in got
+               if isinstance(m, protocol.Error) and m.code == protocol.ErrorCode.UNKNOWN_ROBOT]
+    assert sorted(refused) == [1, 2, 3, 4, 9]
+    # the resend's NACK for robot 9 came after the marker: it is the next call's, not lost
+    (late,) = session.poll()
+    assert isinstance(late, protocol.Error) and late.detail == 9 and session.nacks[-1] == late
+    assert len(session.nacks) == 6
+
+
+def test_a_silent_gateway_is_link_lost_after_the_resends() -> None:
+    from host.link import LinkLostError
+
+    url = f"virtual://silent-{next(_names)}"
+    host_end = open_transport(url)
+    far = open_transport(url)
+    session = GatewaySession(host_end, SimClock(), robots=ROBOTS)
+    session.send([protocol.Command(robot=1, seq=1, duty_left=0, duty_right=0, flags=0, expiry_ms=100)])
+    with pytest.raises(LinkLostError, match="did not finish its tick"):
+        session.wait_tick(timeout_s=1.0)
+    assert session.counters["tick_resends"] == 50
+    assert far.read(0.0).count(b"\x00") == 51  # the tick and its 50 resends
+    host_end.close()
+    far.close()

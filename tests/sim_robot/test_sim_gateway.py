@@ -275,6 +275,95 @@ def test_lockstep_host_policy_ticks_when_every_robot_has_a_command() -> None:
     assert gw.now_us == 70_000
 
 
+def _markers(gw) -> list[protocol.LinkStats]:
+    return of_type(decode(gw.read()), protocol.LinkStats)
+
+
+def test_lockstep_a_lost_command_is_recovered_by_the_hosts_resend() -> None:
+    gw = gateway(policy="host")
+    batch = b"".join(command(a, 1) for a in (1, 2, 3, 4))
+    gw.read()
+    gw.receive(b"".join(command(a, 1) for a in (1, 3, 4)))  # robot 2's COMMAND was lost on the line
+    assert gw.now_us == 0 and _markers(gw) == []
+    gw.receive(batch)  # the host resends the whole tick: the copies change nothing, robot 2 completes it
+    assert gw.now_us == 10_000 and gw.counters["ticks"] == 1
+    assert gw.counters["duplicate_commands"] == 3 and gw.counters["commands"] == 4
+    assert [m.uptime_ms for m in _markers(gw)] == [10]  # one tick, one marker
+    gw.receive(b"".join(command(a, 2) for a in (1, 2, 3, 4)))  # the next tick is a whole batch again
+    assert gw.now_us == 20_000
+
+
+def test_lockstep_a_lost_marker_is_sent_again_when_the_host_resends_its_tick() -> None:
+    gw = gateway(policy="host")
+    batch = b"".join(command(a, 1) for a in (1, 2, 3, 4))
+    gw.receive(batch)
+    first = _markers(gw)  # ... and the host never saw it
+    assert [m.uptime_ms for m in first] == [10]
+    gw.receive(batch[: len(batch) // 2])  # a resend torn by the line: half of it is not enough
+    assert _markers(gw) == []
+    gw.receive(batch)  # the next resend: copies of every consumed command -> the marker again
+    again = _markers(gw)
+    assert again == first and gw.now_us == 10_000 and gw.counters["ticks"] == 1
+    assert gw.counters["markers_resent"] == 1
+    robot = gw.robots[1]
+    sent = robot.link.sent
+    gw.receive(b"".join(command(a, 2) for a in (1, 2, 3, 4)))
+    assert gw.now_us == 20_000 and robot.link.sent == sent + 1  # copies added no radio traffic
+
+
+def test_lockstep_a_doubled_command_frame_does_not_run_a_tick_early() -> None:
+    gw = gateway(policy="host")
+    gw.receive(command(1, 1) + command(1, 1) + command(2, 1))  # the line doubled robot 1's frame
+    assert gw.now_us == 0
+    gw.receive(command(3, 1) + command(4, 1))
+    assert gw.now_us == 10_000 and gw.counters["ticks"] == 1
+
+
+def test_lockstep_a_copy_never_refreshes_the_commands_expiry() -> None:
+    gw = gateway(policy="host", addresses=(1,))
+    gw.receive(command(1, 1, expiry_ms=25))
+    deadline = gw._held[1].deadline_us
+    gw.receive(command(1, 1, expiry_ms=25))
+    assert gw._held[1].deadline_us == deadline
+
+
+def test_lockstep_a_hello_starts_a_new_host_session() -> None:
+    gw = gateway(policy="host")
+    gw.receive(b"".join(command(a, 1) for a in (1, 2, 3, 4)))
+    gw.receive(command(1, 2) + command(2, 2))  # the old host dies mid-batch
+    gw.receive(hello())
+    gw.receive(b"".join(command(a, 1) for a in (1, 2, 3, 4)))  # a new run starts at seq 1 again
+    assert gw.now_us == 20_000 and gw.counters["duplicate_commands"] == 0
+
+
+@given(st.lists(st.sampled_from(["lose", "tear", "double", "ok"]), min_size=1, max_size=40),
+       st.lists(st.booleans(), min_size=40, max_size=40))
+@settings(max_examples=60, deadline=None)
+def test_lockstep_never_deadlocks_whatever_the_line_loses(fates: list[str], marker_lost: list[bool]) -> None:
+    """The host's side of the policy against a line that loses, tears or doubles its writes:
+    it resends the tick until it sees a new marker; every tick ends, each exactly once."""
+    gw = gateway(policy="host")
+    gw.read()
+    seen: int | None = None
+    fate_of = iter(fates * 50)
+    for k, lost in enumerate(marker_lost[: len(fates)]):
+        batch = b"".join(command(a, k + 1) for a in (1, 2, 3, 4))
+        for attempt in range(100):
+            fate = next(fate_of) if attempt < 3 else "ok"  # the line lets a write through at last
+            data = {"lose": b"", "tear": batch[: 16 * 2], "double": batch + batch, "ok": batch}[fate]
+            gw.receive(data)
+            markers = [m.uptime_ms for m in _markers(gw)]
+            if lost and attempt == 0:
+                markers = []  # the first marker of this tick is lost on the way back
+            new = [u for u in markers if u != seen]
+            if new:
+                seen = new[0]
+                break
+        else:
+            raise AssertionError(f"tick {k} never ended")
+        assert gw.counters["ticks"] == k + 1 and seen == 10 * (k + 1)
+
+
 @pytest.mark.parametrize("link", [LinkParams(), LinkParams(retries=15, retry_delay=15)])
 def test_the_radio_schedule_overflows_fairly_with_many_robots(link: LinkParams) -> None:
     gw = gateway(addresses=tuple(range(32)), link=link)
