@@ -39,9 +39,13 @@ HELLO_INTERVAL_MAX_S = 1.0
 CONFIG_RETRY_S = 0.1  # the first CONFIG / ROBOT_ADDRESS retry; doubles up to CONFIG_RETRY_MAX_S
 CONFIG_RETRY_MAX_S = 0.8
 POLL_STEP_S = 0.01
-#: wait_tick resends the tick's COMMANDs after this many reads in a row brought no byte
-#: (on a stream each read waits ``read_timeout``, 50 ms in the mission: 200 ms of silence)
+#: wait_tick resends the tick's COMMANDs after this many reads in a row brought no byte (on a
+#: stream each read waits ``read_timeout``, 50 ms in the mission: 200 ms of silence).  The
+#: emulator's lockstep gateway ignores copies by design; a gateway that ticks on its own clock
+#: (the firmware, also in simavr's lockstep harness) never waits for a COMMAND, only a lost
+#: marker needs a resend there, so it waits longer and a slow harness is not sent spurious copies
 TICK_RESEND_QUIET_READS = 4
+TICK_RESEND_QUIET_READS_FIRMWARE = 20
 TICK_MAX_RESENDS = 50  # wait_tick gives up after this many resends (or timeout_s of silence)
 
 COUNTER_NAMES = (
@@ -251,7 +255,8 @@ class GatewaySession:
         The tick is the last :meth:`send` that held COMMANDs; with none outstanding (the
         first tick, or right after a handshake) this is :meth:`poll`.  Whatever arrived after
         the marker is kept for the next call.  After TICK_RESEND_QUIET_READS reads in a row
-        without a byte the tick's COMMANDs are written again (the gateway ignores the
+        without a byte (TICK_RESEND_QUIET_READS_FIRMWARE for a gateway whose READY does not say
+        ``emulated``) the tick's COMMANDs are written again (the gateway ignores the
         copies it has and re-sends the marker of a tick it has run: protocol/README.md).
         READY, re-configuration and NACKs are handled as in :meth:`poll`.
 
@@ -264,6 +269,8 @@ class GatewaySession:
         if frames is None:
             return out
         started = time.perf_counter()
+        emulated = self.ready is not None and self.ready.capabilities & protocol.Capabilities.EMULATED
+        resend_after = TICK_RESEND_QUIET_READS if emulated else TICK_RESEND_QUIET_READS_FIRMWARE
         try:
             cut = self._marker(out)
             quiet = silent_reads = resends = 0
@@ -284,7 +291,7 @@ class GatewaySession:
                 if silent_reads * self.read_timeout >= timeout_s or resends >= TICK_MAX_RESENDS:
                     self._give_up(out, f"{silent_reads * self.read_timeout:.1f} s without a byte, "
                                        f"{resends} resend(s) of the tick's commands")
-                if quiet >= TICK_RESEND_QUIET_READS:
+                if quiet >= resend_after:
                     quiet = 0
                     resends += 1
                     self.counters["tick_resends"] += 1
