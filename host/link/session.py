@@ -256,7 +256,8 @@ class GatewaySession:
         first tick, or right after a handshake) this is :meth:`poll`.  Whatever arrived after
         the marker is kept for the next call.  After TICK_RESEND_QUIET_READS reads in a row
         without a byte (TICK_RESEND_QUIET_READS_FIRMWARE for a gateway whose READY does not say
-        ``emulated``) the tick's COMMANDs are written again (the gateway ignores the
+        ``emulated``; one, when a damaged frame or a NACK came meanwhile) the tick's COMMANDs are
+        written again (the gateway ignores the
         copies it has and re-sends the marker of a tick it has run: protocol/README.md).
         READY, re-configuration and NACKs are handled as in :meth:`poll`.
 
@@ -274,6 +275,7 @@ class GatewaySession:
         try:
             cut = self._marker(out)
             quiet = silent_reads = resends = 0
+            errors, nacks = self.decoder.errors, len(self.nacks)
             while cut is None:
                 data = self.transport.read(self.read_timeout)
                 if data:
@@ -281,6 +283,11 @@ class GatewaySession:
                     n = len(out)
                     out += self._handle(self.decoder.feed(data))
                     cut = self._marker(out, n)
+                    if self.decoder.errors != errors or len(self.nacks) != nacks:
+                        # a damaged frame either way (or the gateway's NACK of one): once the
+                        # line is quiet, resend at once rather than after the full silence
+                        errors, nacks = self.decoder.errors, len(self.nacks)
+                        quiet = resend_after - 1
                     if time.perf_counter() - started > 10 * timeout_s:  # bytes, but never a marker
                         self._give_up(out, f"{time.perf_counter() - started:.1f} s of bytes without "
                                            f"its LINK_STATS")

@@ -232,3 +232,18 @@ def test_a_silent_gateway_is_link_lost_after_the_resends() -> None:
     assert far.read(0.0).count(b"\x00") == 51  # the tick and its 50 resends
     host_end.close()
     far.close()
+
+
+def test_after_a_reconnect_the_new_session_waits_for_no_tick_the_old_one_left_unfinished() -> None:
+    session, gw = _lockstep("sim://fault_free?clock=host")
+    _tick(session, 1)
+    # the old session's last tick reaches the gateway torn (robot 2's COMMAND lost), then the link drops
+    session.transport.write(b"".join(
+        protocol.encode_frame(protocol.Command(robot=r, seq=2, duty_left=0, duty_right=0, flags=0,
+                                               expiry_ms=100)) for r in (1, 3, 4)))
+    fresh = GatewaySession(session.transport, SimClock(), robots=ROBOTS)
+    fresh.handshake(timeout_s=1.0)  # HELLO: the gateway drops the torn batch
+    assert fresh.wait_tick(timeout_s=1.0) == []  # nothing of its own outstanding: no wait
+    got = _tick(fresh, 3)
+    assert isinstance(got[-1], protocol.LinkStats) and got[-1].uptime_ms == 20
+    assert gw.counters["ticks"] == 2 and fresh.counters["tick_resends"] == 0  # type: ignore[attr-defined]
