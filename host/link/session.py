@@ -39,13 +39,16 @@ HELLO_INTERVAL_MAX_S = 1.0
 CONFIG_RETRY_S = 0.1  # the first CONFIG / ROBOT_ADDRESS retry; doubles up to CONFIG_RETRY_MAX_S
 CONFIG_RETRY_MAX_S = 0.8
 POLL_STEP_S = 0.01
-#: wait_tick resends the tick's COMMANDs after this many reads in a row brought no byte (on a
-#: stream each read waits ``read_timeout``, 50 ms in the mission: 200 ms of silence).  The
-#: emulator's lockstep gateway ignores copies by design; a gateway that ticks on its own clock
-#: (the firmware, also in simavr's lockstep harness) never waits for a COMMAND, only a lost
-#: marker needs a resend there, so it waits longer and a slow harness is not sent spurious copies
+#: wait_tick reads the line in steps of at most this long (the session's read_timeout if shorter)
+TICK_READ_STEP_S = 0.01
+#: wait_tick resends the tick's COMMANDs after this many reads in a row brought no byte (40 ms of
+#: a quiet stream; one read when a damaged frame or a NACK came meanwhile).  The emulator's
+#: lockstep gateway ignores copies by design, so a resend that was not needed costs nothing but
+#: bytes.  A gateway that ticks on its own clock (the firmware, also in simavr's lockstep
+#: harness) never waits for a COMMAND: only a lost marker needs a resend there, so it gets one
+#: after 1 s of silence, and a slow harness is not sent copies it does not need.
 TICK_RESEND_QUIET_READS = 4
-TICK_RESEND_QUIET_READS_FIRMWARE = 20
+TICK_RESEND_QUIET_READS_FIRMWARE = 100
 TICK_MAX_RESENDS = 50  # wait_tick gives up after this many resends (or timeout_s of silence)
 
 COUNTER_NAMES = (
@@ -262,7 +265,7 @@ class GatewaySession:
         READY, re-configuration and NACKs are handled as in :meth:`poll`.
 
         Raises LinkLostError after ``timeout_s`` of silence -- counted as empty reads of
-        ``read_timeout`` each, so a host that is itself descheduled meanwhile does not give
+        TICK_READ_STEP_S each, so a host that is itself descheduled meanwhile does not give
         up on bytes that are waiting for it -- or after TICK_MAX_RESENDS resends.
         """
         out = self.poll()
@@ -272,12 +275,13 @@ class GatewaySession:
         started = time.perf_counter()
         emulated = self.ready is not None and self.ready.capabilities & protocol.Capabilities.EMULATED
         resend_after = TICK_RESEND_QUIET_READS if emulated else TICK_RESEND_QUIET_READS_FIRMWARE
+        step = min(self.read_timeout, TICK_READ_STEP_S)
         try:
             cut = self._marker(out)
             quiet = silent_reads = resends = 0
             errors, nacks = self.decoder.errors, len(self.nacks)
             while cut is None:
-                data = self.transport.read(self.read_timeout)
+                data = self.transport.read(step)
                 if data:
                     quiet = silent_reads = 0
                     n = len(out)
@@ -295,8 +299,8 @@ class GatewaySession:
                 self._retry_reconfig()
                 quiet += 1
                 silent_reads += 1
-                if silent_reads * self.read_timeout >= timeout_s or resends >= TICK_MAX_RESENDS:
-                    self._give_up(out, f"{silent_reads * self.read_timeout:.1f} s without a byte, "
+                if silent_reads * step >= timeout_s or resends >= TICK_MAX_RESENDS:
+                    self._give_up(out, f"{silent_reads * step:.1f} s without a byte, "
                                        f"{resends} resend(s) of the tick's commands")
                 if quiet >= resend_after:
                     quiet = 0
