@@ -49,7 +49,7 @@ TICK_READ_STEP_S = 0.01
 #: after 1 s of silence, and a slow harness is not sent copies it does not need.
 TICK_RESEND_QUIET_READS = 4
 TICK_RESEND_QUIET_READS_FIRMWARE = 100
-TICK_MAX_RESENDS = 50  # wait_tick gives up after this many resends (or timeout_s of silence)
+TICK_MAX_RESENDS = 50  # in-process (reads that never wait) wait_tick gives up after this many resends
 
 COUNTER_NAMES = (
     "hellos_sent",  # every HELLO written
@@ -264,9 +264,11 @@ class GatewaySession:
         copies it has and re-sends the marker of a tick it has run: protocol/README.md).
         READY, re-configuration and NACKs are handled as in :meth:`poll`.
 
-        Raises LinkLostError after ``timeout_s`` of silence -- counted as empty reads of
-        TICK_READ_STEP_S each, so a host that is itself descheduled meanwhile does not give
-        up on bytes that are waiting for it -- or after TICK_MAX_RESENDS resends.
+        Resends into a silence back off (40 ms, 80, 160, ... then every 1 s).  Raises
+        LinkLostError after ``timeout_s`` of silence -- counted as empty reads of
+        TICK_READ_STEP_S each, so a host that is itself descheduled meanwhile does not give up
+        on bytes that are waiting for it -- or, in process (reads that never wait), after
+        TICK_MAX_RESENDS resends in a row without an answer.
         """
         out = self.poll()
         frames = self._tick_frames
@@ -283,7 +285,7 @@ class GatewaySession:
             while cut is None:
                 data = self.transport.read(step)
                 if data:
-                    quiet = silent_reads = 0
+                    quiet = silent_reads = resends = 0
                     n = len(out)
                     out += self._handle(self.decoder.feed(data))
                     cut = self._marker(out, n)
@@ -299,10 +301,11 @@ class GatewaySession:
                 self._retry_reconfig()
                 quiet += 1
                 silent_reads += 1
-                if silent_reads * step >= timeout_s or resends >= TICK_MAX_RESENDS:
+                if silent_reads * step >= timeout_s or (step <= 0 and resends >= TICK_MAX_RESENDS):
                     self._give_up(out, f"{silent_reads * step:.1f} s without a byte, "
                                        f"{resends} resend(s) of the tick's commands")
-                if quiet >= resend_after:
+                # a long silence is resent into ever more slowly: 40 ms, 80, 160, ... then every 1 s
+                if quiet >= min(resend_after << min(resends, 8), TICK_RESEND_QUIET_READS_FIRMWARE):
                     quiet = 0
                     resends += 1
                     self.counters["tick_resends"] += 1
