@@ -74,7 +74,7 @@ class MissionOptions:
     on_progress: Callable[[float, str], None] | None = None
     on_warning: Callable[[str], None] | None = None  # e.g. an FTDI latency timer above 1 ms
     progress_every_s: float = 1.0
-    stream_tick_timeout_s: float = 2.0
+    stream_tick_timeout_s: float = 30.0  # lockstep: silence before link lost (a dead gateway fails at once)
     reconnect_interval_s: float = 0.5
 
 

@@ -16,6 +16,9 @@ lockstep missions are 8 s long.  Seeds are fixed: the in-process runs are identi
 
 from __future__ import annotations
 
+import os
+import signal
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -146,3 +149,30 @@ def test_the_hostile_url_reaches_the_emulator_through_the_transport_registry() -
     assert m.inprocess and m.mode == "lockstep"  # the emulator's lockstep hooks pass the wrapper
     m.run()
     assert m.session.ready is not None and m.session.ready.capabilities & protocol.Capabilities.EMULATED
+
+
+def test_a_stalled_sim_process_changes_nothing_in_lockstep() -> None:
+    """The lockstep result does not depend on wall time: ``daftc sim`` frozen (SIGSTOP) for 3 s
+    mid-run -- longer than the 2 s the host once gave up after -- gives the run the emulator's
+    lockstep policy gives in this process, tick for tick."""
+    _, ref = _mission(f"sim://{SCENARIO}?clock=host")
+    with SimProcess(str(SCENARIO), "pty") as sim:
+        assert sim.proc is not None
+        pid = sim.proc.pid
+        stalled: list[bool] = []
+
+        def on_progress(t: float, _line: str) -> None:
+            if 1.0 <= t < 1.5 and not stalled:  # once, early in the run (mission time)
+                stalled.append(True)
+                os.kill(pid, signal.SIGSTOP)
+                threading.Timer(3.0, os.kill, (pid, signal.SIGCONT)).start()
+
+        m = Mission(MissionOptions(CFG, sim.endpoint, config_text=TEXT, duration_s=DURATION_S,
+                                   clock="lockstep", scenario="early_fault", on_progress=on_progress,
+                                   progress_every_s=0.5))
+        summary = m.run().summary
+    assert stalled and summary["loop"]["ticks"] == TICKS and summary["link"]["reconnects"] == 0
+    assert summary["link"]["session"]["tick_resends"] > 0  # it did notice the silence
+    assert not [e for e in m.events if e["kind"] in ("link_lost", "reconnect_failed")]
+    assert summary["robots"] == ref["robots"] and summary["team"] == ref["team"]
+    _assert_the_fault_is_found_and_nothing_else(summary)
