@@ -91,10 +91,12 @@ class RadioSettings:
 
 
 def _answers(ans: protocol.Error, msg: protocol.Message) -> bool:
-    """Whether ERROR ``ans`` is the gateway's answer to ``msg`` (ROBOT_ADDRESS: detail = robot)."""
+    """Whether ERROR ``ans`` answers ``msg``: its ref_id, and for ROBOT_ADDRESS's ok its robot in
+    ``detail`` (a refusal may carry another detail; firmware/src/logic/gateway.cpp)."""
     if ans.ref_id != msg.MSG_ID:
         return False
-    return not isinstance(msg, protocol.RobotAddress) or ans.detail == msg.robot
+    ok = ans.code == protocol.ErrorCode.OK
+    return not (ok and isinstance(msg, protocol.RobotAddress)) or ans.detail == msg.robot
 
 
 class GatewaySession:

@@ -247,3 +247,20 @@ def test_after_a_reconnect_the_new_session_waits_for_no_tick_the_old_one_left_un
     got = _tick(fresh, 3)
     assert isinstance(got[-1], protocol.LinkStats) and got[-1].uptime_ms == 20
     assert gw.counters["ticks"] == 2 and fresh.counters["tick_resends"] == 0  # type: ignore[attr-defined]
+
+
+def test_a_refused_robot_address_is_reported_though_its_detail_is_not_the_robot() -> None:
+    from host.link.session import RadioSettings
+
+    url = f"virtual://session-{next(_names)}"
+    host_end = open_transport(url)
+    fake = FakeGateway(url, ready=_ready(), refuse=protocol.RobotAddress.MSG_ID)  # detail 0, like the firmware
+    clock = SimClock()
+    clock.advance_hooks.append(fake.step)
+    radio = RadioSettings(robot_addresses={2: b"abcde"})
+    session = GatewaySession(host_end, clock, robots=ROBOTS, radio=radio)
+    with pytest.raises(HandshakeError, match="refused ROBOT_ADDRESS: out_of_range"):
+        session.handshake(timeout_s=1.0)
+    assert clock.now() < 0.2  # refused at once, not retried to the timeout
+    host_end.close()
+    fake.end.close()
