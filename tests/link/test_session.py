@@ -254,7 +254,7 @@ def test_a_refused_robot_address_is_reported_though_its_detail_is_not_the_robot(
 
     url = f"virtual://session-{next(_names)}"
     host_end = open_transport(url)
-    fake = FakeGateway(url, ready=_ready(), refuse=protocol.RobotAddress.MSG_ID)  # detail 0, like the firmware
+    fake = FakeGateway(url, ready=_ready(), refuse=protocol.RobotAddress.MSG_ID)  # detail 0, as firmware
     clock = SimClock()
     clock.advance_hooks.append(fake.step)
     radio = RadioSettings(robot_addresses={2: b"abcde"})
