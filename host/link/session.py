@@ -262,15 +262,15 @@ class GatewaySession:
         the marker is kept for the next call.  After TICK_RESEND_QUIET_READS reads in a row
         without a byte (TICK_RESEND_QUIET_READS_FIRMWARE for a gateway whose READY does not say
         ``emulated``; one, when a damaged frame or a NACK came meanwhile) the tick's COMMANDs are
-        written again (the gateway ignores the
-        copies it has and re-sends the marker of a tick it has run: protocol/README.md).
+        written again (the gateway ignores the copies it has and re-sends the marker of a tick
+        it has run: protocol/README.md).
         READY, re-configuration and NACKs are handled as in :meth:`poll`.
 
         Resends into a silence back off (40 ms, 80, 160, ... then every 1 s).  Raises
         LinkLostError after ``timeout_s`` of silence -- counted as empty reads of
         TICK_READ_STEP_S each, so a host that is itself descheduled meanwhile does not give up
         on bytes that are waiting for it -- or, in process (reads that never wait), after
-        TICK_MAX_RESENDS resends in a row without an answer.
+        TICK_MAX_RESENDS resends.
         """
         out = self.poll()
         frames = self._tick_frames
@@ -282,7 +282,7 @@ class GatewaySession:
         step = min(self.read_timeout, TICK_READ_STEP_S)
         try:
             cut = self._marker(out)
-            quiet = silent_reads = resends = 0
+            quiet = silent_reads = resends = total = 0
             errors, nacks = self.decoder.errors, len(self.nacks)
             while cut is None:
                 data = self.transport.read(step)
@@ -303,13 +303,14 @@ class GatewaySession:
                 self._retry_reconfig()
                 quiet += 1
                 silent_reads += 1
-                if silent_reads * step >= timeout_s or (step <= 0 and resends >= TICK_MAX_RESENDS):
+                if silent_reads * step >= timeout_s or (step <= 0 and total >= TICK_MAX_RESENDS):
                     self._give_up(out, f"{silent_reads * step:.1f} s without a byte, "
-                                       f"{resends} resend(s) of the tick's commands")
+                                       f"{total} resend(s) of the tick's commands")
                 # a long silence is resent into ever more slowly: 40 ms, 80, 160, ... then every 1 s
                 if quiet >= min(resend_after << min(resends, 8), TICK_RESEND_QUIET_READS_FIRMWARE):
                     quiet = 0
                     resends += 1
+                    total += 1
                     self.counters["tick_resends"] += 1
                     self.transport.write(frames)
         finally:
