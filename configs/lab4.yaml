@@ -8,6 +8,9 @@ gateway:
   port: /dev/ttyUSB0            # the gateway's USB serial port (daftc run --port overrides it)
   baudrate: 1000000             # the gateway firmware's rate, exact at 16 MHz (firmware/README.md)
   handshake_timeout_s: 5.0      # how long to wait for READY (an Arduino resets when the port opens)
+  silence_ticks: 5              # the gateway silent for more ticks than this: LINK LOST, E-STOP attempted
+  on_link_loss: abort           # abort: end the mission (outcome aborted); resume: reconnect, re-arm,
+                                # re-base the reference at the robots' positions (outcome degraded)
   radio:
     channel: 76                 # 2476 MHz
     data_rate: 2mbps            # 250kbps, 1mbps or 2mbps
@@ -21,6 +24,10 @@ loop:
   period_s: 0.01                # 100 Hz, as in the paper
   command_expiry_ms: 100        # a robot stops when it has no newer command for this long
   duration_s: 60.0              # mission length
+  stale_after_ticks: 10         # a member without a usable measurement for more ticks: outcome degraded
+  unreachable_after_ticks: 100  # no TELEMETRY from a robot for this many ticks: unreachable, leaves the
+                                # formation (not a fault)
+  reachable_after_ticks: 10     # TELEMETRY in this many ticks in a row: reachable again, rejoins
   realtime:                     # wall-clock runs only (daftc run); lockstep runs ignore it
     priority: 50                # SCHED_FIFO priority 1..99 (0: normal); needs root, CAP_SYS_NICE or an rtprio limit
     cpus: []                    # pin the loop to these CPUs, e.g. [2]; []: any
@@ -65,6 +72,7 @@ controller:
     severity:
       dead_band: 0.1            # ζ below this counts as healthy
       severe_threshold: 0.65    # the paper's partial/severe boundary
-  smc: {C: 1.0, lam: 5.0, beta: 2.0, K: 20.0, phi: 0.5, tau_limit: 0.15}
+  smc: {C: 1.0, lam: 5.0, beta: 2.0, K: 20.0, phi: 0.5, tau_limit: 0.15,
+        max_duty_step: 100}     # a wheel's duty moves by at most this per tick (of 255), braking excepted
   graph:
     edges: [[1, 2, 1.0], [2, 3, 1.0], [3, 4, 1.0], [4, 1, 1.0]]   # the ring; weights a_ij

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import time
@@ -13,6 +14,16 @@ from typing import Any
 
 from host.config import LabConfig, load_lab_config, parse_lab_config
 from host.runtime.mission import MissionOptions, run_mission
+from host.runtime.outcome import EXIT_CODES
+
+EXIT_EPILOG = (
+    "exit status: 0 completed (every tick ran on fresh data within bounds), "
+    f"{EXIT_CODES['degraded']} degraded (every tick ran, but the link was lost and resumed, a robot was "
+    "unreachable, a robot's measurements were stale or it reported E-STOP latched), "
+    f"{EXIT_CODES['aborted']} aborted (link lost with on_link_loss: abort, Ctrl-C/SIGTERM, or an error "
+    "during the mission; summary.json is still written), 2 the start failed (bad input, no gateway; "
+    "nothing is written).  summary.json's outcome and reasons say which and why."
+)
 
 DEMO_CONFIG = Path(__file__).with_name("demo.yaml")
 SCENARIOS = ("partial_fault", "severe_fault", "fault_free", "lossy_link")
@@ -44,14 +55,39 @@ def _terminate_as_interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
+def _print_link(link: dict[str, Any]) -> None:
+    losses = link.get("losses", [])
+    parts = []
+    for loss in losses:
+        end = f"{loss['end_s']:.2f} s" if loss["end_s"] is not None else "end"
+        parts.append(f"LINK LOST {loss['detected_s']:.2f} s - {end} ({loss['reason']})")
+    estops = link.get("estop_attempts", [])
+    sent = sum(1 for e in estops if e["ok"])
+    print(f"link: {len(losses)} loss(es), {link.get('reconnects', 0)} reconnect(s), "
+          f"{link.get('serial_errors', 0)} serial errors received, "
+          f"{link.get('serial_errors_at_gateway', 0)} at the gateway, "
+          f"{link.get('gateway_resets', 0)} gateway reset(s); E-STOP {sent}/{len(estops)} sent")
+    for p in parts:
+        print(f"  {p}")
+
+
 def _print_summary(summary: dict[str, Any], out: Path | None, plots: bool = True) -> None:
-    print(f"\nscenario {summary['scenario'] or '-'}: completed={summary['completed']}")
-    print(f"{'robot':>5} {'detected at':>12} {'isolated':>9} {'zeta_hat':>9} {'severity':>9} {'excluded':>9}")
+    outcome = summary.get("outcome", "completed" if summary.get("completed") else "degraded")
+    print(f"\nscenario {summary['scenario'] or '-'}: outcome {outcome} (exit {EXIT_CODES[outcome]})")
+    for reason in summary.get("reasons", []):
+        print(f"  {reason['code']}: {reason['text']}")
+    print(f"{'robot':>5} {'detected at':>12} {'isolated':>9} {'zeta_hat':>9} {'severity':>9} {'excluded':>9} "
+          f"{'reach':>11} {'at start':>13}")
     for r in summary["robots"]:
         det = f"{r['fault_detected_at_s']:.2f} s" if r["fault_detected_at_s"] is not None else "-"
         z = f"{r['zeta_hat']:.3f}" if r["zeta_hat"] is not None else "-"
+        reach = r.get("reachability", "reachable")
+        if r.get("unreachable_intervals") and reach == "reachable":
+            reach = "was unreach"
+        start = r.get("at_start", "ok") + (" (re-armed)" if r.get("rearmed") else "")
         print(
-            f"{r['id']:>5} {det:>12} {r['isolated'] or '-':>9} {z:>9} {r['severity']:>9} {r['excluded']!s:>9}"
+            f"{r['id']:>5} {det:>12} {r['isolated'] or '-':>9} {z:>9} {r['severity']:>9} "
+            f"{r['excluded']!s:>9} {reach:>11} {start:>13}"
         )
     team, loop = summary["team"], summary["loop"]
     print(
@@ -72,6 +108,8 @@ def _print_summary(summary: dict[str, Any], out: Path | None, plots: bool = True
                        f"lost {slow['lost_ms']:.1f} ms, "
                        f"{slow['minor_faults'] + slow['major_faults']} page faults")
         print(f"  slow tick {slow['k']}: {slow['ms']:.1f} ms{os_view}")
+    if "link" in summary:
+        _print_link(summary["link"])
     if out is not None:
         if plots:
             print(f"wrote {out}/log.mcap, {out}/summary.json and the figures in {out}/")
@@ -79,12 +117,16 @@ def _print_summary(summary: dict[str, Any], out: Path | None, plots: bool = True
             print(f"wrote {out}/log.mcap and {out}/summary.json")
 
 
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    """Atomically: a reader sees the old file or the whole new one."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
 def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, scenario: str) -> int:
     out: Path | None = Path(args.out) if args.out else None
-    log_path = None
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        log_path = out / "log.mcap"
+    log_path = out / "log.mcap" if out is not None else None  # the mission creates out once started
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     started = time.monotonic()
     print(
@@ -106,14 +148,15 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
     )
     summary = result.summary
     summary["wall_time_s"] = round(time.monotonic() - started, 3)
+    plots = not args.no_plots and summary["loop"]["ticks"] > 0
     if out is not None:
-        (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-        if not args.no_plots:
+        _write_json(out / "summary.json", summary)
+        if plots:
             from host.plots import plot_log
 
             plot_log(log_path, out)  # type: ignore[arg-type]
-    _print_summary(summary, out, plots=not args.no_plots)
-    return 0 if summary["completed"] else 1
+    _print_summary(summary, out, plots=plots)
+    return EXIT_CODES[summary["outcome"]]
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -198,8 +241,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     r = sub.add_parser(
         "run",
         help="run the lab mission on a gateway (hardware, daftc sim, or sim://)",
-        description="Run the mission of a lab configuration.  Ctrl-C or any error sends "
-        "E-STOP to every robot before exit.",
+        description="Run the mission of a lab configuration.  Ctrl-C, a lost gateway link or any "
+        "error sends E-STOP to every robot before exit.",
+        epilog=EXIT_EPILOG,
     )
     r.add_argument(
         "--config", required=True, metavar="FILE", help="lab configuration, e.g. configs/lab4.yaml"
@@ -224,6 +268,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="the 4-robot mission on the emulator, in lockstep (the main job)",
         description="Run the paper's four-robot mission on the in-process emulator and write "
         "the log, the figures and summary.json.",
+        epilog=EXIT_EPILOG,
     )
     d.add_argument(
         "--scenario",

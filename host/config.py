@@ -7,8 +7,10 @@ Top-level sections (all optional except ``robots``; every default is documented 
 configs/lab4.yaml)::
 
     robots:     [1, 2, 3, 4]          team addresses (0..31); MODEL.md's robot i is address i
-    gateway:    port, baudrate, handshake_timeout_s, radio: {channel, data_rate, ...}
-    loop:       period_s, command_expiry_ms, duration_s,
+    gateway:    port, baudrate, handshake_timeout_s, silence_ticks, on_link_loss,
+                radio: {channel, data_rate, ...}
+    loop:       period_s, command_expiry_ms, duration_s, stale_after_ticks,
+                unreachable_after_ticks, reachable_after_ticks,
                 realtime: {priority, cpus, lock_memory, required}   (host.runtime.realtime)
     odometry:   ticks_per_rev, use_pose, max_pose_age_s, gyro_weight
     log:        flush_every_s
@@ -36,6 +38,9 @@ from host.team.config import TeamControllerConfig
 
 DATA_RATES = {"1mbps": protocol.DataRate.RATE_1MBPS, "2mbps": protocol.DataRate.RATE_2MBPS,
               "250kbps": protocol.DataRate.RATE_250KBPS}
+
+
+LINK_LOSS_POLICIES = ("abort", "resume")
 
 
 class LabConfigError(ConfigError):
@@ -81,10 +86,15 @@ class GatewayConfig(ConfigBase):
     baudrate: int = 1_000_000  # the gateway firmware's rate, exact at 16 MHz (firmware/README.md)
     handshake_timeout_s: float = 5.0
     radio: RadioConfig = field(default_factory=RadioConfig)
+    silence_ticks: int = 5  # the gateway silent for more ticks than this: LINK LOST, E-STOP attempted
+    on_link_loss: str = "abort"  # abort: end the mission; resume: reconnect, re-arm, re-base the reference
 
     def __post_init__(self) -> None:
         require(self.baudrate > 0, "gateway.baudrate", "must be > 0")
         require(self.handshake_timeout_s > 0, "gateway.handshake_timeout_s", "must be > 0")
+        require(1 <= self.silence_ticks <= 1000, "gateway.silence_ticks", "must lie in 1..1000")
+        require(self.on_link_loss in LINK_LOSS_POLICIES, "gateway.on_link_loss",
+                f"must be one of {', '.join(LINK_LOSS_POLICIES)}")
 
 
 @dataclass(frozen=True)
@@ -93,11 +103,19 @@ class LoopConfig(ConfigBase):
     command_expiry_ms: int = 100  # how long a robot may keep applying one command
     duration_s: float = 60.0  # mission length in mission time
     realtime: RealtimeRequest = field(default_factory=RealtimeRequest)  # wall-clock runs only
+    stale_after_ticks: int = 10  # a member's measurements missing for more ticks: the outcome is degraded
+    unreachable_after_ticks: int = 100  # no TELEMETRY from a robot for this many ticks: unreachable
+    reachable_after_ticks: int = 10  # TELEMETRY in this many ticks in a row: reachable again
 
     def __post_init__(self) -> None:
         require(0.001 <= self.period_s <= 0.06, "loop.period_s", "must lie in [0.001, 0.06]")
         require(1 <= self.command_expiry_ms <= 1000, "loop.command_expiry_ms", "must lie in 1..1000")
         require(self.duration_s > 0, "loop.duration_s", "must be > 0")
+        require(1 <= self.stale_after_ticks <= 100_000, "loop.stale_after_ticks", "must lie in 1..100000")
+        require(1 <= self.unreachable_after_ticks <= 100_000, "loop.unreachable_after_ticks",
+                "must lie in 1..100000")
+        require(1 <= self.reachable_after_ticks <= 100_000, "loop.reachable_after_ticks",
+                "must lie in 1..100000")
 
 
 @dataclass(frozen=True)

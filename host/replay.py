@@ -1,12 +1,14 @@
 """``daftc replay LOG``: re-run the controller on a recorded run and compare its decisions.
 
-The run log holds the lab configuration (as YAML text) and, per tick, the measurements
-the controller was given.  Replay builds a fresh :class:`TeamController` from that
-configuration, feeds it the same measurements with the same dt, and compares, per tick
-and robot, every recorded decision: the hypothesis probabilities, detection, isolation,
-ζ̂, severity, exclusion and the commanded duties.  Floats are compared for equality,
-not closeness: the controller is deterministic, so a replay is bit-exact or it has found
-a difference (a changed estimator, a different numpy, a corrupted log).
+The run log holds the lab configuration (as YAML text) and, per tick, the measurements the
+controller was given (and the runtime's link decisions of that tick: the team held during a
+link loss, the reference re-based, the robots unreachable). Replay builds a fresh
+:class:`TeamController` from that configuration, feeds it the same measurements with the
+same dt, and compares, per tick and robot, every recorded decision: the hypothesis
+probabilities, detection, isolation, ζ̂, severity, exclusion and the commanded duties.
+Floats are compared for equality, not closeness: the controller is deterministic, so a
+replay is bit-exact or it has found a difference (a changed estimator, a different numpy, a
+corrupted log).
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
     config: dict[str, Any] | None = None
     measurements: dict[int, dict[str, Any]] = {}
     restarts: dict[int, list[int]] = {}
+    links: dict[int, tuple[bool, list[int], float | None]] = {}  # k -> (hold, unreachable, rebase)
     estimates: dict[int, dict[int, dict[str, Any]]] = defaultdict(dict)
     commands: dict[int, dict[int, tuple[int, int]]] = defaultdict(dict)
     tick_of_time: dict[float, int] = {}
@@ -75,6 +78,8 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
         elif topic == "/measurement":
             measurements[rec["k"]] = rec["m"]
             restarts[rec["k"]] = rec.get("restart", [])
+            links[rec["k"]] = (bool(rec.get("hold", False)), list(rec.get("unreachable", [])),
+                               rec.get("rebase"))
             tick_of_time[t] = rec["k"]
         elif topic == "/estimate":
             estimates[rec["k"]][rec["robot"]] = rec
@@ -88,7 +93,15 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
     ctl = TeamController(list(cfg.robots), cfg.controller)
     out = ReplayResult()
     dt = cfg.loop.period_s
+    unreachable: set[int] = set()
     for k in sorted(measurements):
+        hold, now_unreachable, rebase = links.get(k, (False, [], None))
+        for r in unreachable.symmetric_difference(now_unreachable):  # the runtime's reachability
+            ctl.set_unreachable(int(r), int(r) in now_unreachable)
+        unreachable = {int(r) for r in now_unreachable}
+        if rebase is not None:  # the runtime re-based the reference after a link loss
+            ctl.rebase(float(rebase))
+        ctl.set_hold(hold)
         raw = measurements[k]
         meas = {int(r): None if v is None else _measurement(v) for r, v in raw.items()}
         for r in restarts.get(k, []):  # the input gate restarted these filters live

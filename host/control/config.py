@@ -91,9 +91,12 @@ class SmcConfig(ConfigBase):
     compensate_effectiveness: bool = True  # divide the drive by θ̂ of the isolated wheel (active FTC)
     theta_min: float = 0.2  # θ̂ used for compensation is at least this
     anti_windup: bool = True  # hold the integrals while a duty is saturated
+    max_duty_step: int = 100  # a wheel's COMMAND duty moves by at most this per tick (of 255), braking
+    # towards 0 excepted; 510: off
 
     def __post_init__(self) -> None:
         for name in ("C", "lam", "K", "phi", "tau_limit", "theta_min"):
             require(getattr(self, name) > 0, f"smc.{name}", "must be > 0")
         require(self.beta >= 0, "smc.beta", "must be >= 0")
         require(self.theta_min <= 1, "smc.theta_min", "must be <= 1")
+        require(1 <= self.max_duty_step <= 510, "smc.max_duty_step", "must lie in 1..510")

@@ -9,7 +9,10 @@
 η̇_υ is the backward difference of the reference over the tick (zero on the first tick).  With
 ``compensate_effectiveness`` the inverse motor model divides the drive by θ̂ of the isolated wheel
 (active fault compensation); with ``anti_windup`` a wheel's integrals are held while its duty is
-saturated.  Scalars are Python floats: this runs once per robot per tick.
+saturated.  With ``bounds`` (the duty rate limit, :func:`duty_bounds`: a wheel's duty moves by at
+most ``max_duty_step`` per tick, braking to 0 excepted) each duty is clamped to its wheel's
+interval, and a clamped wheel's integrals are held as when saturated.  Scalars are Python floats:
+this runs once per robot per tick.
 """
 
 from __future__ import annotations
@@ -23,6 +26,24 @@ from host.control.motor_model import duty_for_torque
 
 def sat(x: float) -> float:
     return -1.0 if x < -1.0 else 1.0 if x > 1.0 else x
+
+
+Bounds = tuple[tuple[float, float], tuple[float, float]]  # ((lo, hi) right, (lo, hi) left), duty fractions
+
+
+def duty_bounds(last: tuple[int, int], max_step: int, steps: int) -> Bounds | None:
+    """The duty interval each wheel may take this tick, as fractions: from the last COMMAND duty d
+    (an integer in −steps..steps; (right, left)) at most ``max_step`` away, except that braking
+    towards 0 is never limited (stopping must stay immediate, as the failsafe and E-STOP are):
+    [min(0, d − max_step), max(0, d + max_step)].  None when the limit cannot bind
+    (``max_step`` ≥ 2·steps)."""
+    if max_step >= 2 * steps:
+        return None
+
+    def one(d: int) -> tuple[float, float]:
+        return max(min(0, d - max_step), -steps) / steps, min(max(0, d + max_step), steps) / steps
+
+    return one(last[0]), one(last[1])
 
 
 @dataclass(slots=True)
@@ -50,9 +71,10 @@ class DistributedSmc:
 
     def step(self, eta_out: tuple[float, float], eta_ref: tuple[float, float], e: tuple[float, float],
              gamma: tuple[float, float], theta: tuple[float, float], dt: float,
-             supply: float | None = None) -> SmcOutput:
+             supply: float | None = None, bounds: Bounds | None = None) -> SmcOutput:
         """One tick; theta (θ̂_R, θ̂_L) is used only with compensate_effectiveness; supply is the
-        battery voltage for the inverse motor model (None: nominal)."""
+        battery voltage for the inverse motor model (None: nominal); bounds the duty rate limit
+        (None: none)."""
         c = self.cfg
         prev = self.prev_ref
         self.prev_ref = eta_ref
@@ -80,10 +102,17 @@ class DistributedSmc:
             th0 = th1 = 1.0
         d0 = duty_for_torque(t0, w0, self.motor, th0, eta_ref[0], supply)
         d1 = duty_for_torque(t1, w1, self.motor, th1, eta_ref[1], supply)
+        held0, held1 = abs(d0) >= 1.0, abs(d1) >= 1.0
+        if bounds is not None:  # the rate limit: clamp, and count a clamped wheel as saturated
+            (lo0, hi0), (lo1, hi1) = bounds
+            if d0 < lo0 or d0 > hi0:
+                d0, held0 = (lo0 if d0 < lo0 else hi0), True
+            if d1 < lo1 or d1 > hi1:
+                d1, held1 = (lo1 if d1 < lo1 else hi1), True
         if c.anti_windup:  # hold a saturated wheel's integrals
-            if abs(d0) >= 1.0:
+            if held0:
                 ie0, ig0 = ie[0], ig[0]
-            if abs(d1) >= 1.0:
+            if held1:
                 ie1, ig1 = ie[1], ig[1]
         self.int_e = [ie0, ie1]
         self.int_g = [ig0, ig1]

@@ -1,15 +1,26 @@
 """Losing and regaining the gateway link.
 
-A lost link (USB unplugged, ``daftc sim`` gone) is reopened by URL every ``interval_s`` of the
-mission's clock; meanwhile the robots stop by their own failsafe (their last command expires) and
-the estimators predict through the gap.  A reopened link gets a new session: HELLO/READY and CONFIG
-again (an Arduino resets when its port opens, and a restarted gateway has no configuration).
+LINK LOST: a read or write fails, or the gateway sends no good frame for more than
+``gateway.silence_ticks`` ticks (:class:`LinkWatch`).  The host then attempts an E-STOP at once;
+whether or not it gets through, every robot stops by its own failsafe once its last command
+expires (``loop.command_expiry_ms`` after it was sent: ``LinkLoss.robots_stopped_by_s``).
+
+``gateway.on_link_loss`` decides what follows:
+
+``abort`` (the default)  the mission ends, outcome ``aborted``.
+``resume``               the team is held (path clocks stop, duties 0); the port is reopened by
+                         URL every ``interval_s`` of the mission's clock (:class:`Reconnector`: a new
+                         session, HELLO/READY and CONFIG again: an Arduino resets when its port
+                         opens, a restarted gateway has no configuration); the held commands
+                         (enable, duty 0) re-arm the robots; once every member has a fresh
+                         measurement the reference is re-based at the robots' positions
+                         (:mod:`host.team.rebase`) and the team drives on.  Outcome ``degraded``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from host.link import Transport, open_transport
 from host.link.session import GatewaySession, RadioSettings
@@ -26,6 +37,7 @@ class Reconnector:
     radio: RadioSettings
     handshake_timeout_s: float
     interval_s: float
+    read_timeout: float = 0.0  # the new session's handshake read timeout (a gateway in another process: > 0)
     next_try: float = 0.0
 
     def due(self, now: float) -> bool:
@@ -44,8 +56,66 @@ class Reconnector:
         try:
             attach(transport)
             session = GatewaySession(transport, clock, self.robots, self.radio)
+            session.read_timeout = self.read_timeout
             session.handshake(timeout_s=self.handshake_timeout_s)
         except BaseException:
             transport.close()
             raise
         return transport, session
+
+
+@dataclass
+class LinkLoss:
+    """One interval without the gateway (mission times in seconds)."""
+
+    detected_s: float  # when the host declared it lost
+    last_heard_s: float  # the last tick the gateway was heard (or the link failed)
+    reason: str
+    robots_stopped_by_s: float  # the last command sent + its expiry: every robot's failsafe has acted
+    end_s: float | None = None  # reconnected (None: not within the mission)
+
+    def as_dict(self) -> dict[str, float | str | None]:
+        return {"detected_s": self.detected_s, "last_heard_s": self.last_heard_s, "end_s": self.end_s,
+                "robots_stopped_by_s": self.robots_stopped_by_s, "reason": self.reason}
+
+
+@dataclass
+class LinkWatch:
+    """Is the gateway there?  Silence for more than ``silence_ticks`` ticks, or a failed read or
+    write, means LINK LOST.  ``policy`` says what follows: ``abort`` ends the mission, ``resume``
+    reconnects, re-arms and re-bases the reference (the runtime acts; this only keeps the state)."""
+
+    silence_ticks: int
+    policy: str  # abort | resume
+    up: bool = True
+    rearming: bool = False  # reconnected: held until every member has a fresh measurement
+    silent: int = 0  # ticks in a row without a good frame from the gateway
+    last_heard_s: float = 0.0
+    losses: list[LinkLoss] = field(default_factory=list)
+    reconnected_at: list[float] = field(default_factory=list)
+    estop_attempts: list[dict[str, float | bool | str]] = field(default_factory=list)
+
+    def silent_too_long(self, t: float, frames: int) -> bool:
+        """``frames`` good frames arrived in the tick at ``t``; True once silence passes the bound."""
+        if frames:
+            self.silent = 0
+            self.last_heard_s = t
+            return False
+        self.silent += 1
+        return self.silent > self.silence_ticks
+
+    def lost(self, t: float, reason: str, robots_stopped_by_s: float) -> LinkLoss:
+        self.up = False
+        self.rearming = False
+        loss = LinkLoss(t, self.last_heard_s, reason, robots_stopped_by_s)
+        self.losses.append(loss)
+        return loss
+
+    def restored(self, t: float) -> None:
+        self.up = True
+        self.rearming = self.policy == "resume"
+        self.silent = 0
+        self.last_heard_s = t
+        self.reconnected_at.append(t)
+        if self.losses and self.losses[-1].end_s is None:
+            self.losses[-1].end_s = t

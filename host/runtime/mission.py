@@ -3,11 +3,15 @@
 Per tick k (mission time t_k = k · period, controller time t_k + period):
 
 1. collect what the gateway sent (TELEMETRY, POSE, LINK_STATS, ERROR) and turn it into
-   measurements (:mod:`host.runtime.odometry`);
-2. run every robot's agent (:class:`host.team.controller.TeamController`);
-3. send one COMMAND per robot (sequence number, enable flag, expiry) in one write;
-4. log everything to the run log (:mod:`host.runtime.runlog`), handed once per tick to the
+   measurements (:mod:`host.runtime.odometry`); a failed read or a gateway silent for more than
+   ``gateway.silence_ticks`` ticks is LINK LOST (:mod:`host.runtime.link_policy`);
+2. update which robots are reachable (:mod:`host.runtime.reachability`) and tell the team logic;
+3. run every robot's agent (:class:`host.team.controller.TeamController`);
+4. send one COMMAND per robot (sequence number, enable flag, expiry) in one write;
+5. log everything to the run log (:mod:`host.runtime.runlog`), handed once per tick to the
    child process that writes it (:mod:`host.runtime.runlog_process`).
+
+The outcome (``completed``, ``degraded``, ``aborted``) and its reasons: :mod:`host.runtime.outcome`.
 
 Clocks: :mod:`host.runtime.clock_policy` (lockstep or wall, and how the gateway keeps in step).
 Link loss and reconnect: :mod:`host.runtime.link_policy`.  The run log's records:
@@ -19,13 +23,20 @@ command (``last_command_seq``), so its age when the host reads it is at most the
 the host sent that command.  ``telemetry_age_p99_ms`` is that bound: 20 ms on a clean link at
 100 Hz (one tick to the robot, one ACK payload back), more when exchanges are retried or lost.
 
-Safety: on any error, Ctrl-C, or the end of the mission, ESTOP goes to every robot
-before the link is closed.  A lost link (USB unplugged) is reopened by URL every
-``reconnect_interval_s`` (:mod:`host.runtime.link_policy`).
+Start: nothing is written (not even the output directory) before the handshake succeeded.  A
+robot whose first TELEMETRY names a command seq this session never sent was left latched by an
+earlier session (E-STOP or failsafe): it would drop our commands as older, so the mission continues
+its seq from there, which re-arms it with the first enabled command (event ``rearmed``; the
+summary's ``at_start`` says what it reported).
+
+Safety: on any error, Ctrl-C, a link loss, or the end of the mission, ESTOP goes to every robot
+before the link is closed.  Ctrl-C (KeyboardInterrupt) and errors after the start end the mission
+``aborted`` with a summary; they are not re-raised.
 """
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import time
 from collections.abc import Callable
@@ -41,18 +52,32 @@ from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock
 from host.runtime.clock_policy import choose_clock
 from host.runtime.input_gate import InputGate
-from host.runtime.link_policy import Reconnector
-from host.runtime.loop import FixedRateLoop, SlowTick
+from host.runtime.link_policy import LinkWatch, Reconnector
+from host.runtime.loop import FixedRateLoop, LoopStats, SlowTick
 from host.runtime.mission_log import config_record, log_message, measurement_record, slow_tick_record
 from host.runtime.mission_record import MissionRecord
 from host.runtime.odometry import OdometryTracker
+from host.runtime.outcome import Reason, decide
+from host.runtime.reachability import Reachability
 from host.runtime.realtime import RealtimeState, apply_realtime
 from host.runtime.runlog import RunLog
 from host.runtime.runlog_process import RunLogProcess
 from host.runtime.thread_usage import ThreadUsageProbe
 from host.team.controller import TeamController
+from protocol.errors import DaftcError
 
 ESTOP_OPERATOR, ESTOP_ERROR, ESTOP_EXIT = 0, 1, 2
+_LATCHED = int(protocol.TelemetryStatus.ESTOP_LATCHED)
+_STATUS_NAMES = (
+    (int(protocol.TelemetryStatus.ESTOP_LATCHED), "estop_latched"),
+    (int(protocol.TelemetryStatus.FAILSAFE), "failsafe"),
+    (int(protocol.TelemetryStatus.COMMAND_EXPIRED), "command_expired"),
+)
+
+
+def status_names(status: int) -> list[str]:
+    """The latch bits of a TELEMETRY status, by name (empty: the robot applies our commands)."""
+    return [name for bit, name in _STATUS_NAMES if status & bit]
 
 
 @dataclass
@@ -68,7 +93,7 @@ class MissionOptions:
     config_text: str = ""  # the YAML the config came from, kept in the log for `daftc replay`
     clock: str = "auto"  # auto | lockstep | wall
     duration_s: float | None = None
-    log_path: Path | None = None
+    log_path: Path | None = None  # its folder is created once the start succeeded
     scenario: str = ""
     metadata: dict[str, str] = field(default_factory=dict)
     on_progress: Callable[[float, str], None] | None = None
@@ -112,18 +137,37 @@ class Mission:
         self.gated = self.gate.gated
         self.link_stats: dict[int, protocol.LinkStats] = {}
         self.log: RunLog | None = None
-        self.link_up = True
+        self.link = LinkWatch(cfg.gateway.silence_ticks, cfg.gateway.on_link_loss)
+        self.reach = Reachability(
+            self.robots, cfg.loop.unreachable_after_ticks, cfg.loop.reachable_after_ticks
+        )
         self.reconnects = 0
         self.reconnector = Reconnector(
             opts.port, cfg.gateway.baudrate, self.robots, cfg.radio_settings(),
             cfg.gateway.handshake_timeout_s, opts.reconnect_interval_s,
+            read_timeout=0.05 if self.stream_lockstep else 0.0,
         )
         self._next_progress = 0.0
-        self.completed = False
+        self.completed = False  # every tick of the mission ran
+        self.started = False  # the handshake succeeded: from here on a summary is always written
+        self.reasons: list[Reason] = []  # why the mission ended early (aborted), if it did
+        self.ticks_run = 0
         self._tick_t = 0.0  # mission time of the tick in progress
         self._waited = 0.0  # wall seconds spent waiting for a lockstep stream gateway's tick
         self._sent_at: dict[int, dict[int, float]] = {r: {} for r in self.robots}  # robot -> seq -> t sent
+        self._last_sent_t: float | None = None  # mission time of the last COMMAND write that went out
+        self._heard: set[int] = set()  # robots whose TELEMETRY arrived this tick
+        self._first_status: dict[int, int] = {}  # robot -> the status of its first TELEMETRY
+        self._rearm_fresh: set[int] = set()  # resume: members measured since the reconnect
+        self._rearm_ticks = 0
+        self._rebase: float | None = None  # path parameter the team was re-based to this tick
+        self._serial_errors_before = 0  # decoder errors of the sessions before a reconnect
+        self._gateway_resets_before = 0
         self.realtime = RealtimeState()  # what loop.realtime got from the OS (wall clock only)
+
+    @property
+    def link_up(self) -> bool:
+        return self.link.up
 
     # -- helpers -----------------------------------------------------------------------------
 
@@ -149,6 +193,8 @@ class Mission:
             if isinstance(m, protocol.Telemetry):
                 if m.robot in self.records:
                     self.records[m.robot].telemetry_received += 1
+                    self._heard.add(m.robot)
+                    self._check_latch(m, t)
                     self.gate.saw_telemetry(m.robot, m.last_command_seq, m.status)
                 self.odometry.on_telemetry(m, t_ctrl)
                 sent = self._sent_at.get(m.robot, {}).get(m.last_command_seq)
@@ -165,6 +211,29 @@ class Mission:
                     f"gateway: {protocol.ErrorCode(m.code).name.lower()} for message "
                     f"0x{m.ref_id:02X} seq {m.ref_seq} (detail {m.detail})",
                 )
+
+    def _check_latch(self, m: protocol.Telemetry, t: float) -> None:
+        """A robot's first TELEMETRY: latched by an earlier session?  Later: E-STOP latched?"""
+        r = m.robot
+        if r not in self._first_status:
+            self._first_status[r] = m.status
+            self.records[r].at_start = ",".join(status_names(m.status)) or "ok"
+            last = m.last_command_seq
+            if last and last not in self._sent_at[r]:
+                # an earlier session's seq: the robot drops ours as older until we pass it
+                self.seq[r] = last
+                self.records[r].rearmed = True
+                said = ", ".join(status_names(m.status)) or "no latch"
+                self.record.event(
+                    t, "rearmed",
+                    f"robot {r}: left by an earlier session ({said}, last command seq {last}); "
+                    f"re-armed: commands continue at seq {(last + 1) & 0xFFFF}", r,
+                )
+        elif m.status & _LATCHED and t >= self.cfg.loop.stale_after_ticks * self.period:
+            rec = self.records[r]
+            if not rec.estop_latched_ticks:
+                self.record.event(t, "estop_latched", f"robot {r}: reports E-STOP latched", r)
+            rec.estop_latched_ticks += 1
 
     def _commands(self, wheel_cmds: dict[int, Any]) -> list[protocol.Message]:
         out: list[protocol.Message] = []
@@ -189,9 +258,42 @@ class Mission:
             )
         return out
 
+    # -- the link ----------------------------------------------------------------------------
+
+    def _link_lost(self, t: float, reason: str) -> None:
+        """LINK LOST: E-STOP attempted, the team held (resume) or the mission ended (abort)."""
+        expiry = self.cfg.loop.command_expiry_ms * 1e-3
+        stopped_by = (t if self._last_sent_t is None else self._last_sent_t) + expiry
+        self.link.lost(t, reason, stopped_by)
+        self.record.event(t, "link_lost", f"LINK LOST: {reason}; every robot's failsafe has stopped it "
+                                          f"by t = {stopped_by:.2f} s (command expiry)")
+        self._estop_attempt(t, ESTOP_ERROR)
+        if self.link.policy == "abort":
+            self.reasons.append(Reason(
+                "link_lost", f"gateway link lost at t = {t:.2f} s ({reason}); on_link_loss: abort",
+                aborts=True,
+            ))
+        else:
+            self.controller.set_hold(True)
+        self._next_progress = 0.0  # show it now
+
+    def _estop_attempt(self, t: float, reason: int) -> None:
+        ok, detail = True, "sent"
+        if self.transport.closed:
+            ok, detail = False, "the port is closed"
+        else:
+            try:
+                self.session.estop(reason)
+            except LinkError as exc:
+                ok, detail = False, str(exc)
+        self.link.estop_attempts.append({"t": t, "ok": ok, "detail": detail})
+        self.record.event(t, "estop", f"E-STOP {'sent' if ok else 'failed: ' + detail}")
+
     def _reconnect(self, t: float) -> None:
-        if not self.reconnector.due(self.clock.now()):
+        began = self.clock.now()
+        if not self.reconnector.due(began):
             return
+        old = self.session
         try:
             self.transport, self.session = self.reconnector.reopen(
                 self.transport, self.clock, self.clock_policy.attach
@@ -199,26 +301,82 @@ class Mission:
         except LinkError as exc:
             self.record.event(t, "reconnect_failed", str(exc))
             return
-        self.link_up = True
+        t = round(t + self.clock.now() - began, 6)  # the handshake took time: its deadlines are skipped
+        self._serial_errors_before += int(old.decoder.errors)
+        self._gateway_resets_before += old.gateway_resets
+        self.link.restored(t)
+        self.reach.restart()
+        self._rearm_fresh.clear()
+        self._rearm_ticks = 0
         self.reconnects += 1
-        self.record.event(t, "reconnected", f"{self.opts.port}: link restored, gateway re-configured")
+        self.record.event(t, "reconnected", f"{self.opts.port}: link restored, gateway re-configured "
+                                            "(HELLO/READY, CONFIG); re-arming the robots")
+        self._next_progress = 0.0
+
+    def _resume_if_ready(self, t: float) -> None:
+        """After a reconnect: once every member has a fresh measurement (or the reachability bound
+        passed), re-base the reference at the robots' positions and release the hold."""
+        self._rearm_ticks += 1
+        members = [r for r in self.robots
+                   if r not in self.reach.unreachable() and not self.controller.agents[r].excluded]
+        waiting = [r for r in members if r not in self._rearm_fresh]
+        if waiting and self._rearm_ticks <= self.cfg.loop.unreachable_after_ticks:
+            return
+        s0 = self.controller.path_s
+        s = self.controller.nearest_path_parameter()
+        self.controller.rebase(s)
+        self.controller.set_hold(False)
+        self.link.rearming = False
+        self._rebase = s
+        self.record.event(t, "resumed", f"team resumed: reference re-based from path s = {s0:.2f} s "
+                                        f"to {s:.2f} s, at the robots' positions (no catch-up)")
+
+    def _update_reachability(self, t: float) -> None:
+        for r, reachable in self.reach.update(t, self._heard):
+            self.controller.set_unreachable(r, not reachable)
+            loop = self.cfg.loop
+            n = loop.reachable_after_ticks if reachable else loop.unreachable_after_ticks
+            text = (f"robot {r}: unreachable, no TELEMETRY for {n} ticks; dropped from the formation "
+                    "(not a fault)" if not reachable else
+                    f"robot {r}: reachable again (TELEMETRY in {n} ticks in a row); rejoins the formation")
+            self.record.event(t, "unreachable" if not reachable else "reachable", text, r)
+            self._next_progress = 0.0
+
+    # -- the live line -----------------------------------------------------------------------
+
+    def serial_errors(self) -> tuple[int, int]:
+        """(bad frames the host received, bad frames the gateway received from the host so far)."""
+        host = self._serial_errors_before + int(self.session.decoder.errors)
+        gw = max((s.serial_crc_errors + s.serial_framing_errors for s in self.link_stats.values()), default=0)
+        return host, gw
 
     def _progress(self, t: float) -> None:
         cb = self.opts.on_progress
         if cb is None or t < self._next_progress:
             return
         self._next_progress = t + self.opts.progress_every_s
+        unreachable = set(self.reach.unreachable())
         parts = []
         for r in self.robots:
             rec = self.records[r]
             d = self.controller.diagnostics.get(r)
             pf = d.diagnosis.p_fault if d else 0.0
             ls = self.link_stats.get(r)
-            q = f"{100 * ls.acked / ls.sent:.0f}%" if ls and ls.sent else "--"
-            state = "EXCL" if rec.excluded else rec.severity
+            q = f"{100 * ls.acked / ls.sent:.0f}%" if ls and ls.sent and self.link_up else "--"
+            state = "UNREACHABLE" if r in unreachable else "EXCL" if rec.excluded else rec.severity
             z = f"{rec.zeta_hat:.2f}" if rec.zeta_hat is not None else "-"
             parts.append(f"R{r} link {q} P(f) {pf:.2f} zeta {z} {state}")
-        cb(t, f"{t:6.1f}/{self.duration:g} s | " + " | ".join(parts))
+        host_err, gw_err = self.serial_errors()
+        if not self.link_up:
+            loss = self.link.losses[-1]
+            state = f"LINK LOST {t - loss.last_heard_s:.1f} s"
+        elif self.link.rearming:
+            state = "link re-arming"
+        else:
+            state = "link up"
+        head = (f"{t:6.1f}/{self.duration:g} s  {state}, reconnects {self.reconnects}, "
+                f"serial errors {host_err} in/{gw_err} out")
+        cb(t, head + " | " + " | ".join(parts))
 
     # -- the loop ----------------------------------------------------------------------------
 
@@ -226,29 +384,50 @@ class Mission:
         t = k * self.period
         self._tick_t = t
         t_ctrl = self.controller.t + self.period
-        if not self.link_up:
+        if not self.link_up and self.link.policy == "resume":
             self._reconnect(t)
-        try:
-            self._collect(t_ctrl, t)
-        except LinkLostError as exc:
-            self.link_up = False
-            self.record.event(t, "link_lost", str(exc))
+        self._heard.clear()
+        self._rebase = None
+        if self.link_up:
+            frames = self.session.decoder.counters["frames"]
+            try:
+                self._collect(t_ctrl, t)
+            except LinkLostError as exc:
+                self._link_lost(t, str(exc))
+            else:
+                if self.link.silent_too_long(t, self.session.decoder.counters["frames"] - frames):
+                    ms = self.link.silent * self.period * 1e3
+                    self._link_lost(t, f"{self.transport.url}: the gateway sent nothing for "
+                                       f"{self.link.silent} ticks ({ms:.0f} ms)")
+        if self.link_up:
+            self._update_reachability(t)
+            if self.link.rearming:
+                self._resume_if_ready(t)
         meas = self.gate.apply(self.odometry.take(), self.seq, self.controller)
+        if self.link.rearming:
+            self._rearm_fresh.update(r for r, m in meas.items() if m is not None)
+        hold = not self.link_up or self.link.rearming
+        self.record.measured(t, meas, set(self.reach.unreachable()), hold)
         if self.log is not None:
-            self.log.write("/measurement", t, measurement_record(k, meas, self.gate.restarted_now))
+            rec = measurement_record(k, meas, self.gate.restarted_now)
+            rec.update(hold=hold, unreachable=self.reach.unreachable(), rebase=self._rebase)
+            self.log.write("/measurement", t, rec)
         wheel_cmds = self.controller.tick(meas, self.period)
         cmds = self._commands(wheel_cmds)
         if self.link_up:
             try:
                 self.session.send(cmds)
+                self._last_sent_t = t
             except LinkLostError as exc:
-                self.link_up = False
-                self.record.event(t, "link_lost", str(exc))
+                self._link_lost(t, str(exc))
         self.record.tick(k, t, cmds)
         if self.log is not None:
             self.log.write("/tick", t, {"k": k, "link_up": self.link_up})
             self.log.sync()
+        self.ticks_run = k + 1
         self._progress(t)
+        if any(r.aborts for r in self.reasons):
+            return False
         return (k + 1) * self.period < self.duration - 1e-9
 
     def run(self) -> MissionResult:
@@ -263,11 +442,13 @@ class Mission:
             "period_s": repr(self.period),
             **opts.metadata,
         }
-        stats = None
+        stats: LoopStats | None = None
         error: BaseException | None = None
         try:
             self.session.handshake(timeout_s=self.cfg.gateway.handshake_timeout_s)
+            self.started = True
             if opts.log_path is not None:
+                opts.log_path.parent.mkdir(parents=True, exist_ok=True)
                 # written by a child process: chunk compression and disk writes stay out of the ticks
                 self.log = RunLogProcess(opts.log_path, self.cfg.log.flush_every_s, metadata=meta)
                 self.record.log = self.log
@@ -290,16 +471,26 @@ class Mission:
             )
             try:
                 stats = loop.run(self._tick)
+            except KeyboardInterrupt:
+                stats = loop.stats
+                self.reasons.append(Reason(
+                    "interrupted", f"stopped by the operator (Ctrl-C or SIGTERM) at t = {self._tick_t:.2f} s",
+                    aborts=True))
+            except DaftcError as exc:
+                stats = loop.stats
+                self.reasons.append(Reason("error", f"t = {self._tick_t:.2f} s: {exc}", aborts=True))
             finally:
                 if probe is not None:
                     probe.close()
             self.stats_for_bench = stats
-            self.completed = True
+            self.completed = not any(r.aborts for r in self.reasons)
         except BaseException as exc:
             error = exc
             raise
         finally:
-            self._safe_stop(ESTOP_EXIT if error is None else ESTOP_ERROR)
+            aborted = error is not None or any(r.aborts for r in self.reasons)
+            if self.started:
+                self._safe_stop(ESTOP_ERROR if aborted else ESTOP_EXIT)
             self.realtime.restore()
             summary = self._summary(stats)
             if self.log is not None:
@@ -316,27 +507,75 @@ class Mission:
         self.record.event(slow.k * self.period, "slow_tick", slow.describe())
 
     def _safe_stop(self, reason: int) -> None:
-        if not self.link_up or self.transport.closed:
+        """E-STOP to every robot before the link closes (also attempted after a link loss)."""
+        if self.transport.closed:
             return
-        try:
-            self.session.estop(reason)
-            if self.inprocess:  # let the emulator deliver it
-                assert isinstance(self.clock, SimClock)
+        t = self.ticks_run * self.period
+        self._estop_attempt(t, reason)
+        if self.inprocess and self.link.estop_attempts[-1]["ok"]:  # let the emulator deliver it
+            assert isinstance(self.clock, SimClock)
+            with contextlib.suppress(LinkError):
                 self.clock.spend(2 * self.period)
-        except LinkError:
-            pass
 
-    def _summary(self, stats: Any) -> dict[str, Any]:
+    def outcome_reasons(self) -> list[Reason]:
+        """Every reason the mission is not ``completed`` (host.runtime.outcome)."""
+        reasons = list(self.reasons)
+        end = self.ticks_run * self.period
+        self.record.end_gaps(end)
+        for loss in self.link.losses:
+            if self.link.policy == "resume":
+                end_s = loss.end_s
+                until = f"reconnected at {end_s:.2f} s" if end_s is not None else "never reconnected"
+                reasons.append(Reason("link_lost", f"gateway link lost at t = {loss.detected_s:.2f} s "
+                                                   f"({loss.reason}); {until}"))
+        for r in self.robots:
+            intervals = self.reach.robots[r].intervals
+            if intervals:
+                reasons.append(Reason(
+                    "unreachable",
+                    f"robot {r}: unreachable {self.reach.unreachable_s(r, end):.2f} s in all "
+                    f"(no TELEMETRY for {self.cfg.loop.unreachable_after_ticks} ticks), from "
+                    f"t = {intervals[0][0]:.2f} s", r))
+            rec = self.records[r]
+            bound = self.cfg.loop.stale_after_ticks
+            if rec.max_gap_ticks > bound:
+                reasons.append(Reason(
+                    "stale", f"robot {r}: no usable measurement for {rec.max_gap_ticks} ticks in a row "
+                             f"(bound {bound}), ending t = {rec.max_gap_end_s:.2f} s", r))
+            if rec.estop_latched_ticks:
+                reasons.append(Reason(
+                    "estop_latched", f"robot {r}: reported E-STOP latched in {rec.estop_latched_ticks} "
+                                     "TELEMETRY samples after the start", r))
+        if self.ticks_run and all(rec.excluded for rec in self.records.values()):
+            reasons.append(Reason("no_member", "every robot was excluded: no team left"))
+        if self.started and not self.ticks_run and not any(r.aborts for r in reasons):
+            reasons.append(Reason("error", "no tick ran", aborts=True))
+        return reasons
+
+    def _summary(self, stats: LoopStats | None) -> dict[str, Any]:
+        host_err, gw_err = self.serial_errors()
         link = {
-            "serial_errors": int(self.session.decoder.errors),
-            "gateway_resets": self.session.gateway_resets,
+            "serial_errors": host_err,
+            "serial_errors_at_gateway": gw_err,
+            "gateway_resets": self._gateway_resets_before + self.session.gateway_resets,
             "reconnects": self.reconnects,
+            "reconnected_at_s": list(self.link.reconnected_at),
+            "on_link_loss": self.link.policy,
+            "losses": [loss.as_dict() for loss in self.link.losses],
+            "estop_attempts": list(self.link.estop_attempts),
             "per_robot": {
                 str(r): {"sent": s.sent, "acked": s.acked, "lost": s.lost, "retries": s.retries}
                 for r, s in sorted(self.link_stats.items())
             },
         }
-        summary = self.record.summary(self.opts.scenario, self.completed, self.mode, stats, link)
+        reasons = self.outcome_reasons()
+        outcome = decide(reasons)
+        end = self.ticks_run * self.period
+        reach = {r: ("unreachable" if not s.reachable else "reachable") for r, s in self.reach.robots.items()}
+        intervals = {r: [list(iv) for iv in s.intervals] for r, s in self.reach.robots.items()}
+        summary = self.record.summary(self.opts.scenario, outcome, self.mode, stats, link,
+                                      reach, intervals, end)
+        summary["reasons"] = [r.as_dict() for r in reasons]
         summary["loop"]["realtime"] = self.realtime.summary()
         slow = stats.slow_ticks[:20] if stats is not None else []
         summary["loop"]["slow_ticks"] = [slow_tick_record(t) for t in slow]

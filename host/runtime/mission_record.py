@@ -34,6 +34,12 @@ class RobotRecord:
     excluded_at_s: float | None = None
     telemetry_received: int = 0
     measurement_gaps: int = 0
+    at_start: str = "silent"  # the latch bits of its first TELEMETRY ("ok": none; "silent": none came)
+    rearmed: bool = False  # latched by an earlier session and re-armed at the start
+    estop_latched_ticks: int = 0  # TELEMETRY saying E-STOP latched, after the start
+    gap_run: int = 0  # ticks in a row without a usable measurement while a member
+    max_gap_ticks: int = 0  # the longest such run ...
+    max_gap_end_s: float = 0.0  # ... and when it ended (or the mission did)
 
 
 def _severity_name(sev: Severity) -> str:
@@ -58,6 +64,31 @@ class MissionRecord:
         self.events.append(ev)
         if self.log is not None:
             self.log.write("/event", t, ev)
+
+    def measured(self, t: float, meas: dict[int, Any], unreachable: set[int], hold: bool) -> None:
+        """The estimator's input at tick t: runs of missing measurements of the members (neither
+        excluded nor unreachable) while the link is up and the team not held.  A run counts when
+        it ends with a measurement or with the mission (:meth:`end_gaps`); one that ends with the
+        robot unreachable is told as that instead."""
+        if hold:
+            return
+        for r, rec in self.records.items():
+            if rec.excluded or r in unreachable:
+                rec.gap_run = 0
+            elif meas.get(r) is None:
+                rec.gap_run += 1
+            else:
+                self._end_gap(rec, t)
+
+    def _end_gap(self, rec: RobotRecord, t: float) -> None:
+        if rec.gap_run > rec.max_gap_ticks:
+            rec.max_gap_ticks, rec.max_gap_end_s = rec.gap_run, t
+        rec.gap_run = 0
+
+    def end_gaps(self, t: float) -> None:
+        """The mission ended at ``t``: count the runs still open."""
+        for rec in self.records.values():
+            self._end_gap(rec, t)
 
     def tick(self, k: int, t: float, cmds: list[protocol.Message]) -> None:
         """Record tick k (at mission time t) after the controller ran and ``cmds`` went out."""
@@ -146,9 +177,18 @@ class MissionRecord:
             log.write("/team", t, {"k": k, "members": list(members), "formation_error": err})
 
     def summary(
-        self, scenario: str, completed: bool, mode: str, stats: Any, link: dict[str, Any]
+        self,
+        scenario: str,
+        outcome: str,
+        mode: str,
+        stats: Any,
+        link: dict[str, Any],
+        reachability: dict[int, str],
+        unreachable_intervals: dict[int, list[list[float | None]]],
+        end_s: float,
     ) -> dict[str, Any]:
-        """summary.json: the keys the issue fixes, plus ``link`` and ``events``."""
+        """summary.json: outcome (host.runtime.outcome), robots, team, loop, link, events; the
+        caller adds ``reasons``.  ``completed`` is ``outcome == "completed"``."""
         fe = np.asarray(self.formation_errors[round(1.0 / self.period) :] or [0.0])
         loop = (
             stats.summary()
@@ -158,7 +198,9 @@ class MissionRecord:
         ages = np.asarray(self.telemetry_ages or [0.0])
         return {
             "scenario": scenario,
-            "completed": bool(completed and any(not r.excluded for r in self.records.values())),
+            "outcome": outcome,
+            "completed": outcome == "completed",
+            "duration_run_s": end_s,
             "robots": [
                 {
                     "id": r.id,
@@ -170,6 +212,11 @@ class MissionRecord:
                     "excluded_at_s": r.excluded_at_s,
                     "telemetry_received": r.telemetry_received,
                     "measurement_gaps": r.measurement_gaps,
+                    "max_gap_ticks": r.max_gap_ticks,
+                    "reachability": reachability.get(r.id, "reachable"),
+                    "unreachable_intervals": unreachable_intervals.get(r.id, []),
+                    "at_start": r.at_start,
+                    "rearmed": r.rearmed,
                 }
                 for r in self.records.values()
             ],

@@ -25,7 +25,18 @@ Team rules (MODEL.md §8, extended):
 5. **Recovery.**  A partial fault that disappears clears itself: once the estimator's fault
    probability stays below the detection level for ``hypothesis.recover_samples`` samples, the
    isolation is dropped, the robot broadcasts ζ = 0 and the team speeds back up.
-6. **Lost messages.**  The newest message per sender is kept; a neighbour error older than
+6. **Unreachable.**  A robot the runtime cannot reach (no TELEMETRY for
+   ``loop.unreachable_after_ticks``, :meth:`RobotAgent.set_unreachable`) answers 0 and leaves the
+   members like an excluded one, so its neighbours re-form; its motors are commanded off.  Unlike an
+   exclusion this is not a fault and not latched: reachable again, it answers 1 and rejoins.
+7. **Hold.**  While the runtime has lost the gateway link (:meth:`RobotAgent.set_hold`), the path
+   clock stands still and the command is duty 0 with enable: the robots are stopped (by their
+   failsafe while the link is down), and the first commands after a reconnect re-arm them without
+   driving.  :meth:`RobotAgent.rebase` moves the path clock to where the robots are before release.
+8. **Duty rate limit.**  A wheel's COMMAND duty moves by at most ``smc.max_duty_step`` per tick
+   from the last command (0 after a stop); braking towards 0 is never limited.  A limited wheel's
+   SMC integrals are held.
+9. **Lost messages.**  The newest message per sender is kept; a neighbour error older than
    ``team.message_max_age`` ticks is left out of γ_i; a missing status keeps the last one, and
    every robot re-sends its status every ``team.status_period`` ticks.
 """
@@ -36,8 +47,8 @@ from dataclasses import dataclass
 
 from host.control.dynamics import WheelDynamics
 from host.control.formation import RobotReference, assign_offset, robot_reference
-from host.control.motor_model import quantise_duty
-from host.control.smc import DistributedSmc
+from host.control.motor_model import DUTY_STEPS, quantise_duty
+from host.control.smc import DistributedSmc, duty_bounds
 from host.control.tracker import kanayama, wheel_speeds
 from host.control.trajectory import PathClock, TeamPath
 from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis
@@ -73,6 +84,8 @@ class AgentStatus:
     error: tuple[float, float]
     gamma: tuple[float, float]
     torque: tuple[float, float]
+    unreachable: bool = False  # the runtime cannot reach the robot (not a fault)
+    hold: bool = False  # the team is held: the gateway link is lost
 
 
 class RobotAgent:
@@ -90,6 +103,9 @@ class RobotAgent:
         self.tick_no = 0
         self.t = 0.0
         self.excluded = False
+        self.unreachable = False
+        self.hold = False
+        self._last_duty = (0, 0)  # the last COMMAND's duties (right, left), 0 when disabled
         self.members: tuple[int, ...] = tuple(sorted(team))
         self._neighbours = graph.neighbours(robot, self.members)
         self._offset_from = assign_offset(cfg.formation, self.members, robot)
@@ -107,6 +123,27 @@ class RobotAgent:
         self.smc.reset()
         self._update_members()
 
+    def set_unreachable(self, unreachable: bool) -> None:
+        """The runtime lost (True) or regained (False) the robot's radio; it leaves or rejoins the team."""
+        if unreachable != self.unreachable:
+            self.unreachable = unreachable
+            self.smc.reset()
+            self._update_members()
+
+    def set_hold(self, hold: bool) -> None:
+        """Hold the team (the gateway link is lost): the path clock stops, the motors are commanded 0."""
+        if hold != self.hold:
+            self.hold = hold
+            self.smc.reset()
+
+    def rebase(self, s: float) -> None:
+        """Move the path clock to ``s`` (the runtime's re-base after a link loss: no catch-up)."""
+        self.clock.s = s
+
+    def _out(self, duty_right: int, duty_left: int, enable: bool) -> WheelCommand:
+        self._last_duty = (duty_right, duty_left) if enable else (0, 0)
+        return WheelCommand(duty_right, duty_left, enable)
+
     def offset(self) -> tuple[float, float]:
         """The robot's current formation offset (forward, left), blended after a change."""
         T = self.cfg.formation.transition_time
@@ -116,9 +153,10 @@ class RobotAgent:
 
     def _update_members(self) -> None:
         others = [r for r in self.view.healthy() if r != self.robot]
-        members = tuple(sorted(others + ([] if self.excluded else [self.robot])))
+        out = self.excluded or self.unreachable
+        members = tuple(sorted(others + ([] if out else [self.robot])))
         if members != self.members:
-            if not self.excluded:
+            if not out:
                 self._offset_from = self.offset()
                 self._offset_to = assign_offset(self.cfg.formation, members, self.robot)
                 self._blend_start = self.t
@@ -150,15 +188,16 @@ class RobotAgent:
             self._update_members()
             self._nr = tuple(self.view.health_vector())
         zeta_team = self.view.zeta_team
-        s = self.clock.advance(dt, zeta_team)
+        s = self.clock.advance(0.0 if self.hold else dt, zeta_team)
         own_zeta = diag.zeta if diag.severity != Severity.HEALTHY else 0.0
-        if self.excluded or not diag.initialised:
+        if self.excluded or self.unreachable or self.hold or not diag.initialised:
             e = (0.0, 0.0)
-            self._publish_status(own_zeta, 0 if self.excluded else 1)
+            self._publish_status(own_zeta, 0 if self.excluded or self.unreachable else 1)
             self.bus.publish(ErrorMessage(self.robot, self.tick_no, e))
             self.status = AgentStatus(self.excluded, self.members, self._nr, own_zeta,
-                                      zeta_team, s, None, (0.0, 0.0), e, (0.0, 0.0), (0.0, 0.0))
-            return WheelCommand(0, 0, not self.excluded)
+                                      zeta_team, s, None, (0.0, 0.0), e, (0.0, 0.0), (0.0, 0.0),
+                                      self.unreachable, self.hold)
+            return self._out(0, 0, not (self.excluded or self.unreachable))
         cfg = self.cfg
         ref = robot_reference(self.path, s, self.clock.rate, self.offset())
         x, y, phi = diag.pose_tuple if pose is None else pose
@@ -179,9 +218,10 @@ class RobotAgent:
             theta = (diag.theta_tuple[0], 1.0)
         elif diag.isolated == LEFT_WHEEL:
             theta = (1.0, diag.theta_tuple[1])
-        out = self.smc.step(eta_out, eta_ref, e, (g0, g1), theta, dt, supply)
+        bounds = duty_bounds(self._last_duty, cfg.smc.max_duty_step, DUTY_STEPS)
+        out = self.smc.step(eta_out, eta_ref, e, (g0, g1), theta, dt, supply, bounds)
         self._publish_status(own_zeta, 1)
         self.bus.publish(ErrorMessage(self.robot, self.tick_no, e))
         self.status = AgentStatus(False, self.members, self._nr, own_zeta,
                                   zeta_team, s, ref, eta_ref, e, (g0, g1), out.torque)
-        return WheelCommand(quantise_duty(out.duty[0]), quantise_duty(out.duty[1]), True)
+        return self._out(quantise_duty(out.duty[0]), quantise_duty(out.duty[1]), True)

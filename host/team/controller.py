@@ -34,6 +34,7 @@ from host.team.agent import AgentStatus, RobotAgent, WheelCommand
 from host.team.bus import Bus, InProcessBus
 from host.team.config import TeamControllerConfig
 from host.team.graph import TeamGraph
+from host.team.rebase import nearest_path_parameter
 
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
 
@@ -103,6 +104,40 @@ class TeamController:
         restarting it at the measured wheel speeds as well raised the peak P(fault) of a healthy
         robot on the lossy_link scenario from 0.257 to 0.316 (60 s, seed of the scenario)."""
         self.estimator.initialised[self.index[robot]] = False
+
+    # -- the runtime's link decisions (host.runtime.link_policy, host.runtime.reachability) ----------
+
+    def set_unreachable(self, robot: int, unreachable: bool) -> None:
+        """The runtime cannot reach ``robot`` (True) or can again (False): it leaves or rejoins the
+        formation, its neighbours re-form (not a fault: no exclusion, nothing latched)."""
+        self.agents[robot].set_unreachable(unreachable)
+
+    def set_hold(self, hold: bool) -> None:
+        """Hold the whole team (the gateway link is lost): path clocks stop, duties 0."""
+        for agent in self._agent_rows:
+            agent.set_hold(hold)
+
+    @property
+    def path_s(self) -> float:
+        """The team's path parameter (every agent's clock holds the same value)."""
+        return self._agent_rows[0].clock.s
+
+    def nearest_path_parameter(self) -> float:
+        """The path parameter nearest the members' estimated positions (host.team.rebase)."""
+        poses: dict[int, tuple[float, float]] = {}
+        offsets: dict[int, tuple[float, float]] = {}
+        for r, agent in self.agents.items():
+            d = self.diagnostics.get(r)
+            if d is None or agent.excluded or agent.unreachable or not d.diagnosis.initialised:
+                continue
+            poses[r] = (float(d.diagnosis.pose[0]), float(d.diagnosis.pose[1]))
+            offsets[r] = agent.offset()
+        return nearest_path_parameter(self.path, self.path_s, poses, offsets)
+
+    def rebase(self, s: float) -> None:
+        """Move every agent's path clock to ``s`` (before releasing a hold: no catch-up)."""
+        for agent in self._agent_rows:
+            agent.rebase(s)
 
     def tick(self, measurements: Mapping[int, Measurement | None], dt: float) -> dict[int, WheelCommand]:
         for r in measurements:

@@ -151,3 +151,70 @@ def test_config_from_dict_nested_and_errors_name_the_key() -> None:
         TeamControllerConfig.from_dict({"estimator": {"severity": {"dead_band": 0.7}}})
     with pytest.raises(ConfigError, match="backend"):
         TeamControllerConfig.from_dict({"estimator": {"backend": "gpu"}})
+
+
+def test_an_unreachable_robot_leaves_the_graph_without_a_fault_and_rejoins() -> None:
+    team = Team()
+    for _ in range(5):
+        team.tick()
+    team.agents[3].set_unreachable(True)  # the runtime lost robot 3's radio
+    cmds = team.tick()
+    assert not cmds[3].enable and (cmds[3].duty_right, cmds[3].duty_left) == (0, 0)
+    team.tick()
+    for r in (1, 2, 4):
+        assert team.agents[r].members == (1, 2, 4) and 3 not in team.agents[r]._neighbours
+    status = team.agents[3].status
+    assert status is not None and status.unreachable and not status.excluded  # not a fault
+    assert not team.agents[3].excluded
+    team.agents[3].set_unreachable(False)  # reachable again: not latched, it rejoins
+    team.tick()
+    team.tick()
+    assert all(a.members == (1, 2, 3, 4) for a in team.agents.values())
+    assert team.tick()[3].enable
+
+
+def test_hold_stops_the_path_clock_and_the_motors_and_rebase_moves_it() -> None:
+    team = Team()
+    for _ in range(50):
+        team.tick()
+    s0 = team.agents[1].clock.s
+    for a in team.agents.values():
+        a.set_hold(True)
+    for _ in range(100):
+        cmds = team.tick()
+        assert all(c.enable and (c.duty_right, c.duty_left) == (0, 0) for c in cmds.values())
+    assert all(a.clock.s == s0 for a in team.agents.values())  # the reference waited
+    for a in team.agents.values():
+        a.rebase(s0 - 0.2)
+        a.set_hold(False)
+    team.tick()
+    assert all(a.clock.s == pytest.approx(s0 - 0.19) for a in team.agents.values())
+
+
+def test_duty_rate_limit_bounds_each_step_except_braking() -> None:
+    from host.control.smc import duty_bounds
+
+    # (right, left) intervals from the last duty d: [min(0, d - step), max(0, d + step)]
+    assert duty_bounds((100, -100), 40, 255) == ((0.0, 140 / 255), (-140 / 255, 0.0))
+    assert duty_bounds((30, 0), 40, 255) == ((-10 / 255, 70 / 255), (-40 / 255, 40 / 255))
+    assert duty_bounds((250, -250), 40, 255) == ((0.0, 1.0), (-1.0, 0.0))
+    assert duty_bounds((100, 0), 510, 255) is None  # off
+
+    def first_duties(step: int, ticks: int) -> list[tuple[int, int]]:
+        cfg = TeamControllerConfig.from_dict({"smc": {"max_duty_step": step}})
+        bus = InProcessBus(IDS)
+        agent = RobotAgent(1, IDS, cfg, bus, cfg.trajectory.build(), TeamGraph(IDS, cfg.graph))
+        out = []
+        for _ in range(ticks):  # 0.5 m behind its slot, at rest
+            c = agent.tick(diag(pose=(-0.5, 0.75, 0.0)), (0.0, 0.0), 0.01)
+            bus.deliver()
+            out.append((c.duty_right, c.duty_left))
+        return out
+
+    assert max(abs(v) for v in first_duties(510, 1)[0]) > 40  # unlimited: a jump from rest
+    last = (0, 0)
+    limited = first_duties(10, 30)
+    for d in limited:
+        assert abs(d[0] - last[0]) <= 10 and abs(d[1] - last[1]) <= 10
+        last = d
+    assert max(abs(v) for v in limited[-1]) > 40  # it still gets there, 10 steps per tick

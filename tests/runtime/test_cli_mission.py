@@ -28,7 +28,8 @@ def test_demo_writes_log_figures_and_summary(tmp_path: Path, capsys: pytest.Capt
         png = out / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     printed = capsys.readouterr().out
-    assert "scenario fault_free: completed=True" in printed
+    assert "scenario fault_free: outcome completed (exit 0)" in printed
+    assert summary["outcome"] == "completed" and summary["reasons"] == []
 
     assert main(["replay", str(out / "log.mcap")]) == 0
     assert "bit-exact" in capsys.readouterr().out

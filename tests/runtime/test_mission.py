@@ -7,6 +7,7 @@ robot's COMMAND has arrived.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -167,8 +168,10 @@ class _Unpluggable(InProcessTransport):
 def test_a_usb_disconnect_is_survived_and_the_robots_stop_meanwhile(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(BACKENDS, "unplug", _Unpluggable)
     _Unpluggable.shared, _Unpluggable.pulled = None, False
+    resume = replace(CFG, gateway=replace(CFG.gateway, on_link_loss="resume"))
     m = Mission(
-        MissionOptions(CFG, "unplug://fault_free", config_text=TEXT, duration_s=4.0, reconnect_interval_s=0.5)
+        MissionOptions(resume, "unplug://fault_free", config_text=TEXT, duration_s=4.0,
+                       reconnect_interval_s=0.5)
     )
     gateway = m.transport.gateway  # type: ignore[attr-defined]
     original_tick = m._tick
@@ -190,7 +193,8 @@ def test_a_usb_disconnect_is_survived_and_the_robots_stop_meanwhile(monkeypatch:
     kinds = [e["kind"] for e in m.events]
     assert "link_lost" in kinds and "reconnected" in kinds and m.reconnects == 1
     assert stopped_while_unplugged == [True] and driving_again == [True]
-    assert m.completed
+    s = m._summary(None)
+    assert m.completed and s["outcome"] == "degraded" and s["reasons"][0]["code"] == "link_lost"
     assert all(r["fault_detected_at_s"] is None for r in _robots(m).values())  # a gap is not a fault
 
 

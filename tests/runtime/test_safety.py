@@ -25,8 +25,9 @@ def test_ctrl_c_sends_estop_to_every_robot_before_exit() -> None:
 
     m = Mission(MissionOptions(CFG, "sim://fault_free", config_text=TEXT, on_progress=interrupt))
     gateway = m.transport.gateway  # type: ignore[attr-defined]
-    with pytest.raises(KeyboardInterrupt):
-        m.run()
+    s = m.run().summary  # Ctrl-C ends the mission; it is not re-raised
+    assert s["outcome"] == "aborted" and [r["code"] for r in s["reasons"]] == ["interrupted"]
+    assert s["loop"]["ticks"] == 100 and not m.completed  # tick 100 was interrupted in its progress call
     assert gateway.counters["estops"] == 1
     for r in (1, 2, 3, 4):
         fw = gateway.robots[r].firmware
@@ -122,3 +123,39 @@ def test_ftdi_latency_timer_above_1ms_is_reported_with_the_fix(tmp_path: Path) -
     (sysfs / "ttyUSB0" / "latency_timer").write_text("1\n")
     assert latency_warning(str(dev), sysfs) is None
     assert latency_warning(str(tmp_path / "ttyACM0"), sysfs) is None  # not an FTDI device
+
+
+def test_ctrl_c_in_daftc_demo_writes_an_aborted_summary(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    import host.cli_mission as cli_mission
+
+    class Interrupting:  # the live status, whose call is where Ctrl-C lands
+        def __call__(self, t: float, text: str) -> None:
+            if t >= 1.0:
+                raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli_mission, "_Status", Interrupting)
+    out = tmp_path / "demo"
+    rc = main(["demo", "--scenario", "fault_free", "--duration", "5", "--out", str(out), "--no-plots"])
+    assert rc == 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "aborted" and summary["completed"] is False
+    assert [r["code"] for r in summary["reasons"]] == ["interrupted"]
+    assert summary["loop"]["ticks"] == 100 and summary["link"]["estop_attempts"][-1]["ok"]
+    assert (out / "log.mcap").stat().st_size > 0
+    assert "outcome aborted (exit 3)" in capsys.readouterr().out
+
+
+def test_a_failed_start_creates_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out" / "run1"
+    lonely = open_transport("virtual://nobody-home-2")
+    try:
+        rc = main(["run", "--config", str(_cfg(tmp_path)), "--port", "virtual://nobody-home-2",
+                   "--clock", "lockstep", "--duration", "1", "--out", str(out)])
+    finally:
+        lonely.close()
+    assert rc == 2 and "no READY" in capsys.readouterr().err
+    assert not out.exists() and not out.parent.exists()
