@@ -517,9 +517,13 @@ class Mission:
             with contextlib.suppress(LinkError):
                 self.clock.spend(2 * self.period)
 
-    def outcome_reasons(self) -> list[Reason]:
+    def outcome_reasons(self, stats: LoopStats | None = None) -> list[Reason]:
         """Every reason the mission is not ``completed`` (host.runtime.outcome)."""
         reasons = list(self.reasons)
+        if stats is not None and stats.skipped_slots:
+            reasons.append(Reason(
+                "deadlines_skipped", f"{stats.skipped_slots} deadline(s) passed without a tick "
+                                     f"({stats.ticks} ticks ran): the loop fell behind"))
         end = self.ticks_run * self.period
         self.record.end_gaps(end)
         for loss in self.link.losses:
@@ -568,7 +572,7 @@ class Mission:
                 for r, s in sorted(self.link_stats.items())
             },
         }
-        reasons = self.outcome_reasons()
+        reasons = self.outcome_reasons(stats)
         outcome = decide(reasons)
         end = self.ticks_run * self.period
         reach = {r: ("unreachable" if not s.reachable else "reachable") for r, s in self.reach.robots.items()}

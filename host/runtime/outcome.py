@@ -1,6 +1,7 @@
 """How a mission ended: ``completed``, ``degraded`` or ``aborted``, with the reasons.
 
 ``completed``  every tick of the mission ran, on fresh data, within bounds:
+               - no deadline of the 100 Hz grid passed without a tick (``loop.skipped_slots``);
                - the gateway link was never lost (no LINK LOST interval: no read or write failed
                  and the gateway was never silent for more than ``gateway.silence_ticks`` ticks);
                - no robot was ever unreachable (no TELEMETRY for ``loop.unreachable_after_ticks``);
@@ -33,7 +34,8 @@ EXIT_CODES = {"completed": 0, "degraded": 1, "aborted": 3}
 class Reason:
     """Why a mission is not ``completed``: a short code, a sentence, the robot if one."""
 
-    code: str  # link_lost | interrupted | error | unreachable | stale | estop_latched | no_member
+    code: str  # link_lost | interrupted | error | deadlines_skipped | unreachable | stale |
+    #            estop_latched | no_member
     text: str
     robot: int | None = None
     aborts: bool = False  # the mission stopped before its end

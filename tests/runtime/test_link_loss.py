@@ -104,7 +104,9 @@ def test_resume_after_an_outage_rearms_rebases_and_does_not_sprint(
 
     m.record.tick = tick  # type: ignore[method-assign]
     s = m.run().summary
-    assert s["outcome"] == "degraded" and [r["code"] for r in s["reasons"]] == ["link_lost"]
+    codes = [r["code"] for r in s["reasons"]]
+    assert s["outcome"] == "degraded" and "link_lost" in codes
+    assert set(codes) <= {"link_lost", "deadlines_skipped"}
     # the successful reconnect's handshake waits in simulated time: the deadline(s) it covered are skipped
     assert s["loop"]["ticks"] + s["loop"]["skipped_slots"] == 2000 and s["loop"]["skipped_slots"] <= 5
     assert s["link"]["reconnects"] == 1
