@@ -53,11 +53,12 @@ from host.runtime.clock import Clock, SimClock
 from host.runtime.clock_policy import choose_clock
 from host.runtime.input_gate import InputGate
 from host.runtime.link_policy import LinkWatch, Reconnector
+from host.runtime.live_status import status_text
 from host.runtime.loop import FixedRateLoop, LoopStats, SlowTick
 from host.runtime.mission_log import config_record, log_message, measurement_record, slow_tick_record
 from host.runtime.mission_record import MissionRecord
 from host.runtime.odometry import OdometryTracker
-from host.runtime.outcome import Reason, decide
+from host.runtime.outcome import Reason, decide, mission_reasons
 from host.runtime.reachability import Reachability
 from host.runtime.realtime import RealtimeState, apply_realtime
 from host.runtime.runlog import RunLog
@@ -355,28 +356,8 @@ class Mission:
         if cb is None or t < self._next_progress:
             return
         self._next_progress = t + self.opts.progress_every_s
-        unreachable = set(self.reach.unreachable())
-        parts = []
-        for r in self.robots:
-            rec = self.records[r]
-            d = self.controller.diagnostics.get(r)
-            pf = d.diagnosis.p_fault if d else 0.0
-            ls = self.link_stats.get(r)
-            q = f"{100 * ls.acked / ls.sent:.0f}%" if ls and ls.sent and self.link_up else "--"
-            state = "UNREACHABLE" if r in unreachable else "EXCL" if rec.excluded else rec.severity
-            z = f"{rec.zeta_hat:.2f}" if rec.zeta_hat is not None else "-"
-            parts.append(f"R{r} link {q} P(f) {pf:.2f} zeta {z} {state}")
-        host_err, gw_err = self.serial_errors()
-        if not self.link_up:
-            loss = self.link.losses[-1]
-            state = f"LINK LOST {t - loss.last_heard_s:.1f} s"
-        elif self.link.rearming:
-            state = "link re-arming"
-        else:
-            state = "link up"
-        head = (f"{t:6.1f}/{self.duration:g} s  {state}, reconnects {self.reconnects}, "
-                f"serial errors {host_err} in/{gw_err} out")
-        cb(t, head + " | " + " | ".join(parts))
+        cb(t, status_text(t, self.duration, self.link, self.reconnects, self.serial_errors(), self.records,
+                          self.controller.diagnostics, self.link_stats, set(self.reach.unreachable())))
 
     # -- the loop ----------------------------------------------------------------------------
 
@@ -519,42 +500,10 @@ class Mission:
 
     def outcome_reasons(self, stats: LoopStats | None = None) -> list[Reason]:
         """Every reason the mission is not ``completed`` (host.runtime.outcome)."""
-        reasons = list(self.reasons)
-        if stats is not None and stats.skipped_slots:
-            reasons.append(Reason(
-                "deadlines_skipped", f"{stats.skipped_slots} deadline(s) passed without a tick "
-                                     f"({stats.ticks} ticks ran): the loop fell behind"))
         end = self.ticks_run * self.period
         self.record.end_gaps(end)
-        for loss in self.link.losses:
-            if self.link.policy == "resume":
-                end_s = loss.end_s
-                until = f"reconnected at {end_s:.2f} s" if end_s is not None else "never reconnected"
-                reasons.append(Reason("link_lost", f"gateway link lost at t = {loss.detected_s:.2f} s "
-                                                   f"({loss.reason}); {until}"))
-        for r in self.robots:
-            intervals = self.reach.robots[r].intervals
-            if intervals:
-                reasons.append(Reason(
-                    "unreachable",
-                    f"robot {r}: unreachable {self.reach.unreachable_s(r, end):.2f} s in all "
-                    f"(no TELEMETRY for {self.cfg.loop.unreachable_after_ticks} ticks), from "
-                    f"t = {intervals[0][0]:.2f} s", r))
-            rec = self.records[r]
-            bound = self.cfg.loop.stale_after_ticks
-            if rec.max_gap_ticks > bound:
-                reasons.append(Reason(
-                    "stale", f"robot {r}: no usable measurement for {rec.max_gap_ticks} ticks in a row "
-                             f"(bound {bound}), ending t = {rec.max_gap_end_s:.2f} s", r))
-            if rec.estop_latched_ticks:
-                reasons.append(Reason(
-                    "estop_latched", f"robot {r}: reported E-STOP latched in {rec.estop_latched_ticks} "
-                                     "TELEMETRY samples after the start", r))
-        if self.ticks_run and all(rec.excluded for rec in self.records.values()):
-            reasons.append(Reason("no_member", "every robot was excluded: no team left"))
-        if self.started and not self.ticks_run and not any(r.aborts for r in reasons):
-            reasons.append(Reason("error", "no tick ran", aborts=True))
-        return reasons
+        return mission_reasons(self.reasons, stats, self.link, self.reach, self.records, self.cfg.loop,
+                               end, self.started, self.ticks_run)
 
     def _summary(self, stats: LoopStats | None) -> dict[str, Any]:
         host_err, gw_err = self.serial_errors()

@@ -24,8 +24,16 @@ input, no gateway; nothing is written then).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from host.config import LoopConfig
+    from host.runtime.link_policy import LinkWatch
+    from host.runtime.loop import LoopStats
+    from host.runtime.mission_record import RobotRecord
+    from host.runtime.reachability import Reachability
 
 EXIT_CODES = {"completed": 0, "degraded": 1, "aborted": 3}
 
@@ -49,3 +57,49 @@ def decide(reasons: list[Reason]) -> str:
     if any(r.aborts for r in reasons):
         return "aborted"
     return "degraded" if reasons else "completed"
+
+
+def mission_reasons(
+    aborts: list[Reason],
+    stats: LoopStats | None,
+    link: LinkWatch,
+    reach: Reachability,
+    records: Mapping[int, RobotRecord],
+    loop: LoopConfig,
+    end_s: float,
+    started: bool,
+    ticks_run: int,
+) -> list[Reason]:
+    """Every reason a mission that ran ``ticks_run`` ticks (to mission time ``end_s``) is not
+    ``completed``: ``aborts`` (why it stopped early, if it did) first, then the rest."""
+    reasons = list(aborts)
+    if stats is not None and stats.skipped_slots:
+        reasons.append(Reason(
+            "deadlines_skipped", f"{stats.skipped_slots} deadline(s) passed without a tick "
+                                 f"({stats.ticks} ticks ran): the loop fell behind"))
+    if link.policy == "resume":  # under abort the loss is among ``aborts`` already
+        for loss in link.losses:
+            until = f"reconnected at {loss.end_s:.2f} s" if loss.end_s is not None else "never reconnected"
+            reasons.append(Reason("link_lost", f"gateway link lost at t = {loss.detected_s:.2f} s "
+                                               f"({loss.reason}); {until}"))
+    for r, rec in records.items():
+        intervals = reach.robots[r].intervals
+        if intervals:
+            reasons.append(Reason(
+                "unreachable",
+                f"robot {r}: unreachable {reach.unreachable_s(r, end_s):.2f} s in all (no TELEMETRY for "
+                f"{loop.unreachable_after_ticks} ticks), from t = {intervals[0][0]:.2f} s", r))
+        bound = loop.stale_after_ticks
+        if rec.max_gap_ticks > bound:
+            reasons.append(Reason(
+                "stale", f"robot {r}: no usable measurement for {rec.max_gap_ticks} ticks in a row "
+                         f"(bound {bound}), ending t = {rec.max_gap_end_s:.2f} s", r))
+        if rec.estop_latched_ticks:
+            reasons.append(Reason(
+                "estop_latched", f"robot {r}: reported E-STOP latched in {rec.estop_latched_ticks} "
+                                 "TELEMETRY samples after the start", r))
+    if ticks_run and all(rec.excluded for rec in records.values()):
+        reasons.append(Reason("no_member", "every robot was excluded: no team left"))
+    if started and not ticks_run and not any(r.aborts for r in reasons):
+        reasons.append(Reason("error", "no tick ran", aborts=True))
+    return reasons
