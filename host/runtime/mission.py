@@ -14,9 +14,11 @@ Per tick k (mission time t_k = k · period, controller time t_k + period):
 The outcome (``completed``, ``degraded``, ``aborted``) and its reasons: :mod:`host.runtime.outcome`.
 
 Clocks: :mod:`host.runtime.clock_policy` (lockstep or wall, and how the gateway keeps in step).
-Link loss and reconnect: :mod:`host.runtime.link_policy`.  The run log's records:
-:mod:`host.runtime.mission_log` (received messages, measurements, config) and
-:mod:`host.runtime.mission_record` (decisions, events, the summary).
+Link loss and reconnect: :mod:`host.runtime.link_policy`.  Reachability:
+:mod:`host.runtime.reachability`.  The run log's records: :mod:`host.runtime.mission_log`
+(received messages, measurements with the tick's link decisions, config) and
+:mod:`host.runtime.mission_record` (decisions, events, the summary).  The live status line:
+:mod:`host.runtime.live_status`.
 
 Telemetry age: a TELEMETRY sample is taken when a COMMAND reaches the robot and names that
 command (``last_command_seq``), so its age when the host reads it is at most the time since
