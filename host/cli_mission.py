@@ -34,7 +34,7 @@ class _Status:
 
     def __init__(self, stream: Any = None) -> None:
         self.stream = sys.stdout if stream is None else stream
-        self.tty = bool(getattr(stream, "isatty", lambda: False)())
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.lines = 0
 
     def __call__(self, t: float, text: str) -> None:
@@ -124,7 +124,8 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, scenario: str) -> int:
+def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, scenario: str,
+             stream_tick_timeout_s: float = 2.0) -> int:
     out: Path | None = Path(args.out) if args.out else None
     log_path = out / "log.mcap" if out is not None else None  # the mission creates out once started
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
@@ -144,6 +145,7 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
             scenario=scenario,
             on_progress=_Status(),
             on_warning=lambda note: print(f"daftc: warning: {note}", file=sys.stderr),
+            stream_tick_timeout_s=stream_tick_timeout_s,
         )
     )
     summary = result.summary
@@ -204,7 +206,9 @@ def _demo(args: argparse.Namespace) -> int:
 
     _build_firmware()
     with Serving(loaded, seed=args.seed, clock="lockstep") as fw:
-        return _mission(cfg, text, fw.pty, args, f"{name} (firmware in the loop)")
+        # simavr runs the binaries 2-3x slower than real time, more on a loaded machine: a tick of
+        # its lockstep gateway may take seconds of wall time without the gateway being gone
+        return _mission(cfg, text, fw.pty, args, f"{name} (firmware in the loop)", stream_tick_timeout_s=10.0)
 
 
 def _replay(args: argparse.Namespace) -> int:
