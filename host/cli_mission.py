@@ -18,8 +18,9 @@ from host.runtime.outcome import EXIT_CODES
 
 EXIT_EPILOG = (
     "exit status: 0 completed (every tick ran on fresh data within bounds), "
-    f"{EXIT_CODES['degraded']} degraded (every tick ran, but the link was lost and resumed, a robot was "
-    "unreachable, a robot's measurements were stale or it reported E-STOP latched), "
+    f"{EXIT_CODES['degraded']} degraded (the mission ran to its end, but a deadline passed without a "
+    "tick, the link was lost and resumed, a robot was unreachable, a robot's measurements were stale "
+    "or it reported E-STOP latched), "
     f"{EXIT_CODES['aborted']} aborted (link lost with on_link_loss: abort, Ctrl-C/SIGTERM, or an error "
     "during the mission; summary.json is still written), 2 the start failed (bad input, no gateway; "
     "nothing is written).  summary.json's outcome and reasons say which and why."

@@ -13,7 +13,7 @@
                  ``loop.stale_after_ticks`` ticks, in which robots latched by an earlier session
                  are re-armed);
                - at least one robot was still a member at the end.
-``degraded``   every tick ran, but one of those did not hold (e.g. a link loss survived with
+``degraded``   the mission ran to its end, but one of those did not hold (e.g. a link loss survived with
                ``gateway.on_link_loss: resume``, an unreachable robot, a stale robot).
 ``aborted``    the mission stopped before its end: the link was lost under the ``abort`` policy,
                the operator pressed Ctrl-C (or sent SIGTERM), or an error stopped the loop.
