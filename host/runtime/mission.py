@@ -164,6 +164,7 @@ class Mission:
         self._rearm_fresh: set[int] = set()  # resume: members measured since the reconnect
         self._rearm_ticks = 0
         self._rebase: float | None = None  # path parameter the team was re-based to this tick
+        self._held = False  # the team controller is held (resume policy, link lost or re-arming)
         self._serial_errors_before = 0  # decoder errors of the sessions before a reconnect
         self._gateway_resets_before = 0
         self.realtime = RealtimeState()  # what loop.realtime got from the OS (wall clock only)
@@ -278,6 +279,7 @@ class Mission:
             ))
         else:
             self.controller.set_hold(True)
+            self._held = True
         self._next_progress = 0.0  # show it now
 
     def _estop_attempt(self, t: float, reason: int) -> None:
@@ -329,6 +331,7 @@ class Mission:
         s = self.controller.nearest_path_parameter()
         self.controller.rebase(s)
         self.controller.set_hold(False)
+        self._held = False
         self.link.rearming = False
         self._rebase = s
         self.record.event(t, "resumed", f"team resumed: reference re-based from path s = {s0:.2f} s "
@@ -389,11 +392,10 @@ class Mission:
         meas = self.gate.apply(self.odometry.take(), self.seq, self.controller)
         if self.link.rearming:
             self._rearm_fresh.update(r for r, m in meas.items() if m is not None)
-        hold = not self.link_up or self.link.rearming
-        self.record.measured(t, meas, set(self.reach.unreachable()), hold)
+        self.record.measured(t, meas, set(self.reach.unreachable()), not self.link_up or self.link.rearming)
         if self.log is not None:
             rec = measurement_record(k, meas, self.gate.restarted_now)
-            rec.update(hold=hold, unreachable=self.reach.unreachable(), rebase=self._rebase)
+            rec.update(hold=self._held, unreachable=self.reach.unreachable(), rebase=self._rebase)
             self.log.write("/measurement", t, rec)
         wheel_cmds = self.controller.tick(meas, self.period)
         cmds = self._commands(wheel_cmds)

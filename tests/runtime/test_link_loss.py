@@ -31,11 +31,12 @@ R_WHEEL = 0.033  # the emulator's wheel radius (sim_robot's default robot), m
 
 @pytest.mark.parametrize("mode", ["silent", "closed"])
 def test_a_vanished_gateway_aborts_the_mission_with_estop_attempted(
-    mode: str, monkeypatch: pytest.MonkeyPatch
+    mode: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
     install(monkeypatch, start=5.0, mode=mode)
     lines: list[str] = []
     m = Mission(MissionOptions(CFG, "cut://fault_free", config_text=TEXT, duration_s=10.0,
+                               log_path=tmp_path / "log.mcap",
                                on_progress=lambda t, text: lines.append(text)))
     gateway = m.transport.gateway  # type: ignore[attr-defined]
     s = m.run().summary
@@ -56,6 +57,8 @@ def test_a_vanished_gateway_aborts_the_mission_with_estop_attempted(
     # whatever the E-STOP did, every robot's failsafe stops it once its last command expired
     gateway.advance_to(round((m.clock.now() + 0.15) * 1e6))
     assert all(gateway.robots[r].firmware.duties() == (0.0, 0.0) for r in (1, 2, 3, 4))
+    result = replay(tmp_path / "log.mcap")  # an aborted run's log replays too
+    assert result.ticks == s["loop"]["ticks"] and result.exact, result.mismatches
 
 
 def test_daftc_run_exits_non_zero_and_says_link_lost(
