@@ -1,7 +1,8 @@
 """``daftc replay LOG``: re-run the controller on a recorded run and compare its decisions.
 
 The run log holds the lab configuration (as YAML text) and, per tick, the measurements
-the controller was given.  Replay builds a fresh :class:`TeamController` from that
+the controller was given (and the runtime's link decisions of that tick: the team held during a
+link loss, the reference re-based, the robots unreachable).  Replay builds a fresh :class:`TeamController` from that
 configuration, feeds it the same measurements with the same dt, and compares, per tick
 and robot, every recorded decision: the hypothesis probabilities, detection, isolation,
 ζ̂, severity, exclusion and the commanded duties.  Floats are compared for equality,
@@ -131,6 +132,8 @@ class _Recorded:
     summary: dict[str, Any] | None = None
     measurements: dict[int, dict[str, Any]] = field(default_factory=dict)
     restarts: dict[int, list[int]] = field(default_factory=dict)
+    links: dict[int, tuple[bool, list[int], float | None]] = field(default_factory=dict)  # k -> (hold,
+    # unreachable, rebase): the runtime's link decisions of that tick
     estimates: dict[int, dict[int, dict[str, Any]]] = field(default_factory=lambda: defaultdict(dict))
     commands: dict[int, dict[int, tuple[int, int]]] = field(default_factory=lambda: defaultdict(dict))
     tick_ends: set[int] = field(default_factory=set)  # ticks whose closing /tick record is in the log
@@ -149,6 +152,9 @@ def _collect(path: str | Path, reader: RunLogReader) -> _Recorded:
                 k = int(rec["k"])
                 got.measurements[k] = dict(rec["m"])
                 got.restarts[k] = [int(r) for r in rec.get("restart", [])]
+                rebase = rec.get("rebase")
+                got.links[k] = (bool(rec.get("hold", False)), [int(r) for r in rec.get("unreachable", [])],
+                                None if rebase is None else float(rebase))
                 tick_of_time[t] = k
             elif topic == "/estimate":
                 got.estimates[int(rec["k"])][int(rec["robot"])] = rec
@@ -216,7 +222,15 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
     out = ReplayResult()
     dt = cfg.loop.period_s
     _coverage(got, reader, out, dt)
+    unreachable: set[int] = set()
     for k in sorted(got.measurements):
+        hold, now_unreachable, rebase = got.links.get(k, (False, [], None))
+        for r in unreachable.symmetric_difference(now_unreachable):  # the runtime's reachability
+            ctl.set_unreachable(r, r in now_unreachable)
+        unreachable = set(now_unreachable)
+        if rebase is not None:  # the runtime re-based the reference after a link loss
+            ctl.rebase(rebase)
+        ctl.set_hold(hold)
         try:
             meas = {
                 int(r): None if v is None else _measurement(v) for r, v in got.measurements[k].items()
