@@ -1,13 +1,14 @@
 """``daftc replay LOG``: re-run the controller on a recorded run and compare its decisions.
 
 The run log holds the lab configuration (as YAML text) and, per tick, the measurements
-the controller was given (and the runtime's link decisions of that tick: the team held during a
-link loss, the reference re-based, the robots unreachable).  Replay builds a fresh
-:class:`TeamController` from that configuration, feeds it the same measurements with the
-same dt, and compares, per tick and robot, every recorded decision: the hypothesis probabilities, detection, isolation,
-ζ̂, severity, exclusion and the commanded duties.  Floats are compared for equality,
-not closeness: the controller is deterministic, so a replay is bit-exact or it has found
-a difference (a changed estimator, a different numpy, a corrupted log).
+the controller was given (and the runtime's link decisions of that tick: the team held
+during a link loss, the reference re-based, the robots unreachable).  Replay builds a
+fresh :class:`TeamController` from that configuration, feeds it the same measurements
+with the same dt, and compares, per tick and robot, every recorded decision: the
+hypothesis probabilities, detection, isolation, ζ̂, severity, exclusion and the commanded
+duties.  Floats are compared for equality, not closeness: the controller is
+deterministic, so a replay is bit-exact or it has found a difference (a changed
+estimator, a different numpy, a corrupted log).
 
 Coverage is part of the answer.  The log is read with every CRC checked
 (:class:`host.runtime.runlog.RunLogReader`); a damaged log raises
