@@ -29,16 +29,22 @@ class EkfConfig(ConfigBase):
     theta_min: float = 0.0  # θ̂ of a fault filter is projected onto [theta_min, theta_max] after each
     theta_max: float = 1.02  # update: a LOCE cannot make a wheel faster, so a fault filter may not
     # explain the other wheel's fault by θ > 1 (which would isolate the wrong side in pose-only mode)
-    measure_wheel_speeds: bool = True  # MODEL.md §10 "beyond the paper": y = pose + (ω_R, ω_L);
-    # False is the paper's pose-only variant
+    measure_wheel_speeds: bool = True  # MODEL.md §10 "beyond the paper": y includes (ω_R, ω_L) from
+    # the encoders; False with measure_gyro False is the paper's pose-only variant
+    measure_gyro: bool = True  # y includes the gyro's yaw rate g_z = ω + b (bias b is a state)
+    measure_pose: bool = True  # y includes (x, y, φ) when a pose sample exists for that time
     r_wheel: float = 0.1**2  # variance of a measured wheel speed, encoder noise plus the healthy-motor
     # model's error (rad/s)^2 [guess]
+    r_gyro: float = 0.02**2  # variance of the gyro's yaw rate, sensor noise plus the model's yaw-rate
+    # error (rad/s)^2 [guess]
+    q_bias: float = 1e-10  # random-walk variance of the gyro bias per nominal step, (rad/s)^2
+    p0_bias: float = 0.005**2  # initial variance of the gyro bias (rad/s)^2 (after a boot calibration)
     wheel_speed_average: bool = False  # True when ω comes from encoder counts over the tick (the mean
     # speed over the interval); False when it is the speed at the sample instant
 
     def __post_init__(self) -> None:
         for name in ("r_xy", "r_phi", "q_pose", "q_theta", "p0_pose_scale", "p0_theta", "nominal_dt",
-                     "r_wheel"):
+                     "r_wheel", "r_gyro", "q_bias", "p0_bias"):
             require(getattr(self, name) > 0, f"ekf.{name}", "must be > 0")
         require(0.0 <= self.theta_min < 1.0 < self.theta_max, "ekf.theta_min/theta_max",
                 "need 0 <= theta_min < 1 < theta_max")
@@ -93,6 +99,53 @@ class LinkConfig(ConfigBase):
 
 
 @dataclass(frozen=True)
+class FusionConfig(ConfigBase):
+    """The delayed fusion horizon (docs/estimator.md, "Delays"): the EKF banks run ``horizon_ticks``
+    behind the present; each sample waits in a per-robot buffer until the horizon reaches its sample
+    time and is fused there; the output predictor carries the estimate forward to now."""
+
+    horizon_ticks: int = 3  # the banks' lag behind now, ticks; a sample older than this on arrival is
+    # counted (too_old) and dropped.  3 ticks = 30 ms at 100 Hz: one radio exchange, its ACK payload
+    # and one retry; a lab whose pose arrives 50 ms late sets 6 to fuse it (else it is dropped)
+    pose_delay_s: float = 0.0  # s, the localisation system's own latency (capture to POSE stamp), as
+    # PX4's EKF2_EV_DELAY; subtracted from the mapped POSE stamp
+    clock_window: int = 100  # samples kept per robot to bound the robot-clock offset (drift-tolerant)
+    max_clock_uncertainty_s: float = 0.02  # s; a sample whose stamp bound is wider is not fused
+
+    def __post_init__(self) -> None:
+        require(self.horizon_ticks >= 0, "fusion.horizon_ticks", "must be >= 0")
+        require(self.pose_delay_s >= 0, "fusion.pose_delay_s", "must be >= 0")
+        require(self.clock_window >= 1, "fusion.clock_window", "must be >= 1")
+        require(self.max_clock_uncertainty_s > 0, "fusion.max_clock_uncertainty_s", "must be > 0")
+
+
+@dataclass(frozen=True)
+class NoiseConfig(ConfigBase):
+    """Measurement-noise adaptation (host/estimation/noise.py; docs/estimator.md, "Noise").
+
+    ``fixed``: R is EkfConfig's values for the whole run.  ``adaptive``: R starts there, is
+    re-estimated per robot and component from the first ``startup_samples`` fault-free-looking
+    innovations, then tracked by covariance matching with forgetting factor ``forgetting``, each
+    variance kept in [r_min_scale, r_max_scale] × its configured value; only samples whose
+    normalised innovation lies inside the ``gate`` χ² probability adapt R."""
+
+    mode: str = "adaptive"  # "adaptive" or "fixed"
+    startup_samples: int = 100  # samples per robot of the start-up window (1 s at 100 Hz)
+    forgetting: float = 0.995  # EWMA factor of the online covariance matching (time constant 200 samples)
+    r_min_scale: float = 0.25  # R never drops below this × the configured value
+    r_max_scale: float = 25.0  # nor rises above this × (5× the standard deviation)
+    gate: float = 0.999  # χ² probability: a sample adapts R only if its NIS is inside this quantile
+
+    def __post_init__(self) -> None:
+        require(self.mode in ("adaptive", "fixed"), "noise.mode", f"must be 'adaptive' or 'fixed', got {self.mode!r}")
+        require(self.startup_samples >= 1, "noise.startup_samples", "must be >= 1")
+        require(0.0 < self.forgetting < 1.0, "noise.forgetting", "must lie in (0, 1)")
+        require(0.0 < self.r_min_scale <= 1.0 <= self.r_max_scale, "noise.r_min_scale/r_max_scale",
+                "need 0 < r_min_scale <= 1 <= r_max_scale")
+        require(0.5 < self.gate < 1.0, "noise.gate", "must lie in (0.5, 1)")
+
+
+@dataclass(frozen=True)
 class EstimatorConfig(ConfigBase):
     """Everything the fault estimator needs."""
 
@@ -100,6 +153,8 @@ class EstimatorConfig(ConfigBase):
     hypothesis: HypothesisConfig = field(default_factory=HypothesisConfig)
     severity: SeverityConfig = field(default_factory=SeverityConfig)
     link: LinkConfig = field(default_factory=LinkConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
     backend: str = "batched"  # "batched" (numpy over all robots) or "filterpy" (one object per filter)
 
     def __post_init__(self) -> None:
