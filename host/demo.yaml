@@ -13,10 +13,20 @@ loop:
 controller:
   estimator:
     ekf:
-      # Pose-only (the paper's variant).  Wheel speeds from TELEMETRY are two radio exchanges
-      # old (the ACK payload is loaded when the previous command arrives), so using them as a
-      # same-time measurement raises false alarms during every acceleration.
-      measure_wheel_speeds: false
+      # Every sensor, each fused at the time it was sampled (docs/estimator.md): the lab's pose
+      # (POSE), the encoders' wheel speeds and the gyro's yaw rate (its bias is a state).  The
+      # paper's pose-only bank: measure_wheel_speeds: false, measure_gyro: false.
+      measure_pose: true
+      measure_wheel_speeds: true
+      measure_gyro: true
+      wheel_speed_average: true   # encoder counts over the robot's sample interval: a mean speed
+      r_wheel: 0.04             # (0.2 rad/s)^2: 1440-count encoders over 10 ms quantise to 0.44 rad/s
+      r_gyro: 1.0e-6            # (1 mrad/s)^2: the gyro and the motor model agree this well on the emulator
+    fusion:
+      horizon_ticks: 2            # the banks run 20 ms behind now: TELEMETRY rides in the next ACK
+      pose_delay_s: 0.0           # POSE's capture latency that its arrival times cannot show
+    noise:
+      mode: fixed                 # or adaptive: R learnt from the innovations (docs/estimator.md)
   trajectory:
     kind: line
     speed: 0.15

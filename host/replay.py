@@ -55,7 +55,8 @@ def _decisions(ctl: TeamController, robot: int) -> dict[str, Any]:
 
 
 def _measurement(fields: list[Any]) -> Measurement:
-    """A Measurement from the log's list: x, y, phi, omega_r, omega_l, stamp[, battery, duty]."""
+    """A Measurement from the log's list: x, y, phi, omega_r, omega_l, stamp[, battery, duty, gyro_z,
+    pose_stamp, stamp_uncertainty, pose_dead_reckoned] (the order of Measurement's fields)."""
     values = list(fields)
     if len(values) > 7 and values[7] is not None:
         values[7] = tuple(values[7])

@@ -19,7 +19,13 @@ default (EstimatorConfig.backend); "filterpy" stays selectable.
 Row i of every array belongs to robot i and depends only on robot i's inputs: batching is a memory
 layout, not communication between robots.
 
-Shapes: B robots, 3 filters, state 4 (x, y, φ, θ), measurement M = 3 (pose) or 5 (pose + wheels).
+Shapes: B robots, 3 filters, state 5 (x, y, φ, θ, b), measurement M = 6 (x, y, φ, ω_R, ω_L, g_z)
+of which each robot measures any subset at each step: the missing components are NaN in y and are
+skipped (a masked row contributes exactly nothing).  R is diagonal, per robot: r (B, 6).
+
+After each update the bank keeps, per updated robot and filter, the sequential-scalar innovations
+``innov`` (k, 3, 6), their variances ``var`` = H P⁻ Hᵀ + R of each scalar step (k, 3, 6) and the
+H P⁻ Hᵀ parts ``hph`` (k, 3, 6), NaN where not measured (docs/estimator.md, "Consistency").
 """
 
 from __future__ import annotations
@@ -39,30 +45,29 @@ _PLUS_MINUS = np.array([1.0, -1.0])  # (2,) forms (a + b, a − b) as a + b·(1,
 
 
 def measurement_noise(cfg: EkfConfig) -> np.ndarray:
-    """R, shape (M, M)."""
-    diag = [cfg.r_xy, cfg.r_xy, cfg.r_phi]
-    if cfg.measure_wheel_speeds:
-        diag += [cfg.r_wheel, cfg.r_wheel]
-    return np.diag(diag)
+    """The configured diagonal of R in the M = 6 layout, shape (6,)."""
+    return np.array([cfg.r_xy, cfg.r_xy, cfg.r_phi, cfg.r_wheel, cfg.r_wheel, cfg.r_gyro])
 
 
 def process_noise(cfg: EkfConfig, dt: float) -> np.ndarray:
-    """Q per filter for a step of dt seconds, shape (3, 4, 4); θ noise is zero for the fault-free filter."""
+    """Q per filter for a step of dt seconds, shape (3, 5, 5); θ noise is zero for the fault-free filter."""
     scale = dt / cfg.nominal_dt
-    q = np.zeros((pm.N_FILTERS, 4, 4))
+    q = np.zeros((pm.N_FILTERS, pm.DIM_X, pm.DIM_X))
     for j in range(pm.N_FILTERS):
         q[j, 0, 0] = q[j, 1, 1] = q[j, 2, 2] = cfg.q_pose * scale
         q[j, 3, 3] = cfg.q_theta * scale if j != pm.FAULT_FREE else 0.0
+        q[j, 4, 4] = cfg.q_bias * scale
     return q
 
 
 def initial_covariance(cfg: EkfConfig) -> np.ndarray:
-    """P0 per filter, shape (3, 4, 4); θ variance zero for the fault-free filter."""
-    p = np.zeros((pm.N_FILTERS, 4, 4))
+    """P0 per filter, shape (3, 5, 5); θ variance zero for the fault-free filter."""
+    p = np.zeros((pm.N_FILTERS, pm.DIM_X, pm.DIM_X))
     for j in range(pm.N_FILTERS):
         p[j, 0, 0] = p[j, 1, 1] = cfg.r_xy * cfg.p0_pose_scale
         p[j, 2, 2] = cfg.r_phi * cfg.p0_pose_scale
         p[j, 3, 3] = cfg.p0_theta if j != pm.FAULT_FREE else 0.0
+        p[j, 4, 4] = cfg.p0_bias
     return p
 
 
@@ -79,37 +84,47 @@ class EkfBank(Protocol):
     """What the estimator needs from a bank backend (B robots × 3 filters)."""
 
     n_robots: int
+    innov: np.ndarray  # (k, 3, 6) of the latest update, NaN where not measured
+    var: np.ndarray  # (k, 3, 6)
+    hph: np.ndarray  # (k, 3, 6)
 
-    def initialise(self, robot: int, pose: np.ndarray) -> None:
-        """Start robot's three filters at pose (shape (3,)), θ = 1, P = P0."""
+    def initialise(self, robot: int, pose: np.ndarray, keep_bias: bool = False) -> None:
+        """Start robot's three filters at pose (shape (3,)), θ = 1, P = P0; the gyro bias restarts at 0
+        unless keep_bias (then its estimate and variance are kept)."""
 
     def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray, d_mean: np.ndarray | None = None
                 ) -> None:
         """Predict the robots in rows (int indices, shape (k,)) with mean wheel inputs u_mean (B, 2)
         and their drive-induced parts d_mean (B, 2) (None: d = u, the paper's model)."""
 
-    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray, d_end: np.ndarray | None = None
+    def update(self, y: np.ndarray, u_wheel: np.ndarray, u_gyro: np.ndarray, rows: np.ndarray,
+               r: np.ndarray, d_wheel: np.ndarray | None = None, d_gyro: np.ndarray | None = None
                ) -> np.ndarray:
-        """Update rows with y (B, M) (u_end, d_end (B, 2) for the wheel rows); returns log-likelihoods
-        (k, 3)."""
+        """Update rows with y (B, 6) (NaN: not measured), the inputs at the wheel-speed and gyro samples
+        u_wheel, u_gyro (B, 2) and their drive parts d_wheel, d_gyro (B, 2), diagonal R r (B, 6);
+        returns log-likelihoods (k, 3)."""
 
     def states(self) -> np.ndarray:
-        """Posterior states, shape (B, 3, 4)."""
+        """Posterior states, shape (B, 3, 5)."""
 
     def covariances(self) -> np.ndarray:
-        """Posterior covariances, shape (B, 3, 4, 4)."""
+        """Posterior covariances, shape (B, 3, 5, 5)."""
+
+
+def _uparts(u: np.ndarray, d: np.ndarray | None, i: int) -> np.ndarray:
+    """Row i's input as process_model._parts takes it: (2,) speeds or (2, 2) with the drive parts."""
+    return u[i] if d is None else np.stack([u[i], d[i]])
 
 
 class ActuatorEkf(ExtendedKalmanFilter):
     """One filter of the bank on filterpy: ``predict_x`` is MODEL.md §4's nonlinear model."""
 
     def __init__(self, j: int, r: float, L: float, cfg: EkfConfig) -> None:
-        super().__init__(dim_x=4, dim_z=5 if cfg.measure_wheel_speeds else 3)
+        super().__init__(dim_x=pm.DIM_X, dim_z=pm.DIM_Y)
         self.j = j
         self.r = r
         self.L = L
         self.dt = cfg.nominal_dt
-        self.R = measurement_noise(cfg)
         self.theta_bounds = (cfg.theta_min, cfg.theta_max)
 
     def predict_x(self, u: np.ndarray = 0) -> None:  # type: ignore[override]
@@ -122,14 +137,52 @@ class ActuatorEkf(ExtendedKalmanFilter):
         self.Q = Q
         self.predict(u=u)
 
-    def step_update(self, y: np.ndarray, u_end: np.ndarray | None) -> float:
-        """filterpy's update() with the heading-wrapping residual; returns log N(innovation; 0, S)."""
-        self.update(y.reshape(-1, 1), HJacobian=pm.measurement_jacobian, Hx=pm.measurement,
-                    args=(self.j, u_end), hx_args=(self.j, u_end), residual=pm.heading_residual)
+    def step_update(self, y: np.ndarray, comps: tuple[int, ...], u_wheel: np.ndarray | None,
+                    u_gyro: np.ndarray | None, r_diag: np.ndarray) -> tuple[float, np.ndarray, np.ndarray,
+                                                                          np.ndarray]:
+        """filterpy's update() on the measured components comps (heading residual wrapped); returns
+        log N(innovation; 0, S) and the sequential-scalar innovations, variances and H P⁻ Hᵀ of the
+        comps (each (m,)), computed from the prior for the consistency record."""
+        H, h = pm.measurement_rows(self.x, self.j, u_wheel, u_gyro, comps, self.r, self.L)
+        offset = h - H @ self.x.reshape(pm.DIM_X)  # h(z) = H z + offset exactly (linear rows)
+        R = np.diag(r_diag[list(comps)])
+        seq = _sequential(self.x.reshape(pm.DIM_X), self.P, H, offset, y, np.diag(R), comps)
+
+        def hx(z: np.ndarray) -> np.ndarray:
+            return (H @ z.reshape(pm.DIM_X) + offset).reshape(-1, 1)
+
+        def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+            if 2 in comps:
+                k = comps.index(2)
+                d[k] = pm.wrap_angles(d[k])
+            return d
+
+        self.update(y.reshape(-1, 1), HJacobian=lambda _z: H, Hx=hx, R=R, residual=residual)
         self.x[2, 0] = pm.wrap_angle(float(self.x[2, 0]))
         if self.j != pm.FAULT_FREE:
             self.x[3, 0] = min(max(float(self.x[3, 0]), self.theta_bounds[0]), self.theta_bounds[1])
-        return float(gaussian_loglik(self.y.reshape(-1), self.S))
+        return float(gaussian_loglik(self.y.reshape(-1), self.S)), *seq
+
+
+def _sequential(x: np.ndarray, P: np.ndarray, H: np.ndarray, offset: np.ndarray, y: np.ndarray,
+                r: np.ndarray, comps: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scalar-sequential innovations, variances and H P Hᵀ of one filter's update (each (m,)):
+    the same quantities the batched backend computes, from x (5,), P (5, 5), H (m, 5), offset (m,)."""
+    x = x.copy()
+    P = P.copy()
+    innov, var, hph = np.empty(len(comps)), np.empty(len(comps)), np.empty(len(comps))
+    for m, c in enumerate(comps):
+        h = H[m]
+        ph = P @ h
+        hph[m] = h @ ph
+        var[m] = hph[m] + r[m]
+        nu = y[m] - (h @ x + offset[m])
+        innov[m] = pm.wrap_angle(nu) if c == 2 else nu
+        k = ph / var[m]
+        x = x + k * innov[m]
+        P = P - np.outer(k, ph)
+    return innov, var, hph
 
 
 class FilterpyBank:
@@ -141,6 +194,7 @@ class FilterpyBank:
         self._p0 = initial_covariance(cfg)
         self._q_cache: tuple[float, np.ndarray] = (cfg.nominal_dt, process_noise(cfg, cfg.nominal_dt))
         self.filters = [[ActuatorEkf(j, r, L, cfg) for j in range(pm.N_FILTERS)] for _ in range(n_robots)]
+        self.innov = self.var = self.hph = np.empty((0, pm.N_FILTERS, pm.DIM_Y))
         for i in range(n_robots):
             self.initialise(i, np.zeros(3))
 
@@ -149,51 +203,60 @@ class FilterpyBank:
             self._q_cache = (dt, process_noise(self.cfg, dt))
         return self._q_cache[1]
 
-    def initialise(self, robot: int, pose: np.ndarray) -> None:
+    def initialise(self, robot: int, pose: np.ndarray, keep_bias: bool = False) -> None:
         for j, f in enumerate(self.filters[robot]):
-            f.x = np.array([[pose[0]], [pose[1]], [pm.wrap_angle(float(pose[2]))], [1.0]])
+            bias, pb = (float(f.x[4, 0]), float(f.P[4, 4])) if keep_bias else (0.0, self._p0[j, 4, 4])
+            f.x = np.array([[pose[0]], [pose[1]], [pm.wrap_angle(float(pose[2]))], [1.0], [bias]])
             f.P = self._p0[j].copy()
+            f.P[4, 4] = pb
 
     def predict(self, u_mean: np.ndarray, dt: float, rows: np.ndarray, d_mean: np.ndarray | None = None
                 ) -> None:
         q = self._q(dt)
         for i in rows:
-            u = u_mean[i] if d_mean is None else np.stack([u_mean[i], d_mean[i]])  # (2,) or (2, 2)
+            u = _uparts(u_mean, d_mean, i)
             for j, f in enumerate(self.filters[i]):
                 f.step_predict(u, dt, q[j])
 
-    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray, d_end: np.ndarray | None = None
+    def update(self, y: np.ndarray, u_wheel: np.ndarray, u_gyro: np.ndarray, rows: np.ndarray,
+               r: np.ndarray, d_wheel: np.ndarray | None = None, d_gyro: np.ndarray | None = None
                ) -> np.ndarray:
-        out = np.empty((len(rows), pm.N_FILTERS))
-        wheels = self.cfg.measure_wheel_speeds
+        out = np.zeros((len(rows), pm.N_FILTERS))
+        shape = (len(rows), pm.N_FILTERS, pm.DIM_Y)
+        self.innov, self.var, self.hph = (np.full(shape, np.nan) for _ in range(3))
         for k, i in enumerate(rows):
-            u = None if not wheels else u_end[i] if d_end is None else np.stack([u_end[i], d_end[i]])
+            comps = tuple(int(c) for c in np.isfinite(y[i]).nonzero()[0])
+            if not comps:
+                continue
+            uw, ug = _uparts(u_wheel, d_wheel, i), _uparts(u_gyro, d_gyro, i)
             for j, f in enumerate(self.filters[i]):
-                out[k, j] = f.step_update(y[i], u)
+                ll, nu, var, hph = f.step_update(y[i, list(comps)], comps, uw, ug, r[i])
+                out[k, j] = ll
+                self.innov[k, j, list(comps)] = nu
+                self.var[k, j, list(comps)] = var
+                self.hph[k, j, list(comps)] = hph
         return out
 
     def states(self) -> np.ndarray:
-        return np.array([[f.x.reshape(4) for f in row] for row in self.filters])
+        return np.array([[f.x.reshape(pm.DIM_X) for f in row] for row in self.filters])
 
     def covariances(self) -> np.ndarray:
         return np.array([[f.P for f in row] for row in self.filters])
 
 
 class BatchedBank:
-    """The bank for all robots as arrays: X shape (B, 3, 4), P shape (B, 3, 4, 4)."""
+    """The bank for all robots as arrays: X shape (B, 3, 5), P shape (B, 3, 5, 5)."""
 
     def __init__(self, n_robots: int, cfg: EkfConfig, r: float, L: float) -> None:
         self.n_robots = n_robots
         self.cfg = cfg
         self.r = r
         self.L = L
-        self.X = np.zeros((n_robots, pm.N_FILTERS, 4))
+        self.X = np.zeros((n_robots, pm.N_FILTERS, pm.DIM_X))
         self.X[:, :, 3] = 1.0
-        self.P = np.broadcast_to(initial_covariance(cfg), (n_robots, pm.N_FILTERS, 4, 4)).copy()
-        self.R = measurement_noise(cfg)
         self._p0 = initial_covariance(cfg)
+        self.P = np.broadcast_to(self._p0, (n_robots, *self._p0.shape)).copy()
         self._q_cache: tuple[float, np.ndarray] = (cfg.nominal_dt, process_noise(cfg, cfg.nominal_dt))
-        self._r_diag = tuple(float(v) for v in np.diag(self.R))  # R's diagonal as Python floats, (M,)
         # masks selecting which filter scales which wheel: shape (3,)
         self._on_r = np.array([0.0, 1.0, 0.0])
         self._on_l = np.array([0.0, 0.0, 1.0])
@@ -201,17 +264,24 @@ class BatchedBank:
         self._vw_gain = np.array([0.5 * r, r / (2.0 * L)])  # (2,) (v, ω) per (u_R + u_L, u_R − u_L)
         self._sign = self._on_r - self._on_l  # (3,) +1 right filter, −1 left filter, 0 fault-free
         self._turn_cache: tuple[float, np.ndarray] = (math.nan, self._sign)  # (dt, sign·dt·r/(2L))
-        self._f_cache: dict[int, np.ndarray] = {}  # k -> F buffer (k, 3, 4, 4); see _jacobian_buffer
+        self._f_cache: dict[int, np.ndarray] = {}  # k -> F buffer (k, 3, 5, 5); see _jacobian_buffer
+        self.innov = self.var = self.hph = np.empty((0, pm.N_FILTERS, pm.DIM_Y))
 
     def _q(self, dt: float) -> np.ndarray:
         if dt != self._q_cache[0]:
             self._q_cache = (dt, process_noise(self.cfg, dt))
         return self._q_cache[1]
 
-    def initialise(self, robot: int, pose: np.ndarray) -> None:
+    def initialise(self, robot: int, pose: np.ndarray, keep_bias: bool = False) -> None:
+        bias, pb = self.X[robot, :, 4].copy(), self.P[robot, :, 4, 4].copy()
         self.X[robot, :, :3] = (pose[0], pose[1], pm.wrap_angle(float(pose[2])))
         self.X[robot, :, 3] = 1.0
         self.P[robot] = self._p0
+        if keep_bias:
+            self.X[robot, :, 4] = bias
+            self.P[robot, :, 4, 4] = pb
+        else:
+            self.X[robot, :, 4] = 0.0
 
     def _turn(self, dt: float) -> np.ndarray:
         """sign·dt·r/(2L) per filter, shape (3,): ∂φ⁺/∂θ per unit drive; cached per dt."""
@@ -220,13 +290,14 @@ class BatchedBank:
         return self._turn_cache[1]
 
     def _jacobian_buffer(self, k: int) -> np.ndarray:
-        """F for k robots, shape (k, 3, 4, 4), reused every tick: the unit diagonal and the zeros are
+        """F for k robots, shape (k, 3, 5, 5), reused every tick: the unit diagonal and the zeros are
         set once; predict() overwrites the five state-dependent entries (0,2), (1,2), (0,3), (1,3),
         (2,3) of every filter on every call."""
         F = self._f_cache.get(k)
         if F is None:
-            F = np.zeros((k, pm.N_FILTERS, 4, 4))
-            F[..., 0, 0] = F[..., 1, 1] = F[..., 2, 2] = F[..., 3, 3] = 1.0
+            F = np.zeros((k, pm.N_FILTERS, pm.DIM_X, pm.DIM_X))
+            for a in range(pm.DIM_X):
+                F[..., a, a] = 1.0
             self._f_cache[k] = F
         return F
 
@@ -239,8 +310,8 @@ class BatchedBank:
         if len(rows) == 0:
             return
         full = len(rows) == self.n_robots  # all rows: work on the arrays themselves, no gather
-        X = self.X if full else self.X[rows]  # (k, 3, 4)
-        P = self.P if full else self.P[rows]  # (k, 3, 4, 4)
+        X = self.X if full else self.X[rows]  # (k, 3, 5)
+        P = self.P if full else self.P[rows]  # (k, 3, 5, 5)
         u = u_mean if full else u_mean[rows]  # (k, 2)
         d = u if d_mean is None else d_mean if full else d_mean[rows]  # (k, 2)
         phi = X[:, :, 2]
@@ -272,51 +343,81 @@ class BatchedBank:
             self.X[rows] = Xn
             self.P[rows] = Pn
 
-    def update(self, y: np.ndarray, u_end: np.ndarray, rows: np.ndarray, d_end: np.ndarray | None = None
+    def update(self, y: np.ndarray, u_wheel: np.ndarray, u_gyro: np.ndarray, rows: np.ndarray,
+               r: np.ndarray, d_wheel: np.ndarray | None = None, d_gyro: np.ndarray | None = None
                ) -> np.ndarray:
         """Measurement update of rows; returns log N(innovation; 0, S) per filter, shape (k, 3).
 
-        Processes the M measurement components one scalar at a time.  R is diagonal and h is linear
-        in z (pose rows pick x, y, φ; a wheel row is c·θ + offset with c = d_m, the drive part of
-        u_m, for the filter that owns wheel m and 0 otherwise), so this is exactly the joint update,
-        and the sum of the scalar log-likelihoods is exactly the joint one (chain rule), without any
-        batched LAPACK call.
+        Processes the M = 6 components one scalar at a time.  R is diagonal and every row of h is
+        linear in z (pose rows pick x, y, φ; a wheel row is c·θ + offset with c = d_m, the drive part
+        of u_m, for the filter that owns wheel m and 0 otherwise; the gyro row is ±(r/2L) c·θ + b +
+        offset), so this is exactly the joint update, and the sum of the scalar log-likelihoods is
+        exactly the joint one (chain rule), without any batched LAPACK call.  A component a robot did
+        not measure (NaN) gets K = 0 and adds nothing; a component no robot measured is skipped.
         """
+        n_f = pm.N_FILTERS
         if len(rows) == 0:
-            return np.empty((0, pm.N_FILTERS))
+            self.innov = self.var = self.hph = np.empty((0, n_f, pm.DIM_Y))
+            return np.empty((0, n_f))
         full = len(rows) == self.n_robots  # all rows: no gather
-        X = (self.X if full else self.X[rows]).copy()  # (k, 3, 4)
-        P = (self.P if full else self.P[rows]).copy()  # (k, 3, 4, 4)
-        yy = y if full else y[rows]  # (k, M)
-        r_diag = self._r_diag
-        # each scalar row's innovation and its variance S, kept for the log-likelihoods below
-        innovs = np.empty((len(r_diag), *X.shape[:2]))  # (M, k, 3)
-        variances = np.empty(innovs.shape)  # (M, k, 3)
-        for i in range(3):  # pose components: h = e_i
-            S = np.add(P[..., i, i], r_diag[i], out=variances[i])  # (k, 3)
-            innov = np.subtract(yy[:, i : i + 1], X[..., i], out=innovs[i])  # (k, 3)
-            if i == 2:
-                innovs[2] = innov = pm.wrap_angles(innov)
-            K = P[..., :, i] / S[..., None]  # (k, 3, 4)
+        X = (self.X if full else self.X[rows]).copy()  # (k, 3, 5)
+        P = (self.P if full else self.P[rows]).copy()  # (k, 3, 5, 5)
+        yy = y if full else y[rows]  # (k, 6)
+        rr = r if full else r[rows]  # (k, 6)
+        ok = np.isfinite(yy)  # (k, 6)
+        k_rows = len(rows)
+        innovs = np.full((pm.DIM_Y, k_rows, n_f), np.nan)  # (6, k, 3)
+        variances = np.full(innovs.shape, np.nan)
+        hphs = np.full(innovs.shape, np.nan)
+        loglik = np.zeros((k_rows, n_f))
+        any_ok = ok.any(axis=0).tolist()
+        all_ok = ok.all(axis=0).tolist()
+        for i in range(pm.DIM_Y):
+            if not any_ok[i]:
+                continue
+            mask = None if all_ok[i] else ok[:, i : i + 1]  # (k, 1)
+            yi = yy[:, i : i + 1] if mask is None else np.where(mask, yy[:, i : i + 1], 0.0)
+            ri = rr[:, i : i + 1]
+            if i < 3:  # pose components: h = e_i
+                hph = P[..., i, i]  # (k, 3)
+                ph = P[..., :, i]  # (k, 3, 5)
+                innov = yi - X[..., i]
+                if i == 2:
+                    innov = pm.wrap_angles(innov)
+            else:
+                if i < 5:
+                    w = i - 3
+                    ue = u_wheel if full else u_wheel[rows]
+                    de = ue if d_wheel is None else d_wheel if full else d_wheel[rows]
+                    c = de[:, w : w + 1] * (self._on_r if w == 0 else self._on_l)  # (k, 3) ∂h/∂θ
+                    pred = ue[:, w : w + 1] - c + c * X[..., 3]
+                    ph = P[..., :, 3] * c[..., None]
+                    hph = c * c * P[..., 3, 3]
+                else:  # gyro: h = (r/2L)(u_e,R − u_e,L) + b
+                    ue = u_gyro if full else u_gyro[rows]
+                    de = ue if d_gyro is None else d_gyro if full else d_gyro[rows]
+                    gain = self.r / (2.0 * self.L)
+                    c = gain * (de[:, :1] * self._on_r - de[:, 1:] * self._on_l)  # (k, 3) ∂h/∂θ
+                    pred = gain * (ue[:, :1] - ue[:, 1:]) - c + c * X[..., 3] + X[..., 4]
+                    ph = P[..., :, 3] * c[..., None] + P[..., :, 4]  # (k, 3, 5)
+                    hph = c * ph[..., 3] + ph[..., 4]
+                innov = yi - pred
+            S = hph + ri  # (k, 3)
+            if mask is not None:
+                innov = np.where(mask, innov, 0.0)
+            K = ph / S[..., None]  # (k, 3, 5)
+            if mask is not None:
+                K = K * mask[..., None]
             X += K * innov[..., None]
-            P -= K[..., :, None] * P[..., i : i + 1, :]
-        if self.cfg.measure_wheel_speeds:
-            ue = u_end if full else u_end[rows]  # (k, 2)
-            de = ue if d_end is None else d_end if full else d_end[rows]  # (k, 2)
-            for w, owner in ((0, self._on_r), (1, self._on_l)):
-                c = de[:, w : w + 1] * owner  # (k, 3): coefficient of θ in this row
-                offset = ue[:, w : w + 1] - c  # (k, 3): the state-free part
-                S = np.add(c * c * P[..., 3, 3], r_diag[3 + w], out=variances[3 + w])
-                innov = np.subtract(yy[:, 3 + w : 4 + w], c * X[..., 3] + offset, out=innovs[3 + w])
-                K = P[..., :, 3] * (c / S)[..., None]  # (k, 3, 4)
-                X += K * innov[..., None]
-                P -= K[..., :, None] * (c[..., None] * P[..., 3, :])[..., None, :]
-        # log N(innovation; 0, S) of every row at once (element by element: the same floats as row
-        # by row), then summed in row order
-        terms = 0.5 * (innovs * innovs / variances + np.log(variances) + _LOG_2PI)  # (M, k, 3)
-        loglik = np.zeros(X.shape[:2])  # (k, 3)
-        for term in terms:
-            loglik -= term
+            P -= K[..., :, None] * ph[..., None, :]
+            term = 0.5 * (innov * innov / S + np.log(S) + _LOG_2PI)  # (k, 3)
+            loglik -= term if mask is None else np.where(mask, term, 0.0)
+            if mask is None:
+                innovs[i], variances[i], hphs[i] = innov, S, hph
+            else:
+                innovs[i] = np.where(mask, innov, np.nan)
+                variances[i] = np.where(mask, S, np.nan)
+                hphs[i] = np.where(mask, hph, np.nan)
         X[..., 2] = pm.wrap_angles(X[..., 2])
         X[:, 1:, 3] = X[:, 1:, 3].clip(self.cfg.theta_min, self.cfg.theta_max)
         P = 0.5 * (P + P.swapaxes(-1, -2))  # keep it exactly symmetric
@@ -325,6 +426,9 @@ class BatchedBank:
         else:
             self.X[rows] = X
             self.P[rows] = P
+        self.innov = innovs.transpose(1, 2, 0)
+        self.var = variances.transpose(1, 2, 0)
+        self.hph = hphs.transpose(1, 2, 0)
         return loglik
 
     def states(self) -> np.ndarray:

@@ -110,7 +110,8 @@ class FusionConfig(ConfigBase):
     pose_delay_s: float = 0.0  # s, the localisation system's own latency (capture to POSE stamp), as
     # PX4's EKF2_EV_DELAY; subtracted from the mapped POSE stamp
     clock_window: int = 100  # samples kept per robot to bound the robot-clock offset (drift-tolerant)
-    max_clock_uncertainty_s: float = 0.02  # s; a sample whose stamp bound is wider is not fused
+    max_clock_uncertainty_s: float = 0.05  # s; a sample whose stamp bound is wider is not fused (the
+    # bound is one round trip, command out and ACK payload back: 20 ms at 100 Hz)
 
     def __post_init__(self) -> None:
         require(self.horizon_ticks >= 0, "fusion.horizon_ticks", "must be >= 0")
@@ -129,7 +130,7 @@ class NoiseConfig(ConfigBase):
     variance kept in [r_min_scale, r_max_scale] × its configured value; only samples whose
     normalised innovation lies inside the ``gate`` χ² probability adapt R."""
 
-    mode: str = "adaptive"  # "adaptive" or "fixed"
+    mode: str = "fixed"  # "adaptive" or "fixed"
     startup_samples: int = 100  # samples per robot of the start-up window (1 s at 100 Hz)
     forgetting: float = 0.995  # EWMA factor of the online covariance matching (time constant 200 samples)
     r_min_scale: float = 0.25  # R never drops below this × the configured value
@@ -137,7 +138,8 @@ class NoiseConfig(ConfigBase):
     gate: float = 0.999  # χ² probability: a sample adapts R only if its NIS is inside this quantile
 
     def __post_init__(self) -> None:
-        require(self.mode in ("adaptive", "fixed"), "noise.mode", f"must be 'adaptive' or 'fixed', got {self.mode!r}")
+        require(self.mode in ("adaptive", "fixed"), "noise.mode",
+                f"must be 'adaptive' or 'fixed', got {self.mode!r}")
         require(self.startup_samples >= 1, "noise.startup_samples", "must be >= 1")
         require(0.0 < self.forgetting < 1.0, "noise.forgetting", "must lie in (0, 1)")
         require(0.0 < self.r_min_scale <= 1.0 <= self.r_max_scale, "noise.r_min_scale/r_max_scale",

@@ -27,10 +27,18 @@ The duty is the one the robot reports it applied when its telemetry says so
 (Measurement.applied_duty), so a lost or expired command is not mistaken for a loss of
 effectiveness.
 
-Measurement variants (EkfConfig.measure_wheel_speeds): by default y = (x, y, φ, ω_R, ω_L), the
-encoders measuring η_out directly (MODEL.md §10, "beyond the paper"); in the closed-loop tests this
-detects a 40 % fault in 40 ms instead of 120 ms and never isolates the wrong side first.  False
-selects the paper's pose-only y = (x, y, φ); both run on the same code and the same tests.
+Measurements: y = (x, y, φ, ω_R, ω_L, g_z) (M = 6, process_model), any subset per robot and step,
+NaN marking what was not measured; EkfConfig.measure_pose / measure_wheel_speeds / measure_gyro
+switch whole sensors off (the paper's pose-only bank: wheels and gyro off).  The gyro row carries
+the bias state b.  R is diagonal per robot, (B, 6): the configured values (noise.mode "fixed") or
+the noise adapter's (host.estimation.noise, "adaptive"), which is fed after every update with the
+innovations of the most probable filter (host/estimation/noise_contract.md).
+
+Consistency (read after each step; docs/estimator.md): ``innovation`` (B, 3, 6) the scalar-sequential
+innovations of each filter, ``innovation_var`` (B, 3, 6) their variances, ``nis`` (B, 3) the
+normalised innovation squared Σ ν²/S over the measured components (χ² with ``dof`` degrees of
+freedom on a consistent filter), ``dof`` (B,) how many components were fused, ``r`` (B, 6) the R
+diagonal used; NaN (dof 0) for robots without an update this step.
 """
 
 from __future__ import annotations
@@ -41,7 +49,7 @@ import numpy as np
 
 from host.errors import EstimatorError
 from host.estimation import process_model as pm
-from host.estimation.bank import EkfBank, make_bank
+from host.estimation.bank import EkfBank, make_bank, measurement_noise
 from host.estimation.config import EstimatorConfig
 from host.estimation.hypothesis import mix, update_probabilities
 from host.estimation.severity import Severity, classify
@@ -80,7 +88,24 @@ class FaultEstimator:
         self.n = n_robots
         self.cfg = cfg
         self.bank: EkfBank = make_bank(cfg.backend, n_robots, cfg.ekf, r, L)
-        self.dim_y = 5 if cfg.ekf.measure_wheel_speeds else 3
+        self.dim_y = pm.DIM_Y
+        e = cfg.ekf
+        off = [not e.measure_pose] * 3 + [not e.measure_wheel_speeds] * 2 + [not e.measure_gyro]
+        self._off = np.array(off)  # (6,) components switched off by the configuration
+        self.r_initial = measurement_noise(cfg.ekf)  # (6,)
+        self.noise = None
+        if cfg.noise.mode == "adaptive":
+            from host.estimation.noise import NoiseAdapter
+
+            self.noise = NoiseAdapter(n_robots, self.r_initial, cfg.noise)
+        self.initial_pose = np.zeros((n_robots, 3))  # (B, 3) where a robot starts when its first sample
+        # has no pose (no localisation): the caller sets the mission's start poses
+        shape = (n_robots, pm.N_FILTERS, pm.DIM_Y)
+        self.innovation = np.full(shape, np.nan)  # (B, 3, 6)
+        self.innovation_var = np.full(shape, np.nan)  # (B, 3, 6)
+        self.nis = np.full((n_robots, pm.N_FILTERS), np.nan)  # (B, 3)
+        self.dof = np.zeros(n_robots, dtype=int)  # (B,)
+        self.r_used = np.broadcast_to(self.r_initial, (n_robots, pm.DIM_Y)).copy()  # (B, 6)
         self.sigma = np.full((n_robots, pm.N_FILTERS), 1.0 / pm.N_FILTERS)  # (B, 3)
         self.sigma[:, 0] = 1.0 - 2.0 * cfg.hypothesis.probability_floor
         self.sigma[:, 1:] = cfg.hypothesis.probability_floor
@@ -96,33 +121,57 @@ class FaultEstimator:
         self.pose = np.zeros((n_robots, 3))
         self.pose_cov = np.zeros((n_robots, 3, 3))
         self._all_rows = np.arange(n_robots)
+        self._restarted = np.zeros(n_robots, dtype=bool)  # restart(): keep the gyro bias at re-init
         self._snapshot()
 
     def reset_robot(self, robot: int) -> None:
         """Forget robot's estimate; it restarts from its next measurement (used on readmission)."""
         h = self.cfg.hypothesis
         self.initialised[robot] = False
+        self._restarted[robot] = False
         self.sigma[robot] = (1.0 - 2.0 * h.probability_floor, h.probability_floor, h.probability_floor)
         for arr in (self.detect_run, self.iso_candidate, self.iso_run, self.isolated, self.clear_run,
                     self.severe_run):
             arr[robot] = 0
 
+    @property
+    def r(self) -> np.ndarray:
+        """The diagonal R per robot the next update uses, (B, 6)."""
+        return self.r_used if self.noise is None else self.noise.r
+
+    def restart(self, robot: int) -> None:
+        """Restart robot's filters at its next measurement; probabilities, decisions and the gyro bias
+        estimate are kept (the input gate's restart after a long gap with unknown input)."""
+        self.initialised[robot] = False
+        self._restarted[robot] = True
+
     def step(self, y: np.ndarray, measured: np.ndarray, u_mean: np.ndarray, u_end: np.ndarray,
-             dt: float, d_mean: np.ndarray | None = None, d_end: np.ndarray | None = None) -> None:
+             dt: float, d_mean: np.ndarray | None = None, d_end: np.ndarray | None = None,
+             u_gyro: np.ndarray | None = None, d_gyro: np.ndarray | None = None) -> None:
         """Advance every robot by dt.
 
-        y (B, M) measurements (rows where measured is False are ignored), measured (B,) bool,
-        u_mean (B, 2) healthy-motor wheel speeds averaged over the interval, u_end (B, 2) the same
-        at its end (used only with wheel-speed measurements), dt > 0 seconds; d_mean, d_end (B, 2) the
-        drive-induced parts of u_mean, u_end (None: the paper's model, θ scales all of η_in).
+        y (B, M) measurements in the M = 6 layout (x, y, φ, ω_R, ω_L, g_z), NaN where a component was
+        not measured (a narrower y, (B, 3) or (B, 5), is the leading components; the rest count as not
+        measured); rows where measured (B,) is False are ignored.  u_mean (B, 2) healthy-motor wheel
+        speeds averaged over the interval, u_end (B, 2) the input the wheel-speed rows compare with
+        (at the sample, or averaged over it), u_gyro (B, 2) the one the gyro row compares with (None:
+        u_end), dt > 0 seconds; d_mean, d_end, d_gyro (B, 2) their drive-induced parts (None: the
+        paper's model, θ scales all of η_in).
         """
-        if y.shape != (self.n, self.dim_y) or measured.shape != (self.n,) or u_mean.shape != (self.n, 2):
+        if (y.ndim != 2 or y.shape[0] != self.n or y.shape[1] > self.dim_y or measured.shape != (self.n,)
+                or u_mean.shape != (self.n, 2)):
             raise EstimatorError(
                 f"shapes: y {y.shape} (want {(self.n, self.dim_y)}), measured {measured.shape}, "
                 f"u_mean {u_mean.shape}")
         if not dt > 0:
             raise EstimatorError(f"dt must be > 0, got {dt!r}")
-        measured = measured & np.isfinite(y).all(axis=1)
+        if y.shape[1] < self.dim_y:
+            y = np.concatenate([y, np.full((self.n, self.dim_y - y.shape[1]), np.nan)], axis=1)
+        if self._off.any():
+            y = y.copy()
+            y[:, self._off] = np.nan
+        finite = np.isfinite(y)
+        measured = measured & finite.any(axis=1)
         self.measured = measured
         self.gap_count += ~measured
         was_initialised = self.initialised.copy()
@@ -131,12 +180,31 @@ class FaultEstimator:
         first = (measured & ~was_initialised).nonzero()[0]
         if len(first):
             for i in first:
-                self.bank.initialise(int(i), y[i, :3])
+                pose = y[i, :3] if finite[i, :3].all() else self.initial_pose[i]
+                self.bank.initialise(int(i), pose, keep_bias=self._restarted[i])
             self.initialised[first] = True
+            self._restarted[first] = False
         rows = (measured & was_initialised).nonzero()[0]  # measured, and not initialised just now
         zeta = None
+        self.innovation.fill(np.nan)
+        self.innovation_var.fill(np.nan)
+        self.nis.fill(np.nan)
+        self.dof.fill(0)
         if len(rows):
-            loglik = self.bank.update(y, u_end, rows, d_end)
+            r_now = self.r
+            self.r_used = r_now.copy()
+            ref = self.sigma[rows].argmax(axis=1)  # (k,) the reference filter: most probable before
+            loglik = self.bank.update(y, u_end, u_end if u_gyro is None else u_gyro, rows, r_now, d_end,
+                                      d_end if u_gyro is None else d_gyro)
+            bank = self.bank
+            self.innovation[rows] = bank.innov
+            self.innovation_var[rows] = bank.var
+            ok = finite[rows]  # (k, 6)
+            self.dof[rows] = ok.sum(axis=1)
+            self.nis[rows] = np.where(ok[:, None, :], bank.innov * bank.innov / bank.var, 0.0).sum(axis=2)
+            if self.noise is not None:
+                k = np.arange(len(rows))
+                self.noise.observe(rows, bank.innov[k, ref], bank.hph[k, ref], ok)
             floor = self.cfg.hypothesis.probability_floor
             if len(rows) == self.n:  # every robot (the usual tick): no gather, the same values
                 self.sigma = update_probabilities(self.sigma, loglik, floor)

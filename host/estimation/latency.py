@@ -1,12 +1,12 @@
-"""Telemetry latency: run the EKF banks at the measurement's time, control at the present.
+"""The fusion horizon's inputs: run the EKF banks ``lag`` ticks behind now, control at the present.
 
-Telemetry rides in the radio ACK payload, so a sample is ``lag`` ticks old when it reaches the
-host (ARCHITECTURE.md, timing budget; lag = 1 on the real link, 0 for in-process emulation).
-:class:`DelayedInputs` keeps the healthy-motor twin's inputs for the last lag + 1 intervals: the
-oldest (ending at the sample time) feeds the EKF prediction, so the model and the measurement refer
-to the same instant; the newer ones carry the estimate forward to the present for the controller
-(:func:`predict_pose`).  Where a robot reports the duty it really applied over the sampled
-interval, that interval is corrected and the twin re-integrated from there (lag + 1 short steps).
+:class:`DelayedInputs` keeps the healthy-motor twin's inputs for the last lag + 1 intervals (the
+fusion horizon, host.estimation.fusion): the oldest feeds the EKF prediction, so the model and the
+samples fused there refer to the same instant; the newer ones carry the estimate forward to the
+present for the controller (:func:`predict_pose`, the output predictor).  Each interval is named
+by the tick that integrated it and knows its end time (controller time), which is how a sample's
+time finds its interval.  Where a robot reports the duty it really applied over an interval in the
+window, that interval is corrected and the twin re-integrated from the oldest one.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ class Interval:
     drive0: np.ndarray  # (B, 2) drive-induced part of omega0 (θ scales only this part)
     drive_mean: np.ndarray  # (B, 2) drive-induced part of mean
     drive_end: np.ndarray  # (B, 2) drive-induced part of end
+    tick: int = 0  # the controller tick that integrated this interval
+    t_end: float = 0.0  # s, controller time at its end
 
 
 class DelayedInputs:
@@ -41,13 +43,14 @@ class DelayedInputs:
         self._now = np.zeros((n_robots, 2))  # (B, 2) twin speeds at the present
         self._now_drive = np.zeros((n_robots, 2))  # (B, 2) their drive-induced part
 
-    def push(self, duty: np.ndarray, dt: float, supply: np.ndarray | None = None) -> None:
-        """A new interval, ending now, with the duties commanded at its start (B, 2) and the battery
-        voltages (B,) (None: nominal)."""
+    def push(self, duty: np.ndarray, dt: float, supply: np.ndarray | None = None, tick: int = 0,
+             t_end: float = 0.0) -> None:
+        """A new interval, ending now (controller time t_end, integrated by tick), with the duties
+        commanded at its start (B, 2) and the battery voltages (B,) (None: nominal)."""
         sup = None if supply is None else supply.copy()
         mean, end, d_mean, d_end = self.twin.step_parts(self._now, self._now_drive, duty, dt, sup)
         self.window.append(Interval(self._now, duty.copy(), dt, sup, mean, end, self._now_drive, d_mean,
-                                    d_end))
+                                    d_end, tick, t_end))
         self._now, self._now_drive = end, d_end
 
     def sampled(self) -> Interval | None:
@@ -58,9 +61,10 @@ class DelayedInputs:
         """The intervals after the sampled one, oldest first (lag of them once the window is full)."""
         return list(self.window)[1:] if len(self.window) == self.lag + 1 else list(self.window)
 
-    def override(self, robot: int, duty: tuple[float, float]) -> bool:
-        """The robot says it applied duty over the sampled interval; True if that changed anything."""
-        iv = self.sampled()
+    def override(self, robot: int, duty: tuple[float, float], tick: int | None = None) -> bool:
+        """The robot says it applied duty over the interval of tick (None: the sampled one); True if
+        that changed anything (then call :meth:`reintegrate`)."""
+        iv = self.sampled() if tick is None else next((w for w in self.window if w.tick == tick), None)
         if iv is None or (iv.duty[robot, 0] == duty[0] and iv.duty[robot, 1] == duty[1]):
             return False
         iv.duty[robot] = duty

@@ -1,11 +1,12 @@
 """The EKF bank's process and measurement model (MODEL.md §4), for one filter or a batch.
 
 Filter index j: 0 fault-free (θ fixed at 1), 1 right-actuator, 2 left-actuator.
-State z = (x, y, φ, θ_m), shape (4,); input η_in = (u_R, u_L) wheel speeds in rad/s, shape (2,).
+State z = (x, y, φ, θ_m, b), shape (5,): b is the gyro's yaw-rate bias (rad/s), a random walk;
+input η_in = (u_R, u_L) wheel speeds in rad/s, shape (2,).
 
     u_e = η_in with entry m multiplied by θ (no entry for the fault-free filter)
     v_e = (r/2)(u_e,R + u_e,L),  ω_e = (r/2L)(u_e,R − u_e,L)
-    x⁺ = x + Ts v_e cos φ,  y⁺ = y + Ts v_e sin φ,  φ⁺ = φ + Ts ω_e,  θ⁺ = θ
+    x⁺ = x + Ts v_e cos φ,  y⁺ = y + Ts v_e sin φ,  φ⁺ = φ + Ts ω_e,  θ⁺ = θ,  b⁺ = b
 
 Generalisation (MODEL.md §10, "apply θ to the motor's drive"): when the caller also gives the
 drive-induced part d_m of η_in,m (the healthy twin's response to the duty alone, without the gear
@@ -16,11 +17,13 @@ biases θ̂ low by about τ_c / (damping · ω), e.g. ζ̂ ≈ 0.41 for a true 0
     F = [[1, 0, −Ts v_e sin φ, Ts (r/2) cos φ · u_m],
          [0, 1,  Ts v_e cos φ, Ts (r/2) sin φ · u_m],
          [0, 0,  1,           ±Ts r/(2L) · u_m   ],  (+ right, − left; column 4 zero for fault-free)
-         [0, 0,  0,           1                  ]]
+         [0, 0,  0,           1                  ]]   (and b's row and column: identity)
 
-Measurement y = (x, y, φ) (pose-only, the paper's variant) or (x, y, φ, ω_R, ω_L) when the
-wheel speeds are measured too (MODEL.md §10); the wheel-speed rows are h = u_e at the end of the
-interval.  The heading residual is wrapped to (−π, π].
+Measurement y = (x, y, φ, ω_R, ω_L, g_z), M = 6 components of which any subset is measured
+(:data:`POSE`, :data:`WHEELS`, :data:`GYRO` index them): the pose rows pick x, y, φ; the
+wheel-speed rows are h = u_e (at the sample time, or averaged over the sample interval); the gyro
+row is h = ω_e + b.  All rows are linear in (θ, b) for a given input, so h(z) = H z + o exactly.
+The paper's variant measures the pose only.  The heading residual is wrapped to (−π, π].
 """
 
 from __future__ import annotations
@@ -31,7 +34,10 @@ import numpy as np
 
 FAULT_FREE, RIGHT, LEFT = 0, 1, 2
 N_FILTERS = 3
-DIM_X = 4
+DIM_X = 5
+DIM_Y = 6
+THETA, BIAS = 3, 4  # state indices
+POSE, WHEELS, GYRO = (0, 1, 2), (3, 4), (5,)  # measurement indices
 
 
 def wrap_angle(a: float) -> float:
@@ -67,23 +73,23 @@ def _parts(u: np.ndarray) -> tuple[float, float, float | None, float | None]:
 
 def predict_state(z: np.ndarray, j: int, u: np.ndarray, dt: float, r: float, L: float) -> np.ndarray:
     """f(z, η_in) for filter j; z shape (4,) or (4, 1), returns the same shape; u as in _parts."""
-    x, y, phi, theta = (float(v) for v in z.reshape(4))
+    x, y, phi, theta, bias = (float(v) for v in z.reshape(DIM_X))
     ur, ul = effective_input(j, theta, *_parts(u))
     v = 0.5 * r * (ur + ul)
     w = r / (2.0 * L) * (ur - ul)
     out = np.array([x + dt * v * math.cos(phi), y + dt * v * math.sin(phi), phi + dt * w,
-                    theta if j != FAULT_FREE else 1.0])
+                    theta if j != FAULT_FREE else 1.0, bias])
     return out.reshape(z.shape)
 
 
 def jacobian(z: np.ndarray, j: int, u: np.ndarray, dt: float, r: float, L: float) -> np.ndarray:
-    """F = ∂f/∂z at z for filter j, shape (4, 4); u as in _parts."""
-    _, _, phi, theta = (float(v) for v in z.reshape(4))
+    """F = ∂f/∂z at z for filter j, shape (5, 5); u as in _parts."""
+    _, _, phi, theta, _ = (float(v) for v in z.reshape(DIM_X))
     u_r, u_l, d_r, d_l = _parts(u)
     ur, ul = effective_input(j, theta, u_r, u_l, d_r, d_l)
     v = 0.5 * r * (ur + ul)
     c, s = math.cos(phi), math.sin(phi)
-    F = np.eye(4)
+    F = np.eye(DIM_X)
     F[0, 2] = -dt * v * s
     F[1, 2] = dt * v * c
     if j != FAULT_FREE:
@@ -96,31 +102,43 @@ def jacobian(z: np.ndarray, j: int, u: np.ndarray, dt: float, r: float, L: float
     return F
 
 
-def measurement_jacobian(z: np.ndarray, j: int, u_end: np.ndarray | None) -> np.ndarray:
-    """H, shape (3, 4) pose-only (u_end None) or (5, 4) with the wheel speeds; u_end as in _parts."""
-    if u_end is None:
-        return np.eye(3, 4)
-    u_r, u_l, d_r, d_l = _parts(u_end)
-    H = np.zeros((5, 4))
-    H[:3, :3] = np.eye(3)
-    if j == RIGHT:
-        H[3, 3] = u_r if d_r is None else d_r
-    elif j == LEFT:
-        H[4, 3] = u_l if d_l is None else d_l
-    return H
+def measurement_rows(z: np.ndarray, j: int, u_wheel: np.ndarray | None, u_gyro: np.ndarray | None,
+                     comps: tuple[int, ...], r: float, L: float) -> tuple[np.ndarray, np.ndarray]:
+    """H (m, 5) and h(z) (m,) of the measured components comps (indices into the M = 6 layout).
 
-
-def measurement(z: np.ndarray, j: int, u_end: np.ndarray | None) -> np.ndarray:
-    """h(z), shape (3, 1) or (5, 1) (column, as filterpy expects); u_end as in _parts."""
-    zz = z.reshape(4)
-    if u_end is None:
-        return zz[:3].reshape(3, 1).copy()
-    ur, ul = effective_input(j, float(zz[3]), *_parts(u_end))
-    return np.array([[zz[0]], [zz[1]], [zz[2]], [ur], [ul]])
+    u_wheel / u_gyro are the inputs (as in _parts) at the wheel-speed and the gyro sample; they may be
+    None only if no such component is in comps.
+    """
+    zz = z.reshape(DIM_X)
+    H = np.zeros((len(comps), DIM_X))
+    h = np.zeros(len(comps))
+    for row, c in enumerate(comps):
+        if c < 3:
+            H[row, c] = 1.0
+            h[row] = zz[c]
+            continue
+        assert (u_wheel if c < 5 else u_gyro) is not None
+        u_r, u_l, d_r, d_l = _parts(u_wheel if c < 5 else u_gyro)  # type: ignore[arg-type]
+        ur, ul = effective_input(j, float(zz[THETA]), u_r, u_l, d_r, d_l)
+        dm = (u_r if d_r is None else d_r) if j == RIGHT else (u_l if d_l is None else d_l)
+        if c < 5:
+            h[row] = ur if c == 3 else ul
+            if (c == 3 and j == RIGHT) or (c == 4 and j == LEFT):
+                H[row, THETA] = dm
+        else:
+            k = r / (2.0 * L)
+            h[row] = k * (ur - ul) + zz[BIAS]
+            H[row, BIAS] = 1.0
+            if j == RIGHT:
+                H[row, THETA] = k * dm
+            elif j == LEFT:
+                H[row, THETA] = -k * dm
+    return H, h
 
 
 def heading_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a − b with the heading (row 2) wrapped to (−π, π]; columns as filterpy passes them."""
+    """a − b with the heading (row 2) wrapped to (−π, π]; columns as filterpy passes them (use only
+    when row 2 is the heading, i.e. the pose is measured)."""
     d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
     d[2] = wrap_angles(d[2])
     return d

@@ -110,7 +110,8 @@ class Mission:
             self.session.read_timeout = 0.05
         self.controller = TeamController(self.robots, cfg.controller)
         self.odometry = OdometryTracker(
-            self.robots, cfg.odometry, cfg.controller.robot.r, cfg.controller.robot.L
+            self.robots, cfg.odometry, cfg.controller.robot.r, cfg.controller.robot.L,
+            clock_window=cfg.controller.estimator.fusion.clock_window,
         )
         self.seq = dict.fromkeys(self.robots, 0)
         self.record = MissionRecord(self.robots, self.controller, self.period)
@@ -155,8 +156,9 @@ class Mission:
                 if m.robot in self.records:
                     self.records[m.robot].telemetry_received += 1
                     self.gate.saw_telemetry(m.robot, m.last_command_seq, m.status)
-                self.odometry.on_telemetry(m, t_ctrl)
                 sent = self._sent_at.get(m.robot, {}).get(m.last_command_seq)
+                # the send time on the controller's scale (mission time + period) bounds the sample time
+                self.odometry.on_telemetry(m, t_ctrl, None if sent is None else sent + self.period)
                 if sent is not None:  # sampled when that command arrived: its age is an upper bound
                     self.telemetry_ages.append(t - sent)
                 if log is not None:
@@ -292,6 +294,8 @@ class Mission:
                 },
             )
         wheel_cmds = self.controller.tick(meas, self.period)
+        if self.log is not None and (consistency := self.controller.consistency()):
+            self.log.write("/consistency", t, {"k": k, "robots": consistency})  # NIS, innovations, R
         cmds = self._commands(wheel_cmds)
         if self.link_up:
             try:
@@ -405,7 +409,8 @@ class Mission:
 def _measurement_fields(m: Measurement) -> list[Any]:
     """Every field of a Measurement, in order, as the run log keeps it (``daftc replay`` rebuilds it)."""
     duty = None if m.applied_duty is None else list(m.applied_duty)
-    return [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp, m.battery_voltage, duty]
+    return [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp, m.battery_voltage, duty, m.gyro_z,
+            m.pose_stamp, m.stamp_uncertainty, m.pose_dead_reckoned]
 
 
 def _slow_tick_record(slow: SlowTick) -> dict[str, Any]:

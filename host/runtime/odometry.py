@@ -1,27 +1,34 @@
-"""From TELEMETRY (and POSE) to the estimator's Measurement, per robot.
+"""From TELEMETRY and POSE to the estimator's Measurement, per robot and tick.
 
-MODEL.md §10: the pose the EKF measures is dead-reckoned on the host from the
-wheel encoders (optionally blended with the gyro for the heading rate) and,
-where a localisation source sends POSE messages, taken from the newest POSE
-instead (stamped when it was received; it also resets the dead reckoning).
-While POSE messages keep coming, they produce the measurements and TELEMETRY
-only refreshes the wheel speeds; when they stop for ``max_pose_age_s``, dead
-reckoning from TELEMETRY takes over.  Wheel speeds come from the encoder
-deltas over the robot's own sample interval; the battery voltage (TELEMETRY.battery) rides along,
-so the controller scales its motor model with it.
+Each tick's Measurement has two parts with their own sample times (host.team.controller):
 
-Time: the robot stamps each sample with ``millis() mod 2^16``.  The tracker
-unwraps it and maps it onto host time with the smallest observed
-``host_receive_time - robot_time`` (the least delayed sample bounds the
-offset), so ``Measurement.stamp`` is when the sample was taken, on host time;
-``age`` is how old it was when received.  Wrapping int16 encoder counts are
-unwrapped the same way.
+* the TELEMETRY part: wheel speeds from the encoder deltas over the robot's own sample interval,
+  the gyro's yaw rate (TELEMETRY.gyro_z), the battery voltage, stamped when the robot took it;
+* the pose: from the newest POSE (external localisation), stamped when it was measured; while no
+  fresh POSE comes (``max_pose_age_s``), the pose dead-reckoned here from the encoders (optionally
+  blended with the gyro for the heading rate), stamped like the TELEMETRY part.  The controller
+  fuses a dead-reckoned pose only in the pose-only configuration (with the encoders fused directly
+  it would count them twice).
+
+Time (docs/estimator.md, "Sample times"): the robot stamps each sample with ``millis() mod 2^16``;
+the tracker unwraps it to robot time τ and maps it onto host time t = τ + o.  Two bounds hold for
+every sample i: it was received after it was taken, o ≤ t_recv,i − τ_i, and it was taken when the
+command it answers (TELEMETRY.last_command_seq, sent at host time t_sent,i) had arrived, so
+o ≥ t_sent,i − τ_i.  Over the last ``clock_window`` samples (a window, so the robot clock's drift
+only widens the bound slowly) o_hi = min(t_recv − τ) and o_lo = max(t_sent − τ); the stamp is
+τ + o_lo (the sample is taken as soon as the command arrives, so the lower bound is the tight one)
+and ``stamp_uncertainty`` = o_hi − o_lo is logged with it.  Without a known send time there is no
+lower bound: the uncertainty is infinite and the estimator does not fuse the sample.  POSE stamps
+(the localisation's own clock) are mapped with their own o_hi (a constant capture latency cannot be
+seen from arrival times: the controller subtracts ``fusion.pose_delay_s``, as PX4's EKF2_EV_DELAY).
+Wrapping int16 encoder counts are unwrapped the same way.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field, replace
 
 import protocol
 from host.config import OdometryConfig
@@ -54,17 +61,27 @@ class _RobotOdometry:
     battery: float | None = None  # V, newest TELEMETRY.battery
     omega_r: float = 0.0  # newest wheel speeds from the encoders, rad/s
     omega_l: float = 0.0
-    pending: Measurement | None = None
+    pending: Measurement | None = None  # the TELEMETRY part (and a dead-reckoned pose) of this tick
+    pending_pose: tuple[float, float, float, float] | None = None  # (x, y, phi, stamp) from POSE
     last_age: float = 0.0
     duplicates: int = 0
+    recv_off: deque[float] = field(default_factory=deque)  # t_recv − τ of the last samples
+    sent_off: deque[float] = field(default_factory=deque)  # t_sent − τ of the last samples
+    uncertainty: float = math.inf  # s, the newest stamp's bound width
+    pose_ts_raw: int | None = None  # POSE clock
+    pose_clock: float = 0.0  # unwrapped POSE clock, s
+    pose_off: deque[float] = field(default_factory=deque)  # t_recv − τ_pose of the last POSE
+    gyro_z: float | None = None  # rad/s, newest gyro yaw rate
 
 
 class OdometryTracker:
     """Keeps each robot's dead reckoning and turns received messages into measurements."""
 
     def __init__(self, robots: list[int], cfg: OdometryConfig, r: float, L: float,
-                 initial_poses: dict[int, tuple[float, float, float]] | None = None) -> None:
+                 initial_poses: dict[int, tuple[float, float, float]] | None = None,
+                 clock_window: int = 100) -> None:
         self.cfg = cfg
+        self.clock_window = clock_window
         self.r = r
         self.L = L
         self.state = {rid: _RobotOdometry() for rid in robots}
@@ -73,16 +90,34 @@ class OdometryTracker:
                 st = self.state[rid]
                 st.x, st.y, st.phi = x, y, phi
 
+    def _window(self, q: deque[float], value: float) -> None:
+        q.append(value)
+        if len(q) > self.clock_window:
+            q.popleft()
+
     def on_pose(self, msg: protocol.Pose, host_time: float) -> None:
         st = self.state.get(msg.robot)
         if st is None or not self.cfg.use_pose:
             return
+        if st.pose_ts_raw is None:
+            st.pose_clock = msg.timestamp_ms / 1000.0
+        else:
+            d_ms = _unwrap(st.pose_ts_raw, msg.timestamp_ms, 16)
+            if d_ms <= 0:  # a duplicate or an older POSE: nothing new in it
+                st.duplicates += 1
+                return
+            st.pose_clock += d_ms / 1000.0
+        st.pose_ts_raw = msg.timestamp_ms
+        self._window(st.pose_off, host_time - st.pose_clock)
+        stamp = st.pose_clock + min(st.pose_off)
         st.x, st.y, st.phi = msg.x * _POSE_SCALE, msg.y * _POSE_SCALE, msg.heading * _POSE_SCALE
         st.pose_time = host_time
-        st.last_age = 0.0
-        st.pending = Measurement(st.x, st.y, st.phi, st.omega_r, st.omega_l, host_time, st.battery)
+        st.pending_pose = (st.x, st.y, st.phi, stamp)
 
-    def on_telemetry(self, msg: protocol.Telemetry, host_time: float) -> None:
+    def on_telemetry(self, msg: protocol.Telemetry, host_time: float, sent_time: float | None = None
+                     ) -> None:
+        """A TELEMETRY received at host_time; sent_time is when the command it answers
+        (msg.last_command_seq) was sent, on the same time scale (None: unknown)."""
         st = self.state.get(msg.robot)
         if st is None:
             return
@@ -105,8 +140,14 @@ class OdometryTracker:
         d_l = _unwrap(st.enc_l, msg.encoder_left, 16)
         st.enc_r, st.enc_l, st.ts_raw = msg.encoder_right, msg.encoder_left, msg.timestamp_ms
         st.robot_time += dt_ms / 1000.0
-        offset = host_time - st.robot_time
-        st.offset = offset if st.offset is None else min(st.offset, offset)
+        self._window(st.recv_off, host_time - st.robot_time)
+        if sent_time is not None:
+            self._window(st.sent_off, sent_time - st.robot_time)
+        hi = min(st.recv_off)
+        lo = min(max(st.sent_off), hi) if st.sent_off else None
+        st.offset = hi if lo is None else lo
+        st.uncertainty = math.inf if lo is None else hi - lo
+        st.gyro_z = msg.gyro_z * _GYRO_SCALE
         dt = dt_ms / 1000.0
         rad_per_tick = 2.0 * math.pi / self.cfg.ticks_per_rev
         a_r, a_l = d_r * rad_per_tick, d_l * rad_per_tick
@@ -117,22 +158,35 @@ class OdometryTracker:
         dphi = (1.0 - w) * dphi_enc + w * msg.gyro_z * _GYRO_SCALE * dt
         fresh_pose = (self.cfg.use_pose and st.pose_time is not None
                       and host_time - st.pose_time <= self.cfg.max_pose_age_s)
-        if fresh_pose:
-            return  # the pose source provides the measurement (on_pose); the speeds are kept
-        mid = st.phi + dphi / 2.0
-        st.x += ds * math.cos(mid)
-        st.y += ds * math.sin(mid)
-        st.phi = math.atan2(math.sin(st.phi + dphi), math.cos(st.phi + dphi))
         stamp = st.robot_time + st.offset
         st.last_age = host_time - stamp
-        st.pending = Measurement(st.x, st.y, st.phi, st.omega_r, st.omega_l, stamp, st.battery)
+        nan = math.nan
+        if fresh_pose:  # the pose source provides the pose (on_pose); no dead-reckoned one
+            pose = (nan, nan, nan)
+        else:
+            mid = st.phi + dphi / 2.0
+            st.x += ds * math.cos(mid)
+            st.y += ds * math.sin(mid)
+            st.phi = math.atan2(math.sin(st.phi + dphi), math.cos(st.phi + dphi))
+            pose = (st.x, st.y, st.phi)
+        st.pending = Measurement(*pose, st.omega_r, st.omega_l, stamp, st.battery, gyro_z=st.gyro_z,
+                                 stamp_uncertainty=st.uncertainty, pose_dead_reckoned=not fresh_pose)
 
     def take(self) -> dict[int, Measurement | None]:
-        """The newest measurement per robot since the last call (None where nothing came)."""
+        """Per robot, the newest TELEMETRY part and the newest POSE since the last call, as one
+        Measurement (None where nothing came)."""
         out: dict[int, Measurement | None] = {}
+        nan = math.nan
         for rid, st in self.state.items():
-            out[rid] = st.pending
+            m, p = st.pending, st.pending_pose
+            if p is not None:
+                if m is None:  # a POSE alone: no TELEMETRY part
+                    m = Measurement(p[0], p[1], p[2], nan, nan, p[3], pose_stamp=p[3])
+                else:
+                    m = replace(m, x=p[0], y=p[1], phi=p[2], pose_stamp=p[3], pose_dead_reckoned=False)
+            out[rid] = m
             st.pending = None
+            st.pending_pose = None
         return out
 
     def age(self, robot: int) -> float:

@@ -4,13 +4,16 @@
     commands = ctl.tick({1: Measurement(...), 2: None, ...}, dt=0.01)   # dict[id, WheelCommand]
     ctl.diagnostics[2]                                                   # RobotDiagnostics for logging
 
-Per tick: (1) the healthy-motor twin integrates the previous commands (or, where a measurement
-reports it, the duty the robot actually applied: a lost or expired command must not look like a
-fault) over dt into η_in;
-(2) the link monitor decides which measurements are usable (missing / stale ones are gaps);
-(3) the fault estimator steps all robots (batched; row i sees only robot i's data) at the samples'
-time, ``link.latency_ticks`` ticks ago, and the pose and wheel speeds are carried forward to now
-(host.estimation.latency);
+Per tick: (1) the healthy-motor twin integrates the previous commands over dt into η_in (a new
+interval, named by this tick, ending at the controller's new time);
+(2) every sample that arrived is put in the fusion buffer (host.estimation.fusion) at the interval
+its sample time falls on (late, duplicated, out-of-order and too-old samples are sorted out there);
+where a sample reports the duty the robot actually applied over its interval, that interval is
+corrected (a lost or expired command must not look like a fault);
+(3) the fault estimator steps all robots (batched; row i sees only robot i's data) at the fusion
+horizon, ``fusion.horizon_ticks`` ticks behind now, with whatever the buffer holds for that
+interval (a slot without samples is a gap), and the pose and wheel speeds are carried forward to
+now (host.estimation.latency, the output predictor);
 (4) each robot's agent runs on its own diagnosis and its bus inbox and publishes its message;
 (5) the bus delivers, so every agent sees the same messages next tick.
 No clock is read: time is the sum of the dt arguments, and Measurement.stamp is on the same scale.
@@ -21,13 +24,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from host.control.dynamics import WheelDynamics
+from host.control.formation import robot_reference
 from host.control.motor_model import DUTY_STEPS, HealthyMotorTwin
 from host.errors import TeamError
 from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis, FaultEstimator
+from host.estimation.fusion import SampleBuffer
 from host.estimation.latency import DelayedInputs, predict_pose
 from host.estimation.link import LinkMonitor
 from host.team.agent import AgentStatus, RobotAgent, WheelCommand
@@ -40,7 +46,14 @@ _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales 
 
 @dataclass(frozen=True)
 class Measurement:
-    """One robot's telemetry as the estimator uses it (dead-reckoned pose, encoder wheel speeds)."""
+    """One robot's samples that arrived in one tick, as the estimator uses them.
+
+    Two parts with their own sample times: the pose (x, y, phi; from POSE, or dead-reckoned in the
+    pose-only configuration; NaN when there is none) taken at ``pose_stamp`` (None: at ``stamp``),
+    and the TELEMETRY part (encoder wheel speeds, gyro yaw rate, battery, applied duty; the speeds
+    NaN and gyro None when no TELEMETRY came) taken at ``stamp``.  ``stamp_uncertainty`` bounds the
+    mapping of the robot's clock onto host time: the sample was taken in [stamp, stamp + it].
+    """
 
     x: float  # m
     y: float  # m
@@ -53,6 +66,11 @@ class Measurement:
     applied_duty: tuple[float, float] | None = None  # (right, left) duty fractions the robot actually
     # applied over the interval ending at this sample (from TELEMETRY.last_command_seq and its failsafe
     # flag: (0, 0) when its motors were off); None: assume the last command was applied
+    gyro_z: float | None = None  # rad/s, the gyro's yaw rate at stamp (None: not measured)
+    pose_stamp: float | None = None  # s, when the pose was measured (None: at stamp)
+    stamp_uncertainty: float = 0.0  # s, width of the bound on stamp (the clock mapping's uncertainty)
+    pose_dead_reckoned: bool = False  # the pose is the host's dead reckoning from the encoders: fused
+    # only when the encoders are not (the pose-only configuration), else they would count twice
 
 
 @dataclass(slots=True)
@@ -71,12 +89,18 @@ class TeamController:
         self.robots = list(robots)
         self.index = {r: k for k, r in enumerate(self.robots)}
         n = len(self.robots)
+        self.n = n
         self.bus = bus if bus is not None else InProcessBus(self.robots)
         self.path = cfg.trajectory.build()
         self.graph = TeamGraph(self.robots, cfg.graph)
         dyn = WheelDynamics.from_config(cfg.robot)
         self.twin = HealthyMotorTwin(n, cfg.robot.motor, dyn)
-        self.inputs = DelayedInputs(self.twin, n, cfg.estimator.link.latency_ticks)
+        fusion = cfg.estimator.fusion
+        self.horizon = max(fusion.horizon_ticks, cfg.estimator.link.latency_ticks)
+        self.inputs = DelayedInputs(self.twin, n, self.horizon)
+        self.buffer = SampleBuffer(n, fusion.max_clock_uncertainty_s)
+        self._pose_delay = fusion.pose_delay_s
+        self._fuses_encoders = cfg.estimator.ekf.measure_wheel_speeds
         self._zeros = np.zeros((n, 2))
         self.supply = np.full(n, cfg.robot.motor.v_supply)  # (B,) low-passed battery voltages, V
         self._supply_seen = [False] * n  # the first report sets the filter, later ones low-pass
@@ -85,11 +109,15 @@ class TeamController:
         self.agents = {r: RobotAgent(r, self.robots, cfg, self.bus, self.path, self.graph)
                        for r in self.robots}
         self._agent_rows = [self.agents[r] for r in self.robots]  # the agents in row order
+        for k, r in enumerate(self.robots):  # where a robot starts if no pose ever comes
+            ref = robot_reference(self.path, 0.0, 1.0, self.agents[r].offset())
+            self.estimator.initial_pose[k] = (ref.x, ref.y, ref.phi)
         self.duty = np.zeros((n, 2))  # (B, 2) last commanded duties as fractions, (right, left)
         self.t = 0.0
         self.tick_no = 0
         self.diagnostics: dict[int, RobotDiagnostics] = {}
         self._dim_y = self.estimator.dim_y
+        self._newest_wheels: list[tuple[int, float, float] | None] = [None] * n  # (slot, ω_R, ω_L)
 
     def readmit(self, robot: int) -> None:
         """Clear robot's latched exclusion and restart its estimator (an operator's decision)."""
@@ -102,7 +130,42 @@ class TeamController:
         it so ``daftc replay`` does the same.  The healthy-motor twin keeps its own prediction:
         restarting it at the measured wheel speeds as well raised the peak P(fault) of a healthy
         robot on the lossy_link scenario from 0.257 to 0.316 (60 s, seed of the scenario)."""
-        self.estimator.initialised[self.index[robot]] = False
+        self.estimator.restart(self.index[robot])
+
+    def _buffer(self, k: int, m: Measurement, ends: list[tuple[int, float]], dt: float) -> None:
+        """Put robot row k's samples in the fusion buffer at their slots; apply a reported duty."""
+        now = self.t
+        buf = self.buffer
+        if math.isfinite(m.omega_r) and math.isfinite(m.omega_l):  # a TELEMETRY part
+            slot = buf.slot_of(m.stamp, ends, now, dt)
+            end = _slot_end(ends, slot)
+            u = m.stamp_uncertainty
+            if buf.add(k, "wheels", (m.omega_r, m.omega_l), m.stamp, slot, end, u):
+                prev = self._newest_wheels[k]
+                if prev is None or slot >= prev[0]:
+                    self._newest_wheels[k] = (slot, m.omega_r, m.omega_l)
+            if m.gyro_z is not None:
+                buf.add(k, "gyro", (m.gyro_z,), m.stamp, slot, end, u)
+            if m.applied_duty is not None and slot >= 0 and u <= buf.max_uncertainty:
+                self._duty_reports.append((k, m.applied_duty, slot))
+        if (math.isfinite(m.x) and math.isfinite(m.y) and math.isfinite(m.phi)
+                and not (m.pose_dead_reckoned and self._fuses_encoders)):
+            ps = m.stamp if m.pose_stamp is None else m.pose_stamp
+            ps -= self._pose_delay
+            slot = buf.slot_of(ps, ends, now, dt)
+            buf.add(k, "pose", (m.x, m.y, m.phi), ps, slot, _slot_end(ends, slot))
+
+    def consistency(self) -> dict[str, Any]:
+        """The latest estimator step's consistency record of the robots that had an update, as the
+        run log's /consistency topic holds it: {"<id>": {"nis": [n0, nR, nL], "innovation": 3 lists of 6
+        (NaN where not measured), "dof": measured components, "r": the 6 R variances used}}."""
+        est = self.estimator
+        rows = est.dof.nonzero()[0]
+        if not len(rows):
+            return {}
+        return {str(self.robots[k]): {"nis": est.nis[k].tolist(), "innovation": est.innovation[k].tolist(),
+                                      "dof": int(est.dof[k]), "r": est.r_used[k].tolist()}
+                for k in rows.tolist()}
 
     def tick(self, measurements: Mapping[int, Measurement | None], dt: float) -> dict[int, WheelCommand]:
         for r in measurements:
@@ -113,7 +176,6 @@ class TeamController:
         inputs = self.inputs
         alpha = min(dt / self.cfg.robot.motor.battery_filter_time, 1.0)
         ms = [measurements.get(r) for r in self.robots]  # (B,) each row's measurement or None
-        reported: list[tuple[int, tuple[float, float]]] = []
         for k, m in enumerate(ms):
             if m is None:
                 continue
@@ -124,61 +186,56 @@ class TeamController:
                 else:
                     self.supply[k] = v
                     self._supply_seen[k] = True
-            if m.applied_duty is not None:
-                reported.append((k, m.applied_duty))
-        inputs.push(self.duty, dt, self.supply)
+        inputs.push(self.duty, dt, self.supply, self.tick_no, self.t)
+        ends = [(iv.tick, iv.t_end) for iv in inputs.window]  # (tick, end time), the horizon first
+        self._duty_reports: list[tuple[int, tuple[float, float], int]] = []
+        for k, m in enumerate(ms):
+            if m is not None:
+                self._buffer(k, m, ends, dt)
         changed = False
-        for k, duty in reported:  # what the robots report they applied beats what we sent
-            changed = inputs.override(k, duty) or changed
+        for k, duty, slot in self._duty_reports:  # what the robots report they applied beats what we sent
+            changed = inputs.override(k, duty, slot) or changed
         if changed:
             inputs.reintegrate()
         sampled, newer = inputs.sampled(), inputs.newer()
-        zeros = self._zeros
-        if sampled is None:
-            u_mean = u_end = d_mean = d_end = zeros
-            dt_s = dt
-        else:
+        est = self.estimator
+        ekf = self.cfg.estimator.ekf
+        if sampled is not None:  # the window is full: the banks step at the horizon
+            y = self.buffer.take(sampled.tick)
+            flags = np.isfinite(y).any(axis=1)
+            tick_no, accept = self.tick_no, self.link.accept
+            for k in range(self.n):
+                accept(k, sampled.t_end if flags[k] else None, sampled.t_end, tick_no)
             u_mean, u_end, dt_s = sampled.mean, sampled.end, sampled.dt
             d_mean, d_end = sampled.drive_mean, sampled.drive_end
-        rows: list[tuple[float, ...]] = []
-        flags: list[bool] = []
-        nan_row = (math.nan,) * self._dim_y
-        accept, tick_no, dim = self.link.accept, self.tick_no, self._dim_y
-        t_sample = self.t - sum(iv.dt for iv in newer)
-        for k, m in enumerate(ms):
-            if m is not None and accept(k, m.stamp, t_sample, tick_no):
-                rows.append((m.x, m.y, m.phi, m.omega_r, m.omega_l) if dim == 5 else (m.x, m.y, m.phi))
-                flags.append(True)
-            else:
-                if m is None:
-                    accept(k, None, t_sample, tick_no)
-                rows.append(nan_row)
-                flags.append(False)
-        est = self.estimator
-        average = self.cfg.estimator.ekf.wheel_speed_average
-        u_wheel, d_wheel = (u_mean, d_mean) if average else (u_end, d_end)
-        est.step(np.array(rows), np.array(flags), u_mean, u_wheel, dt_s, d_mean, d_wheel)
+            u_wheel, d_wheel = (u_mean, d_mean) if ekf.wheel_speed_average else (u_end, d_end)
+            est.step(y, flags, u_mean, u_wheel, dt_s, d_mean, d_wheel, u_end, d_end)
+        else:
+            u_mean = self._zeros
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
         theta = est.bank.states()[:, 1:, 3]  # (B, 2) θ_R of the right filter, θ_L of the left one
         scale = np.where(est.isolated[:, None] == _WHEELS, theta, 1.0)
-        if newer:  # carry the estimate from the sample's time to now
+        if newer and sampled is not None:  # carry the estimate from the horizon to now
             poses = predict_pose(est.pose, scale, newer, self.cfg.robot.r, self.cfg.robot.L).tolist()
         else:
             poses = None
         loss = scale - 1.0
         model_now = (inputs.now + loss * inputs.now_drive).tolist()
-        model_sampled = (u_wheel + loss * d_wheel).tolist()
+        by_tick = {iv.tick: iv for iv in inputs.window}
         commands: dict[int, WheelCommand] = {}
         duties: list[tuple[float, float]] = []
         u_mean_list = u_mean.tolist()
         supply = self.supply.tolist()
+        average = ekf.wheel_speed_average
         for k, r in enumerate(self.robots):
             diag = est.diagnosis(k)
-            m = ms[k]
             now = model_now[k]
-            if flags[k] and m is not None:  # measured speeds, carried forward by the model's change
-                then = model_sampled[k]
-                eta_out = (m.omega_r + now[0] - then[0], m.omega_l + now[1] - then[1])
+            newest = self._newest_wheels[k]
+            iv = by_tick.get(newest[0]) if newest is not None else None
+            if newest is not None and iv is not None:  # measured speeds, carried forward by the model
+                u_then, d_then = (iv.mean, iv.drive_mean) if average else (iv.end, iv.drive_end)
+                then = (u_then[k] + loss[k] * d_then[k]).tolist()
+                eta_out = (newest[1] + now[0] - then[0], newest[2] + now[1] - then[1])
             else:  # predicted: healthy response scaled by θ̂ of the isolated wheel
                 eta_out = (now[0], now[1])
             agent = self._agent_rows[k]
@@ -191,3 +248,11 @@ class TeamController:
         self.duty = np.array(duties)
         self.bus.deliver()
         return commands
+
+
+def _slot_end(ends: list[tuple[int, float]], slot: int) -> float:
+    """The end time of slot's interval (NaN for the out-of-window answers -1, -2)."""
+    for tick, t_end in ends:
+        if tick == slot:
+            return t_end
+    return math.nan
