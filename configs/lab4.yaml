@@ -56,9 +56,25 @@ controller:
       - [[0.0, 0.75], [0.0, 0.25], [0.0, -0.25], [0.0, -0.75]]       # the four robots abreast
   estimator:
     ekf:
-      # pose-only, the paper's variant: TELEMETRY's wheel speeds are two radio exchanges old,
-      # and weighing them as same-time measurements raises false alarms on every acceleration
-      measure_wheel_speeds: false
+      # every sensor, each fused at the time it was sampled (docs/estimator.md): the pose from
+      # POSE when the lab sends it, the encoders' wheel speeds and the gyro's yaw rate (its bias
+      # is estimated).  The paper's pose-only bank: measure_wheel_speeds: false, measure_gyro: false
+      measure_pose: true
+      measure_wheel_speeds: true
+      measure_gyro: true
+      wheel_speed_average: true   # encoder counts over the robot's sample interval: a mean speed
+      r_xy: 2.5e-5                # (5 mm)^2 localisation; starting values when noise.mode is adaptive
+      r_phi: 1.0e-4               # (10 mrad)^2
+      r_wheel: 0.04               # (0.2 rad/s)^2: 1440-count encoders over 10 ms quantise to 0.44 rad/s
+      r_gyro: 1.0e-6              # (1 mrad/s)^2 gyro and motor-model yaw-rate disagreement
+    fusion:
+      horizon_ticks: 2            # the banks run 20 ms behind now (TELEMETRY rides in the next ACK);
+      # a sample older than that on arrival is counted and dropped.  A camera whose POSE arrives
+      # 50 ms late: horizon_ticks: 6 to fuse it (else it is dropped and the encoders and gyro diagnose)
+      pose_delay_s: 0.0           # the localisation's capture-to-stamp latency (POSE stamps cannot show it)
+    noise:
+      mode: fixed                 # adaptive: R learnt from the innovations (start-up window, then
+      # covariance matching within bounds); fixed: the ekf values above for the whole run
     hypothesis:
       probability_floor: 0.001
       isolate_samples: 5

@@ -104,9 +104,10 @@ class FusionConfig(ConfigBase):
     behind the present; each sample waits in a per-robot buffer until the horizon reaches its sample
     time and is fused there; the output predictor carries the estimate forward to now."""
 
-    horizon_ticks: int = 3  # the banks' lag behind now, ticks; a sample older than this on arrival is
-    # counted (too_old) and dropped.  3 ticks = 30 ms at 100 Hz: one radio exchange, its ACK payload
-    # and one retry; a lab whose pose arrives 50 ms late sets 6 to fuse it (else it is dropped)
+    horizon_ticks: int = 2  # the banks' lag behind now, ticks; a sample older than this on arrival is
+    # counted (too_old) and dropped.  2 ticks = 20 ms at 100 Hz: TELEMETRY is sampled when a command
+    # arrives and rides in the next exchange's ACK payload; a lab whose pose arrives 50 ms late sets 6
+    # to fuse it (else it is dropped and the encoders and the gyro diagnose alone)
     pose_delay_s: float = 0.0  # s, the localisation system's own latency (capture to POSE stamp), as
     # PX4's EKF2_EV_DELAY; subtracted from the mapped POSE stamp
     clock_window: int = 100  # samples kept per robot to bound the robot-clock offset (drift-tolerant)

@@ -203,9 +203,9 @@ class TeamController:
         if sampled is not None:  # the window is full: the banks step at the horizon
             y = self.buffer.take(sampled.tick)
             flags = np.isfinite(y).any(axis=1)
-            tick_no, accept = self.tick_no, self.link.accept
+            accept = self.link.accept
             for k in range(self.n):
-                accept(k, sampled.t_end if flags[k] else None, sampled.t_end, tick_no)
+                accept(k, sampled.t_end if flags[k] else None, sampled.t_end, sampled.tick)
             u_mean, u_end, dt_s = sampled.mean, sampled.end, sampled.dt
             d_mean, d_end = sampled.drive_mean, sampled.drive_end
             u_wheel, d_wheel = (u_mean, d_mean) if ekf.wheel_speed_average else (u_end, d_end)
