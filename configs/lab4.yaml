@@ -73,8 +73,10 @@ controller:
       # 50 ms late: horizon_ticks: 6 to fuse it (else it is dropped and the encoders and gyro diagnose)
       pose_delay_s: 0.0           # the localisation's capture-to-stamp latency (POSE stamps cannot show it)
     noise:
-      mode: fixed                 # adaptive: R learnt from the innovations (start-up window, then
+      mode: adaptive              # R learnt from the innovations (start-up window, then
       # covariance matching within bounds); fixed: the ekf values above for the whole run
+      r_min_scale: 1.0            # the ekf values are floors: R is only ever raised to what the data show
+      # (a lower R from a quiet stretch would turn the next manoeuvre's model error into an alarm)
     hypothesis:
       probability_floor: 0.001
       isolate_samples: 5

@@ -26,7 +26,9 @@ controller:
       horizon_ticks: 2            # the banks run 20 ms behind now: TELEMETRY rides in the next ACK
       pose_delay_s: 0.0           # POSE's capture latency that its arrival times cannot show
     noise:
-      mode: fixed                 # or adaptive: R learnt from the innovations (docs/estimator.md)
+      mode: adaptive              # R learnt from the innovations (docs/estimator.md); fixed: the ekf values
+      r_min_scale: 1.0            # the ekf values are floors: R is only ever raised to what the data show
+      # (a lower R from a quiet stretch would turn the next manoeuvre's model error into an alarm)
   trajectory:
     kind: line
     speed: 0.15

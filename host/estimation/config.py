@@ -9,6 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from host.estimation.config_dict import ConfigBase, require
+from host.estimation.noise import NoiseConfig  # measurement-noise adaptation; defined beside its adapter
+
+__all__ = ["EkfConfig", "EstimatorConfig", "FusionConfig", "HypothesisConfig", "LinkConfig", "NoiseConfig",
+           "SeverityConfig"]
 
 
 @dataclass(frozen=True)
@@ -119,33 +123,6 @@ class FusionConfig(ConfigBase):
         require(self.pose_delay_s >= 0, "fusion.pose_delay_s", "must be >= 0")
         require(self.clock_window >= 1, "fusion.clock_window", "must be >= 1")
         require(self.max_clock_uncertainty_s > 0, "fusion.max_clock_uncertainty_s", "must be > 0")
-
-
-@dataclass(frozen=True)
-class NoiseConfig(ConfigBase):
-    """Measurement-noise adaptation (host/estimation/noise.py; docs/estimator.md, "Noise").
-
-    ``fixed``: R is EkfConfig's values for the whole run.  ``adaptive``: R starts there, is
-    re-estimated per robot and component from the first ``startup_samples`` fault-free-looking
-    innovations, then tracked by covariance matching with forgetting factor ``forgetting``, each
-    variance kept in [r_min_scale, r_max_scale] × its configured value; only samples whose
-    normalised innovation lies inside the ``gate`` χ² probability adapt R."""
-
-    mode: str = "fixed"  # "adaptive" or "fixed"
-    startup_samples: int = 100  # samples per robot of the start-up window (1 s at 100 Hz)
-    forgetting: float = 0.995  # EWMA factor of the online covariance matching (time constant 200 samples)
-    r_min_scale: float = 0.25  # R never drops below this × the configured value
-    r_max_scale: float = 25.0  # nor rises above this × (5× the standard deviation)
-    gate: float = 0.999  # χ² probability: a sample adapts R only if its NIS is inside this quantile
-
-    def __post_init__(self) -> None:
-        require(self.mode in ("adaptive", "fixed"), "noise.mode",
-                f"must be 'adaptive' or 'fixed', got {self.mode!r}")
-        require(self.startup_samples >= 1, "noise.startup_samples", "must be >= 1")
-        require(0.0 < self.forgetting < 1.0, "noise.forgetting", "must lie in (0, 1)")
-        require(0.0 < self.r_min_scale <= 1.0 <= self.r_max_scale, "noise.r_min_scale/r_max_scale",
-                "need 0 < r_min_scale <= 1 <= r_max_scale")
-        require(0.5 < self.gate < 1.0, "noise.gate", "must lie in (0.5, 1)")
 
 
 @dataclass(frozen=True)

@@ -203,6 +203,14 @@ class FaultEstimator:
             self.dof[rows] = ok.sum(axis=1)
             self.nis[rows] = np.where(ok[:, None, :], bank.innov * bank.innov / bank.var, 0.0).sum(axis=2)
             if self.noise is not None:
+                # a robot whose fault is detected but not isolated has no consistent filter: its
+                # innovations carry the fault, so they must not be learnt as noise (frozen meanwhile)
+                p_fault = 1.0 - self.sigma[rows, 0]
+                suspect = (p_fault > 0.5) & (self.isolated[rows] == NO_FAULT)
+                if suspect.any():
+                    self.noise.freeze(rows[suspect])
+                if (~suspect).any():
+                    self.noise.thaw(rows[~suspect])
                 k = np.arange(len(rows))
                 self.noise.observe(rows, bank.innov[k, ref], bank.hph[k, ref], ok)
             floor = self.cfg.hypothesis.probability_floor
