@@ -11,7 +11,8 @@ Two interchangeable backends with one interface (:class:`EkfBank`):
   tiny matrices; it is checked against :class:`FilterpyBank` to 1e-9 over long runs
   (tests/controller/test_bank_equivalence.py).
 
-In both, after each update a fault filter's θ is projected onto [theta_min, theta_max] (EkfConfig):
+In both, after each update every filter's gyro bias b is projected onto [−bias_max, bias_max], and a
+fault filter's θ onto [theta_min, theta_max] (EkfConfig):
 a loss of effectiveness cannot make a wheel faster, and without the bound the right filter explains
 a left fault by θ_R > 1 for the first few samples and wins isolation.  The batched backend is the
 default (EstimatorConfig.backend); "filterpy" stays selectable.
@@ -126,6 +127,7 @@ class ActuatorEkf(ExtendedKalmanFilter):
         self.L = L
         self.dt = cfg.nominal_dt
         self.theta_bounds = (cfg.theta_min, cfg.theta_max)
+        self.bias_max = cfg.bias_max
 
     def predict_x(self, u: np.ndarray = 0) -> None:  # type: ignore[override]
         self.x = pm.predict_state(self.x, self.j, u, self.dt, self.r, self.L)
@@ -162,6 +164,7 @@ class ActuatorEkf(ExtendedKalmanFilter):
         self.x[2, 0] = pm.wrap_angle(float(self.x[2, 0]))
         if self.j != pm.FAULT_FREE:
             self.x[3, 0] = min(max(float(self.x[3, 0]), self.theta_bounds[0]), self.theta_bounds[1])
+        self.x[4, 0] = min(max(float(self.x[4, 0]), -self.bias_max), self.bias_max)
         return float(gaussian_loglik(self.y.reshape(-1), self.S)), *seq
 
 
@@ -379,7 +382,7 @@ class BatchedBank:
             yi = yy[:, i : i + 1] if mask is None else np.where(mask, yy[:, i : i + 1], 0.0)
             ri = rr[:, i : i + 1]
             if i < 3:  # pose components: h = e_i
-                hph = P[..., i, i]  # (k, 3)
+                hph = P[..., i, i].copy()  # (k, 3), a copy: P is updated in place below
                 ph = P[..., :, i]  # (k, 3, 5)
                 innov = yi - X[..., i]
                 if i == 2:
@@ -420,6 +423,7 @@ class BatchedBank:
                 hphs[i] = np.where(mask, hph, np.nan)
         X[..., 2] = pm.wrap_angles(X[..., 2])
         X[:, 1:, 3] = X[:, 1:, 3].clip(self.cfg.theta_min, self.cfg.theta_max)
+        X[..., 4] = X[..., 4].clip(-self.cfg.bias_max, self.cfg.bias_max)
         P = 0.5 * (P + P.swapaxes(-1, -2))  # keep it exactly symmetric
         if full:
             self.X, self.P = X, P

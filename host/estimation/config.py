@@ -43,6 +43,9 @@ class EkfConfig(ConfigBase):
     # error (rad/s)^2 [guess]
     q_bias: float = 1e-10  # random-walk variance of the gyro bias per nominal step, (rad/s)^2
     p0_bias: float = 0.005**2  # initial variance of the gyro bias (rad/s)^2 (after a boot calibration)
+    bias_max: float = 0.02  # rad/s; every filter's b̂ is projected onto [−bias_max, bias_max] after
+    # each update (as θ̂ is): without it the fault-free filter explains a fault's yaw rate by a gyro
+    # bias (measured: b̂ = −0.19 rad/s after 5 s of a 50 % fault) and stays wrong once the fault is gone
     wheel_speed_average: bool = False  # True when ω comes from encoder counts over the tick (the mean
     # speed over the interval); False when it is the speed at the sample instant
 
@@ -50,6 +53,7 @@ class EkfConfig(ConfigBase):
         for name in ("r_xy", "r_phi", "q_pose", "q_theta", "p0_pose_scale", "p0_theta", "nominal_dt",
                      "r_wheel", "r_gyro", "q_bias", "p0_bias"):
             require(getattr(self, name) > 0, f"ekf.{name}", "must be > 0")
+        require(self.bias_max > 0, "ekf.bias_max", "must be > 0")
         require(0.0 <= self.theta_min < 1.0 < self.theta_max, "ekf.theta_min/theta_max",
                 "need 0 <= theta_min < 1 < theta_max")
 

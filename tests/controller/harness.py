@@ -67,7 +67,8 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         burst_ticks: float = 5.0, wheel_noise: float = 0.05,
         params: RobotParams | None = None, metrics: bool = True, downlink_loss: float = 0.0,
         report_applied: bool = True, latency_ticks: int = 0, encoder_speeds: bool = False,
-        report_battery: bool = True) -> RunResult:
+        report_battery: bool = True, gyro_noise: float = 0.0005, gyro_bias: float = 0.003,
+        pose_every: int = 1, pose_delay_ticks: int = 0) -> RunResult:
     """Run the team for duration seconds; metrics=False skips the formation-error bookkeeping.
 
     downlink_loss drops commands (Gilbert-Elliott, same burst length): a robot then keeps applying
@@ -76,10 +77,16 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
     radio's ACK payloads do.  encoder_speeds reports the mean wheel speed over the last tick
     (wheel-angle difference / dt, as encoder counts give it) instead of the instantaneous one.
     report_battery sends the battery voltage (params.motor.v_supply, in the protocol's 50 mV steps).
+    Every sample carries the gyro's yaw rate (true rate + gyro_bias + N(0, gyro_noise²), from its own
+    random stream); the pose comes every pose_every ticks (0: never, no localisation), pose_delay_ticks
+    after it was measured (stamped with its own time), in the measurement of the tick it arrives.
     """
     params = params or RobotParams()
     rng = np.random.default_rng(seed)
+    rng_gyro = np.random.default_rng([seed, 6])
     ctl = TeamController(list(robots), cfg)
+    pose_queue: dict[int, list[tuple[int, float, float, float, float]]] = {r: [] for r in robots}
+    rho = params.r / (2.0 * params.L)
     n_ticks = round(duration / dt)
     sd = np.sqrt([cfg.estimator.ekf.r_xy, cfg.estimator.ekf.r_xy, cfg.estimator.ekf.r_phi])
     drops = {r: (gilbert_elliott_mask(rng, n_ticks, loss, burst_ticks) if loss > 0 else
@@ -120,18 +127,27 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
                     w_r = (st.wheel_angle_r - prev.wheel_angle_r) / dt
                     w_l = (st.wheel_angle_l - prev.wheel_angle_l) / dt
                 st = replace(st, omega_r=w_r, omega_l=w_l)
-            delayed[r].append((st, applied[r], t))
+            gz = (rho * (states[r].omega_r - states[r].omega_l) + gyro_bias
+                  + gyro_noise * rng_gyro.standard_normal())
+            if pose_every and k % pose_every == 0:  # measured now, arrives pose_delay_ticks later
+                pose_queue[r].append((k + pose_delay_ticks, st.x + sd[0] * noise[0], st.y + sd[1] * noise[1],
+                                      math.remainder(st.phi + sd[2] * noise[2], 2 * math.pi), t))
+            delayed[r].append((st, applied[r], t, gz))
+            pose = (math.nan, math.nan, math.nan, None)
+            while pose_queue[r] and pose_queue[r][0][0] <= k:
+                _, px, py, pphi, pt = pose_queue[r].pop(0)
+                pose = (px, py, pphi, pt)
             if len(delayed[r]) <= latency_ticks:
                 meas[r] = None
                 continue
-            st, app, stamp = delayed[r].pop(0)
+            st, app, stamp, gz = delayed[r].pop(0)
             if drops[r][k]:
                 meas[r] = None
                 continue
-            meas[r] = Measurement(st.x + sd[0] * noise[0], st.y + sd[1] * noise[1],
-                                  math.remainder(st.phi + sd[2] * noise[2], 2 * math.pi),
+            meas[r] = Measurement(pose[0], pose[1], pose[2],
                                   st.omega_r + wheel_noise * noise[3], st.omega_l + wheel_noise * noise[4],
-                                  stamp, battery if report_battery else None, app if report_applied else None)
+                                  stamp, battery if report_battery else None, app if report_applied else None,
+                                  gyro_z=gz, pose_stamp=pose[3])
         cmds = ctl.tick(meas, dt)
         for r in robots:
             th = {"right": 1.0, "left": 1.0}

@@ -118,6 +118,8 @@ def test_a_vanished_fault_is_cleared() -> None:
 def test_bad_shapes_are_refused() -> None:
     est = FaultEstimator(2, EstimatorConfig(), R_WHEEL, L_HALF)
     with pytest.raises(EstimatorError, match="shapes"):
-        est.step(np.zeros((2, 3)), np.ones(2, dtype=bool), np.zeros((2, 2)), np.zeros((2, 2)), DT)
+        est.step(np.zeros((2, 7)), np.ones(2, dtype=bool), np.zeros((2, 2)), np.zeros((2, 2)), DT)
+    with pytest.raises(EstimatorError, match="shapes"):
+        est.step(np.zeros((3, 6)), np.ones(2, dtype=bool), np.zeros((2, 2)), np.zeros((2, 2)), DT)
     with pytest.raises(EstimatorError, match="dt"):
         est.step(np.zeros((2, 5)), np.ones(2, dtype=bool), np.zeros((2, 2)), np.zeros((2, 2)), 0.0)
