@@ -63,6 +63,15 @@ def _measurement(fields: list[Any]) -> Measurement:
     return Measurement(*values)
 
 
+def _measurements(v: list[Any] | None) -> Measurement | tuple[Measurement, ...] | None:
+    """One tick's record of a robot: null, one Measurement's list, or a list of them (oldest first)."""
+    if v is None:
+        return None
+    if v and isinstance(v[0], list):
+        return tuple(_measurement(x) for x in v)
+    return _measurement(v)
+
+
 def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
     config: dict[str, Any] | None = None
     measurements: dict[int, dict[str, Any]] = {}
@@ -91,7 +100,7 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
     dt = cfg.loop.period_s
     for k in sorted(measurements):
         raw = measurements[k]
-        meas = {int(r): None if v is None else _measurement(v) for r, v in raw.items()}
+        meas = {int(r): _measurements(v) for r, v in raw.items()}
         for r in restarts.get(k, []):  # the input gate restarted these filters live
             if meas.get(int(r)) is None:
                 raise ReplayError(f"{path}: tick {k} restarts robot {r}'s filters without a measurement")

@@ -406,8 +406,11 @@ class Mission:
         return summary
 
 
-def _measurement_fields(m: Measurement) -> list[Any]:
-    """Every field of a Measurement, in order, as the run log keeps it (``daftc replay`` rebuilds it)."""
+def _measurement_fields(m: Measurement | tuple[Measurement, ...]) -> list[Any]:
+    """Every field of a Measurement, in order, as the run log keeps it (``daftc replay`` rebuilds it);
+    several Measurements of one tick (oldest first) as a list of such lists."""
+    if isinstance(m, tuple):
+        return [_measurement_fields(x) for x in m]
     duty = None if m.applied_duty is None else list(m.applied_duty)
     return [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp, m.battery_voltage, duty, m.gyro_z,
             m.pose_stamp, m.stamp_uncertainty, m.pose_dead_reckoned]

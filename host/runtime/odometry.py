@@ -61,7 +61,8 @@ class _RobotOdometry:
     battery: float | None = None  # V, newest TELEMETRY.battery
     omega_r: float = 0.0  # newest wheel speeds from the encoders, rad/s
     omega_l: float = 0.0
-    pending: Measurement | None = None  # the TELEMETRY part (and a dead-reckoned pose) of this tick
+    pending: list[Measurement] = field(default_factory=list)  # TELEMETRY parts (and dead-reckoned
+    # poses) of this tick, oldest first
     pending_pose: tuple[float, float, float, float] | None = None  # (x, y, phi, stamp) from POSE
     last_age: float = 0.0
     duplicates: int = 0
@@ -169,23 +170,24 @@ class OdometryTracker:
             st.y += ds * math.sin(mid)
             st.phi = math.atan2(math.sin(st.phi + dphi), math.cos(st.phi + dphi))
             pose = (st.x, st.y, st.phi)
-        st.pending = Measurement(*pose, st.omega_r, st.omega_l, stamp, st.battery, gyro_z=st.gyro_z,
-                                 stamp_uncertainty=st.uncertainty, pose_dead_reckoned=not fresh_pose)
+        st.pending.append(Measurement(*pose, st.omega_r, st.omega_l, stamp, st.battery, gyro_z=st.gyro_z,
+                                      stamp_uncertainty=st.uncertainty, pose_dead_reckoned=not fresh_pose))
 
-    def take(self) -> dict[int, Measurement | None]:
-        """Per robot, the newest TELEMETRY part and the newest POSE since the last call, as one
-        Measurement (None where nothing came)."""
-        out: dict[int, Measurement | None] = {}
+    def take(self) -> dict[int, Measurement | tuple[Measurement, ...] | None]:
+        """Per robot, what came since the last call: None, one Measurement, or several (oldest first)
+        when more than one TELEMETRY arrived; the newest POSE rides in the newest one."""
+        out: dict[int, Measurement | tuple[Measurement, ...] | None] = {}
         nan = math.nan
         for rid, st in self.state.items():
-            m, p = st.pending, st.pending_pose
+            ms, p = st.pending, st.pending_pose
             if p is not None:
-                if m is None:  # a POSE alone: no TELEMETRY part
-                    m = Measurement(p[0], p[1], p[2], nan, nan, p[3], pose_stamp=p[3])
+                if not ms:  # a POSE alone: no TELEMETRY part
+                    ms = [Measurement(p[0], p[1], p[2], nan, nan, p[3], pose_stamp=p[3])]
                 else:
-                    m = replace(m, x=p[0], y=p[1], phi=p[2], pose_stamp=p[3], pose_dead_reckoned=False)
-            out[rid] = m
-            st.pending = None
+                    ms[-1] = replace(ms[-1], x=p[0], y=p[1], phi=p[2], pose_stamp=p[3],
+                                     pose_dead_reckoned=False)
+            out[rid] = None if not ms else ms[0] if len(ms) == 1 else tuple(ms)
+            st.pending = []
             st.pending_pose = None
         return out
 

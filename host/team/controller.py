@@ -167,7 +167,10 @@ class TeamController:
                                       "dof": int(est.dof[k]), "r": est.r_used[k].tolist()}
                 for k in rows.tolist()}
 
-    def tick(self, measurements: Mapping[int, Measurement | None], dt: float) -> dict[int, WheelCommand]:
+    def tick(self, measurements: Mapping[int, Measurement | Sequence[Measurement] | None], dt: float
+             ) -> dict[int, WheelCommand]:
+        """One tick; measurements holds per robot what arrived since the last tick: None, one
+        Measurement, or several (oldest first; e.g. two TELEMETRY bunched by arrival jitter)."""
         for r in measurements:
             if r not in self.index:
                 raise TeamError(f"measurement for unknown robot {r!r}")
@@ -175,7 +178,11 @@ class TeamController:
         self.t += dt
         inputs = self.inputs
         alpha = min(dt / self.cfg.robot.motor.battery_filter_time, 1.0)
-        ms = [measurements.get(r) for r in self.robots]  # (B,) each row's measurement or None
+        arrived: list[Sequence[Measurement]] = []  # (B,) each row's samples, oldest first
+        for r in self.robots:
+            got = measurements.get(r)
+            arrived.append(() if got is None else (got,) if isinstance(got, Measurement) else got)
+        ms = [a[-1] if a else None for a in arrived]  # (B,) each row's newest measurement or None
         for k, m in enumerate(ms):
             if m is None:
                 continue
@@ -189,8 +196,8 @@ class TeamController:
         inputs.push(self.duty, dt, self.supply, self.tick_no, self.t)
         ends = [(iv.tick, iv.t_end) for iv in inputs.window]  # (tick, end time), the horizon first
         self._duty_reports: list[tuple[int, tuple[float, float], int]] = []
-        for k, m in enumerate(ms):
-            if m is not None:
+        for k, batch in enumerate(arrived):
+            for m in batch:
                 self._buffer(k, m, ends, dt)
         changed = False
         for k, duty, slot in self._duty_reports:  # what the robots report they applied beats what we sent
