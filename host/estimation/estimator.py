@@ -11,7 +11,8 @@ Decisions (all counters count *measured* samples only):
 * isolated  - the larger fault hypothesis m ∈ {right, left} has σ_m ≥ isolate_probability for
   isolate_samples consecutive samples; it then stays isolated (and can switch side only by the
   same rule) until recover_samples consecutive samples without detection clear it (recovery);
-* ζ         - 1 − θ̂_m of the isolated filter only (0 if none), clipped to [0, 1];
+* ζ         - 1 − θ̂_m of the isolated filter only (0 if none), clipped to [0, 1]; held at its value
+  once a severe fault is confirmed (the robot is then stopped; its data no longer tell θ);
 * severity  - :func:`host.estimation.severity.classify` of ζ; severe_confirmed once severe held for
   severe_samples consecutive samples.
 
@@ -117,6 +118,7 @@ class FaultEstimator:
         self.isolated = np.zeros(n_robots, dtype=int)
         self.clear_run = np.zeros(n_robots, dtype=int)
         self.severe_run = np.zeros(n_robots, dtype=int)
+        self.zeta_hold = np.full(n_robots, np.nan)  # (B,) ζ̂ held since a severe fault was confirmed
         self.gap_count = np.zeros(n_robots, dtype=int)
         self.pose = np.zeros((n_robots, 3))
         self.pose_cov = np.zeros((n_robots, 3, 3))
@@ -133,6 +135,7 @@ class FaultEstimator:
         for arr in (self.detect_run, self.iso_candidate, self.iso_run, self.isolated, self.clear_run,
                     self.severe_run):
             arr[robot] = 0
+        self.zeta_hold[robot] = np.nan
 
     @property
     def r(self) -> np.ndarray:
@@ -276,8 +279,15 @@ class FaultEstimator:
         zeta_all = self._zeta()
         sev = self.cfg.severity
         severe = (isolated != NO_FAULT) & (zeta_all[sel] > sev.severe_threshold)
-        self.severe_run[sel] = np.where(severe, self.severe_run[sel] + 1, 0)
-        return zeta_all
+        severe_run = np.where(severe, self.severe_run[sel] + 1, 0)
+        self.severe_run[sel] = severe_run
+        # a confirmed severe fault holds its ζ̂ from the confirmation on (the robot is then stopped and
+        # excluded: with no drive its data no longer tell θ, and θ̂ drifts with the braking transient,
+        # measured: a dead motor's ζ̂ 0.96 at confirmation, 0.91 one second later)
+        hold = self.zeta_hold[sel]
+        hold = np.where(severe_run == sev.severe_samples, zeta_all[sel], hold)
+        self.zeta_hold[sel] = np.where(isolated != NO_FAULT, hold, np.nan)
+        return self._zeta()
 
     def _zeta(self) -> np.ndarray:
         """ζ of every robot, shape (B,): 1 − θ̂ of its isolated filter, clipped to [0, 1]; 0 if none."""
@@ -286,7 +296,8 @@ class FaultEstimator:
             return np.zeros(self.n)  # what the general expression gives when nothing is isolated
         states = self.bank.states()
         theta = states[self._all_rows, np.maximum(iso, 1), 3]
-        return np.where(iso != NO_FAULT, (1.0 - theta).clip(0.0, 1.0), 0.0)
+        zeta = np.where(iso != NO_FAULT, (1.0 - theta).clip(0.0, 1.0), 0.0)
+        return np.where(np.isnan(self.zeta_hold), zeta, self.zeta_hold)
 
     def diagnosis(self, robot: int) -> Diagnosis:
         """Robot's outputs after the latest step (arrays are views of this tick's snapshot)."""

@@ -60,6 +60,9 @@ class RunResult:
     members: list[tuple[int, ...]]  # (T,) robot 1's member view... of the first non-excluded robot
     final_reference_error: dict[int, float] = field(default_factory=dict)  # |p_i − final slot| at the end
     gaps: dict[int, int] = field(default_factory=dict)
+    fusion: dict[int, dict[str, int]] = field(default_factory=dict)  # the fusion buffer's counters
+    gyro_bias: dict[int, float] = field(default_factory=dict)  # b̂ of the fault-free filter at the end
+    nis: dict[int, np.ndarray] = field(default_factory=dict)  # (T, 2): NIS of the fault-free filter, dof
 
 
 def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fault, ...] = (),
@@ -108,6 +111,7 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
     zeta = {r: np.zeros(n_ticks) for r in robots}
     theta = {r: np.zeros((n_ticks, 2)) for r in robots}
     pf = {r: np.zeros(n_ticks) for r in robots}
+    nis = {r: np.full((n_ticks, 2), np.nan) for r in robots}
     rate = np.zeros(n_ticks)
     ferr = np.zeros(n_ticks)
     terr = np.zeros(n_ticks)
@@ -170,6 +174,8 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
             zeta[r][k] = d.diagnosis.zeta
             theta[r][k] = d.diagnosis.theta_hat
             pf[r][k] = d.diagnosis.p_fault
+            i = ctl.index[r]
+            nis[r][k] = (ctl.estimator.nis[i, 0], ctl.estimator.dof[i])
         live = [r for r in robots if not ctl.agents[r].excluded]
         if live and not metrics:
             rate[k] = ctl.agents[live[0]].clock.rate
@@ -208,4 +214,6 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         ref = robot_reference(ctl.path, a.clock.s, 0.0, a.offset())
         final[r] = math.hypot(states[r].x - ref.x, states[r].y - ref.y)
     return RunResult(ts, hist, det, iso, zeta, theta, pf, rate, ferr, terr, exc, members_hist, final,
-                     {r: ctl.link.gap_count[ctl.index[r]] for r in robots})
+                     {r: ctl.link.gap_count[ctl.index[r]] for r in robots},
+                     {r: ctl.buffer.counters[ctl.index[r]].as_dict() for r in robots},
+                     {r: float(ctl.estimator.bank.states()[ctl.index[r], 0, 4]) for r in robots}, nis)

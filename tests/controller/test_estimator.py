@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from host.errors import EstimatorError
-from host.estimation.config import EstimatorConfig, HypothesisConfig
+from host.estimation.config import EkfConfig, EstimatorConfig, HypothesisConfig
 from host.estimation.estimator import LEFT_WHEEL, NO_FAULT, RIGHT_WHEEL, FaultEstimator
 from host.estimation.severity import Severity
 from tests.controller.synthetic import DT, L_HALF, R_WHEEL, run_synthetic
@@ -123,3 +123,15 @@ def test_bad_shapes_are_refused() -> None:
         est.step(np.zeros((3, 6)), np.ones(2, dtype=bool), np.zeros((2, 2)), np.zeros((2, 2)), DT)
     with pytest.raises(EstimatorError, match="dt"):
         est.step(np.zeros((2, 5)), np.ones(2, dtype=bool), np.zeros((2, 2)), np.zeros((2, 2)), 0.0)
+
+
+@pytest.mark.parametrize("pose", [True, False])
+def test_the_gyro_bias_converges(pose: bool) -> None:
+    """Exact kinematic model, gyro biased by 4 mrad/s: every filter's b̂ converges to it, with the
+    pose or from the encoders and the gyro alone."""
+    cfg = EstimatorConfig(ekf=EkfConfig(measure_pose=pose))
+    est = FaultEstimator(1, cfg, R_WHEEL, L_HALF)
+    for u, y, measured in run_synthetic(800, 3, gyro_bias=0.004):
+        est.step(y, measured, u, u, DT)
+    assert np.abs(est.bank.states()[0, :, 4] - 0.004).max() <= 0.0005
+    assert est.diagnosis(0).isolated == NO_FAULT
