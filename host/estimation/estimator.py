@@ -183,7 +183,12 @@ class FaultEstimator:
         first = (measured & ~was_initialised).nonzero()[0]
         if len(first):
             for i in first:
-                pose = y[i, :3] if finite[i, :3].all() else self.initial_pose[i]
+                if finite[i, :3].all():
+                    pose = y[i, :3]
+                elif self._restarted[i]:  # no pose to restart at: keep the filters' own (dead reckoning)
+                    pose = self.bank.states()[i, 0, :3].copy()
+                else:
+                    pose = self.initial_pose[i]
                 self.bank.initialise(int(i), pose, keep_bias=self._restarted[i])
             self.initialised[first] = True
             self._restarted[first] = False
