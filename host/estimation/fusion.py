@@ -76,13 +76,14 @@ class SampleBuffer:
         """
         if stamp > now + 0.5 * dt:
             return -2
-        best, best_d = None, math.inf
-        for tick, t_end in ends:
-            d = abs(t_end - stamp)
-            if d < best_d:
-                best, best_d = tick, d
-        if best is None or stamp < ends[0][1] - 0.5 * dt:
+        if not ends or stamp < ends[0][1] - 0.5 * dt:
             return -1
+        best, best_d = ends[-1][0], math.inf
+        for tick, t_end in reversed(ends):  # the usual sample is recent: search from the newest
+            d = abs(t_end - stamp)
+            if d >= best_d:
+                break  # the end times increase, so the distance only grows from here
+            best, best_d = tick, d
         return best
 
     def add(self, row: int, group: str, values: tuple[float, ...], stamp: float, slot: int,
@@ -99,8 +100,9 @@ class SampleBuffer:
         if not uncertainty <= self.max_uncertainty:
             c.unbounded += 1
             return False
-        if not all(math.isfinite(v) for v in values):
-            return False
+        for v in values:
+            if not math.isfinite(v):
+                return False
         slots = self._slots[row]
         s = slots.get(slot)
         if s is None:

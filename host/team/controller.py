@@ -227,21 +227,22 @@ class TeamController:
         else:
             poses = None
         loss = scale - 1.0
+        average = ekf.wheel_speed_average
         model_now = (inputs.now + loss * inputs.now_drive).tolist()
-        by_tick = {iv.tick: iv for iv in inputs.window}
+        # the model's wheel speeds at each interval of the window, θ̂-scaled: (B, 2) lists per tick
+        at_tick = {iv.tick: ((iv.mean + loss * iv.drive_mean) if average else (iv.end + loss * iv.drive_end)
+                             ).tolist() for iv in inputs.window}
         commands: dict[int, WheelCommand] = {}
         duties: list[tuple[float, float]] = []
         u_mean_list = u_mean.tolist()
         supply = self.supply.tolist()
-        average = ekf.wheel_speed_average
         for k, r in enumerate(self.robots):
             diag = est.diagnosis(k)
             now = model_now[k]
             newest = self._newest_wheels[k]
-            iv = by_tick.get(newest[0]) if newest is not None else None
-            if newest is not None and iv is not None:  # measured speeds, carried forward by the model
-                u_then, d_then = (iv.mean, iv.drive_mean) if average else (iv.end, iv.drive_end)
-                then = (u_then[k] + loss[k] * d_then[k]).tolist()
+            model = at_tick.get(newest[0]) if newest is not None else None
+            if newest is not None and model is not None:  # measured speeds, carried forward by the model
+                then = model[k]
                 eta_out = (newest[1] + now[0] - then[0], newest[2] + now[1] - then[1])
             else:  # predicted: healthy response scaled by θ̂ of the isolated wheel
                 eta_out = (now[0], now[1])
