@@ -29,6 +29,8 @@ controller:
       mode: adaptive              # R learnt from the innovations (docs/estimator.md); fixed: the ekf values
       r_min_scale: 1.0            # the ekf values are floors: R is only ever raised to what the data show
       # (a lower R from a quiet stretch would turn the next manoeuvre's model error into an alarm)
+      r_max_scale: 400.0          # up to 20x the configured deviation: through the firmware in simavr
+      # the encoders and the gyro read 6-10x noisier than on the emulator (1.2 rad/s, 10 mrad/s)
   trajectory:
     kind: line
     speed: 0.15

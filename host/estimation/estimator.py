@@ -222,6 +222,11 @@ class FaultEstimator:
                 k = np.arange(len(rows))
                 self.noise.observe(rows, bank.innov[k, ref], bank.hph[k, ref], ok)
             floor = self.cfg.hypothesis.probability_floor
+            if self.noise is not None and not self.noise.startup_done[rows].all():
+                # while a robot's noise is still being learnt (its start-up window), its R is
+                # provisional and so is any likelihood: the filters run, the test waits
+                calibrating = ~self.noise.startup_done[rows]
+                loglik = np.where(calibrating[:, None], 0.0, loglik)
             if len(rows) == self.n:  # every robot (the usual tick): no gather, the same values
                 self.sigma = update_probabilities(self.sigma, loglik, floor)
             else:
