@@ -118,7 +118,7 @@ def _uparts(u: np.ndarray, d: np.ndarray | None, i: int) -> np.ndarray:
 
 
 class ActuatorEkf(ExtendedKalmanFilter):
-    """One filter of the bank on filterpy: ``predict_x`` is MODEL.md §4's nonlinear model."""
+    """One filter of the bank on filterpy: ``predict_x`` is docs/model.md §4's nonlinear model."""
 
     def __init__(self, j: int, r: float, L: float, cfg: EkfConfig) -> None:
         super().__init__(dim_x=pm.DIM_X, dim_z=pm.DIM_Y)
