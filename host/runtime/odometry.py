@@ -15,9 +15,11 @@ the tracker unwraps it to robot time τ and maps it onto host time t = τ + o.  
 every sample i: it was received after it was taken, o ≤ t_recv,i − τ_i, and it was taken when the
 command it answers (TELEMETRY.last_command_seq, sent at host time t_sent,i) had arrived, so
 o ≥ t_sent,i − τ_i.  Over the last ``clock_window`` samples (a window, so the robot clock's drift
-only widens the bound slowly) o_hi = min(t_recv − τ) and o_lo = max(t_sent − τ); the stamp is
-τ + o_lo (the sample is taken as soon as the command arrives, so the lower bound is the tight one)
-and ``stamp_uncertainty`` = o_hi − o_lo is logged with it.  Without a known send time there is no
+only widens the bound slowly) o_hi = min(t_recv − τ) and o_lo = max(t_sent − τ), and
+``stamp_uncertainty`` = o_hi − o_lo is logged with the sample.  The stamp is t_sent,i itself, the
+sample's own lower bound (tight: the robot samples as the command arrives; τ + o_lo equals it on a
+fine robot clock, and the firmware's millis() moves in ~10 ms steps), and the wheel speeds use the
+spacing of the send times as the sample interval.  Without a known send time there is no
 lower bound: the uncertainty is infinite and the estimator does not fuse the sample.  POSE stamps
 (the localisation's own clock) are mapped with their own o_hi (a constant capture latency cannot be
 seen from arrival times: the controller subtracts ``fusion.pose_delay_s``, as PX4's EKF2_EV_DELAY).
@@ -73,6 +75,7 @@ class _RobotOdometry:
     pose_clock: float = 0.0  # unwrapped POSE clock, s
     pose_off: deque[float] = field(default_factory=deque)  # t_recv − τ_pose of the last POSE
     gyro_z: float | None = None  # rad/s, newest gyro yaw rate
+    prev_sent: float | None = None  # host send time of the command the previous sample answered
 
 
 class OdometryTracker:
@@ -132,11 +135,18 @@ class OdometryTracker:
             st.enc_r, st.enc_l, st.ts_raw = msg.encoder_right, msg.encoder_left, msg.timestamp_ms
             st.robot_time = msg.timestamp_ms / 1000.0
             st.offset = host_time - st.robot_time
+            st.prev_sent = sent_time
             return
         dt_ms = _unwrap(st.ts_raw, msg.timestamp_ms, 16)
-        if dt_ms <= 0:  # a stale or reordered sample: nothing new in it
-            st.duplicates += 1
+        # the sample interval: the host's spacing of the two commands the samples answer (the robot
+        # samples as a command arrives), else the robot's clock.  Through the firmware in simavr the
+        # robot's millis() moves in ~10 ms steps (deltas 0, 10, 20 ms between 10 ms samples), which
+        # made every fourth wheel speed double or half its value
+        dt_host = None if sent_time is None or st.prev_sent is None else sent_time - st.prev_sent
+        if dt_ms < 0 or (dt_ms == 0 and not (dt_host is not None and dt_host > 0)):
+            st.duplicates += 1  # a stale or reordered sample: nothing new in it
             return
+        st.prev_sent = sent_time
         d_r = _unwrap(st.enc_r, msg.encoder_right, 16)
         d_l = _unwrap(st.enc_l, msg.encoder_left, 16)
         st.enc_r, st.enc_l, st.ts_raw = msg.encoder_right, msg.encoder_left, msg.timestamp_ms
@@ -149,7 +159,7 @@ class OdometryTracker:
         st.offset = hi if lo is None else lo
         st.uncertainty = math.inf if lo is None else hi - lo
         st.gyro_z = msg.gyro_z * _GYRO_SCALE
-        dt = dt_ms / 1000.0
+        dt = dt_host if dt_host is not None and dt_host > 0 else dt_ms / 1000.0
         rad_per_tick = 2.0 * math.pi / self.cfg.ticks_per_rev
         a_r, a_l = d_r * rad_per_tick, d_l * rad_per_tick
         st.omega_r, st.omega_l = a_r / dt, a_l / dt
@@ -159,7 +169,10 @@ class OdometryTracker:
         dphi = (1.0 - w) * dphi_enc + w * msg.gyro_z * _GYRO_SCALE * dt
         fresh_pose = (self.cfg.use_pose and st.pose_time is not None
                       and host_time - st.pose_time <= self.cfg.max_pose_age_s)
-        stamp = st.robot_time + st.offset
+        # the sample time: when the command it answers was sent (its lower bound, tight since the robot
+        # samples on the command's arrival; the robot clock's resolution can be coarse); without a
+        # send time, the robot clock through the offset bound (then unbounded: not fused)
+        stamp = sent_time if sent_time is not None else st.robot_time + st.offset
         st.last_age = host_time - stamp
         nan = math.nan
         if fresh_pose:  # the pose source provides the pose (on_pose); no dead-reckoned one

@@ -122,3 +122,21 @@ def test_gyro_and_bunched_telemetry() -> None:
     assert isinstance(got, tuple) and len(got) == 2
     assert got[0].gyro_z == pytest.approx(0.13323124) and got[1].gyro_z == pytest.approx(-0.13323124)
     assert got[0].stamp < got[1].stamp
+
+
+def test_a_coarse_robot_clock_does_not_corrupt_the_wheel_speeds() -> None:
+    """Through the firmware in simavr the robot's millis() moves in ~10 ms steps: between samples
+    10 ms apart it reads 10, 0, 20, 10, ... ms.  The wheel speed must follow the commands' spacing
+    (one sample per command), not double on a 0 and halve on a 20."""
+    odo = OdometryTracker([1], OdometryConfig(ticks_per_rev=TPR), R, L)
+    clock = [0, 10, 10, 30, 40, 40, 60, 70, 70, 90, 100, 100, 120]  # ms, as the firmware reported
+    speeds = []
+    for k, ms in enumerate(clock):
+        odo.on_telemetry(_telemetry(k, ms, 10 * k, 10 * k, cmd=k + 1), host_time=0.01 * k + 0.02,
+                         sent_time=0.01 * k)
+        m = newest(odo.take()[1])
+        if m is not None:
+            speeds.append(m.omega_r)
+            assert m.stamp == pytest.approx(0.01 * k)
+    assert len(speeds) == len(clock) - 1  # the 0 ms deltas are new samples, not duplicates
+    assert speeds == pytest.approx([10 * 2 * math.pi / TPR / 0.01] * len(speeds))
