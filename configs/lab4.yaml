@@ -66,7 +66,9 @@ controller:
       r_xy: 2.5e-5                # (5 mm)^2 localisation; starting values when noise.mode is adaptive
       r_phi: 1.0e-4               # (10 mrad)^2
       r_wheel: 0.04               # (0.2 rad/s)^2: 1440-count encoders over 10 ms quantise to 0.44 rad/s
-      r_gyro: 1.0e-6              # (1 mrad/s)^2 gyro and motor-model yaw-rate disagreement
+      r_gyro: 1.0e-5              # (3.2 mrad/s)^2 gyro against the motor model's yaw rate (manoeuvres incl.)
+      q_bias: 1.0e-8              # the bias may wander 1 mrad/s a second: it then also takes up the
+      # motor model's slow yaw-rate error, which the fault filters' θ had fitted (false alarms on re-forming)
     fusion:
       horizon_ticks: 2            # the banks run 20 ms behind now (TELEMETRY rides in the next ACK);
       # a sample older than that on arrival is counted and dropped.  A camera whose POSE arrives

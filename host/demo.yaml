@@ -21,7 +21,10 @@ controller:
       measure_gyro: true
       wheel_speed_average: true   # encoder counts over the robot's sample interval: a mean speed
       r_wheel: 0.04             # (0.2 rad/s)^2: 1440-count encoders over 10 ms quantise to 0.44 rad/s
-      r_gyro: 1.0e-6            # (1 mrad/s)^2: the gyro and the motor model agree this well on the emulator
+      r_gyro: 1.0e-5            # (3.2 mrad/s)^2: the gyro against the motor model's yaw rate; at 1 mrad/s the
+      # model's error while the team re-formed (2-2.6 mrad/s) flagged every healthy robot
+      q_bias: 1.0e-8              # the bias may wander 1 mrad/s a second: it then also takes up the
+      # motor model's slow yaw-rate error, which the fault filters' θ had fitted (false alarms on re-forming)
     fusion:
       horizon_ticks: 2            # the banks run 20 ms behind now: TELEMETRY rides in the next ACK
       pose_delay_s: 0.0           # POSE's capture latency that its arrival times cannot show

@@ -41,7 +41,8 @@ class EkfConfig(ConfigBase):
     # model's error (rad/s)^2 [guess]
     r_gyro: float = 0.02**2  # variance of the gyro's yaw rate, sensor noise plus the model's yaw-rate
     # error (rad/s)^2 [guess]
-    q_bias: float = 1e-10  # random-walk variance of the gyro bias per nominal step, (rad/s)^2
+    q_bias: float = 1e-8  # random-walk variance of the gyro bias per nominal step, (rad/s)^2: 1 mrad/s per
+    # second, so b also takes up the motor model's slow yaw-rate error (else the fault filters fit it by θ)
     p0_bias: float = 0.005**2  # initial variance of the gyro bias (rad/s)^2 (after a boot calibration)
     bias_max: float = 0.02  # rad/s; every filter's b̂ is projected onto [−bias_max, bias_max] after
     # each update (as θ̂ is): without it the fault-free filter explains a fault's yaw rate by a gyro
@@ -138,7 +139,8 @@ class EstimatorConfig(ConfigBase):
     severity: SeverityConfig = field(default_factory=SeverityConfig)
     link: LinkConfig = field(default_factory=LinkConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
-    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    noise: NoiseConfig = field(default_factory=lambda: NoiseConfig(r_min_scale=1.0))  # the ekf values
+    # are floors: adapting below them turned manoeuvres' model error into alarms (docs/estimator.md)
     backend: str = "batched"  # "batched" (numpy over all robots) or "filterpy" (one object per filter)
 
     def __post_init__(self) -> None:
