@@ -93,7 +93,7 @@ def test_heavy_bursty_loss_never_raises_an_alarm() -> None:
 def test_a_vanished_fault_is_cleared() -> None:
     cfg = EstimatorConfig(hypothesis=HypothesisConfig(recover_samples=100))
     est = FaultEstimator(1, cfg, R_WHEEL, L_HALF)
-    faulty = run_synthetic(600, 3, fault=(0, 0.5, 100))
+    faulty = run_synthetic(700, 3, fault=(0, 0.5, 200))  # after the noise adapter's start-up window
     for u, y, measured in faulty:
         est.step(y, measured, u, u, DT)
     assert est.diagnosis(0).isolated == RIGHT_WHEEL

@@ -21,7 +21,10 @@ ONSET = 3.0
 
 
 def config(horizon: int) -> TeamControllerConfig:
-    return replace(BASE, estimator=replace(BASE.estimator, fusion=FusionConfig(horizon_ticks=horizon)))
+    """The defaults with the shipped gyro noise floor (host/demo.yaml, configs/lab4.yaml)."""
+    ekf = replace(BASE.estimator.ekf, r_gyro=1.0e-5)
+    est = replace(BASE.estimator, ekf=ekf, fusion=FusionConfig(horizon_ticks=horizon))
+    return replace(BASE, estimator=est)
 
 
 #: name: (pose_every ticks (0: no localisation), pose delay ticks, fusion horizon ticks)
