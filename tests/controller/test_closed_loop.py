@@ -195,5 +195,8 @@ def test_a_sagging_battery_reported_in_telemetry_is_not_a_fault() -> None:
     assert np.all(np.abs(res.zeta[2][res.t >= 23.0] - 0.40) <= 0.05)
     assert all(res.detected_at[r] is None for r in (1, 3, 4))
     # the contrast: the same sag, not reported, looks like a loss of effectiveness on every robot
-    blind = run(CFG, 2.0, seed=6, params=params, metrics=False, report_battery=False)
+    # (with R fixed: an adaptive R learns a model error present from the start as noise in its
+    # start-up window, docs/estimator.md)
+    fixed = replace(CFG, estimator=replace(CFG.estimator, noise=replace(CFG.estimator.noise, mode="fixed")))
+    blind = run(fixed, 2.0, seed=6, params=params, metrics=False, report_battery=False)
     assert all(v is not None for v in blind.detected_at.values())
