@@ -109,11 +109,19 @@ def _number(v: Any) -> bool:
 
 
 def _measurement(fields: Any) -> Measurement:
-    """A Measurement from the log's list: x, y, phi, omega_r, omega_l, stamp[, battery, duty].
+    """A Measurement from the log's list: x, y, phi, omega_r, omega_l, stamp[, battery, duty, gyro_z,
+    pose_stamp, stamp_uncertainty, pose_dead_reckoned] (the order of Measurement's fields).
 
     Raises ValueError for anything else (a log not written by daftc)."""
-    if not isinstance(fields, list) or not 6 <= len(fields) <= 8 or not all(map(_number, fields[:6])):
-        raise ValueError(f"a measurement is a list of 6 to 8 numbers, not {fields!r}")
+    if not isinstance(fields, list) or not 6 <= len(fields) <= 12 or not all(map(_number, fields[:6])):
+        raise ValueError(f"a measurement is a list of 6 to 12 values, the first 6 numbers, not {fields!r}")
+    for i, what in ((8, "gyro rate"), (9, "pose stamp")):
+        if len(fields) > i and fields[i] is not None and not _number(fields[i]):
+            raise ValueError(f"a measurement's {what} is a number or null, not {fields[i]!r}")
+    if len(fields) > 10 and not _number(fields[10]):
+        raise ValueError(f"a measurement's stamp uncertainty is a number, not {fields[10]!r}")
+    if len(fields) > 11 and not isinstance(fields[11], bool):
+        raise ValueError(f"a measurement's dead-reckoned flag is true or false, not {fields[11]!r}")
     values = list(fields)
     if len(values) > 6 and values[6] is not None and not _number(values[6]):
         raise ValueError(f"a measurement's battery voltage is a number, not {values[6]!r}")
@@ -123,6 +131,16 @@ def _measurement(fields: Any) -> Measurement:
             raise ValueError(f"a measurement's applied duty is two numbers, not {duty!r}")
         values[7] = tuple(duty)
     return Measurement(*values)
+
+
+def _measurements(v: Any) -> Measurement | tuple[Measurement, ...] | None:
+    """One tick's record of a robot: null, one Measurement's list, or a list of them (oldest first:
+    several TELEMETRY in one tick).  Raises ValueError for anything else."""
+    if v is None:
+        return None
+    if isinstance(v, list) and v and isinstance(v[0], list):
+        return tuple(_measurement(x) for x in v)
+    return _measurement(v)
 
 
 @dataclass
@@ -234,7 +252,7 @@ def replay(path: str | Path, max_mismatches: int = 20) -> ReplayResult:
         ctl.set_hold(hold)
         try:
             meas = {
-                int(r): None if v is None else _measurement(v) for r, v in got.measurements[k].items()
+                int(r): _measurements(v) for r, v in got.measurements[k].items()
             }
         except (TypeError, ValueError) as exc:
             raise ReplayError(

@@ -9,6 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from host.estimation.config_dict import ConfigBase, require
+from host.estimation.noise import NoiseConfig  # measurement-noise adaptation; defined beside its adapter
+
+__all__ = ["EkfConfig", "EstimatorConfig", "FusionConfig", "HypothesisConfig", "LinkConfig", "NoiseConfig",
+           "SeverityConfig"]
 
 
 @dataclass(frozen=True)
@@ -29,17 +33,28 @@ class EkfConfig(ConfigBase):
     theta_min: float = 0.0  # θ̂ of a fault filter is projected onto [theta_min, theta_max] after each
     theta_max: float = 1.02  # update: a LOCE cannot make a wheel faster, so a fault filter may not
     # explain the other wheel's fault by θ > 1 (which would isolate the wrong side in pose-only mode)
-    measure_wheel_speeds: bool = True  # docs/model.md §10 "beyond the paper": y = pose + (ω_R, ω_L);
-    # False is the paper's pose-only variant
+    measure_wheel_speeds: bool = True  # docs/model.md §10 "beyond the paper": y includes (ω_R, ω_L) from
+    # the encoders; False with measure_gyro False is the paper's pose-only variant
+    measure_gyro: bool = True  # y includes the gyro's yaw rate g_z = ω + b (bias b is a state)
+    measure_pose: bool = True  # y includes (x, y, φ) when a pose sample exists for that time
     r_wheel: float = 0.1**2  # variance of a measured wheel speed, encoder noise plus the healthy-motor
     # model's error (rad/s)^2 [guess]
+    r_gyro: float = 0.02**2  # variance of the gyro's yaw rate, sensor noise plus the model's yaw-rate
+    # error (rad/s)^2 [guess]
+    q_bias: float = 1e-8  # random-walk variance of the gyro bias per nominal step, (rad/s)^2: 1 mrad/s per
+    # second, so b also takes up the motor model's slow yaw-rate error (else the fault filters fit it by θ)
+    p0_bias: float = 0.005**2  # initial variance of the gyro bias (rad/s)^2 (after a boot calibration)
+    bias_max: float = 0.02  # rad/s; every filter's b̂ is projected onto [−bias_max, bias_max] after
+    # each update (as θ̂ is): without it the fault-free filter explains a fault's yaw rate by a gyro
+    # bias (measured: b̂ = −0.19 rad/s after 5 s of a 50 % fault) and stays wrong once the fault is gone
     wheel_speed_average: bool = False  # True when ω comes from encoder counts over the tick (the mean
     # speed over the interval); False when it is the speed at the sample instant
 
     def __post_init__(self) -> None:
         for name in ("r_xy", "r_phi", "q_pose", "q_theta", "p0_pose_scale", "p0_theta", "nominal_dt",
-                     "r_wheel"):
+                     "r_wheel", "r_gyro", "q_bias", "p0_bias"):
             require(getattr(self, name) > 0, f"ekf.{name}", "must be > 0")
+        require(self.bias_max > 0, "ekf.bias_max", "must be > 0")
         require(0.0 <= self.theta_min < 1.0 < self.theta_max, "ekf.theta_min/theta_max",
                 "need 0 <= theta_min < 1 < theta_max")
 
@@ -93,6 +108,29 @@ class LinkConfig(ConfigBase):
 
 
 @dataclass(frozen=True)
+class FusionConfig(ConfigBase):
+    """The delayed fusion horizon (docs/estimator.md, "Delays"): the EKF banks run ``horizon_ticks``
+    behind the present; each sample waits in a per-robot buffer until the horizon reaches its sample
+    time and is fused there; the output predictor carries the estimate forward to now."""
+
+    horizon_ticks: int = 2  # the banks' lag behind now, ticks; a sample older than this on arrival is
+    # counted (too_old) and dropped.  2 ticks = 20 ms at 100 Hz: TELEMETRY is sampled when a command
+    # arrives and rides in the next exchange's ACK payload; a lab whose pose arrives 50 ms late sets 6
+    # to fuse it (else it is dropped and the encoders and the gyro diagnose alone)
+    pose_delay_s: float = 0.0  # s, the localisation system's own latency (capture to POSE stamp), as
+    # PX4's EKF2_EV_DELAY; subtracted from the mapped POSE stamp
+    clock_window: int = 100  # samples kept per robot to bound the robot-clock offset (drift-tolerant)
+    max_clock_uncertainty_s: float = 0.05  # s; a sample whose stamp bound is wider is not fused (the
+    # bound is one round trip, command out and ACK payload back: 20 ms at 100 Hz)
+
+    def __post_init__(self) -> None:
+        require(self.horizon_ticks >= 0, "fusion.horizon_ticks", "must be >= 0")
+        require(self.pose_delay_s >= 0, "fusion.pose_delay_s", "must be >= 0")
+        require(self.clock_window >= 1, "fusion.clock_window", "must be >= 1")
+        require(self.max_clock_uncertainty_s > 0, "fusion.max_clock_uncertainty_s", "must be > 0")
+
+
+@dataclass(frozen=True)
 class EstimatorConfig(ConfigBase):
     """Everything the fault estimator needs."""
 
@@ -100,6 +138,9 @@ class EstimatorConfig(ConfigBase):
     hypothesis: HypothesisConfig = field(default_factory=HypothesisConfig)
     severity: SeverityConfig = field(default_factory=SeverityConfig)
     link: LinkConfig = field(default_factory=LinkConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    noise: NoiseConfig = field(default_factory=lambda: NoiseConfig(r_min_scale=1.0))  # the ekf values
+    # are floors: adapting below them turned manoeuvres' model error into alarms (docs/estimator.md)
     backend: str = "batched"  # "batched" (numpy over all robots) or "filterpy" (one object per filter)
 
     def __post_init__(self) -> None:

@@ -128,7 +128,8 @@ class Mission:
             self.session.read_timeout = 0.05
         self.controller = TeamController(self.robots, cfg.controller)
         self.odometry = OdometryTracker(
-            self.robots, cfg.odometry, cfg.controller.robot.r, cfg.controller.robot.L
+            self.robots, cfg.odometry, cfg.controller.robot.r, cfg.controller.robot.L,
+            clock_window=cfg.controller.estimator.fusion.clock_window,
         )
         self.seq = dict.fromkeys(self.robots, 0)
         self.record = MissionRecord(self.robots, self.controller, self.period)
@@ -194,8 +195,9 @@ class Mission:
                     self._heard.add(m.robot)
                     self._check_latch(m, t)
                     self.gate.saw_telemetry(m.robot, m.last_command_seq, m.status)
-                self.odometry.on_telemetry(m, t_ctrl)
                 sent = self._sent_at.get(m.robot, {}).get(m.last_command_seq)
+                # the send time on the controller's scale (mission time + period) bounds the sample time
+                self.odometry.on_telemetry(m, t_ctrl, None if sent is None else sent + self.period)
                 if sent is not None:  # sampled when that command arrived: its age is an upper bound
                     self.telemetry_ages.append(t - sent)
             elif isinstance(m, protocol.Pose):
@@ -392,6 +394,8 @@ class Mission:
             rec.update(hold=self._held, unreachable=self.reach.unreachable(), rebase=self._rebase)
             self.log.write("/measurement", t, rec)
         wheel_cmds = self.controller.tick(meas, self.period)
+        if self.log is not None and (consistency := self.controller.consistency()):
+            self.log.write("/consistency", t, {"k": k, "robots": consistency})  # NIS, innovations, R
         cmds = self._commands(wheel_cmds)
         if self.link_up:
             try:

@@ -58,7 +58,7 @@ def log_message(log: RunLog, t: float, m: protocol.Message) -> None:
 
 
 def measurement_record(
-    k: int, meas: Mapping[int, Measurement | None], restarted: list[int]
+    k: int, meas: Mapping[int, Measurement | tuple[Measurement, ...] | None], restarted: list[int]
 ) -> dict[str, Any]:
     """``/measurement`` of tick k: what the estimator got (None: withheld) and which filters restarted."""
     return {
@@ -73,10 +73,14 @@ def config_record(config_text: str, duration_s: float, cfg: LabConfig) -> dict[s
     return {"yaml": config_text, "duration_s": duration_s, "lab": plain(cfg)}
 
 
-def measurement_fields(m: Measurement) -> list[Any]:
-    """Every field of a Measurement, in order, as the run log keeps it (``daftc replay`` rebuilds it)."""
+def measurement_fields(m: Measurement | tuple[Measurement, ...]) -> list[Any]:
+    """Every field of a Measurement, in order, as the run log keeps it (``daftc replay`` rebuilds it);
+    several Measurements of one tick (oldest first) as a list of such lists."""
+    if isinstance(m, tuple):
+        return [measurement_fields(x) for x in m]
     duty = None if m.applied_duty is None else list(m.applied_duty)
-    return [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp, m.battery_voltage, duty]
+    return [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp, m.battery_voltage, duty, m.gyro_z,
+            m.pose_stamp, m.stamp_uncertainty, m.pose_dead_reckoned]
 
 
 def slow_tick_record(slow: SlowTick) -> dict[str, Any]:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from host.errors import EstimatorError
-from host.estimation.config import EstimatorConfig, HypothesisConfig
+from host.estimation.config import EkfConfig, EstimatorConfig, HypothesisConfig
 from host.estimation.estimator import LEFT_WHEEL, NO_FAULT, RIGHT_WHEEL, FaultEstimator
 from host.estimation.severity import Severity
 from tests.controller.synthetic import DT, L_HALF, R_WHEEL, run_synthetic
@@ -93,7 +93,7 @@ def test_heavy_bursty_loss_never_raises_an_alarm() -> None:
 def test_a_vanished_fault_is_cleared() -> None:
     cfg = EstimatorConfig(hypothesis=HypothesisConfig(recover_samples=100))
     est = FaultEstimator(1, cfg, R_WHEEL, L_HALF)
-    faulty = run_synthetic(600, 3, fault=(0, 0.5, 100))
+    faulty = run_synthetic(700, 3, fault=(0, 0.5, 200))  # after the noise adapter's start-up window
     for u, y, measured in faulty:
         est.step(y, measured, u, u, DT)
     assert est.diagnosis(0).isolated == RIGHT_WHEEL
@@ -118,6 +118,20 @@ def test_a_vanished_fault_is_cleared() -> None:
 def test_bad_shapes_are_refused() -> None:
     est = FaultEstimator(2, EstimatorConfig(), R_WHEEL, L_HALF)
     with pytest.raises(EstimatorError, match="shapes"):
-        est.step(np.zeros((2, 3)), np.ones(2, dtype=bool), np.zeros((2, 2)), np.zeros((2, 2)), DT)
+        est.step(np.zeros((2, 7)), np.ones(2, dtype=bool), np.zeros((2, 2)), np.zeros((2, 2)), DT)
+    with pytest.raises(EstimatorError, match="shapes"):
+        est.step(np.zeros((3, 6)), np.ones(2, dtype=bool), np.zeros((2, 2)), np.zeros((2, 2)), DT)
     with pytest.raises(EstimatorError, match="dt"):
         est.step(np.zeros((2, 5)), np.ones(2, dtype=bool), np.zeros((2, 2)), np.zeros((2, 2)), 0.0)
+
+
+@pytest.mark.parametrize("pose", [True, False])
+def test_the_gyro_bias_converges(pose: bool) -> None:
+    """Exact kinematic model, gyro biased by 4 mrad/s: every filter's b̂ converges to it, with the
+    pose or from the encoders and the gyro alone."""
+    cfg = EstimatorConfig(ekf=EkfConfig(measure_pose=pose))
+    est = FaultEstimator(1, cfg, R_WHEEL, L_HALF)
+    for u, y, measured in run_synthetic(800, 3, gyro_bias=0.004):
+        est.step(y, measured, u, u, DT)
+    assert np.abs(est.bank.states()[0, :, 4] - 0.004).max() <= 0.0005
+    assert est.diagnosis(0).isolated == NO_FAULT
