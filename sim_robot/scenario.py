@@ -9,6 +9,9 @@ Format (every key except ``robots`` is optional; units SI unless the key says ms
                                       #   `daftc sim --exit-at-end` read it); null = open-ended
     tick_ms: 10                       # radio tick until the host's CONFIG sets tick_us
     pose: true                        # emit POSE (the lab's localisation) every tick
+    arrival_jitter: {max_ms: 8, fraction: 0.3}   # optional (default none: frames reach the host
+                                      #   at their tick's end); a fraction of the gateway -> host
+                                      #   frames arrives U(0, max_ms] ms late (sim_robot.arrival)
     defaults:                         # for every robot; a robot's own sections override
       params:                         #   key by key (sim_robot.physics.RobotParams)
         r: 0.033
@@ -62,6 +65,7 @@ from typing import Any, TypeVar
 import yaml
 
 from protocol import DataRate
+from sim_robot.arrival import ArrivalJitter, JitteredGateway, arrival_rng
 from sim_robot.errors import ParameterError, ScenarioError
 from sim_robot.faults import FAULT_KINDS, WHEELS, Fault, FaultSchedule
 from sim_robot.physics import MotorParams, RobotParams, RobotState
@@ -92,19 +96,28 @@ class Scenario:
     robots: tuple[RobotSpec, ...]
     faults: FaultSchedule
     source: str = "<string>"
+    arrival_jitter: ArrivalJitter | None = None  # None: every frame reaches the host at its tick's end
 
     def gateway(self, policy: str = "explicit", seed: int | None = None) -> Any:
-        """A fresh :class:`~sim_robot.gateway.Gateway` running this scenario."""
+        """A fresh :class:`~sim_robot.gateway.Gateway` running this scenario.
+
+        With ``arrival_jitter`` it comes wrapped in a :class:`~sim_robot.arrival.JitteredGateway`
+        (same interface); without, it is the plain gateway.
+        """
         from sim_robot.gateway import Gateway
 
-        return Gateway(
+        run_seed = self.seed if seed is None else seed
+        gw = Gateway(
             self.robots,
             self.faults,
-            self.seed if seed is None else seed,
+            run_seed,
             tick_us=self.tick_us,
             policy=policy,  # type: ignore[arg-type]
             send_pose=self.send_pose,
         )
+        if self.arrival_jitter is None:
+            return gw
+        return JitteredGateway(gw, self.arrival_jitter, arrival_rng(run_seed))
 
 
 class _Node:
@@ -332,7 +345,20 @@ def _fault(node: _Node, ids: set[int]) -> Fault:
         raise node.fail(str(exc)) from exc
 
 
-_TOP = ("name", "description", "seed", "duration", "tick_ms", "pose", "defaults", "robots", "faults")
+def _arrival_jitter(node: _Node, source: str) -> ArrivalJitter | None:
+    if node.is_null():
+        return None
+    m = node.mapping(("max_ms", "fraction"))
+    if "max_ms" not in m:
+        raise node.fail("needs 'max_ms' (the largest extra delay of a frame, ms)")
+    kwargs: dict[str, Any] = {"max_ms": m["max_ms"].number()}
+    if "fraction" in m:
+        kwargs["fraction"] = m["fraction"].number(0.0, 1.0)
+    return _build(ArrivalJitter, node, kwargs, source)
+
+
+_TOP = ("name", "description", "seed", "duration", "tick_ms", "pose", "arrival_jitter", "defaults", "robots",
+        "faults")
 _ROBOT = ("id", "pose", *_SECTIONS)
 
 
@@ -360,6 +386,7 @@ def parse_scenario(text: str, source: str = "<string>", default_name: str = "sce
         duration = top["duration"].number(0.0)
     tick_us = round(top["tick_ms"].number(1.0, 60.0) * 1000) if "tick_ms" in top else 10000
     send_pose = top["pose"].boolean() if "pose" in top else True
+    jitter = _arrival_jitter(top["arrival_jitter"], source) if "arrival_jitter" in top else None
     defaults = top["defaults"].mapping(_SECTIONS) if "defaults" in top else {}
     if "robots" not in top:
         raise ScenarioError(source, "robots", 1, "a scenario needs a list of robots")
@@ -402,6 +429,7 @@ def parse_scenario(text: str, source: str = "<string>", default_name: str = "sce
         robots=tuple(specs),
         faults=FaultSchedule(faults),
         source=source,
+        arrival_jitter=jitter,
     )
 
 
