@@ -84,7 +84,9 @@ def percentile(values: Sequence[float], q: float) -> float:
     lo = math.floor(h)
     hi = min(lo + 1, len(xs) - 1)
     a, b = xs[lo], xs[hi]
-    if math.isinf(a) or (math.isinf(b) and h > lo):
+    if h == lo:
+        return a
+    if math.isinf(a) or math.isinf(b):
         return math.inf
     return a + (h - lo) * (b - a)
 

@@ -8,8 +8,8 @@ on ``sim://FILE``.  The team is the paper's four robots abreast (ids 1..4 at y =
 
 Faulty missions (nominal sensors and a clean link unless ``perturb_faulty``): a random robot, wheel
 and onset t₀ ~ U[5, 25] s, and one fault of a kind drawn from the mix :data:`FAULT_MIX`
-(stratified: with n missions each kind gets its share of n, rounded by largest remainder, so every
-kind appears once n ≥ 4; the order is shuffled):
+(stratified: with n ≥ 4 missions every kind appears at least once and the rest follow the mix,
+rounded by largest remainder; the order is shuffled):
 
 ``abrupt``  LOCE ζ ~ U[0.2, 0.9], a step at t₀;
 ``ramp``    incipient LOCE: ζ grows linearly from 0 at t₀ to ζ ~ U[0.2, 0.9] at t₀ + T, T ~ U[2, 8] s;
@@ -157,9 +157,18 @@ def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
 
 
 def _stratified_kinds(n: int, rng: np.random.Generator) -> list[str]:
-    """n kinds in the proportions of FAULT_MIX (largest remainder), shuffled."""
-    shares = [(k, w * n) for k, w in FAULT_MIX]
-    counts = {k: math.floor(s) for k, s in shares}
+    """n kinds in the proportions of FAULT_MIX, every kind at least once when n allows; shuffled.
+
+    With n >= the number of kinds each kind gets one mission, and the other n − K are shared out
+    in proportion to what each kind still lacks of its exact share (largest remainder).
+    """
+    k_count = len(FAULT_MIX)
+    base = 1 if n >= k_count else 0
+    want = [(k, max(0.0, w * n - base)) for k, w in FAULT_MIX]
+    rest = n - base * k_count
+    total = sum(v for _, v in want)
+    shares = [(k, rest * v / total if total > 0 else 0.0) for k, v in want]
+    counts = {k: base + math.floor(s) for k, s in shares}
     left = n - sum(counts.values())
     by_remainder = sorted(shares, key=lambda ks: (-(ks[1] - math.floor(ks[1])), FAULT_KINDS.index(ks[0])))
     for k, _ in by_remainder[:left]:
