@@ -1,0 +1,262 @@
+"""``consistency.png``: are the filters consistent, and why was each decision taken?
+
+Reads the run log's ``/consistency`` records (one per tick, for the robots measured that tick)::
+
+    {"k": tick, "robots": {"<id>": {"nis": [n0, nR, nL],            # NIS of each filter of the bank
+                                    "innovation": [[...], [...], [...]],  # (3, M) per filter, NaN/None
+                                    "dof": M_i,                     #   where a component was not measured
+                                    "r": [...]}}}                   # (M,) the R variances used
+
+and, when present, ``/estimate`` (the hypothesis probabilities) and ``/event`` (detected, isolated,
+excluded).  One row of four panels per robot:
+
+1. **whole mission** - NIS / dof of each filter, averaged over a sliding window of
+   ``window_s``, against the two-sided 98 % band of that average for a consistent filter
+   (χ²_D / D with D the measured components summed over the window, so it narrows as data
+   accumulate): the fault-free filter σ0 inside the band means the noise model fits; leaving it is
+   what a fault (or a wrong R) looks like;
+2. **around the decision** (the robot's first detection or isolation, else the team's first, else
+   the whole mission) - the per-tick NIS of the three filters (dots; line: a ``smooth_s`` running
+   mean) on a log scale against the χ² 95 % and 99 % bounds for that tick's dof: the hypothesis
+   whose filter stays under the bounds while the others leave them is the one the test favours;
+3. the fault-free filter's innovations per measured component in units of the measurement's σ
+   (innovation / √r): which sensor saw the fault first;
+4. the probabilities σ0, σR, σL, with the detection threshold, and the decisions marked
+   (red: detected, blue/orange: isolated right/left, black: excluded).
+
+Component names follow the estimator's measurement layout (x, y, φ, ω_R, ω_L, g_z; a shorter
+record is named by its first components).  :func:`plot_consistency_log` returns None for a log
+without ``/consistency`` records (the paper's estimator writes none), so callers can skip it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from matplotlib.ticker import FuncFormatter, NullFormatter
+from scipy.stats import chi2
+
+COMPONENTS = ("x", "y", "φ", "ωR", "ωL", "gz")
+FILTERS = (("σ0 fault-free", "tab:green"), ("σR right", "tab:blue"), ("σL left", "tab:orange"))
+EVENT_COLOURS = {"detected": "red", "excluded": "black"}
+WHEEL_COLOURS = {"right": "tab:blue", "left": "tab:orange"}
+
+
+@dataclass
+class RobotSeries:
+    """One robot's consistency records, in log order.
+
+    t (N,) s; nis (N, 3); innovation (N, 3, M) NaN where not measured; dof (N,); r (N, M).
+    """
+
+    t: list[float] = field(default_factory=list)
+    nis: list[list[float]] = field(default_factory=list)
+    innovation: list[list[list[float]]] = field(default_factory=list)
+    dof: list[int] = field(default_factory=list)
+    r: list[list[float]] = field(default_factory=list)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        m = max((len(row) for inn in self.innovation for row in inn), default=0)
+        inn = np.full((len(self.t), 3, m), np.nan)  # shape (N, 3, M)
+        for i, rec in enumerate(self.innovation):
+            for j, row in enumerate(rec[:3]):
+                inn[i, j, : len(row)] = [np.nan if v is None else v for v in row]
+        r = np.full((len(self.t), m), np.nan)  # shape (N, M)
+        for i, row in enumerate(self.r):
+            r[i, : len(row)] = [np.nan if v is None else v for v in row]
+        nis = np.array([[np.nan if v is None else v for v in row[:3]] for row in self.nis], dtype=float)
+        return np.asarray(self.t, dtype=float), nis.reshape(-1, 3), inn, np.asarray(self.dof, dtype=float), r
+
+
+def collect(records: Iterable[tuple[str, float, dict[str, Any]]]) -> dict[str, Any]:
+    """Group log records (topic, t, payload) into what the figure needs."""
+    series: dict[int, RobotSeries] = defaultdict(RobotSeries)
+    probs: dict[int, list[tuple[float, list[float]]]] = defaultdict(list)
+    events: list[dict[str, Any]] = []
+    detect_p = 0.9
+    for topic, t, rec in records:
+        if topic == "/consistency":
+            for rid, c in rec.get("robots", {}).items():
+                s = series[int(rid)]
+                s.t.append(t)
+                s.nis.append(list(c["nis"]))
+                s.innovation.append([list(row) for row in c["innovation"]])
+                s.dof.append(int(c["dof"]))
+                s.r.append(list(c["r"]))
+        elif topic == "/estimate":
+            probs[int(rec["robot"])].append((t, list(rec["p"])))
+        elif topic == "/event":
+            events.append(rec)
+        elif topic == "/config":
+            hyp = rec.get("lab", {}).get("controller", {}).get("estimator", {}).get("hypothesis", {})
+            detect_p = float(hyp.get("detect_probability", detect_p))
+    return {"series": dict(series), "probs": dict(probs), "events": events, "detect_probability": detect_p}
+
+
+def _moving(values: np.ndarray, n: int) -> np.ndarray:
+    """Trailing sums over n samples (shape of values; the first n-1 sum what there is)."""
+    c = np.cumsum(np.nan_to_num(values))
+    out = c.copy()
+    out[n:] = c[n:] - c[:-n]
+    return out
+
+
+def _decision_window(robot: int, events: list[dict[str, Any]], t: np.ndarray) -> tuple[float, float]:
+    """The zoom of the robot's row: around its first decision, else the team's first, else all."""
+    decisions = [e for e in events if e.get("kind") in ("detected", "isolated")]
+    mine = [e["t"] for e in decisions if e.get("robot") == robot]
+    anyone = [e["t"] for e in decisions]
+    if mine or anyone:
+        t0 = min(mine) if mine else min(anyone)
+        return t0 - 1.0, t0 + 1.5
+    return (float(t[0]), float(t[-1])) if len(t) else (0.0, 1.0)
+
+
+def _marks(ax: Any, events: list[dict[str, Any]], robot: int, lo: float, hi: float) -> None:
+    for e in events:
+        if e.get("robot") != robot or not lo <= e["t"] <= hi:
+            continue
+        kind = e.get("kind")
+        if kind == "isolated":
+            wheel = "right" if "right" in e.get("text", "") else "left"
+            ax.axvline(e["t"], color=WHEEL_COLOURS[wheel], ls="--", lw=1.2)
+        elif kind in EVENT_COLOURS:
+            ax.axvline(e["t"], color=EVENT_COLOURS[kind], ls="--", lw=1.2)
+
+
+def _event_text(events: list[dict[str, Any]], robot: int) -> str:
+    parts = []
+    for e in events:
+        if e.get("robot") == robot and e.get("kind") in ("detected", "isolated", "excluded"):
+            what = e["kind"]
+            if what == "isolated":
+                what = f"isolated {'right' if 'right' in e.get('text', '') else 'left'}"
+            parts.append(f"{what} {e['t']:.2f} s")
+    return "; ".join(parts[:3]) if parts else "no decision"
+
+
+def plot_consistency(records: Iterable[tuple[str, float, dict[str, Any]]], out_path: str | Path,
+                     window_s: float = 0.5, smooth_s: float = 0.05) -> Path | None:
+    """Write the figure for these log records to ``out_path``; None if there is no /consistency.
+
+    ``window_s``: the averaging window of the whole-mission panel; ``smooth_s``: the running mean
+    drawn through the per-tick NIS around the decision.
+    """
+    data = collect(records)
+    series: dict[int, RobotSeries] = data["series"]
+    if not series:
+        return None
+    events, probs = data["events"], data["probs"]
+    robots = sorted(series)
+    fig, axes = plt.subplots(len(robots), 4, figsize=(19, 2.9 * len(robots) + 0.8), squeeze=False,
+                             gridspec_kw={"width_ratios": [1.6, 1.2, 1.2, 1.0]})
+    for row, robot in zip(axes, robots, strict=True):
+        t, nis, inn, dof, r = series[robot].arrays()
+        a_all, a_nis, a_inn, a_p = row
+        # 1. whole mission: windowed NIS/dof against the band of a consistent filter
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
+        n = max(1, round(window_s / dt))
+        d_sum = _moving(dof, n)
+        ok = d_sum > 0
+        lo_b = np.where(ok, chi2.ppf(0.01, np.maximum(d_sum, 1)) / np.maximum(d_sum, 1), np.nan)
+        hi_b = np.where(ok, chi2.ppf(0.99, np.maximum(d_sum, 1)) / np.maximum(d_sum, 1), np.nan)
+        a_all.fill_between(t, lo_b, hi_b, color="0.82", step="post")
+        for j, (_, colour) in enumerate(FILTERS):
+            avg = _moving(nis[:, j], n) / np.where(ok, d_sum, np.nan)
+            a_all.plot(t, avg, color=colour, lw=1.0 if j else 1.6)
+        a_all.set_yscale("log")
+        a_all.set_ylabel(f"robot {robot}\nNIS/dof, {window_s:g} s mean")
+        lo, hi = _decision_window(robot, events, t)
+        if hi - lo < (t[-1] - t[0] if len(t) else 0):
+            a_all.axvspan(lo, hi, color="gold", alpha=0.25, lw=0)
+        _marks(a_all, events, robot, -math.inf, math.inf)
+        a_all.set_title(_event_text(events, robot), fontsize=9, loc="left")
+        # 2. around the decision: per-tick NIS of the three filters against the chi2 bounds
+        sel = (t >= lo) & (t <= hi)
+        ts = t[sel]
+        dd = np.maximum(dof[sel], 1)
+        a_nis.step(ts, chi2.ppf(0.95, dd), where="post", color="0.4", ls="--", lw=1.0)
+        a_nis.step(ts, chi2.ppf(0.99, dd), where="post", color="0.1", ls=":", lw=1.3)
+        k = max(1, round(smooth_s / dt))
+        for j, (_, colour) in enumerate(FILTERS):
+            y = np.maximum(nis[sel, j], 1e-3)
+            a_nis.plot(ts, y, ls="none", marker=".", ms=2.5, color=colour, alpha=0.35)
+            a_nis.plot(ts, _moving(y, k) / np.minimum(np.arange(1, len(y) + 1), k), color=colour,
+                       lw=2.0 if j == 0 else 1.3)
+        a_nis.set_yscale("log")
+        a_nis.set_ylabel(f"NIS per tick\n(line: {smooth_s * 1e3:.0f} ms mean)")
+        _marks(a_nis, events, robot, lo, hi)
+        # 3. the fault-free filter's innovations, in sigmas of each measured component
+        z = inn[sel, 0, :] / np.sqrt(r[sel, :])  # shape (n_sel, M)
+        for m in range(z.shape[1]):
+            if np.isfinite(z[:, m]).any():
+                a_inn.plot(ts, z[:, m], lw=0.8, label=COMPONENTS[m] if m < len(COMPONENTS) else f"c{m}")
+        a_inn.axhspan(-3, 3, color="0.9", lw=0, zorder=0)
+        a_inn.set_ylabel("σ0 innovation / √r")
+        _marks(a_inn, events, robot, lo, hi)
+        # 4. the probabilities and the detection threshold
+        pr = [(tp, p) for tp, p in probs.get(robot, []) if lo <= tp <= hi]
+        if pr:
+            tp = np.array([x for x, _ in pr])
+            pp = np.array([p for _, p in pr])  # shape (n, 3)
+            for j, (label, colour) in enumerate(FILTERS):
+                a_p.plot(tp, pp[:, j], color=colour, lw=2.0 if j == 0 else 1.3, label=label)
+            a_p.axhline(data["detect_probability"], color="0.3", ls=":", lw=0.9)
+        a_p.set_ylim(-0.05, 1.05)
+        a_p.set_ylabel("probability")
+        _marks(a_p, events, robot, lo, hi)
+        for ax in (a_nis, a_inn, a_p):
+            ax.set_xlim(lo, hi)
+    for ax in axes[:, 2]:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="upper left", ncol=6, handlelength=1.0, columnspacing=0.8)
+    for ax in axes.flat:
+        if ax.get_yscale() == "log":
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.yaxis.set_minor_formatter(NullFormatter())
+    handles: list[Any] = [Line2D([], [], color=c, lw=2.0 if j == 0 else 1.3, label=lab)
+                          for j, (lab, c) in enumerate(FILTERS)]
+    handles += [Patch(color="0.82", label="98 % band of a consistent filter's mean"),
+                Line2D([], [], color="0.4", ls="--", label="χ² 95 % (dof of the tick)"),
+                Line2D([], [], color="0.1", ls=":", lw=1.3, label="χ² 99 %"),
+                Line2D([], [], color="red", ls="--", label="detected"),
+                Line2D([], [], color="tab:blue", ls="--", label="isolated right"),
+                Line2D([], [], color="tab:orange", ls="--", label="isolated left"),
+                Line2D([], [], color="black", ls="--", label="excluded")]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    axes[0, 0].text(0.0, 1.32, "whole mission (yellow: zoom of the row)", transform=axes[0, 0].transAxes,
+                    fontsize=10, weight="bold")
+    for col, text in ((1, "NIS around the decision"), (2, "what each sensor saw"),
+                      (3, "hypothesis test (dotted: detection threshold)")):
+        axes[0, col].text(0.0, 1.32, text, transform=axes[0, col].transAxes, fontsize=10, weight="bold")
+    fig.suptitle("Filter consistency: each filter's NIS against its χ² bounds, the innovations, and the "
+                 "decisions they led to", fontsize=11)
+    fig.tight_layout(rect=(0, 0.03, 1, 0.97))
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.stem + ".tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(out)
+    return out
+
+
+def plot_consistency_log(log_path: str | Path, out_dir: str | Path) -> Path | None:
+    """``out_dir/consistency.png`` from a run log; None if the log has no /consistency records."""
+    from host.runtime.runlog import read_log
+
+    return plot_consistency(read_log(log_path), Path(out_dir) / "consistency.png")
