@@ -107,6 +107,9 @@ def _args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", metavar="FILE",
                     help="per-mission results: FILE.csv (one row per mission) or FILE.json (everything)")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    ap.add_argument("--from", dest="from_file", metavar="FILE.json",
+                    help="run nothing: recompute and print the figures of a campaign saved with "
+                    "--out FILE.json")
     ap.add_argument("--only", metavar="I,J,...",
                     help="run only these mission indices of the campaign (to re-run one that failed)")
     args = ap.parse_args(argv)
@@ -303,8 +306,36 @@ def write_out(path: Path, specs: list[RunSpec], results: list[RunResult], figure
     os.replace(tmp, path)
 
 
+def _from_file(args: argparse.Namespace) -> int:
+    """Figures of a saved campaign (--out FILE.json), recomputed with this version's statistics."""
+    from bench.fdi_stats import result_from_dict
+    from sim_robot.campaign import spec_from_dict
+
+    try:
+        doc = json.loads(Path(args.from_file).read_text(encoding="utf-8"))
+        specs = [spec_from_dict(m["spec"]) for m in doc["missions"]]
+        results = [result_from_dict(m["result"]) for m in doc["missions"]]
+        saved = doc["figures"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        print(f"bench/fdi.py: error: --from {args.from_file}: not a campaign saved with --out FILE.json "
+              f"({exc!r})", file=sys.stderr)
+        return 2
+    figures = summarise(zip(specs, results, strict=True))
+    keep = ("seed", "workers", "config", "overrides", "perturb_faulty", "wall_time_s", "mission_cpu_s",
+            "simulated_s", "reference", "python", "machine")
+    out = {"benchmark": "fdi", **figures, "targets": check_targets(figures), **{k: saved[k] for k in keep},
+           "from_file": args.from_file}
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print_table(out)
+    return 1 if figures["failed_runs"] else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _args(argv)
+    if args.from_file:
+        return _from_file(args)
     specs = generate_campaign(args.seed, args.runs_faulty, args.runs_free, perturb_faulty=args.perturb_faulty)
     if args.only:
         bad = [i for i in args.only if i >= len(specs)]

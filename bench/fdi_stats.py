@@ -255,3 +255,14 @@ def check_targets(figures: dict[str, Any]) -> list[dict[str, Any]]:
         met = v is not None and (v <= limit if sense == "max" else v >= limit)
         out.append({"figure": key, "label": label, "value": v, "limit": limit, "sense": sense, "met": met})
     return out
+
+
+def result_from_dict(d: dict[str, Any]) -> RunResult:
+    """A RunResult from :meth:`RunResult.as_dict` (bench/fdi.py --out FILE.json keeps them)."""
+    robots = {
+        int(k): RobotTrace(int(v["robot"]), [float(t) for t in v["detections"]],
+                           [(float(t), str(w)) for t, w in v["isolations"]], v["zeta_hat"], v["excluded_at"])
+        for k, v in d.get("robots", {}).items()
+    }
+    return RunResult(int(d["index"]), str(d["kind"]), bool(d["ok"]), d.get("error"), float(d["duration_s"]),
+                     float(d["wall_s"]), float(d["cpu_s"]), bool(d["completed"]), robots)

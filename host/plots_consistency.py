@@ -20,7 +20,8 @@ excluded).  One row of four panels per robot:
    mean) on a log scale against the χ² 95 % and 99 % bounds for that tick's dof: the hypothesis
    whose filter stays under the bounds while the others leave them is the one the test favours;
 3. the fault-free filter's innovations per measured component in units of the measurement's σ
-   (innovation / √r): which sensor saw the fault first;
+   (innovation / √r; symmetric-log scale beyond ±3 when some exceed ±10): which sensor saw the
+   fault first;
 4. the probabilities σ0, σR, σL, with the detection threshold, and the decisions marked
    (red: detected, blue/orange: isolated right/left, black: excluded).
 
@@ -204,7 +205,9 @@ def plot_consistency(records: Iterable[tuple[str, float, dict[str, Any]]], out_p
             if np.isfinite(z[:, m]).any():
                 a_inn.plot(ts, z[:, m], lw=0.8, label=COMPONENTS[m] if m < len(COMPONENTS) else f"c{m}")
         a_inn.axhspan(-3, 3, color="0.9", lw=0, zorder=0)
-        a_inn.set_ylabel("σ0 innovation / √r")
+        if np.nanmax(np.abs(z), initial=0.0) > 10.0:  # a fault's hundreds of σ would flatten the rest
+            a_inn.set_yscale("symlog", linthresh=3.0)
+        a_inn.set_ylabel("σ0 innovation / √r\n(grey: ±3)")
         _marks(a_inn, events, robot, lo, hi)
         # 4. the probabilities and the detection threshold
         pr = [(tp, p) for tp, p in probs.get(robot, []) if lo <= tp <= hi]
@@ -223,7 +226,7 @@ def plot_consistency(records: Iterable[tuple[str, float, dict[str, Any]]], out_p
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7, loc="upper left", ncol=6, handlelength=1.0, columnspacing=0.8)
     for ax in axes.flat:
-        if ax.get_yscale() == "log":
+        if ax.get_yscale() in ("log", "symlog"):
             ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
             ax.yaxis.set_minor_formatter(NullFormatter())
     handles: list[Any] = [Line2D([], [], color=c, lw=2.0 if j == 0 else 1.3, label=lab)

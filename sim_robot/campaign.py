@@ -314,3 +314,27 @@ def describe(spec: RunSpec) -> str:
     return (f"{head}; noise x pose {p.pose_factor:.2f} imu {min(p.imu_factors):.2f}-{max(p.imu_factors):.2f} "
             f"enc {p.encoder_factor:.2f}; loss <= {100 * loss:.0f} %; "
             f"jitter {100 * p.jitter_fraction:.0f} % of frames <= {p.jitter_max_ms:.0f} ms")
+
+
+def spec_from_dict(d: dict[str, object]) -> RunSpec:
+    """A RunSpec from its ``dataclasses.asdict`` form (bench/fdi.py --out FILE.json keeps them)."""
+    fault = d.get("fault")
+    pert = d.get("perturbation")
+    p = None
+    if isinstance(pert, dict):
+        p = Perturbation(
+            pose_factor=float(pert["pose_factor"]),
+            imu_factors=tuple(float(v) for v in pert["imu_factors"]),
+            encoder_factor=float(pert["encoder_factor"]),
+            links=tuple(LinkSpec(**link) for link in pert["links"]),
+            jitter_max_ms=float(pert["jitter_max_ms"]),
+            jitter_fraction=float(pert["jitter_fraction"]),
+        )
+    return RunSpec(
+        index=int(d["index"]),  # type: ignore[call-overload]
+        seed=int(d["seed"]),  # type: ignore[call-overload]
+        duration_s=float(d["duration_s"]),  # type: ignore[arg-type]
+        fault=FaultSpec(**fault) if isinstance(fault, dict) else None,
+        perturbation=p,
+        robots=tuple(int(r) for r in d.get("robots", [r for r, _ in TEAM])),  # type: ignore[union-attr]
+    )

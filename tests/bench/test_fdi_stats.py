@@ -18,6 +18,7 @@ from bench.fdi_stats import (
     healthy_robot_seconds,
     isolation_correct,
     percentile,
+    result_from_dict,
     summarise,
     zeta_error,
     zeta_estimate,
@@ -159,7 +160,13 @@ def test_empty_campaign_has_no_figures_and_meets_nothing_it_cannot_show() -> Non
     assert not met["detection_latency_ms.p50"] and not met["dead_motor_zeta_hat.min"]
 
 
-def test_result_serialises() -> None:
-    r = result(0, r2=RobotTrace(2, detections=[1.0], isolations=[(1.1, "left")], zeta_hat=0.5))
+def test_result_serialises_and_round_trips() -> None:
+    import json
+
+    trace = RobotTrace(2, detections=[1.0], isolations=[(1.1, "left")], zeta_hat=0.5, excluded_at=3.0)
+    r = result(0, r2=trace)
     d = r.as_dict()
     assert d["robots"]["2"]["isolations"] == [(1.1, "left")] and d["ok"] is True
+    assert result_from_dict(json.loads(json.dumps(d))) == r
+    failed = RunResult(3, "dead", ok=False, error="boom", wall_s=1.5)
+    assert result_from_dict(json.loads(json.dumps(failed.as_dict()))) == failed

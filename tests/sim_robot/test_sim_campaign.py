@@ -135,3 +135,12 @@ def test_describe_names_the_fault() -> None:
         else:
             assert text.startswith("fault-free") and "jitter" in text
     assert math.isfinite(runs[0].duration_s)
+
+
+def test_spec_round_trips_through_json() -> None:
+    import dataclasses
+    import json
+
+    for spec in cp.generate_campaign(4, 6, 3, perturb_faulty=True):
+        back = cp.spec_from_dict(json.loads(json.dumps(dataclasses.asdict(spec))))
+        assert back == spec
