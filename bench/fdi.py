@@ -222,7 +222,8 @@ def print_table(out: dict[str, Any]) -> None:
     print(f"fault-diagnosis campaign: seed {out['seed']}, {f['faulty_runs']} faulty + "
           f"{f['fault_free_runs']} fault-free missions ({len(f['failed_runs'])} failed), "
           f"{out['workers']} workers, wall {out['wall_time_s']:.0f} s")
-    print(f"estimator: {out['config']}" + (f" with {' '.join(out['overrides'])}" if out["overrides"] else ""))
+    print(f"estimator: {out['config']}" + (f" with {' '.join(out['overrides'])}" if out["overrides"] else "")
+          + (f" at commit {out['commit']}" if out.get("commit") else ""))
     print()
     print(f"{'kind':>8} {'runs':>5} | {'detection p50 / p95 ms':>22} {'missed':>6} | {'isolation':>9} | "
           f"{'zeta err p50 / p95':>18}")
@@ -322,14 +323,28 @@ def _from_file(args: argparse.Namespace) -> int:
         return 2
     figures = summarise(zip(specs, results, strict=True))
     keep = ("seed", "workers", "config", "overrides", "perturb_faulty", "wall_time_s", "mission_cpu_s",
-            "simulated_s", "reference", "python", "machine")
-    out = {"benchmark": "fdi", **figures, "targets": check_targets(figures), **{k: saved[k] for k in keep},
-           "from_file": args.from_file}
+            "simulated_s", "reference", "python", "machine", "commit")
+    out = {"benchmark": "fdi", **figures, "targets": check_targets(figures),
+           **{k: saved.get(k) for k in keep}, "from_file": args.from_file}
     if args.json:
         print(json.dumps(out, indent=2))
     else:
         print_table(out)
     return 1 if figures["failed_runs"] else 0
+
+
+def _commit() -> str | None:
+    """The git commit of this checkout (what estimator the figures belong to), or None."""
+    import subprocess
+
+    try:
+        done = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=False, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if done.returncode != 0:
+        return None
+    return done.stdout.strip() or None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -373,6 +388,7 @@ def main(argv: list[str] | None = None) -> int:
         "reference": {"before": ref_before, "after": ref_after},
         "python": platform.python_version(),
         "machine": platform.machine(),
+        "commit": _commit(),
     }
     if args.out:
         write_out(Path(args.out), specs, results, out)

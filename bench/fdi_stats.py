@@ -100,7 +100,7 @@ def detection_latency_ms(spec: RunSpec, result: RunResult) -> float:
     if trace is None:
         return math.inf
     after = [t for t in trace.detections if t >= f.onset_s - 1e-9]
-    return (after[0] - f.onset_s) * 1e3 if after else math.inf
+    return round((after[0] - f.onset_s) * 1e3, 3) if after else math.inf
 
 
 def isolation_correct(spec: RunSpec, result: RunResult) -> bool:
