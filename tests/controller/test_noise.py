@@ -111,6 +111,7 @@ def test_nis_is_calibrated_after_learning_a_noise_three_times_the_configured() -
     for i, (nu, h) in enumerate(zip(innov, hph, strict=True)):
         nis[i] = nu * nu / (h + ad.r)  # what the hypothesis test sees with the learnt R
         ad.observe(rows, nu, h, np.ones((B, M), dtype=bool))
+        np.testing.assert_array_equal(ad.nis, nis[i])  # the read-out: normalised with the r it was given
     mean = nis.mean(axis=0)  # (B, M): χ²₁ average over 2000 samples, 1 ± 2.58·√(2/2000) = 1 ± 0.082
     assert np.all(np.abs(mean - 1.0) < 0.15)
     # with the configured R instead the NIS would average ≈ 2.9 here (h = 0.1–0.6 R_true): far outside
@@ -192,7 +193,9 @@ def test_bounds_clip_a_noise_beyond_the_ceiling_and_below_the_floor() -> None:
     np.testing.assert_array_equal(ad.r[3:], np.broadcast_to(floor, (3, M)))  # e < floor: clipped each time
 
 
-hostile = st.floats(allow_nan=True, allow_infinity=True, width=64)
+hostile = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, 1e-300, 1e155, 1e300]),
+                    st.floats(allow_nan=True, allow_infinity=True, width=64),
+                    st.floats(min_value=-1.0, max_value=1.0))
 
 
 @settings(max_examples=60, deadline=None)
@@ -207,9 +210,13 @@ def test_r_stays_finite_and_in_bounds_whatever_the_input(steps: list, scale: flo
     lo = np.maximum(cfg.r_min_scale * R0, ad.r_window[0] / cfg.track_ratio_max)
     hi = np.minimum(cfg.r_max_scale * R0, ad.r_window[0] * cfg.track_ratio_max)
     for nu, h, ok in steps:
+        before = ad.r[0].copy()
+        with np.errstate(over="ignore", invalid="ignore"):
+            valid = np.array(ok) & np.isfinite(np.square(nu)) & np.isfinite(h) & (np.array(h) >= 0)
         ad.observe(np.array([0]), np.array([nu]), np.array([h]), np.array([ok]))
         assert np.all(np.isfinite(ad.r))
         assert np.all(ad.r[0] >= lo) and np.all(ad.r[0] <= hi)
+        np.testing.assert_array_equal(ad.r[0][~valid], before[~valid])  # invalid entries change nothing
 
 
 def test_an_incipient_ramp_is_absorbed_only_up_to_the_tracking_ratio() -> None:
@@ -438,5 +445,11 @@ def test_reset_restarts_the_window() -> None:
     ad.reset(np.array([1]))
     np.testing.assert_array_equal(ad.r[1], R0)
     assert not ad.startup_done[1] and ad.startup_done[0] and np.all(ad.samples[1] == 0)
-    feed(ad, *draw(np.random.default_rng(112), np.broadcast_to(R0, (2, M)), N))
+    assert not ad.ready[1].any() and np.all(np.isnan(ad.r_window[1]))
+    innov, hph = draw(np.random.default_rng(112), np.broadcast_to(R0, (2, M)), N)
+    feed(ad, innov[:-1], hph[:-1])
+    assert not ad.startup_done[1]
+    feed(ad, innov[-1:], hph[-1:])
     assert ad.startup_done[1]
+    assert np.all(ad.r_window[1] < 2.0 * R0)  # learnt afresh (it was 4× before the reset)
+    assert np.all(ad.r_window[0] > 2.0 * R0)  # the other robot kept its own
