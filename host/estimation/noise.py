@@ -109,9 +109,10 @@ stops the absorption as soon as the test starts to lean.
 
 Invalid input
 -------------
-Entries with ``ok`` False are ignored.  Entries with ``ok`` True but a non-finite ν or h, or h < 0,
-are ignored and counted in ``invalid``: NaN or inf never reaches ``r``.  Wrong shapes, dtypes,
-out-of-range or duplicate robot indices raise :class:`host.errors.EstimatorError`.
+Entries with ``ok`` False are ignored.  Entries with ``ok`` True but a non-finite ν or h, h < 0, or
+ν² + h beyond the float range, are ignored and counted in ``invalid``: NaN or inf never reaches
+``r``.  Wrong shapes, dtypes, out-of-range or duplicate robot indices raise
+:class:`host.errors.EstimatorError`.
 
 ``mode: fixed`` keeps r = r₀ for good (the configured values are trusted); the innovations are
 still normalised and counted.
@@ -225,6 +226,9 @@ class NoiseAdapter:
         self.nis = np.full((B, M), np.nan)
         self.frozen = np.zeros(B, dtype=bool)
         self._seen = np.zeros((B, M), dtype=bool)  # measured (validly) at least once
+        self._seen_all = False  # _seen.all(), cached
+        self._ready_all = not self.adaptive  # ready.all(), cached: the start-up code is skipped after
+        self._arange = np.arange(B)  # (B,)
         self._lo = np.broadcast_to(self.r_min, (B, M)).copy()  # (B, M) tracking bounds, set at ready
         self._hi = np.broadcast_to(self.r_max, (B, M)).copy()
         self._buf_nu2 = np.zeros((B, M, N) if self.adaptive else (B, M, 0))  # start-up window: ν²
@@ -241,6 +245,8 @@ class NoiseAdapter:
         if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)):
             raise EstimatorError(f"NoiseAdapter.{what}: rows must be a 1-D integer array, got "
                                  f"shape {idx.shape} dtype {idx.dtype}")
+        if idx.size == self.n_robots and bool((idx == self._arange).all()):
+            return self._arange  # every robot, in order: the usual tick
         if idx.size == 0:
             return idx.astype(np.int64)
         if idx.min() < 0 or idx.max() >= self.n_robots:
@@ -269,11 +275,13 @@ class NoiseAdapter:
         self.invalid[idx] = 0
         self.nis[idx] = np.nan
         self._seen[idx] = False
+        self._seen_all = False
         self._lo[idx] = self.r_min
         self._hi[idx] = self.r_max
         self._sum_e[idx] = 0.0
         if self.adaptive:
             self.ready[idx] = False
+            self._ready_all = False
             self.startup_done[idx] = False
             self.r_window[idx] = np.nan
 
@@ -315,37 +323,51 @@ class NoiseAdapter:
             may = am & ~self.frozen[idx]
         if k == 0:
             return
+        full = idx is self._arange or (k == self.n_robots and bool((idx == self._arange).all()))
+        sel: slice | np.ndarray = slice(None) if full else idx  # every robot in order: views, no gather
         nu = nu.astype(float, copy=False)
         h = h.astype(float, copy=False)
         with np.errstate(invalid="ignore", over="ignore"):
             nu2 = nu * nu  # (k, M); a finite ν can still square to inf
-            valid = okm & np.isfinite(nu2) & np.isfinite(h) & (h >= 0.0)  # (k, M)
-            self.invalid[idx] += okm & ~valid  # rows are distinct: fancy += is exact
+            # (k, M); ν² ≥ 0, so the sum is finite iff both are (or it overflows: counted as invalid)
+            valid = okm & np.isfinite(nu2 + h) & (h >= 0.0)
+        all_valid = bool(valid.all())
+        if not all_valid:
+            self.invalid[sel] += okm & ~valid  # rows are distinct: fancy += is exact
             nu2 = np.where(valid, nu2, 0.0)
             h = np.where(valid, h, 0.0)
-        r_now = self.r[idx]  # (k, M)
-        nis = nu2 / (h + r_now)
-        self.nis[idx] = np.where(valid, nis, self.nis[idx])
-        self._seen[idx] |= valid
-        if not self.adaptive:
-            self.gated[idx] += valid & (nis > self.gate_c)
-            return
-        learn = valid & may[:, None]  # (k, M)
-        ready = self.ready[idx]  # (k, M)
+        r_now = self.r[sel]  # (k, M)
+        nis = nu2 / (h + r_now)  # (k, M), h + r > 0
+        self.nis[sel] = nis if all_valid else np.where(valid, nis, self.nis[sel])
+        if not self._seen_all:
+            self._seen[sel] |= valid
+            self._seen_all = bool(self._seen.all())
         c = self.gate_c
-        # phase 2: tracking
-        self.gated[idx] += valid & ready & (nis > c)  # frozen robots' samples are counted too
-        kept = learn & ready & (nis <= c)
+        over = nis > c  # (k, M)
+        if not self.adaptive:
+            self.gated[sel] += over if all_valid else over & valid
+            return
+        # phase 2: tracking (frozen robots' samples beyond the gate are counted too)
+        ready_all = self._ready_all
+        if ready_all and all_valid:
+            self.gated[sel] += over
+            kept = ~over if may.all() else ~over & may[:, None]
+        else:
+            ready = self.ready[sel]  # (k, M)
+            self.gated[sel] += valid & ready & over
+            kept = valid & may[:, None] & ready & ~over
         if kept.any():
             lam = self.cfg.forgetting
             e = nu2 / self.kappa - h
-            r_new = np.clip((1.0 - lam) * r_now + lam * e, self._lo[idx], self._hi[idx])
-            self.r[idx] = np.where(kept, r_new, r_now)
-            self.samples[idx] += kept
+            r_new = np.minimum(np.maximum((1.0 - lam) * r_now + lam * e, self._lo[sel]), self._hi[sel])
+            self.r[sel] = np.where(kept, r_new, r_now)
+            self.samples[sel] += kept
+        if ready_all:
+            return
         # phase 1: the start-up window
         z_ceiling = nu2 / (h + self.r_max)  # (k, M)
-        self.gated[idx] += valid & ~ready & (z_ceiling > c)
-        start = learn & ~ready
+        self.gated[sel] += valid & ~ready & (z_ceiling > c)
+        start = valid & may[:, None] & ~ready
         if start.any():
             inside = start & (z_ceiling <= c)
             n = self.samples[idx]  # (k, M), kept so far = next slot
@@ -359,9 +381,10 @@ class NoiseAdapter:
             count = self.samples[b, mi]
             provisional = np.maximum(self.r_initial[mi], self._sum_e[b, mi] / count)
             self.r[b, mi] = np.clip(provisional, self.r_min[mi], self.r_max[mi])
-            full = count >= self.cfg.startup_samples
-            if full.any():
-                self._finish_window(b[full], mi[full])
+            done = count >= self.cfg.startup_samples
+            if done.any():
+                self._finish_window(b[done], mi[done])
+                self._ready_all = bool(self.ready.all())
         seen = self._seen[idx]
         self.startup_done[idx] = seen.any(axis=1) & np.all(self.ready[idx] | ~seen, axis=1)
 

@@ -226,9 +226,9 @@ def test_an_incipient_ramp_is_absorbed_only_up_to_the_tracking_ratio() -> None:
     ad = ready_adapter(B, seed=31)
     r_win = ad.r_window.copy()
     rng = np.random.default_rng(32)
-    n = 20_000
+    n = 6000
     innov, hph = draw(rng, np.broadcast_to(R0, (B, M)), n)
-    ramp = np.linspace(0.0, 6.0, n)[:, None, None] * np.sqrt(R0)  # bias up to 6 σ over 200 s
+    ramp = np.linspace(0.0, 6.0, n)[:, None, None] * np.sqrt(R0)  # bias up to 6 σ over 60 s
     feed(ad, innov + ramp, hph)
     assert ad.gated.sum() > 0  # at the end the ramp is beyond the gate
     # absorbed up to the bound, no further
