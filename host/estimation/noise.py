@@ -84,6 +84,17 @@ would make every small model error an alarm; ceiling: the largest noise believed
 after the start-up never leaves [r_win / track_ratio_max, r_win · track_ratio_max]: whatever
 happens later, R can drift only by that factor from what was learnt on the fault-free start.
 
+The errors are not symmetric.  An R too large blunts the test (a later detection); an R too small
+raises false alarms, and it is slow to correct: a sample beyond the gate does not adapt, so a
+sudden rise of the innovations (the first manoeuvre after a quiet start, when the healthy-motor
+model's error grows with the acceleration) is partly gated and followed only at rate λ.  The
+configured variances include that model error (EkfConfig's r_wheel, r_gyro), a quiet start-up
+window does not.  Hence the default floor r_min_scale = 1: R is only ever *raised* from the
+configuration to what the data show (the issue's case: a noisier camera and IMU than configured),
+never lowered below it.  Measured on the closed-loop emulator test of the severe fault (integrated
+branch): with r_min_scale = 0.1 the healthy robots were detected as faulty, with 1.0 (or the fixed
+mode) none was.  A lab whose configured values are deliberately generous may lower the floor.
+
 Robustness against absorbing a fault
 ------------------------------------
 A fault inflates the fault-free filter's innovations.  Three things keep it out of R:
@@ -141,7 +152,7 @@ class NoiseConfig(ConfigBase):
     startup_samples: int = 100  # kept samples per robot and component in the start-up window
     startup_segments: int = 5  # the window's time segments; a transient in fewer than half is ignored
     forgetting: float = 0.002  # λ, EWMA factor per kept sample after the window (memory ≈ 1/λ samples)
-    r_min_scale: float = 0.1  # floor: R ≥ r_min_scale · configured R
+    r_min_scale: float = 1.0  # floor: R ≥ r_min_scale · configured R (1: R is only raised; see module doc)
     r_max_scale: float = 25.0  # ceiling: R ≤ r_max_scale · configured R (5× the configured std)
     track_ratio_max: float = 4.0  # after the window, R stays within [r_win / this, r_win · this]
     gate: float = 1e-3  # χ²₁ tail probability beyond which a sample does not adapt R (1e-3 → z > 10.83)

@@ -19,7 +19,7 @@ from host.estimation.noise import NoiseAdapter, NoiseConfig, chi2_1_gate, chi2_m
 
 R0 = np.array([0.005**2, 0.005**2, 0.01**2, 0.1**2, 0.1**2])  # (M,) the bank's configured defaults
 M = R0.size
-CFG = NoiseConfig()
+CFG = NoiseConfig(r_min_scale=0.1)  # a floor low enough to learn a sensor quieter than configured
 N = CFG.startup_samples
 
 
@@ -191,6 +191,22 @@ def test_bounds_clip_a_noise_beyond_the_ceiling_and_below_the_floor() -> None:
     assert np.all(ad.r[:3] <= ceiling) and np.all(ad.r[:3] > 0.97 * ceiling)  # pinned at the ceiling
     np.testing.assert_array_equal(ad.r_window[:3], np.broadcast_to(ceiling, (3, M)))
     np.testing.assert_array_equal(ad.r[3:], np.broadcast_to(floor, (3, M)))  # e < floor: clipped each time
+
+
+def test_the_default_floor_only_ever_raises_the_configured_values() -> None:
+    """NoiseConfig() keeps R ≥ the configuration: a quieter sensor leaves r ≈ r₀, a noisier one is learnt."""
+    cfg = NoiseConfig()
+    assert cfg.r_min_scale == 1.0
+    B = 16
+    scale = np.where(np.arange(B) < B // 2, 0.5, 4.0)[:, None]  # half quieter, half noisier
+    r_true = scale * R0
+    ad = NoiseAdapter(B, R0, cfg)
+    feed(ad, *draw(np.random.default_rng(121), r_true, cfg.startup_samples + 1500))
+    assert ad.startup_done.all()
+    quiet = ad.r[: B // 2] / R0  # learnt 0.5, held at the floor (the EWMA's upper swings pass it)
+    assert np.all(quiet >= 1.0) and np.all(quiet < 1.15) and np.mean(quiet == 1.0) > 0.5
+    err = np.abs(ad.r[B // 2 :] / r_true[B // 2 :] - 1.0)
+    assert err.max() < 0.3
 
 
 hostile = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, 1e-300, 1e155, 1e300]),
