@@ -68,29 +68,25 @@ controller:
       - [[0.0, 0.75], [0.0, 0.25], [0.0, -0.25], [0.0, -0.75]]       # the four robots abreast
   estimator:
     ekf:
-      # every sensor, each fused at the time it was sampled (docs/estimator.md): the pose from
-      # POSE when the lab sends it, the encoders' wheel speeds and the gyro's yaw rate (its bias
-      # is estimated).  The paper's pose-only bank: measure_wheel_speeds: false, measure_gyro: false
+      # The paper's pose-only bank, each pose fused at its sample time (docs/estimator.md).  Every
+      # sensor (the encoders' wheel speeds and the gyro's yaw rate, its bias a state; set both to
+      # true with noise.mode adaptive and the values in host/demo.yaml's comment) detects the
+      # paper's fault in 20-30 ms instead of 120 ms, but still flags healthy robots on lossy links
+      # and through the firmware in simavr (bench/fdi.py), so a lab should not rely on it yet.
       measure_pose: true
-      measure_wheel_speeds: true
-      measure_gyro: true
-      wheel_speed_average: true   # encoder counts over the robot's sample interval: a mean speed
-      r_xy: 2.5e-5                # (5 mm)^2 localisation; starting values when noise.mode is adaptive
+      measure_wheel_speeds: false # [not the default: true]
+      measure_gyro: false         # [not the default: true]
+      r_xy: 2.5e-5                # (5 mm)^2 localisation
       r_phi: 1.0e-4               # (10 mrad)^2
-      r_wheel: 0.04               # (0.2 rad/s)^2: 1440-count encoders over 10 ms quantise to 0.44 rad/s
-      r_gyro: 1.0e-5              # (3.2 mrad/s)^2 gyro against the motor model's yaw rate (manoeuvres incl.)
-      q_bias: 1.0e-8              # the bias may wander 1 mrad/s a second: it then also takes up the
-      # motor model's slow yaw-rate error, which the fault filters' θ had fitted (false alarms on re-forming)
     fusion:
       horizon_ticks: 2            # the banks run 20 ms behind now (TELEMETRY rides in the next ACK);
       # a sample older than that on arrival is counted and dropped.  A camera whose POSE arrives
-      # 50 ms late: horizon_ticks: 6 to fuse it (else it is dropped and the encoders and gyro diagnose)
+      # 50 ms late: horizon_ticks: 6 to fuse it
       pose_delay_s: 0.0           # the localisation's capture-to-stamp latency (POSE stamps cannot show it)
     noise:
-      mode: adaptive              # R learnt from the innovations (start-up window, then
-      # covariance matching within bounds); fixed: the ekf values above for the whole run
-      r_min_scale: 1.0            # the ekf values are floors: R is only ever raised to what the data show
-      # (a lower R from a quiet stretch would turn the next manoeuvre's model error into an alarm)
+      mode: fixed                 # [not the default: adaptive] the ekf values above for the whole run;
+      # adaptive: R learnt from the innovations (start-up window, then covariance matching within bounds)
+      r_min_scale: 1.0            # adaptive only: the ekf values are floors, R is only ever raised
     hypothesis:
       probability_floor: 0.001
       isolate_samples: 5
