@@ -102,7 +102,7 @@ class MissionOptions:
     on_progress: Callable[[float, str], None] | None = None
     on_warning: Callable[[str], None] | None = None  # e.g. an FTDI latency timer above 1 ms
     progress_every_s: float = 1.0
-    stream_tick_timeout_s: float = 2.0
+    stream_tick_timeout_s: float = 30.0  # lockstep: silence before link lost (a dead gateway fails at once)
     reconnect_interval_s: float = 0.5
 
 
@@ -178,18 +178,12 @@ class Mission:
     def _collect(self, t_ctrl: float, t: float) -> None:
         if not self.link_up:
             return
-        msgs = self.session.poll()
-        if self.stream_lockstep and t > 0:
+        if self.stream_lockstep:  # the last tick's messages; resends its COMMANDs if the line lost some
             waited = time.perf_counter()
-            deadline = time.monotonic() + self.opts.stream_tick_timeout_s
-            while not any(isinstance(m, protocol.LinkStats) for m in msgs):
-                if time.monotonic() > deadline:
-                    raise LinkLostError(
-                        f"{self.transport.url}: the lockstep gateway did not finish its tick "
-                        f"within {self.opts.stream_tick_timeout_s:g} s"
-                    )
-                msgs += self.session.decoder.feed(self.transport.read(0.05))
+            msgs = self.session.wait_tick(self.opts.stream_tick_timeout_s)
             self._waited += time.perf_counter() - waited
+        else:
+            msgs = self.session.poll()
         log = self.log
         for m in msgs:
             if log is not None:
@@ -515,6 +509,7 @@ class Mission:
             "serial_errors": host_err,
             "serial_errors_at_gateway": gw_err,
             "gateway_resets": self._gateway_resets_before + self.session.gateway_resets,
+            "session": dict(self.session.counters),  # handshake retries, tick resends (host/link/session.py)
             "reconnects": self.reconnects,
             "reconnected_at_s": list(self.link.reconnected_at),
             "on_link_loss": self.link.policy,
