@@ -64,7 +64,7 @@ def test_a_log_cut_short_is_replayed_as_far_as_it_goes_and_not_called_full(
                 starts.append(start)
             start = f.tell()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: starts[-1] + 100])
+    cut.write_bytes(data[: starts[2] + 100])  # (a 4th chunk may hold only the closing records)
     result = replay(cut)
     assert result.exact and not result.complete and not result.full
     assert 10 <= result.ticks < 30 and result.planned_ticks == 30 and result.ran_ticks is None
