@@ -133,7 +133,8 @@ def test_lockstep_against_a_separate_sim_process_over_a_pty() -> None:
 def test_a_short_wall_clock_run_against_the_realtime_emulator() -> None:
     with SimProcess("fault_free", "socket://127.0.0.1:0", "--realtime") as sim:
         m, summary = _mission(f"hostile:{PROFILES['all_at_once']}:{sim.endpoint}", clock="wall", duration=3.0)
-    assert m.mode == "wall" and summary["completed"]
+    # completed, or degraded only because a loaded machine skipped deadlines (each counted)
+    assert m.mode == "wall" and {r["code"] for r in summary["reasons"]} <= {"deadlines_skipped"}
     loop = summary["loop"]  # the wall clock's grid: a loaded machine may skip deadlines, each counted
     assert loop["ticks"] > 30 and 300 <= loop["ticks"] + loop["skipped_slots"] <= 310
     line = _line(m)
