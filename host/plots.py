@@ -35,7 +35,8 @@ import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
 from host.errors import HostError
-from host.runtime.runlog import RunLogReader
+from host.plots_consistency import plot_consistency
+from host.runtime.runlog import RunLogReader, read_log
 
 FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link")
 # what a figure's drawing raises on records that lack what it draws
@@ -256,4 +257,15 @@ def plot_log(path: str | Path, out_dir: str | Path) -> PlotResult:
         finally:
             plt.close(fig)
         result.written.append(p)
+    # the estimator's consistency (NIS and innovations per filter): drawn when the log has /consistency
+    try:
+        p = plot_consistency(read_log(path, allow_truncated=True), out / "consistency.png")
+    except _DRAW_ERRORS as exc:
+        result.failed["consistency"] = f"the records lack what it draws ({type(exc).__name__}: {exc})"
+        plt.close("all")
+    except OSError as exc:
+        result.failed["consistency"] = f"cannot write {out / 'consistency.png'}: {exc}"
+    else:
+        if p is not None:
+            result.written.append(p)
     return result
