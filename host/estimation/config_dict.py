@@ -153,6 +153,7 @@ class ConfigBase:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any] | None = None, where: str | None = None) -> Self:
+        nested = where is not None  # a section of a larger config: __post_init__ keys are made absolute
         where = where or cls.__name__
         data = {} if data is None else data
         if not isinstance(data, Mapping):
@@ -172,6 +173,8 @@ class ConfigBase:
         try:
             return cls(**kwargs)
         except ConfigError as exc:
+            if not nested:  # a top-level call: the key as __post_init__ names it (``noise.mode``)
+                raise
             raise ConfigError(full_key(where, exc.key), str(exc).partition(": ")[2]) from exc
         except (TypeError, ValueError) as exc:
             raise ConfigError(where, str(exc)) from exc

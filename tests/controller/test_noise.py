@@ -432,7 +432,7 @@ def test_an_empty_step_is_accepted_and_changes_nothing() -> None:
     ({"forgetting": 0.7}, "noise.forgetting"),
     ({"r_min_scale": 2.0}, "noise.r_min_scale"),
     ({"r_max_scale": 0.5}, "noise.r_max_scale"),
-    ({"r_max_scale": math.inf}, "noise.r_max_scale"),
+    ({"r_max_scale": math.inf}, "NoiseConfig.r_max_scale"),  # non-finite: refused by the converter
     ({"track_ratio_max": 0.9}, "noise.track_ratio_max"),
     ({"gate": 0.0}, "noise.gate"),
     ({"gate": 0.6}, "noise.gate"),
