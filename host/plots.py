@@ -35,10 +35,10 @@ import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
 from host.errors import HostError
-from host.plots_consistency import plot_consistency
-from host.runtime.runlog import RunLogReader, read_log
+from host.plots_consistency import consistency_figure
+from host.runtime.runlog import RunLogReader
 
-FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link")
+FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link", "consistency")
 # what a figure's drawing raises on records that lack what it draws
 _DRAW_ERRORS = (KeyError, IndexError, TypeError, ValueError)
 
@@ -70,7 +70,10 @@ def _load(path: str | Path, reader: RunLogReader) -> dict[str, Any]:
     team: list[tuple[float, float]] = []
     link: dict[int, list[tuple[float, float]]] = defaultdict(list)
     events: list[dict[str, Any]] = []
+    consistency: list[tuple[str, float, dict[str, Any]]] = []  # what host/plots_consistency.py reads
     for topic, t, rec in reader:
+        if topic in ("/consistency", "/estimate", "/event", "/config"):
+            consistency.append((topic, t, rec))
         try:
             if topic == "/estimate":
                 if rec["measured"] or est[int(rec["robot"])]:  # from the first measurement on
@@ -92,7 +95,8 @@ def _load(path: str | Path, reader: RunLogReader) -> dict[str, Any]:
             raise PlotError(
                 f"{path}: the {topic} record at log time {t:.3f} s is not what daftc writes ({exc!r})"
             ) from exc
-    return {"est": est, "meas": meas, "team": team, "link": link, "events": events}
+    return {"est": est, "meas": meas, "team": team, "link": link, "events": events,
+            "consistency": consistency}
 
 
 def _marks(ax: Any, events: list[dict[str, Any]]) -> None:
@@ -199,12 +203,20 @@ def _formation_link(data: dict[str, Any]) -> Figure:
     return fig
 
 
+def _consistency(data: dict[str, Any]) -> Figure:
+    fig = consistency_figure(data["consistency"])  # host/plots_consistency.py
+    if fig is None:
+        raise ValueError("the log holds no /consistency record (written by daftc since the fusion horizon)")
+    return fig
+
+
 _DRAW: dict[str, Callable[[dict[str, Any]], Figure]] = {
     "trajectories": _trajectories,
     "probabilities": _probabilities,
     "theta_zeta": _theta_zeta,
     "wheel_speeds": _wheel_speeds,
     "formation_link": _formation_link,
+    "consistency": _consistency,
 }
 
 
@@ -257,15 +269,4 @@ def plot_log(path: str | Path, out_dir: str | Path) -> PlotResult:
         finally:
             plt.close(fig)
         result.written.append(p)
-    # the estimator's consistency (NIS and innovations per filter): drawn when the log has /consistency
-    try:
-        p = plot_consistency(read_log(path, allow_truncated=True), out / "consistency.png")
-    except _DRAW_ERRORS as exc:
-        result.failed["consistency"] = f"the records lack what it draws ({type(exc).__name__}: {exc})"
-        plt.close("all")
-    except OSError as exc:
-        result.failed["consistency"] = f"cannot write {out / 'consistency.png'}: {exc}"
-    else:
-        if p is not None:
-            result.written.append(p)
     return result

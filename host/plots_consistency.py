@@ -44,6 +44,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, NullFormatter
@@ -155,6 +156,21 @@ def plot_consistency(records: Iterable[tuple[str, float, dict[str, Any]]], out_p
     ``window_s``: the averaging window of the whole-mission panel; ``smooth_s``: the running mean
     drawn through the per-tick NIS around the decision.
     """
+    fig = consistency_figure(records, window_s, smooth_s)
+    if fig is None:
+        return None
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.stem + ".tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(out)
+    return out
+
+
+def consistency_figure(records: Iterable[tuple[str, float, dict[str, Any]]], window_s: float = 0.5,
+                       smooth_s: float = 0.05) -> Figure | None:
+    """The figure of :func:`plot_consistency`, not saved; None if there is no /consistency."""
     data = collect(records)
     series: dict[int, RobotSeries] = data["series"]
     if not series:
@@ -249,13 +265,7 @@ def plot_consistency(records: Iterable[tuple[str, float, dict[str, Any]]], out_p
     fig.suptitle("Filter consistency: each filter's NIS against its χ² bounds, the innovations, and the "
                  "decisions they led to", fontsize=11)
     fig.tight_layout(rect=(0, 0.03, 1, 0.97))
-    out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(out)
-    return out
+    return fig
 
 
 def plot_consistency_log(log_path: str | Path, out_dir: str | Path) -> Path | None:
