@@ -156,15 +156,17 @@ def plot_consistency(records: Iterable[tuple[str, float, dict[str, Any]]], out_p
     ``window_s``: the averaging window of the whole-mission panel; ``smooth_s``: the running mean
     drawn through the per-tick NIS around the decision.
     """
+    from host.plots import save_figure  # here: host.plots imports this module
+
     fig = consistency_figure(records, window_s, smooth_s)
     if fig is None:
         return None
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(out)
+    try:
+        save_figure(fig, out)  # atomic, as every figure of daftc plot
+    finally:
+        plt.close(fig)
     return out
 
 
