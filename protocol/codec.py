@@ -13,6 +13,7 @@ from protocol.messages import MESSAGE_CLASSES, PAYLOAD_DECODERS, PROTOCOL_VERSIO
 
 #: message id -> class, for every message carried on the serial leg
 SERIAL_CLASSES: dict[int, type[Message]] = {c.MSG_ID: c for c in MESSAGE_CLASSES if "serial" in c.LEGS}
+READY_ID = 0x02  # frozen across protocol versions, with READY's first 5 payload bytes
 #: message id -> class, for every message carried on the radio leg
 RADIO_CLASSES: dict[int, type[Message]] = {c.MSG_ID: c for c in MESSAGE_CLASSES if "radio" in c.LEGS}
 
@@ -44,6 +45,19 @@ def encode_radio(msg: Message) -> bytes:
     if "radio" not in msg.LEGS:
         raise ProtocolError(f"{msg.NAME} is not carried on the radio leg")
     return msg.pack_radio()  # type: ignore[union-attr]
+
+
+def radio_ready_prefix(body: bytes | bytearray | memoryview) -> tuple[int, int] | None:
+    """``(protocol_version, schema_hash)`` of a radio READY of any protocol version, else None.
+
+    READY's id and its first 5 bytes (``protocol_version:u8 schema_hash:u32``) are frozen across
+    versions (protocol/README.md), but a READY of another version may have another length, which
+    :func:`decode_radio` refuses; this reads the prefix whatever the length (C++:
+    ``radio_ready_prefix``).
+    """
+    if len(body) < 6 or body[0] != READY_ID:
+        return None
+    return body[1], int.from_bytes(body[2:6], "little")
 
 
 def decode_radio(body: bytes, robot: int = 0) -> Message:

@@ -37,6 +37,17 @@ radio:
   max_payload: 32          # nRF24L01 hardware limit
   auth_trailer: 8          # reserved: u32 counter + u32 tag, filled in by the authentication issue
   max_body: 24             # = max_payload - auth_trailer; body = msg_id(u8) + fields
+  # The nRF24L01 settings both ends use (protocol/README.md, "nRF24L01 settings").  Addresses
+  # are 5 bytes in the order written to TX_ADDR / RX_ADDR_P1: byte 0 first (the chip's least
+  # significant byte); robot i = CONFIG.address_base[0..3] then the byte i.
+  nrf24:
+    address_width: 5       # SETUP_AW = 0b11
+    address_byte_order: lsb_first   # byte 0 of an address is written first and is its LSByte
+    crc_bytes: 2           # CONFIG: EN_CRC = 1, CRCO = 1 (CRC-16)
+    auto_ack: true         # EN_AA on every pipe: every exchange is acknowledged
+    dynamic_payloads: true # FEATURE.EN_DPL + DYNPD: the body's length is the payload's
+    ack_payloads: true     # FEATURE.EN_ACK_PAY: READY / TELEMETRY ride in the ACK
+    robot_pipe: 1          # the robot listens on pipe 1 at its own address
 
 enums:
   role:
@@ -49,16 +60,16 @@ enums:
     rate_250kbps: 2
   error_code:
     ok: 0                 # positive acknowledgement (e.g. of CONFIG)
-    bad_crc: 1
-    bad_length: 2
+    bad_crc: 1            # reserved: a v1 gateway only counts damaged frames (protocol/README.md)
+    bad_length: 2         # reserved, likewise
     unknown_message: 3
-    version_mismatch: 4
-    schema_mismatch: 5
+    version_mismatch: 4   # only for a robot's READY (ref_id 0x02, detail robot); never for a serial frame
+    schema_mismatch: 5    # HELLO: detail = low 16 bits of the gateway's hash; robot READY: detail = robot
     out_of_range: 6
     unknown_robot: 7
-    queue_full: 8
-    not_configured: 9
-    busy: 10
+    queue_full: 8         # reserved
+    not_configured: 9     # COMMAND / ROBOT_ADDRESS before the first CONFIG
+    busy: 10              # reserved
 
 flags:
   command_flags:
@@ -185,8 +196,8 @@ messages:
       - {name: lost, type: u32, doc: "transmissions that failed after all retries"}
       - {name: signal_ok, type: u8, max: 1, doc: "last RPD bit: 1 if the last received power was above -64 dBm"}
       - {name: serial_crc_errors, type: u16}
-      - {name: serial_framing_errors, type: u16, doc: "bad COBS, oversize or bad length"}
-      - {name: serial_unknown, type: u16, doc: "unknown message id or version"}
+      - {name: serial_framing_errors, type: u16, doc: "oversize, bad COBS, truncated, bad length or out of range"}
+      - {name: serial_unknown, type: u16, doc: "another version, unknown message id, or a message the host never sends"}
       - {name: serial_overruns, type: u16, doc: "bytes dropped because a receive buffer was full"}
       - {name: uptime_ms, type: u32, unit: ms}
 
@@ -207,8 +218,10 @@ messages:
     direction: host->gateway
     doc: >
       Radio settings and the tick.  Robot i's radio address is
-      address_base (4 bytes, little-endian as sent) followed by the byte i,
-      unless a ROBOT_ADDRESS overrides it.  The gateway answers ERROR(ok).
+      address_base (4 bytes, in the order sent, byte 0 written to the radio
+      first) followed by the byte i, unless a ROBOT_ADDRESS overrides it.
+      The gateway answers ERROR(ok) with detail = the ARC it uses | the ARD
+      it uses << 8, or ERROR(out_of_range).
     fields:
       - {name: channel, type: u8, max: 125, doc: "nRF24L01 RF channel: 2400 + channel MHz"}
       - {name: data_rate, type: u8, enum: data_rate}
@@ -222,7 +235,7 @@ messages:
     id: 0x41
     legs: [serial]
     direction: host->gateway
-    doc: "Sets one robot's 5-byte radio address explicitly.  The gateway answers ERROR(ok)."
+    doc: "Sets one robot's 5-byte radio address explicitly (byte 0 written to the radio first).  The gateway answers ERROR(ok, detail=robot)."
     fields:
       - {name: robot, type: u8, max: 31}
       - {name: address, type: "bytes5"}

@@ -344,6 +344,9 @@ def _helpers(w: _Writer) -> None:
 
 
 def _size_lookups(w: _Writer, defn: Definition) -> None:
+    frozen = next(m for m in defn.messages if m.name == "READY").frozen_prefix  # 5: version + hash
+    if frozen != 5:
+        raise ValueError("READY's frozen prefix is protocol_version:u8 schema_hash:u32 (5 bytes)")
     w.blank()
     w(
         "// Payload size of a message carried on the serial leg; 0 if msg_id is not one.",
@@ -375,6 +378,20 @@ def _size_lookups(w: _Writer, defn: Definition) -> None:
         "    if (len != size) return STATUS_ERR_LENGTH;",
         "    *msg_id = body[0];",
         "    return STATUS_OK;",
+        "}",
+        "// The frozen prefix of a radio READY of any protocol version (protocol/README.md, \"The",
+        "// robot's READY on the radio\"): true when body[0] is MSG_READY and at least the id and",
+        "// protocol_version:u8 schema_hash:u32 (little-endian) are there, whatever the length; then",
+        "// *version and *hash are set.  A READY of another version has another length, so",
+        "// radio_body_check refuses it: this is how the gateway can still name its version.",
+        "static inline bool radio_ready_prefix(const uint8_t* body, size_t len, uint8_t* version,",
+        "                                      uint32_t* hash) {",
+        "    if (body == nullptr || version == nullptr || hash == nullptr) return false;",
+        f"    if (len < 1u + {frozen}u || body[0] != MSG_READY) return false;",
+        "    *version = body[1];",
+        "    *hash = static_cast<uint32_t>(body[2]) | (static_cast<uint32_t>(body[3]) << 8) |",
+        "            (static_cast<uint32_t>(body[4]) << 16) | (static_cast<uint32_t>(body[5]) << 24);",
+        "    return true;",
         "}",
     )
 

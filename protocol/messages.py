@@ -15,7 +15,7 @@ from typing import ClassVar, NoReturn
 from protocol.errors import EnumValueError, FieldRangeError, FieldTypeError, FlagBitsError
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0xD338C9C7
+SCHEMA_HASH = 0x2F420FFC
 MAX_PAYLOAD = 60
 MAX_RAW_FRAME = 64
 MAX_ENCODED_FRAME = 66
@@ -497,9 +497,9 @@ class LinkStats:
     signal_ok: int
     # u16
     serial_crc_errors: int
-    # u16; bad COBS, oversize or bad length
+    # u16; oversize, bad COBS, truncated, bad length or out of range
     serial_framing_errors: int
-    # u16; unknown message id or version
+    # u16; another version, unknown message id, or a message the host never sends
     serial_unknown: int
     # u16; bytes dropped because a receive buffer was full
     serial_overruns: int
@@ -607,9 +607,10 @@ class Estop:
 class Config:
     """CONFIG (id 0x40, serial; host->gateway).
 
-    Radio settings and the tick. Robot i's radio address is address_base (4 bytes, little-endian as
-    sent) followed by the byte i, unless a ROBOT_ADDRESS overrides it. The gateway answers
-    ERROR(ok).
+    Radio settings and the tick. Robot i's radio address is address_base (4 bytes, in the order
+    sent, byte 0 written to the radio first) followed by the byte i, unless a ROBOT_ADDRESS
+    overrides it. The gateway answers ERROR(ok) with detail = the ARC it uses | the ARD it uses <<
+    8, or ERROR(out_of_range).
     """
 
     # u8, range 0..125; nRF24L01 RF channel: 2400 + channel MHz
@@ -676,7 +677,8 @@ class Config:
 class RobotAddress:
     """ROBOT_ADDRESS (id 0x41, serial; host->gateway).
 
-    Sets one robot's 5-byte radio address explicitly. The gateway answers ERROR(ok).
+    Sets one robot's 5-byte radio address explicitly (byte 0 written to the radio first). The
+    gateway answers ERROR(ok, detail=robot).
     """
 
     # u8, range 0..31

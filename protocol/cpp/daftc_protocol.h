@@ -4,7 +4,7 @@
 // protocol/definition.yaml; regenerate with `python -m protocol.gen_cpp`.
 // `python -m protocol.gen_cpp --check` (run by the test suite) fails when this file is stale.
 //
-// protocol_version 1, schema hash 0xD338C9C7.
+// protocol_version 1, schema hash 0x2F420FFC.
 //
 // Header-only, no heap, no library beyond <stdint.h>/<stddef.h>.  Every field is packed byte by
 // byte, little-endian (never memcpy of a struct), so the AVR and a host agree on every byte.
@@ -26,7 +26,7 @@ namespace daftc {
 
 // ---- constants ------------------------------------------------------------------------
 constexpr uint8_t PROTOCOL_VERSION = 1u;
-constexpr uint32_t SCHEMA_HASH = 0xD338C9C7UL;
+constexpr uint32_t SCHEMA_HASH = 0x2F420FFCUL;
 constexpr size_t MAX_PAYLOAD = 60u;        // payload bytes in one serial frame
 constexpr size_t FRAME_OVERHEAD = 4u;     // version + msg_id + CRC-16
 constexpr size_t MAX_RAW_FRAME = 64u;      // version|msg_id|payload|crc16
@@ -252,9 +252,9 @@ struct LinkStats {
     uint8_t signal_ok;
     // u16
     uint16_t serial_crc_errors;
-    // u16; bad COBS, oversize or bad length
+    // u16; oversize, bad COBS, truncated, bad length or out of range
     uint16_t serial_framing_errors;
-    // u16; unknown message id or version
+    // u16; another version, unknown message id, or a message the host never sends
     uint16_t serial_unknown;
     // u16; bytes dropped because a receive buffer was full
     uint16_t serial_overruns;
@@ -274,8 +274,9 @@ constexpr size_t ESTOP_PAYLOAD_SIZE = 1u;
 constexpr size_t ESTOP_RADIO_BODY_SIZE = 2u;
 
 // CONFIG (id 0x40, serial, host->gateway): Radio settings and the tick. Robot i's radio address is
-// address_base (4 bytes, little-endian as sent) followed by the byte i, unless a ROBOT_ADDRESS
-// overrides it. The gateway answers ERROR(ok).
+// address_base (4 bytes, in the order sent, byte 0 written to the radio first) followed by the byte
+// i, unless a ROBOT_ADDRESS overrides it. The gateway answers ERROR(ok) with detail = the ARC it
+// uses | the ARD it uses << 8, or ERROR(out_of_range).
 struct Config {
     // u8, range 0..125; nRF24L01 RF channel: 2400 + channel MHz
     uint8_t channel;
@@ -294,8 +295,8 @@ struct Config {
 };
 constexpr size_t CONFIG_PAYLOAD_SIZE = 14u;
 
-// ROBOT_ADDRESS (id 0x41, serial, host->gateway): Sets one robot's 5-byte radio address explicitly.
-// The gateway answers ERROR(ok).
+// ROBOT_ADDRESS (id 0x41, serial, host->gateway): Sets one robot's 5-byte radio address explicitly
+// (byte 0 written to the radio first). The gateway answers ERROR(ok, detail=robot).
 struct RobotAddress {
     // u8, range 0..31
     uint8_t robot;
@@ -424,6 +425,20 @@ static inline Status radio_body_check(const uint8_t* body, size_t len, uint8_t* 
     if (len != size) return STATUS_ERR_LENGTH;
     *msg_id = body[0];
     return STATUS_OK;
+}
+// The frozen prefix of a radio READY of any protocol version (protocol/README.md, "The
+// robot's READY on the radio"): true when body[0] is MSG_READY and at least the id and
+// protocol_version:u8 schema_hash:u32 (little-endian) are there, whatever the length; then
+// *version and *hash are set.  A READY of another version has another length, so
+// radio_body_check refuses it: this is how the gateway can still name its version.
+static inline bool radio_ready_prefix(const uint8_t* body, size_t len, uint8_t* version,
+                                      uint32_t* hash) {
+    if (body == nullptr || version == nullptr || hash == nullptr) return false;
+    if (len < 1u + 5u || body[0] != MSG_READY) return false;
+    *version = body[1];
+    *hash = static_cast<uint32_t>(body[2]) | (static_cast<uint32_t>(body[3]) << 8) |
+            (static_cast<uint32_t>(body[4]) << 16) | (static_cast<uint32_t>(body[5]) << 24);
+    return true;
 }
 
 // ---- HELLO ----

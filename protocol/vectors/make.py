@@ -7,7 +7,7 @@ valid.json:   {"protocol_version", "schema_hash", "vectors": [
                  {"name", "message", "leg": "serial", "fields", "payload_hex", "frame_hex"} |
                  {"name", "message", "leg": "radio", "fields", "body_hex"}]}
               bytesN field values are hex strings; radio vectors omit the robot field.
-invalid.json: {"vectors": [{"name", "leg": "serial", "stream_hex", "error"} |
+invalid.json: {"vectors": [{"name", "leg": "serial", "stream_hex", "error"[, "foreign_ready"]} |
                            {"name", "leg": "radio", "body_hex", "error"}]}
               error is a FrameDecoder counter name (cobs, oversize, truncated, crc,
               version, unknown_id, bad_length, range).
@@ -117,6 +117,11 @@ def _with_crc(raw: bytes) -> bytes:
     return raw + bytes((c >> 8, c & 0xFF))
 
 
+#: a READY of the next version, 20 bytes long: only its first 5 bytes (version, hash) are frozen
+FOREIGN_READY_HASH = 0xA1B2C3D4
+FOREIGN_READY_PREFIX = struct.pack("<BI", (PROTOCOL_VERSION % 255) + 1, FOREIGN_READY_HASH)
+
+
 def invalid_vectors() -> dict[str, Any]:
     v = PROTOCOL_VERSION
     cmd = struct.pack("<BHhhBH", 1, 7, 100, -100, 1, 100)
@@ -125,6 +130,8 @@ def invalid_vectors() -> dict[str, Any]:
     flipped[-1] ^= 0x01
     payload_flip = bytearray(_with_crc(bytes((v, 0x10)) + cmd))
     payload_flip[4] ^= 0x80
+    flipped_v2 = bytearray(_with_crc(bytes(((v % 255) + 1, 0x10)) + cmd))
+    flipped_v2[-1] ^= 0x01
 
     def command(robot: int, duty: int, flags: int, expiry: int) -> bytes:
         return build_frame(v, 0x10, struct.pack("<BHhhBH", robot, 7, duty, 0, flags, expiry))
@@ -156,6 +163,19 @@ def invalid_vectors() -> dict[str, Any]:
             "range",
         ),
         ("range/config-channel-126", build_frame(v, 0x40, config), "range"),
+        # two rules broken at once: the first in README rule 7's order is the one counted
+        ("oversize/broken-stuffing", b"\x50" + b"\x01" * 69 + b"\x00", "oversize"),
+        ("crc/and-foreign-version", _raw_frame(bytes(flipped_v2)), "crc"),
+        ("version/and-unknown-id", build_frame((v % 255) + 1, 0x55, cmd), "version"),
+        ("unknown_id/and-bad-length", build_frame(v, 0x55, b""), "unknown_id"),
+        ("bad_length/and-out-of-range", build_frame(v, 0x10, struct.pack("<BHhhB", 40, 7, 999, 0, 0xFF)),
+         "bad_length"),
+        # the size limit sits on the encoded length: 65 bytes before the delimiter pass, 66 do not
+        ("unknown_id/60-byte-payload", build_frame(v, 0x55, bytes(range(1, 61))), "unknown_id"),
+        ("oversize/61-byte-payload", build_frame(v, 0x55, bytes(range(1, 62))), "oversize"),
+        # another version: counted and dropped; a READY's frozen prefix is recorded whatever its length
+        ("version/v2-ready-longer", build_frame((v % 255) + 1, 0x02, FOREIGN_READY_PREFIX + bytes(15)),
+         "version"),
     ]
     radio: list[tuple[str, bytes, str]] = [
         ("unknown_id/radio-hello", bytes((0x01, v, 0, 0, 0, 0)), "unknown_id"),
@@ -163,10 +183,19 @@ def invalid_vectors() -> dict[str, Any]:
         ("bad_length/radio-command-short", bytes((0x10,)) + cmd[1:-1], "bad_length"),
         ("bad_length/radio-empty", b"", "bad_length"),
         ("range/radio-command-duty-minus-256", b"\x10" + struct.pack("<HhhBH", 7, -256, 0, 1, 100), "range"),
+        ("unknown_id/radio-pose", bytes((0x12,)) + bytes(12), "unknown_id"),
+        ("unknown_id/radio-link-stats", bytes((0x20,)) + bytes(23), "unknown_id"),
+        ("unknown_id/radio-25-bytes-unknown-id", bytes((0x99,)) + bytes(24), "unknown_id"),
+        ("bad_length/radio-25-bytes", bytes((0x11,)) + bytes(24), "bad_length"),
+        ("bad_length/radio-32-bytes", bytes((0x10,)) + bytes(31), "bad_length"),
+        ("bad_length/radio-estop-id-only", bytes((0x30,)), "bad_length"),
     ]
     out: list[dict[str, Any]] = [
         {"name": n, "leg": "serial", "stream_hex": b.hex(), "error": e} for n, b, e in serial
     ]
+    for vec in out:  # what a receiver must record of a foreign READY (README, serial rule 4)
+        if vec["name"] == "version/v2-ready-longer":
+            vec["foreign_ready"] = {"protocol_version": (v % 255) + 1, "schema_hash": FOREIGN_READY_HASH}
     out += [{"name": n, "leg": "radio", "body_hex": b.hex(), "error": e} for n, b, e in radio]
     return {"vectors": out}
 

@@ -67,3 +67,26 @@ def test_the_crc_residue_of_a_whole_frame_is_zero() -> None:
     raw = b"\x01\x30\x02"
     c = crc16(raw)
     assert crc16(raw + bytes([c >> 8, c & 0xFF])) == 0
+
+
+def test_oversize_is_counted_when_the_66th_encoded_byte_arrives() -> None:
+    """README serial rule 3: decided on the encoded length, before the stuffing is looked at."""
+    dec = protocol.FrameDecoder()
+    dec.feed(b"\x50" + b"\x01" * 64)  # 65 bytes, broken stuffing: nothing decided yet
+    assert dec.errors == 0 and dec.pending == 65
+    dec.feed(b"\x01")  # the 66th: oversize at once, without a delimiter
+    assert dec.counters["oversize"] == 1 and dec.errors == 1 and dec.pending == 0
+    dec.feed(b"\x01" * 200)  # the rest of that frame is dropped, not counted again
+    assert dec.errors == 1 and dec.pending == 0
+    good = protocol.encode_frame(protocol.Estop(reason=3))
+    assert dec.feed(b"\x00" + good) == [protocol.Estop(reason=3)]
+    assert dec.errors == 1 and dec.counters["cobs"] == 0
+
+
+def test_a_65_byte_encoded_frame_is_not_oversize_byte_by_byte() -> None:
+    dec = protocol.FrameDecoder()
+    frame = protocol.build_frame(protocol.PROTOCOL_VERSION, 0x55, bytes(range(1, 61)))
+    assert len(frame) == 66  # 65 encoded bytes + the delimiter
+    for b in frame:
+        dec.feed(bytes((b,)))
+    assert dec.counters["unknown_id"] == 1 and dec.errors == 1

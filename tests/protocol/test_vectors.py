@@ -55,6 +55,9 @@ def test_invalid_vector(vec: dict[str, Any]) -> None:
         assert decoder.feed(bytes.fromhex(vec["stream_hex"])) == []
         bumped = {k: c for k, c in decoder.counters.items() if c}
         assert bumped == {vec["error"]: 1}
+        fr = vec.get("foreign_ready")
+        want = None if fr is None else (fr["protocol_version"], fr["schema_hash"])
+        assert decoder.foreign_ready == want
     else:
         kinds = {"unknown_id": protocol.errors.UnknownMessageError,
                  "bad_length": protocol.errors.LengthError, "range": protocol.ValidationError}
