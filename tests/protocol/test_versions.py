@@ -30,7 +30,8 @@ def test_frozen_items_are_what_the_readme_states() -> None:
     assert defn.framing["crc_byte_order"] == "big"
     ready = next(m for m in defn.messages if m.name == "READY")
     assert ready.id == 0x02 and ready.frozen_prefix == 5
-    assert [(f.name, f.type) for f in ready.fields[:2]] == [("protocol_version", "u8"), ("schema_hash", "u32")]
+    prefix = [(f.name, f.type) for f in ready.fields[:2]]
+    assert prefix == [("protocol_version", "u8"), ("schema_hash", "u32")]
     assert "radio" in ready.legs and "serial" in ready.legs
     # the raw header: version, id, payload, CRC-16 big-endian over all before it
     raw = cobs_decode(build_frame(7, 0x33, b"\x00\x01")[:-1])
