@@ -95,10 +95,21 @@ def _loop() -> Iterator[tuple[Transport, Peer]]:
 
 
 def _sim() -> Iterator[tuple[Transport, Peer]]:
+    """sim://: the transport under test is the in-process one; its far end is made an echo through
+    the two calls every emulator endpoint makes on its gateway (``receive`` and ``read``)."""
     t = open_transport("sim://fault_free")
     gateway = t.gateway  # type: ignore[attr-defined]
-    gateway.read()  # its boot READY: the gateway is now only the echoing far end of the bytes
-    gateway.receive = lambda data: gateway._write(bytes(data))
+    gateway.read()  # its boot READY: from here on the gateway is only the echoing far end
+    echo = bytearray()
+
+    def read(size: int = -1) -> bytes:
+        n = len(echo) if size < 0 else min(size, len(echo))
+        out = bytes(echo[:n])
+        del echo[:n]
+        return out
+
+    gateway.receive = lambda data: echo.extend(data)
+    gateway.read = read
     yield t, Peer(lambda: None, None)
     t.close()
 
