@@ -20,7 +20,8 @@
 #   * `robot_field: true` means the message's first field is `robot` (the
 #     robot's team address).  On the radio leg that field is not sent: the
 #     radio pipe already names the robot.  The rest of the body is identical,
-#     so the gateway relays it without re-encoding.
+#     field for field (a held COMMAND is re-encoded each tick with the expiry
+#     that remains; see protocol/README.md, "Radio payloads").
 
 protocol_version: 1
 

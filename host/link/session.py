@@ -156,12 +156,18 @@ class GatewaySession:
         interval = HELLO_INTERVAL_S
         sent = 0
         ready: protocol.Ready | None = None
+        refusal: protocol.Error | None = None
         while ready is None:
             now = self.clock.now()
             if now >= deadline:
                 if self.decoder.foreign_ready is not None:
                     raise IncompatibleGatewayError((protocol.PROTOCOL_VERSION, protocol.SCHEMA_HASH),
                                                    self.decoder.foreign_ready)
+                if refusal is not None:
+                    raise HandshakeError(
+                        f"{self.transport.url}: the gateway refused this host's schema "
+                        f"0x{protocol.SCHEMA_HASH:08X} (its own hash ends in 0x{refusal.detail:04X}) "
+                        f"and no READY came within {timeout_s:g} s")
                 got = self.decoder.counters["frames"] + self.decoder.errors
                 raise NoGatewayError(
                     f"{self.transport.url}: no READY from a gateway within {timeout_s:g} s "
@@ -178,11 +184,11 @@ class GatewaySession:
             for msg in self._wait(POLL_STEP_S):
                 if isinstance(msg, protocol.Ready):
                     ready = msg
-                elif isinstance(msg, protocol.Error) and msg.code in (
-                        protocol.ErrorCode.VERSION_MISMATCH, protocol.ErrorCode.SCHEMA_MISMATCH):
-                    fr = self.decoder.foreign_ready
-                    raise IncompatibleGatewayError((protocol.PROTOCOL_VERSION, protocol.SCHEMA_HASH),
-                                                   fr if fr else (msg.detail & 0xFF, 0))
+                elif (isinstance(msg, protocol.Error) and msg.code == protocol.ErrorCode.SCHEMA_MISMATCH
+                      and msg.ref_id == protocol.Hello.MSG_ID):
+                    # protocol/README.md, Handshake 2: it comes with a READY that holds the gateway's
+                    # whole hash (detail is only its low 16 bits), which _check_ready then names
+                    refusal = msg
             if ready is None and self.decoder.foreign_ready is not None:
                 raise IncompatibleGatewayError((protocol.PROTOCOL_VERSION, protocol.SCHEMA_HASH),
                                                self.decoder.foreign_ready)

@@ -20,7 +20,8 @@ class FakeGateway:
     """Answers like a gateway would, each time simulated time advances."""
 
     def __init__(self, url: str, ready: protocol.Ready | None, version: int = protocol.PROTOCOL_VERSION,
-                 refuse: int | None = None) -> None:
+                 refuse: int | None = None, before_ready: tuple[protocol.Message, ...] = ()) -> None:
+        self.before_ready = before_ready  # written in answer to HELLO, before the READY
         self.end = open_transport(url)
         self.decoder = protocol.FrameDecoder()
         self.ready = ready
@@ -31,8 +32,10 @@ class FakeGateway:
     def step(self, _t: float) -> None:
         for msg in self.decoder.feed(self.end.read(0.0)):
             self.received.append(msg)
-            if isinstance(msg, protocol.Hello) and self.ready is not None:
-                self.end.write(protocol.encode_frame(self.ready, version=self.version))
+            if isinstance(msg, protocol.Hello):
+                self.end.write(b"".join(protocol.encode_frame(m) for m in self.before_ready))
+                if self.ready is not None:
+                    self.end.write(protocol.encode_frame(self.ready, version=self.version))
             elif isinstance(msg, (protocol.Config, protocol.RobotAddress)):
                 refused = self.refuse == msg.MSG_ID
                 code = protocol.ErrorCode.OUT_OF_RANGE if refused else protocol.ErrorCode.OK
@@ -97,6 +100,31 @@ def test_same_version_other_schema_is_refused() -> None:
     session, _, _, close = _setup(ready=_ready(schema_hash=0x12345678))
     with pytest.raises(IncompatibleGatewayError, match="schema 0x12345678"):
         session.handshake(timeout_s=1.0)
+    close()
+
+
+def test_a_schema_refusal_before_the_ready_names_the_gateways_whole_hash() -> None:
+    """README, Handshake 2: ERROR(schema_mismatch, detail = the low 16 bits) and a READY, either order."""
+    refusal = protocol.Error(code=protocol.ErrorCode.SCHEMA_MISMATCH, ref_id=0x01, ref_seq=0, detail=0x5678)
+    session, _, _, close = _setup(ready=_ready(schema_hash=0x12345678), before_ready=(refusal,))
+    with pytest.raises(IncompatibleGatewayError, match="schema 0x12345678"):
+        session.handshake(timeout_s=1.0)
+    close()
+
+
+def test_a_schema_refusal_without_ready_is_a_clear_error() -> None:
+    refusal = protocol.Error(code=protocol.ErrorCode.SCHEMA_MISMATCH, ref_id=0x01, ref_seq=0, detail=0x5678)
+    session, _, _, close = _setup(ready=None, before_ready=(refusal,))
+    with pytest.raises(HandshakeError, match=r"refused this host's schema .* ends in 0x5678"):
+        session.handshake(timeout_s=1.0)
+    close()
+
+
+def test_a_robots_version_report_is_not_the_gateways() -> None:
+    """README, The robot's READY on the radio: ERROR(version_mismatch, ref_id=0x02, detail=robot)."""
+    robot = protocol.Error(code=protocol.ErrorCode.VERSION_MISMATCH, ref_id=0x02, ref_seq=0, detail=3)
+    session, _, _, close = _setup(ready=_ready(), before_ready=(robot,))
+    assert session.handshake(timeout_s=1.0).schema_hash == protocol.SCHEMA_HASH
     close()
 
 
