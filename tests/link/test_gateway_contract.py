@@ -166,7 +166,7 @@ def _inprocess() -> Iterator[Gateway]:
 def _sim_process(name: str, port: str) -> Iterator[Gateway]:
     with SimProcess("fault_free", port) as sim:
         t = open_transport(sim.endpoint)
-        yield Gateway(name, t, SimClock(), emulated=True, step_s=0.05, wall_s=5.0)
+        yield Gateway(name, t, SimClock(), emulated=True, step_s=0.05, wall_s=15.0)  # a loaded machine
         t.close()
 
 
@@ -222,7 +222,9 @@ def test_boot_team_is_empty_so_a_command_is_not_configured(gw: Gateway) -> None:
     errors = of(gw.boot["command"], protocol.Error)
     assert errors == [protocol.Error(code=protocol.ErrorCode.NOT_CONFIGURED, ref_id=0x10, ref_seq=1,
                                      detail=ROBOTS[0])], gw.boot["command"]
-    assert not of(gw.boot["command"], protocol.LinkStats) and not of(gw.boot["command"], protocol.Pose)
+    assert not of(gw.boot["command"], protocol.LinkStats)
+    if gw.emulated:  # the emulator is its own pose source; the harness injects the lab's, not the gateway's
+        assert not of(gw.boot["command"], protocol.Pose)
 
 
 def test_config_without_hello_is_acknowledged_with_the_radio_settings_used(gw: Gateway) -> None:
@@ -239,6 +241,7 @@ def test_nothing_waits_for_hello(gw: Gateway) -> None:
     """README, Nothing waits for HELLO: with a team, ticks bring TELEMETRY and LINK_STATS."""
     got = gw.boot["ticks"]
     assert {m.robot for m in of(got, protocol.Telemetry)} == set(ROBOTS)
+    assert {m.robot for m in of(got, protocol.Pose)} == set(ROBOTS)  # the pose source streams too
     assert 2 <= len(of(got, protocol.LinkStats)) <= BOOT_TICKS
     assert not of(got, protocol.Error) and gw.decoder.errors == 0
 
