@@ -66,8 +66,8 @@ def test_oversize_timing_and_ready_prefix_in_cpp(tmp_path: Path) -> None:
         b"\x02" + struct.pack("<BI", v2, 0xA1B2C3D4) + bytes(14),  # a 20-byte v2 READY
         b"\x02" + struct.pack("<BI", v2, 0xA1B2C3D4),  # just the prefix
         b"\x02" + struct.pack("<BI", v2, 0xA1B2C3D4)[:4],  # one byte short
-        protocol.Ready(protocol_version=protocol.PROTOCOL_VERSION, schema_hash=protocol.SCHEMA_HASH, build_id=0,
-                       role=2, capabilities=0, max_robots=0).pack_radio(),
+        protocol.Ready(protocol_version=protocol.PROTOCOL_VERSION, schema_hash=protocol.SCHEMA_HASH,
+                       build_id=0, role=2, capabilities=0, max_robots=0).pack_radio(),
         b"\x11" + bytes(23),  # a TELEMETRY
         b"",
     ]
