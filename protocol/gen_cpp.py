@@ -344,8 +344,8 @@ def _helpers(w: _Writer) -> None:
 
 
 def _size_lookups(w: _Writer, defn: Definition) -> None:
-    frozen = next(m for m in defn.messages if m.name == "READY").frozen_prefix  # 5: version + hash
-    if frozen != 5:
+    ready = next((m for m in defn.messages if m.name == "READY" and "radio" in m.legs), None)
+    if ready is not None and ready.frozen_prefix != 5:
         raise ValueError("READY's frozen prefix is protocol_version:u8 schema_hash:u32 (5 bytes)")
     w.blank()
     w(
@@ -379,6 +379,10 @@ def _size_lookups(w: _Writer, defn: Definition) -> None:
         "    *msg_id = body[0];",
         "    return STATUS_OK;",
         "}",
+    )
+    if ready is None:  # a definition without a radio READY (the tests' synthetic ones)
+        return
+    w(
         "// The frozen prefix of a radio READY of any protocol version (protocol/README.md, \"The",
         "// robot's READY on the radio\"): true when body[0] is MSG_READY and at least the id and",
         "// protocol_version:u8 schema_hash:u32 (little-endian) are there, whatever the length; then",
@@ -387,7 +391,7 @@ def _size_lookups(w: _Writer, defn: Definition) -> None:
         "static inline bool radio_ready_prefix(const uint8_t* body, size_t len, uint8_t* version,",
         "                                      uint32_t* hash) {",
         "    if (body == nullptr || version == nullptr || hash == nullptr) return false;",
-        f"    if (len < 1u + {frozen}u || body[0] != MSG_READY) return false;",
+        "    if (len < 6u || body[0] != MSG_READY) return false;",
         "    *version = body[1];",
         "    *hash = static_cast<uint32_t>(body[2]) | (static_cast<uint32_t>(body[3]) << 8) |",
         "            (static_cast<uint32_t>(body[4]) << 16) | (static_cast<uint32_t>(body[5]) << 24);",

@@ -434,7 +434,7 @@ static inline Status radio_body_check(const uint8_t* body, size_t len, uint8_t* 
 static inline bool radio_ready_prefix(const uint8_t* body, size_t len, uint8_t* version,
                                       uint32_t* hash) {
     if (body == nullptr || version == nullptr || hash == nullptr) return false;
-    if (len < 1u + 5u || body[0] != MSG_READY) return false;
+    if (len < 6u || body[0] != MSG_READY) return false;
     *version = body[1];
     *hash = static_cast<uint32_t>(body[2]) | (static_cast<uint32_t>(body[3]) << 8) |
             (static_cast<uint32_t>(body[4]) << 16) | (static_cast<uint32_t>(body[5]) << 24);

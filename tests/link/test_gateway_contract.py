@@ -241,7 +241,8 @@ def test_nothing_waits_for_hello(gw: Gateway) -> None:
     """README, Nothing waits for HELLO: with a team, ticks bring TELEMETRY and LINK_STATS."""
     got = gw.boot["ticks"]
     assert {m.robot for m in of(got, protocol.Telemetry)} == set(ROBOTS)
-    assert {m.robot for m in of(got, protocol.Pose)} == set(ROBOTS)  # the pose source streams too
+    if gw.emulated:  # the emulator is a pose source too (the harness here injects no lab POSE)
+        assert {m.robot for m in of(got, protocol.Pose)} == set(ROBOTS)
     assert 2 <= len(of(got, protocol.LinkStats)) <= BOOT_TICKS
     assert not of(got, protocol.Error) and gw.decoder.errors == 0
 
