@@ -200,7 +200,7 @@ messages:
       - {name: serial_framing_errors, type: u16, doc: "oversize, bad COBS, truncated, bad length or out of range"}
       - {name: serial_unknown, type: u16, doc: "another version, unknown message id, or a message the host never sends"}
       - {name: serial_overruns, type: u16, doc: "bytes dropped because a receive buffer was full"}
-      - {name: uptime_ms, type: u32, unit: ms}
+      - {name: uptime_ms, type: u32, unit: ms, doc: "gateway clock when the tick's radio work ended (names the tick)"}
 
   - name: ESTOP
     id: 0x30

@@ -15,7 +15,7 @@ from typing import ClassVar, NoReturn
 from protocol.errors import EnumValueError, FieldRangeError, FieldTypeError, FlagBitsError
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x2F420FFC
+SCHEMA_HASH = 0xC7FB7063
 MAX_PAYLOAD = 60
 MAX_RAW_FRAME = 64
 MAX_ENCODED_FRAME = 66
@@ -503,7 +503,7 @@ class LinkStats:
     serial_unknown: int
     # u16; bytes dropped because a receive buffer was full
     serial_overruns: int
-    # u32, ms
+    # u32, ms; gateway clock when the tick's radio work ended (names the tick)
     uptime_ms: int
 
     MSG_ID: ClassVar[int] = 0x20

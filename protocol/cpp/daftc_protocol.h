@@ -4,7 +4,7 @@
 // protocol/definition.yaml; regenerate with `python -m protocol.gen_cpp`.
 // `python -m protocol.gen_cpp --check` (run by the test suite) fails when this file is stale.
 //
-// protocol_version 1, schema hash 0x2F420FFC.
+// protocol_version 1, schema hash 0xC7FB7063.
 //
 // Header-only, no heap, no library beyond <stdint.h>/<stddef.h>.  Every field is packed byte by
 // byte, little-endian (never memcpy of a struct), so the AVR and a host agree on every byte.
@@ -26,7 +26,7 @@ namespace daftc {
 
 // ---- constants ------------------------------------------------------------------------
 constexpr uint8_t PROTOCOL_VERSION = 1u;
-constexpr uint32_t SCHEMA_HASH = 0x2F420FFCUL;
+constexpr uint32_t SCHEMA_HASH = 0xC7FB7063UL;
 constexpr size_t MAX_PAYLOAD = 60u;        // payload bytes in one serial frame
 constexpr size_t FRAME_OVERHEAD = 4u;     // version + msg_id + CRC-16
 constexpr size_t MAX_RAW_FRAME = 64u;      // version|msg_id|payload|crc16
@@ -258,7 +258,7 @@ struct LinkStats {
     uint16_t serial_unknown;
     // u16; bytes dropped because a receive buffer was full
     uint16_t serial_overruns;
-    // u32, ms
+    // u32, ms; gateway clock when the tick's radio work ended (names the tick)
     uint32_t uptime_ms;
 };
 constexpr size_t LINK_STATS_PAYLOAD_SIZE = 30u;

@@ -338,10 +338,15 @@ def test_out_of_range_and_wrong_direction_are_answered(gw: Gateway) -> None:
     got = gw.collect(is_(protocol.Error))
     assert of(got, protocol.Error) == [protocol.Error(code=protocol.ErrorCode.UNKNOWN_MESSAGE, ref_id=0x12,
                                                       ref_seq=0, detail=0)], got
+    # whatever its fields: a READY with role 7 from the host is unknown_message, not out_of_range
+    gw.write(build_frame(V, 0x02, struct.pack("<BIIBHB", V, protocol.SCHEMA_HASH, 0, 7, 0, 0)))
+    got = gw.collect(is_(protocol.Error))
+    assert of(got, protocol.Error) == [protocol.Error(code=protocol.ErrorCode.UNKNOWN_MESSAGE, ref_id=0x02,
+                                                      ref_seq=0, detail=0)], got
     after = gw.tick()[1]
     s0, s1 = of(before, protocol.LinkStats)[-1], of(after, protocol.LinkStats)[-1]
     assert s1.serial_framing_errors - s0.serial_framing_errors == 1  # range
-    assert s1.serial_unknown - s0.serial_unknown == 1  # a message the host never sends
+    assert s1.serial_unknown - s0.serial_unknown == 2  # messages the host never sends
 
 
 def test_command_for_a_robot_outside_the_team(gw: Gateway) -> None:
