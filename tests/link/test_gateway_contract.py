@@ -140,7 +140,13 @@ def config(mask: int | None = None) -> protocol.Config:
 
 def _probe_boot(gw: Gateway) -> None:
     """Before any HELLO: what a gateway says at boot, before and after its first CONFIG."""
-    gw.boot["ready"] = gw.collect(is_(protocol.Ready))
+    # over socket:// the host's own transport may flush the boot READY (pyserial's socket open()
+    # resets its input right after connecting): then a frame of another version, which a gateway
+    # answers with READY (README serial rule 4), asks for it again without a HELLO
+    gw.boot["ready"] = gw.collect(is_(protocol.Ready), wall_s=3.0 if gw.name == "socket" else None)
+    if gw.name == "socket" and not of(gw.boot["ready"], protocol.Ready):
+        gw.write(build_frame((V % 255) + 1, 0x01, b""))
+        gw.boot["ready"] += gw.collect(is_(protocol.Ready))
     gw.write(protocol.Command(robot=ROBOTS[0], seq=1, duty_left=0, duty_right=0, flags=0, expiry_ms=100))
     gw.boot["command"] = gw.collect(is_(protocol.Error, ref_id=0x10), wall_s=min(gw.wall_s, 2.0))
     gw.write(config())
