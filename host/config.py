@@ -14,6 +14,7 @@ default)::
                 realtime: {priority, cpus, lock_memory, required}   (host.runtime.realtime)
     odometry:   ticks_per_rev, use_pose, max_pose_age_s, gyro_weight
     log:        flush_every_s
+    checks:     daftc check's thresholds and daftc run's before_run checks (host.check.config)
     controller: the controller's nested configuration (host.team.config.TeamControllerConfig):
                 robot, estimator, tracker, smc, trajectory, formation, graph, team
 
@@ -46,6 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import protocol
+from host.check.config import CheckConfig
 from host.config_yaml import LabConfigError, line_of, read_yaml
 from host.errors import ConfigError
 from host.estimation.config_dict import ConfigBase, require
@@ -162,6 +164,7 @@ class LabConfig(ConfigBase):
     loop: LoopConfig = field(default_factory=LoopConfig)
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
     log: LogConfig = field(default_factory=LogConfig)
+    checks: CheckConfig = field(default_factory=CheckConfig)
     controller: TeamControllerConfig = field(default_factory=TeamControllerConfig)
 
     def __post_init__(self) -> None:

@@ -31,6 +31,9 @@ Format (every key except ``robots`` is optional; units SI unless the key says ms
         data_rate: 2mbps              #   1mbps | 2mbps | 250kbps        } (set them in defaults)
         processing_us: 100
       firmware: {failsafe_ms: 100, battery_v: 6.0, build_id: 0}
+      wiring: {swap_motors: false, reverse_motor_left: true, ...}   # sim_robot.wiring: per-wheel
+                                      #   motor gain and radius, swapped/reversed leads and
+                                      #   encoders, IMU mounting rotation (default: as built)
     robots:
       - id: 1                         # the protocol address (COMMAND.robot), 0..31
         pose: [0.0, 0.0, 0.0]         # initial x (m), y (m), phi (rad) of the axle middle
@@ -72,6 +75,7 @@ from sim_robot.physics import MotorParams, RobotParams, RobotState
 from sim_robot.radio import BurstParams, LinkParams
 from sim_robot.robot import FirmwareParams
 from sim_robot.sensors import EncoderParams, ImuParams, PoseParams, SensorParams
+from sim_robot.wiring import WiringParams
 from sim_robot.world import RobotSpec
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
@@ -208,7 +212,7 @@ class _Node:
 
 
 # -- sections ---------------------------------------------------------------------------------------
-_SECTIONS = ("params", "sensors", "link", "firmware")
+_SECTIONS = ("params", "sensors", "link", "firmware", "wiring")
 
 
 def _merge(base: dict[str, _Node] | None, override: dict[str, _Node] | None) -> dict[str, _Node]:
@@ -315,6 +319,13 @@ def _firmware(sec: list[_Node], source: str) -> FirmwareParams:
     return _build(FirmwareParams, sec[-1] if sec else None, _scalars(entries, FirmwareParams), source)
 
 
+def _wiring(sec: list[_Node], source: str) -> WiringParams:
+    entries: dict[str, _Node] = {}
+    for node in sec:
+        entries = _merge(entries, node.mapping(_fields_of(WiringParams)))
+    return _build(WiringParams, sec[-1] if sec else None, _scalars(entries, WiringParams), source)
+
+
 def _fault(node: _Node, ids: set[int]) -> Fault:
     m = node.mapping(("robot", "wheel", "kind", "loce", "at", "ramp", "duty", "end"))
     for need in ("robot", "wheel"):
@@ -416,6 +427,7 @@ def parse_scenario(text: str, source: str = "<string>", default_name: str = "sce
                 sensors=_sensors(sections("sensors"), source),
                 link=_link(sections("link"), source),
                 firmware=_firmware(sections("firmware"), source),
+                wiring=_wiring(sections("wiring"), source),
             )
         )
     faults = tuple(_fault(fn, set(seen)) for fn in top["faults"].sequence()) if "faults" in top else ()

@@ -31,6 +31,7 @@ from sim_robot.physics import (
 from sim_robot.radio import LinkParams, RadioLink
 from sim_robot.robot import FirmwareParams, RobotFirmware
 from sim_robot.sensors import RobotSensors, SensorParams
+from sim_robot.wiring import WiringParams, wiring_for
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,7 @@ class RobotSpec:
     sensors: SensorParams = field(default_factory=SensorParams)
     link: LinkParams = field(default_factory=LinkParams)
     firmware: FirmwareParams = field(default_factory=FirmwareParams)
+    wiring: WiringParams = field(default_factory=WiringParams)  # build/wiring defects (sim_robot.wiring)
 
 
 def robot_streams(
@@ -67,7 +69,8 @@ class SimRobot:
         self.link = RadioLink(spec.link, radio_rng)
         self.sensors = RobotSensors(spec.sensors, imu_rng, pose_rng)
         self.firmware = RobotFirmware(spec.firmware, boot_us)
-        self._has_faults = bool(self.faults.faults)
+        self._wiring = wiring_for(spec.wiring, spec.params.r)  # None: nominal, the fast path
+        self._has_faults = bool(self.faults.faults) or self._wiring is not None
         self.pose_enabled = spec.sensors.pose.enabled  # the gateway's per-tick POSE check
         self._half_r = spec.params.r / 2.0
         self._rho = spec.params.r / (2.0 * spec.params.L)
@@ -76,10 +79,13 @@ class SimRobot:
         duty_r, duty_l = self.firmware.duties()
         if not self._has_faults:
             return duty_r, duty_l, 1.0, 1.0
+        wire_r = wire_l = 1.0
+        if self._wiring is not None:  # firmware outputs -> physical motors, then their faults
+            duty_r, duty_l, wire_r, wire_l = self._wiring.motors(duty_r, duty_l)
         t = t_us * 1e-6
         duty_r, duty_l = self.faults.duties(self.address, t, duty_r, duty_l)
         theta_r, theta_l = self.faults.effectiveness(self.address, t)
-        return duty_r, duty_l, theta_r, theta_l
+        return duty_r, duty_l, theta_r * wire_r, theta_l * wire_l
 
     def advance(
         self, t0_us: int, t1_us: int, arrival_us: int | None = None, body: bytes | None = None
@@ -186,7 +192,11 @@ class SimRobot:
         v_dot = (v - half_r * (before[3] + before[4])) / dt if dt > 0.0 else 0.0
         phi_dot = self._rho * (wr - wl)
         imu = self.sensors.imu_raw(v, v_dot, phi_dot)
-        self.firmware.load_telemetry(t_us, imu, self.sensors.encoders_from_angles(now[6], now[5]))
+        angle_l, angle_r = now[6], now[5]
+        if self._wiring is not None:  # what the board's inputs read (sim_robot.wiring)
+            imu = self._wiring.imu(imu)
+            angle_l, angle_r = self._wiring.wheel_angles(angle_l, angle_r)
+        self.firmware.load_telemetry(t_us, imu, self.sensors.encoders_from_angles(angle_l, angle_r))
 
     def pose_raw(self) -> tuple[int, int, int]:
         """A noisy pose measurement of the robot now (POSE's raw x, y, heading)."""
