@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
 from host.check.config import FAMILIES
 from host.check.run import CheckReport, run_checks
-from host.config import load_lab_config
+from host.config import LabConfig, load_lab_config
 
 
 def print_report(report: CheckReport, stream: object = None) -> None:
@@ -18,6 +19,29 @@ def print_report(report: CheckReport, stream: object = None) -> None:
     n_bad = len(report.failed)
     verdict = "all checks passed" if report.ok else f"{n_bad} check(s) failed"
     print(f"daftc check: {verdict} ({', '.join(report.families)})", file=out)  # type: ignore[arg-type]
+
+
+def before_run(cfg: LabConfig, port: str, clock: str, skip: bool) -> dict[str, Any] | None:
+    """``daftc run``'s pre-arm checks (``checks.before_run``): what the run log and summary.json
+    record about them, or None when one failed (each failure printed on stderr: refused)."""
+    wanted = cfg.checks.before_run
+    if skip:
+        print("daftc run: warning: pre-arm checks skipped (--skip-checks)", file=sys.stderr)
+        return {"ran": [], "skipped": True, "ok": None, "results": [],
+                "text": "skipped (--skip-checks)"}
+    if not wanted:
+        return {"ran": [], "skipped": False, "ok": None, "results": [],
+                "text": "none (checks.before_run is empty)"}
+    print(f"daftc run: pre-arm checks: {', '.join(wanted)}")
+    report = run_checks(cfg, port, wanted, clock=clock)
+    if not report.ok:
+        for res in report.failed:
+            print(f"daftc run: refused to start: {res.line()}", file=sys.stderr)
+        print(f"daftc run: {len(report.failed)} pre-arm check(s) failed: not armed, nothing written "
+              "(daftc check --config ... for the full checks; --skip-checks to arm anyway)", file=sys.stderr)
+        return None
+    return {"ran": list(report.families), "skipped": False, "ok": True,
+            "results": [r.as_dict() for r in report.results], "text": f"passed: {','.join(report.families)}"}
 
 
 def _families(text: str) -> tuple[str, ...]:

@@ -127,7 +127,7 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
 
 
 def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, scenario: str,
-             stream_tick_timeout_s: float = 2.0) -> int:
+             stream_tick_timeout_s: float = 2.0, checks: dict[str, Any] | None = None) -> int:
     out: Path | None = Path(args.out) if args.out else None
     log_path = out / "log.mcap" if out is not None else None  # the mission creates out once started
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
@@ -148,9 +148,12 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
             on_progress=_Status(),
             on_warning=lambda note: print(f"daftc: warning: {note}", file=sys.stderr),
             stream_tick_timeout_s=stream_tick_timeout_s,
+            metadata={} if checks is None else {"checks": checks["text"]},
         )
     )
     summary = result.summary
+    if checks is not None:
+        summary["checks"] = checks
     summary["wall_time_s"] = round(time.monotonic() - started, 3)
     plots = not args.no_plots and summary["loop"]["ticks"] > 0
     if out is not None:
@@ -170,7 +173,12 @@ def _run(args: argparse.Namespace) -> int:
     text = Path(args.config).read_text(encoding="utf-8")
     port = args.port or cfg.gateway.port
     scenario = port.partition("://")[2].partition("?")[0] if port.startswith("sim://") else ""
-    return _mission(cfg, text, port, args, scenario)
+    from host.cli_check import before_run
+
+    checks = before_run(cfg, port, args.clock, args.skip_checks)
+    if checks is None:
+        return 2  # refused to start: the failed checks are named on stderr, nothing is written
+    return _mission(cfg, text, port, args, scenario, checks=checks)
 
 
 def _build_firmware() -> None:
@@ -271,6 +279,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default="auto",
         help="auto: lockstep for sim://, wall otherwise; lockstep against `daftc sim` (not --realtime)",
     )
+    r.add_argument("--skip-checks", action="store_true",
+                   help="arm without the checks.before_run pre-arm checks (logged in the run log and "
+                   "summary.json)")
     _common(r)
     r.set_defaults(func=_run)
 
