@@ -48,6 +48,21 @@ odometry:
 log:
   flush_every_s: 1.0            # a crash loses at most this much of the run log
 
+checks:                         # daftc check's thresholds; daftc run checks before_run before it arms
+  before_run: [answers, versions, battery, imu]   # no wheel turns; add wheels, failsafe to spin them
+  build_id: ""                  # the gateway build it must report (8 hex digits); "": any
+  min_link_quality: 0.9         # acknowledged / sent radio exchanges at rest
+  max_rtt_ms: 50.0              # COMMAND sent -> the TELEMETRY naming it, p90 (20 ms on a clean link)
+  min_battery_v: 5.5            # the 6 V pack (4 NiMH cells) near empty
+  max_gyro_bias: 0.05           # rad/s on any axis at rest (2.9 deg/s)
+  gravity_axis: "+z"            # the IMU axis pointing up on a level floor
+  max_tilt_deg: 10.0
+  spin_duty: 0.3                # daftc check spins each wheel alone at this duty ...
+  spin_s: 0.4                   # ... for this long (lift the robots or give them room)
+  min_spin_ticks: 20            # encoder counts a spin must move
+  min_spin_rate: 0.1            # rad/s of yaw rate a spin must show
+  max_failsafe_ms: 200.0        # last new command -> TELEMETRY with failsafe latched (firmware: 100 ms)
+
 controller:
   robot:                        # docs/model.md §2 [guess] values: measure your robots
     r: 0.033

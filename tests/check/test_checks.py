@@ -1,0 +1,121 @@
+"""daftc check end to end against emulated robots with known defects (sim://bringup/NAME, lockstep):
+a healthy team passes every check; each planted defect fails exactly the check that names it."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import pytest
+
+from host.check.result import GATEWAY, CheckResult
+from host.check.run import CheckReport, run_checks
+from host.config import parse_lab_config
+
+TEAM = "robots: [1, 2, 3, 4]\n"
+
+
+@cache
+def _report(scenario: str, extra: str = "") -> CheckReport:
+    return run_checks(parse_lab_config(TEAM + extra), f"sim://bringup/{scenario}")
+
+
+def _failed(report: CheckReport) -> list[tuple[int, str]]:
+    return [(r.robot, r.check) for r in report.failed]
+
+
+@pytest.mark.parametrize("scenario", ["healthy", "weak_motor"])
+def test_a_healthy_team_passes_every_check(scenario: str) -> None:
+    report = _report(scenario)
+    assert report.ok, "\n".join(r.line() for r in report.failed)
+    # one verdict per robot and check, plus the gateway's versions line
+    per_robot = {"answers", "versions", "battery", "imu.alive", "imu.gyro_bias", "imu.gravity", "wheels",
+                 "failsafe"}
+    for r in (1, 2, 3, 4):
+        assert {c.check for c in report.results if c.robot == r} == per_robot
+    assert [c.check for c in report.results if c.robot == GATEWAY] == ["versions"]
+    answers = [c for c in report.results if c.check == "answers"]
+    assert all("link 100%" in c.why and "round trip p90 20 ms" in c.why for c in answers)
+
+
+DEFECTS = [
+    # scenario, robot, check, words of the diagnosis, words of the fix
+    ("reversed_motor", 2, "wheels", "the right motor turns backwards", "swap the right motor's two leads"),
+    ("swapped_motors", 3, "wheels", "the right output drives the LEFT motor", "swap the two motors'"),
+    ("reversed_encoder", 2, "wheels", "the left encoder counts backwards", "swap the left encoder's A and B"),
+    ("swapped_encoders", 4, "wheels", "the right encoder input reads the LEFT", "swap the two encoders'"),
+    ("imu_upside_down", 1, "imu.gravity", "along -z, 179", "mounted upside down"),
+    ("low_battery", 3, "battery", "5.20 V, below 5.50 V", "charge or replace"),
+    ("gyro_bias", 2, "imu.gyro_bias", "z +0.1000 rad/s: |z| above 0.05", "power-cycle"),
+    ("slow_failsafe", 4, "failsafe", "no failsafe", "DAFTC_FAILSAFE_MS"),
+]
+
+
+@pytest.mark.parametrize(("scenario", "robot", "check", "diagnosis", "fix"), DEFECTS,
+                         ids=[d[0] for d in DEFECTS])
+def test_each_planted_defect_is_named_on_its_robot_alone(
+        scenario: str, robot: int, check: str, diagnosis: str, fix: str) -> None:
+    report = _report(scenario)
+    assert _failed(report) == [(robot, check)], "\n".join(r.line() for r in report.failed)
+    bad = report.failed[0]
+    assert diagnosis in bad.why and fix in bad.fix, bad.line()
+    assert "FAIL" in bad.line() and f"robot {robot}" in bad.line()
+
+
+def test_an_upside_down_imu_does_not_also_blame_the_wheels() -> None:
+    """The spin's yaw is read about the measured vertical, so only imu.gravity fails."""
+    report = _report("imu_upside_down")
+    wheels = next(c for c in report.results if c.robot == 1 and c.check == "wheels")
+    assert wheels.ok, wheels.line()
+
+
+def test_a_failsafe_slower_than_the_bound_fails_with_its_time() -> None:
+    """The 500 ms firmware is caught within a longer hold too, with the measured trip time."""
+    report = _report("slow_failsafe", "checks: {max_failsafe_ms: 400.0}\n")
+    bad = [c for c in report.failed if c.check == "failsafe"]
+    assert [c.robot for c in bad] == [4]
+    assert "no failsafe" in bad[0].why  # 500 ms > the 400 ms bound + 100 ms of hold
+    healthy = next(c for c in report.results if c.robot == 1 and c.check == "failsafe")
+    ms = float(healthy.why.split("latched ")[1].split(" ms")[0])
+    assert 100 <= ms <= 140, healthy.why  # firmware 100 ms + the sample's age
+
+
+def test_a_robot_that_is_not_there_fails_answers_and_everything_that_needs_it() -> None:
+    report = run_checks(parse_lab_config("robots: [1, 2, 3, 4, 5]\n"), "sim://bringup/healthy",
+                        ("answers", "battery", "wheels"))
+    failed = _failed(report)
+    assert failed == [(5, "answers"), (5, "battery"), (5, "wheels")]
+    assert "no TELEMETRY" in report.failed[0].why and "switched on" in report.failed[0].fix
+
+
+def test_a_battery_floor_from_the_config_is_applied() -> None:
+    report = run_checks(parse_lab_config(TEAM + "checks: {min_battery_v: 6.5}\n"), "sim://bringup/healthy",
+                        ("battery",))
+    assert _failed(report) == [(r, "battery") for r in (1, 2, 3, 4)]
+
+
+def test_an_expected_build_id_that_differs_fails_the_gateway() -> None:
+    report = run_checks(parse_lab_config(TEAM + 'checks: {build_id: "1a2b3c4d"}\n'), "sim://bringup/healthy",
+                        ("versions",))
+    assert _failed(report) == [(GATEWAY, "versions")]
+    assert "expected build 0x1A2B3C4D" in report.failed[0].why
+    same = run_checks(parse_lab_config(TEAM + 'checks: {build_id: "00000000"}\n'), "sim://bringup/healthy",
+                      ("versions",))
+    assert same.ok
+
+
+def test_no_gateway_is_one_failed_verdict_not_a_crash() -> None:
+    report = run_checks(parse_lab_config(TEAM), "sim://no_such_scenario", ("answers",))
+    assert not report.ok and _failed(report) == [(GATEWAY, "answers")]
+    assert "no_such_scenario" in report.failed[0].why
+
+
+def test_only_selected_families_run_and_a_quick_subset_turns_no_wheel() -> None:
+    report = run_checks(parse_lab_config(TEAM), "sim://bringup/reversed_motor", ("answers", "battery", "imu"))
+    assert report.ok  # the wheel defect is invisible without spinning
+    assert {c.check.split(".")[0] for c in report.results} == {"answers", "battery", "imu"}
+
+
+def test_the_line_format_names_robot_check_verdict_why_and_fix() -> None:
+    line = CheckResult(3, "battery", False, "5.20 V, below 5.50 V", "charge it").line()
+    assert line.startswith("robot 3") and " FAIL " in line and line.endswith("-- fix: charge it")
+    assert CheckResult(GATEWAY, "versions", True, "v1").line().startswith("gateway")
