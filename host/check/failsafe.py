@@ -29,6 +29,13 @@ def check(ctx: CheckContext) -> list[CheckResult]:
         drive = log.in_phase("failsafe.drive")
         hold = log.in_phase("failsafe.hold")
         t_last = log.hold_from
+        if drive and not hold and t_last is not None:
+            out.append(CheckResult(r, "failsafe", False,
+                                   "no TELEMETRY while its last command was resent: the gateway did not "
+                                   "relay the held command, so command loss could not be staged",
+                                   "a lockstep emulator ticks only on new commands: use --clock lockstep "
+                                   "against it, sim://, or the hardware"))
+            continue
         if not drive or not hold or t_last is None:
             out.append(CheckResult(r, "failsafe", False, "no TELEMETRY during the test",
                                    "see the answers check"))

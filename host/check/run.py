@@ -83,6 +83,13 @@ def run_checks(lab: LabConfig, port: str, families: Iterable[str] = FAMILIES,
             for w, d in (("right", (0, duty)), ("left", (duty, 0))):
                 drive.phase(f"spin.{w}", _ticks(cfg.spin_s, period), dict.fromkeys(lab.robots, d))
                 drive.phase(f"settle.{w}", _ticks(SETTLE_S, period), {})
+        if "failsafe" in wanted and drive.stream_lockstep:
+            wanted = tuple(f for f in wanted if f != "failsafe")
+            report.results.extend(CheckResult(
+                r, "failsafe", False, "cannot be tested against a lockstep stream gateway (it ticks only on "
+                "new commands, so command loss stops its clock too)",
+                "run daftc check on sim://, against daftc sim --realtime, or on the hardware (--clock wall)")
+                for r in lab.robots)
         if "failsafe" in wanted:
             duty = round(cfg.spin_duty * 255)
             drive.phase("failsafe.drive", _ticks(FAILSAFE_DRIVE_S, period),

@@ -119,3 +119,14 @@ def test_the_line_format_names_robot_check_verdict_why_and_fix() -> None:
     line = CheckResult(3, "battery", False, "5.20 V, below 5.50 V", "charge it").line()
     assert line.startswith("robot 3") and " FAIL " in line and line.endswith("-- fix: charge it")
     assert CheckResult(GATEWAY, "versions", True, "v1").line().startswith("gateway")
+
+
+def test_over_a_lockstep_stream_the_checks_run_and_the_failsafe_is_refused_not_faked() -> None:
+    """sim://...?clock=host is the lockstep stream daftc sim serves: the gateway ticks on new
+    commands only, so command loss cannot be staged there; the failsafe check says so and fails."""
+    report = run_checks(parse_lab_config(TEAM), "sim://bringup/reversed_motor?clock=host",
+                        ("answers", "wheels", "failsafe"), clock="lockstep")
+    failed = _failed(report)
+    assert (2, "wheels") in failed and [c for c in failed if c[1] == "answers"] == []
+    assert sorted(r for r, c in failed if c == "failsafe") == [1, 2, 3, 4]
+    assert all("cannot be tested" in c.why for c in report.failed if c.check == "failsafe")
