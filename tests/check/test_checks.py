@@ -130,3 +130,21 @@ def test_over_a_lockstep_stream_the_checks_run_and_the_failsafe_is_refused_not_f
     assert (2, "wheels") in failed and [c for c in failed if c[1] == "answers"] == []
     assert sorted(r for r, c in failed if c == "failsafe") == [1, 2, 3, 4]
     assert all("cannot be tested" in c.why for c in report.failed if c.check == "failsafe")
+
+
+def _spin_counts(report: CheckReport, robot: int) -> tuple[int, int]:
+    """(right spin's right encoder count, left spin's left encoder count) from the wheels line."""
+    why = next(c.why for c in report.results if c.robot == robot and c.check == "wheels")
+    right = int(why.split("right spin: encoder R ")[1].split(" ")[0])
+    left = int(why.split("left spin: encoder R ")[1].split(" L ")[1].split(",")[0])
+    return right, left
+
+
+def test_per_wheel_motor_constants_reach_the_encoders() -> None:
+    """weak_motor: robot 2's left motor drives 10 % weaker; its left spin counts ~10 % less than its
+    right (robot 1, as built, counts the same both ways)."""
+    report = _report("weak_motor")
+    r1, l1 = _spin_counts(report, 1)
+    r2, l2 = _spin_counts(report, 2)
+    assert abs(l1 - r1) <= 2 and r2 == r1
+    assert 0.85 < l2 / r2 < 0.93, (r2, l2)
