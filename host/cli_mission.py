@@ -73,7 +73,8 @@ def _print_link(link: dict[str, Any]) -> None:
         print(f"  {p}")
 
 
-def _print_summary(summary: dict[str, Any], out: Path | None, plots: bool = True) -> None:
+def _print_summary(summary: dict[str, Any], out: Path | None, plots: bool = True,
+                   period_s: float | None = None) -> None:
     outcome = summary.get("outcome", "completed" if summary.get("completed") else "degraded")
     print(f"\nscenario {summary['scenario'] or '-'}: outcome {outcome} (exit {EXIT_CODES[outcome]})")
     for reason in summary.get("reasons", []):
@@ -94,16 +95,18 @@ def _print_summary(summary: dict[str, Any], out: Path | None, plots: bool = True
     team, loop = summary["team"], summary["loop"]
     print(
         f"formation error rms {team['formation_error_rms_m'] * 1e3:.1f} mm, max "
-        f"{team['formation_error_max_m'] * 1e3:.1f} mm; {loop['ticks']} ticks, {loop['overruns']} overruns, "
+        f"{team['formation_error_max_m'] * 1e3:.1f} mm; {loop['ticks']} ticks, "
         f"compute p50 {loop['tick_compute_p50_ms']:.2f} ms p99 {loop['tick_compute_p99_ms']:.2f} ms"
     )
+    for line in _loop_timing_lines(loop, period_s):
+        print(line)
     if loop.get("clock") == "wall":
         rt = loop["realtime"]
         sched = f"SCHED_FIFO {rt['priority']}" if rt["priority"] else "normal scheduling"
         pinned = f", CPUs {rt['cpus']}" if rt["cpus"] else ""
         print(f"loop: {sched}{pinned}, memory {'locked' if rt['memory_locked'] else 'not locked'}; "
               f"{loop['skipped_slots']} deadlines skipped")
-    for slow in loop.get("slow_ticks", [])[:5]:
+    for slow in loop.get("slow_ticks", [])[:5] if loop.get("clock") != "lockstep" else []:
         os_view = ""
         if "cpu_ms" in slow:
             os_view = (f": CPU {slow['cpu_ms']:.1f} ms, waited {slow['wait_ms']:.1f} ms, "
@@ -117,6 +120,28 @@ def _print_summary(summary: dict[str, Any], out: Path | None, plots: bool = True
             print(f"wrote {out}/log.mcap, {out}/summary.json and the figures in {out}/")
         else:
             print(f"wrote {out}/log.mcap and {out}/summary.json")
+
+
+def _loop_timing_lines(loop: dict[str, Any], period_s: float | None = None) -> list[str]:
+    """What the loop's compute times mean, for the clock the mission ran on.
+
+    In lockstep the simulated clock waits for the controller, so a tick whose compute took longer
+    than the period missed no deadline: it only says this machine would not have kept up in real
+    time.  In wall-clock time such a tick is an overrun (a late command)."""
+    over, ticks = int(loop.get("overruns", 0)), int(loop.get("ticks", 0))
+    budget = f"the {period_s * 1e3:g} ms period" if period_s else "the tick period"
+    if loop.get("clock") != "lockstep":
+        return [f"{over} overruns (ticks whose compute took longer than {budget})"] if over else []
+    if not over:
+        return [f"compute within {budget} on every tick (lockstep: simulated time, no deadline to miss)"]
+    return [
+        f"compute over {budget} on {over} of {ticks} ticks: not a missed deadline (lockstep: the "
+        "simulated clock waits for the controller); it says whether this machine would keep up in "
+        "real time.",
+        "  A first run after set-up is slower (Python compiles and caches every module's bytecode, "
+        "the OS reads the libraries from disk), and so is a loaded machine; rerun to see this "
+        "machine's figure.",
+    ]
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
@@ -161,16 +186,32 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
             plotted = plot_log(log_path, out)  # type: ignore[arg-type]
             for name, why in plotted.failed.items():
                 print(f"daftc: could not draw {name}.png: {why}", file=sys.stderr)
-    _print_summary(summary, out, plots=plots)
+    _print_summary(summary, out, plots=plots, period_s=cfg.loop.period_s)
     return EXIT_CODES[summary["outcome"]]
 
 
+def _no_gateway_hint(port: str) -> str:
+    return (
+        f"no gateway answers on {port}: is it plugged in (ls /dev/ttyUSB* /dev/ttyACM*), the right "
+        f"port, and flashed (daftc flash gateway --port {port})?  Without hardware, "
+        "--port sim://partial_fault runs the mission on the in-process emulator, or start "
+        "'daftc sim --scenario partial_fault' in another shell and pass the pty it prints as --port."
+    )
+
+
 def _run(args: argparse.Namespace) -> int:
+    from host.link.errors import NoGatewayError, TransportError
+
     cfg = load_lab_config(args.config)
     text = Path(args.config).read_text(encoding="utf-8")
     port = args.port or cfg.gateway.port
     scenario = port.partition("://")[2].partition("?")[0] if port.startswith("sim://") else ""
-    return _mission(cfg, text, port, args, scenario)
+    try:
+        return _mission(cfg, text, port, args, scenario)
+    except (TransportError, NoGatewayError) as exc:
+        if port.startswith("sim://"):
+            raise
+        raise type(exc)(f"{exc}\n  {_no_gateway_hint(port)}") from exc
 
 
 def _build_firmware() -> None:
@@ -269,7 +310,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--clock",
         choices=("auto", "lockstep", "wall"),
         default="auto",
-        help="auto: lockstep for sim://, wall otherwise; lockstep against `daftc sim` (not --realtime)",
+        help="auto: lockstep for sim://, wall otherwise; lockstep against daftc sim (not --realtime)",
     )
     _common(r)
     r.set_defaults(func=_run)

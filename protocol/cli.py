@@ -1,4 +1,4 @@
-"""``daftc protocol``: inspect the wire protocol and check this installation's codec.
+"""daftc protocol: inspect the wire protocol and check this installation's codec.
 
     daftc protocol info              messages, ids, sizes and budgets
     daftc protocol selftest          every golden vector through the Python codec

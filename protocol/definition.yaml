@@ -1,7 +1,7 @@
 # daftc wire protocol: the one definition.
 #
 # Everything else is derived from this file: the Python message classes
-# (protocol/_generated.py), the C++ header the firmware includes
+# (protocol/messages.py), the C++ header the firmware includes
 # (protocol/cpp/daftc_protocol.h), the golden vectors and protocol/README.md's
 # tables.  Regenerate with:  python -m protocol.generate
 #

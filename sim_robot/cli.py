@@ -1,11 +1,22 @@
-"""``daftc sim``: serve an emulated gateway and robot team on a pty or a TCP socket.
+"""daftc sim: serve an emulated gateway and robot team on a pty or a TCP socket.
 
     daftc sim --scenario partial_fault                 # lockstep, on a new pty
     daftc sim --scenario my.yaml --realtime --port socket://127.0.0.1:5760
 
 Prints the endpoint (the pty's path or the socket URL) on stdout, then a one-line live
 status on stderr, and serves until interrupted (or, with --exit-at-end, until the
-scenario's duration has been simulated).
+scenario's duration has been simulated).  The status line:
+
+    t=   12.34s rx=2470 bad=0 cmd=1976 r1:D(+1.20,+0.35,+0.10) loss=2% r2:F(...) ...
+
+t= the simulated time; rx= frames received from the host, bad= of them damaged;
+cmd= COMMANDs applied; then per robot rN:FLAG(x m, y m, heading rad) and the share
+of radio exchanges lost.  FLAG is what the robot's firmware is doing:
+  D  driving: its last COMMAND (with enable) is being applied to the motors
+  F  failsafe: no accepted COMMAND for failsafe_ms (100 ms), motors off (latched
+     at boot, until a COMMAND with enable)
+  E  E-STOP latched: motors off until a COMMAND with enable re-arms it
+  -  idle: motors off (the COMMAND said so, or it expired)
 """
 
 from __future__ import annotations

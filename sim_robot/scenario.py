@@ -56,6 +56,7 @@ key (``robots[1].link.loss``) and its line.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -444,11 +445,14 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if not path.is_file():
         candidate = SCENARIO_DIR / f"{name_or_path}.yaml"
         if not candidate.is_file():
+            shipped = builtin_scenarios()
+            close = difflib.get_close_matches(path.stem, shipped, n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
             raise ScenarioError(
                 str(name_or_path),
                 "(file)",
                 0,
-                f"no such file, and not a shipped scenario ({', '.join(builtin_scenarios())})",
+                f"no such file, and not a shipped scenario; {hint}shipped: {', '.join(shipped)}",
             )
         path = candidate
     try:
