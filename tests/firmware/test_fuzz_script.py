@@ -30,4 +30,4 @@ def test_failure_shows_the_log_tail_and_fails() -> None:
     run = _run("1", "-dict=/nonexistent/daftc.dict")  # libFuzzer refuses a missing dictionary
     assert run.returncode != 0
     assert run.stdout.startswith(f"fuzz_gateway_serial: exit {run.returncode}")
-    assert "FAILED" in run.stderr and "nonexistent" in run.stderr, run.stderr
+    assert "FAILED" in run.stderr and "ParseDictionaryFile: file does not exist" in run.stderr, run.stderr
