@@ -34,7 +34,9 @@ def test_crc_matches_a_bitwise_reference(data: bytes) -> None:
         (b"\x11\x22\x00\x33", b"\x03\x11\x22\x02\x33"),
         (b"\x11\x22\x33\x44", b"\x05\x11\x22\x33\x44"),
         (b"\x11\x00\x00\x00", b"\x02\x11\x01\x01\x01"),
-        (bytes(range(1, 255)), b"\xff" + bytes(range(1, 255)) + b"\x01"),
+        (bytes(range(1, 255)), b"\xff" + bytes(range(1, 255))),  # a full last block needs no code after
+        (bytes(range(255)), b"\x01\xff" + bytes(range(1, 255))),
+        (bytes(range(1, 256)), b"\xff" + bytes(range(1, 255)) + b"\x02\xff"),
     ],
 )
 def test_cobs_reference_examples(raw: bytes, encoded: bytes) -> None:
@@ -42,7 +44,13 @@ def test_cobs_reference_examples(raw: bytes, encoded: bytes) -> None:
     assert cobs_decode(encoded) == raw
 
 
-@pytest.mark.parametrize("bad", [b"\x00", b"\x05\x11", b"\x02\x11\x00"])
+def test_cobs_decode_accepts_a_redundant_last_code() -> None:
+    """An encoder that ends a full 254-byte block with a code 0x01 (as this module's hand-written
+    COBS did, for raw frames of 254+ bytes only) is decoded to the same bytes."""
+    assert cobs_decode(b"\xff" + bytes(range(1, 255)) + b"\x01") == bytes(range(1, 255))
+
+
+@pytest.mark.parametrize("bad", [b"\x00", b"\x05\x11", b"\x02\x11\x00", b"\x03\x11\x00", b"\x01\x00\x01"])
 def test_cobs_rejects_broken_stuffing(bad: bytes) -> None:
     with pytest.raises(CobsError):
         cobs_decode(bad)
