@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "sim_robot.cli",
     "host.cli_mission",
     "host.cli_config",
+    "host.cli_flash",
 )
 
 
