@@ -49,9 +49,9 @@ from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap.writer import CompressionType, Writer
 
 from host.errors import HostError
+from host.runtime.log_schemas import schema_for
 
 PROFILE = "daftc"
-_SCHEMA = json.dumps({"type": "object"}).encode()
 
 
 class RunLogError(HostError):
@@ -113,7 +113,7 @@ class RunLogWriter:
         self._writer.start(profile=PROFILE, library=_LIBRARY)
         if metadata:
             self._writer.add_metadata("daftc", metadata)
-        self._schema = self._writer.register_schema(name="daftc.record", encoding="jsonschema", data=_SCHEMA)
+        self._schemas: dict[str, int] = {}  # schema name -> id: each topic's JSON Schema (log_schemas)
         self._file.flush()  # header and metadata reach the file now: a run that dies early is recognisable
         self._channels: dict[str, int] = {}
         self._flush_every_ns = int(flush_every_s * 1e9)
@@ -129,9 +129,12 @@ class RunLogWriter:
         """Add an already encoded record (:func:`encode_record`) at log time ``ns`` nanoseconds."""
         channel = self._channels.get(topic)
         if channel is None:
-            channel = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=self._schema
-            )
+            name, schema = schema_for(topic)
+            schema_id = self._schemas.get(name)
+            if schema_id is None:
+                schema_id = self._writer.register_schema(name=name, encoding="jsonschema", data=schema)
+                self._schemas[name] = schema_id
+            channel = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
             self._channels[topic] = channel
         self._writer.add_message(channel_id=channel, log_time=ns, data=data, publish_time=ns)
         self.records += 1
