@@ -127,7 +127,8 @@ _CAUSES: tuple[tuple[tuple[str, ...], str], ...] = (
     (("verification error", "content mismatch", "verification mismatch"),
      "what was read back differs from what was written: a flaky USB cable or adapter, or (for the "
      "EEPROM id) a bootloader that ignores EEPROM writes, as optiboot before version 6 does: "
-     "update the bootloader, or build the id in with make -C firmware robot ROBOT_ID=N"),
+     "update the bootloader, or build the id in (make -C firmware clean robot ROBOT_ID=N) and flash "
+     "with --no-build"),
 )
 
 

@@ -1,8 +1,8 @@
 """The JSON Schema of every run-log topic, registered on its MCAP channel.
 
 Foxglove reads a channel's ``jsonschema`` to know each field's type, so its plots, tables and
-state-transition panels work on a daftc log without set-up (``foxglove/daftc.json`` is a layout
-for them).  :data:`SCHEMAS` maps a topic to its schema; a topic without one is logged under
+state-transition panels work on a daftc log without set-up (``foxglove/daftc-layout.json`` is a
+layout for them).  :data:`SCHEMAS` maps a topic to its schema; a topic without one is logged under
 :data:`GENERIC` (any object), and tests/runtime/test_log_schemas.py fails for any topic the code
 writes that has no schema here.
 
