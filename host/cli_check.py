@@ -33,7 +33,7 @@ def before_run(cfg: LabConfig, port: str, clock: str, skip: bool) -> dict[str, A
         return {"ran": [], "skipped": False, "ok": None, "results": [],
                 "text": "none (checks.before_run is empty)"}
     print(f"daftc run: pre-arm checks: {', '.join(wanted)}")
-    report = run_checks(cfg, port, wanted, clock=clock)
+    report = run_checks(cfg, port, wanted, clock=clock, raise_unreachable=True)
     if not report.ok:
         for res in report.failed:
             print(f"daftc run: refused to start: {res.line()}", file=sys.stderr)

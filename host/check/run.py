@@ -45,12 +45,13 @@ def _ticks(seconds: float, period: float) -> int:
 
 
 def run_checks(lab: LabConfig, port: str, families: Iterable[str] = FAMILIES,
-               clock: str = "auto") -> CheckReport:
+               clock: str = "auto", raise_unreachable: bool = False) -> CheckReport:
     """The verdicts of ``families`` (in FAMILIES order) on every robot of ``lab`` through ``port``.
 
     A gateway that cannot be reached or speaks another protocol is one failed verdict (the
-    gateway's ``answers`` or ``versions``), never an exception; wheels spin only when
-    ``wheels`` or ``failsafe`` is selected.
+    gateway's ``answers`` or ``versions``), never an exception, unless ``raise_unreachable``
+    (daftc run: a gateway that is not there fails the start as it always did, with the same
+    error); wheels spin only when ``wheels`` or ``failsafe`` is selected.
     """
     wanted = tuple(f for f in FAMILIES if f in set(families))
     report = CheckReport(families=wanted)
@@ -58,6 +59,8 @@ def run_checks(lab: LabConfig, port: str, families: Iterable[str] = FAMILIES,
     try:
         drive = CheckDrive(lab, port, clock)
     except LinkError as exc:
+        if raise_unreachable:
+            raise
         report.results.append(CheckResult(GATEWAY, "answers", False, str(exc),
                                           "check gateway.port (or --port) and that the gateway is "
                                           "plugged in"))
@@ -72,6 +75,8 @@ def run_checks(lab: LabConfig, port: str, families: Iterable[str] = FAMILIES,
                                               "(make -C firmware upload TARGET=gateway)"))
             return report
         except LinkError as exc:
+            if raise_unreachable:
+                raise
             report.results.append(CheckResult(GATEWAY, "answers", False, str(exc),
                                               "is the gateway flashed, powered and on this port?"))
             return report
