@@ -106,6 +106,8 @@ def run_checks(lab: LabConfig, port: str, families: Iterable[str] = FAMILIES,
             report.results.extend(_CHECKS[fam](ctx))
         ok = True
     except LinkError as exc:
+        if raise_unreachable and drive.ready is None:
+            raise  # the handshake's own error (no gateway): the start fails as it always did
         report.results.append(CheckResult(GATEWAY, "answers", False,
                                           f"the link failed during the checks: {exc}",
                                           "check the gateway's USB cable and power"))
