@@ -75,7 +75,12 @@ def test_daftc_run_against_a_silent_robot_exits_degraded(
     scenario = _three_robot_scenario(tmp_path)
     cfg = tmp_path / "lab.yaml"
     cfg.write_text(TEXT)
-    rc = main(["run", "--config", str(cfg), "--port", f"sim://{scenario}", "--duration", "2", "--no-plots"])
+    # the pre-arm checks refuse a team with a silent robot (exit 2): armed anyway, the mission copes
+    assert main(["run", "--config", str(cfg), "--port", f"sim://{scenario}", "--duration", "2",
+                 "--no-plots"]) == 2
+    assert "refused to start: robot 4   answers" in capsys.readouterr().err
+    rc = main(["run", "--config", str(cfg), "--port", f"sim://{scenario}", "--duration", "2", "--no-plots",
+               "--skip-checks"])
     assert rc == EXIT_CODES["degraded"] != 0
     out = capsys.readouterr().out
     assert "outcome degraded" in out and "unreachable: robot 4: unreachable" in out
