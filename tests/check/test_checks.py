@@ -148,3 +148,17 @@ def test_per_wheel_motor_constants_reach_the_encoders() -> None:
     r2, l2 = _spin_counts(report, 2)
     assert abs(l1 - r1) <= 2 and r2 == r1
     assert 0.85 < l2 / r2 < 0.93, (r2, l2)
+
+
+def test_a_damaging_line_costs_frames_not_verdicts() -> None:
+    """Through a seeded hostile line (flipped, lost, doubled bytes, garbage) the checks still pass the
+    healthy robots and name the planted defect alone."""
+    url = "hostile:flip=1e-4,drop=1e-3,dup=1e-3,garbage=0.02,seed=7:sim://bringup/swapped_motors"
+    report = run_checks(parse_lab_config(TEAM), url)
+    assert _failed(report) == [(3, "wheels")], "\n".join(r.line() for r in report.failed)
+    assert "motor connectors crossed" in report.failed[0].why
+
+
+def test_a_lossy_radio_fails_answers_with_its_measured_quality() -> None:
+    report = run_checks(parse_lab_config(TEAM), "sim://lossy_link", ("answers",))
+    assert report.failed and all(c.check == "answers" and "below 90%" in c.why for c in report.failed)
