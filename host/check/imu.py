@@ -9,6 +9,9 @@ Over the rest window (every robot enabled at duty 0, standing still):
 * ``imu.gravity``: the mean acceleration is within ``checks.max_tilt_deg`` of
   ``checks.gravity_axis`` (+z: the board flat, component side up) and its size within 15 % of
   g (a wrong full-scale range reads 2 g or 0.5 g).
+
+Not detected: a board rotated about the vertical only (yaw): gravity and the yaw rate read the
+same, only the accelerometer's x/y during a drive would show it (not checked).
 """
 
 from __future__ import annotations
