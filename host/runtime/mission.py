@@ -53,6 +53,8 @@ from host.link.errors import LinkError
 from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock
 from host.runtime.clock_policy import choose_clock
+from host.runtime.ground_truth import TOPIC as GROUND_TRUTH_TOPIC
+from host.runtime.ground_truth import ground_truth
 from host.runtime.input_gate import InputGate
 from host.runtime.link_policy import LinkWatch, Reconnector
 from host.runtime.live_status import status_text
@@ -436,6 +438,9 @@ class Mission:
                 self.log = RunLogProcess(opts.log_path, self.cfg.log.flush_every_s, metadata=meta)
                 self.record.log = self.log
                 self.log.write("/config", 0.0, config_record(opts.config_text, self.duration, self.cfg))
+                truth = ground_truth(self.transport)  # the emulator's fault schedule, for the figures
+                if truth is not None:
+                    self.log.write(GROUND_TRUTH_TOPIC, 0.0, truth)
             if self.mode == "wall" and self.cfg.loop.realtime.wanted:
                 self.realtime = apply_realtime(self.cfg.loop.realtime)
                 for note in self.realtime.warnings:
