@@ -1,10 +1,17 @@
 """``daftc plot LOG``: the paper's figures from a run log, as PNG files.
 
-    trajectories.png    team trajectories (estimated) and references, fault and exclusion marked
-    probabilities.png   hypothesis probabilities σ_0, σ_R, σ_L per robot
-    theta_zeta.png      θ̂_R, θ̂_L and ζ̂ per robot
+    trajectories.png    team trajectories (estimated) on their references, a mark every 10 s
+    probabilities.png   hypothesis probabilities σ0, σR, σL per robot, with the detection threshold
+    theta_zeta.png      θ̂R, θ̂L and the LOCE ζ̂ per robot, against the true ζ
     wheel_speeds.png    measured wheel speeds and their references, before and after reconfiguration
-    formation_link.png  formation error, and per-robot radio delivery from LINK_STATS
+    formation_link.png  formation error (the first second shaded: summary.json leaves it out), and
+                        the radio's losses and retries per second from LINK_STATS
+    consistency.png     the filters' NIS, innovations and decisions (host/plots_consistency.py)
+
+Every figure where time matters marks the fault's onset (black, solid) when the log holds the
+emulator's ground truth (``/ground_truth/faults``), its detection (red, dashed) and an exclusion
+(grey, dash-dot); a log from real robots has no ground truth and the figures say so.  Colours and
+styles: host/plots_style.py; what is drawn: host/plots_figures.py.
 
 The whole log is read (every CRC checked) before anything is drawn: a damaged log raises
 :class:`~host.runtime.runlog.RunLogCorruptError`, and a log with nothing to draw (no
@@ -13,6 +20,12 @@ a file is written.  A log cut short is drawn as far as it goes (:attr:`PlotResul
 says where it ends).  A figure that cannot be drawn from the records is skipped and named in
 :attr:`PlotResult.failed` with the reason; the others are still written.
 
+Speed: the figures are drawn in parallel worker processes forked from a server that imported
+matplotlib once (:class:`FigurePool`; ``daftc demo`` and ``daftc run`` start it when the mission
+starts, so the import overlaps the mission, and feed :class:`~host.plots_data.FigureData` from
+the records as they are logged instead of reading the log again).  ``workers=0`` draws in this
+process, one after the other.
+
 Every PNG is written atomically: into a temporary file beside it, then ``os.replace``, so a
 crash (or a failing figure) never leaves a half-written PNG, nor spoils an older one.
 """
@@ -20,27 +33,24 @@ crash (or a failing figure) never leaves a half-written PNG, nor spoils an older
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
 import os
 import tempfile
-from collections import defaultdict
 from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
 from host.errors import HostError
-from host.plots_consistency import consistency_figure
+from host.plots_data import FigureData, RecordError
 from host.runtime.runlog import RunLogReader
 
 FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link", "consistency")
 # what a figure's drawing raises on records that lack what it draws
 _DRAW_ERRORS = (KeyError, IndexError, TypeError, ValueError)
+DPI = 110
 
 
 class PlotError(HostError):
@@ -64,160 +74,21 @@ class PlotResult:
         return self.complete and not self.failed
 
 
-def _load(path: str | Path, reader: RunLogReader) -> dict[str, Any]:
-    est: dict[int, list[tuple[float, dict[str, Any]]]] = defaultdict(list)
-    meas: dict[int, list[tuple[float, list[float]]]] = defaultdict(list)
-    team: list[tuple[float, float]] = []
-    link: dict[int, list[tuple[float, float]]] = defaultdict(list)
-    events: list[dict[str, Any]] = []
-    consistency: list[tuple[str, float, dict[str, Any]]] = []  # what host/plots_consistency.py reads
-    for topic, t, rec in reader:
-        if topic in ("/consistency", "/estimate", "/event", "/config"):
-            consistency.append((topic, t, rec))
-        try:
-            if topic == "/estimate":
-                if rec["measured"] or est[int(rec["robot"])]:  # from the first measurement on
-                    est[int(rec["robot"])].append((t, rec))
-            elif topic == "/measurement":
-                for r, v in rec["m"].items():
-                    if v is not None:
-                        meas[int(r)].append((t, v))
-            elif topic == "/team":
-                team.append((t, float(rec["formation_error"])))
-            elif topic == "/link_stats":
-                if rec["sent"]:
-                    link[int(rec["robot"])].append((t, rec["acked"] / rec["sent"]))
-            elif topic == "/event":
-                if not isinstance(rec.get("kind"), str) or not isinstance(rec.get("t"), int | float):
-                    raise ValueError("an event needs a 'kind' and a time 't'")
-                events.append(rec)
-        except (KeyError, TypeError, ValueError, AttributeError, ZeroDivisionError) as exc:
-            raise PlotError(
-                f"{path}: the {topic} record at log time {t:.3f} s is not what daftc writes ({exc!r})"
-            ) from exc
-    return {"est": est, "meas": meas, "team": team, "link": link, "events": events,
-            "consistency": consistency}
+def _consistency(data: FigureData) -> Figure:
+    from host.plots_consistency import collected_from, figure_from
 
-
-def _marks(ax: Any, events: list[dict[str, Any]]) -> None:
-    for ev in events:
-        if ev["kind"] in ("detected", "excluded"):
-            ax.axvline(ev["t"], color="red" if ev["kind"] == "detected" else "black", ls="--", lw=0.8)
-
-
-def _trajectories(data: dict[str, Any]) -> Figure:
-    est, events = data["est"], data["events"]
-    fig, ax = plt.subplots(figsize=(9, 5))
-    for r in sorted(est):
-        xs = [rec["pose"][0] for _, rec in est[r]]
-        ys = [rec["pose"][1] for _, rec in est[r]]
-        line = ax.plot(xs, ys, label=f"robot {r}")[0]
-        refs = [rec["reference"] for _, rec in est[r] if rec.get("reference")]
-        if refs:
-            ax.plot([p[0] for p in refs], [p[1] for p in refs], ls=":", color=line.get_color(), lw=0.8)
-        for ev in events:
-            if ev.get("robot") == r and ev["kind"] in ("detected", "excluded") and est[r]:
-                k = min(range(len(est[r])), key=lambda i: abs(est[r][i][0] - ev["t"]))
-                ax.plot(xs[k], ys[k], marker="x" if ev["kind"] == "detected" else "s", color="red", ms=9)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title("Team trajectories (solid: estimated, dotted: reference;\n"
-                 "x: fault detected, square: excluded)")
-    ax.axis("equal")
-    ax.legend()
-    return fig
-
-
-def _per_robot(data: dict[str, Any], title: str, draw: Callable[[Any, int], None],
-               legend: dict[str, Any]) -> Figure:
-    """One row of axes per robot, drawn by ``draw(ax, robot)``."""
-    robots = sorted(data["est"])
-    fig, axes = plt.subplots(len(robots), 1, figsize=(9, 2.2 * len(robots)), sharex=True, squeeze=False)
-    for ax, r in zip(axes[:, 0], robots, strict=True):
-        draw(ax, r)
-    axes[0, 0].legend(**legend)
-    axes[-1, 0].set_xlabel("t (s)")
-    fig.suptitle(title)
-    return fig
-
-
-def _probabilities(data: dict[str, Any]) -> Figure:
-    est, events = data["est"], data["events"]
-
-    def draw(ax: Any, r: int) -> None:
-        ts = [t for t, _ in est[r]]
-        for j, label in enumerate(("σ0 fault-free", "σR right", "σL left")):
-            ax.plot(ts, [rec["p"][j] for _, rec in est[r]], label=label)
-        _marks(ax, [e for e in events if e.get("robot") == r])
-        ax.set_ylabel(f"robot {r}")
-        ax.set_ylim(-0.05, 1.05)
-
-    return _per_robot(data, "Fault hypothesis probabilities", draw, {"loc": "center left", "ncol": 3})
-
-
-def _theta_zeta(data: dict[str, Any]) -> Figure:
-    est = data["est"]
-
-    def draw(ax: Any, r: int) -> None:
-        ts = [t for t, _ in est[r]]
-        ax.plot(ts, [rec["theta_hat"][0] for _, rec in est[r]], label="θ̂R (right filter)")
-        ax.plot(ts, [rec["theta_hat"][1] for _, rec in est[r]], label="θ̂L (left filter)")
-        ax.plot(ts, [rec["zeta"] for _, rec in est[r]], label="ζ̂ (isolated filter)", lw=2)
-        ax.axhline(0.65, color="grey", ls=":", lw=0.8)
-        ax.set_ylabel(f"robot {r}")
-        ax.set_ylim(-0.05, 1.25)
-
-    return _per_robot(data, "Estimated effectiveness θ̂ and LOCE factor ζ̂ (dotted: severe threshold 0.65)",
-                      draw, {"loc": "center left", "ncol": 3})
-
-
-def _wheel_speeds(data: dict[str, Any]) -> Figure:
-    est, events = data["est"], data["events"]
-
-    def draw(ax: Any, r: int) -> None:
-        m = data["meas"].get(r, [])
-        ax.plot([t for t, _ in m], [v[3] for _, v in m], label="ωR measured", lw=0.8)
-        ax.plot([t for t, _ in m], [v[4] for _, v in m], label="ωL measured", lw=0.8)
-        refs = [(t, rec["wheel_reference"]) for t, rec in est[r] if rec.get("wheel_reference")]
-        ax.plot([t for t, _ in refs], [w[0] for _, w in refs], ls="--", label="ωR reference")
-        ax.plot([t for t, _ in refs], [w[1] for _, w in refs], ls="--", label="ωL reference")
-        _marks(ax, events)
-        ax.set_ylabel(f"robot {r} (rad/s)")
-
-    return _per_robot(data, "Wheel speeds before and after reconfiguration (red: fault detected, "
-                      "black: excluded)", draw, {"loc": "lower left", "ncol": 4, "fontsize": 8})
-
-
-def _formation_link(data: dict[str, Any]) -> Figure:
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    a1.plot([t for t, _ in data["team"]], [e for _, e in data["team"]])
-    a1.set_ylabel("formation error (m)")
-    _marks(a1, data["events"])
-    for r, pts in sorted(data["link"].items()):
-        a2.plot([t for t, _ in pts], [100 * v for _, v in pts], label=f"robot {r}")
-    a2.set_ylabel("radio delivered (%)")
-    a2.set_xlabel("t (s)")
-    if data["link"]:
-        a2.legend()
-    fig.suptitle("Formation error (max over member pairs) and link statistics")
-    return fig
-
-
-def _consistency(data: dict[str, Any]) -> Figure:
-    fig = consistency_figure(data["consistency"])  # host/plots_consistency.py
+    fig = figure_from(collected_from(data))
     if fig is None:
         raise ValueError("the log holds no /consistency record (written by daftc since the fusion horizon)")
     return fig
 
 
-_DRAW: dict[str, Callable[[dict[str, Any]], Figure]] = {
-    "trajectories": _trajectories,
-    "probabilities": _probabilities,
-    "theta_zeta": _theta_zeta,
-    "wheel_speeds": _wheel_speeds,
-    "formation_link": _formation_link,
-    "consistency": _consistency,
-}
+def _drawer(name: str) -> Callable[[FigureData], Figure]:
+    if name == "consistency":
+        return _consistency
+    from host.plots_figures import DRAW
+
+    return DRAW[name]
 
 
 def save_figure(fig: Figure, path: Path) -> None:
@@ -226,7 +97,7 @@ def save_figure(fig: Figure, path: Path) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png.part")
     try:
         with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=110)
+            fig.savefig(f, format="png", dpi=DPI)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -236,37 +107,127 @@ def save_figure(fig: Figure, path: Path) -> None:
         raise
 
 
-def plot_log(path: str | Path, out_dir: str | Path) -> PlotResult:
-    """Write the figures of :data:`FIGURES` for the log at ``path`` into ``out_dir``."""
-    reader = RunLogReader(path)
-    data = _load(path, reader)
-    result = PlotResult(complete=reader.finished, log_end=reader.describe_end(),
-                        last_time_s=reader.last_time_s)
-    if not any(data["est"].values()):
-        raise PlotError(
-            f"{path}: nothing to plot, no figure written: the log holds no /estimate record of a "
-            f"measured robot; {result.log_end}"
-        )
+def draw_figure(name: str, data: FigureData, out_dir: Path) -> tuple[str, str | None]:
+    """Draw figure ``name`` and write ``out_dir/name.png``: (name, None) or (name, why not)."""
+    try:
+        fig = _drawer(name)(data)
+    except _DRAW_ERRORS as exc:
+        return name, f"the records lack what it draws ({type(exc).__name__}: {exc})"
+    p = out_dir / f"{name}.png"
+    try:
+        save_figure(fig, p)
+    except OSError as exc:
+        return name, f"cannot write {p}: {exc}"
+    return name, None
+
+
+def _warm() -> int:
+    import host.plots_consistency
+    import host.plots_figures  # noqa: F401  (imported once in the server, inherited by the workers)
+
+    return os.getpid()
+
+
+class FigurePool:
+    """Worker processes that draw the figures in parallel, forked from a server that imported
+    matplotlib, numpy and scipy once.  Start it early (:meth:`start`): the server's imports
+    then overlap whatever runs meanwhile."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = workers if workers is not None else min(len(FIGURES), max(1, os.cpu_count() or 1))
+        self._executor: ProcessPoolExecutor | None = None
+        self._warm: Future[int] | None = None
+
+    def start(self) -> FigurePool:
+        if self._executor is None and self.workers > 0:
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(["host.plots_figures", "host.plots_consistency"])
+            self._executor = ProcessPoolExecutor(self.workers, mp_context=ctx)
+            self._warm = self._executor.submit(_warm)
+        return self
+
+    def draw(self, data: FigureData, out_dir: Path,
+             names: tuple[str, ...] = FIGURES) -> dict[str, str | None]:
+        """Every figure of ``names``: name -> None (written) or why not, in the order of ``names``."""
+        if self.workers <= 0:
+            return dict(draw_figure(n, data, out_dir) for n in names)
+        self.start()
+        assert self._executor is not None
+        jobs = [self._executor.submit(draw_figure, n, data, out_dir) for n in names]
+        try:
+            return dict(job.result() for job in jobs)
+        except BaseException:
+            for job in jobs:
+                job.cancel()
+            raise
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+
+    def __enter__(self) -> FigurePool:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def read_figure_data(path: str | Path, reader: RunLogReader | None = None) -> FigureData:
+    """The figures' data from the log at ``path`` (every record read, every CRC checked)."""
+    reader = reader if reader is not None else RunLogReader(path)
+    data = FigureData()
+    try:
+        for topic, t, rec in reader:
+            data.add(topic, t, rec)
+    except RecordError as exc:
+        raise PlotError(f"{path}: {exc}") from exc
+    return data.finish()
+
+
+def plot_data(data: FigureData, out_dir: str | Path, pool: FigurePool | None = None,
+              workers: int | None = None, source: str = "the mission") -> PlotResult:
+    """Write the figures of :data:`FIGURES` for ``data`` (finished here) into ``out_dir``, drawn by
+    ``pool`` (or a pool of ``workers`` made for it; 0: in this process)."""
+    data.finish()
+    result = PlotResult()
+    if data.first_error is not None:
+        raise PlotError(f"{source}: {data.first_error}")
+    if not data.robots:
+        raise PlotError(f"{source}: nothing to plot, no figure written: the log holds no /estimate record "
+                        "of a measured robot")
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise PlotError(f"{out}: cannot create the output directory: {exc}") from exc
+    own = pool is None
+    pool = pool if pool is not None else FigurePool(workers)
+    try:
+        done = pool.draw(data, out)
+    finally:
+        if own:
+            pool.close()
     for name in FIGURES:
-        try:
-            fig = _DRAW[name](data)
-        except _DRAW_ERRORS as exc:
-            result.failed[name] = f"the records lack what it draws ({type(exc).__name__}: {exc})"
-            plt.close("all")
-            continue
-        p = out / f"{name}.png"
-        try:
-            fig.tight_layout()
-            save_figure(fig, p)
-        except OSError as exc:
-            result.failed[name] = f"cannot write {p}: {exc}"
-            continue
-        finally:
-            plt.close(fig)
-        result.written.append(p)
+        why = done.get(name)
+        if why is None:
+            result.written.append(out / f"{name}.png")
+        else:
+            result.failed[name] = why
+    return result
+
+
+def plot_log(path: str | Path, out_dir: str | Path, workers: int | None = None,
+             pool: FigurePool | None = None) -> PlotResult:
+    """Write the figures of :data:`FIGURES` for the log at ``path`` into ``out_dir``."""
+    reader = RunLogReader(path)
+    data = read_figure_data(path, reader)
+    end = reader.describe_end()
+    if not data.robots:
+        raise PlotError(
+            f"{path}: nothing to plot, no figure written: the log holds no /estimate record of a "
+            f"measured robot; {end}"
+        )
+    result = plot_data(data, out_dir, pool=pool, workers=workers, source=str(path))
+    result.complete, result.log_end, result.last_time_s = reader.finished, end, reader.last_time_s
     return result

@@ -22,8 +22,10 @@ excluded).  One row of four panels per robot:
 3. the fault-free filter's innovations per measured component in units of the measurement's σ
    (innovation / √r; symmetric-log scale beyond ±3 when some exceed ±10): which sensor saw the
    fault first;
-4. the probabilities σ0, σR, σL, with the detection threshold, and the decisions marked
-   (red: detected, blue/orange: isolated right/left, black: excluded).
+4. the probabilities σ0, σR, σL, with the detection threshold (σ0 = 1 − detect_probability),
+   and the decisions marked (red dashed: detected, blue/orange dashed: isolated right/left, grey
+   dash-dot: excluded), and the fault's onset (black) when the log has the emulator's ground truth
+   (``/ground_truth/faults``); the zoom then starts a second before the onset.
 
 Component names follow the estimator's measurement layout (x, y, φ, ω_R, ω_L, g_z; a shorter
 record is named by its first components).  :func:`plot_consistency_log` returns None for a log
@@ -42,18 +44,20 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
-from matplotlib.ticker import FuncFormatter, NullFormatter
-from scipy.stats import chi2
+from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
+from scipy.special import chdtri  # the χ² quantile; scipy.stats would cost a second to import
+
+from host.plots_style import HYPOTHESES, MARKS, WHEEL, robot_colour
 
 COMPONENTS = ("x", "y", "φ", "ωR", "ωL", "gz")
-FILTERS = (("σ0 fault-free", "tab:green"), ("σR right", "tab:blue"), ("σL left", "tab:orange"))
-EVENT_COLOURS = {"detected": "red", "excluded": "black"}
-WHEEL_COLOURS = {"right": "tab:blue", "left": "tab:orange"}
+# the components' colours: the wheels' own (right blue, left orange), the others clear of the filters'
+COMPONENT_COLOURS = ("0.1", "0.55", "tab:purple", WHEEL["right"], WHEEL["left"], "tab:pink")
+FILTERS = tuple((label.split(" motor")[0], colour) for label, colour in HYPOTHESES)
+WHEEL_COLOURS = WHEEL
 
 
 @dataclass
@@ -104,7 +108,17 @@ def collect(records: Iterable[tuple[str, float, dict[str, Any]]]) -> dict[str, A
         elif topic == "/config":
             hyp = rec.get("lab", {}).get("controller", {}).get("estimator", {}).get("hypothesis", {})
             detect_p = float(hyp.get("detect_probability", detect_p))
-    return {"series": dict(series), "probs": dict(probs), "events": events, "detect_probability": detect_p}
+    arrays = {r: (np.array([t for t, _ in v], dtype=float),
+                  np.array([p for _, p in v], dtype=float).reshape(-1, 3)) for r, v in probs.items()}
+    return {"series": dict(series), "probs": arrays, "events": events, "detect_probability": detect_p,
+            "onsets": []}
+
+
+def collected_from(data: Any) -> dict[str, Any]:
+    """What :func:`collect` gives, from a :class:`host.plots_data.FigureData` (finished)."""
+    probs = {r: (e["t"], np.column_stack([e["p0"], e["pR"], e["pL"]])) for r, e in data.est.items()}
+    return {"series": data.consistency, "probs": probs, "events": data.events,
+            "detect_probability": data.detect_probability, "onsets": data.onsets()}
 
 
 def _moving(values: np.ndarray, n: int) -> np.ndarray:
@@ -115,27 +129,35 @@ def _moving(values: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def _decision_window(robot: int, events: list[dict[str, Any]], t: np.ndarray) -> tuple[float, float]:
-    """The zoom of the robot's row: around its first decision, else the team's first, else all."""
+def _decision_window(robot: int, events: list[dict[str, Any]], t: np.ndarray,
+                     onsets: list[dict[str, Any]] | None = None) -> tuple[float, float]:
+    """The zoom of the robot's row: around its first decision (from its fault's onset, when the
+    ground truth is known), else the team's first, else all."""
     decisions = [e for e in events if e.get("kind") in ("detected", "isolated")]
     mine = [e["t"] for e in decisions if e.get("robot") == robot]
     anyone = [e["t"] for e in decisions]
     if mine or anyone:
         t0 = min(mine) if mine else min(anyone)
-        return t0 - 1.0, t0 + 1.5
+        starts = [f["onset_s"] for f in onsets or []
+                  if f["onset_s"] <= t0 and (not mine or f["robot"] == robot)]
+        return min([t0, *starts]) - 1.0, t0 + 1.5
     return (float(t[0]), float(t[-1])) if len(t) else (0.0, 1.0)
 
 
-def _marks(ax: Any, events: list[dict[str, Any]], robot: int, lo: float, hi: float) -> None:
+def _marks(ax: Any, events: list[dict[str, Any]], robot: int, lo: float, hi: float,
+           onsets: list[dict[str, Any]] | None = None) -> None:
+    for f in onsets or []:
+        if f["robot"] == robot and lo <= f["onset_s"] <= hi:
+            ax.axvline(f["onset_s"], gid="onset", **MARKS["onset"])
     for e in events:
         if e.get("robot") != robot or not lo <= e["t"] <= hi:
             continue
         kind = e.get("kind")
         if kind == "isolated":
             wheel = "right" if "right" in e.get("text", "") else "left"
-            ax.axvline(e["t"], color=WHEEL_COLOURS[wheel], ls="--", lw=1.2)
-        elif kind in EVENT_COLOURS:
-            ax.axvline(e["t"], color=EVENT_COLOURS[kind], ls="--", lw=1.2)
+            ax.axvline(e["t"], color=WHEEL_COLOURS[wheel], ls="--", lw=1.2, gid="isolated")
+        elif kind in MARKS:
+            ax.axvline(e["t"], gid=kind, **MARKS[kind])
 
 
 def _event_text(events: list[dict[str, Any]], robot: int) -> str:
@@ -163,24 +185,35 @@ def plot_consistency(records: Iterable[tuple[str, float, dict[str, Any]]], out_p
         return None
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        save_figure(fig, out)  # atomic, as every figure of daftc plot
-    finally:
-        plt.close(fig)
+    save_figure(fig, out)  # atomic, as every figure of daftc plot
     return out
 
 
 def consistency_figure(records: Iterable[tuple[str, float, dict[str, Any]]], window_s: float = 0.5,
                        smooth_s: float = 0.05) -> Figure | None:
     """The figure of :func:`plot_consistency`, not saved; None if there is no /consistency."""
-    data = collect(records)
-    series: dict[int, RobotSeries] = data["series"]
+    return figure_from(collect(records), window_s, smooth_s)
+
+
+def _ppf(q: float, dof: np.ndarray) -> np.ndarray:
+    """The χ² quantile q for dof degrees of freedom (scipy.stats' chi2.ppf(q, dof)), shape of dof."""
+    values, inverse = np.unique(dof, return_inverse=True)  # few distinct values: each computed once
+    return np.asarray(chdtri(values, 1.0 - q))[inverse].reshape(dof.shape)
+
+
+def figure_from(data: dict[str, Any], window_s: float = 0.5, smooth_s: float = 0.05) -> Figure | None:
+    """The figure from what :func:`collect` (or :func:`collected_from`) gives; None without
+    /consistency records."""
+    series: dict[int, Any] = data["series"]
     if not series:
         return None
-    events, probs = data["events"], data["probs"]
+    events, probs, onsets = data["events"], data["probs"], data.get("onsets", [])
     robots = sorted(series)
-    fig, axes = plt.subplots(len(robots), 4, figsize=(19, 2.9 * len(robots) + 0.8), squeeze=False,
-                             gridspec_kw={"width_ratios": [1.6, 1.2, 1.2, 1.0]})
+    height = 2.9 * len(robots) + 1.9
+    fig = Figure(figsize=(19, height))  # margins by hand: no layout engine, saving draws it once
+    fig.subplots_adjust(left=0.045, right=0.995, top=1 - 1.0 / height, bottom=0.95 / height, wspace=0.22,
+                        hspace=0.42)
+    axes = fig.subplots(len(robots), 4, squeeze=False, gridspec_kw={"width_ratios": [1.6, 1.2, 1.2, 1.0]})
     for row, robot in zip(axes, robots, strict=True):
         t, nis, inn, dof, r = series[robot].arrays()
         a_all, a_nis, a_inn, a_p = row
@@ -189,25 +222,25 @@ def consistency_figure(records: Iterable[tuple[str, float, dict[str, Any]]], win
         n = max(1, round(window_s / dt))
         d_sum = _moving(dof, n)
         ok = d_sum > 0
-        lo_b = np.where(ok, chi2.ppf(0.01, np.maximum(d_sum, 1)) / np.maximum(d_sum, 1), np.nan)
-        hi_b = np.where(ok, chi2.ppf(0.99, np.maximum(d_sum, 1)) / np.maximum(d_sum, 1), np.nan)
+        lo_b = np.where(ok, _ppf(0.01, np.maximum(d_sum, 1)) / np.maximum(d_sum, 1), np.nan)
+        hi_b = np.where(ok, _ppf(0.99, np.maximum(d_sum, 1)) / np.maximum(d_sum, 1), np.nan)
         a_all.fill_between(t, lo_b, hi_b, color="0.82", step="post")
         for j, (_, colour) in enumerate(FILTERS):
             avg = _moving(nis[:, j], n) / np.where(ok, d_sum, np.nan)
             a_all.plot(t, avg, color=colour, lw=1.0 if j else 1.6)
         a_all.set_yscale("log")
-        a_all.set_ylabel(f"robot {robot}\nNIS/dof, {window_s:g} s mean")
-        lo, hi = _decision_window(robot, events, t)
+        a_all.set_ylabel(f"robot {robot}\nNIS/dof, {window_s:g} s mean", color=robot_colour(robot))
+        lo, hi = _decision_window(robot, events, t, onsets)
         if hi - lo < (t[-1] - t[0] if len(t) else 0):
             a_all.axvspan(lo, hi, color="gold", alpha=0.25, lw=0)
-        _marks(a_all, events, robot, -math.inf, math.inf)
+        _marks(a_all, events, robot, -math.inf, math.inf, onsets)
         a_all.set_title(_event_text(events, robot), fontsize=9, loc="left")
         # 2. around the decision: per-tick NIS of the three filters against the chi2 bounds
         sel = (t >= lo) & (t <= hi)
         ts = t[sel]
         dd = np.maximum(dof[sel], 1)
-        a_nis.step(ts, chi2.ppf(0.95, dd), where="post", color="0.4", ls="--", lw=1.0)
-        a_nis.step(ts, chi2.ppf(0.99, dd), where="post", color="0.1", ls=":", lw=1.3)
+        a_nis.step(ts, _ppf(0.95, dd), where="post", color="0.4", ls=(0, (2, 1)), lw=1.0)
+        a_nis.step(ts, _ppf(0.99, dd), where="post", color="0.1", ls=":", lw=1.3)
         k = max(1, round(smooth_s / dt))
         for j, (_, colour) in enumerate(FILTERS):
             y = np.maximum(nis[sel, j], 1e-3)
@@ -216,28 +249,29 @@ def consistency_figure(records: Iterable[tuple[str, float, dict[str, Any]]], win
                        lw=2.0 if j == 0 else 1.3)
         a_nis.set_yscale("log")
         a_nis.set_ylabel(f"NIS per tick\n(line: {smooth_s * 1e3:.0f} ms mean)")
-        _marks(a_nis, events, robot, lo, hi)
+        _marks(a_nis, events, robot, lo, hi, onsets)
         # 3. the fault-free filter's innovations, in sigmas of each measured component
         z = inn[sel, 0, :] / np.sqrt(r[sel, :])  # shape (n_sel, M)
         for m in range(z.shape[1]):
             if np.isfinite(z[:, m]).any():
-                a_inn.plot(ts, z[:, m], lw=0.8, label=COMPONENTS[m] if m < len(COMPONENTS) else f"c{m}")
+                a_inn.plot(ts, z[:, m], lw=0.8, label=COMPONENTS[m] if m < len(COMPONENTS) else f"c{m}",
+                           color=COMPONENT_COLOURS[m % len(COMPONENT_COLOURS)])
         a_inn.axhspan(-3, 3, color="0.9", lw=0, zorder=0)
         if np.nanmax(np.abs(z), initial=0.0) > 10.0:  # a fault's hundreds of σ would flatten the rest
             a_inn.set_yscale("symlog", linthresh=3.0)
         a_inn.set_ylabel("σ0 innovation / √r\n(grey: ±3)")
-        _marks(a_inn, events, robot, lo, hi)
+        _marks(a_inn, events, robot, lo, hi, onsets)
         # 4. the probabilities and the detection threshold
-        pr = [(tp, p) for tp, p in probs.get(robot, []) if lo <= tp <= hi]
-        if pr:
-            tp = np.array([x for x, _ in pr])
-            pp = np.array([p for _, p in pr])  # shape (n, 3)
+        t_p, p_all = probs.get(robot, (np.array([]), np.zeros((0, 3))))
+        in_zoom = (t_p >= lo) & (t_p <= hi)
+        if in_zoom.any():
+            tp, pp = t_p[in_zoom], p_all[in_zoom]  # shapes (n,), (n, 3)
             for j, (label, colour) in enumerate(FILTERS):
                 a_p.plot(tp, pp[:, j], color=colour, lw=2.0 if j == 0 else 1.3, label=label)
-            a_p.axhline(data["detect_probability"], color="0.3", ls=":", lw=0.9)
+            a_p.axhline(1.0 - data["detect_probability"], color="0.3", ls=":", lw=0.9)  # σ0 below it
         a_p.set_ylim(-0.05, 1.05)
         a_p.set_ylabel("probability")
-        _marks(a_p, events, robot, lo, hi)
+        _marks(a_p, events, robot, lo, hi, onsets)
         for ax in (a_nis, a_inn, a_p):
             ax.set_xlim(lo, hi)
     for ax in axes[:, 2]:
@@ -247,26 +281,31 @@ def consistency_figure(records: Iterable[tuple[str, float, dict[str, Any]]], win
         if ax.get_yscale() in ("log", "symlog"):
             ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
             ax.yaxis.set_minor_formatter(NullFormatter())
+            ax.yaxis.set_minor_locator(NullLocator())  # their dozens of ticks cost more than they show
     handles: list[Any] = [Line2D([], [], color=c, lw=2.0 if j == 0 else 1.3, label=lab)
                           for j, (lab, c) in enumerate(FILTERS)]
     handles += [Patch(color="0.82", label="98 % band of a consistent filter's mean"),
-                Line2D([], [], color="0.4", ls="--", label="χ² 95 % (dof of the tick)"),
-                Line2D([], [], color="0.1", ls=":", lw=1.3, label="χ² 99 %"),
-                Line2D([], [], color="red", ls="--", label="detected"),
-                Line2D([], [], color="tab:blue", ls="--", label="isolated right"),
-                Line2D([], [], color="tab:orange", ls="--", label="isolated left"),
-                Line2D([], [], color="black", ls="--", label="excluded")]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+                Line2D([], [], color="0.4", ls=(0, (2, 1)), label="χ² 95 % (dof of the tick)"),
+                Line2D([], [], color="0.1", ls=":", lw=1.3, label="χ² 99 %")]
+    if onsets:
+        handles.append(Line2D([], [], label="fault onset (ground truth)", **MARKS["onset"]))
+    else:
+        handles.append(Line2D([], [], color="none", label="onset not known (no ground truth in the log)"))
+    handles += [Line2D([], [], label="detected", **MARKS["detected"]),
+                Line2D([], [], color=WHEEL["right"], ls="--", label="isolated right"),
+                Line2D([], [], color=WHEEL["left"], ls="--", label="isolated left"),
+                Line2D([], [], label="excluded", **MARKS["excluded"])]
+    fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=6, fontsize=8,
+               frameon=False)
     for ax in axes[-1]:
-        ax.set_xlabel("t (s)")
-    axes[0, 0].text(0.0, 1.32, "whole mission (yellow: zoom of the row)", transform=axes[0, 0].transAxes,
-                    fontsize=10, weight="bold")
-    for col, text in ((1, "NIS around the decision"), (2, "what each sensor saw"),
-                      (3, "hypothesis test (dotted: detection threshold)")):
-        axes[0, col].text(0.0, 1.32, text, transform=axes[0, col].transAxes, fontsize=10, weight="bold")
+        ax.set_xlabel("mission time t (s)")
+    for col, text in ((0, "whole mission (yellow: zoom of the row)"), (1, "NIS around the decision"),
+                      (2, "what each sensor saw"),
+                      (3, f"hypothesis test (dotted: detection, σ0 = {1 - data['detect_probability']:g})")):
+        axes[0, col].annotate(text, (0.0, 1.0), xycoords="axes fraction", xytext=(0, 22),
+                              textcoords="offset points", fontsize=10, weight="bold", va="bottom")
     fig.suptitle("Filter consistency: each filter's NIS against its χ² bounds, the innovations, and the "
-                 "decisions they led to", fontsize=11)
-    fig.tight_layout(rect=(0, 0.03, 1, 0.97))
+                 "decisions they led to", fontsize=11, y=1 - 0.12 / height, va="top")
     return fig
 
 

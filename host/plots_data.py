@@ -1,0 +1,261 @@
+"""What the figures draw, taken record by record from a run log (or live from a mission).
+
+:class:`FigureData` keeps only the numbers the figures need, as flat lists of floats while it
+is fed (cheap enough to run inside a control tick, and nothing for the garbage collector to
+scan), then as numpy arrays after :meth:`FigureData.finish` (what the drawing workers receive).
+
+Fed from (topic, log time t in s, record)::
+
+    /estimate     per robot, from its first measured tick on: t (N,), pose x, y (N,), reference
+                  rx, ry (N,) (NaN when none), probabilities p (N, 3) [σ0, σR, σL], θ̂ (N, 2)
+                  [right, left], ζ̂ (N,), isolated (N,) 0 none / 1 right / 2 left, excluded (N,),
+                  wheel references (N, 2) [ωR, ωL] rad/s (NaN when none)
+    /measurement  per robot: t (N,), measured ωR, ωL (N, 2) rad/s (the tick's last measurement)
+    /team         t (N,), formation error (N,) m
+    /link_stats   per robot: t (N,), cumulative sent, acked, lost, retries (N, 4)
+    /consistency  per robot: what host/plots_consistency.py draws (NIS, the fault-free filter's
+                  innovations, dof, R)
+    /event        detected, isolated, excluded, severity (dicts as logged)
+    /config       the detection probability, the severe threshold, the mission length
+    /ground_truth/faults   the faults the emulator injected (host/runtime/ground_truth.py)
+    /summary      summary.json as logged (its team formation error and its settling time)
+
+A record that is not what daftc writes raises :class:`RecordError` naming its topic and time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from host.errors import HostError
+
+GROUND_TRUTH_TOPIC = "/ground_truth/faults"  # = host.runtime.ground_truth.TOPIC
+SETTLING_S = 1.0  # the formation error's first second left out of summary.json (mission_record.SETTLING_S)
+EVENT_KINDS = ("detected", "isolated", "excluded", "severity")
+_EST = ("t", "x", "y", "rx", "ry", "p0", "pR", "pL", "thR", "thL", "zeta", "iso", "excl", "wR", "wL")
+_ISO = {None: 0.0, "right": 1.0, "left": 2.0}
+
+
+class RecordError(HostError):
+    """A record of the log is not what daftc writes."""
+
+    def __init__(self, topic: str, t: float, exc: BaseException) -> None:
+        super().__init__(f"the {topic} record at log time {t:.3f} s is not what daftc writes ({exc!r})")
+        self.topic, self.t = topic, t
+
+
+def _num(v: Any) -> float:
+    """A logged number (None: not there) as a float; anything else is an error."""
+    if v is None:
+        return math.nan
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise TypeError(f"{v!r} is not a number")
+    return float(v)
+
+
+@dataclass
+class ConsistencySeries:
+    """One robot's /consistency, the shape :class:`host.plots_consistency.RobotSeries` gives:
+    t (N,) s; nis (N, 3); innovation (N, 1, M) of the fault-free filter only; dof (N,); r (N, M)."""
+
+    t: list[float] = field(default_factory=list)
+    nis: list[list[float]] = field(default_factory=list)
+    innovation: list[list[float]] = field(default_factory=list)  # the fault-free filter's row
+    dof: list[int] = field(default_factory=list)
+    r: list[list[float]] = field(default_factory=list)
+    _arrays: tuple[np.ndarray, ...] | None = None
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if self._arrays is None:
+            n = len(self.t)
+            m = max((len(row) for row in self.innovation), default=0)
+            inn = np.full((n, 1, m), np.nan)
+            r = np.full((n, m), np.nan)
+            nis = np.full((n, 3), np.nan)
+            for i in range(n):
+                row, rr, nn = self.innovation[i], self.r[i], self.nis[i][:3]
+                inn[i, 0, : len(row)] = row
+                r[i, : len(rr)] = rr
+                nis[i, : len(nn)] = nn
+            self._arrays = (np.asarray(self.t, dtype=float), nis, inn, np.asarray(self.dof, dtype=float), r)
+            self.t, self.nis, self.innovation, self.dof, self.r = [], [], [], [], []  # keep one copy
+        t, nis, inn, dof, r = self._arrays
+        return t, nis, inn, dof, r
+
+
+class FigureData:
+    """Everything the figures draw (see the module's docstring for the shapes)."""
+
+    def __init__(self) -> None:
+        self.est: dict[int, dict[str, Any]] = defaultdict(lambda: {k: [] for k in _EST})
+        self.meas: dict[int, dict[str, Any]] = defaultdict(lambda: {"t": [], "wR": [], "wL": []})
+        self.team: dict[str, Any] = {"t": [], "fe": []}
+        self.link: dict[int, dict[str, Any]] = defaultdict(
+            lambda: {"t": [], "sent": [], "acked": [], "lost": [], "retries": []})
+        self.consistency: dict[int, ConsistencySeries] = defaultdict(ConsistencySeries)
+        self.events: list[dict[str, Any]] = []
+        self.detect_probability = 0.9
+        self.severe_threshold = 0.65
+        self.duration_s: float | None = None
+        self.ground_truth: dict[str, Any] | None = None  # None: not known (not an emulator run)
+        self.summary_team: dict[str, Any] | None = None
+        self.first_error: RecordError | None = None  # of a live feed (:meth:`tap`)
+        self._finished = False
+        self._add: dict[str, Callable[[float, dict[str, Any]], None]] = {
+            "/estimate": self._estimate, "/measurement": self._measurement, "/team": self._team,
+            "/link_stats": self._link_stats, "/consistency": self._consistency, "/event": self._event,
+            "/config": self._config, GROUND_TRUTH_TOPIC: self._ground_truth, "/summary": self._summary,
+        }
+
+    # -- feeding -------------------------------------------------------------------------------
+
+    def add(self, topic: str, t: float, rec: dict[str, Any]) -> None:
+        """Take one record; :class:`RecordError` if it is not what daftc writes."""
+        add = self._add.get(topic)
+        if add is None:
+            return
+        try:
+            add(t, rec)
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+            raise RecordError(topic, t, exc) from exc
+
+    def tap(self, topic: str, t: float, rec: dict[str, Any]) -> None:
+        """:meth:`add` for a live mission: never raises; the first bad record is kept in
+        :attr:`first_error` (the figures then say so) and the feed stops."""
+        if self.first_error is not None:
+            return
+        try:
+            self.add(topic, t, rec)
+        except RecordError as exc:
+            self.first_error = exc
+
+    def _estimate(self, t: float, rec: dict[str, Any]) -> None:
+        r = int(rec["robot"])
+        if not rec["measured"] and (r not in self.est or not self.est[r]["t"]):
+            return  # from the robot's first measurement on
+        pose, p, th = rec["pose"], rec["p"], rec["theta_hat"]
+        ref, wref = rec.get("reference"), rec.get("wheel_reference")
+        row = (t, _num(pose[0]), _num(pose[1]),
+               _num(ref[0]) if ref else math.nan, _num(ref[1]) if ref else math.nan,
+               _num(p[0]), _num(p[1]), _num(p[2]), _num(th[0]), _num(th[1]), _num(rec["zeta"]),
+               _ISO[rec.get("isolated")], 1.0 if rec.get("excluded") else 0.0,
+               _num(wref[0]) if wref else math.nan, _num(wref[1]) if wref else math.nan)
+        cols = self.est[r]
+        for k, v in zip(_EST, row, strict=True):
+            cols[k].append(v)
+
+    def _measurement(self, t: float, rec: dict[str, Any]) -> None:
+        for r, v in rec["m"].items():
+            if v is None:
+                continue
+            if v and isinstance(v[0], list):  # several measurements this tick, oldest first
+                v = v[-1]
+            cols = self.meas[int(r)]
+            cols["t"].append(t)
+            cols["wR"].append(_num(v[3]))
+            cols["wL"].append(_num(v[4]))
+
+    def _team(self, t: float, rec: dict[str, Any]) -> None:
+        self.team["t"].append(t)
+        self.team["fe"].append(_num(rec["formation_error"]))
+
+    def _link_stats(self, t: float, rec: dict[str, Any]) -> None:
+        vals = [_num(rec[k]) for k in ("sent", "acked", "lost", "retries")]
+        cols = self.link[int(rec["robot"])]
+        cols["t"].append(t)
+        for k, v in zip(("sent", "acked", "lost", "retries"), vals, strict=True):
+            cols[k].append(v)
+
+    def _consistency(self, t: float, rec: dict[str, Any]) -> None:
+        for rid, c in rec.get("robots", {}).items():
+            s = self.consistency[int(rid)]
+            nis = [_num(v) for v in c["nis"]]
+            inn = [_num(v) for v in c["innovation"][0]]
+            r = [_num(v) for v in c["r"]]
+            dof = int(c["dof"])
+            s.t.append(t)
+            s.nis.append(nis)
+            s.innovation.append(inn)
+            s.dof.append(dof)
+            s.r.append(r)
+
+    def _event(self, t: float, rec: dict[str, Any]) -> None:
+        if not isinstance(rec.get("kind"), str) or not isinstance(rec.get("t"), int | float):
+            raise ValueError("an event needs a 'kind' and a time 't'")
+        if rec["kind"] in EVENT_KINDS:
+            self.events.append(dict(rec))
+
+    def _config(self, t: float, rec: dict[str, Any]) -> None:
+        est = rec.get("lab", {}).get("controller", {}).get("estimator", {})
+        self.detect_probability = float(est.get("hypothesis", {}).get("detect_probability", 0.9))
+        self.severe_threshold = float(est.get("severity", {}).get("severe_threshold", 0.65))
+        if isinstance(rec.get("duration_s"), int | float):
+            self.duration_s = float(rec["duration_s"])
+
+    def _ground_truth(self, t: float, rec: dict[str, Any]) -> None:
+        faults = []
+        for f in rec["faults"]:
+            zeta = f.get("zeta")
+            faults.append({"robot": int(f["robot"]), "wheel": str(f["wheel"]), "kind": str(f["kind"]),
+                           "zeta": None if zeta is None else float(zeta), "onset_s": float(f["onset_s"]),
+                           "ramp_s": float(f.get("ramp_s", 0.0)), "end_s": f.get("end_s")})
+        self.ground_truth = {"scenario": str(rec.get("scenario", "")), "faults": faults}
+
+    def _summary(self, t: float, rec: dict[str, Any]) -> None:
+        team = rec.get("team")
+        if isinstance(team, dict):
+            self.summary_team = dict(team)
+
+    # -- reading -------------------------------------------------------------------------------
+
+    def finish(self) -> FigureData:
+        """Turn the lists into numpy arrays (once); returns self."""
+        if self._finished:
+            return self
+        for group in (*self.est.values(), *self.meas.values(), *self.link.values(), self.team):
+            for k, v in group.items():
+                group[k] = np.asarray(v, dtype=float)
+        for s in self.consistency.values():
+            s.arrays()
+        self.est, self.meas, self.link = dict(self.est), dict(self.meas), dict(self.link)
+        self.consistency = dict(self.consistency)
+        self._add = {}
+        self._finished = True
+        return self
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "_add"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._add = {}
+
+    @property
+    def robots(self) -> list[int]:
+        """The robots with at least one measured estimate, in id order."""
+        return sorted(r for r, c in self.est.items() if len(c["t"]))
+
+    def onsets(self, robot: int | None = None) -> list[dict[str, Any]]:
+        """The ground truth's faults (of ``robot``, or all), by onset."""
+        if self.ground_truth is None:
+            return []
+        return sorted((f for f in self.ground_truth["faults"] if robot is None or f["robot"] == robot),
+                      key=lambda f: f["onset_s"])
+
+    def decisions(self, kind: str, robot: int | None = None) -> list[dict[str, Any]]:
+        """The events of ``kind`` (of ``robot``, or all), in log order."""
+        return [e for e in self.events if e["kind"] == kind and (robot is None or e.get("robot") == robot)]
+
+    @property
+    def settling_s(self) -> float:
+        """The first seconds the summary's formation error leaves out (its key, else the default)."""
+        if self.summary_team is not None and isinstance(self.summary_team.get("formation_error_from_s"),
+                                                        int | float):
+            return float(self.summary_team["formation_error_from_s"])
+        return SETTLING_S
