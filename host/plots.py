@@ -40,12 +40,14 @@ from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-
-from matplotlib.figure import Figure
+from typing import TYPE_CHECKING
 
 from host.errors import HostError
 from host.plots_data import FigureData, RecordError
 from host.runtime.runlog import RunLogReader
+
+if TYPE_CHECKING:  # matplotlib is imported where the figures are drawn, not by whoever starts a pool
+    from matplotlib.figure import Figure
 
 FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link", "consistency")
 # what a figure's drawing raises on records that lack what it draws
@@ -141,7 +143,9 @@ class FigurePool:
     def start(self) -> FigurePool:
         if self._executor is None and self.workers > 0:
             ctx = multiprocessing.get_context("forkserver")
-            ctx.set_forkserver_preload(["host.plots_figures", "host.plots_consistency"])
+            # imported once, by the server the workers are forked from ("__main__": the script that
+            # started us, which each worker would import again otherwise; skipped for ``-m``)
+            ctx.set_forkserver_preload(["__main__", "host.plots_figures", "host.plots_consistency"])
             self._executor = ProcessPoolExecutor(self.workers, mp_context=ctx)
             self._warm = self._executor.submit(_warm)
         return self

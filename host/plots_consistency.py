@@ -234,7 +234,8 @@ def figure_from(data: dict[str, Any], window_s: float = 0.5, smooth_s: float = 0
         if hi - lo < (t[-1] - t[0] if len(t) else 0):
             a_all.axvspan(lo, hi, color="gold", alpha=0.25, lw=0)
         _marks(a_all, events, robot, -math.inf, math.inf, onsets)
-        a_all.set_title(_event_text(events, robot), fontsize=9, loc="left")
+        onset = [f"onset {f['onset_s']:.2f} s" for f in onsets if f["robot"] == robot][:1]
+        a_all.set_title("; ".join([*onset, _event_text(events, robot)]), fontsize=9, loc="left")
         # 2. around the decision: per-tick NIS of the three filters against the chi2 bounds
         sel = (t >= lo) & (t <= hi)
         ts = t[sel]
@@ -301,7 +302,7 @@ def figure_from(data: dict[str, Any], window_s: float = 0.5, smooth_s: float = 0
         ax.set_xlabel("mission time t (s)")
     for col, text in ((0, "whole mission (yellow: zoom of the row)"), (1, "NIS around the decision"),
                       (2, "what each sensor saw"),
-                      (3, f"hypothesis test (dotted: detection, σ0 = {1 - data['detect_probability']:g})")):
+                      (3, "hypothesis test (dotted: detection)")):
         axes[0, col].annotate(text, (0.0, 1.0), xycoords="axes fraction", xytext=(0, 22),
                               textcoords="offset points", fontsize=10, weight="bold", va="bottom")
     fig.suptitle("Filter consistency: each filter's NIS against its χ² bounds, the innovations, and the "

@@ -40,6 +40,7 @@ SETTLING_S = 1.0  # the formation error's first second left out of summary.json 
 EVENT_KINDS = ("detected", "isolated", "excluded", "severity")
 _EST = ("t", "x", "y", "rx", "ry", "p0", "pR", "pL", "thR", "thL", "zeta", "iso", "excl", "wR", "wL")
 _ISO = {None: 0.0, "right": 1.0, "left": 2.0}
+_NO_PAIR = (None, None)
 
 
 class RecordError(HostError):
@@ -51,12 +52,12 @@ class RecordError(HostError):
 
 
 def _num(v: Any) -> float:
-    """A logged number (None: not there) as a float; anything else is an error."""
-    if v is None:
-        return math.nan
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise TypeError(f"{v!r} is not a number")
-    return float(v)
+    """A logged number (None: not there) as a float; what float() refuses is an error."""
+    return math.nan if v is None else float(v)
+
+
+def _nums(values: Any) -> list[float]:
+    return [math.nan if v is None else float(v) for v in values]
 
 
 @dataclass
@@ -106,6 +107,7 @@ class FigureData:
         self.ground_truth: dict[str, Any] | None = None  # None: not known (not an emulator run)
         self.summary_team: dict[str, Any] | None = None
         self.first_error: RecordError | None = None  # of a live feed (:meth:`tap`)
+        self.missing: set[tuple[str, str]] = set()  # (topic, key) some record lacked
         self._finished = False
         self._add: dict[str, Callable[[float, dict[str, Any]], None]] = {
             "/estimate": self._estimate, "/measurement": self._measurement, "/team": self._team,
@@ -139,16 +141,27 @@ class FigureData:
         r = int(rec["robot"])
         if not rec["measured"] and (r not in self.est or not self.est[r]["t"]):
             return  # from the robot's first measurement on
-        pose, p, th = rec["pose"], rec["p"], rec["theta_hat"]
-        ref, wref = rec.get("reference"), rec.get("wheel_reference")
-        row = (t, _num(pose[0]), _num(pose[1]),
-               _num(ref[0]) if ref else math.nan, _num(ref[1]) if ref else math.nan,
-               _num(p[0]), _num(p[1]), _num(p[2]), _num(th[0]), _num(th[1]), _num(rec["zeta"]),
-               _ISO[rec.get("isolated")], 1.0 if rec.get("excluded") else 0.0,
-               _num(wref[0]) if wref else math.nan, _num(wref[1]) if wref else math.nan)
-        cols = self.est[r]
-        for k, v in zip(_EST, row, strict=True):
-            cols[k].append(v)
+        pose = self._field(rec, "/estimate", "pose", 2)
+        p = self._field(rec, "/estimate", "p", 3)
+        th = self._field(rec, "/estimate", "theta_hat", 2)
+        ref, wref = rec.get("reference") or _NO_PAIR, rec.get("wheel_reference") or _NO_PAIR
+        row = (t, pose[0], pose[1], ref[0], ref[1], p[0], p[1], p[2], th[0], th[1], rec["zeta"],
+               _ISO[rec.get("isolated")], 1.0 if rec.get("excluded") else 0.0, wref[0], wref[1])
+        for col, v in zip(self.est[r].values(), row, strict=True):
+            col.append(math.nan if v is None else float(v))
+
+    def _field(self, rec: dict[str, Any], topic: str, key: str, n: int) -> Any:
+        """rec[key], or n Nones when the record lacks it (noted: a figure drawing it says so)."""
+        if key in rec:
+            return rec[key]
+        self.missing.add((topic, key))
+        return (None,) * n
+
+    def need(self, topic: str, *keys: str) -> None:
+        """KeyError naming the first of ``keys`` some ``topic`` record lacked (the figure is not drawn)."""
+        for key in keys:
+            if (topic, key) in self.missing:
+                raise KeyError(key)
 
     def _measurement(self, t: float, rec: dict[str, Any]) -> None:
         for r, v in rec["m"].items():
@@ -175,10 +188,7 @@ class FigureData:
     def _consistency(self, t: float, rec: dict[str, Any]) -> None:
         for rid, c in rec.get("robots", {}).items():
             s = self.consistency[int(rid)]
-            nis = [_num(v) for v in c["nis"]]
-            inn = [_num(v) for v in c["innovation"][0]]
-            r = [_num(v) for v in c["r"]]
-            dof = int(c["dof"])
+            nis, inn, r, dof = _nums(c["nis"]), _nums(c["innovation"][0]), _nums(c["r"]), int(c["dof"])
             s.t.append(t)
             s.nis.append(nis)
             s.innovation.append(inn)

@@ -73,9 +73,9 @@ def _mark_handles(data: FigureData) -> list[Any]:
     elif not data.ground_truth["faults"]:
         hs.append(Line2D([], [], color="none", label="no fault injected (emulator ground truth)"))
     for f in data.onsets():
-        zeta = f" ζ = {f['zeta']:.2f}" if f["zeta"] is not None else ""
-        hs.append(Line2D([], [], label=f"fault onset (ground truth): robot {f['robot']} {f['wheel']} "
-                         f"{f['kind']}{zeta} at {f['onset_s']:.2f} s", **MARKS["onset"]))
+        what = {"loce": f"LOCE ζ = {f['zeta']:g}", "dead": "dead", "stuck": "stuck"}.get(f["kind"], f["kind"])
+        hs.append(Line2D([], [], label=f"fault onset (ground truth): robot {f['robot']} {f['wheel']} motor "
+                         f"{what} at {f['onset_s']:.2f} s", **MARKS["onset"]))
     det = data.decisions("detected")
     for e in det:
         hs.append(Line2D([], [], label=f"fault detected: robot {e.get('robot')} at {e['t']:.2f} s",
@@ -106,11 +106,11 @@ def _row_note(ax: Any, data: FigureData, robot: int) -> None:
 
 
 def _rows(data: FigureData, title: str, ylabel: str, draw: Callable[[Any, int], None],
-          handles: list[Any], height: float = 2.1, top_in: float = 0.45) -> Figure:
+          handles: list[Any], height: float = 2.1, top_in: float = 0.45, ncol: int = 3) -> Figure:
     """One row of axes per robot (its label in its colour), a legend of every line below them."""
     robots = data.robots
     handles = handles + _mark_handles(data)
-    fig = _figure(10, height * len(robots), top_in, 0.55 + _legend_in(len(handles), 3))
+    fig = _figure(10, height * len(robots), top_in, 0.55 + _legend_in(len(handles), ncol))
     axes = fig.subplots(len(robots), 1, sharex=True, squeeze=False)[:, 0]
     for ax, r in zip(axes, robots, strict=True):
         draw(ax, r)
@@ -120,11 +120,12 @@ def _rows(data: FigureData, title: str, ylabel: str, draw: Callable[[Any, int], 
     if data.duration_s:
         axes[-1].set_xlim(-0.01 * data.duration_s, data.duration_s)
     fig.suptitle(title, fontsize=11, y=1 - 0.1 / fig.get_figheight(), va="top")
-    _figure_legend(fig, handles, 3)
+    _figure_legend(fig, handles, ncol)
     return fig
 
 
 def trajectories(data: FigureData) -> Figure:
+    data.need("/estimate", "pose")
     robots = data.robots
     handles: list[Any] = [Line2D([], [], color=robot_colour(r), lw=1.3, label=f"robot {r}") for r in robots]
     handles += [Line2D([], [], color="0.5", lw=7, alpha=0.3, label="its reference (wide band)"),
@@ -186,6 +187,7 @@ def trajectories(data: FigureData) -> Figure:
 
 
 def probabilities(data: FigureData) -> Figure:
+    data.need("/estimate", "p")
     det_line = 1.0 - data.detect_probability
 
     def draw(ax: Any, r: int) -> None:
@@ -243,6 +245,7 @@ def _true_zeta(data: FigureData, robot: int, t: np.ndarray) -> list[tuple[str, n
 
 
 def theta_zeta(data: FigureData) -> Figure:
+    data.need("/estimate", "theta_hat")
     def draw(ax: Any, r: int) -> None:
         e = data.est[r]
         t = e["t"]
@@ -261,7 +264,7 @@ def theta_zeta(data: FigureData) -> Figure:
             ax.text(0.01, 0.08, "ζ̂ not estimated: no fault isolated (summary.json: zeta_hat null)",
                     transform=ax.transAxes, fontsize=8, color="0.3")
         for _wheel, z in _true_zeta(data, r, t):
-            ax.plot(t, z, color="black", lw=1.0, gid=f"true-zeta-{r}")
+            ax.plot(t, z, color="black", lw=1.0, zorder=4, gid=f"true-zeta-{r}")  # over ζ̂
         _vlines(ax, data, r)
         _row_note(ax, data, r)
         ax.set_ylim(-0.05, 1.2)
@@ -276,7 +279,7 @@ def theta_zeta(data: FigureData) -> Figure:
                "excluded)"),
     ]
     return _rows(data, "Estimated wheel effectiveness θ̂ and loss of control effectiveness (LOCE) ζ̂",
-                 "θ̂, ζ̂", draw, handles)
+                 "θ̂, ζ̂", draw, handles, ncol=2)
 
 
 def wheel_speeds(data: FigureData) -> Figure:
@@ -367,6 +370,14 @@ def formation_link(data: FigureData) -> Figure:
         a2.step(tb, retries, where="pre", color=col, lw=0.9, ls=":", gid=f"retries-{r}")
         top = max(top, float(np.max(lost, initial=0.0)), float(np.max(retries, initial=0.0)))
     a2.set_ylim(-0.05 * top, 1.15 * top)
+    quiet = all(len(c["t"]) and c["lost"][-1] == c["lost"][0] and c["retries"][-1] == c["retries"][0]
+                for c in data.link.values())
+    if data.link and quiet:
+        a2.text(0.02, 0.5, "no transmission lost, none retried", transform=a2.transAxes, fontsize=9,
+                color="0.3", va="center", gid="radio-quiet")
+    elif not data.link:
+        a2.text(0.02, 0.5, "no LINK_STATS in the log", transform=a2.transAxes, fontsize=9, color="0.3",
+                va="center", gid="radio-none")
     a2.set_ylabel("radio, per second\nlost (solid), retries (dotted)")
     a2.set_xlabel("mission time t (s)")
     a2.grid(True, color="0.92", lw=0.6)

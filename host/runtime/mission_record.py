@@ -19,6 +19,9 @@ from host.runtime.runlog import RunLog
 from host.team.controller import TeamController
 
 WHEELS = {0: None, 1: "right", 2: "left"}
+# summary.json's formation error leaves out the first second (the team settles into formation);
+# its key formation_error_from_s says so, formation_link.png shades it
+SETTLING_S = 1.0
 
 
 @dataclass
@@ -189,7 +192,7 @@ class MissionRecord:
     ) -> dict[str, Any]:
         """summary.json: outcome (host.runtime.outcome), robots, team, loop, link, events; the
         caller adds ``reasons``.  ``completed`` is ``outcome == "completed"``."""
-        fe = np.asarray(self.formation_errors[round(1.0 / self.period) :] or [0.0])
+        fe = np.asarray(self.formation_errors[round(SETTLING_S / self.period) :] or [0.0])
         loop = (
             stats.summary()
             if stats is not None
@@ -223,6 +226,7 @@ class MissionRecord:
             "team": {
                 "formation_error_rms_m": float(math.sqrt(float(np.mean(fe**2)))),
                 "formation_error_max_m": float(np.max(fe)),
+                "formation_error_from_s": SETTLING_S,  # both leave out the first second (settling)
             },
             "loop": {
                 "ticks": int(loop["ticks"]),
