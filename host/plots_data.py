@@ -133,7 +133,7 @@ class FigureData:
         if self.first_error is not None:
             return
         try:
-            self.add(topic, t, rec)
+            self.add(topic, round(t * 1e9) / 1e9, rec)  # the log keeps whole nanoseconds
         except RecordError as exc:
             self.first_error = exc
 

@@ -235,9 +235,10 @@ def _true_zeta(data: FigureData, robot: int, t: np.ndarray) -> list[tuple[str, n
     for f in data.onsets(robot):
         if f["zeta"] is None:
             continue
-        ramp = max(f["ramp_s"], 1e-9)
-        z = f["zeta"] * np.clip((t - f["onset_s"]) / ramp, 0.0, 1.0)
-        z[t < f["onset_s"]] = 0.0
+        if f["ramp_s"] > 0:  # incipient: ζ grows linearly over the ramp
+            z = f["zeta"] * np.clip((t - f["onset_s"]) / f["ramp_s"], 0.0, 1.0)
+        else:  # abrupt: ζ from the onset on
+            z = np.where(t >= f["onset_s"], f["zeta"], 0.0)
         if f["end_s"] is not None:
             z[t >= float(f["end_s"])] = 0.0
         out.append((f["wheel"], z))

@@ -22,7 +22,8 @@ def test_demo_writes_log_figures_and_summary(tmp_path: Path, capsys: pytest.Capt
     assert summary["scenario"] == "fault_free" and summary["completed"] is True
     assert [r["id"] for r in summary["robots"]] == [1, 2, 3, 4]
     assert all(set(r) >= ROBOT_KEYS and r["severity"] == "healthy" for r in summary["robots"])
-    assert set(summary["team"]) == {"formation_error_rms_m", "formation_error_max_m"}
+    assert set(summary["team"]) == {"formation_error_rms_m", "formation_error_max_m",
+                                    "formation_error_from_s"}
     assert summary["loop"]["ticks"] == 300
     for name in FIGURES:
         png = out / f"{name}.png"

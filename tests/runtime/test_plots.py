@@ -108,7 +108,7 @@ def test_a_failing_write_leaves_the_old_figure_and_no_partial_file(
     for name, data in before.items():
         (out / name).write_bytes(data)
     monkeypatch.setattr(Figure, "savefig", _failing_savefig(OSError(28, "No space left on device")))
-    result = plot_log(path, out)
+    result = plot_log(path, out, workers=0)  # in this process, where savefig is patched
     assert result.written == [] and set(result.failed) == set(FIGURES)
     assert "No space left on device" in result.failed["trajectories"]
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # untouched, nothing else there
@@ -121,5 +121,5 @@ def test_a_crash_while_writing_leaves_no_partial_file(
     out = tmp_path / "figs"
     monkeypatch.setattr(Figure, "savefig", _failing_savefig(KeyboardInterrupt()))
     with pytest.raises(KeyboardInterrupt):
-        plot_log(path, out)
+        plot_log(path, out, workers=0)
     assert list(out.iterdir()) == []  # neither the figure nor its temporary file
