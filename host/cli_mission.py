@@ -132,25 +132,6 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
     log_path = out / "log.mcap" if out is not None else None  # the mission creates out once started
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     started = time.monotonic()
-    figures = pool = None
-    if out is not None and not args.no_plots:
-        from host.plots import FigurePool
-        from host.plots_data import FigureData
-
-        # the figures' data is taken from the records as they are logged, and the workers that draw
-        # them start now: their matplotlib import overlaps the mission
-        figures, pool = FigureData(), FigurePool().start()
-    try:
-        return _run_and_report(cfg, text, port, args, scenario, stream_tick_timeout_s, out, log_path,
-                               started, figures, pool)
-    finally:
-        if pool is not None:
-            pool.close()
-
-
-def _run_and_report(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, scenario: str,
-                    stream_tick_timeout_s: float, out: Path | None, log_path: Path | None, started: float,
-                    figures: Any, pool: Any) -> int:
     print(
         f"daftc: {len(cfg.robots)} robots on {port} ({args.clock} clock), "
         f"{args.duration if args.duration else cfg.loop.duration_s:g} s mission"
@@ -167,7 +148,6 @@ def _run_and_report(cfg: LabConfig, text: str, port: str, args: argparse.Namespa
             on_progress=_Status(),
             on_warning=lambda note: print(f"daftc: warning: {note}", file=sys.stderr),
             stream_tick_timeout_s=stream_tick_timeout_s,
-            log_tap=figures.tap if figures is not None else None,
         )
     )
     summary = result.summary
@@ -175,16 +155,12 @@ def _run_and_report(cfg: LabConfig, text: str, port: str, args: argparse.Namespa
     plots = not args.no_plots and summary["loop"]["ticks"] > 0
     if out is not None:
         _write_json(out / "summary.json", summary)
-        if plots and figures is not None:
-            from host.plots import PlotError, plot_data
+        if plots:
+            from host.plots import plot_log
 
-            try:
-                plotted = plot_data(figures, out, pool=pool, source=str(log_path))
-            except PlotError as exc:
-                print(f"daftc: no figure drawn: {exc}", file=sys.stderr)
-            else:
-                for name, why in plotted.failed.items():
-                    print(f"daftc: could not draw {name}.png: {why}", file=sys.stderr)
+            plotted = plot_log(log_path, out)  # type: ignore[arg-type]
+            for name, why in plotted.failed.items():
+                print(f"daftc: could not draw {name}.png: {why}", file=sys.stderr)
     _print_summary(summary, out, plots=plots)
     return EXIT_CODES[summary["outcome"]]
 

@@ -20,11 +20,12 @@ a file is written.  A log cut short is drawn as far as it goes (:attr:`PlotResul
 says where it ends).  A figure that cannot be drawn from the records is skipped and named in
 :attr:`PlotResult.failed` with the reason; the others are still written.
 
-Speed: the figures are drawn in parallel worker processes forked from a server that imported
-matplotlib once (:class:`FigurePool`; ``daftc demo`` and ``daftc run`` start it when the mission
-starts, so the import overlaps the mission, and feed :class:`~host.plots_data.FigureData` from
-the records as they are logged instead of reading the log again).  ``workers=0`` draws in this
-process, one after the other.
+Speed: only the numbers the figures draw are kept (:class:`~host.plots_data.FigureData`), the
+figures are built without pyplot or a layout engine (one draw each when saved), and ``daftc plot``
+draws them in parallel worker processes forked from a server that imported matplotlib once
+(:class:`FigurePool`; ``workers=0`` draws in this process, one after the other).  ``daftc demo``
+and ``daftc run --out`` draw them without reading the log back: the run log's writer process
+keeps the records and calls :func:`load_records` and :func:`draw_figures`.
 
 Every PNG is written atomically: into a temporary file beside it, then ``os.replace``, so a
 crash (or a failing figure) never leaves a half-written PNG, nor spoils an older one.
@@ -36,17 +37,19 @@ import contextlib
 import multiprocessing
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from host.errors import HostError
+from host.plots_consistency import collected_from, figure_from
 from host.plots_data import FigureData, RecordError
+from host.plots_figures import DRAW
 from host.runtime.runlog import RunLogReader
 
-if TYPE_CHECKING:  # matplotlib is imported where the figures are drawn, not by whoever starts a pool
+if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link", "consistency")
@@ -77,8 +80,6 @@ class PlotResult:
 
 
 def _consistency(data: FigureData) -> Figure:
-    from host.plots_consistency import collected_from, figure_from
-
     fig = figure_from(collected_from(data))
     if fig is None:
         raise ValueError("the log holds no /consistency record (written by daftc since the fusion horizon)")
@@ -86,11 +87,7 @@ def _consistency(data: FigureData) -> Figure:
 
 
 def _drawer(name: str) -> Callable[[FigureData], Figure]:
-    if name == "consistency":
-        return _consistency
-    from host.plots_figures import DRAW
-
-    return DRAW[name]
+    return _consistency if name == "consistency" else DRAW[name]
 
 
 def save_figure(fig: Figure, path: Path) -> None:
@@ -124,10 +121,7 @@ def draw_figure(name: str, data: FigureData, out_dir: Path) -> tuple[str, str | 
 
 
 def _warm() -> int:
-    import host.plots_consistency
-    import host.plots_figures  # noqa: F401  (imported once in the server, inherited by the workers)
-
-    return os.getpid()
+    return os.getpid()  # the drawing modules came with host.plots, imported once by the server
 
 
 class FigurePool:
@@ -145,7 +139,7 @@ class FigurePool:
             ctx = multiprocessing.get_context("forkserver")
             # imported once, by the server the workers are forked from ("__main__": the script that
             # started us, which each worker would import again otherwise; skipped for ``-m``)
-            ctx.set_forkserver_preload(["__main__", "host.plots_figures", "host.plots_consistency"])
+            ctx.set_forkserver_preload(["__main__", "host.plots"])
             self._executor = ProcessPoolExecutor(self.workers, mp_context=ctx)
             self._warm = self._executor.submit(_warm)
         return self
@@ -177,26 +171,43 @@ class FigurePool:
         self.close()
 
 
-def read_figure_data(path: str | Path, reader: RunLogReader | None = None) -> FigureData:
-    """The figures' data from the log at ``path`` (every record read, every CRC checked)."""
-    reader = reader if reader is not None else RunLogReader(path)
+def load_records(path: str | Path, records: Iterable[tuple[str, float, dict[str, Any]]]) -> FigureData:
+    """What the figures draw, from records ``(topic, log time s, record)`` in log order, exactly as
+    :class:`RunLogReader` yields them (``path`` names the log in errors).  Raises :class:`PlotError`
+    for a record that is not what daftc writes."""
     data = FigureData()
     try:
-        for topic, t, rec in reader:
+        for topic, t, rec in records:
             data.add(topic, t, rec)
     except RecordError as exc:
         raise PlotError(f"{path}: {exc}") from exc
     return data.finish()
 
 
+def read_figure_data(path: str | Path, reader: RunLogReader | None = None) -> FigureData:
+    """The figures' data from the log at ``path`` (every record read, every CRC checked)."""
+    return load_records(path, reader if reader is not None else RunLogReader(path))
+
+
+def draw_figures(path: str | Path, data: FigureData, out_dir: str | Path, result: PlotResult,
+                 names: Sequence[str] = FIGURES, workers: int = 0) -> PlotResult:
+    """Draw the figures ``names`` (of :data:`FIGURES`) from :func:`load_records`' ``data`` into
+    ``out_dir`` (in this process; ``workers`` > 0: a pool of that many), adding to ``result``
+    what was written and what failed; returns ``result``.  Raises :class:`PlotError` when there
+    is nothing to plot or ``out_dir`` cannot be created."""
+    done = plot_data(data, out_dir, workers=workers, source=str(path), names=tuple(names))
+    result.written += done.written
+    result.failed.update(done.failed)
+    return result
+
+
 def plot_data(data: FigureData, out_dir: str | Path, pool: FigurePool | None = None,
-              workers: int | None = None, source: str = "the mission") -> PlotResult:
-    """Write the figures of :data:`FIGURES` for ``data`` (finished here) into ``out_dir``, drawn by
+              workers: int | None = None, source: str = "the mission",
+              names: tuple[str, ...] = FIGURES) -> PlotResult:
+    """Write the figures ``names`` for ``data`` (finished here) into ``out_dir``, drawn by
     ``pool`` (or a pool of ``workers`` made for it; 0: in this process)."""
     data.finish()
     result = PlotResult()
-    if data.first_error is not None:
-        raise PlotError(f"{source}: {data.first_error}")
     if not data.robots:
         raise PlotError(f"{source}: nothing to plot, no figure written: the log holds no /estimate record "
                         "of a measured robot")
@@ -208,11 +219,11 @@ def plot_data(data: FigureData, out_dir: str | Path, pool: FigurePool | None = N
     own = pool is None
     pool = pool if pool is not None else FigurePool(workers)
     try:
-        done = pool.draw(data, out)
+        done = pool.draw(data, out, names)
     finally:
         if own:
             pool.close()
-    for name in FIGURES:
+    for name in names:
         why = done.get(name)
         if why is None:
             result.written.append(out / f"{name}.png")

@@ -1,8 +1,8 @@
-"""What the figures draw, taken record by record from a run log (or live from a mission).
+"""What the figures draw, taken record by record from a run log (or from the records the log
+writer holds).
 
 :class:`FigureData` keeps only the numbers the figures need, as flat lists of floats while it
-is fed (cheap enough to run inside a control tick, and nothing for the garbage collector to
-scan), then as numpy arrays after :meth:`FigureData.finish` (what the drawing workers receive).
+is fed, then as numpy arrays after :meth:`FigureData.finish` (what the drawing workers receive).
 
 Fed from (topic, log time t in s, record)::
 
@@ -106,13 +106,15 @@ class FigureData:
         self.duration_s: float | None = None
         self.ground_truth: dict[str, Any] | None = None  # None: not known (not an emulator run)
         self.summary_team: dict[str, Any] | None = None
-        self.first_error: RecordError | None = None  # of a live feed (:meth:`tap`)
+        self.config: dict[str, Any] = {}  # the /config record as logged
+        self.safety: list[tuple[float, dict[str, Any]]] = []  # the /safety records (t, record)
         self.missing: set[tuple[str, str]] = set()  # (topic, key) some record lacked
         self._finished = False
         self._add: dict[str, Callable[[float, dict[str, Any]], None]] = {
             "/estimate": self._estimate, "/measurement": self._measurement, "/team": self._team,
             "/link_stats": self._link_stats, "/consistency": self._consistency, "/event": self._event,
             "/config": self._config, GROUND_TRUTH_TOPIC: self._ground_truth, "/summary": self._summary,
+            "/safety": lambda t, rec: self.safety.append((t, rec)),
         }
 
     # -- feeding -------------------------------------------------------------------------------
@@ -126,16 +128,6 @@ class FigureData:
             add(t, rec)
         except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
             raise RecordError(topic, t, exc) from exc
-
-    def tap(self, topic: str, t: float, rec: dict[str, Any]) -> None:
-        """:meth:`add` for a live mission: never raises; the first bad record is kept in
-        :attr:`first_error` (the figures then say so) and the feed stops."""
-        if self.first_error is not None:
-            return
-        try:
-            self.add(topic, round(t * 1e9) / 1e9, rec)  # the log keeps whole nanoseconds
-        except RecordError as exc:
-            self.first_error = exc
 
     def _estimate(self, t: float, rec: dict[str, Any]) -> None:
         r = int(rec["robot"])
@@ -202,6 +194,7 @@ class FigureData:
             self.events.append(dict(rec))
 
     def _config(self, t: float, rec: dict[str, Any]) -> None:
+        self.config = rec
         est = rec.get("lab", {}).get("controller", {}).get("estimator", {})
         self.detect_probability = float(est.get("hypothesis", {}).get("detect_probability", 0.9))
         self.severe_threshold = float(est.get("severity", {}).get("severe_threshold", 0.65))

@@ -58,7 +58,6 @@ from host.runtime.ground_truth import ground_truth
 from host.runtime.input_gate import InputGate
 from host.runtime.link_policy import LinkWatch, Reconnector
 from host.runtime.live_status import status_text
-from host.runtime.log_tap import Tap, TappedLog
 from host.runtime.loop import FixedRateLoop, LoopStats, SlowTick
 from host.runtime.mission_log import config_record, log_message, measurement_record, slow_tick_record
 from host.runtime.mission_record import MissionRecord
@@ -104,7 +103,6 @@ class MissionOptions:
     metadata: dict[str, str] = field(default_factory=dict)
     on_progress: Callable[[float, str], None] | None = None
     on_warning: Callable[[str], None] | None = None  # e.g. an FTDI latency timer above 1 ms
-    log_tap: Tap | None = None  # also gets every record written to the log (the figures' data)
     progress_every_s: float = 1.0
     stream_tick_timeout_s: float = 30.0  # lockstep: silence before link lost (a dead gateway fails at once)
     reconnect_interval_s: float = 0.5
@@ -438,8 +436,6 @@ class Mission:
                 opts.log_path.parent.mkdir(parents=True, exist_ok=True)
                 # written by a child process: chunk compression and disk writes stay out of the ticks
                 self.log = RunLogProcess(opts.log_path, self.cfg.log.flush_every_s, metadata=meta)
-                if opts.log_tap is not None:
-                    self.log = TappedLog(self.log, opts.log_tap)
                 self.record.log = self.log
                 self.log.write("/config", 0.0, config_record(opts.config_text, self.duration, self.cfg))
                 truth = ground_truth(self.transport)  # the emulator's fault schedule, for the figures

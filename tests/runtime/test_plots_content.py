@@ -15,7 +15,16 @@ from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from host.plots import FIGURES, FigurePool, PlotError, _drawer, plot_data
+from host.plots import (
+    FIGURES,
+    FigurePool,
+    PlotError,
+    PlotResult,
+    _drawer,
+    draw_figures,
+    load_records,
+    plot_data,
+)
 from host.plots_data import SETTLING_S, FigureData
 from host.plots_figures import TIME_MARK_S, formation_max
 from host.plots_style import MARKS, robot_colour
@@ -209,14 +218,18 @@ def test_probabilities_label_the_axis_and_explain_every_line(truth: FigureData) 
     assert threshold == pytest.approx(0.1)
 
 
-def test_a_bad_live_record_is_kept_not_raised_and_named_by_the_plot(tmp_path: Path) -> None:
-    data = FigureData()
-    data.tap("/team", 0.5, {"k": 1})  # no formation_error
-    data.tap("/team", 0.6, {"k": 2, "formation_error": 0.1})  # ignored after the first error
-    assert data.first_error is not None and "/team record at log time 0.500 s" in str(data.first_error)
-    with pytest.raises(PlotError, match=r"/team record at log time 0\.500 s"):
-        plot_data(data, tmp_path / "figs", workers=0)
-    assert not (tmp_path / "figs").exists()
+def test_a_bad_record_is_named_and_nothing_is_drawn(tmp_path: Path) -> None:
+    recs = [*records()[:50], ("/team", 0.5, {"k": 1}), *records()[50:]]  # no formation_error
+    with pytest.raises(PlotError, match=r"log\.mcap: the /team record at log time 0\.500 s"):
+        load_records("log.mcap", recs)
+
+
+def test_draw_figures_adds_to_the_result_it_is_given(truth: FigureData, tmp_path: Path) -> None:
+    result = PlotResult(complete=False, log_end="cut short")
+    names = ["formation_link", "consistency"]
+    assert draw_figures("log.mcap", truth, tmp_path, result, names=names) is result
+    assert [p.name for p in result.written] == ["formation_link.png", "consistency.png"]
+    assert result.failed == {} and not result.ok  # incomplete log: kept as given
 
 
 def test_the_pool_writes_what_drawing_in_process_writes(truth: FigureData, tmp_path: Path) -> None:
