@@ -8,14 +8,12 @@ seconds (median of ``--repeats``; CPU seconds of this process beside where it is
 - import: a fresh interpreter importing the drawing modules (matplotlib, numpy, scipy.special),
   less the interpreter's own start;
 - read: the log read (every CRC checked) into the figures' data, what ``daftc plot`` does first;
-- tap: feeding the same data record by record from memory, what ``daftc demo`` does inside the
-  ticks instead of reading the log (total, and per tick);
+- from memory: the same data from the records already in memory (what the run log's writer does
+  for ``daftc demo`` instead of reading the log back: host.plots.load_records);
 - serial: every figure drawn and written in this process, one after the other (matplotlib imported);
 - per figure: the same, figure by figure;
-- pool cold: a worker pool started, then every figure drawn by it (what ``daftc plot`` pays after
-  the read);
-- pool warm: the pool already started and warm, every figure drawn (what ``daftc demo`` pays after
-  the mission: its pool starts with the mission).
+- pool: a pool of forked workers started, then every figure drawn by it (what ``daftc plot`` pays
+  after the read), and the same pool used again (its workers exist).
 
 The fixed reference workload (bench/reference.py) is timed in the same run.
 """
@@ -38,8 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from bench.reference import reference_workload  # noqa: E402
-from host.plots import FIGURES, FigurePool, draw_figure, plot_data, read_figure_data  # noqa: E402
-from host.plots_data import FigureData  # noqa: E402
+from host.plots import FIGURES, FigurePool, draw_figure, load_records, plot_data, read_figure_data  # noqa: E402
 from host.runtime.runlog import read_log  # noqa: E402
 
 
@@ -73,13 +70,7 @@ def measure(log: Path, repeats: int) -> dict[str, Any]:
     records = list(read_log(log))
     ticks = sum(1 for topic, _, _ in records if topic == "/tick") or 1
 
-    def tap() -> None:
-        data = FigureData()
-        for topic, t, rec in records:
-            data.tap(topic, t, rec)
-
-    out["tap_s"], out["tap_cpu_s"] = _timed(tap, repeats)
-    out["tap_per_tick_us"] = out["tap_cpu_s"] / ticks * 1e6
+    out["memory_s"], out["memory_cpu_s"] = _timed(lambda: load_records(log, records), repeats)
     out["ticks"] = ticks
     data = read_figure_data(log)
     with tempfile.TemporaryDirectory() as tmp:
@@ -123,14 +114,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"figures of {args.log} ({out['ticks']} ticks), median of {out['repeats']}, wall s")
     rows = [("import drawing modules (fresh interpreter)", out["import_s"], None),
             ("read the log into the figures' data", out["read_s"], out["read_cpu_s"]),
-            ("tap the same records from memory (demo)", out["tap_s"], out["tap_cpu_s"]),
+            ("the same from records in memory (log writer)", out["memory_s"], out["memory_cpu_s"]),
             ("draw all, serial in this process", out["serial_s"], out["serial_cpu_s"]),
-            (f"draw all, pool of {out['workers']} started cold (plot)", out["pool_cold_s"], None),
-            (f"draw all, pool of {out['workers']} already warm (demo)", out["pool_warm_s"], None)]
+            (f"draw all, pool of {out['workers']} started (daftc plot)", out["pool_cold_s"], None),
+            (f"draw all, pool of {out['workers']} used again", out["pool_warm_s"], None)]
     print(f"{'step':<48} {'wall s':>8} {'cpu s':>8}")
     for label, wall, cpu in rows:
         print(f"{label:<48} {wall:>8.2f} {'' if cpu is None else f'{cpu:.2f}':>8}")
-    print(f"tap per tick: {out['tap_per_tick_us']:.0f} us")
     print("per figure (serial): " + ", ".join(f"{k} {v:.2f}" for k, v in out["per_figure_s"].items()))
     ref = out["reference"]
     print(f"reference workload: {ref['before']['reference_ms']:.0f} ms before, "

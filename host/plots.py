@@ -22,10 +22,9 @@ says where it ends).  A figure that cannot be drawn from the records is skipped 
 
 Speed: only the numbers the figures draw are kept (:class:`~host.plots_data.FigureData`), the
 figures are built without pyplot or a layout engine (one draw each when saved), and ``daftc plot``
-draws them in parallel worker processes forked from a server that imported matplotlib once
-(:class:`FigurePool`; ``workers=0`` draws in this process, one after the other).  ``daftc demo``
-and ``daftc run --out`` draw them without reading the log back: the run log's writer process
-keeps the records and calls :func:`load_records` and :func:`draw_figures`.
+draws them in parallel worker processes forked from this one (:class:`FigurePool`; ``workers=0``
+draws in this process, one after the other).  A process that already holds the records (the run
+log's writer) draws them without reading the log back: :func:`load_records`, :func:`draw_figures`.
 
 Every PNG is written atomically: into a temporary file beside it, then ``os.replace``, so a
 crash (or a failing figure) never leaves a half-written PNG, nor spoils an older one.
@@ -38,7 +37,7 @@ import multiprocessing
 import os
 import tempfile
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -96,7 +95,8 @@ def save_figure(fig: Figure, path: Path) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png.part")
     try:
         with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=DPI)
+            # zlib level 1: a quarter less time than the default 6, files ~10 % larger
+            fig.savefig(f, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -120,28 +120,18 @@ def draw_figure(name: str, data: FigureData, out_dir: Path) -> tuple[str, str | 
     return name, None
 
 
-def _warm() -> int:
-    return os.getpid()  # the drawing modules came with host.plots, imported once by the server
-
-
 class FigurePool:
-    """Worker processes that draw the figures in parallel, forked from a server that imported
-    matplotlib, numpy and scipy once.  Start it early (:meth:`start`): the server's imports
-    then overlap whatever runs meanwhile."""
+    """Worker processes that draw the figures in parallel, forked from this process (which has
+    matplotlib imported with this module, so they import nothing; fork, not spawn or forkserver,
+    so no worker imports the caller's ``__main__`` again)."""
 
     def __init__(self, workers: int | None = None) -> None:
         self.workers = workers if workers is not None else min(len(FIGURES), max(1, os.cpu_count() or 1))
         self._executor: ProcessPoolExecutor | None = None
-        self._warm: Future[int] | None = None
 
     def start(self) -> FigurePool:
         if self._executor is None and self.workers > 0:
-            ctx = multiprocessing.get_context("forkserver")
-            # imported once, by the server the workers are forked from ("__main__": the script that
-            # started us, which each worker would import again otherwise; skipped for ``-m``)
-            ctx.set_forkserver_preload(["__main__", "host.plots"])
-            self._executor = ProcessPoolExecutor(self.workers, mp_context=ctx)
-            self._warm = self._executor.submit(_warm)
+            self._executor = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("fork"))
         return self
 
     def draw(self, data: FigureData, out_dir: Path,
@@ -151,11 +141,13 @@ class FigurePool:
             return dict(draw_figure(n, data, out_dir) for n in names)
         self.start()
         assert self._executor is not None
-        jobs = [self._executor.submit(draw_figure, n, data, out_dir) for n in names]
+        # the costliest first, so the others fill the other workers meanwhile
+        order = sorted(names, key=lambda n: n != "consistency")
+        jobs = {n: self._executor.submit(draw_figure, n, data, out_dir) for n in order}
         try:
-            return dict(job.result() for job in jobs)
+            return {n: jobs[n].result()[1] for n in names}
         except BaseException:
-            for job in jobs:
+            for job in jobs.values():
                 job.cancel()
             raise
 
