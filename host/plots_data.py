@@ -104,7 +104,7 @@ class FigureData:
         self.detect_probability = 0.9
         self.severe_threshold = 0.65
         self.duration_s: float | None = None
-        self.ground_truth: dict[str, Any] | None = None  # None: not known (not an emulator run)
+        self.ground_truth: dict[str, Any] | None = None  # None: not known (no /ground_truth/faults)
         self.summary_team: dict[str, Any] | None = None
         self.config: dict[str, Any] = {}  # the /config record as logged
         self.safety: list[tuple[float, dict[str, Any]]] = []  # the /safety records (t, record)

@@ -69,7 +69,7 @@ def _mark_handles(data: FigureData) -> list[Any]:
     hs: list[Any] = []
     if data.ground_truth is None:
         hs.append(Line2D([], [], color="none", label="fault onset: not known (no ground truth in the log: "
-                         "not an emulator run)"))
+                         "a real robot, or an emulator in another process)"))
     elif not data.ground_truth["faults"]:
         hs.append(Line2D([], [], color="none", label="no fault injected (emulator ground truth)"))
     for f in data.onsets():
@@ -135,7 +135,7 @@ def trajectories(data: FigureData) -> Figure:
         handles.append(Line2D([], [], ls="none", marker="*", color="black", ms=11,
                               label="fault onset (ground truth)"))
     elif data.ground_truth is None:
-        handles.append(Line2D([], [], color="none", label="onset not known (not an emulator run)"))
+        handles.append(Line2D([], [], color="none", label="onset not known (no ground truth in the log)"))
     if data.decisions("detected"):
         handles.append(Line2D([], [], ls="none", marker="X", color="red", ms=8, label="fault detected"))
     if data.decisions("excluded"):
