@@ -131,6 +131,17 @@ SCHEMAS: dict[str, dict[str, Any]] = {
          "min_distance_m": _nullable(NUM), "min_pair": _nullable(_array(ROBOT, 2)), "d_min_m": NUM},
         closed=False,
     ),
+    "/ground_truth/faults": _object(
+        "daftc.ground_truth.faults",
+        "The faults the in-process emulator injects (its scenario's schedule), in mission time; "
+        "written once at t = 0, only on the emulator (a real robot has no ground truth).",
+        {"source": STR, "scenario": STR, "emulator_t_at_start_s": NUM,
+         "faults": _array(_object(
+             "daftc.ground_truth.fault", "One injected fault.",
+             {"robot": ROBOT, "wheel": {"type": "string", "enum": ["right", "left"]}, "kind": STR,
+              "zeta": _nullable(NUM), "onset_s": NUM, "at_s": NUM, "ramp_s": NUM,
+              "end_s": _nullable(NUM), "duty": NUM}))},
+    ),
     "/summary": _object(
         "daftc.summary", "summary.json: the outcome, per robot, the team's and the loop's figures.",
         {"scenario": STR, "outcome": {"type": "string", "enum": ["completed", "degraded", "aborted"]},
