@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 from host.control.config import RobotModelConfig, SmcConfig, TrackerConfig
 from host.control.formation import FormationConfig
+from host.control.safety_config import SafetyConfig
 from host.control.trajectory import TrajectoryConfig
 from host.estimation.config import EstimatorConfig
 from host.estimation.config_dict import ConfigBase, require
@@ -36,3 +37,4 @@ class TeamControllerConfig(ConfigBase):
     formation: FormationConfig = field(default_factory=FormationConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
     team: TeamRulesConfig = field(default_factory=TeamRulesConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)  # docs/safety.md

@@ -31,6 +31,7 @@ import numpy as np
 from host.control.dynamics import WheelDynamics
 from host.control.formation import robot_reference
 from host.control.motor_model import DUTY_STEPS, HealthyMotorTwin
+from host.control.safety_filter import SafetyFilter
 from host.errors import TeamError
 from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis, FaultEstimator
 from host.estimation.fusion import SampleBuffer
@@ -41,6 +42,7 @@ from host.team.bus import Bus, InProcessBus
 from host.team.config import TeamControllerConfig
 from host.team.graph import TeamGraph
 from host.team.rebase import nearest_path_parameter
+from host.team.safety_hook import apply_safety
 
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
 
@@ -119,6 +121,8 @@ class TeamController:
         self.diagnostics: dict[int, RobotDiagnostics] = {}
         self._dim_y = self.estimator.dim_y
         self._newest_wheels: list[tuple[int, float, float] | None] = [None] * n  # (slot, ω_R, ω_L)
+        self.safety = (SafetyFilter(n, cfg.safety, cfg.robot, cfg.tracker, cfg.smc)
+                       if cfg.safety.enabled else None)  # docs/safety.md; None: the SMC's duties go out
 
     def readmit(self, robot: int) -> None:
         """Clear robot's latched exclusion and restart its estimator (an operator's decision)."""
@@ -190,6 +194,13 @@ class TeamController:
             ps -= self._pose_delay
             slot = buf.slot_of(ps, ends, now, dt)
             buf.add(k, "pose", (m.x, m.y, m.phi), ps, slot, _slot_end(ends, slot))
+
+    def safety_record(self) -> dict[str, Any] | None:
+        """The safety filter's last step as the run log's /safety topic holds it (None: filter off):
+        {"modified": robots whose duties it changed, "infeasible": robots it stopped, "constraints":
+        rows handed to QPs, "min_distance_m": smallest centre distance of the estimates, "min_pair",
+        "d_min_m"}."""
+        return None if self.safety is None else self.safety.record(self.robots)
 
     def consistency(self) -> dict[str, Any]:
         """The latest estimator step's consistency record of the robots that had an update, as the
@@ -272,6 +283,9 @@ class TeamController:
         duties: list[tuple[float, float]] = []
         u_mean_list = u_mean.tolist()
         supply = self.supply.tolist()
+        own: list[tuple[float, float, float] | list[float]] = []  # (B,) poses now, for the safety filter
+        etas: list[tuple[float, float]] = []  # (B,) η_out
+        ints: list[tuple[list[float], list[float]]] = []  # (B,) SMC integrals before this tick
         for k, r in enumerate(self.robots):
             diag = est.diagnosis(k)
             now = model_now[k]
@@ -283,12 +297,18 @@ class TeamController:
             else:  # predicted: healthy response scaled by θ̂ of the isolated wheel
                 eta_out = (now[0], now[1])
             agent = self._agent_rows[k]
+            ints.append((agent.smc.int_e, agent.smc.int_g))
+            pose = diag.pose_tuple if poses is None else poses[k]
+            own.append(pose)
+            etas.append(eta_out)
             cmd = agent.tick(diag, eta_out, dt, None if poses is None else poses[k], supply[k])
             commands[r] = cmd
             duties.append((cmd.duty_right / DUTY_STEPS, cmd.duty_left / DUTY_STEPS) if cmd.enable
                           else (0.0, 0.0))
             um = u_mean_list[k]
             self.diagnostics[r] = RobotDiagnostics(diag, agent.status, (um[0], um[1]))
+        if self.safety is not None:  # the one place the SMC's duties become the COMMANDs' (docs/safety.md)
+            duties = apply_safety(self, commands, duties, own, etas, ints, scale, dt)
         self.duty = np.array(duties)
         self.bus.deliver()
         return commands

@@ -1,0 +1,66 @@
+"""Where the safety filter sits in the team controller's tick: after every agent's SMC, before the
+COMMANDs (host.team.controller calls :func:`apply_safety` once per tick; docs/safety.md §5).
+
+The filter sees the whole team's rows at once (batched), but row i's result depends only on robot
+i's own estimate and the states on the filter's board (host.control.safety_board), like the agents
+themselves.  A robot whose duties the filter changed gets them in its WheelCommand (same enable),
+its agent's duty rate limit continues from what was sent, and its SMC integrals are held for that
+tick, as for a saturated wheel (docs/model.md §7): the SMC's reference did not change, and
+integrating an error the filter causes would wind up.  Rows the filter leaves alone are not
+touched at all (bit-exact commands and SMC state).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from host.control.motor_model import DUTY_STEPS
+from host.team.agent import WheelCommand
+
+if TYPE_CHECKING:
+    from host.team.controller import TeamController
+
+
+def apply_safety(ctl: TeamController, commands: dict[int, WheelCommand],
+                 duties: list[tuple[float, float]], poses: Sequence[Sequence[float]],
+                 etas: Sequence[tuple[float, float]], ints: Sequence[tuple[list[float], list[float]]],
+                 theta: np.ndarray, dt: float) -> list[tuple[float, float]]:
+    """Filter this tick's commands in place; returns the duty fractions the twin integrates next
+    tick (``duties`` itself when nothing changed).  poses (B,) of (x, y, φ) now; etas (B,) of η_out;
+    ints (B,) each SMC's integrals (∫e, ∫γ) before this tick; theta (B, 2) θ̂ of an isolated wheel
+    (1 elsewhere); dt the tick, s."""
+    filt = ctl.safety
+    n = ctl.n
+    rows = ctl._agent_rows
+    active = np.zeros(n, dtype=bool)
+    known = np.zeros(n, dtype=bool)
+    measured = np.zeros(n, dtype=bool)
+    duty = np.zeros((n, 2), dtype=np.int64)
+    for k, r in enumerate(ctl.robots):
+        st = rows[k].status
+        active[k] = st is not None and st.reference is not None
+        d = ctl.diagnostics[r].diagnosis
+        known[k] = d.initialised
+        measured[k] = d.measured
+        c = commands[r]
+        duty[k] = (c.duty_right, c.duty_left)
+    out = filt.step(np.asarray(poses, dtype=float), np.asarray(etas, dtype=float), theta, ctl.supply,
+                    duty, active, active, known, measured, dt, ctl.t)
+    changed = filt.last.modified
+    if not changed:
+        return duties
+    duties = list(duties)
+    hold = ctl.cfg.smc.anti_windup
+    for k in changed:
+        r = ctl.robots[k]
+        dr, dl = int(out[k, 0]), int(out[k, 1])
+        commands[r] = WheelCommand(dr, dl, commands[r].enable)
+        duties[k] = (dr / DUTY_STEPS, dl / DUTY_STEPS)
+        agent = rows[k]
+        agent._last_duty = (dr, dl)
+        if hold:  # this tick's integration undone, as for a saturated wheel
+            agent.smc.int_e, agent.smc.int_g = list(ints[k][0]), list(ints[k][1])
+    return duties
