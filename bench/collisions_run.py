@@ -150,12 +150,13 @@ class RunOutcome:
     wall_s: float = 0.0
 
 
-def run_one(draw: RunDraw, safety: bool) -> RunOutcome:
-    """Fly one run; never raises (a failure is an outcome with ok False and the error)."""
+def run_one(draw: RunDraw, safety: bool, qp_log: list[Any] | None = None) -> RunOutcome:
+    """Fly one run; never raises (a failure is an outcome with ok False and the error).  With
+    ``qp_log`` (a list) every QP the filter solves is appended to it (bench/safety_qp.py)."""
     t_wall = time.perf_counter()
     out = RunOutcome(draw.index, draw.n, safety)
     try:
-        _fly(draw, safety, out)
+        _fly(draw, safety, out, qp_log)
         out.ok = True
     except Exception as exc:  # a failed run is reported, never a crash of the campaign
         out.error = traceback.format_exception_only(type(exc), exc)[-1].strip() + f" (run {draw.index})"
@@ -163,7 +164,7 @@ def run_one(draw: RunDraw, safety: bool) -> RunOutcome:
     return out
 
 
-def _fly(draw: RunDraw, safety: bool, out: RunOutcome) -> None:
+def _fly(draw: RunDraw, safety: bool, out: RunOutcome, qp_log: list[Any] | None) -> None:
     from host.control.formation import robot_reference
     from host.team.controller import Measurement, TeamController
     from sim_robot.faults import Fault, FaultSchedule
@@ -178,6 +179,7 @@ def _fly(draw: RunDraw, safety: bool, out: RunOutcome) -> None:
         Fault(robot=f.robot, wheel=f.wheel, kind=f.kind, start=f.onset_s, loce=f.zeta, duty=f.duty)  # type: ignore[arg-type]
         for f in draw.faults))
     if ctl.safety is not None:
+        ctl.safety.qp_log = qp_log
         inner = ctl.safety.step
 
         def timed_step(*args: Any, **kwargs: Any) -> Any:

@@ -199,6 +199,9 @@ def _demo(args: argparse.Namespace) -> int:
     if args.out is None:
         args.out = str(Path("out") / f"demo-{name}{'-firmware' if args.firmware else ''}")
     loaded = load_scenario(scenario)
+    if loaded.controller is not None:  # the scenario's own controller settings, over the demo's
+        text = scenario_config_text(text, loaded.controller, [r.address for r in loaded.robots])
+        cfg = parse_lab_config(text, f"{DEMO_CONFIG} + {loaded.source}: controller")
     if args.duration is None:
         args.duration = loaded.duration or cfg.loop.duration_s
     args.clock = "lockstep"
@@ -213,6 +216,23 @@ def _demo(args: argparse.Namespace) -> int:
         # simavr runs the binaries 2-3x slower than real time, more on a loaded machine: a tick of
         # its lockstep gateway may take seconds of wall time without the gateway being gone
         return _mission(cfg, text, fw.pty, args, f"{name} (firmware in the loop)", stream_tick_timeout_s=10.0)
+
+
+def scenario_config_text(text: str, controller: dict[str, Any], robots: list[int]) -> str:
+    """The demo configuration with a scenario's ``controller`` section merged over its own (key by
+    key, nested mappings recursively) and the scenario's robots as the team."""
+    import yaml
+
+    def merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+        out = dict(base)
+        for k, v in over.items():
+            out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        return out
+
+    data = yaml.safe_load(text) or {}
+    data["controller"] = merge(data.get("controller") or {}, controller)
+    data["robots"] = robots
+    return yaml.safe_dump(data, sort_keys=False)
 
 
 def _replay(args: argparse.Namespace) -> int:

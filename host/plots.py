@@ -5,6 +5,8 @@
     theta_zeta.png      θ̂_R, θ̂_L and ζ̂ per robot
     wheel_speeds.png    measured wheel speeds and their references, before and after reconfiguration
     formation_link.png  formation error, and per-robot radio delivery from LINK_STATS
+    separation.png      minimum distance between robots with d_min, the safety filter's activity
+                        (host/plots_separation.py)
 
 The whole log is read (every CRC checked) before anything is drawn: a damaged log raises
 :class:`~host.runtime.runlog.RunLogCorruptError`, and a log with nothing to draw (no
@@ -36,9 +38,11 @@ from matplotlib.figure import Figure
 
 from host.errors import HostError
 from host.plots_consistency import consistency_figure
+from host.plots_separation import separation_figure
 from host.runtime.runlog import RunLogReader
 
-FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link", "consistency")
+FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link", "consistency",
+           "separation")
 # what a figure's drawing raises on records that lack what it draws
 _DRAW_ERRORS = (KeyError, IndexError, TypeError, ValueError)
 
@@ -71,7 +75,13 @@ def _load(path: str | Path, reader: RunLogReader) -> dict[str, Any]:
     link: dict[int, list[tuple[float, float]]] = defaultdict(list)
     events: list[dict[str, Any]] = []
     consistency: list[tuple[str, float, dict[str, Any]]] = []  # what host/plots_consistency.py reads
+    safety: list[tuple[float, dict[str, Any]]] = []  # /safety, for host/plots_separation.py
+    config: dict[str, Any] | None = None
     for topic, t, rec in reader:
+        if topic == "/safety":
+            safety.append((t, rec))
+        elif topic == "/config":
+            config = rec
         if topic in ("/consistency", "/estimate", "/event", "/config"):
             consistency.append((topic, t, rec))
         try:
@@ -96,7 +106,7 @@ def _load(path: str | Path, reader: RunLogReader) -> dict[str, Any]:
                 f"{path}: the {topic} record at log time {t:.3f} s is not what daftc writes ({exc!r})"
             ) from exc
     return {"est": est, "meas": meas, "team": team, "link": link, "events": events,
-            "consistency": consistency}
+            "consistency": consistency, "safety": safety, "config": config}
 
 
 def _marks(ax: Any, events: list[dict[str, Any]]) -> None:
@@ -217,6 +227,7 @@ _DRAW: dict[str, Callable[[dict[str, Any]], Figure]] = {
     "wheel_speeds": _wheel_speeds,
     "formation_link": _formation_link,
     "consistency": _consistency,
+    "separation": lambda data: separation_figure(data["est"], data["safety"], data["config"]),
 }
 
 

@@ -35,6 +35,10 @@ Format (every key except ``robots`` is optional; units SI unless the key says ms
       - id: 1                         # the protocol address (COMMAND.robot), 0..31
         pose: [0.0, 0.0, 0.0]         # initial x (m), y (m), phi (rad) of the axle middle
         params: {...}                 # optional, same sections as `defaults`
+    controller:                       # optional: host controller settings this scenario needs
+      formation: {plans: [...]}       #   (a mapping, checked by the host, not here); `daftc demo`
+                                      #   merges it over host/demo.yaml's controller section and
+                                      #   flies the scenario's robots
     faults:
       - robot: 2                      # a robot id
         wheel: right                  # right | left
@@ -97,6 +101,7 @@ class Scenario:
     faults: FaultSchedule
     source: str = "<string>"
     arrival_jitter: ArrivalJitter | None = None  # None: every frame reaches the host at its tick's end
+    controller: dict[str, Any] | None = None  # host settings merged over the demo's controller section
 
     def gateway(self, policy: str = "explicit", seed: int | None = None) -> Any:
         """A fresh :class:`~sim_robot.gateway.Gateway` running this scenario.
@@ -358,7 +363,7 @@ def _arrival_jitter(node: _Node, source: str) -> ArrivalJitter | None:
 
 
 _TOP = ("name", "description", "seed", "duration", "tick_ms", "pose", "arrival_jitter", "defaults", "robots",
-        "faults")
+        "faults", "controller")
 _ROBOT = ("id", "pose", *_SECTIONS)
 
 
@@ -419,6 +424,12 @@ def parse_scenario(text: str, source: str = "<string>", default_name: str = "sce
             )
         )
     faults = tuple(_fault(fn, set(seen)) for fn in top["faults"].sequence()) if "faults" in top else ()
+    controller = None
+    if "controller" in top:
+        value = top["controller"].value()
+        if not isinstance(value, dict):
+            raise top["controller"].fail("must be a mapping (host controller settings)")
+        controller = value
     return Scenario(
         name=name,
         description=description,
@@ -430,6 +441,7 @@ def parse_scenario(text: str, source: str = "<string>", default_name: str = "sce
         faults=FaultSchedule(faults),
         source=source,
         arrival_jitter=jitter,
+        controller=controller,
     )
 
 

@@ -21,12 +21,14 @@ class SafetyConfig(ConfigBase):
     enabled: bool = True  # false: the SMC's duties go out unchanged, nothing is computed
     d_min: float = 0.20  # m, the smallest centre-to-centre distance of two robots the filter allows
     robot_radius: float = 0.08  # m, the physical footprint radius: centres closer than 2x this touch
-    projection: float = 0.03  # m, ℓ: the controlled point lies this far ahead of the axle middle
+    projection: float = 0.02  # m, ℓ: the controlled point lies this far ahead of the axle middle
     gamma: float = 4.0  # 1/s, barrier gain: an approach may go on at γ·(distance left) m/s
     max_speed: float = 0.35  # m/s, no robot's centre moves faster (r · motor.omega_max)
     response_time: float = 0.05  # s, the wheels' lag to a new command: d_min grows by max_speed × it
     max_age: float = 0.25  # s, the age inflation is capped here: a robot with no fresh command stops
     # by its failsafe (firmware failsafe_ms, 100 ms) and then stays put
+    swerve: float = 1.0  # rad/s, an active robot's QP target turns away from its most binding neighbour
+    # by this much on each wheel (to the right when it is dead ahead): no deadlock head-on; 0: off
     sensing_radius: float = 1.0  # m, robots farther than this are not considered
     x_min: float = -math.inf  # m, arena bounds on the robots' centres (±inf: unbounded)
     x_max: float = math.inf
@@ -37,7 +39,7 @@ class SafetyConfig(ConfigBase):
     def __post_init__(self) -> None:
         for name in ("d_min", "robot_radius", "projection", "gamma", "max_speed", "sensing_radius"):
             require(getattr(self, name) > 0, f"safety.{name}", "must be > 0")
-        for name in ("response_time", "max_age"):
+        for name in ("response_time", "max_age", "swerve"):
             require(getattr(self, name) >= 0, f"safety.{name}", "must be >= 0")
         require(self.d_min >= 2 * self.robot_radius, "safety.d_min",
                 f"must be at least the robots' radius sum 2 x robot_radius = {2 * self.robot_radius:g} m "

@@ -186,8 +186,8 @@ class SafetyFilter:
             vmax = np.hypot(gR[:, 0], gR[:, 1]) * lim[:, 0] + np.hypot(gL[:, 0], gL[:, 1]) * lim[:, 1]
             vmax = np.maximum(vmax, np.hypot(u0[:, 0], u0[:, 1]))  # (B,)
             keep = rhs > -2.0 * np.sqrt(dd) * vmax[ii]
-            ii, jj, ex, ey, rhs = ii[keep], jj[keep], ex[keep], ey[keep], rhs[keep]
-            need[ii[lhs0[keep] < rhs]] = True
+            ii, jj, ex, ey, rhs, lhs0 = ii[keep], jj[keep], ex[keep], ey[keep], rhs[keep], lhs0[keep]
+            need[ii[lhs0 < rhs]] = True
         else:
             lim = self.wheel_limit * theta.clip(0.0, 1.0)
         walls = self._walls(p, gR, gL, eta0, active) if cfg.has_arena else None
@@ -200,20 +200,30 @@ class SafetyFilter:
             rows_of.setdefault(i, []).append(a)
         gRl, gLl = gR.tolist(), gL.tolist()
         exl, eyl, rhsl = ex.tolist(), ey.tolist(), rhs.tolist()
+        slack = (lhs0 - rhs).tolist()
+        hd = poses[:, 2].tolist()
         for i in np.flatnonzero(need).tolist():
             (a0, a1), (b0, b1) = gRl[i], gLl[i]
             G: list[tuple[float, float]] = []
             b: list[float] = []
+            worst, side = math.inf, 0.0
             for a in rows_of.get(i, ()):
                 x, y = 2.0 * exl[a], 2.0 * eyl[a]
                 G.append((x * a0 + y * a1, x * b0 + y * b1))
                 b.append(rhsl[a])
+                if slack[a] < worst:  # the most binding robot: on which side of the heading is it?
+                    worst = slack[a]
+                    side = math.sin(hd[i]) * exl[a] - math.cos(hd[i]) * eyl[a]  # e × (p_j − p_i)
             if walls is not None:
                 G += [tuple(r) for r in walls[0][i].tolist()]  # type: ignore[misc]
                 b += walls[1][i].tolist()
             rec.constraints += len(b)
             hi = lim[i]
-            x0 = np.clip(eta0[i], -hi, hi)
+            # swerve: aim the QP's target a little away from the most binding robot (to the right
+            # when it is dead ahead), so that a robot blocked head-on slides round it instead of
+            # stopping for good; the constraints, not the target, keep it safe
+            turn = -cfg.swerve if side >= -1e-9 else cfg.swerve  # + turns left (ω_R up, ω_L down)
+            x0 = np.clip(eta0[i] + np.array([turn, -turn]) if math.isfinite(worst) else eta0[i], -hi, hi)
             Ga, ba = np.array(G, dtype=float).reshape(-1, 2), np.array(b, dtype=float)
             if self.qp_log is not None:
                 self.qp_log.append((x0.copy(), Ga, ba, -hi, hi.copy()))

@@ -57,7 +57,13 @@ from host.runtime.input_gate import InputGate
 from host.runtime.link_policy import LinkWatch, Reconnector
 from host.runtime.live_status import status_text
 from host.runtime.loop import FixedRateLoop, LoopStats, SlowTick
-from host.runtime.mission_log import config_record, log_message, measurement_record, slow_tick_record
+from host.runtime.mission_log import (
+    config_record,
+    log_message,
+    measurement_record,
+    safety_record,
+    slow_tick_record,
+)
 from host.runtime.mission_record import MissionRecord
 from host.runtime.odometry import OdometryTracker
 from host.runtime.outcome import Reason, decide, mission_reasons
@@ -396,6 +402,8 @@ class Mission:
         wheel_cmds = self.controller.tick(meas, self.period)
         if self.log is not None and (consistency := self.controller.consistency()):
             self.log.write("/consistency", t, {"k": k, "robots": consistency})  # NIS, innovations, R
+        if self.log is not None and (safety := self.controller.safety_record()) is not None:
+            self.log.write("/safety", t, safety_record(k, safety))  # the safety filter's activity
         cmds = self._commands(wheel_cmds)
         if self.link_up:
             try:

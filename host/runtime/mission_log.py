@@ -3,7 +3,8 @@
 
 Topics: ``/config`` (once, the YAML and the parsed lab configuration, for ``daftc replay``),
 ``/telemetry``, ``/pose``, ``/link_stats`` (each message as it arrived), ``/measurement`` (what the
-estimator was given at tick k, after the input gate), and the summary's ``slow_ticks`` entries.
+estimator was given at tick k, after the input gate), ``/safety`` (the safety filter's activity at
+tick k: :func:`safety_record`), and the summary's ``slow_ticks`` entries.
 """
 
 from __future__ import annotations
@@ -66,6 +67,14 @@ def measurement_record(
         "m": {str(r): None if m is None else measurement_fields(m) for r, m in meas.items()},
         "restart": restarted,  # filters restarted before this tick
     }
+
+
+def safety_record(k: int, rec: Mapping[str, Any]) -> dict[str, Any]:
+    """``/safety`` of tick k (written while ``controller.safety.enabled``; docs/safety.md §6): the
+    robots whose duties the filter changed (``modified``) and those it stopped for want of a QP
+    solution (``infeasible``), the rows handed to QPs, the smallest centre distance between the
+    robots' estimates (``min_distance_m``, its ``min_pair``) and ``d_min_m``."""
+    return {"k": k, **rec}
 
 
 def config_record(config_text: str, duration_s: float, cfg: LabConfig) -> dict[str, Any]:
