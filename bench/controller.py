@@ -7,7 +7,8 @@ bookkeeping are outside the timed region) twice in the same process: once with t
 EKF bank (the default) and once with the naive bank of one filterpy ``ExtendedKalmanFilter`` object
 per filter (3 per robot).  It times every ``TeamController.tick`` call (the whole per-tick work:
 healthy-motor twin, link check, EKF banks, hypothesis tests, references, trackers, SMCs, messages)
-and, inside it, the estimator step alone.  Figures are medians and 99th percentiles in ms over N
+and, inside it, the estimator step alone and the safety filter alone (docs/safety.md; the team on
+a polygon with neighbours 0.42 m apart, so the filter checks every pair but rarely needs a QP).  Figures are medians and 99th percentiles in ms over N
 timed ticks after W warm-up ticks.  The controller is single-threaded (BLAS threads forced to 1), so
 it uses one core; --cpu N pins it to core N as well.  The garbage collector stays on; the objects
 built during setup are frozen (gc.freeze) first, as the real-time loop should do.  On a shared
@@ -45,8 +46,11 @@ from sim_robot.physics import RobotParams, RobotState, step_robot  # noqa: E402
 
 def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0) -> dict[str, float]:
     base = TeamControllerConfig()
+    # a polygon whose neighbours are at least 0.42 m apart: closer than the safety filter's d_min plus
+    # margins (docs/safety.md) the filter would be pushing the whole team apart on every tick
+    radius = max(0.3 * max(1.0, math.sqrt(n_robots / 4)), 0.21 / math.sin(math.pi / n_robots))
     cfg = replace(base, estimator=replace(base.estimator, backend=backend),
-                  formation=replace(base.formation, radius=0.3 * max(1.0, math.sqrt(n_robots / 4))))
+                  formation=replace(base.formation, radius=radius))
     ids = list(range(1, n_robots + 1))
     ctl = TeamController(ids, cfg)
     params = RobotParams()
@@ -65,6 +69,17 @@ def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0
         est_time.append(time.perf_counter() - t0)
 
     ctl.estimator.step = timed_step  # type: ignore[method-assign]
+    safety_time: list[float] = []
+    if ctl.safety is not None:  # the safety filter alone, inside the tick (docs/safety.md §5)
+        inner_safety = ctl.safety.step
+
+        def timed_safety(*args, **kwargs):
+            t0 = time.perf_counter()
+            out = inner_safety(*args, **kwargs)
+            safety_time.append(time.perf_counter() - t0)
+            return out
+
+        ctl.safety.step = timed_safety  # type: ignore[method-assign]
     gc.collect()
     gc.freeze()  # what a real-time loop does after setup: long-lived objects leave the GC's scans
     tick_time = []
@@ -90,7 +105,9 @@ def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0
     tt = np.array(tick_time[warmup:]) * 1e3
     et = np.array(est_time[warmup:]) * 1e3
     ct = np.array(tick_cpu[warmup:]) * 1e3
-    return {"tick_median_ms": float(np.median(tt)), "tick_p99_ms": float(np.percentile(tt, 99)),
+    st = np.array(safety_time[warmup:] or [0.0]) * 1e3
+    return {"safety_median_ms": float(np.median(st)), "safety_p99_ms": float(np.percentile(st, 99)),
+            "tick_median_ms": float(np.median(tt)), "tick_p99_ms": float(np.percentile(tt, 99)),
             "tick_cpu_median_ms": float(np.median(ct)), "tick_cpu_p99_ms": float(np.percentile(ct, 99)),
             "estimator_median_ms": float(np.median(et)), "estimator_p99_ms": float(np.percentile(et, 99))}
 
@@ -124,14 +141,16 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     print(f"controller tick (FDI + SMC), {args.ticks} timed ticks after {args.warmup} warm-up, one core, ms")
     print(f"{'robots':>6} | {'batched tick med':>16} {'p99':>7} {'cpu p99':>7} | {'filterpy tick med':>17} "
-          f"{'p99':>7} | {'ratio':>6} | {'est. batched':>12} {'est. filterpy':>13} {'ratio':>6}")
+          f"{'p99':>7} | {'ratio':>6} | {'est. batched':>12} {'est. filterpy':>13} {'ratio':>6} | "
+          f"{'safety med':>10} {'p99':>7}")
     for n, r in results.items():
         b, f = r["batched"], r["filterpy"]
         print(f"{n:>6} | {b['tick_median_ms']:>16.3f} {b['tick_p99_ms']:>7.3f} "
               f"{b['tick_cpu_p99_ms']:>7.3f} | "
               f"{f['tick_median_ms']:>17.3f} {f['tick_p99_ms']:>7.3f} | {r['ratio_tick_median']:>5.1f}x | "
               f"{b['estimator_median_ms']:>12.3f} {f['estimator_median_ms']:>13.3f} "
-              f"{r['ratio_estimator_median']:>5.1f}x")
+              f"{r['ratio_estimator_median']:>5.1f}x | "
+              f"{b['safety_median_ms']:>10.3f} {b['safety_p99_ms']:>7.3f}")
     if "64" in results:
         ok = results["64"]["target_met"]
         cpu = results["64"]["batched"]["tick_cpu_p99_ms"]

@@ -21,8 +21,8 @@ Per tick (:meth:`SafetyFilter.step`, batched over the B robots, shapes given at 
 4. a robot whose η₀ meets every row keeps its duties untouched, bit for bit (no QP runs); the others
    get the QP of host.control.safety_qp over η in the capability envelope |ω_m| ≤ θ̂_m ·
    wheel_speed_limit, and the duty that reaches its solution in one tick (inverse motor model,
-   within the duty rate limit).  A QP without a solution stops the robot (duty 0, braking is never
-   rate-limited).
+   within the duty rate limit).  A QP without a solution takes the wheel speeds that violate its
+   worst row least (host.control.safety_qp.least_violation).
 
 Order (right, left) everywhere.  The filter reads no clock: time is the sum of the dt it is given.
 """
@@ -40,7 +40,7 @@ from host.control.dynamics import WheelDynamics
 from host.control.motor_model import DUTY_STEPS
 from host.control.safety_board import SafetyBoard
 from host.control.safety_config import SafetyConfig
-from host.control.safety_qp import SOLVE
+from host.control.safety_qp import SOLVE, least_violation
 from host.errors import ControlError
 
 
@@ -49,7 +49,7 @@ class SafetyStep:
     """What the filter did in one tick (the run log's ``/safety`` record)."""
 
     modified: list[int] = field(default_factory=list)  # rows whose duties the filter changed
-    infeasible: list[int] = field(default_factory=list)  # rows whose QP had no solution (stopped)
+    infeasible: list[int] = field(default_factory=list)  # rows whose QP had no solution (least violation taken)
     constraints: int = 0  # barrier and arena rows handed to QPs this tick
     min_distance: float = math.inf  # m, smallest centre distance between known robots (own estimates)
     min_pair: tuple[int, int] | None = None  # rows of that pair
@@ -141,7 +141,7 @@ class SafetyFilter:
         gL[:, 0] = k * (c + lat * s)
         gL[:, 1] = k * (s - lat * c)
         board = self.board
-        if n > 1:
+        if n > 1 or cfg.has_arena:
             self._filter(rec, out, poses, p, gR, gL, eta, theta, supply, duty_int, active, dt, t)
         self._record_distance(rec, poses, known)
         # what each robot tells the others: where it is and how it moves (measured η_out)
@@ -190,6 +190,7 @@ class SafetyFilter:
             need[ii[lhs0 < rhs]] = True
         else:
             lim = self.wheel_limit * theta.clip(0.0, 1.0)
+            ex = ey = rhs = lhs0 = np.zeros(0)
         walls = self._walls(p, gR, gL, eta0, active) if cfg.has_arena else None
         if walls is not None:
             need |= walls[2]
@@ -228,11 +229,10 @@ class SafetyFilter:
             if self.qp_log is not None:
                 self.qp_log.append((x0.copy(), Ga, ba, -hi, hi.copy()))
             sol = self._solve(x0, Ga, ba, -hi, hi)
-            if sol is None:
+            if sol is None:  # boxed in, or fleeing something faster: violate the worst row least
                 rec.infeasible.append(i)
-                new = np.zeros(2)
-            else:
-                new = self.duty_for(sol, eta[i], theta[i], float(supply[i]), dt)
+                sol = least_violation(Ga, ba, -hi, hi)
+            new = self.duty_for(sol, eta[i], theta[i], float(supply[i]), dt)
             q = self._limit(np.rint(new * DUTY_STEPS).astype(np.int64), self.last_duty[i])
             if q[0] != out[i, 0] or q[1] != out[i, 1]:
                 out[i] = q

@@ -9,7 +9,8 @@ Two variables, so the optimum has at most two active constraints with independen
 intersections of each pair of lines, and keeps the cheapest feasible one (exact, no iteration).
 :func:`solve_daqp` hands the same problem to DAQP (Arnström, Bemporad, Axehill 2022), a dual
 active-set solver.  Both return None when the constraints have no common point; the caller then
-stops the robot (docs/safety.md §3).  bench/safety_qp.py measures both on the filter's problems.
+takes :func:`least_violation`: the wheel speeds in the envelope whose worst row is violated by the
+smallest distance (docs/safety.md §3).  bench/safety_qp.py measures both on the filter's problems.
 """
 
 from __future__ import annotations
@@ -80,6 +81,28 @@ def solve_daqp(x0: np.ndarray, G: np.ndarray, b: np.ndarray, lo: np.ndarray, hi:
     if flag < 1:
         return None
     return np.asarray(x, dtype=float)
+
+
+def least_violation(G: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The x in the box lo ≤ x ≤ hi, shape (2,), that maximises min_j (G_j x − b_j) / |G_j|: when no x
+    meets every row, the one that misses the worst row by the least (a moving obstacle faster than
+    the robot can flee: fleeing as well as it can beats stopping).  A 17 × 17 grid over the box,
+    then a 17 × 17 grid over the best cell's neighbourhood: deterministic, about 1 % of the box."""
+    norm = np.hypot(G[:, 0], G[:, 1])
+    norm = np.where(norm > 0, norm, 1.0)
+    Gn, bn = G / norm[:, None], b / norm  # (m, 2), (m,)
+    a, c = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    best = 0.5 * (a + c)
+    for _ in range(2):
+        xs = np.linspace(a[0], c[0], 17)
+        ys = np.linspace(a[1], c[1], 17)
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        pts = np.stack([X.ravel(), Y.ravel()], axis=1)  # (289, 2)
+        score = (pts @ Gn.T - bn).min(axis=1)  # (289,)
+        best = pts[int(np.argmax(score))]
+        step = (c - a) / 16.0
+        a, c = np.maximum(best - step, lo), np.minimum(best + step, hi)
+    return best
 
 
 SOLVE = {"closed_form": solve_closed_form, "daqp": solve_daqp}
