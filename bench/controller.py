@@ -8,7 +8,8 @@ EKF bank (the default) and once with the naive bank of one filterpy ``ExtendedKa
 per filter (3 per robot).  It times every ``TeamController.tick`` call (the whole per-tick work:
 healthy-motor twin, link check, EKF banks, hypothesis tests, references, trackers, SMCs, messages)
 and, inside it, the estimator step alone and the safety filter alone (docs/safety.md; the team on
-a polygon with neighbours 0.42 m apart, so the filter checks every pair but rarely needs a QP).  Figures are medians and 99th percentiles in ms over N
+a polygon with neighbours 0.42 m apart, so the filter checks every pair but rarely needs a QP).
+Figures are medians and 99th percentiles in ms over N
 timed ticks after W warm-up ticks.  The controller is single-threaded (BLAS threads forced to 1), so
 it uses one core; --cpu N pins it to core N as well.  The garbage collector stays on; the objects
 built during setup are frozen (gc.freeze) first, as the real-time loop should do.  On a shared

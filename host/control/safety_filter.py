@@ -49,7 +49,7 @@ class SafetyStep:
     """What the filter did in one tick (the run log's ``/safety`` record)."""
 
     modified: list[int] = field(default_factory=list)  # rows whose duties the filter changed
-    infeasible: list[int] = field(default_factory=list)  # rows whose QP had no solution (least violation taken)
+    infeasible: list[int] = field(default_factory=list)  # rows whose QP had no solution (least violation)
     constraints: int = 0  # barrier and arena rows handed to QPs this tick
     min_distance: float = math.inf  # m, smallest centre distance between known robots (own estimates)
     min_pair: tuple[int, int] | None = None  # rows of that pair
