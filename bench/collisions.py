@@ -48,7 +48,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from bench.collisions_run import RunOutcome, generate_runs, run_one  # noqa: E402
+from bench.collisions_run import DURATION_S, RunOutcome, generate_runs, run_one  # noqa: E402
 from bench.collisions_scenarios import SCENARIOS, ScenarioOutcome, run_scenario  # noqa: E402
 from bench.reference import reference_workload  # noqa: E402
 
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     from host.control.safety_config import SafetyConfig
 
     ref_before = reference_workload()
-    draws = generate_runs(args.seed, n_runs, QUICK_DURATION_S if args.quick else 20.0)
+    draws = generate_runs(args.seed, n_runs, QUICK_DURATION_S if args.quick else DURATION_S)
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         on_f = [pool.submit(run_one, d, True) for d in draws]

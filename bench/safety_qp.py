@@ -1,6 +1,6 @@
 """Measure QP solvers on the safety filter's own problems (docs/safety.md §4).
 
-    python bench/safety_qp.py [--runs N] [--seed S] [--repeats R] [--json]
+    python bench/safety_qp.py [--runs N] [--seed S] [--duration S] [--repeats R] [--json]
 
 Flies N runs of bench/collisions.py's campaign (seeded) with the filter on and keeps every QP the
 filter solved (host.control.safety_filter.SafetyFilter.qp_log: the nominal wheel speeds, the
@@ -72,7 +72,7 @@ def _osqp() -> Solver | None:
         ub = np.concatenate([np.full(len(b), np.inf), hi])
         m = osqp.OSQP()
         m.setup(P=sparse.csc_matrix(2.0 * np.eye(2)), q=-2.0 * np.asarray(x0, dtype=float), A=A, l=lb, u=ub,
-                verbose=False, eps_abs=1e-9, eps_rel=1e-9, polishing=True)
+                verbose=False, eps_abs=1e-9, eps_rel=1e-9, polishing=False)
         res = m.solve()
         return None if res.x is None or res.info.status_val not in (1, 2) else np.asarray(res.x)
 
@@ -115,13 +115,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--duration", type=float, default=10.0, help="seconds per run")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.runs < 1 or args.repeats < 1:
         ap.error("--runs and --repeats must be >= 1")
     reference = reference_workload()
     problems: list[Problem] = []
-    for draw in generate_runs(args.seed, args.runs):
+    for draw in generate_runs(args.seed, args.runs, args.duration):
         res = run_one(draw, True, problems)
         if not res.ok:
             print(f"bench/safety_qp.py: {res.error}", file=sys.stderr)

@@ -239,7 +239,8 @@ def test_arena_bounds_keep_the_centre_inside() -> None:
         poses = np.array([[s.x, s.y, s.phi] for s in states])
         eta = np.array([[s.omega_r, s.omega_l] for s in states])
         yes = np.ones(1, bool)
-        out = filt.step(poses, eta, np.ones((1, 2)), np.full(1, 6.0), nominal, yes, yes, yes, yes, DT, (k + 1) * DT)
+        out = filt.step(poses, eta, np.ones((1, 2)), np.full(1, 6.0), nominal, yes, yes, yes, yes, DT,
+                        (k + 1) * DT)
         states = [step_robot(states[0], out[0, 0] / 255, out[0, 1] / 255, RobotParams(), DT)]
         x_max = max(x_max, states[0].x)
     assert 0.8 < x_max <= 1.0 + 0.005
