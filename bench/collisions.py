@@ -166,7 +166,8 @@ def _table(out: dict[str, Any]) -> None:
                      ("formation_error_rms_m", "{:.3f}")):
         v = out[key]
         print(f"{key:>26} | {fmt.format(v['with_filter']):>12} | {fmt.format(v['without_filter']):>12}")
-    print(f"d_min {out['d_min_m']:.3f} m; QPs without a solution (robot stopped): {out['infeasible_qps']}")
+    print(f"d_min {out['d_min_m']:.3f} m; QPs without a solution (least violation taken): "
+          f"{out['infeasible_qps']}")
     if out["filter_ms"]:
         f = out["filter_ms"]
         print(f"filter time per tick: p50 {f['p50']:.3f} ms, p99 {f['p99']:.3f} ms, max {f['max']:.3f} ms")

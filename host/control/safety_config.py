@@ -34,7 +34,7 @@ class SafetyConfig(ConfigBase):
     x_max: float = math.inf
     y_min: float = -math.inf
     y_max: float = math.inf
-    solver: str = "closed_form"  # closed_form | daqp (docs/safety.md §4)
+    solver: str = "daqp"  # daqp | closed_form (docs/safety.md §4 measures both)
 
     def __post_init__(self) -> None:
         for name in ("d_min", "robot_radius", "projection", "gamma", "max_speed", "sensing_radius"):
