@@ -28,7 +28,9 @@ EXIT_EPILOG = (
 )
 
 DEMO_CONFIG = Path(__file__).with_name("demo.yaml")
-SCENARIOS = ("partial_fault", "severe_fault", "fault_free", "lossy_link")
+SCENARIOS = ("partial_fault", "severe_fault", "fault_free", "lossy_link",
+             # the safety filter's (docs/safety.md §7); each carries its own controller section
+             "excluded_in_path", "formations_crossing", "partial_fault_turn", "dead_motor_spin")
 
 
 class _Status:
