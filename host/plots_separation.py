@@ -88,7 +88,7 @@ def separation_figure(estimates: dict[int, list[tuple[float, dict[str, Any]]]],
         bad = [(tt, len(r["infeasible"])) for tt, r in recs if r["infeasible"]]
         if bad:
             a2.plot([b[0] for b in bad], [b[1] for b in bad], "x", color="red", ms=4,
-                    label="stopped (no QP solution)")
+                    label="no QP solution (least violation)")
         share = float(np.mean(n_mod > 0))
         a2.set_title(f"safety filter: active on {100 * share:.1f} % of the ticks", fontsize=9)
         a2.legend(loc="upper right", fontsize=8)

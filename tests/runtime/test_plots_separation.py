@@ -1,0 +1,66 @@
+"""``separation.png`` and the run log's ``/safety`` topic (docs/safety.md §6)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+from runlog_samples import mission_log
+
+from host.plots import plot_log
+from host.plots_separation import min_distance_series, separation_figure
+from host.runtime.runlog import read_log
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def records(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[str, float, dict[str, Any]]]]:
+    path = mission_log(tmp_path_factory.mktemp("sep") / "log.mcap", duration_s=0.3, flush_every_s=0.1)
+    return path, list(read_log(path))
+
+
+def test_the_log_has_one_safety_record_per_tick(records: tuple[Path, list[Any]]) -> None:
+    _, recs = records
+    ticks = [r for topic, _, r in recs if topic == "/tick"]
+    safety = [r for topic, _, r in recs if topic == "/safety"]
+    assert len(safety) == len(ticks) >= 25
+    assert [r["k"] for r in safety] == [r["k"] for r in ticks]
+    first = safety[-1]
+    assert set(first) == {"k", "modified", "infeasible", "constraints", "min_distance_m", "min_pair",
+                          "d_min_m"}
+    assert first["modified"] == [] and first["d_min_m"] == 0.2
+    assert first["min_distance_m"] == pytest.approx(0.5, abs=0.05)  # the demo's abreast team
+    assert first["min_pair"] in ([1, 2], [2, 3], [3, 4])
+
+
+def test_plot_draws_separation_png(records: tuple[Path, list[Any]], tmp_path: Path) -> None:
+    path, _ = records
+    result = plot_log(path, tmp_path)
+    assert "separation" not in result.failed
+    png = tmp_path / "separation.png"
+    assert png.read_bytes()[:8] == PNG and png.stat().st_size > 10_000
+
+
+def test_the_minimum_distance_series_is_per_tick_over_every_pair() -> None:
+    est = {1: [(0.0, {"pose": [0.0, 0.0, 0.0]}), (0.01, {"pose": [0.0, 0.0, 0.0]})],
+           2: [(0.0, {"pose": [0.3, 0.4, 0.0]}), (0.01, {"pose": [0.0, 0.25, 0.0]})],
+           3: [(0.0, {"pose": [5.0, 0.0, 0.0]})]}
+    t, d = min_distance_series(est)
+    assert list(t) == [0.0, 0.01]
+    assert d[0] == pytest.approx(0.5) and d[1] == pytest.approx(0.25)
+
+
+def test_a_log_with_one_robot_has_no_distance_to_draw() -> None:
+    with pytest.raises(ValueError, match="two robots"):
+        separation_figure({1: [(0.0, {"pose": [0.0, 0.0, 0.0]})]}, [], None)
+
+
+def test_without_safety_records_the_figure_says_the_filter_was_off() -> None:
+    est = {1: [(0.0, {"pose": [0.0, 0.0, 0.0]})], 2: [(0.0, {"pose": [0.5, 0.0, 0.0]})]}
+    fig = separation_figure(est, [], {"lab": {"controller": {"safety": {"d_min": 0.3, "robot_radius": 0.1}}}})
+    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert any("filter was off" in t for t in texts)
+    labels = [line.get_label() for line in fig.axes[0].lines]
+    assert "d_min = 0.300 m" in labels and "contact (radius sum) = 0.200 m" in labels
