@@ -21,10 +21,6 @@ from collections import defaultdict
 from collections.abc import Iterable
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -52,6 +48,32 @@ def min_distance_series(estimates: dict[int, list[tuple[float, dict[str, Any]]]]
     return np.array(ts), np.array(ds)
 
 
+def min_distance_from_arrays(est: dict[int, dict[str, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """The same series from per-robot arrays ``est[r]["t"], ["x"], ["y"]`` (each (N_r,); the
+    figures' FigureData layout): robots are matched by log time."""
+    at: dict[float, list[tuple[float, float]]] = defaultdict(list)
+    for series in est.values():
+        for t, x, y in zip(series["t"], series["x"], series["y"], strict=True):
+            at[float(t)].append((float(x), float(y)))
+    ts, ds = [], []
+    for t in sorted(at):
+        pts = np.array(at[t])
+        if len(pts) < 2:
+            continue
+        d2 = ((pts[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2)
+        np.fill_diagonal(d2, np.inf)
+        ts.append(t)
+        ds.append(math.sqrt(float(d2.min())))
+    return np.array(ts), np.array(ds)
+
+
+def separation_from_data(data: Any) -> Figure:
+    """The figure from an object with ``est`` (per-robot arrays as :func:`min_distance_from_arrays`
+    reads), ``safety`` (list of (t, /safety record)) and ``config`` (the /config record or None)."""
+    t, d = min_distance_from_arrays(data.est)
+    return _draw(t, d, data.safety, data.config)
+
+
 def _limits(config: dict[str, Any] | None) -> tuple[float, float]:
     """(d_min, radius sum) from the /config record's parsed configuration, else the defaults."""
     default = SafetyConfig()
@@ -67,10 +89,16 @@ def separation_figure(estimates: dict[int, list[tuple[float, dict[str, Any]]]],
                       config: dict[str, Any] | None) -> Figure:
     """The figure (see the module docstring); ValueError when no tick has two estimated robots."""
     t, d = min_distance_series(estimates)
+    return _draw(t, d, safety, config)
+
+
+def _draw(t: np.ndarray, d: np.ndarray, safety: Iterable[tuple[float, dict[str, Any]]],
+          config: dict[str, Any] | None) -> Figure:
     if not len(t):
         raise ValueError("no tick has estimates of two robots: there is no distance to draw")
     d_min, contact = _limits(config)
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    fig = Figure(figsize=(10, 6))
+    a1, a2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     a1.plot(t, d, color="tab:blue", lw=1.0, label="min pairwise distance (estimates)")
     a1.axhline(d_min, color="tab:green", ls="--", lw=1.0, label=f"d_min = {d_min:.3f} m")
     a1.axhline(contact, color="red", ls=":", lw=1.0, label=f"contact (radius sum) = {contact:.3f} m")

@@ -64,3 +64,28 @@ def apply_safety(ctl: TeamController, commands: dict[int, WheelCommand],
         if hold:  # this tick's integration undone, as for a saturated wheel
             agent.smc.int_e, agent.smc.int_g = list(ints[k][0]), list(ints[k][1])
     return duties
+
+
+def safety_duties(ctl: TeamController, duty: np.ndarray, enable: Sequence[bool], eta_out: np.ndarray,
+                  theta: np.ndarray, statuses: Sequence[object | None], dt: float) -> np.ndarray:
+    """The same filter for a controller whose SMC duties arrive as one array (the batched agents):
+    duty (B, 2) duty fractions in [−1, 1], enable (B,), eta_out (B, 2), theta (B, 2) θ̂ scale,
+    statuses (B,) each row's AgentStatus (``reference`` None: not driven this tick), poses from
+    ``ctl.poses_now`` (B, 3).  Returns duty fractions (B, 2): rows the filter leaves alone are the
+    very rows given (so their quantised COMMANDs are bit-exact), a changed row is its integer duty
+    / 255.  The SMC integrals are not held here (the batched agents keep them as arrays)."""
+    filt = ctl.safety
+    n = ctl.n
+    active = np.array([bool(enable[k]) and st is not None and getattr(st, "reference", None) is not None
+                       for k, st in enumerate(statuses)], dtype=bool)
+    known = np.array([ctl.estimator.diagnosis(k).initialised for k in range(n)], dtype=bool)
+    measured = np.array([ctl.estimator.diagnosis(k).measured for k in range(n)], dtype=bool)
+    q = np.clip(np.rint(np.asarray(duty) * DUTY_STEPS), -DUTY_STEPS, DUTY_STEPS).astype(np.int64)
+    out = filt.step(np.asarray(ctl.poses_now, dtype=float), np.asarray(eta_out, dtype=float), theta,
+                    ctl.supply, q, active, active, known, measured, dt, ctl.t)
+    if not filt.last.modified:
+        return duty
+    res = np.array(duty, dtype=float)
+    rows = filt.last.modified
+    res[rows] = out[rows] / DUTY_STEPS
+    return res

@@ -64,3 +64,23 @@ def test_without_safety_records_the_figure_says_the_filter_was_off() -> None:
     assert any("filter was off" in t for t in texts)
     labels = [line.get_label() for line in fig.axes[0].lines]
     assert "d_min = 0.300 m" in labels and "contact (radius sum) = 0.200 m" in labels
+
+
+def test_the_figure_also_draws_from_per_robot_arrays(tmp_path: Path) -> None:
+    """The figures' array layout (est[r]["t"], ["x"], ["y"]), as host/plots.py's FigureData holds it."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from host.plots import save_figure
+    from host.plots_separation import separation_from_data
+
+    data = SimpleNamespace(
+        est={1: {"t": np.array([0.0, 0.01]), "x": np.zeros(2), "y": np.zeros(2)},
+             2: {"t": np.array([0.0, 0.01]), "x": np.array([0.5, 0.21]), "y": np.zeros(2)}},
+        safety=[(0.0, {"modified": [], "infeasible": []}), (0.01, {"modified": [2], "infeasible": [2]})],
+        config=None)
+    fig = separation_from_data(data)
+    assert "active on 50.0 %" in fig.axes[1].get_title()
+    save_figure(fig, tmp_path / "separation.png")
+    assert (tmp_path / "separation.png").read_bytes()[:8] == PNG
