@@ -71,13 +71,15 @@ def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0
 
     ctl.estimator.step = timed_step  # type: ignore[method-assign]
     safety_time: list[float] = []
+    safety_cpu: list[float] = []
     if ctl.safety is not None:  # the safety filter alone, inside the tick (docs/safety.md §5)
         inner_safety = ctl.safety.step
 
         def timed_safety(*args, **kwargs):
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             out = inner_safety(*args, **kwargs)
             safety_time.append(time.perf_counter() - t0)
+            safety_cpu.append(time.thread_time() - c0)
             return out
 
         ctl.safety.step = timed_safety  # type: ignore[method-assign]
@@ -107,7 +109,9 @@ def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0
     et = np.array(est_time[warmup:]) * 1e3
     ct = np.array(tick_cpu[warmup:]) * 1e3
     st = np.array(safety_time[warmup:] or [0.0]) * 1e3
+    sc = np.array(safety_cpu[warmup:] or [0.0]) * 1e3
     return {"safety_median_ms": float(np.median(st)), "safety_p99_ms": float(np.percentile(st, 99)),
+            "safety_cpu_median_ms": float(np.median(sc)), "safety_cpu_p99_ms": float(np.percentile(sc, 99)),
             "tick_median_ms": float(np.median(tt)), "tick_p99_ms": float(np.percentile(tt, 99)),
             "tick_cpu_median_ms": float(np.median(ct)), "tick_cpu_p99_ms": float(np.percentile(ct, 99)),
             "estimator_median_ms": float(np.median(et)), "estimator_p99_ms": float(np.percentile(et, 99))}
