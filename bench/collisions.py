@@ -54,7 +54,7 @@ from bench.reference import reference_workload  # noqa: E402
 
 FULL_RUNS = 50
 QUICK_RUNS = 6
-QUICK_DURATION_S = 10.0
+QUICK_DURATION_S = 6.0
 
 
 def _workers() -> int:

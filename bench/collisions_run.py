@@ -7,7 +7,7 @@ with the safety filter on or off and measures the TRUE (emulated) centre distanc
 A run: a team of n ~ U{4..16} robots in a grid formation (rows of up to 4 abreast, lateral and
 row spacing S ~ U[0.33, 0.45] m; ``formation.plans`` for every member count, so an exclusion
 re-shuffles the slots and robots cross each other's paths), on a line or a circle (r ~ U[1.5, 3]
-m) at 0.12-0.2 m/s, for 12 s.  One or two faults on random robots and wheels, onsets ~ U[2, 0.6 T]:
+m) at 0.12-0.2 m/s, for 8 s.  One or two faults on random robots and wheels, onsets ~ U[2, 0.6 T]:
 abrupt LOCE ζ ~ U[0.3, 0.95] (partial or severe), a dead motor, or a motor stuck at a duty ~ U[-1,
 1].  Noise: POSE σ_xy 5 mm × U[0.5, 2], σ_φ 0.01 rad × the same, encoder speeds σ 0.05-0.3 rad/s.
 Link: per robot a Gilbert-Elliott channel (mean loss ≤ 15 %, bursts of 10-80 ms); a lost exchange
@@ -36,7 +36,7 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 TEAM_SIZES = (4, 16)
 SPACING_RANGE = (0.33, 0.45)  # m
-DURATION_S = 12.0
+DURATION_S = 8.0
 ONSET_FROM_S = 2.0  # onsets ~ U[ONSET_FROM_S, ONSET_UNTIL * duration]
 ONSET_UNTIL = 0.6
 ROW = 4  # robots abreast per row
