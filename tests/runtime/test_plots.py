@@ -71,11 +71,13 @@ def test_a_figure_that_cannot_be_drawn_is_named_and_the_others_are_written(
     out = tmp_path / "figs"
     assert main(["plot", str(p), "--out", str(out)]) == 1
     captured = capsys.readouterr()
+    need_pose = ("trajectories", "separation")  # the figures drawn from the estimated poses
     assert captured.err.splitlines() == [
-        "daftc plot: could not draw trajectories.png: the records lack what it draws (KeyError: 'pose')"
+        f"daftc plot: could not draw {n}.png: the records lack what it draws (KeyError: 'pose')"
+        for n in need_pose
     ]
-    assert captured.out.splitlines() == [str(out / f"{n}.png") for n in FIGURES if n != "trajectories"]
-    assert sorted(f.stem for f in out.iterdir()) == sorted(n for n in FIGURES if n != "trajectories")
+    assert captured.out.splitlines() == [str(out / f"{n}.png") for n in FIGURES if n not in need_pose]
+    assert sorted(f.stem for f in out.iterdir()) == sorted(n for n in FIGURES if n not in need_pose)
 
 
 def test_records_not_written_by_daftc_are_a_clear_error_before_any_file(

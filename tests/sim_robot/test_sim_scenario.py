@@ -12,11 +12,14 @@ from sim_robot.scenario import builtin_scenarios, load_scenario, parse_scenario
 
 def test_the_four_shipped_scenarios_load() -> None:
     assert {"partial_fault", "severe_fault", "fault_free", "lossy_link"} <= set(builtin_scenarios())
-    for name in builtin_scenarios():
+    for name in ("partial_fault", "severe_fault", "fault_free", "lossy_link"):
         s = load_scenario(name)
         assert s.name == name
         assert [r.address for r in s.robots] == [1, 2, 3, 4]  # paper robot i = address i
         assert s.duration and s.duration > 30
+    for name in builtin_scenarios():  # the others too (the safety filter's have other teams)
+        s = load_scenario(name)
+        assert s.name == name and s.duration and s.duration >= 20
 
 
 def test_the_paper_cases() -> None:
