@@ -203,6 +203,9 @@ class SafetyFilter:
         exl, eyl, rhsl = ex.tolist(), ey.tolist(), rhs.tolist()
         slack = (lhs0 - rhs).tolist()
         hd = poses[:, 2].tolist()
+        etal, thl, supl = eta.tolist(), theta.tolist(), supply.tolist()
+        lastl, outl = self.last_duty.tolist(), out.tolist()
+        decay = math.exp(-dt / self.tau)
         for i in np.flatnonzero(need).tolist():
             (a0, a1), (b0, b1) = gRl[i], gLl[i]
             G: list[tuple[float, float]] = []
@@ -232,11 +235,29 @@ class SafetyFilter:
             if sol is None:  # boxed in, or fleeing something faster: violate the worst row least
                 rec.infeasible.append(i)
                 sol = least_violation(Ga, ba, -hi, hi)
-            new = self.duty_for(sol, eta[i], theta[i], float(supply[i]), dt)
-            q = self._limit(np.rint(new * DUTY_STEPS).astype(np.int64), self.last_duty[i])
-            if q[0] != out[i, 0] or q[1] != out[i, 1]:
-                out[i] = q
+            q0, q1 = self._duty_int(float(sol[0]), float(sol[1]), etal[i], thl[i], supl[i], decay,
+                                    lastl[i])
+            if q0 != outl[i][0] or q1 != outl[i][1]:
+                out[i, 0], out[i, 1] = q0, q1
                 rec.modified.append(i)
+
+    def _duty_int(self, w0: float, w1: float, eta: list[float], theta: list[float], supply: float, a: float,
+                  last: list[int]) -> tuple[int, int]:
+        """:meth:`duty_for` and the duty rate limit in scalars, for one robot: the COMMAND integers
+        that bring its wheels from ``eta`` to (w0, w1) in one tick (a = e^(−dt/T))."""
+        m = self.motor
+        gain = m.k_t * supply / m.r_a
+        ms = self.max_step
+        res = []
+        for target, now, th, d in ((w0, eta[0], theta[0], last[0]), (w1, eta[1], theta[1], last[1])):
+            ss = (target - a * now) / (1.0 - a)
+            need = m.damping * ss + (math.copysign(m.tau_coulomb, ss) if ss != 0.0 else 0.0)
+            duty = need / (gain * min(max(th, self.theta_min), 1.0))
+            duty = -1.0 if duty < -1.0 else 1.0 if duty > 1.0 else duty
+            q = round(duty * DUTY_STEPS)
+            lo, hi = max(min(0, d - ms), -DUTY_STEPS), min(max(0, d + ms), DUTY_STEPS)
+            res.append(lo if q < lo else hi if q > hi else int(q))
+        return res[0], res[1]
 
     def _limit(self, q: np.ndarray, last: np.ndarray) -> np.ndarray:
         """The duty rate limit (host.control.smc.duty_bounds): at most max_duty_step from the last

@@ -66,18 +66,23 @@ def solve_closed_form(x0: np.ndarray, G: np.ndarray, b: np.ndarray, lo: np.ndarr
     return None
 
 
+_H = np.array([[2.0, 0.0], [0.0, 2.0]])  # ½ xᵀ H x = ‖x‖²
+_SENSE = np.zeros(256, dtype=np.int32)  # every row an inequality (more rows than this: none in practice)
+
+
 def solve_daqp(x0: np.ndarray, G: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray
                ) -> np.ndarray | None:
     """The QP's solution, shape (2,), by DAQP (½xᵀHx + fᵀx with H = 2I, f = −2x₀)."""
     import daqp  # imported here: only this solver needs it
 
-    H = np.array([[2.0, 0.0], [0.0, 2.0]])
+    m = len(b)
     f = -2.0 * np.asarray(x0, dtype=float)
     A = np.ascontiguousarray(G, dtype=float).reshape(-1, 2)
-    bu = np.concatenate([np.asarray(hi, dtype=float), np.full(len(A), 1e30)])
-    bl = np.concatenate([np.asarray(lo, dtype=float), np.asarray(b, dtype=float)])
-    sense = np.zeros(len(bu), dtype=np.int32)
-    x, _fval, flag, _info = daqp.solve(H, f, A, bu, bl, sense)
+    bu = np.empty(m + 2)
+    bl = np.empty(m + 2)
+    bu[:2], bu[2:] = hi, 1e30
+    bl[:2], bl[2:] = lo, b
+    x, _fval, flag, _info = daqp.solve(_H, f, A, bu, bl, _SENSE[: m + 2])
     if flag < 1:
         return None
     return np.asarray(x, dtype=float)
