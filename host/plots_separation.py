@@ -54,7 +54,8 @@ def min_distance_from_arrays(est: dict[int, dict[str, np.ndarray]]) -> tuple[np.
     at: dict[float, list[tuple[float, float]]] = defaultdict(list)
     for series in est.values():
         for t, x, y in zip(series["t"], series["x"], series["y"], strict=True):
-            at[float(t)].append((float(x), float(y)))
+            if math.isfinite(x) and math.isfinite(y):  # a record without a pose holds NaN there
+                at[float(t)].append((float(x), float(y)))
     ts, ds = [], []
     for t in sorted(at):
         pts = np.array(at[t])

@@ -73,8 +73,9 @@ def test_a_figure_that_cannot_be_drawn_is_named_and_the_others_are_written(
     captured = capsys.readouterr()
     need_pose = ("trajectories", "separation")  # the figures drawn from the estimated poses
     assert captured.err.splitlines() == [
-        f"daftc plot: could not draw {n}.png: the records lack what it draws (KeyError: 'pose')"
-        for n in need_pose
+        "daftc plot: could not draw trajectories.png: the records lack what it draws (KeyError: 'pose')",
+        "daftc plot: could not draw separation.png: the records lack what it draws (ValueError: no tick "
+        "has estimates of two robots: there is no distance to draw)",
     ]
     assert captured.out.splitlines() == [str(out / f"{n}.png") for n in FIGURES if n not in need_pose]
     assert sorted(f.stem for f in out.iterdir()) == sorted(n for n in FIGURES if n not in need_pose)
