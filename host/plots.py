@@ -7,6 +7,8 @@
     formation_link.png  formation error (the first second shaded: summary.json leaves it out), and
                         the radio's losses and retries per second from LINK_STATS
     consistency.png     the filters' NIS, innovations and decisions (host/plots_consistency.py)
+    separation.png      minimum distance between robots with d_min, the safety filter's activity
+                        (host/plots_separation.py; docs/safety.md §6)
 
 Every figure where time matters marks the fault's onset (black, solid) when the log holds the
 emulator's ground truth (``/ground_truth/faults``), its detection (red, dashed) and an exclusion
@@ -51,7 +53,8 @@ from host.runtime.runlog import RunLogReader
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link", "consistency")
+FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "formation_link", "consistency",
+           "separation")
 # what a figure's drawing raises on records that lack what it draws
 _DRAW_ERRORS = (KeyError, IndexError, TypeError, ValueError)
 DPI = 110

@@ -29,6 +29,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from host.plots_data import FigureData
+from host.plots_separation import separation_from_data
 from host.plots_style import HYPOTHESES, MARKS, SETTLING, WHEEL, WHEEL_REFERENCE, robot_colour
 
 TIME_MARK_S = 10.0  # the trajectories' time marks
@@ -398,4 +399,5 @@ DRAW: dict[str, Callable[[FigureData], Figure]] = {
     "theta_zeta": theta_zeta,
     "wheel_speeds": wheel_speeds,
     "formation_link": formation_link,
+    "separation": separation_from_data,  # host/plots_separation.py (docs/safety.md §6)
 }
