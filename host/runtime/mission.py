@@ -53,11 +53,19 @@ from host.link.errors import LinkError
 from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock
 from host.runtime.clock_policy import choose_clock
+from host.runtime.ground_truth import TOPIC as GROUND_TRUTH_TOPIC
+from host.runtime.ground_truth import ground_truth
 from host.runtime.input_gate import InputGate
 from host.runtime.link_policy import LinkWatch, Reconnector
 from host.runtime.live_status import status_text
 from host.runtime.loop import FixedRateLoop, LoopStats, SlowTick
-from host.runtime.mission_log import config_record, log_message, measurement_record, slow_tick_record
+from host.runtime.mission_log import (
+    config_record,
+    log_message,
+    measurement_record,
+    safety_record,
+    slow_tick_record,
+)
 from host.runtime.mission_record import MissionRecord
 from host.runtime.odometry import OdometryTracker
 from host.runtime.outcome import Reason, decide, mission_reasons
@@ -396,6 +404,8 @@ class Mission:
         wheel_cmds = self.controller.tick(meas, self.period)
         if self.log is not None and (consistency := self.controller.consistency()):
             self.log.write("/consistency", t, {"k": k, "robots": consistency})  # NIS, innovations, R
+        if self.log is not None and (safety := self.controller.safety_record()) is not None:
+            self.log.write("/safety", t, safety_record(k, safety))  # the safety filter's activity
         cmds = self._commands(wheel_cmds)
         if self.link_up:
             try:
@@ -436,6 +446,9 @@ class Mission:
                 self.log = RunLogProcess(opts.log_path, self.cfg.log.flush_every_s, metadata=meta)
                 self.record.log = self.log
                 self.log.write("/config", 0.0, config_record(opts.config_text, self.duration, self.cfg))
+                truth = ground_truth(self.transport)  # the emulator's fault schedule, for the figures
+                if truth is not None:
+                    self.log.write(GROUND_TRUTH_TOPIC, 0.0, truth)
             if self.mode == "wall" and self.cfg.loop.realtime.wanted:
                 self.realtime = apply_realtime(self.cfg.loop.realtime)
                 for note in self.realtime.warnings:
