@@ -128,7 +128,8 @@ def test_lockstep_within_budget_and_wall_clock_overruns() -> None:
 def test_a_misspelled_scenario_gets_did_you_mean(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["demo", "--scenario", "partial_falt", "--no-plots"]) == 2
     err = capsys.readouterr().err
-    assert "did you mean 'partial_fault'?" in err and "shipped: fault_free, lossy_link" in err
+    assert "did you mean 'partial_fault'?" in err
+    assert "shipped: " in err and all(name in err for name in ("fault_free", "lossy_link", "partial_fault"))
     assert main(["run", "--config", "host/demo.yaml", "--port", "sim://sever_fault", "--no-plots"]) == 2
     assert "did you mean 'severe_fault'?" in capsys.readouterr().err
     assert main(["demo", "--scenario", "zzzzqqq", "--no-plots"]) == 2
