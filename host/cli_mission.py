@@ -144,6 +144,7 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
             clock=args.clock,
             duration_s=args.duration,
             log_path=log_path,
+            figures_dir=out if out is not None and not args.no_plots else None,
             scenario=scenario,
             on_progress=_Status(),
             on_warning=lambda note: print(f"daftc: warning: {note}", file=sys.stderr),
@@ -156,10 +157,13 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
     if out is not None:
         _write_json(out / "summary.json", summary)
         if plots:
-            from host.plots import plot_log
+            if result.figures is not None:  # drawn by the log writer while summary.json was written
+                failed = result.figures().failed
+            else:
+                from host.plots import plot_log
 
-            plotted = plot_log(log_path, out)  # type: ignore[arg-type]
-            for name, why in plotted.failed.items():
+                failed = plot_log(log_path, out).failed  # type: ignore[arg-type]
+            for name, why in failed.items():
                 print(f"daftc: could not draw {name}.png: {why}", file=sys.stderr)
     _print_summary(summary, out, plots=plots)
     return EXIT_CODES[summary["outcome"]]

@@ -23,7 +23,7 @@ import contextlib
 import os
 import tempfile
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -64,7 +64,7 @@ class PlotResult:
         return self.complete and not self.failed
 
 
-def _load(path: str | Path, reader: RunLogReader) -> dict[str, Any]:
+def _load(path: str | Path, reader: Iterable[tuple[str, float, dict[str, Any]]]) -> dict[str, Any]:
     est: dict[int, list[tuple[float, dict[str, Any]]]] = defaultdict(list)
     meas: dict[int, list[tuple[float, list[float]]]] = defaultdict(list)
     team: list[tuple[float, float]] = []
@@ -239,9 +239,24 @@ def save_figure(fig: Figure, path: Path) -> None:
 def plot_log(path: str | Path, out_dir: str | Path) -> PlotResult:
     """Write the figures of :data:`FIGURES` for the log at ``path`` into ``out_dir``."""
     reader = RunLogReader(path)
-    data = _load(path, reader)
+    data = load_records(path, reader)
     result = PlotResult(complete=reader.finished, log_end=reader.describe_end(),
                         last_time_s=reader.last_time_s)
+    return draw_figures(path, data, out_dir, result)
+
+
+def load_records(path: str | Path, records: Iterable[tuple[str, float, dict[str, Any]]]) -> dict[str, Any]:
+    """What the figures draw, from records ``(topic, log time s, record)`` in log order, exactly as
+    :class:`RunLogReader` yields them (``path`` names the log in errors).  Raises :class:`PlotError`
+    for a record that is not what daftc writes."""
+    return _load(path, records)
+
+
+def draw_figures(path: str | Path, data: dict[str, Any], out_dir: str | Path, result: PlotResult,
+                 names: Sequence[str] = FIGURES) -> PlotResult:
+    """Draw the figures ``names`` (of :data:`FIGURES`) from :func:`load_records`' ``data`` into
+    ``out_dir``, adding to ``result`` what was written and what failed; returns ``result``.
+    Raises :class:`PlotError` when there is nothing to plot or ``out_dir`` cannot be created."""
     if not any(data["est"].values()):
         raise PlotError(
             f"{path}: nothing to plot, no figure written: the log holds no /estimate record of a "
@@ -252,7 +267,7 @@ def plot_log(path: str | Path, out_dir: str | Path) -> PlotResult:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise PlotError(f"{out}: cannot create the output directory: {exc}") from exc
-    for name in FIGURES:
+    for name in names:
         try:
             fig = _DRAW[name](data)
         except _DRAW_ERRORS as exc:

@@ -64,7 +64,7 @@ from host.runtime.outcome import Reason, decide, mission_reasons
 from host.runtime.reachability import Reachability
 from host.runtime.realtime import RealtimeState, apply_realtime
 from host.runtime.runlog import RunLog
-from host.runtime.runlog_process import RunLogProcess
+from host.runtime.runlog_process import FiguresDone, RunLogProcess
 from host.runtime.thread_usage import ThreadUsageProbe
 from host.team.controller import TeamController
 from protocol.errors import DaftcError
@@ -87,6 +87,8 @@ def status_names(status: int) -> list[str]:
 class MissionResult:
     summary: dict[str, Any]
     log_path: Path | None
+    #: with ``MissionOptions.figures_dir``: waits for the figures the log writer draws (None: none asked)
+    figures: Callable[[], FiguresDone] | None = None
 
 
 @dataclass
@@ -97,6 +99,9 @@ class MissionOptions:
     clock: str = "auto"  # auto | lockstep | wall
     duration_s: float | None = None
     log_path: Path | None = None  # its folder is created once the start succeeded
+    #: draw the figures of the log (host.plots) into this folder once it is finished, if a tick ran:
+    #: in the log writer's process, from the records it holds (MissionResult.figures waits for them)
+    figures_dir: Path | None = None
     scenario: str = ""
     metadata: dict[str, str] = field(default_factory=dict)
     on_progress: Callable[[float, str], None] | None = None
@@ -141,6 +146,7 @@ class Mission:
         self.gated = self.gate.gated
         self.link_stats: dict[int, protocol.LinkStats] = {}
         self.log: RunLog | None = None
+        self._log_process: RunLogProcess | None = None  # self.log, when written by a child process
         self.link = LinkWatch(cfg.gateway.silence_ticks, cfg.gateway.on_link_loss)
         self.reach = Reachability(
             self.robots, cfg.loop.unreachable_after_ticks, cfg.loop.reachable_after_ticks
@@ -433,7 +439,10 @@ class Mission:
             if opts.log_path is not None:
                 opts.log_path.parent.mkdir(parents=True, exist_ok=True)
                 # written by a child process: chunk compression and disk writes stay out of the ticks
-                self.log = RunLogProcess(opts.log_path, self.cfg.log.flush_every_s, metadata=meta)
+                self.log = self._log_process = RunLogProcess(
+                    opts.log_path, self.cfg.log.flush_every_s, metadata=meta,
+                    figures=opts.figures_dir is not None,
+                )
                 self.record.log = self.log
                 self.log.write("/config", 0.0, config_record(opts.config_text, self.duration, self.cfg))
             if self.mode == "wall" and self.cfg.loop.realtime.wanted:
@@ -476,11 +485,16 @@ class Mission:
                 self._safe_stop(ESTOP_ERROR if aborted else ESTOP_EXIT)
             self.realtime.restore()
             summary = self._summary(stats)
+            figures: Callable[[], FiguresDone] | None = None
             if self.log is not None:
                 self.log.write("/summary", len(self.formation_errors) * self.period, summary)
+                writer = self._log_process
+                if writer is not None and opts.figures_dir is not None and summary["loop"]["ticks"] > 0:
+                    writer.request_figures(opts.figures_dir)
+                    figures = writer.figures
                 self.log.close()
             self.transport.close()
-        return MissionResult(summary, opts.log_path)
+        return MissionResult(summary, opts.log_path, figures)
 
     def _compute_time(self) -> float:
         """The host's own time in lockstep: wall time minus waiting for the gateway's tick."""

@@ -539,13 +539,18 @@ class RunLogReader:
     def describe_end(self) -> str:
         """One line on how the file ends (after the iteration)."""
         if self.finished and self.data_crc_checked:
-            return f"the log is complete ({self.size} bytes, {self.chunks} chunks, every CRC checked)"
+            return complete_log_end(self.size, self.chunks)
         if self.finished:
             return (f"the log is complete ({self.size} bytes, {self.chunks} chunks; chunk and summary "
                     "CRCs checked, it has no data-section CRC: written before daftc kept one)")
         if self.cut is not None:
             return self.cut.describe()
         return "the log was not read to its end"
+
+
+def complete_log_end(size: int, chunks: int) -> str:
+    """:meth:`RunLogReader.describe_end` of a finished file with every CRC (what the writer makes)."""
+    return f"the log is complete ({size} bytes, {chunks} chunks, every CRC checked)"
 
 
 def read_log(

@@ -19,14 +19,32 @@ Ctrl-C (it is in its own session) and stops only at end-of-file.  A child that c
 the file reports it before the constructor returns; one that dies later makes the next
 ``sync`` raise :class:`~host.runtime.runlog.RunLogError`.
 
+The child drains the pipe in bursts: after a short read it waits ``_IDLE_S`` before reading
+again, so the parent's once-per-tick ``write`` lands in the pipe (1 MiB) without waking the
+child every tick (on a busy machine a woken child takes the parent's CPU, and the parent's
+``write`` then lasts as long as the child's work).  Data in the pipe is as safe as data read:
+the child reads it to the end whatever happens to the parent.
+
+Figures (``figures=True``, what ``daftc demo`` and ``daftc run --out`` use): the child also keeps
+every record as :class:`~host.runtime.runlog.RunLogReader` would yield it (each record decoded
+back from the JSON it wrote, log time ns / 1e9) and imports :mod:`host.plots` meanwhile.  If the
+parent asks for figures (:meth:`RunLogProcess.request_figures`) before ``close``, the child,
+once the file is finished, says ``closed`` (``close`` returns then) and draws the figures of
+:func:`host.plots.plot_log` from those records, in two processes (fork), while the parent writes
+its summary; :meth:`RunLogProcess.figures` waits for them.  The PNGs are the ones
+``daftc plot LOG`` draws from the finished file, without reading it back.
+
 Pipe framing (little-endian), parent to child::
 
     b"A" u32 len, JSON object      the metadata record (first frame, exactly once)
     b"B" u32 len, pickle           a batch: a list of (topic, log time ns, record) tuples
+    b"F" u32 len, JSON object      draw the figures: {"out": DIR} (figures mode; last frame)
 
 (pickle is safe here: both ends are this program, over an anonymous pipe.)
 
-The child answers on its stdout with one line: ``ready`` or ``error <message>``.
+The child answers on its stdout with one line: ``ready`` or ``error <message>``; in figures
+mode, once the file is finished, ``closed``, then after drawing ``figures <JSON>`` (the PNGs
+written, the figures not drawn and why, or the error that stopped the drawing).
 """
 
 from __future__ import annotations
@@ -41,15 +59,37 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from host.runtime.runlog import RunLogError, RunLogWriter, encode_record
+from host.errors import HostError
+from host.runtime.runlog import RunLogError, RunLogWriter, complete_log_end, encode_record
 
 ROOT = Path(__file__).resolve().parents[2]
 _F_SETPIPE_SZ = 1031
 _AUTO_SYNC_RECORDS = 4096
 _FRAME = struct.Struct("<cI")
+_READ_SIZE = 1 << 20  # the child reads up to the whole pipe at once
+_IDLE_S = 0.02  # after a short read the child waits this long: the parent's writes gather meanwhile
+_SHORT_READ = 1 << 18  # a read shorter than this did not find the child behind
+
+
+class FiguresError(HostError):
+    """The run log's writer could not draw the figures (nothing to plot, an output directory that
+    cannot be created, a writer that died while drawing)."""
+
+
+@dataclass
+class FiguresDone:
+    """What the log writer drew (as :class:`host.plots.PlotResult`: the PNGs in figure order,
+    the figures not drawn and why)."""
+
+    written: list[Path] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
 
 
 class RunLogProcess:
@@ -61,16 +101,23 @@ class RunLogProcess:
         flush_every_s: float = 1.0,
         metadata: dict[str, str] | None = None,
         ready_timeout_s: float = 60.0,
+        figures: bool = False,
     ) -> None:
         self.path = Path(path).resolve()
+        self._path_as_given = str(path)  # how errors about the figures name the log
+        self._figures_dir: Path | None = None
         self.records = 0
         self.closed = False
+        self.figures_mode = figures
+        self._figures_requested = False
+        self._figures_done: FiguresDone | None = None
         self._batch: list[tuple[str, int, dict[str, Any]]] = []
         self._buf = bytearray()
         # the child's stderr: a file, so that it can never fill up and stall the child
         self._errors = tempfile.TemporaryFile()  # noqa: SIM115 (closed in close())
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "host.runtime.runlog_process", str(self.path), repr(flush_every_s)],
+            [sys.executable, "-m", "host.runtime.runlog_process", str(self.path), repr(flush_every_s),
+             *(["--figures"] if figures else [])],
             cwd=ROOT,
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
@@ -120,27 +167,82 @@ class RunLogProcess:
             view.release()
         self._buf.clear()
 
+    def request_figures(self, out_dir: str | Path) -> None:
+        """Ask the writer to draw the figures into ``out_dir`` once the file is finished (figures
+        mode only; call before :meth:`close`, collect them with :meth:`figures`)."""
+        if not self.figures_mode or self.closed:
+            raise RunLogError(f"{self.path}: figures can only be requested before close, in figures mode")
+        if not self._figures_requested:
+            self._figures_requested = True
+            self._figures_dir = Path(out_dir)
+            req = json.dumps({"out": str(Path(out_dir).resolve()), "log": self._path_as_given}).encode()
+            self._buf += _FRAME.pack(b"F", len(req)) + req
+
     def close(self) -> None:
-        """Send what is queued, let the writer finish the file, and check that it did."""
+        """Send what is queued, let the writer finish the file, and check that it did.
+
+        With figures requested, returns once the file is finished; the writer draws on."""
         if self.closed:
             return
         self.closed = True
+        drawing = False
         try:
             self.sync()
         finally:
             assert self._proc.stdin is not None
             with contextlib.suppress(OSError):
                 self._proc.stdin.close()
-            try:
-                code = self._proc.wait(timeout=120)
-            except subprocess.TimeoutExpired:
-                self._kill()
-                code = -1
+            # the file is finished when the child says so; then it draws on (figures())
+            drawing = self._figures_requested and self._answer(120.0) == "closed"
+            if not drawing:
+                self._figures_requested = False
+                try:
+                    code = self._proc.wait(timeout=120)
+                except subprocess.TimeoutExpired:
+                    self._kill()
+                    code = -1
+        if drawing:
+            return
         try:
             if code != 0:
                 raise RunLogError(f"{self.path}: the log writer failed (exit {code}): {self._stderr()}")
         finally:
             self._errors.close()
+
+    def figures(self, timeout_s: float = 600.0) -> FiguresDone:
+        """Wait for the figures asked for with :meth:`request_figures` (after :meth:`close`).
+
+        Raises :class:`FiguresError` if nothing could be drawn (the message says why)."""
+        if self._figures_done is not None:
+            return self._figures_done
+        if not (self.closed and self._figures_requested):
+            raise RunLogError(f"{self.path}: no figures were requested, or the log is not closed")
+        try:
+            line = self._answer(timeout_s)
+            try:
+                code = self._proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                self._kill()
+                code = -1
+            if not line.startswith("figures "):
+                raise FiguresError(f"{self.path}: the log writer stopped before drawing the figures "
+                                   f"(exit {code}): {self._stderr()}")
+            done = json.loads(line.removeprefix("figures "))
+            if "error" in done:
+                raise FiguresError(done["error"])
+            out = self._figures_dir if self._figures_dir is not None else self.path.parent
+            written = [out / Path(p).name for p in done["written"]]
+            self._figures_done = FiguresDone(written, dict(done["failed"]))
+            return self._figures_done
+        finally:
+            self._figures_requested = False
+            self._errors.close()
+
+    def _answer(self, timeout_s: float) -> str:
+        """The child's next line on its stdout ("" at end-of-file or after ``timeout_s``)."""
+        assert self._proc.stdout is not None
+        ready, _, _ = select.select([self._proc.stdout], [], [], timeout_s)
+        return self._proc.stdout.readline().decode(errors="replace").strip() if ready else ""
 
     def _stderr(self) -> str:
         """The last line the child wrote to its stderr (its exception, if it died of one)."""
@@ -161,20 +263,56 @@ class RunLogProcess:
         self.close()
 
 
-def _read_exact(stream: IO[bytes], n: int) -> bytes | None:
+class _Bursts:
+    """The pipe's bytes, read in bursts: after a read that found the child not behind (shorter
+    than ``_SHORT_READ``) it waits ``_IDLE_S``, so the parent's writes gather in the pipe."""
+
+    def __init__(self, stream: IO[bytes], idle_s: float = _IDLE_S) -> None:
+        self._stream = stream
+        self._read = getattr(stream, "read1", stream.read)
+        self._idle_s = idle_s
+        self._buf = bytearray()
+        self._pos = 0
+        self._eof = False
+
+    def read(self, n: int) -> bytes | None:
+        """``n`` bytes, or None at end-of-file (a frame cut short by a dying parent is dropped)."""
+        while len(self._buf) - self._pos < n:
+            if self._eof:
+                return None
+            if self._pos:
+                del self._buf[: self._pos]
+                self._pos = 0
+            chunk = self._read(_READ_SIZE)
+            if not chunk:
+                self._eof = True
+                continue
+            self._buf += chunk
+            if len(chunk) < _SHORT_READ and self._idle_s > 0:
+                time.sleep(self._idle_s)
+        out = bytes(self._buf[self._pos : self._pos + n])
+        self._pos += n
+        return out
+
+
+def _read_exact(stream: _Bursts, n: int) -> bytes | None:
     """``n`` bytes, or None at end-of-file (a frame cut short by a dying parent is dropped)."""
-    data = stream.read(n)
-    return data if data is not None and len(data) == n else None
+    return stream.read(n)
 
 
-def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str]) -> int:
-    """The child: read frames from ``stdin`` until end-of-file, write them with a RunLogWriter."""
-    head = _read_exact(stdin, _FRAME.size)
+Records = list[tuple[str, float, dict[str, Any]]]
+
+
+def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str], figures: bool = False) -> int:
+    """The child: read frames from ``stdin`` until end-of-file, write them with a RunLogWriter
+    (and in figures mode keep the records and draw the figures when asked)."""
+    pipe = _Bursts(stdin)
+    head = _read_exact(pipe, _FRAME.size)
     if head is None or head[:1] != b"A":
         stdout.write("error no metadata frame\n")
         stdout.flush()
         return 2
-    meta_bytes = _read_exact(stdin, _FRAME.unpack(head)[1])
+    meta_bytes = _read_exact(pipe, _FRAME.unpack(head)[1])
     metadata = json.loads(meta_bytes) if meta_bytes else {}
     try:
         writer = RunLogWriter(path, flush_every_s, metadata=metadata or None)
@@ -184,28 +322,130 @@ def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str]) ->
         return 1
     stdout.write("ready\n")
     stdout.flush()
+    kept: Records | None = [] if figures else None
+    preload = _preload_plots() if figures else None
+    request: dict[str, Any] | None = None
     try:
-        while (head := _read_exact(stdin, _FRAME.size)) is not None:
+        while (head := _read_exact(pipe, _FRAME.size)) is not None:
             kind, n = _FRAME.unpack(head)
-            if kind != b"B":
+            if kind not in (b"B", b"F") or (kind == b"F" and kept is None):
                 raise RunLogError(f"{path}: the log writer got an unknown frame {kind!r}")
-            data = _read_exact(stdin, n)
+            data = _read_exact(pipe, n)
             if data is None:
                 break
-            for topic, ns, record in pickle.loads(data):
-                writer.write_encoded(topic, ns, encode_record(record))
+            if kind == b"F":
+                request = json.loads(data)
+                continue
+            batch = pickle.loads(data)
+            encoded = [encode_record(record) for _, _, record in batch]
+            for (topic, ns, _), enc in zip(batch, encoded, strict=True):
+                writer.write_encoded(topic, ns, enc)
+            if kept is not None:  # exactly what RunLogReader yields: the JSON read back, ns / 1e9
+                decoded = json.loads(b"[" + b",".join(encoded) + b"]")
+                kept.extend((t, ns / 1e9, rec) for (t, ns, _), rec in zip(batch, decoded, strict=True))
     finally:
         writer.close()
+    if kept is None:
+        return 0
+    stdout.write("closed\n")
+    stdout.flush()
+    if request is not None:
+        if preload is not None:
+            preload.join()
+        size = os.path.getsize(path)
+        with open(path, "rb") as f:
+            from mcap.reader import make_reader
+
+            summary = make_reader(f).get_summary()
+        chunks = summary.statistics.chunk_count if summary is not None and summary.statistics else 0
+        last = kept[-1][1] if kept else None
+        name = str(request.get("log", path))
+        done = draw_kept(name, kept, Path(request["out"]), complete_log_end(size, chunks), last)
+        stdout.write("figures " + json.dumps(done) + "\n")
+        stdout.flush()
     return 0
+
+
+def _preload_plots() -> threading.Thread:
+    """Import host.plots (matplotlib, scipy) in the background while the records come in."""
+
+    def load() -> None:
+        with contextlib.suppress(Exception):  # an import error shows again when the figures are drawn
+            import host.plots  # noqa: F401
+
+    thread = threading.Thread(target=load, name="preload-plots", daemon=True)
+    thread.start()
+    return thread
+
+
+def _attempt(draw: Callable[[], Any], path: str) -> dict[str, Any]:
+    """Run ``draw`` (a host.plots.draw_figures call) and say what it did as plain JSON data."""
+    from host.plots import PlotError
+
+    try:
+        result = draw()
+    except PlotError as exc:
+        return {"error": str(exc)}
+    except Exception as exc:  # reported to the parent, which raises it as FiguresError
+        return {"error": f"{path}: drawing the figures failed: {type(exc).__name__}: {exc}"}
+    return {"written": [[p.stem, str(p)] for p in result.written], "failed": dict(result.failed)}
+
+
+def draw_kept(path: str, records: Records, out: Path, log_end: str, last_time_s: float | None,
+              processes: int = 2) -> dict[str, Any]:
+    """The figures of :func:`host.plots.plot_log` for a finished log from its records, in up to
+    two processes (fork: the consistency figure in one, the others here).
+
+    Returns ``{"written": [paths in figure order], "failed": {name: why}}`` or ``{"error": text}``."""
+    from host.plots import FIGURES, PlotError, PlotResult, draw_figures, load_records
+
+    def result() -> PlotResult:
+        return PlotResult(complete=True, log_end=log_end, last_time_s=last_time_s)
+
+    try:
+        data = load_records(path, records)
+    except PlotError as exc:  # a record that is not what daftc writes
+        return {"error": str(exc)}
+    heavy = [n for n in FIGURES if n == "consistency"]
+    light = [n for n in FIGURES if n not in heavy]
+    parts: list[dict[str, Any]] = []
+    if processes < 2 or not heavy or not hasattr(os, "fork"):
+        parts.append(_attempt(lambda: draw_figures(path, data, out, result(), FIGURES), path))
+    else:
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the second process: the heavy figure, its answer down the pipe
+            try:
+                os.close(r)
+                answer = json.dumps(_attempt(lambda: draw_figures(path, data, out, result(), heavy), path))
+                with os.fdopen(w, "wb") as f:
+                    f.write(answer.encode())
+            finally:
+                os._exit(0)
+        os.close(w)
+        parts.append(_attempt(lambda: draw_figures(path, data, out, result(), light), path))
+        with os.fdopen(r, "rb") as f:
+            theirs = f.read()
+        os.waitpid(pid, 0)
+        parts.append(json.loads(theirs) if theirs else
+                     {"error": f"{path}: the process drawing {', '.join(heavy)} died"})
+    for part in parts:
+        if "error" in part:
+            return part
+    written = dict(item for part in parts for item in part["written"])
+    failed = {name: why for part in parts for name, why in part["failed"].items()}
+    return {"written": [written[n] for n in FIGURES if n in written],
+            "failed": {n: failed[n] for n in FIGURES if n in failed}}
 
 
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
-    if len(args) != 2:
-        sys.stderr.write("usage: python -m host.runtime.runlog_process PATH FLUSH_EVERY_S\n")
+    figures = args[2:] == ["--figures"]
+    if len(args) != 2 and not figures:
+        sys.stderr.write("usage: python -m host.runtime.runlog_process PATH FLUSH_EVERY_S [--figures]\n")
         return 2
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # stop at end-of-file only, never half-way
-    return serve(args[0], float(args[1]), sys.stdin.buffer, sys.stdout)
+    return serve(args[0], float(args[1]), sys.stdin.buffer, sys.stdout, figures)
 
 
 if __name__ == "__main__":

@@ -65,3 +65,117 @@ def test_a_writer_that_died_makes_the_next_sync_fail_clearly(tmp_path: Path) -> 
     log.write("/tick", 0.0, {"k": 0})
     with pytest.raises(RunLogError, match="the log writer stopped"):
         log.sync()
+
+
+# -- figures drawn by the writer from the records it holds (daftc demo, daftc run --out) ----------
+def _replay_into(log: RunLogProcess, records: list[tuple[str, float, dict[str, object]]]) -> None:
+    last = None
+    for topic, t, rec in records:
+        if last is not None and t != last:
+            log.sync()
+        log.write(topic, t, rec)  # type: ignore[arg-type]
+        last = t
+    log.sync()
+
+
+@pytest.fixture(scope="module")
+def sample(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[str, float, dict[str, object]]]]:
+    from runlog_samples import mission_log
+
+    path = mission_log(tmp_path_factory.mktemp("fig") / "log.mcap", duration_s=0.3, flush_every_s=0.1)
+    return path, list(read_log(path))
+
+
+def test_the_writer_draws_the_same_figures_as_plot_log_without_reading_the_file_back(
+    sample: tuple[Path, list[tuple[str, float, dict[str, object]]]], tmp_path: Path
+) -> None:
+    from host.plots import FIGURES, plot_log
+
+    src, records = sample
+    log = RunLogProcess(tmp_path / "b.mcap", 0.1, figures=True)
+    _replay_into(log, records)
+    log.request_figures(tmp_path / "drawn")
+    log.close()
+    assert _finished(tmp_path / "b.mcap")  # close returned once the file was finished
+    done = log.figures()
+    assert done.failed == {}
+    assert [p.stem for p in done.written] == list(FIGURES)
+    assert list(read_log(tmp_path / "b.mcap")) == records
+    expected = plot_log(tmp_path / "b.mcap", tmp_path / "read_back")
+    assert expected.ok
+    for ours, theirs in zip(done.written, expected.written, strict=True):
+        assert ours == tmp_path / "drawn" / theirs.name
+        assert ours.read_bytes() == theirs.read_bytes()  # pixel for pixel what daftc plot draws
+    assert log.figures() is done  # asking again waits for nothing
+
+
+def test_a_log_with_nothing_to_plot_fails_as_plot_log_does(
+    sample: tuple[Path, list[tuple[str, float, dict[str, object]]]], tmp_path: Path
+) -> None:
+    from host.plots import PlotError, plot_log
+    from host.runtime.runlog_process import FiguresError
+
+    _, records = sample
+    path = tmp_path / "config_only.mcap"
+    log = RunLogProcess(path, 0.1, figures=True)
+    _replay_into(log, [r for r in records if r[0] == "/config"])
+    log.request_figures(tmp_path / "figs")
+    log.close()
+    with pytest.raises(FiguresError) as ours:
+        log.figures()
+    with pytest.raises(PlotError) as theirs:
+        plot_log(path, tmp_path / "figs2")
+    assert str(ours.value) == str(theirs.value)  # the same words, the log's end described alike
+    assert "nothing to plot" in str(ours.value)
+    assert not (tmp_path / "figs").exists()
+
+
+def test_figures_mode_without_a_request_draws_nothing_and_closes_as_before(tmp_path: Path) -> None:
+    log = RunLogProcess(tmp_path / "x.mcap", 0.5, figures=True)
+    _fill(log, 20)
+    log.close()
+    assert _finished(tmp_path / "x.mcap") and log._proc.returncode == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.mcap"]
+    with pytest.raises(RunLogError, match="no figures were requested"):
+        log.figures()
+
+
+def test_figures_can_only_be_asked_of_a_figures_mode_writer_before_close(tmp_path: Path) -> None:
+    plain = RunLogProcess(tmp_path / "p.mcap")
+    with pytest.raises(RunLogError, match="figures can only be requested"):
+        plain.request_figures(tmp_path)
+    plain.close()
+    fig = RunLogProcess(tmp_path / "f.mcap", figures=True)
+    fig.close()
+    with pytest.raises(RunLogError, match="figures can only be requested"):
+        fig.request_figures(tmp_path)
+
+
+def test_a_writer_that_dies_while_drawing_is_reported(tmp_path: Path) -> None:
+    from host.runtime.runlog_process import FiguresError
+
+    log = RunLogProcess(tmp_path / "d.mcap", figures=True)
+    _fill(log, 5)
+    log.request_figures(tmp_path / "figs")
+    log.close()
+    log._proc.kill()
+    with pytest.raises(FiguresError, match="stopped before drawing the figures"):
+        log.figures()
+
+
+def test_the_burst_reader_joins_frames_split_across_reads_and_drops_a_cut_one() -> None:
+    import io
+
+    from host.runtime.runlog_process import _Bursts
+
+    class Trickle(io.RawIOBase):
+        def __init__(self, data: bytes) -> None:
+            self.data = data
+
+        def read1(self, n: int) -> bytes:  # 3 bytes at most per read, as a slow pipe may give
+            out, self.data = self.data[:3], self.data[3:]
+            return out
+
+    r = _Bursts(Trickle(b"abcdefghij"), idle_s=0.0)  # type: ignore[arg-type]
+    assert r.read(4) == b"abcd" and r.read(5) == b"efghi"
+    assert r.read(2) is None  # one byte left, then end-of-file: a cut frame is dropped
