@@ -67,8 +67,11 @@ def test_a_writer_that_died_makes_the_next_sync_fail_clearly(tmp_path: Path) -> 
         log.sync()
 
 
+Records = list[tuple[str, float, dict[str, object]]]
+
+
 # -- figures drawn by the writer from the records it holds (daftc demo, daftc run --out) ----------
-def _replay_into(log: RunLogProcess, records: list[tuple[str, float, dict[str, object]]]) -> None:
+def _replay_into(log: RunLogProcess, records: Records) -> None:
     last = None
     for topic, t, rec in records:
         if last is not None and t != last:
@@ -79,7 +82,7 @@ def _replay_into(log: RunLogProcess, records: list[tuple[str, float, dict[str, o
 
 
 @pytest.fixture(scope="module")
-def sample(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[str, float, dict[str, object]]]]:
+def sample(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Records]:
     from runlog_samples import mission_log
 
     path = mission_log(tmp_path_factory.mktemp("fig") / "log.mcap", duration_s=0.3, flush_every_s=0.1)
@@ -87,11 +90,11 @@ def sample(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[s
 
 
 def test_the_writer_draws_the_same_figures_as_plot_log_without_reading_the_file_back(
-    sample: tuple[Path, list[tuple[str, float, dict[str, object]]]], tmp_path: Path
+    sample: tuple[Path, Records], tmp_path: Path
 ) -> None:
     from host.plots import FIGURES, plot_log
 
-    src, records = sample
+    _, records = sample
     log = RunLogProcess(tmp_path / "b.mcap", 0.1, figures=True)
     _replay_into(log, records)
     log.request_figures(tmp_path / "drawn")
@@ -110,7 +113,7 @@ def test_the_writer_draws_the_same_figures_as_plot_log_without_reading_the_file_
 
 
 def test_a_log_with_nothing_to_plot_fails_as_plot_log_does(
-    sample: tuple[Path, list[tuple[str, float, dict[str, object]]]], tmp_path: Path
+    sample: tuple[Path, Records], tmp_path: Path
 ) -> None:
     from host.plots import PlotError, plot_log
     from host.runtime.runlog_process import FiguresError
