@@ -16,9 +16,19 @@ Baselines measured in the same run:
                      V̄ rebuilt, ``motor_torque`` and ``np.linalg.solve`` every substep),
                      the same 10 ms tick and ≤ 1 ms substeps, for the same robots.
   ``physics_fast``   the physics alone with the emulator's kernel (``step_robot``).
+  ``world``          the robots without the gateway: per robot and tick one radio exchange
+                     (``RadioLink.exchange``), ``SimRobot.advance`` to the tick's end with the
+                     body arriving when the radio says (firmware rules, physics, sensors) and
+                     one POSE measurement: what stays in Python around the gateway's logic.
+                     ``world_us`` is its CPU time per robot and tick.
 ``ratio`` = emulator / physics_naive: how much faster the whole emulator runs than the
 naive physics alone.  Figures are medians of ``--repeats`` runs; the machine's other load
 shows in the spread (min/max are printed too).
+
+The reference workload (bench/reference.py: pure Python plus small numpy) is timed before and
+after the runs: quote it beside the figures, and compare figures of two runs through it.
+Each gateway is first sent the CONFIG of its team (the emulator's defaults, before the clock
+starts), as a host does.
 """
 
 from __future__ import annotations
@@ -36,10 +46,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import protocol
+from bench.reference import reference_workload
 from sim_robot.faults import FaultSchedule
 from sim_robot.gateway import Gateway
 from sim_robot.physics import RobotParams, RobotState, step_robot, step_robot_reference
-from sim_robot.world import RobotSpec
+from sim_robot.radio import LinkParams
+from sim_robot.world import RobotSpec, SimRobot
 
 TICK = 0.01
 TEAM_SIZES = (4, 16, 64)
@@ -58,28 +70,45 @@ def gateways_for(n: int) -> list[list[int]]:
     return groups
 
 
+def _command_body(a: int, k: int) -> protocol.Command:
+    return protocol.Command(
+        robot=a,
+        seq=(k + 1) & 0xFFFF,
+        duty_left=200 - 3 * a,
+        duty_right=180,
+        flags=int(protocol.CommandFlags.ENABLE),
+        expiry_ms=100,
+    )
+
+
+def config_frame(addresses: list[int]) -> bytes:
+    """The CONFIG a host sends first: the emulator's default radio settings, this team."""
+    link = LinkParams()
+    return protocol.encode_frame(
+        protocol.Config(
+            channel=76,
+            data_rate=link.data_rate,
+            tick_us=round(TICK * 1e6),
+            retries=link.retries,
+            retry_delay=link.retry_delay,
+            robot_mask=sum(1 << a for a in addresses),
+            address_base=b"\xe7\xe7\xe7\xe7",
+        )
+    )
+
+
 def build(n: int, seconds: float, seed: int) -> tuple[list[Gateway], list[list[bytes]]]:
     gws: list[Gateway] = []
     streams: list[list[bytes]] = []
     ticks = round(seconds / TICK)
     for g, addresses in enumerate(gateways_for(n)):
         specs = [RobotSpec(a, RobotState(0.0, 0.4 * a, 0.0, 0.0, 0.0)) for a in addresses]
-        gws.append(Gateway(specs, FaultSchedule(), seed + g, policy="host"))
+        gw = Gateway(specs, FaultSchedule(), seed + g, policy="host")
+        gw.receive(config_frame(addresses))
+        gws.append(gw)
         streams.append(
             [
-                b"".join(
-                    protocol.encode_frame(
-                        protocol.Command(
-                            robot=a,
-                            seq=(k + 1) & 0xFFFF,
-                            duty_left=200 - 3 * a,
-                            duty_right=180,
-                            flags=int(protocol.CommandFlags.ENABLE),
-                            expiry_ms=100,
-                        )
-                    )
-                    for a in addresses
-                )
+                b"".join(protocol.encode_frame(_command_body(a, k)) for a in addresses)
                 for k in range(ticks)
             ]
         )
@@ -108,6 +137,39 @@ def time_emulator(n: int, seconds: float, seed: int) -> Timing:
     return _rates(seconds, wall, cpu)
 
 
+def time_world(n: int, seconds: float, seed: int) -> Timing:
+    """The robots without the gateway (see the module docstring): exchange, advance, POSE."""
+    ticks = round(seconds / TICK)
+    tick_us = round(TICK * 1e6)
+    link = LinkParams()
+    teams: list[list[tuple[SimRobot, list[bytes]]]] = []
+    for g, addresses in enumerate(gateways_for(n)):
+        team = []
+        for a in addresses:
+            robot = SimRobot(RobotSpec(a, RobotState(0.0, 0.4 * a, 0.0, 0.0, 0.0)), FaultSchedule(), seed + g)
+            team.append((robot, [_command_body(a, k).pack_radio() for k in range(ticks)]))
+        teams.append(team)
+    retries, delay, rate = link.retries, link.retry_delay, link.data_rate
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    for k in range(ticks):
+        t0 = k * tick_us
+        t1 = t0 + tick_us
+        for team in teams:
+            offset = 0
+            for robot, bodies in team:
+                body = bodies[k]
+                ex = robot.link.exchange(len(body), len(robot.firmware.ack_payload), retries, delay, rate)
+                if ex.delivered:
+                    robot.advance(t0, t1, t0 + offset + ex.arrival_us, body)
+                else:
+                    robot.advance(t0, t1)
+                offset += ex.duration_us
+            for robot, _ in team:
+                robot.pose_raw()
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    return _rates(seconds, wall, cpu)
+
+
 def time_physics(n: int, seconds: float, step: Callable[..., RobotState]) -> Timing:
     params = RobotParams()
     states = [RobotState(0.0, 0.4 * i, 0.0, 0.0, 0.0) for i in range(n)]
@@ -126,9 +188,10 @@ def summary(values: list[float]) -> dict[str, float]:
 def measure(n: int, seconds: float, repeats: int, seed: int) -> dict[str, object]:
     """Interleave the emulator and both baselines in every repeat so they share the machine's load."""
     naive_seconds = max(TICK, seconds * 4 / n / 5)  # the naive step is slow: a shorter run
-    runs: dict[str, list[Timing]] = {"emulator": [], "physics_fast": [], "physics_naive": []}
+    runs: dict[str, list[Timing]] = {"emulator": [], "world": [], "physics_fast": [], "physics_naive": []}
     for _ in range(repeats):
         runs["emulator"].append(time_emulator(n, seconds, seed))
+        runs["world"].append(time_world(n, seconds, seed))
         runs["physics_naive"].append(time_physics(n, naive_seconds, step_robot_reference))
         runs["physics_fast"].append(time_physics(n, seconds, step_robot))
     out: dict[str, object] = {"gateways": len(gateways_for(n))}
@@ -137,6 +200,8 @@ def measure(n: int, seconds: float, repeats: int, seed: int) -> dict[str, object
         out[key + "_cpu"] = summary([t[1] for t in timings])
     ratios = [e[0] / b[0] for e, b in zip(runs["emulator"], runs["physics_naive"], strict=True)]
     out["ratio_to_naive"] = statistics.median(ratios)
+    # CPU µs per robot and tick of the world loop (the median CPU rate)
+    out["world_us"] = TICK / out["world_cpu"]["median"] / n * 1e6  # type: ignore[index]
     return out
 
 
@@ -147,7 +212,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1, help="seed of the emulated team")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     args = ap.parse_args(argv)
+    ref_before = reference_workload(repeats=3)
     results = {str(n): measure(n, args.seconds, args.repeats, args.seed) for n in TEAM_SIZES}
+    ref_after = reference_workload(repeats=3)
     at4 = results["4"]["emulator"]["median"]  # type: ignore[index]
     report = {
         "unit": "simulated seconds per wall second (lockstep, 10 ms tick); *_cpu: per CPU second",
@@ -157,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         "python": platform.python_version(),
         "cpus": os.cpu_count(),
         "load_average": os.getloadavg(),
+        "reference": {"before": ref_before, "after": ref_after},
         "target_at_4": TARGET_AT_4,
         "meets_target": at4 >= TARGET_AT_4,
         "robots": results,
@@ -165,17 +233,23 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(report, indent=1))
         return 0
     print(f"sim_robot, simulated s per wall s (lockstep, 10 ms tick); median of {args.repeats} (min..max)")
-    print(f"load average {report['load_average'][0]:.2f} on {report['cpus']} CPUs")
-    head = ("robots", "gw", "emulator", "emulator/CPU", "physics fast", "physics naive", "emu/naive")
-    print(f"{head[0]:>6} {head[1]:>3} {head[2]:>20} {head[3]:>13} {head[4]:>20} {head[5]:>18} {head[6]:>9}")
+    print(f"load average {report['load_average'][0]:.2f} on {report['cpus']} CPUs; reference workload "
+          f"{ref_before['reference_ms']:.0f} ms before, {ref_after['reference_ms']:.0f} ms after "
+          f"(median of {ref_before['repeats']}; bench/reference.py)")
+    head = ("robots", "gw", "emulator", "emulator/CPU", "world/CPU", "world us", "physics fast",
+            "physics naive", "emu/naive")
+    print(f"{head[0]:>6} {head[1]:>3} {head[2]:>20} {head[3]:>13} {head[4]:>10} {head[5]:>9} {head[6]:>20} "
+          f"{head[7]:>18} {head[8]:>9}")
     for n, r in results.items():
         cells = []
         for key in ("emulator", "physics_fast", "physics_naive"):
             f = r[key]  # type: ignore[index]
             cells.append(f"{f['median']:7.1f} ({f['min']:.0f}..{f['max']:.0f})")
         cpu = r["emulator_cpu"]["median"]  # type: ignore[index]
+        world = r["world_cpu"]["median"]  # type: ignore[index]
         ratio = r["ratio_to_naive"]
-        row = f"{n:>6} {r['gateways']:>3} {cells[0]:>20} {cpu:>13.1f} {cells[1]:>20} {cells[2]:>18}"
+        row = (f"{n:>6} {r['gateways']:>3} {cells[0]:>20} {cpu:>13.1f} {world:>10.1f} {r['world_us']:>9.1f} "
+               f"{cells[1]:>20} {cells[2]:>18}")
         print(f"{row} {ratio:>8.1f}x")
     verdict = "meets" if report["meets_target"] else "misses"
     print(f"target >= {TARGET_AT_4:.0f}x real time at 4 robots (wall): {verdict}")
