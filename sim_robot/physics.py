@@ -53,11 +53,19 @@ constant, so the drive terms are computed once per call ("substep caching");
 :func:`step_robot_reference` is the naive version that rebuilds M̄, V̄ and calls
 :func:`motor_torque` and ``np.linalg.solve`` every substep.  Both give the same
 result to rounding; the benchmark uses the reference as its baseline.
+
+The substep loop of :func:`integrate` runs compiled (``physics_kernel.c`` through
+:mod:`sim_robot.kernel`: the same double operations in the same order, bit-identical) when the
+host's C compiler could build it, else in Python (:func:`integrate_python`, the plain reference
+it is tested against).
 """
 
 from __future__ import annotations
 
+import array
 import math
+import struct
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
@@ -177,6 +185,12 @@ class _Coefficients:
     drive_cache: dict[tuple[float, float, float, float], DriveTerms] = field(
         default_factory=dict, compare=False, repr=False
     )
+    #: ``kernel`` as the compiled kernel reads it (double[10]) and that buffer's address
+    c_kernel: tuple[object, int] | None = field(default=None, compare=False, repr=False)
+    #: drive_cache's terms as the compiled kernel reads them (8 doubles), by the same key
+    drive_bytes: dict[tuple[float, float, float, float], bytes] = field(
+        default_factory=dict, compare=False, repr=False
+    )
 
 
 @dataclass(frozen=True)
@@ -242,6 +256,7 @@ class RobotParams:
         m = self.motor
         inv = (d / det, -b / det, -c / det, a / det)
         kernel = (m.damping, m.tau_max, m.omega_max, cv * rho, *inv, self.r / 2.0, rho)
+        c_arr = array.array("d", kernel)
         return _Coefficients(
             rho=rho,
             half_r=self.r / 2.0,
@@ -257,6 +272,7 @@ class RobotParams:
             wmax=m.omega_max,
             cvr=kernel[3],
             kernel=kernel,
+            c_kernel=(c_arr, c_arr.buffer_info()[0]),
         )
 
 
@@ -432,16 +448,109 @@ def integrate(
     """The kernel of :func:`step_robot` on plain floats (no wrapping of phi, no dataclass).
 
     The emulator chains several of these inside one tick; :func:`step_robot` is this plus
-    the conversion from and to :class:`RobotState`.
+    the conversion from and to :class:`RobotState`.  The substep loop runs compiled
+    (:mod:`sim_robot.kernel`, bit-identical) when the kernel could be built, else as
+    :func:`integrate_python`, the plain reference.
     """
-    if 0.0 < dt <= max_substep <= MAX_SUBSTEP:  # one substep: the common cut at a radio arrival
+    fn = _KERNEL[0] if _KERNEL else _kernel_fn()
+    if fn is None or not (0.0 < dt < math.inf and 0.0 < max_substep <= MAX_SUBSTEP):
+        return _integrate(values, duty_r, duty_l, theta_r, theta_l, params, dt, max_substep, fn)
+    # the compiled loop, its call inlined (this is the emulator's hot path)
+    if dt <= max_substep:
         n = 1
-    elif 0.0 < dt < math.inf and 0.0 < max_substep <= MAX_SUBSTEP:
-        n = math.ceil(dt / max_substep - 1e-9)  # as _substeps, without the checks just made
+    else:
+        n = math.ceil(dt / max_substep - 1e-9)  # as _substeps
         if n < 1:
             n = 1
-    else:
-        n = _substeps(dt, max_substep)  # raises, unless dt == 0
+    c = params._coefficients
+    key = (duty_r, duty_l, theta_r, theta_l)
+    drive = c.drive_bytes.get(key)
+    if drive is None:
+        drive = _drive_bytes(c, key)
+    io = _IO
+    _PACK_STATE(io, 0, *values)
+    _IO_BYTES[56:120] = drive
+    io[15] = dt / n
+    io[16] = n
+    io[27] = 1.0
+    fn(_IO_ADDR, c.c_kernel[1])  # type: ignore[index]
+    return _UNPACK_STATE(io)  # type: ignore[return-value]
+
+
+def integrate_python(
+    values: StateTuple,
+    duty_r: float,
+    duty_l: float,
+    theta_r: float,
+    theta_l: float,
+    params: RobotParams,
+    dt: float,
+    max_substep: float = MAX_SUBSTEP,
+) -> StateTuple:
+    """:func:`integrate` with the substep loop in Python: the reference the compiled kernel matches."""
+    return _integrate(values, duty_r, duty_l, theta_r, theta_l, params, dt, max_substep, None)
+
+
+#: the compiled kernel's in/out buffer (sim_robot/physics_kernel.c, daftc_segments); the call
+#: holds the GIL (ctypes.PyDLL), so one buffer serves every thread
+_IO = array.array("d", bytes(35 * 8))
+_IO_ADDR = _IO.buffer_info()[0]
+_IO_BYTES = memoryview(_IO).cast("B")
+_PACK_ONE = struct.Struct("17d").pack_into  # state, drive, h, n of one segment
+_PACK_STATE = struct.Struct("7d").pack_into
+_PACK_DRIVE = struct.Struct("8d").pack
+_UNPACK_STATE = struct.Struct("7d").unpack_from
+_KERNEL: list[Callable[[int, int], None] | None] = []  # [the loaded kernel or None], once tried
+
+
+def _kernel_fn() -> Callable[[int, int], None] | None:
+    if _KERNEL:
+        return _KERNEL[0]
+    from sim_robot import kernel
+
+    lib = kernel.load()
+    _KERNEL.append(None if lib is None else lib.daftc_segments)
+    return _KERNEL[0]
+
+
+def _steps(dt: float, max_substep: float) -> int:
+    """The substep count of a segment of dt seconds (0: dt == 0, nothing to do; raises for a bad dt)."""
+    if 0.0 < dt <= max_substep <= MAX_SUBSTEP:  # one substep: the common cut at a radio arrival
+        return 1
+    if 0.0 < dt < math.inf and 0.0 < max_substep <= MAX_SUBSTEP:
+        n = math.ceil(dt / max_substep - 1e-9)  # as _substeps, without the checks just made
+        return n if n >= 1 else 1
+    _substeps(dt, max_substep)  # raises, unless dt == 0
+    return 0
+
+
+def _drive_bytes(c: _Coefficients, key: tuple[float, float, float, float]) -> bytes:
+    """The drive terms of ``key`` as the compiled kernel reads them (8 doubles), cached."""
+    cache = c.drive_bytes
+    if len(cache) >= _DRIVE_CACHE_SIZE:
+        cache.clear()
+    packed = cache[key] = _PACK_DRIVE(*_drive(c, *key))
+    return packed
+
+
+def _drive(c: _Coefficients, duty_r: float, duty_l: float, theta_r: float, theta_l: float) -> DriveTerms:
+    drive = c.drive_cache.get((duty_r, duty_l, theta_r, theta_l))
+    return drive if drive is not None else _drive_terms(c, duty_r, duty_l, theta_r, theta_l)
+
+
+def _integrate(
+    values: StateTuple,
+    duty_r: float,
+    duty_l: float,
+    theta_r: float,
+    theta_l: float,
+    params: RobotParams,
+    dt: float,
+    max_substep: float,
+    fn: Callable[[int, int], None] | None,
+) -> StateTuple:
+    n = _steps(dt, max_substep)
+    if not n:
         return values
     h = dt / n
     c = params._coefficients
@@ -449,6 +558,11 @@ def integrate(
     drive = c.drive_cache.get((duty_r, duty_l, theta_r, theta_l))
     if drive is None:
         drive = _drive_terms(c, duty_r, duty_l, theta_r, theta_l)
+    if fn is not None:
+        _PACK_ONE(_IO, 0, *values, *drive, h, n)
+        _IO[27] = 1.0
+        fn(_IO_ADDR, c.c_kernel[1])  # type: ignore[index]
+        return _UNPACK_STATE(_IO)  # type: ignore[return-value]
     stat_r, stat_l, stick_r, stick_l, fwd_r, back_r, fwd_l, back_l = drive
     kd, tmax, wmax, cvr, inv11, inv12, inv21, inv22, half_r, rho = c.kernel
     # h folded into the constants: each substep is a handful of multiply-adds

@@ -1,0 +1,98 @@
+"""The compiled substep loop of :func:`sim_robot.physics.integrate` (``physics_kernel.c``), via ctypes.
+
+The C loop does the Python loop's double operations in the same order, and calls the same C
+library cos/sin that ``math.cos``/``math.sin`` call, compiled without contraction into fused
+multiply-adds and without fast-math: its results are bit-identical to the Python loop's
+(``physics.integrate_python``), which stays the reference (tests/sim_robot/test_sim_kernel.py
+compares them on random and edge-case inputs).  It is about ten times faster per substep.
+
+Built on first use with the host's C compiler (``cc``, else ``gcc``) into a cache folder
+(``$DAFTC_CACHE_DIR``, else ``$XDG_CACHE_HOME/daftc``, else ``~/.cache/daftc``), named by a hash
+of the source and the flags, written atomically (temporary file, then ``os.replace``).  Without a
+compiler, or with ``DAFTC_PHYSICS=python``, :func:`load` returns None and the emulator runs the
+Python loop (same results, slower).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+SOURCE = Path(__file__).with_name("physics_kernel.c")
+FLAGS = ("-O2", "-shared", "-fPIC", "-std=c11", "-ffp-contract=off", "-fno-fast-math",
+         "-fno-builtin-sin", "-fno-builtin-cos", "-fno-builtin-sincos")
+
+_loaded: ctypes.PyDLL | None = None
+_tried = False
+
+
+def cache_dir() -> Path:
+    """Where the built kernel is kept."""
+    if os.environ.get("DAFTC_CACHE_DIR"):
+        return Path(os.environ["DAFTC_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "daftc"
+
+
+def _compiler() -> str | None:
+    return shutil.which("cc") or shutil.which("gcc")
+
+
+def build(target_dir: Path | None = None) -> Path | None:
+    """The shared library for this source and these flags, built if missing (None: no compiler,
+    or the build failed)."""
+    source = SOURCE.read_bytes()
+    tag = hashlib.sha256(source + " ".join(FLAGS).encode()).hexdigest()[:16]
+    folder = target_dir if target_dir is not None else cache_dir()
+    lib = folder / f"physics_kernel-{tag}.so"
+    if lib.exists():
+        return lib
+    cc = _compiler()
+    if cc is None:
+        return None
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".physics_kernel-", suffix=".so.part")
+        os.close(fd)
+        try:
+            done = subprocess.run([cc, *FLAGS, "-o", tmp, str(SOURCE), "-lm"],
+                                  capture_output=True, check=False, timeout=120)
+            if done.returncode != 0:
+                return None
+            os.replace(tmp, lib)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return lib
+
+
+def load() -> ctypes.PyDLL | None:
+    """The kernel library (built on first use), or None: use the Python loop."""
+    global _loaded, _tried
+    if _tried:
+        return _loaded
+    _tried = True
+    if os.environ.get("DAFTC_PHYSICS", "").lower() == "python":
+        return None
+    lib_path = build()
+    if lib_path is None:
+        return None
+    try:
+        lib = ctypes.PyDLL(str(lib_path))  # holds the GIL: the call is short, its buffers shared
+    except OSError:
+        return None
+    fn = lib.daftc_integrate
+    fn.restype = None
+    fn.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_long)
+    seg = lib.daftc_segments
+    seg.restype = None
+    seg.argtypes = (ctypes.c_void_p, ctypes.c_void_p)
+    _loaded = lib
+    return lib
