@@ -19,11 +19,13 @@ Ctrl-C (it is in its own session) and stops only at end-of-file.  A child that c
 the file reports it before the constructor returns; one that dies later makes the next
 ``sync`` raise :class:`~host.runtime.runlog.RunLogError`.
 
-The child drains the pipe in bursts: after a short read it waits ``_IDLE_S`` before reading
-again, so the parent's once-per-tick ``write`` lands in the pipe (1 MiB) without waking the
-child every tick (on a busy machine a woken child takes the parent's CPU, and the parent's
-``write`` then lasts as long as the child's work).  Data in the pipe is as safe as data read:
-the child reads it to the end whatever happens to the parent.
+The child drains the pipe in bursts and never waits inside ``read`` (its end is non-blocking):
+it takes what the pipe holds, and finding it empty sleeps ``_IDLE_S`` (20 ms) before looking
+again.  So the parent's once-per-tick ``write`` lands in the pipe (1 MiB) without waking the
+child: a reader blocked in ``read`` is woken by every write, and on a busy machine the woken
+child takes the parent's CPU, so that the parent's ``write`` lasted as long as the child's work
+and a wait for the CPU (9.3 s of a 101 s demo at load 5).  Data in the pipe is as safe as data
+read: the child reads it to the end whatever happens to the parent.
 
 Figures (``figures=True``, what ``daftc demo`` and ``daftc run --out`` use): the child also keeps
 every record as :class:`~host.runtime.runlog.RunLogReader` would yield it (each record decoded
@@ -74,8 +76,7 @@ _F_SETPIPE_SZ = 1031
 _AUTO_SYNC_RECORDS = 4096
 _FRAME = struct.Struct("<cI")
 _READ_SIZE = 1 << 20  # the child reads up to the whole pipe at once
-_IDLE_S = 0.02  # after a short read the child waits this long: the parent's writes gather meanwhile
-_SHORT_READ = 1 << 18  # a read shorter than this did not find the child behind
+_IDLE_S = 0.02  # the child finds the pipe empty: it looks again this much later (writes gather)
 
 
 class FiguresError(HostError):
@@ -264,16 +265,33 @@ class RunLogProcess:
 
 
 class _Bursts:
-    """The pipe's bytes, read in bursts: after a read that found the child not behind (shorter
-    than ``_SHORT_READ``) it waits ``_IDLE_S``, so the parent's writes gather in the pipe."""
+    """The pipe's bytes, read in bursts: the child never waits in ``read`` (where each of the
+    parent's writes would wake it); it takes what the pipe holds, and when it is empty sleeps
+    ``idle_s`` before looking again, so the parent's writes gather in the pipe meanwhile."""
 
     def __init__(self, stream: IO[bytes], idle_s: float = _IDLE_S) -> None:
-        self._stream = stream
+        self._fd: int | None = None
+        try:
+            fd = stream.fileno()
+            os.set_blocking(fd, False)
+            self._fd = fd
+        except (AttributeError, OSError, ValueError):  # not a real file: read it as a stream
+            pass
         self._read = getattr(stream, "read1", stream.read)
         self._idle_s = idle_s
         self._buf = bytearray()
         self._pos = 0
         self._eof = False
+
+    def _chunk(self) -> bytes:
+        """What the pipe holds now (b"" at end-of-file), after waiting for something to arrive."""
+        if self._fd is None:
+            return self._read(_READ_SIZE)
+        while True:
+            try:
+                return os.read(self._fd, _READ_SIZE)
+            except BlockingIOError:
+                time.sleep(self._idle_s)
 
     def read(self, n: int) -> bytes | None:
         """``n`` bytes, or None at end-of-file (a frame cut short by a dying parent is dropped)."""
@@ -283,13 +301,11 @@ class _Bursts:
             if self._pos:
                 del self._buf[: self._pos]
                 self._pos = 0
-            chunk = self._read(_READ_SIZE)
+            chunk = self._chunk()
             if not chunk:
                 self._eof = True
                 continue
             self._buf += chunk
-            if len(chunk) < _SHORT_READ and self._idle_s > 0:
-                time.sleep(self._idle_s)
         out = bytes(self._buf[self._pos : self._pos + n])
         self._pos += n
         return out

@@ -182,3 +182,21 @@ def test_the_burst_reader_joins_frames_split_across_reads_and_drops_a_cut_one() 
     r = _Bursts(Trickle(b"abcdefghij"), idle_s=0.0)  # type: ignore[arg-type]
     assert r.read(4) == b"abcd" and r.read(5) == b"efghi"
     assert r.read(2) is None  # one byte left, then end-of-file: a cut frame is dropped
+
+
+def test_the_burst_reader_waits_for_a_pipe_without_blocking_in_read() -> None:
+    import os
+    import threading
+
+    from host.runtime.runlog_process import _Bursts
+
+    r_fd, w_fd = os.pipe()
+    with os.fdopen(r_fd, "rb") as rd:
+        reader = _Bursts(rd, idle_s=0.001)
+        assert not os.get_blocking(r_fd)  # the child's end never blocks: writes do not wake it
+        writer = threading.Timer(0.05, lambda: (os.write(w_fd, b"late frame"), os.close(w_fd)))
+        writer.start()
+        assert reader.read(4) == b"late"  # found after some empty looks
+        assert reader.read(6) == b" frame"
+        assert reader.read(1) is None  # end-of-file
+        writer.join()
