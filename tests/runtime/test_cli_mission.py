@@ -36,6 +36,8 @@ def test_demo_writes_log_figures_and_summary(tmp_path: Path, capsys: pytest.Capt
     figs = tmp_path / "figs"
     assert main(["plot", str(out / "log.mcap"), "--out", str(figs)]) == 0
     assert sorted(p.stem for p in figs.glob("*.png")) == sorted(FIGURES)
+    for name in FIGURES:  # drawn by the log writer from its records: what `daftc plot` reads back
+        assert (out / f"{name}.png").read_bytes() == (figs / f"{name}.png").read_bytes(), name
 
 
 def test_replay_detects_a_tampered_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
