@@ -46,6 +46,13 @@ def _severity_name(sev: Severity) -> str:
     return str(getattr(sev, "name", sev)).lower()
 
 
+def _floats(values: Any) -> list[float]:
+    """``[float(v) for v in values]``; a 1-D float64 array by ``tolist`` (the same floats, faster)."""
+    if isinstance(values, np.ndarray) and values.dtype == np.float64 and values.ndim == 1:
+        return values.tolist()  # type: ignore[no-any-return]
+    return [float(v) for v in values]
+
+
 class MissionRecord:
     """The mission's memory of what happened, and the log's per-tick records."""
 
@@ -133,14 +140,14 @@ class MissionRecord:
                         "robot": r,
                         "k": k,
                         "measured": bool(diag.measured),
-                        "p": [float(v) for v in diag.probabilities],
+                        "p": _floats(diag.probabilities),
                         "p_fault": float(diag.p_fault),
                         "detected": bool(diag.detected),
                         "isolated": wheel,
-                        "theta_hat": [float(v) for v in diag.theta_hat],
+                        "theta_hat": _floats(diag.theta_hat),
                         "zeta": float(diag.zeta),
                         "severity": sev,
-                        "pose": [float(v) for v in diag.pose],
+                        "pose": _floats(diag.pose),
                         "eta_in": list(d.eta_in),
                         "excluded": bool(status.excluded) if status else False,
                         "members": list(status.members) if status else [],
