@@ -28,8 +28,9 @@ and a wait for the CPU (9.3 s of a 101 s demo at load 5).  Data in the pipe is a
 read: the child reads it to the end whatever happens to the parent.
 
 Figures (``figures=True``, what ``daftc demo`` and ``daftc run --out`` use): the child also keeps
-every record as :class:`~host.runtime.runlog.RunLogReader` would yield it (each record decoded
-back from the JSON it wrote, log time ns / 1e9) and imports :mod:`host.plots` meanwhile.  If the
+every record a figure reads (all but :data:`NOT_DRAWN`) as :class:`~host.runtime.runlog.RunLogReader`
+would yield it (decoded back from the JSON it wrote, log time ns / 1e9) and imports
+:mod:`host.plots` meanwhile.  If the
 parent asks for figures (:meth:`RunLogProcess.request_figures`) before ``close``, the child,
 once the file is finished, says ``closed`` (``close`` returns then) and draws the figures of
 :func:`host.plots.plot_log` from those records, in two processes (fork), while the parent writes
@@ -77,6 +78,11 @@ _AUTO_SYNC_RECORDS = 4096
 _FRAME = struct.Struct("<cI")
 _READ_SIZE = 1 << 20  # the child reads up to the whole pipe at once
 _IDLE_S = 0.02  # the child finds the pipe empty: it looks again this much later (writes gather)
+
+
+#: topics no figure reads (host.plots.load_records ignores them; tests/runtime/test_runlog_process.py
+#: checks it): the writer does not keep them for the figures
+NOT_DRAWN = frozenset({"/telemetry", "/pose", "/command", "/tick"})
 
 
 class FiguresError(HostError):
@@ -357,8 +363,10 @@ def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str], fi
             for (topic, ns, _), enc in zip(batch, encoded, strict=True):
                 writer.write_encoded(topic, ns, enc)
             if kept is not None:  # exactly what RunLogReader yields: the JSON read back, ns / 1e9
-                decoded = json.loads(b"[" + b",".join(encoded) + b"]")
-                kept.extend((t, ns / 1e9, rec) for (t, ns, _), rec in zip(batch, decoded, strict=True))
+                keep = [i for i, (t, _, _) in enumerate(batch) if t not in NOT_DRAWN]
+                decoded = json.loads(b"[" + b",".join(encoded[i] for i in keep) + b"]")
+                for i, rec in zip(keep, decoded, strict=True):
+                    kept.append((batch[i][0], batch[i][1] / 1e9, rec))
     finally:
         writer.close()
     if kept is None:

@@ -200,3 +200,13 @@ def test_the_burst_reader_waits_for_a_pipe_without_blocking_in_read() -> None:
         assert reader.read(6) == b" frame"
         assert reader.read(1) is None  # end-of-file
         writer.join()
+
+
+def test_the_topics_the_writer_does_not_keep_are_ones_no_figure_reads(sample: tuple[Path, Records]) -> None:
+    from host.plots import load_records
+    from host.runtime.runlog_process import NOT_DRAWN
+
+    path, records = sample
+    assert {t for t, _, _ in records} & NOT_DRAWN == NOT_DRAWN  # the sample has every such topic
+    kept = [r for r in records if r[0] not in NOT_DRAWN]
+    assert load_records(path, kept) == load_records(path, records)
