@@ -27,13 +27,13 @@ child takes the parent's CPU, so that the parent's ``write`` lasted as long as t
 and a wait for the CPU (9.3 s of a 101 s demo at load 5).  Data in the pipe is as safe as data
 read: the child reads it to the end whatever happens to the parent.
 
-Figures (``figures=True``, what ``daftc demo`` and ``daftc run --out`` use): the child also keeps
-every record a figure reads (all but :data:`NOT_DRAWN`) as :class:`~host.runtime.runlog.RunLogReader`
-would yield it (decoded back from the JSON it wrote, log time ns / 1e9) and imports
-:mod:`host.plots` meanwhile.  If the
+Figures (``figures=True``, what ``daftc demo`` and ``daftc run --out`` use): the child also feeds
+every record, as :class:`~host.runtime.runlog.RunLogReader` would yield it (decoded back from the
+JSON it wrote, log time ns / 1e9), to a :class:`host.plots_data.FigureData` (only the numbers the
+figures draw are kept) and imports :mod:`host.plots` meanwhile.  If the
 parent asks for figures (:meth:`RunLogProcess.request_figures`) before ``close``, the child,
 once the file is finished, says ``closed`` (``close`` returns then) and draws the figures of
-:func:`host.plots.plot_log` from those records, in two processes (fork), while the parent writes
+:func:`host.plots.plot_log` from that data, in host.plots' parallel worker processes, while the parent writes
 its summary; :meth:`RunLogProcess.figures` waits for them.  The PNGs are the ones
 ``daftc plot LOG`` draws from the finished file, without reading it back.
 
@@ -64,7 +64,6 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -78,11 +77,6 @@ _AUTO_SYNC_RECORDS = 4096
 _FRAME = struct.Struct("<cI")
 _READ_SIZE = 1 << 20  # the child reads up to the whole pipe at once
 _IDLE_S = 0.02  # the child finds the pipe empty: it looks again this much later (writes gather)
-
-
-#: topics no figure reads (host.plots.load_records ignores them; tests/runtime/test_runlog_process.py
-#: checks it): the writer does not keep them for the figures
-NOT_DRAWN = frozenset({"/telemetry", "/pose", "/command", "/tick"})
 
 
 class FiguresError(HostError):
@@ -322,9 +316,6 @@ def _read_exact(stream: _Bursts, n: int) -> bytes | None:
     return stream.read(n)
 
 
-Records = list[tuple[str, float, dict[str, Any]]]
-
-
 def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str], figures: bool = False) -> int:
     """The child: read frames from ``stdin`` until end-of-file, write them with a RunLogWriter
     (and in figures mode keep the records and draw the figures when asked)."""
@@ -344,7 +335,7 @@ def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str], fi
         return 1
     stdout.write("ready\n")
     stdout.flush()
-    kept: Records | None = [] if figures else None
+    kept: _Kept | None = _Kept() if figures else None
     preload = _preload_plots() if figures else None
     request: dict[str, Any] | None = None
     try:
@@ -362,11 +353,8 @@ def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str], fi
             encoded = [encode_record(record) for _, _, record in batch]
             for (topic, ns, _), enc in zip(batch, encoded, strict=True):
                 writer.write_encoded(topic, ns, enc)
-            if kept is not None:  # exactly what RunLogReader yields: the JSON read back, ns / 1e9
-                keep = [i for i, (t, _, _) in enumerate(batch) if t not in NOT_DRAWN]
-                decoded = json.loads(b"[" + b",".join(encoded[i] for i in keep) + b"]")
-                for i, rec in zip(keep, decoded, strict=True):
-                    kept.append((batch[i][0], batch[i][1] / 1e9, rec))
+            if kept is not None:
+                kept.add(batch, encoded)
     finally:
         writer.close()
     if kept is None:
@@ -382,9 +370,8 @@ def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str], fi
 
             summary = make_reader(f).get_summary()
         chunks = summary.statistics.chunk_count if summary is not None and summary.statistics else 0
-        last = kept[-1][1] if kept else None
         name = str(request.get("log", path))
-        done = draw_kept(name, kept, Path(request["out"]), complete_log_end(size, chunks), last)
+        done = draw_kept(name, kept, Path(request["out"]), complete_log_end(size, chunks))
         stdout.write("figures " + json.dumps(done) + "\n")
         stdout.flush()
     return 0
@@ -402,64 +389,54 @@ def _preload_plots() -> threading.Thread:
     return thread
 
 
-def _attempt(draw: Callable[[], Any], path: str) -> dict[str, Any]:
-    """Run ``draw`` (a host.plots.draw_figures call) and say what it did as plain JSON data."""
-    from host.plots import PlotError
+class _Kept:
+    """What the figures need, gathered while the records come in: each record decoded back from
+    the JSON the log holds (exactly what RunLogReader yields) and fed to a FigureData."""
 
+    def __init__(self) -> None:
+        from host.plots_data import FigureData
+
+        self.data = FigureData()
+        self.error: Exception | None = None  # the first record that is not what daftc writes
+        self.last_time_s: float | None = None
+
+    def add(self, batch: list[tuple[str, int, dict[str, Any]]], encoded: list[bytes]) -> None:
+        if not batch:
+            return
+        self.last_time_s = batch[-1][1] / 1e9
+        if self.error is not None:
+            return
+        from host.plots_data import RecordError
+
+        decoded = json.loads(b"[" + b",".join(encoded) + b"]")
+        try:
+            for (topic, ns, _), rec in zip(batch, decoded, strict=True):
+                self.data.add(topic, ns / 1e9, rec)
+        except RecordError as exc:
+            self.error = exc
+
+
+def draw_kept(path: str, kept: _Kept, out: Path, log_end: str) -> dict[str, Any]:
+    """The figures of :func:`host.plots.plot_log` for a finished log from what the writer kept,
+    drawn by host.plots' worker pool.  Returns ``{"written": [paths in figure order],
+    "failed": {name: why}}`` or ``{"error": text}`` (the words plot_log's PlotError would say)."""
+    from host.plots import FIGURES, PlotError, PlotResult, draw_figures
+
+    if kept.error is not None:
+        return {"error": f"{path}: {kept.error}"}
+    data = kept.data.finish()
+    if not data.robots:
+        return {"error": f"{path}: nothing to plot, no figure written: the log holds no /estimate record "
+                         f"of a measured robot; {log_end}"}
+    result = PlotResult(complete=True, log_end=log_end, last_time_s=kept.last_time_s)
+    workers = min(len(FIGURES), max(1, os.cpu_count() or 1))
     try:
-        result = draw()
+        draw_figures(path, data, out, result, FIGURES, workers=workers)
     except PlotError as exc:
         return {"error": str(exc)}
     except Exception as exc:  # reported to the parent, which raises it as FiguresError
         return {"error": f"{path}: drawing the figures failed: {type(exc).__name__}: {exc}"}
-    return {"written": [[p.stem, str(p)] for p in result.written], "failed": dict(result.failed)}
-
-
-def draw_kept(path: str, records: Records, out: Path, log_end: str, last_time_s: float | None,
-              processes: int = 2) -> dict[str, Any]:
-    """The figures of :func:`host.plots.plot_log` for a finished log from its records, in up to
-    two processes (fork: the consistency figure in one, the others here).
-
-    Returns ``{"written": [paths in figure order], "failed": {name: why}}`` or ``{"error": text}``."""
-    from host.plots import FIGURES, PlotError, PlotResult, draw_figures, load_records
-
-    def result() -> PlotResult:
-        return PlotResult(complete=True, log_end=log_end, last_time_s=last_time_s)
-
-    try:
-        data = load_records(path, records)
-    except PlotError as exc:  # a record that is not what daftc writes
-        return {"error": str(exc)}
-    heavy = [n for n in FIGURES if n == "consistency"]
-    light = [n for n in FIGURES if n not in heavy]
-    parts: list[dict[str, Any]] = []
-    if processes < 2 or not heavy or not hasattr(os, "fork"):
-        parts.append(_attempt(lambda: draw_figures(path, data, out, result(), FIGURES), path))
-    else:
-        r, w = os.pipe()
-        pid = os.fork()
-        if pid == 0:  # the second process: the heavy figure, its answer down the pipe
-            try:
-                os.close(r)
-                answer = json.dumps(_attempt(lambda: draw_figures(path, data, out, result(), heavy), path))
-                with os.fdopen(w, "wb") as f:
-                    f.write(answer.encode())
-            finally:
-                os._exit(0)
-        os.close(w)
-        parts.append(_attempt(lambda: draw_figures(path, data, out, result(), light), path))
-        with os.fdopen(r, "rb") as f:
-            theirs = f.read()
-        os.waitpid(pid, 0)
-        parts.append(json.loads(theirs) if theirs else
-                     {"error": f"{path}: the process drawing {', '.join(heavy)} died"})
-    for part in parts:
-        if "error" in part:
-            return part
-    written = dict(item for part in parts for item in part["written"])
-    failed = {name: why for part in parts for name, why in part["failed"].items()}
-    return {"written": [written[n] for n in FIGURES if n in written],
-            "failed": {n: failed[n] for n in FIGURES if n in failed}}
+    return {"written": [str(p) for p in result.written], "failed": dict(result.failed)}
 
 
 def main(argv: list[str] | None = None) -> int:
