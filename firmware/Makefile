@@ -6,6 +6,7 @@
 #   make cycles              the gateway logic's CPU cycles per tick, measured in simavr
 #   make host-tests          build and run the host unit tests (g++)
 #   make fuzz                build the libFuzzer target (clang++)
+#   make native              build/native/libdaftc_sim.so: the logic for the emulator (g++)
 #   make clean               remove build/ (keeps the RF24 cache in .deps/)
 #
 # Toolchain: Debian's gcc-avr 5.4 + avr-libc, Arduino AVR core 1.8.x from arduino-core-avr.
@@ -18,6 +19,9 @@ F_CPU      := 16000000L
 FLASH_SIZE := 32768
 RAM_SIZE   := 2048
 LIMIT_PCT  := 50
+# Static RAM budget: 16 team slots (protocol/definition.yaml defaults.max_robots) need ~1.1 kB;
+# 1,400 B leaves 648 B for the stack, above the worst case `make stack` finds (~430 B).
+RAM_LIMIT  := 1400
 
 ARDUINO_DIR ?= /usr/share/arduino/hardware/arduino/avr
 CORE_DIR    := $(ARDUINO_DIR)/cores/arduino
@@ -44,15 +48,17 @@ BUILD_ID := $(if $(BUILD_ID),0x$(BUILD_ID)UL,0UL)
 BUILD_ID_H := $(BUILD)/build_id.h
 
 # Robot build options (the robot has no serial link: radio settings are fixed at build time).
+# RF_CHANNEL, RF_DATA_RATE and FAILSAFE_MS default to protocol/definition.yaml's `defaults:` (via
+# daftc_protocol.h and src/logic/fw_config.h); give them only to build something else.
 ROBOT_ID    ?= 0
-RF_CHANNEL  ?= 76
-RF_DATA_RATE ?= 1
-FAILSAFE_MS ?= 100
+RF_CHANNEL  ?=
+RF_DATA_RATE ?=
+FAILSAFE_MS ?=
 
 DEFS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_UNO -DARDUINO_ARCH_AVR \
         -DDECIMAL_DIG=__DECIMAL_DIG__ \
-        -DDAFTC_RF_CHANNEL=$(RF_CHANNEL) \
-        -DDAFTC_RF_DATA_RATE=$(RF_DATA_RATE)
+        $(if $(RF_CHANNEL),-DDAFTC_RF_CHANNEL=$(RF_CHANNEL)) \
+        $(if $(RF_DATA_RATE),-DDAFTC_RF_DATA_RATE=$(RF_DATA_RATE))
 OPT  := -Os -g -ffunction-sections -fdata-sections -flto -MMD -MP
 # -Werror applies to project code only (the third-party sources build with -w).  Their headers come
 # in through -I, not -isystem: avr-g++ wraps -isystem headers in extern "C", which breaks the core.
@@ -79,7 +85,7 @@ STACK_USAGE_gateway := -fstack-usage
 LOGIC_GATEWAY := src/logic/gateway.cpp src/logic/radio_timing.cpp
 LOGIC_ROBOT   := src/logic/robot.cpp src/logic/safety.cpp
 
-.PHONY: all gateway robot sizes upload clean stack host-tests fuzz rf24 cycles FORCE
+.PHONY: all gateway robot sizes upload clean stack host-tests fuzz rf24 cycles native FORCE
 all: gateway robot sizes
 
 $(BUILD_ID_H): FORCE
@@ -148,7 +154,7 @@ $(1): $(BUILD)/$(1).hex
 endef
 
 $(eval $(call TARGET_RULES,gateway,src/hw/gateway_main.cpp src/hw/boot.cpp src/hw/uart.cpp $(LOGIC_GATEWAY),$(RF24_SRC) $(SPI_DIR)/SPI.cpp,,-DDAFTC_GATEWAY))
-$(eval $(call TARGET_RULES,robot,src/hw/robot_main.cpp src/hw/boot.cpp $(LOGIC_ROBOT),$(RF24_SRC) $(SPI_DIR)/SPI.cpp $(WIRE_DIR)/Wire.cpp,$(WIRE_DIR)/utility/twi.c,-DDAFTC_ROBOT -DDAFTC_ROBOT_ID=$(ROBOT_ID) -DDAFTC_FAILSAFE_MS=$(FAILSAFE_MS)u))
+$(eval $(call TARGET_RULES,robot,src/hw/robot_main.cpp src/hw/boot.cpp $(LOGIC_ROBOT),$(RF24_SRC) $(SPI_DIR)/SPI.cpp $(WIRE_DIR)/Wire.cpp,$(WIRE_DIR)/utility/twi.c,-DDAFTC_ROBOT -DDAFTC_ROBOT_ID=$(ROBOT_ID) $(if $(FAILSAFE_MS),-DDAFTC_FAILSAFE_MS=$(FAILSAFE_MS)u)))
 
 # The cycle benchmark (tools/cycle_bench.cpp): the gateway logic's CPU cycles per tick in simavr.
 $(eval $(call TARGET_RULES,cycle_bench,tools/cycle_bench.cpp src/hw/uart.cpp src/hw/boot.cpp $(LOGIC_GATEWAY),,,-DDAFTC_GATEWAY))
@@ -158,12 +164,13 @@ cycles: $(BUILD)/cycle_bench.elf
 # Flash = .text + .data (the initialisers live in flash); static RAM = .data + .bss + .noinit.
 sizes: $(BUILD)/gateway.elf $(BUILD)/robot.elf
 	@for t in gateway robot; do \
-	  $(SIZE) -A $(BUILD)/$$t.elf | awk -v t=$$t -v fs=$(FLASH_SIZE) -v rs=$(RAM_SIZE) -v lim=$(LIMIT_PCT) ' \
+	  $(SIZE) -A $(BUILD)/$$t.elf | awk -v t=$$t -v fs=$(FLASH_SIZE) -v rs=$(RAM_SIZE) -v lim=$(LIMIT_PCT) -v rl=$(RAM_LIMIT) ' \
 	    $$1==".text"{text=$$2} $$1==".data"{data=$$2} $$1==".bss"{bss=$$2} $$1==".noinit"{ni=$$2} \
 	    END{flash=text+data; ram=data+bss+ni; \
-	        printf "%-8s flash %6d / %d B (%5.1f %%)   static RAM %5d / %d B (%5.1f %%)   limit %d %%\n", \
-	               t, flash, fs, 100.0*flash/fs, ram, rs, 100.0*ram/rs, lim; \
-	        if (100.0*flash/fs > lim || 100.0*ram/rs > lim) { printf "%s: over the %d %% limit\n", t, lim; exit 1 }}' \
+	        printf "%-8s flash %6d / %d B (%5.1f %%)   static RAM %5d / %d B (%5.1f %%)   limit %d %% flash, %d B RAM\n", \
+	               t, flash, fs, 100.0*flash/fs, ram, rs, 100.0*ram/rs, lim, rl; \
+	        if (100.0*flash/fs > lim) { printf "%s: flash over the %d %% limit\n", t, lim; exit 1 } \
+	        if (ram > rl) { printf "%s: static RAM over the %d B limit\n", t, rl; exit 1 }}' \
 	  || exit 1; \
 	done
 
@@ -199,6 +206,18 @@ $(BUILD)/fuzz/fuzz_gateway_serial: fuzz/fuzz_gateway_serial.cpp $(HOST_LOGIC) $(
 	$(FUZZCXX) $(FUZZ_FLAGS) -o $@ fuzz/fuzz_gateway_serial.cpp $(HOST_LOGIC)
 
 fuzz: $(BUILD)/fuzz/fuzz_gateway_serial
+
+# The emulator's native core (sim_robot/native.py): the same src/logic sources, built with the
+# host's g++ into a shared library with a C ABI (native/sim_abi.cpp).  `./run setup` builds it.
+NATIVE_LIB   := $(BUILD)/native/libdaftc_sim.so
+NATIVE_FLAGS := -std=c++11 -O2 -fPIC -shared -fvisibility=hidden -fno-exceptions -fno-rtti \
+                -Wall -Wextra -Werror -I$(PROTO_DIR) -Isrc/logic
+$(NATIVE_LIB): native/sim_abi.cpp $(HOST_LOGIC) $(wildcard src/logic/*.h) $(PROTO_DIR)/daftc_protocol.h
+	@mkdir -p $(dir $@)
+	$(HOSTCXX) $(NATIVE_FLAGS) -o $@.tmp native/sim_abi.cpp $(HOST_LOGIC)
+	mv $@.tmp $@
+
+native: $(NATIVE_LIB)
 
 # A tiny libsimavr runner for the firmware tests (tests/firmware/test_simavr_firmware.py).
 $(BUILD)/host/simavr_run: tools/simavr_run.c

@@ -38,6 +38,20 @@ radio:
   auth_trailer: 8          # reserved: u32 counter + u32 tag, filled in by the authentication issue
   max_body: 24             # = max_payload - auth_trailer; body = msg_id(u8) + fields
 
+# The shared settings: the firmware's build-time defaults (fw_config.h), the host's CONFIG
+# defaults and the emulator's all come from here (generated into daftc_protocol.h as
+# DAFTC_DEFAULT_* macros and into protocol/messages.py as DEFAULT_*).  Not covered by the schema
+# hash: they are settings, not the wire format.
+defaults:
+  channel: 76              # nRF24L01 channel (2400 + n MHz)
+  data_rate: rate_2mbps    # a data_rate enum name
+  tick_us: 10000           # the gateway's radio tick
+  retries: 2               # ARC wanted (the gateway clamps it so a tick's worst case fits)
+  retry_delay: 1           # ARD code: (1 + 1) * 250 us = 500 us, room for a 24-byte ACK payload
+  address_base: daft       # robot i listens on these 4 bytes then the byte i, in TX_ADDR order (LSByte first)
+  failsafe_ms: 100         # robot: motors off (latched) after this long without a newer COMMAND
+  max_robots: 16           # robots one gateway schedules (ATmega328P: its slot table fits in RAM)
+
 enums:
   role:
     host: 0

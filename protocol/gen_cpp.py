@@ -175,9 +175,24 @@ def _banner(w: _Writer, defn: Definition) -> None:
         "#if defined(__AVR__)",
         "#include <util/crc16.h>",
         "#endif",
-        "",
-        "namespace daftc {",
     )
+    d = defn.defaults
+    if d is not None:
+        base = d.address_base
+        w(
+            "",
+            "// The shared settings (definition.yaml `defaults:`), as macros so that fw_config.h can let",
+            "// a -D override them.  Robot i's radio address: ADDRESS_BASE0..3 then i (TX_ADDR order).",
+            f"#define DAFTC_DEFAULT_RF_CHANNEL {d.channel}",
+            f"#define DAFTC_DEFAULT_RF_DATA_RATE {d.data_rate}",
+            f"#define DAFTC_DEFAULT_TICK_US {d.tick_us}u",
+            f"#define DAFTC_DEFAULT_RF_RETRIES {d.retries}",
+            f"#define DAFTC_DEFAULT_RF_RETRY_DELAY {d.retry_delay}",
+            *(f"#define DAFTC_DEFAULT_ADDRESS_BASE{i} 0x{b:02X}  // {chr(b)!r}" for i, b in enumerate(base)),
+            f"#define DAFTC_DEFAULT_FAILSAFE_MS {d.failsafe_ms}u",
+            f"#define DAFTC_DEFAULT_MAX_ROBOTS {d.max_robots}",
+        )
+    w("", "namespace daftc {")
 
 
 def _constants(w: _Writer, defn: Definition) -> None:

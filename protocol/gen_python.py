@@ -110,6 +110,24 @@ def _decoders(defn: Definition) -> list[str]:
     return out
 
 
+def _defaults_lines(defn: Definition) -> list[str]:
+    d = defn.defaults
+    if d is None:
+        return []
+    return [
+        "",
+        "# The shared settings (definition.yaml `defaults:`): firmware build defaults, host CONFIG defaults.",
+        f"DEFAULT_CHANNEL = {d.channel}",
+        f"DEFAULT_DATA_RATE = {d.data_rate}",
+        f"DEFAULT_TICK_US = {d.tick_us}",
+        f"DEFAULT_RETRIES = {d.retries}",
+        f"DEFAULT_RETRY_DELAY = {d.retry_delay}",
+        f"DEFAULT_ADDRESS_BASE = {d.address_base!r}",
+        f"DEFAULT_FAILSAFE_MS = {d.failsafe_ms}",
+        f"MAX_ROBOTS = {d.max_robots}",
+    ]
+
+
 def render(defn: Definition) -> str:
     out: list[str] = [
         '"""Message classes of the daftc wire protocol.',
@@ -136,6 +154,7 @@ def render(defn: Definition) -> str:
         f"RADIO_MAX_PAYLOAD = {defn.radio['max_payload']}",
         f"RADIO_MAX_BODY = {defn.radio_max_body}",
         f"RADIO_AUTH_TRAILER = {defn.radio['auth_trailer']}",
+        *_defaults_lines(defn),
         "",
     ]
     for group, members in defn.enums.items():

@@ -23,6 +23,16 @@ RADIO_MAX_PAYLOAD = 32
 RADIO_MAX_BODY = 24
 RADIO_AUTH_TRAILER = 8
 
+# The shared settings (definition.yaml `defaults:`): firmware build defaults, host CONFIG defaults.
+DEFAULT_CHANNEL = 76
+DEFAULT_DATA_RATE = 1
+DEFAULT_TICK_US = 10000
+DEFAULT_RETRIES = 2
+DEFAULT_RETRY_DELAY = 1
+DEFAULT_ADDRESS_BASE = b'daft'
+DEFAULT_FAILSAFE_MS = 100
+MAX_ROBOTS = 16
+
 
 class Role(IntEnum):
     HOST = 0

@@ -105,6 +105,7 @@ class Definition:
     flags: dict[str, dict[str, int]]
     messages: tuple[MessageDef, ...]
     schema_hash: int
+    defaults: Defaults | None  # None when the definition has no ``defaults:`` (test fragments)
     by_name: dict[str, MessageDef] = field(default_factory=dict, compare=False)
     by_id: dict[int, MessageDef] = field(default_factory=dict, compare=False)
 
@@ -207,8 +208,58 @@ def _named_ints(raw: Any, where: str, limit: int | None = None) -> dict[str, dic
 
 
 def canonical_json(raw: dict[str, Any]) -> bytes:
-    """The definition as canonical JSON: what the schema hash covers."""
-    return json.dumps(raw, sort_keys=True, separators=(",", ":")).encode()
+    """The definition as canonical JSON: what the schema hash covers (everything but ``defaults``:
+    build-time settings, not the wire format)."""
+    covered = {k: v for k, v in raw.items() if k != "defaults"}
+    return json.dumps(covered, sort_keys=True, separators=(",", ":")).encode()
+
+
+@dataclass(frozen=True)
+class Defaults:
+    """The shared settings (``defaults:``): the firmware's build-time values, the host's CONFIG
+    defaults and the emulator's, from this one place."""
+
+    channel: int  # nRF24L01 channel 0..125
+    data_rate: int  # DATA_RATE enum value
+    tick_us: int  # gateway radio tick, us
+    retries: int  # ARC wanted, 0..15 (the gateway may clamp it)
+    retry_delay: int  # ARD code 0..15: (n + 1) * 250 us
+    address_base: bytes  # 4 bytes; robot i's address is these then the byte i (TX_ADDR order)
+    failsafe_ms: int  # robot: motors off after this long without a newer COMMAND
+    max_robots: int  # robots one gateway schedules (its slot table)
+
+
+_DEFAULT_RANGES = {
+    "channel": (0, 125),
+    "tick_us": (1000, 60000),
+    "retries": (0, 15),
+    "retry_delay": (0, 15),
+    "failsafe_ms": (1, 60000),
+    "max_robots": (1, 32),
+}
+
+
+def _defaults(raw: Any, enums: dict[str, dict[str, int]]) -> Defaults:
+    if not isinstance(raw, dict):
+        raise _fail("defaults", "must be a mapping")
+    known = set(_DEFAULT_RANGES) | {"data_rate", "address_base"}
+    extra = sorted(set(raw) - known)
+    if extra:
+        raise _fail("defaults", f"unknown keys {extra}")
+    vals: dict[str, int] = {}
+    for key, (lo, hi) in _DEFAULT_RANGES.items():
+        v = _int(raw, key, "defaults")
+        if not lo <= v <= hi:
+            raise _fail(f"defaults.{key}", f"must lie in {lo}..{hi}, got {v}")
+        vals[key] = v
+    rate = raw.get("data_rate")
+    rates = enums.get("data_rate", {})
+    if rate not in rates:
+        raise _fail("defaults.data_rate", f"must be one of {sorted(rates)}, got {rate!r}")
+    base = raw.get("address_base")
+    if not (isinstance(base, str) and base.isascii() and len(base) == 4):
+        raise _fail("defaults.address_base", f"must be 4 ASCII characters, got {base!r}")
+    return Defaults(data_rate=rates[rate], address_base=base.encode("ascii"), **vals)
 
 
 def schema_hash_of(raw: dict[str, Any]) -> int:
@@ -288,6 +339,7 @@ def parse_definition(raw: Any) -> Definition:
         flags=flags,
         messages=tuple(messages),
         schema_hash=schema_hash_of(raw),
+        defaults=None if raw.get("defaults") is None else _defaults(raw["defaults"], enums),
     )
     d.by_name.update({m.name: m for m in messages})
     d.by_id.update({m.id: m for m in messages})

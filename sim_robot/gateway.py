@@ -1,54 +1,29 @@
-"""The gateway emulator: the host's serial peer, the radio schedule and the robot team.
+"""The emulated gateway: the firmware's own gateway logic, run natively, with its team.
 
-The emulator *is* the gateway.  It consumes the host's bytes exactly as the firmware
-will (``protocol.FrameDecoder``: bounded, resynchronising, every bad frame counted, never
-an exception) and answers on the same stream.
+SITL, as ArduPilot and PX4 do it: the gateway's behaviour is ``firmware/src/logic/gateway.cpp``
+(serial protocol, team table, radio schedule, LINK_STATS; documented in
+``firmware/src/logic/gateway.h`` and protocol/README.md), compiled for this machine
+(:mod:`sim_robot.native`).  This module supplies only the hardware around it:
 
-Serial behaviour
-----------------
-* **READY** at start (:meth:`Gateway.announce`, also called by the endpoints whenever a
-  client connects) and in answer to every good HELLO: role ``gateway``, capabilities
-  ``radio | emulated`` (+ ``pose_source`` when the scenario sends POSE), max_robots 32.
-* **HELLO** with another ``protocol_version`` is refused with
-  ERROR(version_mismatch, ref_id=0x01, detail=our protocol version); with another
-  ``schema_hash`` with ERROR(schema_mismatch, ref_id=0x01, detail=low 16 bits of our
-  hash).  While the last HELLO was refused, COMMAND and CONFIG are dropped (counted,
-  answered with the same ERROR code); ESTOP is always obeyed.
-* **CONFIG** sets the tick, retries, retry delay, data rate and the team (robot_mask);
-  answered with ERROR(ok, ref_id=0x40).  **ROBOT_ADDRESS** is stored and answered with
-  ERROR(ok, ref_id=0x41, detail=robot).  Before any CONFIG the team is every robot of the
-  scenario (addresses = the scenario's robot ids) and the tick is the scenario's.
-* **COMMAND**: the newest per robot is held and sent once per tick over the radio, never
-  once its expiry_ms has passed since the gateway received it (the body is relayed
-  unchanged, the robot counts its own expiry from its reception).  A COMMAND for a robot
-  outside the team gets ERROR(unknown_robot, ref_id=0x10, ref_seq=seq, detail=robot).
-* **ESTOP** drops every held command and sends an ESTOP body to every team robot, again
-  each tick until that robot's radio acknowledges it or a new COMMAND for it arrives.
-* Bad frames are counted by kind (the decoder's counters) and, for the kinds that mean a
-  host bug rather than line noise, answered with ERROR: version -> version_mismatch,
-  unknown_id -> unknown_message (ref_id = the id), bad_length -> bad_length (ref_id = the
-  id, detail = the length), range -> out_of_range (ref_id = the id); crc -> bad_crc.  At
-  most ``max_error_replies`` ERRORs per tick; the rest are counted in
-  ``errors_suppressed``.  cobs/oversize/truncated frames are only counted.
-* Messages the host has no business sending (READY, TELEMETRY, POSE, LINK_STATS, ERROR)
-  are counted in ``unexpected`` and ignored.
+* the **clock**: simulated µs; between ticks it stands at the start of the next tick period,
+  and the radio advances it during a transaction;
+* the **serial line**: the host's bytes in (:meth:`Gateway.receive`), the gateway's frames out
+  (:meth:`Gateway.read`; at most ``out_limit`` bytes wait for the host, the rest are dropped and
+  counted in ``tx_dropped``);
+* the **radio**: each transaction the firmware starts is given to the robot listening on its
+  address (``address_base`` then the robot's address byte: the firmware's build defaults,
+  protocol/definition.yaml ``defaults:``) through that robot's channel model
+  (:mod:`sim_robot.radio`: loss, bursts, timing); nobody listening means every attempt fails;
+* the **world**: after the tick's radio work, every robot's physics advances to the tick's end
+  and receives its bodies at their arrival times (:mod:`sim_robot.world`), running the robot's
+  own firmware logic (:mod:`sim_robot.robot`);
+* **POSE** (an emulator-only pose source, like a motion-capture system on the host's side): one
+  per team robot measured at the tick's end, written just before the tick's LINK_STATS;
+* **READY**: the firmware's own, with EMULATED (and POSE_SOURCE when the scenario sends POSE)
+  among its capabilities; :meth:`Gateway.announce` repeats it for a new client.
 
-Each tick (``tick_us``, default 10 ms)
---------------------------------------
-1. The radio serves the team's robots in address order (rotating the start when the tick
-   overflows): one exchange (:mod:`sim_robot.radio`) per robot that has a body to send.
-   An exchange starts only if one attempt still fits in the tick, and retries stop at
-   the tick's end, so a 10 ms tick at 2 Mbps carries about 14–17 clean exchanges; the
-   robots that did not fit are served first in the next tick.
-2. Every robot advances to the tick's end; a delivered body reaches its firmware at the
-   modelled arrival time (:mod:`sim_robot.world`).
-3. The gateway writes, in this order: one TELEMETRY per acknowledged exchange (its ACK
-   payload, relayed with the robot address in front: one exchange old), one POSE per team
-   robot measured at the tick's end, and one LINK_STATS (round-robin over the team).
-
-LINK_STATS serial counters: ``serial_crc_errors`` = crc; ``serial_framing_errors`` = cobs +
-oversize + truncated + bad_length + range; ``serial_unknown`` = unknown_id + version;
-``serial_overruns`` = bytes dropped because the host did not read (``out_limit``).
+Unlike the board, the emulated gateway boots configured: its scenario's team, with the shared
+defaults, as if the host had sent CONFIG (the answer is not sent).  A host sends CONFIG anyway.
 
 Clocks (who advances time) -- see :mod:`sim_robot.endpoints` for the endpoints:
 
@@ -59,101 +34,100 @@ Clocks (who advances time) -- see :mod:`sim_robot.endpoints` for the endpoints:
               since the last tick (one "batch") cover the robots of the previous batch (at
               first, and after a HELLO or CONFIG: every team robot).  A COMMAND whose seq
               equals the last one accepted for that robot is a copy (a resend, or a frame
-              the line doubled): it is counted in ``duplicate_commands`` and changes
-              nothing, except that once copies of every command the last tick consumed
-              have arrived, that tick's LINK_STATS (the tick marker) is written again
+              the line doubled): it is counted in ``duplicate_commands`` and runs no tick,
+              except that once copies of every command the last tick consumed have
+              arrived, that tick's LINK_STATS (the tick marker) is written again
               (``markers_resent``), so a host whose marker was lost learns the tick ran.
               A new COMMAND for a robot already in the batch first runs the tick for the
               batch so far and makes that smaller set the new expectation, so a host that
               stops commanding a robot (e.g. one excluded after a severe fault) loses one
               tick, not the lockstep; a robot that comes back joins the next batch.  An
               ESTOP runs a tick at once.  A host that wants time to pass without driving
-              sends COMMANDs without the enable flag.  A good HELLO starts a new host
-              session: the batch, the expectation and the copies' memory are cleared.
+              sends COMMANDs without the enable flag.  A HELLO starts a new host session:
+              the batch, the expectation and the copies' memory are cleared.
+              The lockstep sees the host's frames through the firmware's own decoder
+              (a second instance over the same bytes), so it agrees with the gateway on
+              every frame.
+
+The gateway's counters (the firmware's and its decoder's) are :meth:`Gateway.firmware_counters`;
+``counters`` holds the emulator's own (ticks run, frames seen by the lockstep, copies, markers).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
 
 from protocol import (
     PROTOCOL_VERSION,
-    SCHEMA_HASH,
     Capabilities,
     Command,
     Config,
-    Error,
-    ErrorCode,
     Estop,
-    FrameDecoder,
     Hello,
-    LinkStats,
     Pose,
-    Ready,
-    RobotAddress,
-    Role,
-    Telemetry,
     encode_frame,
 )
-from protocol.errors import (
-    CrcError,
-    LengthError,
-    ProtocolError,
-    UnknownMessageError,
-    ValidationError,
-    VersionMismatchError,
-)
 from protocol.framing import build_frames
-from protocol.messages import MESSAGE_CLASSES
-from sim_robot.errors import ParameterError
+from protocol.messages import (
+    DEFAULT_ADDRESS_BASE,
+    DEFAULT_CHANNEL,
+    DEFAULT_DATA_RATE,
+    DEFAULT_RETRIES,
+    DEFAULT_RETRY_DELAY,
+    DEFAULT_TICK_US,
+    MAX_ROBOTS,
+)
+from protocol.stream import COUNTER_NAMES
+from sim_robot.errors import ParameterError, SimRobotError
 from sim_robot.faults import FaultSchedule
-from sim_robot.radio import SETTLE_US, TURNAROUND_US, LinkParams, air_time_us
+from sim_robot.native import NativeGateway
+from sim_robot.radio import LinkParams, RadioLink
 from sim_robot.world import RobotSpec, SimRobot
 
-PROCESSING_US = 100  # the gateway MCU's share of each exchange (ghost robots)
 TickPolicy = Literal["explicit", "host"]
 TICK_POLICIES: tuple[str, ...] = ("explicit", "host")
-MAX_ROBOTS = 32  # the address space of COMMAND.robot (0..31)
-_ID_BY_NAME = {c.NAME: c.MSG_ID for c in MESSAGE_CLASSES}
-_TELEMETRY_ID = Telemetry.MSG_ID
-_READY_ID = Ready.MSG_ID
+ADDRESS_SPACE = 32  # COMMAND.robot is 0..31
+_COMMAND_ID = Command.MSG_ID
+_HELLO_ID = Hello.MSG_ID
+_ESTOP_ID = Estop.MSG_ID
+_CONFIG_ID = Config.MSG_ID
 _POSE_ID = Pose.MSG_ID
 _POSE_PACK = Pose.STRUCT.pack
-_LINK_STATS_PACK = LinkStats.STRUCT.pack
-_ESTOP_BODY = Estop(reason=0).pack_radio()
+#: the firmware's decoder counters, under the Python decoder's names (protocol.stream)
+_DECODER_KEYS = ("frames", "cobs", "oversize", "truncated", "crc", "version", "unknown_id", "bad_length")
 
 
-@dataclass
-class RadioSettings:
-    """What CONFIG sets (defaults from the scenario until the host sends one)."""
+class DecoderView:
+    """The gateway firmware's frame-decoder counters, shaped like protocol.FrameDecoder's."""
 
-    channel: int = 76
-    data_rate: int = 1
-    tick_us: int = 10000
-    retries: int = 3
-    retry_delay: int = 1
-    robot_mask: int = 0
-    address_base: bytes = b"\xe7\xe7\xe7\xe7"
-    addresses: dict[int, bytes] = field(default_factory=dict)
+    def __init__(self, gateway: Gateway) -> None:
+        self._gateway = gateway
 
+    @property
+    def counters(self) -> dict[str, int]:
+        c = self._gateway.firmware_counters()
+        out = {k: c[k] for k in _DECODER_KEYS}
+        out["range"] = c["range_errors"]
+        return {k: out[k] for k in COUNTER_NAMES}
 
-class _Held(NamedTuple):
-    body: bytes
-    seq: int
-    deadline_us: int  # the gateway stops sending at this time
-
-
-_new_held = tuple.__new__  # _Held from a tuple without the NamedTuple's Python-level __new__
+    @property
+    def errors(self) -> int:
+        c = self.counters
+        return sum(v for k, v in c.items() if k != "frames")
 
 
-class _GhostLink:
-    """A team address with no robot behind it: every attempt fails."""
+class SettingsView:
+    """The settings in force (read from the firmware)."""
 
-    def __init__(self) -> None:
-        self.sent = self.acked = self.retries_total = self.lost = 0
-        self.signal_ok = 0
+    def __init__(self, gateway: Gateway) -> None:
+        self._gateway = gateway
+
+    @property
+    def tick_us(self) -> int:
+        return self._gateway.tick_us
 
 
 class Gateway:
@@ -165,11 +139,9 @@ class Gateway:
         faults: FaultSchedule | None = None,
         seed: int = 0,
         *,
-        tick_us: int = 10000,
+        tick_us: int = DEFAULT_TICK_US,
         policy: TickPolicy = "explicit",
-        build_id: int = 0,
         send_pose: bool = True,
-        max_error_replies: int = 8,
         out_limit: int = 1 << 20,
     ) -> None:
         if policy not in TICK_POLICIES:
@@ -179,64 +151,64 @@ class Gateway:
         addresses = [r.address for r in robots]
         if len(set(addresses)) != len(addresses):
             raise ParameterError(f"robot addresses must be unique, got {addresses}")
-        if any(not 0 <= a < MAX_ROBOTS for a in addresses):
-            raise ParameterError(f"robot addresses must lie in 0..{MAX_ROBOTS - 1}, got {addresses}")
+        if any(not 0 <= a < ADDRESS_SPACE for a in addresses):
+            raise ParameterError(f"robot addresses must lie in 0..{ADDRESS_SPACE - 1}, got {addresses}")
+        if len(addresses) > MAX_ROBOTS:
+            raise ParameterError(f"a gateway schedules at most {MAX_ROBOTS} robots, got {len(addresses)}")
         self.policy: TickPolicy = policy
-        self.build_id = build_id
         self.send_pose = send_pose
-        self.max_error_replies = max_error_replies
         self.out_limit = out_limit
         self.seed = seed
         schedule = faults if faults is not None else FaultSchedule()
         self.robots: dict[int, SimRobot] = {
             r.address: SimRobot(r, schedule, seed) for r in sorted(robots, key=lambda r: r.address)
         }
-        first = robots[0].link if robots else LinkParams()
-        self.settings = RadioSettings(
-            tick_us=tick_us,
-            retries=first.retries,
-            retry_delay=first.retry_delay,
-            data_rate=first.data_rate,
-            robot_mask=sum(1 << a for a in addresses),
-        )
+        self._robot_list = list(self.robots.values())  # the radio's robot index
+        self._links = [r.link for r in self._robot_list]
+        self._bursty = [r.link for r in self._robot_list if r.link.params.burst is not None]
+        # nobody listens on the address: every attempt fails (its own stream, unused by p = 1)
+        self._ghost = RadioLink(LinkParams(loss=1.0), np.random.default_rng(0))
+        self._callback_error: BaseException | None = None
+        caps = Capabilities.EMULATED | (Capabilities.POSE_SOURCE if send_pose else Capabilities(0))
+        self.native = NativeGateway(self._channel, int(caps))
+        for robot in self._robot_list:
+            self.native.attach(robot.firmware.native, DEFAULT_ADDRESS_BASE + bytes((robot.address,)))
         self.now_us = 0
         self._target_us = 0
-        self.decoder = FrameDecoder()
         self._out = bytearray()
-        self._held: dict[int, _Held] = {}
-        self._estop_pending: set[int] = set()
-        self._ghosts: dict[int, _GhostLink] = {}
+        self._ready_frame = self.native.begin(0)  # the firmware's READY at boot
+        mask = sum(1 << a for a in addresses)
+        boot_config = Config(
+            channel=DEFAULT_CHANNEL,
+            data_rate=DEFAULT_DATA_RATE,
+            tick_us=tick_us,
+            retries=DEFAULT_RETRIES,
+            retry_delay=DEFAULT_RETRY_DELAY,
+            robot_mask=mask,
+            address_base=DEFAULT_ADDRESS_BASE,
+        )
+        self.native.feed(encode_frame(boot_config), 0)  # its answer, ERROR(ok), is not sent
+        self.native.sniff(b"")  # the lockstep's decoder starts in step (nothing pending)
+        self.tick_us = self.native.tick_us()
+        self._team: list[int] = self.native.team()
+        self._team_set = frozenset(self._team)
         self._batch: set[int] = set()
         self._expected: frozenset[int] | None = None  # robots of the last batch (None: the whole team)
         self._last_seq: dict[int, int] = {}  # host policy: robot -> seq of its last accepted COMMAND
         self._consumed: frozenset[int] = frozenset()  # host policy: the batch the last tick ran
         self._resent: set[int] = set()  # host policy: consumed robots whose copy came since
-        self._marker_payload = b""  # host policy: the last tick's LINK_STATS payload
-        self._refused: ErrorCode | None = None
-        self._rr_radio = 0
-        self._rr_stats = 0
-        self._error_budget = max_error_replies
-        self._attempt_cache: dict[tuple[int, int, int, int], int] = {}
-        self._team_mask = -1
-        self._team: list[int] = []
-        self._team_set: frozenset[int] = frozenset()
-        self.robot_ready: dict[int, bool] = dict.fromkeys(self.robots, False)
+        self._marker = b""  # the last tick's LINK_STATS frame
+        self.decoder = DecoderView(self)
+        self.settings = SettingsView(self)
         self.counters: dict[str, int] = dict.fromkeys(
             (
                 "ticks",
                 "commands",
-                "commands_refused",
                 "unknown_robot",
-                "unexpected",
                 "hellos",
-                "hellos_refused",
                 "configs",
                 "estops",
-                "error_replies",
-                "errors_suppressed",
                 "tx_dropped",
-                "exchanges_skipped",
-                "telemetry_relayed",
                 "duplicate_commands",
                 "markers_resent",
             ),
@@ -244,88 +216,102 @@ class Gateway:
         )
         self.announce()
 
+    # -- the radio's channel model (called by the firmware's radio port, once per transaction) ----
+    def _channel(
+        self,
+        idx: int,
+        body_len: int,
+        ack_len: int,
+        retries: int,
+        retry_delay: int,
+        data_rate: int,
+        out: object,
+    ) -> None:
+        try:
+            link = self._links[idx] if idx >= 0 else self._ghost
+            ex = link.exchange(body_len, ack_len, retries, retry_delay, data_rate)
+            o = out  # ctypes int32 pointer
+            o[0] = ex.attempts  # type: ignore[index]
+            o[1] = 1 if ex.delivered else 0  # type: ignore[index]
+            o[2] = ex.arrival_us  # type: ignore[index]
+            o[3] = 1 if ex.acked else 0  # type: ignore[index]
+            o[4] = ex.duration_us  # type: ignore[index]
+            o[5] = link.signal_ok  # type: ignore[index]
+        except BaseException as exc:
+            self._callback_error = exc
+
     # -- host -> gateway ----------------------------------------------------------------------
     def receive(self, data: bytes | bytearray | memoryview) -> None:
         """Consume bytes from the host (any chunking).  Never raises for bad input."""
         data = bytes(data)
-        dec = self.decoder
-        start, n = 0, len(data)
-        while start < n:  # frame by frame, so each bad frame gets its own reply
-            end = data.find(b"\x00", start)
-            stop = n if end < 0 else end + 1
-            before = dec.last_error  # the decoder makes a new error object for each bad frame
-            messages = dec.feed(data[start:stop])
-            if dec.last_error is not before:
-                self._on_bad_frame(dec.last_error)
-            for msg in messages:
-                if type(msg) is Command:  # the common frame, without the dispatch call
-                    self._on_command(msg)
-                else:
-                    self._dispatch(msg)
-            start = stop
-
-    def _dispatch(self, msg: object) -> None:
-        if isinstance(msg, Command):
-            self._on_command(msg)
-        elif isinstance(msg, Hello):
-            self._on_hello(msg)
-        elif isinstance(msg, Estop):
-            self._on_estop()
-        elif isinstance(msg, Config):
-            self._on_config(msg)
-        elif isinstance(msg, RobotAddress):
-            self._on_robot_address(msg)
-        else:
-            self.counters["unexpected"] += 1
-
-    def _on_hello(self, msg: Hello) -> None:
-        self.counters["hellos"] += 1
-        if msg.protocol_version != PROTOCOL_VERSION:
-            self._refused = ErrorCode.VERSION_MISMATCH
-            self.counters["hellos_refused"] += 1
-            self._reply_error(ErrorCode.VERSION_MISMATCH, Hello.MSG_ID, 0, PROTOCOL_VERSION, force=True)
-        elif msg.schema_hash != SCHEMA_HASH:
-            self._refused = ErrorCode.SCHEMA_MISMATCH
-            self.counters["hellos_refused"] += 1
-            self._reply_error(ErrorCode.SCHEMA_MISMATCH, Hello.MSG_ID, 0, SCHEMA_HASH & 0xFFFF, force=True)
-        else:
-            self._refused = None
-            if self.policy == "host":  # a new host session: forget the last one's lockstep state
-                self._batch.clear()
+        if not data:
+            return
+        native = self.native
+        host = self.policy == "host"
+        pos = prev_end = 0
+        counters = self.counters
+        for end, mid, robot, seq in native.sniff(data):
+            if mid == _COMMAND_ID:
+                if robot < 0:  # out of range: the firmware answers it
+                    prev_end = end
+                    continue
+                if robot not in self._team_set:
+                    counters["unknown_robot"] += 1
+                    prev_end = end
+                    continue
+                if host:
+                    if self._last_seq.get(robot) == seq:
+                        self._feed(data[pos:end])
+                        pos = prev_end = end
+                        self._on_copy(robot)
+                        continue
+                    self._last_seq[robot] = seq
+                counters["commands"] += 1
+                if host:
+                    if robot in self._batch:
+                        self._feed(data[pos:prev_end])
+                        pos = prev_end
+                        self._expected = frozenset(self._batch)  # the host has dropped the missing robots
+                        self.tick()
+                    self._batch.add(robot)
+                    expected = self._expected if self._expected is not None else self._team_set
+                    if self._batch.issuperset(expected):
+                        self._feed(data[pos:end])
+                        pos = end
+                        self._expected = frozenset(self._batch)
+                        self.tick()
+            elif mid == _HELLO_ID:
+                counters["hellos"] += 1
+                if host:  # a new host session: forget the last one's lockstep state
+                    self._batch.clear()
+                    self._expected = None
+                    self._last_seq.clear()
+                    self._consumed = frozenset()
+                    self._resent.clear()
+            elif mid == _ESTOP_ID:
+                counters["estops"] += 1
+                if host:
+                    self._feed(data[pos:end])
+                    pos = end
+                    self.tick()
+            elif mid == _CONFIG_ID:
+                counters["configs"] += 1
+                self._feed(data[pos:end])
+                pos = end
+                self._team = native.team()
+                self._team_set = frozenset(self._team)
+                self.tick_us = native.tick_us()
+                self._batch &= self._team_set
                 self._expected = None
-                self._last_seq.clear()
-                self._consumed = frozenset()
-                self._resent.clear()
-            self.announce()
+            prev_end = end
+        if pos < len(data):
+            self._feed(data[pos:])
 
-    def _on_command(self, cmd: Command) -> None:
-        if self._refused is not None:
-            self.counters["commands_refused"] += 1
-            self._reply_error(self._refused, Command.MSG_ID, cmd.seq, cmd.robot)
-            return
-        if not (self.settings.robot_mask >> cmd.robot) & 1:
-            self.counters["unknown_robot"] += 1
-            self._reply_error(ErrorCode.UNKNOWN_ROBOT, Command.MSG_ID, cmd.seq, cmd.robot)
-            return
-        if self.policy == "host":
-            if self._last_seq.get(cmd.robot) == cmd.seq:
-                self._on_copy(cmd.robot)
-                return
-            self._last_seq[cmd.robot] = cmd.seq
-        self.counters["commands"] += 1
-        if self.policy == "host" and cmd.robot in self._batch:
-            self._expected = frozenset(self._batch)  # the host has dropped the missing robots
-            self.tick()
-        self._held[cmd.robot] = _new_held(
-            _Held, (cmd.pack_radio(), cmd.seq, self.now_us + cmd.expiry_ms * 1000)
-        )
-        self._estop_pending.discard(cmd.robot)
-        if self.policy == "host":
-            self._batch.add(cmd.robot)
-            expected = self._expected if self._expected is not None else self._team_frozen()
-            if self._batch.issuperset(expected):
-                self._expected = frozenset(self._batch)
-                self.tick()
+    def _feed(self, data: bytes) -> None:
+        if data:
+            out = self.native.feed(data, self.now_us)
+            if out:
+                self._write(out)
 
     def _on_copy(self, robot: int) -> None:
         """A copy of the last COMMAND accepted for ``robot`` (host policy): see the module docstring."""
@@ -336,83 +322,12 @@ class Gateway:
         if self._resent.issuperset(self._consumed):
             self._resent.clear()
             self.counters["markers_resent"] += 1
-            self._write(build_frames(PROTOCOL_VERSION, [(LinkStats.MSG_ID, self._marker_payload)]))
-
-    def _on_estop(self) -> None:
-        self.counters["estops"] += 1
-        self._held.clear()
-        self._estop_pending = set(self.team())
-        if self.policy == "host":
-            self.tick()
-
-    def _on_config(self, msg: Config) -> None:
-        if self._refused is not None:
-            self._reply_error(self._refused, Config.MSG_ID, 0, 0)
-            return
-        self.counters["configs"] += 1
-        s = self.settings
-        s.channel, s.data_rate, s.tick_us = msg.channel, msg.data_rate, msg.tick_us
-        s.retries, s.retry_delay, s.robot_mask, s.address_base = (
-            msg.retries,
-            msg.retry_delay,
-            msg.robot_mask,
-            msg.address_base,
-        )
-        team = set(self.team())
-        for robot in list(self._held):
-            if robot not in team:
-                del self._held[robot]
-        self._batch &= team
-        self._expected = None
-        self._reply_error(ErrorCode.OK, Config.MSG_ID, 0, 0, force=True)
-
-    def _on_robot_address(self, msg: RobotAddress) -> None:
-        self.settings.addresses[msg.robot] = msg.address
-        self._reply_error(ErrorCode.OK, RobotAddress.MSG_ID, 0, msg.robot, force=True)
-
-    def _on_bad_frame(self, exc: ProtocolError | None) -> None:
-        if isinstance(exc, VersionMismatchError):
-            self._reply_error(ErrorCode.VERSION_MISMATCH, 0, 0, PROTOCOL_VERSION)
-        elif isinstance(exc, UnknownMessageError):
-            self._reply_error(ErrorCode.UNKNOWN_MESSAGE, exc.msg_id & 0xFF, 0, 0)
-        elif isinstance(exc, LengthError):
-            self._reply_error(
-                ErrorCode.BAD_LENGTH, _ID_BY_NAME.get(str(exc.args[0]).split(":")[0], 0), 0, exc.got & 0xFFFF
-            )
-        elif isinstance(exc, ValidationError):
-            self._reply_error(ErrorCode.OUT_OF_RANGE, _ID_BY_NAME.get(exc.message_name, 0), 0, 0)
-        elif isinstance(exc, CrcError):
-            self._reply_error(ErrorCode.BAD_CRC, 0, 0, 0)
-
-    def _reply_error(
-        self, code: ErrorCode, ref_id: int, ref_seq: int, detail: int, force: bool = False
-    ) -> None:
-        if not force:
-            if self._error_budget <= 0:
-                self.counters["errors_suppressed"] += 1
-                return
-            self._error_budget -= 1
-        self.counters["error_replies"] += 1
-        self._write(encode_frame(Error(code=int(code), ref_id=ref_id, ref_seq=ref_seq, detail=detail)))
+            self._write(self._marker)
 
     # -- gateway -> host ----------------------------------------------------------------------
     def announce(self) -> None:
-        """Queue a READY (at start, on a new client, in answer to HELLO)."""
-        caps = Capabilities.RADIO | Capabilities.EMULATED
-        if self.send_pose:
-            caps |= Capabilities.POSE_SOURCE
-        self._write(
-            encode_frame(
-                Ready(
-                    protocol_version=PROTOCOL_VERSION,
-                    schema_hash=SCHEMA_HASH,
-                    build_id=self.build_id,
-                    role=int(Role.GATEWAY),
-                    capabilities=int(caps),
-                    max_robots=MAX_ROBOTS,
-                )
-            )
-        )
+        """Queue the firmware's READY again (at start, on a new client)."""
+        self._write(self._ready_frame)
 
     def _write(self, frame: bytes) -> None:
         if len(self._out) + len(frame) > self.out_limit:
@@ -436,18 +351,8 @@ class Gateway:
 
     # -- time -----------------------------------------------------------------------------------
     def team(self) -> list[int]:
-        """The addresses in the team (robot_mask), ascending."""
-        mask = self.settings.robot_mask
-        if mask != self._team_mask:
-            self._team = [a for a in range(MAX_ROBOTS) if (mask >> a) & 1]
-            self._team_set = frozenset(self._team)
-            self._team_mask = mask
+        """The addresses in the firmware's team (its CONFIG's robot_mask), ascending."""
         return list(self._team)
-
-    def _team_frozen(self) -> frozenset[int]:
-        if self.settings.robot_mask != self._team_mask:
-            self.team()
-        return self._team_set
 
     def advance(self, dt: float) -> int:
         """Advance simulated time by dt seconds, running every tick that completes; returns ticks run.
@@ -462,177 +367,91 @@ class Gateway:
         """Run the ticks that complete by simulated time t_us (µs since start)."""
         self._target_us = max(self._target_us, t_us)
         ran = 0
-        while self.now_us + self.settings.tick_us <= self._target_us:
+        while self.now_us + self.tick_us <= self._target_us:
             self.tick()
             ran += 1
         return ran
 
-    def _attempt_us(self, body_len: int, ack_len: int) -> int:
-        """Radio time of one full attempt (the most a failed one takes), incl. processing."""
-        s = self.settings
-        key = (body_len, ack_len, s.data_rate, s.retry_delay)
-        cached = self._attempt_cache.get(key)
-        if cached is None:
-            pkt = air_time_us(body_len, s.data_rate)
-            ack = air_time_us(ack_len, s.data_rate)
-            wait = max((s.retry_delay + 1) * 250, TURNAROUND_US + ack)
-            cached = self._attempt_cache[key] = PROCESSING_US + SETTLE_US + pkt + wait
-        return cached
-
-    def _ghost_exchange(self, body_len: int, budget_us: int) -> tuple[int, int]:
-        """(radio time, attempts) of an exchange nobody answers: every retry, within the budget."""
-        s = self.settings
-        per = self._attempt_us(body_len, 1) - PROCESSING_US
-        tries = max(1, min(s.retries + 1, (budget_us - PROCESSING_US) // per))
-        return PROCESSING_US + tries * per, tries
-
     def tick(self) -> None:
-        """Run one radio tick: exchanges, physics to the tick's end, then the tick's output."""
-        s = self.settings
+        """One tick period: the firmware's radio tick, then physics to the period's end, then output."""
         t0 = self.now_us
-        T = s.tick_us
-        t1 = t0 + T
-        if s.robot_mask != self._team_mask:
-            self.team()
-        team = self._team
+        t1 = t0 + self.tick_us
+        for link in self._bursty:
+            link.advance_channel(self.tick_us)
         if self.policy == "host":
             self._consumed = frozenset(self._batch)
             self._resent.clear()
         self._batch.clear()
-        self._error_budget = self.max_error_replies
-        k = self._rr_radio % len(team) if team else 0
-        order = team[k:] + team[:k]
-        offset = 0
-        first_skipped: int | None = None
-        deliveries: dict[int, tuple[int, bytes]] = {}
-        acks: list[tuple[int, bytes]] = []
-        robots = self.robots
-        attempt_cache = self._attempt_cache
-        rate, delay = s.data_rate, s.retry_delay
-        held_bodies = self._held
-        estop_pending = self._estop_pending
-        for addr in order:
-            robot = robots.get(addr)
-            if robot is None:
-                self._ghosts.setdefault(addr, _GhostLink())
-            elif robot.link.params.burst is not None:
-                robot.link.advance_channel(T)
-            body = _ESTOP_BODY if addr in estop_pending else None
-            if body is None:
-                held = held_bodies.get(addr)
-                if held is not None:
-                    if t0 < held.deadline_us:
-                        body = held.body
-                    else:
-                        del held_bodies[addr]
-            if body is None:
-                continue
-            ack_payload = robot.firmware.ack_payload if robot is not None else b""
-            attempt = attempt_cache.get((len(body), len(ack_payload) or 1, rate, delay))
-            if attempt is None:
-                attempt = self._attempt_us(len(body), max(len(ack_payload), 1))
-            if offset + attempt > T:
-                self.counters["exchanges_skipped"] += 1
-                if first_skipped is None:
-                    first_skipped = team.index(addr)
-                continue
-            if robot is None:
-                ghost = self._ghosts[addr]
-                ghost.sent += 1
-                ghost.lost += 1
-                used, tries = self._ghost_exchange(len(body), T - offset)
-                ghost.retries_total += tries - 1
-                offset += used
-                continue
-            _, delivered, arrival_us, acked, duration_us = robot.link.exchange(
-                len(body), len(ack_payload), s.retries, delay, rate, budget_us=T - offset
-            )
-            if delivered:
-                deliveries[addr] = (t0 + offset + arrival_us, body)
-            if acked:
-                acks.append((addr, ack_payload))
-                if body is _ESTOP_BODY:
-                    estop_pending.discard(addr)
-            offset += duration_us
-        self._rr_radio = first_skipped if first_skipped is not None else 0
-        for addr, robot in robots.items():
-            arrival = deliveries.get(addr)
-            if arrival is None:
+        out, stats_off, deliveries, _ = self.native.tick(t0)
+        if self._callback_error is not None:
+            exc, self._callback_error = self._callback_error, None
+            raise SimRobotError(f"the radio channel model failed: {exc}") from exc
+        robots = self._robot_list
+        if not deliveries:
+            for robot in robots:
                 robot.advance(t0, t1)
-            else:
-                robot.advance(t0, t1, arrival[0], arrival[1])
+        else:
+            by_robot: dict[int, list[tuple[int, bytes]]] = {}
+            for idx, t, body in deliveries:
+                by_robot.setdefault(idx, []).append((min(max(t, t0), t1), body))
+            for idx, robot in enumerate(robots):
+                got = by_robot.get(idx)
+                if got is None:
+                    robot.advance(t0, t1)
+                elif len(got) == 1:
+                    robot.advance(t0, t1, got[0][0], got[0][1])
+                else:  # two bodies in one period (an ESTOP's extra tick before the regular one)
+                    start = t0
+                    for k, (t, body) in enumerate(got):
+                        end = got[k + 1][0] if k + 1 < len(got) else t1
+                        robot.advance(start, end, t, body)
+                        start = end
         self.now_us = t1
         self._target_us = max(self._target_us, t1)
         self.counters["ticks"] += 1
-        self._emit(acks, team, t1)
+        poses = self._poses(t1) if self.send_pose else b""
+        if stats_off >= 0:
+            self._marker = out[stats_off:]
+            self._write(out[:stats_off] + poses + self._marker if poses else out)
+        else:
+            self._write(out + poses)
 
-    def _emit(self, acks: Iterable[tuple[int, bytes]], team: list[int], t_us: int) -> None:
-        frames: list[tuple[int, bytes]] = []  # (msg_id, payload)
-        append = frames.append
-        relayed = 0
-        for addr, payload in acks:
-            if payload and payload[0] == _TELEMETRY_ID:
-                relayed += 1
-                append((_TELEMETRY_ID, bytes((addr,)) + payload[1:]))
-            elif payload and payload[0] == _READY_ID:
-                self.robot_ready[addr] = True
-        if relayed:
-            self.counters["telemetry_relayed"] += relayed
+    def _poses(self, t_us: int) -> bytes:
         ms = (t_us // 1000) & 0xFFFF
-        if self.send_pose:
-            robots = self.robots
-            for addr in team:
-                robot = robots.get(addr)
-                if robot is not None and robot.pose_enabled:
-                    append((_POSE_ID, _POSE_PACK(addr, ms, *robot.pose_raw())))
-        if team:
-            addr = team[self._rr_stats % len(team)]
-            self._rr_stats = (self._rr_stats + 1) % len(team)
-            payload = _LINK_STATS_PACK(*self._link_stats_fields(addr))
-            self._marker_payload = payload
-            append((LinkStats.MSG_ID, payload))
-        self._write(build_frames(PROTOCOL_VERSION, frames))
-
-    def _link_stats_fields(self, addr: int) -> tuple[int, ...]:
-        robot = self.robots.get(addr)
-        link = robot.link if robot is not None else self._ghosts.get(addr, _GhostLink())
-        c = self.decoder.counters
-        m32, m16 = 0xFFFFFFFF, 0xFFFF
-        return (
-            addr,
-            link.sent & m32,
-            link.acked & m32,
-            link.retries_total & m32,
-            link.lost & m32,
-            link.signal_ok,
-            c["crc"] & m16,
-            (c["cobs"] + c["oversize"] + c["truncated"] + c["bad_length"] + c["range"]) & m16,
-            (c["unknown_id"] + c["version"]) & m16,
-            self.counters["tx_dropped"] & m16,
-            (self.now_us // 1000) & m32,
-        )
-
-    def link_stats(self, addr: int) -> LinkStats:
-        """The LINK_STATS message for one team address now (what the tick emits, validated)."""
-        return LinkStats(*self._link_stats_fields(addr))
+        robots = self.robots
+        frames = []
+        for addr in self._team:
+            robot = robots.get(addr)
+            if robot is not None and robot.pose_enabled:
+                frames.append((_POSE_ID, _POSE_PACK(addr, ms, *robot.pose_raw())))
+        return build_frames(PROTOCOL_VERSION, frames) if frames else b""
 
     # -- observation ------------------------------------------------------------------------------
+    def firmware_counters(self) -> dict[str, int]:
+        """The gateway firmware's counters (sim_robot.native.GATEWAY_COUNTERS) now."""
+        return self.native.counters()
+
+    def slot(self, robot: int) -> dict[str, int] | None:
+        """One team robot's radio counters in the firmware (sent, acked, retries, lost, state)."""
+        return self.native.slot(robot)
+
     def status_line(self) -> str:
         """One line for a live display: time, serial counters, each robot's link and pose."""
-        dec = self.decoder
+        c = self.firmware_counters()
         parts = [
             f"t={self.now_us / 1e6:8.2f}s",
-            f"rx={dec.counters['frames']}",
-            f"bad={dec.errors}",
+            f"rx={c['frames']}",
+            f"bad={self.decoder.errors}",
             f"cmd={self.counters['commands']}",
         ]
-        for addr in self.team():
+        for addr in self._team:
             robot = self.robots.get(addr)
             if robot is None:
                 continue
             st = robot.state
             fw = robot.firmware
             flag = "E" if fw.estop else "F" if fw.failsafe else "D" if fw.driving else "-"
-            loss = robot.link.lost / robot.link.sent if robot.link.sent else 0.0
+            slot = self.slot(addr) or {"sent": 0, "lost": 0}
+            loss = slot["lost"] / slot["sent"] if slot["sent"] else 0.0
             parts.append(f"r{addr}:{flag}({st.x:+.2f},{st.y:+.2f},{st.phi:+.2f}) loss={loss:.0%}")
         return " ".join(parts)

@@ -22,6 +22,20 @@
 #include <util/crc16.h>
 #endif
 
+// The shared settings (definition.yaml `defaults:`), as macros so that fw_config.h can let
+// a -D override them.  Robot i's radio address: ADDRESS_BASE0..3 then i (TX_ADDR order).
+#define DAFTC_DEFAULT_RF_CHANNEL 76
+#define DAFTC_DEFAULT_RF_DATA_RATE 1
+#define DAFTC_DEFAULT_TICK_US 10000u
+#define DAFTC_DEFAULT_RF_RETRIES 2
+#define DAFTC_DEFAULT_RF_RETRY_DELAY 1
+#define DAFTC_DEFAULT_ADDRESS_BASE0 0x64  // 'd'
+#define DAFTC_DEFAULT_ADDRESS_BASE1 0x61  // 'a'
+#define DAFTC_DEFAULT_ADDRESS_BASE2 0x66  // 'f'
+#define DAFTC_DEFAULT_ADDRESS_BASE3 0x74  // 't'
+#define DAFTC_DEFAULT_FAILSAFE_MS 100u
+#define DAFTC_DEFAULT_MAX_ROBOTS 16
+
 namespace daftc {
 
 // ---- constants ------------------------------------------------------------------------

@@ -18,7 +18,7 @@ import protocol
 from protocol import Hello
 
 RUNNER = BUILD / "host" / "simavr_run"
-FREE_RAM = {"gateway": 2048 - 1024, "robot": 2048 - 1024}  # at least: static RAM is <= 50 %
+FREE_RAM = {"gateway": 2048 - 1400, "robot": 2048 - 1400}  # at least: static RAM is <= 1,400 B (RAM_LIMIT)
 
 
 @pytest.fixture(scope="module")

@@ -1,12 +1,16 @@
 // fw_config.h: compile-time settings shared by the firmware and its host build.
 //
-// Each can be overridden with -D (the Makefile passes ROBOT_ID, RF_CHANNEL, ...).  The radio
-// defaults here must match the host's CONFIG: a robot has no serial link, so its channel, data
-// rate and address are fixed at build time (the robot id may also come from EEPROM byte 0).
+// Each can be overridden with -D (the Makefile passes ROBOT_ID, and RF_CHANNEL, ... when given).
+// The shared defaults come from protocol/definition.yaml (`defaults:`, generated into
+// daftc_protocol.h as DAFTC_DEFAULT_*), the same values the host's CONFIG and the emulator use:
+// a robot has no serial link, so its channel, data rate and address are fixed at build time (the
+// robot id may also come from EEPROM byte 0).
 #ifndef DAFTC_FW_CONFIG_H
 #define DAFTC_FW_CONFIG_H
 
 #include <stdint.h>
+
+#include "daftc_protocol.h"
 
 // USB-serial: 1 Mbaud is exact on a 16 MHz AVR (U2X, UBRR = 1); see firmware/README.md.
 #ifndef DAFTC_SERIAL_BAUD
@@ -15,31 +19,31 @@
 
 // Gateway: how many robots one gateway schedules (its slot table is sized by this).
 #ifndef DAFTC_MAX_ROBOTS
-#define DAFTC_MAX_ROBOTS 12
+#define DAFTC_MAX_ROBOTS DAFTC_DEFAULT_MAX_ROBOTS
 #endif
 
 // Radio defaults (CONFIG overrides them on the gateway; the robot keeps them).
 #ifndef DAFTC_RF_CHANNEL
-#define DAFTC_RF_CHANNEL 76
+#define DAFTC_RF_CHANNEL DAFTC_DEFAULT_RF_CHANNEL
 #endif
 #ifndef DAFTC_RF_DATA_RATE
-#define DAFTC_RF_DATA_RATE 1  // DATA_RATE_RATE_2MBPS
+#define DAFTC_RF_DATA_RATE DAFTC_DEFAULT_RF_DATA_RATE
 #endif
 #ifndef DAFTC_TICK_US
-#define DAFTC_TICK_US 10000u
+#define DAFTC_TICK_US DAFTC_DEFAULT_TICK_US
 #endif
 #ifndef DAFTC_RF_RETRIES
-#define DAFTC_RF_RETRIES 2
+#define DAFTC_RF_RETRIES DAFTC_DEFAULT_RF_RETRIES
 #endif
 #ifndef DAFTC_RF_RETRY_DELAY
-#define DAFTC_RF_RETRY_DELAY 1  // (1 + 1) * 250 us = 500 us: enough for a 24-byte ACK payload
+#define DAFTC_RF_RETRY_DELAY DAFTC_DEFAULT_RF_RETRY_DELAY
 #endif
 // Robot i's address is ADDRESS_BASE0..3 followed by i (the byte order written to the radio).
 #ifndef DAFTC_ADDRESS_BASE0
-#define DAFTC_ADDRESS_BASE0 0x64  // 'd'
-#define DAFTC_ADDRESS_BASE1 0x61  // 'a'
-#define DAFTC_ADDRESS_BASE2 0x66  // 'f'
-#define DAFTC_ADDRESS_BASE3 0x74  // 't'
+#define DAFTC_ADDRESS_BASE0 DAFTC_DEFAULT_ADDRESS_BASE0
+#define DAFTC_ADDRESS_BASE1 DAFTC_DEFAULT_ADDRESS_BASE1
+#define DAFTC_ADDRESS_BASE2 DAFTC_DEFAULT_ADDRESS_BASE2
+#define DAFTC_ADDRESS_BASE3 DAFTC_DEFAULT_ADDRESS_BASE3
 #endif
 
 // Robot: id used when EEPROM byte 0 holds no valid id (0..31).
@@ -48,7 +52,7 @@
 #endif
 // Robot: motors off when no valid (newer-seq) COMMAND arrived for this long.
 #ifndef DAFTC_FAILSAFE_MS
-#define DAFTC_FAILSAFE_MS 100u
+#define DAFTC_FAILSAFE_MS DAFTC_DEFAULT_FAILSAFE_MS
 #endif
 // Robot: IMU sampling period.
 #ifndef DAFTC_IMU_PERIOD_MS

@@ -48,7 +48,7 @@ void Gateway::begin() {
     send_ready();
 }
 
-void Gateway::poll() {
+void Gateway::serve_serial() {
     if (config_pending_) {
         Config c;
         const Status st = config_decode(pending_cfg_, CONFIG_PAYLOAD_SIZE, &c);
@@ -57,6 +57,10 @@ void Gateway::poll() {
     }
     drain_serial();
     if (ready_pending_) send_ready();
+}
+
+void Gateway::poll() {
+    serve_serial();
     const uint32_t now = clock_.micros();
     if (estop_now_) {
         run_tick(now);  // an extra tick, the regular schedule is unchanged
@@ -107,7 +111,8 @@ void Gateway::handle_frame(uint8_t msg_id, const uint8_t* payload, size_t len) {
             }
             ready_pending_ = true;
             if (h.schema_hash != SCHEMA_HASH) {  // same version, other definition: say so too
-                send_error(ERROR_CODE_SCHEMA_MISMATCH, MSG_HELLO, 0u, 0u);
+                send_error(ERROR_CODE_SCHEMA_MISMATCH, MSG_HELLO, 0u,
+                           static_cast<uint16_t>(SCHEMA_HASH & 0xFFFFu));  // our hash, low 16 bits
             }
             return;
         }
@@ -436,7 +441,7 @@ void Gateway::send_ready() {
     r.schema_hash = SCHEMA_HASH;
     r.build_id = DAFTC_BUILD_ID;
     r.role = ROLE_GATEWAY;
-    r.capabilities = radio_ok_ ? CAPABILITIES_RADIO : 0u;
+    r.capabilities = static_cast<uint16_t>((radio_ok_ ? CAPABILITIES_RADIO : 0u) | extra_caps_);
     r.max_robots = GATEWAY_MAX_ROBOTS;
     uint8_t payload[READY_PAYLOAD_SIZE];
     size_t written = 0u;

@@ -95,12 +95,18 @@ struct GatewayCounters {
 class Gateway {
 public:
     Gateway(Clock& clock, SerialPort& serial, RadioPort& radio)
-        : clock_(clock), serial_(serial), radio_(radio) {}
+        : clock_(clock), serial_(serial), radio_(radio), extra_caps_(0u) {}
 
     // Default config (fw_config.h), empty team, READY sent.
     void begin();
-    // Call from loop(): applies a waiting CONFIG, drains the serial line, runs a tick when due.
+    // Call from loop(): serve_serial(), then runs a tick when due.
     void poll();
+    // Applies a waiting CONFIG, drains the serial line, sends a READY that is due; never ticks
+    // (a simulator that owns the time calls it while it feeds bytes between ticks).
+    void serve_serial();
+    // Capability bits READY adds to CAPABILITIES_RADIO (the hardware layer's: an emulator says
+    // EMULATED); call before begin().
+    void set_extra_capabilities(uint16_t caps) { extra_caps_ = caps; }
     // Drains the serial line into the frame decoder (also called while the radio waits).
     void drain_serial();
 
@@ -127,6 +133,7 @@ private:
     uint32_t next_tick_us_;
     uint32_t worst_us_;
     uint16_t tick_us_;
+    uint16_t extra_caps_;
     uint8_t n_;
     uint8_t rr_;         // first slot of the next tick
     uint8_t stats_rr_;   // slot of the next LINK_STATS

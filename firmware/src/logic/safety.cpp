@@ -74,6 +74,12 @@ void Safety::recompute(uint32_t now_ms) {
     if (!enabled_) wants_run_ = false;  // only a newer command can ask again
 }
 
+uint32_t Safety::stop_due_ms() const {
+    const uint32_t failsafe = last_valid_ms_ + timeout_ms_;
+    const uint32_t expiry = applied_ms_ + expiry_ms_;
+    return static_cast<int32_t>(expiry - failsafe) < 0 ? expiry : failsafe;
+}
+
 uint8_t Safety::status() const {
     uint8_t s = reset_status_;
     if (failsafe_latched_) s = static_cast<uint8_t>(s | TELEMETRY_STATUS_FAILSAFE);

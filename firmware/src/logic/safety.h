@@ -43,6 +43,10 @@ public:
     int16_t duty_left() const { return enabled_ ? duty_left_ : 0; }
     int16_t duty_right() const { return enabled_ ? duty_right_ : 0; }
     uint16_t last_seq() const { return last_seq_; }
+    // While the motors run: the millis() at which update() stops them unless a newer command
+    // comes first (the failsafe timeout or the command's expiry, whichever is earlier).  Lets a
+    // simulator step from event to event instead of calling update() every millisecond.
+    uint32_t stop_due_ms() const;
     // TELEMETRY_STATUS_* bits except IMU_ERROR (the telemetry packer adds that).
     uint8_t status() const;
 

@@ -1,0 +1,483 @@
+// sim_abi.cpp: the firmware's own gateway and robot logic (src/logic, compiled unchanged) behind a
+// small C ABI for the emulator (sim_robot/native.py loads it with ctypes), the way ArduPilot's and
+// PX4's SITL run the flight code on a PC: only the hardware layer is simulated here.
+//
+// The ports (src/logic/ports.h) are implemented over simulated time owned by the caller:
+//   Clock       a microsecond counter the caller sets between ticks; the radio port advances it
+//               during a transaction.  The logic's own CPU time is not modelled (it runs in zero
+//               simulated time).
+//   SerialPort  host bytes handed in by dg_gw_feed (all available at once: no RX-ring overrun);
+//               written frames go to a caller-owned buffer (a frame that does not fit whole is
+//               refused, and the gateway counts it in tx_dropped).
+//   RadioPort   finds the robot listening on the transaction's address (its 5-byte address and
+//               the radio channel / data rate it was built with), asks the caller's channel model
+//               (one callback per transaction: attempts, delivery, ACK, duration), hands the
+//               robot's preloaded ACK payload back to the gateway and queues the body for the
+//               robot at its arrival time.  The caller applies the queued bodies to the robots
+//               (dg_robot_receive) while it steps their physics, and loads each robot's next ACK
+//               payload (dg_robot_load_ack) from a sensor sample taken at that instant.
+//
+// Memory: every object lives in caller-owned, 8-byte aligned storage of dg_*_size() bytes
+// (placement new; no heap, like the firmware).  Few calls per tick: dg_gw_sniff (the lockstep's
+// view of a chunk of host bytes), dg_gw_feed, dg_gw_tick, and per robot and tick one
+// dg_robot_receive and one dg_robot_load_ack.
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#include <new>
+
+#include "daftc_protocol.h"
+#include "fw_config.h"
+#include "gateway.h"
+#include "ports.h"
+#include "robot.h"
+
+using namespace daftc;
+using namespace daftc::fw;
+
+#define DG_EXPORT extern "C" __attribute__((visibility("default")))
+
+namespace {
+
+constexpr uint32_t ABI_VERSION = 1u;
+constexpr size_t IN_CAP = 1u << 16;      // host bytes per dg_gw_feed call
+constexpr uint8_t MAX_ATTACHED = 32u;    // robots the radio can reach (the address space)
+constexpr uint16_t MAX_DELIVERIES = 64u; // bodies queued for the robots in one dg_gw_tick
+
+// The channel model's answer for one transaction (filled by the caller's callback).
+enum : uint8_t {
+    CH_ATTEMPTS = 0,   // transmissions made, 1..retries + 1
+    CH_DELIVERED,      // the body reached the robot
+    CH_ARRIVAL_US,     // when, from the transaction's start
+    CH_ACKED,          // an ACK (with the ACK payload) came back
+    CH_DURATION_US,    // radio time the transaction used
+    CH_SIGNAL_OK,      // RPD bit
+    CH_FIELDS
+};
+
+// robot index (-1: nobody listens on that address), body length, ACK payload length, retries
+// (ARC), retry delay (ARD), data rate, out[CH_FIELDS].
+typedef void (*ChannelFn)(int32_t robot, int32_t body_len, int32_t ack_len, int32_t retries,
+                          int32_t retry_delay, int32_t data_rate, int32_t* out);
+
+struct NativeRobot {
+    Robot robot;
+    uint8_t ack[RADIO_MAX_PAYLOAD];
+    uint8_t ack_len;
+    uint8_t channel;    // what its radio listens on (built in: fw_config.h)
+    uint8_t data_rate;
+};
+
+class SimClockPort : public Clock {
+public:
+    uint64_t now_us = 0u;
+    uint32_t micros() override { return static_cast<uint32_t>(now_us); }
+    uint32_t millis() override { return static_cast<uint32_t>(now_us / 1000u); }
+};
+
+class SimSerialPort : public SerialPort {
+public:
+    uint8_t in[IN_CAP];
+    size_t in_len = 0u;
+    size_t in_pos = 0u;
+    uint8_t* out = nullptr;  // caller-owned
+    size_t out_cap = 0u;
+    size_t out_len = 0u;
+    int32_t stats_off = -1;  // where the last LINK_STATS frame starts in out (-1: none)
+
+    int16_t read() override {
+        if (in_pos >= in_len) return -1;
+        return in[in_pos++];
+    }
+    size_t write(const uint8_t* data, size_t len) override {
+        if (len > out_cap - out_len) return 0u;  // whole frames or nothing
+        // A frame's COBS code byte is >= 3 (version and msg_id are never 0), so data[2] is its id.
+        if (len >= 3u && data[2] == MSG_LINK_STATS) stats_off = static_cast<int32_t>(out_len);
+        memcpy(out + out_len, data, len);
+        out_len += len;
+        return len;
+    }
+    uint16_t take_overruns() override { return 0u; }
+};
+
+struct Delivery {
+    int32_t robot;
+    int32_t arrival_us_lo;  // absolute simulated time, low and high 32 bits
+    int32_t arrival_us_hi;
+    int32_t len;
+};
+
+class SimRadioPort : public RadioPort {
+public:
+    SimClockPort* clock = nullptr;
+    ChannelFn channel_fn = nullptr;
+    RadioSettings settings = RadioSettings();
+    bool configured = false;
+    NativeRobot* robots[MAX_ATTACHED];
+    uint8_t address[MAX_ATTACHED][5];
+    uint8_t n_robots = 0u;
+    Delivery* deliveries = nullptr;  // caller-owned, MAX_DELIVERIES
+    uint8_t* bodies = nullptr;       // caller-owned, MAX_DELIVERIES * RADIO_MAX_PAYLOAD
+    uint16_t n_deliveries = 0u;
+    uint32_t lost_deliveries = 0u;   // queue full (never expected: a tick has <= 2 per robot)
+
+    bool configure(const RadioSettings& s) override {
+        settings = s;
+        configured = true;
+        return true;
+    }
+
+    void transact(const uint8_t* addr, const uint8_t* body, uint8_t len, uint32_t timeout_us,
+                  const IdleHook* idle, RadioResult* out) override {
+        (void)timeout_us;  // the modelled radio always ends: the channel model bounds it
+        int32_t idx = -1;
+        for (uint8_t i = 0; i < n_robots; ++i) {
+            const NativeRobot* r = robots[i];
+            if (memcmp(address[i], addr, 5u) == 0 && r->channel == settings.channel &&
+                r->data_rate == settings.data_rate) {
+                idx = i;
+                break;
+            }
+        }
+        const uint8_t ack_len = idx >= 0 ? robots[idx]->ack_len : 0u;
+        int32_t ch[CH_FIELDS] = {1, 0, 0, 0, 0, 0};
+        channel_fn(idx, len, ack_len, settings.retries, settings.retry_delay, settings.data_rate,
+                   ch);
+        const uint64_t start = clock->now_us;
+        const uint32_t duration = ch[CH_DURATION_US] > 0 ? static_cast<uint32_t>(ch[CH_DURATION_US]) : 0u;
+        uint32_t arrival = ch[CH_ARRIVAL_US] > 0 ? static_cast<uint32_t>(ch[CH_ARRIVAL_US]) : 0u;
+        if (arrival > duration) arrival = duration;
+        if (idx >= 0 && ch[CH_DELIVERED] != 0) {
+            if (n_deliveries < MAX_DELIVERIES) {
+                Delivery& d = deliveries[n_deliveries];
+                const uint64_t t = start + arrival;
+                d.robot = idx;
+                d.arrival_us_lo = static_cast<int32_t>(static_cast<uint32_t>(t & 0xFFFFFFFFu));
+                d.arrival_us_hi = static_cast<int32_t>(static_cast<uint32_t>(t >> 32));
+                d.len = len;
+                memcpy(bodies + static_cast<size_t>(n_deliveries) * RADIO_MAX_PAYLOAD, body, len);
+                ++n_deliveries;
+            } else {
+                ++lost_deliveries;
+            }
+        }
+        // While the packet is on the air the gateway relays the previous ACK payload and drains
+        // the serial line (its idle hook), then the transaction ends.
+        clock->now_us = start + arrival;
+        if (idle != nullptr) (*idle)();
+        if (clock->now_us < start + duration) clock->now_us = start + duration;
+        const bool acked = idx >= 0 && ch[CH_ACKED] != 0;
+        out->acked = acked;
+        out->timed_out = false;
+        const int32_t attempts = ch[CH_ATTEMPTS] < 1 ? 1 : ch[CH_ATTEMPTS];
+        out->arc = static_cast<uint8_t>(attempts - 1 > 15 ? 15 : attempts - 1);
+        out->rpd = ch[CH_SIGNAL_OK] != 0 ? 1u : 0u;
+        out->ack_len = 0u;
+        if (acked && ack_len > 0u) {
+            memcpy(out->ack, robots[idx]->ack, ack_len);
+            out->ack_len = ack_len;
+        }
+    }
+};
+
+struct NativeGateway {
+    SimClockPort clock;
+    SimSerialPort serial;
+    SimRadioPort radio;
+    Gateway gateway;
+    NativeGateway() : gateway(clock, serial, radio) {
+        radio.clock = &clock;
+    }
+};
+
+void fill_counters(const NativeGateway* g, uint32_t* out) {
+    const GatewayCounters& c = g->gateway.counters();
+    const DecoderCounters& d = g->gateway.decoder_counters();
+    const uint32_t v[] = {
+        c.ticks, c.telemetry, c.range_errors, c.wrong_direction, c.overruns, c.deferred,
+        c.tick_overruns, c.expired, c.ack_errors, c.tx_dropped,
+        d.frames, d.crc, d.cobs, d.oversize, d.truncated, d.bad_length, d.unknown_id, d.version,
+        g->gateway.effective_retries(), g->gateway.effective_retry_delay(), g->gateway.tick_us(),
+        g->gateway.worst_transaction_us(), g->gateway.team_size(), g->radio.lost_deliveries,
+    };
+    memcpy(out, v, sizeof v);
+}
+
+constexpr uint32_t N_COUNTERS = 24u;
+
+// The lockstep's view of host bytes (a second decoder over the same bytes the gateway reads).
+struct Sniffer {
+    FrameDecoder dec;
+};
+
+}  // namespace
+
+// ---- general ------------------------------------------------------------------------------------
+
+DG_EXPORT uint32_t dg_abi_version(void) { return ABI_VERSION; }
+DG_EXPORT uint32_t dg_schema_hash(void) { return SCHEMA_HASH; }
+DG_EXPORT uint32_t dg_max_robots(void) { return GATEWAY_MAX_ROBOTS; }
+DG_EXPORT uint32_t dg_max_deliveries(void) { return MAX_DELIVERIES; }
+DG_EXPORT uint32_t dg_n_counters(void) { return N_COUNTERS; }
+// The build-time settings this library was compiled with (fw_config.h), for the caller to check
+// against protocol/definition.yaml: channel, data rate, tick, retries, retry delay, failsafe,
+// max robots, address base as a little-endian u32.
+DG_EXPORT void dg_build_settings(uint32_t* out) {
+    out[0] = DAFTC_RF_CHANNEL;
+    out[1] = DAFTC_RF_DATA_RATE;
+    out[2] = DAFTC_TICK_US;
+    out[3] = DAFTC_RF_RETRIES;
+    out[4] = DAFTC_RF_RETRY_DELAY;
+    out[5] = DAFTC_FAILSAFE_MS;
+    out[6] = GATEWAY_MAX_ROBOTS;
+    out[7] = static_cast<uint32_t>(DAFTC_ADDRESS_BASE0) |
+             (static_cast<uint32_t>(DAFTC_ADDRESS_BASE1) << 8) |
+             (static_cast<uint32_t>(DAFTC_ADDRESS_BASE2) << 16) |
+             (static_cast<uint32_t>(DAFTC_ADDRESS_BASE3) << 24);
+}
+
+// ---- robot --------------------------------------------------------------------------------------
+
+DG_EXPORT size_t dg_robot_size(void) { return sizeof(NativeRobot); }
+
+DG_EXPORT void dg_robot_init(void* mem, uint32_t robot_id, uint32_t reset_status,
+                             uint32_t failsafe_ms, uint32_t capabilities) {
+    NativeRobot* r = new (mem) NativeRobot();
+    r->robot.init(static_cast<uint8_t>(robot_id), static_cast<uint8_t>(reset_status),
+                  static_cast<uint16_t>(failsafe_ms), static_cast<uint16_t>(capabilities));
+    r->channel = DAFTC_RF_CHANNEL;
+    r->data_rate = DAFTC_RF_DATA_RATE;
+    Sensors s = Sensors();
+    r->ack_len = r->robot.build_ack(s, r->ack, sizeof r->ack);  // READY: nothing received yet
+}
+
+// The robot's outputs now: out[0] motors enabled, [1] duty_left, [2] duty_right, [3] status
+// bits (TELEMETRY_STATUS_*), [4] millis() at which update() stops the motors (when enabled),
+// [5] last applied seq.  Returns the RxKind of a receive, 0 otherwise.
+static void robot_state(const NativeRobot* r, int32_t* out) {
+    const Safety& s = r->robot.safety();
+    out[0] = s.motors_enabled() ? 1 : 0;
+    out[1] = s.duty_left();
+    out[2] = s.duty_right();
+    out[3] = s.status();
+    out[4] = static_cast<int32_t>(s.stop_due_ms());
+    out[5] = s.last_seq();
+}
+
+DG_EXPORT int32_t dg_robot_receive(void* mem, const uint8_t* body, uint32_t len, uint32_t now_ms,
+                                   int32_t* state) {
+    NativeRobot* r = static_cast<NativeRobot*>(mem);
+    const uint8_t n = len > RADIO_MAX_PAYLOAD ? static_cast<uint8_t>(RADIO_MAX_PAYLOAD)
+                                              : static_cast<uint8_t>(len);
+    const RxKind k = r->robot.on_radio(body, n, now_ms);
+    robot_state(r, state);
+    return k;
+}
+
+DG_EXPORT void dg_robot_update(void* mem, uint32_t now_ms, int32_t* state) {
+    NativeRobot* r = static_cast<NativeRobot*>(mem);
+    r->robot.update(now_ms);
+    robot_state(r, state);
+}
+
+// Builds the next ACK payload from a sensor sample: accel x y z, gyro x y z, encoders left and
+// right (raw), battery code, imu_ok, sample millis().  Returns its length (0: none built).
+DG_EXPORT uint32_t dg_robot_load_ack(void* mem, int32_t ax, int32_t ay, int32_t az, int32_t gx,
+                                     int32_t gy, int32_t gz, int32_t enc_left, int32_t enc_right,
+                                     uint32_t battery, uint32_t imu_ok, uint32_t sample_ms) {
+    NativeRobot* r = static_cast<NativeRobot*>(mem);
+    Sensors s;
+    s.accel[0] = static_cast<int16_t>(ax);
+    s.accel[1] = static_cast<int16_t>(ay);
+    s.accel[2] = static_cast<int16_t>(az);
+    s.gyro[0] = static_cast<int16_t>(gx);
+    s.gyro[1] = static_cast<int16_t>(gy);
+    s.gyro[2] = static_cast<int16_t>(gz);
+    s.imu_ok = imu_ok != 0u;
+    s.encoder_left = static_cast<int16_t>(enc_left);
+    s.encoder_right = static_cast<int16_t>(enc_right);
+    s.battery = static_cast<uint8_t>(battery > 255u ? 255u : battery);
+    s.sample_ms = sample_ms;
+    const uint8_t n = r->robot.build_ack(s, r->ack, sizeof r->ack);
+    if (n > 0u) r->ack_len = n;  // a failed build keeps the previous payload queued
+    return n;
+}
+
+// The ACK payload queued now (copied into out, RADIO_MAX_PAYLOAD bytes); returns its length.
+DG_EXPORT uint32_t dg_robot_ack(const void* mem, uint8_t* out) {
+    const NativeRobot* r = static_cast<const NativeRobot*>(mem);
+    memcpy(out, r->ack, r->ack_len);
+    return r->ack_len;
+}
+
+// RobotCounters: rx, bad, stale.
+DG_EXPORT void dg_robot_counters(const void* mem, uint32_t* out) {
+    const NativeRobot* r = static_cast<const NativeRobot*>(mem);
+    out[0] = r->robot.counters().rx;
+    out[1] = r->robot.counters().bad;
+    out[2] = r->robot.counters().stale;
+}
+
+// ---- gateway ------------------------------------------------------------------------------------
+
+DG_EXPORT size_t dg_gw_size(void) { return sizeof(NativeGateway); }
+
+// out_buf: out_cap bytes the gateway's serial output goes to (the caller empties it after every
+// feed and tick); deliveries: MAX_DELIVERIES * 4 int32; bodies: MAX_DELIVERIES * 32 bytes.
+DG_EXPORT void dg_gw_init(void* mem, ChannelFn channel, uint32_t extra_caps, uint8_t* out_buf,
+                          size_t out_cap, int32_t* deliveries, uint8_t* bodies) {
+    NativeGateway* g = new (mem) NativeGateway();
+    g->radio.channel_fn = channel;
+    g->radio.deliveries = reinterpret_cast<Delivery*>(deliveries);
+    g->radio.bodies = bodies;
+    g->serial.out = out_buf;
+    g->serial.out_cap = out_cap;
+    g->gateway.set_extra_capabilities(static_cast<uint16_t>(extra_caps));
+}
+
+// Boots the gateway at simulated time now_us (sends READY).
+DG_EXPORT size_t dg_gw_begin(void* mem, uint64_t now_us) {
+    NativeGateway* g = static_cast<NativeGateway*>(mem);
+    g->clock.now_us = now_us;
+    g->gateway.begin();
+    return g->serial.out_len;
+}
+
+// Puts a robot within the radio's reach on address[5] (the address it listens on).
+DG_EXPORT int32_t dg_gw_attach(void* mem, void* robot, const uint8_t* address) {
+    NativeGateway* g = static_cast<NativeGateway*>(mem);
+    SimRadioPort& r = g->radio;
+    if (r.n_robots >= MAX_ATTACHED) return -1;
+    r.robots[r.n_robots] = static_cast<NativeRobot*>(robot);
+    memcpy(r.address[r.n_robots], address, 5u);
+    return r.n_robots++;
+}
+
+// The caller emptied the output buffer.
+DG_EXPORT void dg_gw_out_taken(void* mem) {
+    NativeGateway* g = static_cast<NativeGateway*>(mem);
+    g->serial.out_len = 0u;
+    g->serial.stats_off = -1;
+}
+
+// Hands host bytes to the gateway at simulated time now_us (never earlier than the clock) and
+// serves them without running a tick; returns the bytes of serial output now waiting.
+DG_EXPORT size_t dg_gw_feed(void* mem, const uint8_t* data, size_t len, uint64_t now_us) {
+    NativeGateway* g = static_cast<NativeGateway*>(mem);
+    if (now_us > g->clock.now_us) g->clock.now_us = now_us;
+    size_t pos = 0u;
+    while (pos < len) {
+        size_t n = len - pos;
+        if (n > IN_CAP) n = IN_CAP;
+        memcpy(g->serial.in, data + pos, n);
+        g->serial.in_len = n;
+        g->serial.in_pos = 0u;
+        // A CONFIG stops the draining until it is applied: serve until every byte is read and
+        // the last CONFIG applied (each pass consumes at least one frame or applies one CONFIG).
+        for (uint32_t guard = 0; guard < 2u * IN_CAP + 2u; ++guard) {
+            const size_t before = g->serial.in_pos;
+            g->gateway.serve_serial();
+            if (g->serial.in_pos >= g->serial.in_len && g->serial.in_pos == before) break;
+        }
+        pos += n;
+    }
+    g->serial.in_len = 0u;
+    g->serial.in_pos = 0u;
+    g->gateway.serve_serial();  // applies a CONFIG that ended the input
+    return g->serial.out_len;
+}
+
+// Runs the gateway's loop at simulated time now_us until the tick due then has run (and an extra
+// ESTOP tick before it, if one is waiting).  info[0] = serial output bytes waiting, [1] offset of
+// the last LINK_STATS frame in it (-1: none), [2] radio ticks run, [3..4] the clock after the
+// tick (low, high 32 bits of us).  Returns the bodies queued for the robots (see dg_gw_init).
+DG_EXPORT int32_t dg_gw_tick(void* mem, uint64_t now_us, int32_t* info) {
+    NativeGateway* g = static_cast<NativeGateway*>(mem);
+    if (now_us > g->clock.now_us) g->clock.now_us = now_us;
+    g->radio.n_deliveries = 0u;
+    int32_t ran = 0;
+    for (uint32_t k = 0; k < 4u; ++k) {
+        const uint32_t before = g->gateway.counters().ticks;
+        g->gateway.poll();
+        if (g->gateway.counters().ticks == before) break;
+        ++ran;
+    }
+    info[0] = static_cast<int32_t>(g->serial.out_len);
+    info[1] = g->serial.stats_off;
+    info[2] = ran;
+    info[3] = static_cast<int32_t>(static_cast<uint32_t>(g->clock.now_us & 0xFFFFFFFFu));
+    info[4] = static_cast<int32_t>(static_cast<uint32_t>(g->clock.now_us >> 32));
+    return g->radio.n_deliveries;
+}
+
+DG_EXPORT uint32_t dg_gw_tick_us(const void* mem) {
+    return static_cast<const NativeGateway*>(mem)->gateway.tick_us();
+}
+
+// The team: out[i] = robot address of slot i; returns the team size.
+DG_EXPORT uint32_t dg_gw_team(const void* mem, uint8_t* out) {
+    const Gateway& gw = static_cast<const NativeGateway*>(mem)->gateway;
+    const uint8_t n = gw.team_size();
+    for (uint8_t i = 0; i < n; ++i) out[i] = gw.slot(i)->robot;
+    return n;
+}
+
+// One robot's slot: sent, acked, retries, lost, state bits; returns 0 if it is not in the team.
+DG_EXPORT int32_t dg_gw_slot(const void* mem, uint32_t robot, uint32_t* out) {
+    const Gateway& gw = static_cast<const NativeGateway*>(mem)->gateway;
+    const Slot* s = gw.slot_for_robot(static_cast<uint8_t>(robot));
+    if (s == nullptr) return 0;
+    out[0] = s->sent;
+    out[1] = s->acked;
+    out[2] = s->retries;
+    out[3] = s->lost;
+    out[4] = s->state;
+    return 1;
+}
+
+// The gateway's counters, N_COUNTERS values (names in sim_robot/native.py).
+DG_EXPORT void dg_gw_counters(const void* mem, uint32_t* out) {
+    fill_counters(static_cast<const NativeGateway*>(mem), out);
+}
+
+// ---- the lockstep's view of the host's frames ---------------------------------------------------
+
+DG_EXPORT size_t dg_sniffer_size(void) { return sizeof(Sniffer); }
+DG_EXPORT void dg_sniffer_init(void* mem) {
+    Sniffer* s = new (mem) Sniffer();
+    frame_decoder_init(&s->dec);
+}
+
+// Decodes host bytes as the gateway will (the same decoder) and reports every good frame:
+// events[4k..4k+3] = offset just past the frame in data, msg id, robot (COMMAND, else -1), seq
+// (COMMAND, else -1); a COMMAND whose fields are out of range reports robot -1.  Returns the
+// number of events (at most max_events; the rest of data is then not looked at: *used says how
+// far it got).
+DG_EXPORT int32_t dg_sniff(void* mem, const uint8_t* data, size_t len, int32_t* events,
+                           int32_t max_events, size_t* used) {
+    Sniffer* s = static_cast<Sniffer*>(mem);
+    int32_t n = 0;
+    size_t i = 0u;
+    for (; i < len && n < max_events; ++i) {
+        uint8_t id = 0u;
+        const uint8_t* payload = nullptr;
+        size_t plen = 0u;
+        if (frame_decoder_push(&s->dec, data[i], &id, &payload, &plen) != STATUS_OK) continue;
+        int32_t* e = events + 4 * n;
+        e[0] = static_cast<int32_t>(i + 1u);
+        e[1] = id;
+        e[2] = -1;
+        e[3] = -1;
+        if (id == MSG_COMMAND) {
+            Command c;
+            if (command_decode(payload, plen, &c) == STATUS_OK) {
+                e[2] = c.robot;
+                e[3] = c.seq;
+            }
+        }
+        ++n;
+    }
+    *used = i;
+    return n;
+}

@@ -1,0 +1,357 @@
+"""The firmware's own gateway and robot logic, run natively (SITL): ``firmware/src/logic`` built
+with the host's g++ into ``firmware/build/native/libdaftc_sim.so`` (``make -C firmware native``,
+run by ``./run setup``; built here on first use when missing or older than its sources) and
+loaded with ctypes.
+
+The C ABI is ``firmware/native/sim_abi.cpp``: every object lives in Python-owned storage, and a
+tick needs few calls: :meth:`NativeGateway.sniff` (the lockstep's view of the host's bytes),
+:meth:`NativeGateway.feed`, :meth:`NativeGateway.tick` (one channel-model callback per radio
+transaction), then per robot :meth:`NativeRobot.receive` and :meth:`NativeRobot.load_ack`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import subprocess
+import threading
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+
+from protocol import messages as _defs
+from sim_robot.errors import SimRobotError
+
+ROOT = Path(__file__).resolve().parents[1]
+FIRMWARE = ROOT / "firmware"
+LIBRARY = FIRMWARE / "build" / "native" / "libdaftc_sim.so"
+ABI_VERSION = 1
+#: sources the library is built from (a newer one triggers a rebuild)
+_SOURCES = (
+    FIRMWARE / "native" / "sim_abi.cpp",
+    *sorted((FIRMWARE / "src" / "logic").glob("*")),
+    ROOT / "protocol" / "cpp" / "daftc_protocol.h",
+)
+#: names of the values dg_gw_counters writes, in order
+GATEWAY_COUNTERS: tuple[str, ...] = (
+    "ticks",
+    "telemetry",
+    "range_errors",
+    "wrong_direction",
+    "overruns",
+    "deferred",
+    "tick_overruns",
+    "expired",
+    "ack_errors",
+    "tx_dropped",
+    "frames",
+    "crc",
+    "cobs",
+    "oversize",
+    "truncated",
+    "bad_length",
+    "unknown_id",
+    "version",
+    "effective_retries",
+    "effective_retry_delay",
+    "tick_us",
+    "worst_transaction_us",
+    "team_size",
+    "lost_deliveries",
+)
+#: channel-model answer fields (sim_abi.cpp CH_*)
+CH_ATTEMPTS, CH_DELIVERED, CH_ARRIVAL_US, CH_ACKED, CH_DURATION_US, CH_SIGNAL_OK = range(6)
+RADIO_MAX_PAYLOAD = _defs.RADIO_MAX_PAYLOAD
+MAX_EVENTS = 1024
+OUT_CAP = 1 << 16
+
+#: robot index (-1: nobody listens), body_len, ack_len, retries, retry_delay, data_rate, out[6]
+ChannelFn = Callable[[int, int, int, int, int, int, "ctypes._Pointer[ctypes.c_int32]"], None]
+CHANNEL_CFUNC = ctypes.CFUNCTYPE(
+    None,
+    ctypes.c_int32,
+    ctypes.c_int32,
+    ctypes.c_int32,
+    ctypes.c_int32,
+    ctypes.c_int32,
+    ctypes.c_int32,
+    ctypes.POINTER(ctypes.c_int32),
+)
+
+
+class NativeBuildError(SimRobotError):
+    """The native core (firmware/build/native/libdaftc_sim.so) is missing and cannot be built,
+    or does not match this checkout."""
+
+
+_build_lock = threading.Lock()
+
+
+def _stale() -> bool:
+    if not LIBRARY.exists():
+        return True
+    built = LIBRARY.stat().st_mtime
+    return any(p.exists() and p.stat().st_mtime > built for p in _SOURCES)
+
+
+def build() -> Path:
+    """Build the library with ``make -C firmware native`` if it is missing or stale."""
+    with _build_lock:
+        if not _stale():
+            return LIBRARY
+        try:
+            proc = subprocess.run(
+                ["make", "-s", "-C", str(FIRMWARE), "native"],
+                capture_output=True,
+                text=True,
+                check=False,
+                env={**os.environ, "MAKEFLAGS": ""},
+            )
+        except OSError as exc:
+            raise NativeBuildError(
+                f"cannot build {LIBRARY} (make -C firmware native): {exc}; run ./run setup"
+            ) from exc
+        if proc.returncode != 0 or not LIBRARY.exists():
+            raise NativeBuildError(
+                f"building {LIBRARY} failed (make -C firmware native, exit {proc.returncode}):\n"
+                f"{(proc.stdout + proc.stderr).strip()[-2000:]}"
+            )
+        return LIBRARY
+
+
+def _declare(lib: ctypes.CDLL) -> None:
+    vp, u8p, i32p, u32p = (
+        ctypes.c_void_p,
+        ctypes.c_char_p,
+        ctypes.POINTER(ctypes.c_int32),
+        ctypes.POINTER(ctypes.c_uint32),
+    )
+    sz, u32, i32, u64 = ctypes.c_size_t, ctypes.c_uint32, ctypes.c_int32, ctypes.c_uint64
+    sig: dict[str, tuple[list[object], object]] = {
+        "dg_abi_version": ([], u32),
+        "dg_schema_hash": ([], u32),
+        "dg_max_robots": ([], u32),
+        "dg_max_deliveries": ([], u32),
+        "dg_n_counters": ([], u32),
+        "dg_build_settings": ([u32p], None),
+        "dg_robot_size": ([], sz),
+        "dg_robot_init": ([vp, u32, u32, u32, u32], None),
+        "dg_robot_receive": ([vp, u8p, u32, u32, i32p], i32),
+        "dg_robot_update": ([vp, u32, i32p], None),
+        "dg_robot_load_ack": ([vp, i32, i32, i32, i32, i32, i32, i32, i32, u32, u32, u32], u32),
+        "dg_robot_ack": ([vp, vp], u32),
+        "dg_robot_counters": ([vp, u32p], None),
+        "dg_gw_size": ([], sz),
+        "dg_gw_init": ([vp, CHANNEL_CFUNC, u32, vp, sz, i32p, vp], None),
+        "dg_gw_begin": ([vp, u64], sz),
+        "dg_gw_attach": ([vp, vp, u8p], i32),
+        "dg_gw_out_taken": ([vp], None),
+        "dg_gw_feed": ([vp, u8p, sz, u64], sz),
+        "dg_gw_tick": ([vp, u64, i32p], i32),
+        "dg_gw_tick_us": ([vp], u32),
+        "dg_gw_team": ([vp, vp], u32),
+        "dg_gw_slot": ([vp, u32, u32p], i32),
+        "dg_gw_counters": ([vp, u32p], None),
+        "dg_sniffer_size": ([], sz),
+        "dg_sniffer_init": ([vp], None),
+        "dg_sniff": ([vp, u8p, sz, i32p, i32, ctypes.POINTER(ctypes.c_size_t)], i32),
+    }
+    for name, (args, res) in sig.items():
+        fn = getattr(lib, name)
+        fn.argtypes = args
+        fn.restype = res
+
+
+@cache
+def library() -> ctypes.CDLL:
+    """The loaded native core (built first if needed); checked against this checkout."""
+    path = build()
+    try:
+        lib = ctypes.CDLL(str(path))
+        _declare(lib)
+    except (OSError, AttributeError) as exc:
+        raise NativeBuildError(f"cannot load {path}: {exc}; rebuild with make -C firmware native") from exc
+    if lib.dg_abi_version() != ABI_VERSION:
+        raise NativeBuildError(
+            f"{path}: C ABI {lib.dg_abi_version()}, sim_robot/native.py wants {ABI_VERSION}"
+        )
+    if lib.dg_schema_hash() != _defs.SCHEMA_HASH:
+        raise NativeBuildError(
+            f"{path}: built for another protocol definition; rebuild (make -C firmware native)"
+        )
+    got = (ctypes.c_uint32 * 8)()
+    lib.dg_build_settings(got)
+    base = int.from_bytes(_defs.DEFAULT_ADDRESS_BASE, "little")
+    want = (
+        _defs.DEFAULT_CHANNEL,
+        _defs.DEFAULT_DATA_RATE,
+        _defs.DEFAULT_TICK_US,
+        _defs.DEFAULT_RETRIES,
+        _defs.DEFAULT_RETRY_DELAY,
+        _defs.DEFAULT_FAILSAFE_MS,
+        _defs.MAX_ROBOTS,
+        base,
+    )
+    if tuple(got) != want:
+        raise NativeBuildError(
+            f"{path} was built with settings {tuple(got)}, protocol/definition.yaml says {want}; "
+            "rebuild (make -C firmware native)"
+        )
+    return lib
+
+
+def _storage(size: int) -> ctypes.Array[ctypes.c_uint64]:
+    """Zeroed, 8-byte aligned storage of at least size bytes."""
+    return (ctypes.c_uint64 * ((size + 7) // 8))()
+
+
+class NativeRobot:
+    """One robot's firmware logic (src/logic/robot.cpp + safety.cpp)."""
+
+    __slots__ = ("_lib", "_load_ack", "_mem", "_receive", "_update", "ptr", "state")
+
+    def __init__(self, robot_id: int, failsafe_ms: int, capabilities: int, reset_status: int = 0) -> None:
+        lib = library()
+        self._lib = lib
+        self._mem = _storage(lib.dg_robot_size())
+        self.ptr = ctypes.addressof(self._mem)
+        #: [motors enabled, duty_left, duty_right, status bits, stop due (millis), last seq]
+        self.state = (ctypes.c_int32 * 6)()
+        lib.dg_robot_init(self.ptr, robot_id, reset_status, failsafe_ms, capabilities)
+        lib.dg_robot_update(self.ptr, 0, self.state)
+        self._receive = lib.dg_robot_receive
+        self._update = lib.dg_robot_update
+        self._load_ack = lib.dg_robot_load_ack
+
+    def receive(self, body: bytes, now_ms: int) -> int:
+        """A radio body reaches the robot at millis() = now_ms; returns the firmware's RxKind."""
+        return int(self._receive(self.ptr, body, len(body), now_ms & 0xFFFFFFFF, self.state))
+
+    def update(self, now_ms: int) -> None:
+        self._update(self.ptr, now_ms & 0xFFFFFFFF, self.state)
+
+    def load_ack(
+        self,
+        imu: tuple[int, int, int, int, int, int],
+        encoders: tuple[int, int],
+        battery: int,
+        imu_ok: bool,
+        sample_ms: int,
+    ) -> int:
+        """Build the next ACK payload (TELEMETRY, or READY before any packet) from a sample."""
+        return int(
+            self._load_ack(
+                self.ptr, *imu, encoders[0], encoders[1], battery, 1 if imu_ok else 0, sample_ms & 0xFFFFFFFF
+            )
+        )
+
+    def ack(self) -> bytes:
+        buf = ctypes.create_string_buffer(RADIO_MAX_PAYLOAD)
+        n = self._lib.dg_robot_ack(self.ptr, buf)
+        return buf.raw[:n]
+
+    def counters(self) -> dict[str, int]:
+        out = (ctypes.c_uint32 * 3)()
+        self._lib.dg_robot_counters(self.ptr, out)
+        return {"rx": out[0], "bad": out[1], "stale": out[2]}
+
+
+class NativeGateway:
+    """The gateway's firmware logic (src/logic/gateway.cpp) on simulated ports (sim_abi.cpp)."""
+
+    def __init__(self, channel: ChannelFn, extra_capabilities: int) -> None:
+        lib = library()
+        self._lib = lib
+        self._mem = _storage(lib.dg_gw_size())
+        self.ptr = ctypes.addressof(self._mem)
+        self.max_deliveries = int(lib.dg_max_deliveries())
+        self.out = (ctypes.c_uint8 * OUT_CAP)()
+        self._out_view = memoryview(self.out).cast("B")
+        self.deliveries = (ctypes.c_int32 * (4 * self.max_deliveries))()
+        self.bodies = (ctypes.c_uint8 * (RADIO_MAX_PAYLOAD * self.max_deliveries))()
+        self._bodies_view = memoryview(self.bodies).cast("B")
+        self.info = (ctypes.c_int32 * 5)()
+        self._channel = CHANNEL_CFUNC(channel)  # kept alive as long as the gateway
+        lib.dg_gw_init(
+            self.ptr, self._channel, extra_capabilities, self.out, OUT_CAP, self.deliveries, self.bodies
+        )
+        self._sniffer = _storage(lib.dg_sniffer_size())
+        self._sniffer_ptr = ctypes.addressof(self._sniffer)
+        lib.dg_sniffer_init(self._sniffer_ptr)
+        self.events = (ctypes.c_int32 * (4 * MAX_EVENTS))()
+        self._used = ctypes.c_size_t(0)
+        self._feed = lib.dg_gw_feed
+        self._tick = lib.dg_gw_tick
+        self._sniff = lib.dg_sniff
+        self._taken = lib.dg_gw_out_taken
+        self._team_buf = (ctypes.c_uint8 * 32)()
+
+    def begin(self, now_us: int) -> bytes:
+        n = self._lib.dg_gw_begin(self.ptr, now_us)
+        return self._take(n)
+
+    def attach(self, robot: NativeRobot, address: bytes) -> None:
+        if self._lib.dg_gw_attach(self.ptr, robot.ptr, bytes(address)) < 0:
+            raise SimRobotError("the native radio reaches at most 32 robots")
+
+    def _take(self, n: int) -> bytes:
+        if not n:
+            return b""
+        data = self._out_view[:n].tobytes()
+        self._taken(self.ptr)
+        return data
+
+    def feed(self, data: bytes, now_us: int) -> bytes:
+        """Host bytes reach the gateway at now_us (served, no tick); returns its serial output."""
+        return self._take(self._feed(self.ptr, data, len(data), now_us))
+
+    def sniff(self, data: bytes) -> list[tuple[int, int, int, int]]:
+        """(end offset, msg id, robot, seq) of every good frame in data, as the gateway decodes it."""
+        out: list[tuple[int, int, int, int]] = []
+        ev = self.events
+        base = 0
+        while True:
+            chunk = data[base:] if base else data
+            n = self._sniff(self._sniffer_ptr, chunk, len(chunk), ev, MAX_EVENTS, ctypes.byref(self._used))
+            for k in range(0, 4 * n, 4):
+                out.append((base + ev[k], ev[k + 1], ev[k + 2], ev[k + 3]))
+            used = self._used.value
+            if n < MAX_EVENTS or used >= len(chunk):
+                return out
+            base += used
+
+    def tick(self, now_us: int) -> tuple[bytes, int, list[tuple[int, int, bytes]], int]:
+        """Run the tick due at now_us: (serial output, offset of its LINK_STATS or -1,
+        [(robot index, arrival us, body)], clock after the tick in us)."""
+        info = self.info
+        n = self._tick(self.ptr, now_us, info)
+        out_len, stats_off = info[0], info[1]
+        clock = (info[3] & 0xFFFFFFFF) | ((info[4] & 0xFFFFFFFF) << 32)
+        deliveries: list[tuple[int, int, bytes]] = []
+        if n:
+            d = self.deliveries
+            bodies = self._bodies_view
+            for k in range(n):
+                j = 4 * k
+                t = (d[j + 1] & 0xFFFFFFFF) | ((d[j + 2] & 0xFFFFFFFF) << 32)
+                off = k * RADIO_MAX_PAYLOAD
+                deliveries.append((d[j], t, bodies[off : off + d[j + 3]].tobytes()))
+        return self._take(out_len), stats_off, deliveries, clock
+
+    def tick_us(self) -> int:
+        return int(self._lib.dg_gw_tick_us(self.ptr))
+
+    def team(self) -> list[int]:
+        n = self._lib.dg_gw_team(self.ptr, self._team_buf)
+        return list(self._team_buf[:n])
+
+    def slot(self, robot: int) -> dict[str, int] | None:
+        out = (ctypes.c_uint32 * 5)()
+        if not self._lib.dg_gw_slot(self.ptr, robot, out):
+            return None
+        return {"sent": out[0], "acked": out[1], "retries": out[2], "lost": out[3], "state": out[4]}
+
+    def counters(self) -> dict[str, int]:
+        out = (ctypes.c_uint32 * len(GATEWAY_COUNTERS))()
+        self._lib.dg_gw_counters(self.ptr, out)
+        return dict(zip(GATEWAY_COUNTERS, out, strict=True))
