@@ -105,13 +105,17 @@ class DecoderView:
 
     def __init__(self, gateway: Gateway) -> None:
         self._gateway = gateway
+        self._boot = dict.fromkeys(COUNTER_NAMES, 0)
+        self._boot = self.counters  # the boot CONFIG's frame is not the host's
 
     @property
     def counters(self) -> dict[str, int]:
+        """Counts since the emulator booted (protocol.stream.COUNTER_NAMES)."""
         c = self._gateway.firmware_counters()
         out = {k: c[k] for k in _DECODER_KEYS}
+        out["frames"] -= c["range_errors"]  # good messages: framed well and in range
         out["range"] = c["range_errors"]
-        return {k: out[k] for k in COUNTER_NAMES}
+        return {k: out[k] - self._boot[k] for k in COUNTER_NAMES}
 
     @property
     def errors(self) -> int:
@@ -188,7 +192,7 @@ class Gateway:
             address_base=DEFAULT_ADDRESS_BASE,
         )
         self.native.feed(encode_frame(boot_config), 0)  # its answer, ERROR(ok), is not sent
-        self.native.sniff(b"")  # the lockstep's decoder starts in step (nothing pending)
+        self.decoder = DecoderView(self)
         self.tick_us = self.native.tick_us()
         self._team: list[int] = self.native.team()
         self._team_set = frozenset(self._team)
@@ -198,7 +202,6 @@ class Gateway:
         self._consumed: frozenset[int] = frozenset()  # host policy: the batch the last tick ran
         self._resent: set[int] = set()  # host policy: consumed robots whose copy came since
         self._marker = b""  # the last tick's LINK_STATS frame
-        self.decoder = DecoderView(self)
         self.settings = SettingsView(self)
         self.counters: dict[str, int] = dict.fromkeys(
             (

@@ -1,4 +1,5 @@
-"""sim_robot.robot: the robot firmware's rules (newer seq, expiry, failsafe, E-STOP)."""
+"""sim_robot.robot: the robot firmware's rules as the emulator runs them (the native build of
+firmware/src/logic/robot.cpp + safety.cpp): newer seq, expiry, failsafe, E-STOP, ACK payloads."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 import pytest
 
 import protocol
-from sim_robot.robot import FirmwareParams, RobotFirmware, seq_is_newer
+from sim_robot.robot import FirmwareParams, RobotFirmware
 
 ENABLE = int(protocol.CommandFlags.ENABLE)
 ESTOP = int(protocol.CommandFlags.ESTOP)
@@ -29,12 +30,25 @@ def at(fw: RobotFirmware, t_us: int, b: bytes | None = None) -> None:
 
 
 def test_seq_ordering_wraps() -> None:
-    assert seq_is_newer(1, 0)
-    assert seq_is_newer(0, 65535)
-    assert seq_is_newer(32767, 0)
-    assert not seq_is_newer(32768, 0)
-    assert not seq_is_newer(5, 5)
-    assert not seq_is_newer(4, 5)
+    """The firmware's newer-seq rule (src/logic/seq.h), seen through the robot."""
+    for last, seq, newer in ((0, 1, True), (65535, 0, True), (0, 32767, True), (0, 32768, False), (5, 5, False),
+                             (5, 4, False)):
+        fw = RobotFirmware(FirmwareParams())
+        at(fw, 0, body(last))
+        at(fw, 1000, body(seq, left=7))
+        assert (fw.accepted, fw.duplicates) == ((2, 0) if newer else (1, 1)), (last, seq)
+
+
+def test_time_is_the_robots_millis() -> None:
+    """The firmware counts whole milliseconds since its boot: a command received at 12.7 ms of
+    the emulator's time (boot at 0.5 ms) expires when millis() reaches 12 + expiry."""
+    fw = RobotFirmware(FirmwareParams(), boot_us=500)
+    at(fw, 12_700, body(1, expiry_ms=30))
+    assert fw.next_deadline(12_700) == 500 + 42_000
+    at(fw, 42_499)
+    assert fw.driving
+    at(fw, 42_500)
+    assert not fw.driving and fw.expired
 
 
 def test_boots_latched_and_an_enabled_command_drives() -> None:

@@ -1,4 +1,5 @@
-"""sim_robot.gateway: the serial side exactly as the firmware, the radio schedule, the outputs."""
+"""sim_robot.gateway: the firmware's own gateway logic (native) with the emulator's ports: the
+serial side, the radio schedule, the outputs, the lockstep."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from sim_helpers import command, decode, gateway, of_type
 
 import protocol
 from protocol.framing import build_frame
+from sim_robot.errors import ParameterError
 from sim_robot.faults import Fault
 from sim_robot.radio import BurstParams, LinkParams
 from sim_robot.robot import FirmwareParams
@@ -48,29 +50,29 @@ def test_ready_at_start_and_on_hello() -> None:
     assert decode(gw.read()) == [ready]
 
 
-@pytest.mark.parametrize(
-    ("frame", "code"),
-    [
-        (hello(version=protocol.PROTOCOL_VERSION + 1), EC.VERSION_MISMATCH),
-        (hello(schema=protocol.SCHEMA_HASH ^ 1), EC.SCHEMA_MISMATCH),
-    ],
-)
-def test_mismatched_hello_is_refused(frame: bytes, code: protocol.ErrorCode) -> None:
+def test_hello_with_another_schema_is_answered_and_nothing_is_refused() -> None:
+    """The firmware's rule: ERROR(schema_mismatch, detail = our hash's low 16 bits), then READY;
+    no refused state (a COMMAND after it is served)."""
     gw = gateway()
-    gw.read()
-    gw.receive(frame)
-    (err,) = decode(gw.read())
-    assert isinstance(err, protocol.Error) and err.code == code and err.ref_id == protocol.Hello.MSG_ID
-    gw.receive(command(1, 1))  # refused until a good HELLO
+    (ready,) = decode(gw.read())
+    gw.receive(hello(schema=protocol.SCHEMA_HASH ^ 1))
+    err, again = decode(gw.read())
+    assert isinstance(err, protocol.Error) and err.code == EC.SCHEMA_MISMATCH
+    assert (err.ref_id, err.ref_seq, err.detail) == (protocol.Hello.MSG_ID, 0, protocol.SCHEMA_HASH & 0xFFFF)
+    assert again == ready
+    gw.receive(command(1, 1))
     gw.advance(0.01)
-    out = decode(gw.read())
-    assert of_type(out, protocol.Error)[0].code == code
-    assert gw.robots[1].link.sent == 0 and gw.counters["commands_refused"] == 1
-    gw.receive(hello())
-    assert isinstance(decode(gw.read())[0], protocol.Ready)
-    gw.receive(command(1, 2))
-    gw.advance(0.01)
-    assert gw.robots[1].link.sent == 1
+    assert gw.slot(1)["sent"] == 1 and gw.robots[1].firmware.accepted == 1
+
+
+def test_hello_payload_version_is_not_what_counts_the_frame_header_is() -> None:
+    gw = gateway()
+    (ready,) = decode(gw.read())
+    gw.receive(hello(version=protocol.PROTOCOL_VERSION + 1))  # our header version: a HELLO like any
+    assert decode(gw.read()) == [ready]
+    gw.receive(build_frame(protocol.PROTOCOL_VERSION + 1, protocol.Hello.MSG_ID, bytes(5)))
+    assert decode(gw.read()) == [ready]  # another header version: counted, answered with READY only
+    assert gw.decoder.counters["version"] == 1
 
 
 def test_config_and_robot_address_are_acknowledged_and_applied() -> None:
@@ -121,25 +123,38 @@ def test_every_invalid_frame_of_the_golden_vectors_is_counted_under_its_kind() -
         gw = gateway()
         gw.receive(bytes.fromhex(v["stream_hex"]))
         c = gw.decoder.counters
-        assert c[v["error"]] >= 1, v["name"]
-        assert c["frames"] == 0, v["name"]
+        if v["name"].startswith("range/ready-"):
+            # a message the gateway never receives is refused as such, whatever its fields hold
+            assert gw.firmware_counters()["wrong_direction"] == 1 and c["range"] == 0, v["name"]
+        else:
+            assert c[v["error"]] >= 1, v["name"]
+            assert c["frames"] == 0, v["name"]
         decode(gw.read())  # whatever the gateway answered is itself valid
         checked += 1
     assert checked >= 10
 
 
-def test_bad_frames_get_an_error_reply_naming_the_message() -> None:
+def test_bad_frames_are_counted_and_never_answered() -> None:
+    """Line damage and unknown ids are only counted (LINK_STATS); a good frame that the gateway
+    cannot take is answered: out of range -> out_of_range, a gateway->host message ->
+    unknown_message (both naming the message)."""
     gw = gateway()
     gw.read()
-    gw.receive(build_frame(protocol.PROTOCOL_VERSION, 0x55, b"\x01"))
-    gw.receive(build_frame(protocol.PROTOCOL_VERSION, 0x10, b"\x01\x02"))
-    gw.receive(build_frame(protocol.PROTOCOL_VERSION + 1, 0x10, bytes(10)))
+    good = command(1, 1)
+    gw.receive(good[:-3] + bytes([good[-3] ^ 0xFF]) + good[-2:])  # CRC
+    gw.receive(build_frame(protocol.PROTOCOL_VERSION, 0x55, b"\x01"))  # unknown id
+    gw.receive(build_frame(protocol.PROTOCOL_VERSION, 0x10, b"\x01\x02"))  # bad length
+    assert decode(gw.read()) == []
+    c = gw.decoder.counters
+    assert (c["crc"], c["unknown_id"], c["bad_length"], c["frames"]) == (1, 1, 1, 0)
+    bad = protocol.Command(robot=1, seq=1, duty_left=0, duty_right=0, flags=0, expiry_ms=100)
+    raw = bytearray(bad.pack())
+    raw[-2:] = (0).to_bytes(2, "little")  # expiry_ms 0 is out of range
+    gw.receive(build_frame(protocol.PROTOCOL_VERSION, protocol.Command.MSG_ID, bytes(raw)))
+    gw.receive(protocol.encode_frame(protocol.Error(code=0, ref_id=0, ref_seq=0, detail=0)))
     errs = decode(gw.read())
-    assert [(e.code, e.ref_id) for e in errs] == [
-        (EC.UNKNOWN_MESSAGE, 0x55),
-        (EC.BAD_LENGTH, 0x10),
-        (EC.VERSION_MISMATCH, 0),
-    ]
+    assert [(e.code, e.ref_id) for e in errs] == [(EC.OUT_OF_RANGE, 0x10), (EC.UNKNOWN_MESSAGE, protocol.Error.MSG_ID)]
+    assert gw.decoder.counters["range"] == 1 and gw.firmware_counters()["wrong_direction"] == 1
 
 
 @settings(max_examples=200, deadline=None)
@@ -150,7 +165,6 @@ def test_garbage_is_counted_never_a_crash(chunks: list[bytes]) -> None:
         gw.receive(chunk)
         gw.advance(0.01)
     out = decode(gw.read())  # every reply is a valid frame
-    assert gw.decoder.pending <= protocol.MAX_ENCODED_FRAME
     # and the gateway still works: a valid command after a delimiter is taken
     gw.receive(b"\x00" + command(1, 1))
     gw.advance(0.01)
@@ -158,12 +172,11 @@ def test_garbage_is_counted_never_a_crash(chunks: list[bytes]) -> None:
     assert out is not None
 
 
-def test_error_replies_are_rate_limited_per_tick() -> None:
+def test_a_flood_of_bad_frames_gets_no_reply() -> None:
     gw = gateway()
     gw.read()
     gw.receive(build_frame(protocol.PROTOCOL_VERSION, 0x55, b"") * 50)
-    assert len(decode(gw.read())) == gw.max_error_replies
-    assert gw.counters["errors_suppressed"] == 50 - gw.max_error_replies
+    assert decode(gw.read()) == []
     assert gw.decoder.counters["unknown_id"] == 50
 
 
@@ -173,14 +186,16 @@ def test_each_tick_emits_telemetry_pose_and_one_link_stats() -> None:
     gw.read()
     out = drive(gw, 1)
     assert of_type(out, protocol.Telemetry) == []  # the first ACK payload is each robot's READY
-    assert all(gw.robot_ready.values())
+    assert all(gw.slot(a)["state"] & 0x04 for a in gw.team())  # the firmware's SLOT_READY_SEEN
     out = drive(gw, 8, seq0=2)
     tel = of_type(out, protocol.Telemetry)
     assert len(tel) == 4 * 8
     assert len(of_type(out, protocol.Pose)) == 4 * 8
     stats = of_type(out, protocol.LinkStats)
     assert [s.robot for s in stats] == [2, 3, 4, 1, 2, 3, 4, 1]  # round robin, one per tick
-    assert stats[-1].sent == 9 and stats[-1].acked == 9 and stats[-1].uptime_ms == 90
+    # written at the end of the firmware's radio tick: the tick started at 80 ms
+    assert stats[-1].sent == 9 and stats[-1].acked == 9 and 80 <= stats[-1].uptime_ms < 90
+    assert [type(m) for m in out[-6:]] == [protocol.Telemetry, *[protocol.Pose] * 4, protocol.LinkStats]
 
 
 def test_telemetry_is_one_exchange_old() -> None:
@@ -220,7 +235,7 @@ def test_failsafe_stops_the_robot_100_ms_after_the_last_command() -> None:
     assert robot.firmware.driving
     gw.advance(0.01)  # t = 1.10 s: the failsafe (990.5 + 100 ms) has tripped
     assert not robot.firmware.driving and robot.firmware.status & protocol.TelemetryStatus.FAILSAFE
-    assert robot.firmware.failsafe_at_us // 1000 == last_arrival_ms + 100
+    assert last_arrival_ms + 100 == 1090  # the firmware's millis(): tripped when it reads 1090
     gw.advance(1.0)
     assert robot.state.omega_r == 0.0  # stopped by friction and back-EMF braking
     drive(gw, 3, seq0=500, flags=0)  # newer commands without enable keep it latched
@@ -288,7 +303,7 @@ def test_lockstep_a_lost_command_is_recovered_by_the_hosts_resend() -> None:
     gw.receive(batch)  # the host resends the whole tick: the copies change nothing, robot 2 completes it
     assert gw.now_us == 10_000 and gw.counters["ticks"] == 1
     assert gw.counters["duplicate_commands"] == 3 and gw.counters["commands"] == 4
-    assert [m.uptime_ms for m in _markers(gw)] == [10]  # one tick, one marker
+    assert [m.uptime_ms // 10 for m in _markers(gw)] == [0]  # one tick (the one from 0 ms), one marker
     gw.receive(b"".join(command(a, 2) for a in (1, 2, 3, 4)))  # the next tick is a whole batch again
     assert gw.now_us == 20_000
 
@@ -298,17 +313,16 @@ def test_lockstep_a_lost_marker_is_sent_again_when_the_host_resends_its_tick() -
     batch = b"".join(command(a, 1) for a in (1, 2, 3, 4))
     gw.receive(batch)
     first = _markers(gw)  # ... and the host never saw it
-    assert [m.uptime_ms for m in first] == [10]
+    assert [m.uptime_ms // 10 for m in first] == [0]
     gw.receive(batch[: len(batch) // 2])  # a resend torn by the line: half of it is not enough
     assert _markers(gw) == []
     gw.receive(batch)  # the next resend: copies of every consumed command -> the marker again
     again = _markers(gw)
     assert again == first and gw.now_us == 10_000 and gw.counters["ticks"] == 1
     assert gw.counters["markers_resent"] == 1
-    robot = gw.robots[1]
-    sent = robot.link.sent
+    sent = gw.slot(1)["sent"]
     gw.receive(b"".join(command(a, 2) for a in (1, 2, 3, 4)))
-    assert gw.now_us == 20_000 and robot.link.sent == sent + 1  # copies added no radio traffic
+    assert gw.now_us == 20_000 and gw.slot(1)["sent"] == sent + 1  # copies added no radio traffic
 
 
 def test_lockstep_a_doubled_command_frame_does_not_run_a_tick_early() -> None:
@@ -319,12 +333,17 @@ def test_lockstep_a_doubled_command_frame_does_not_run_a_tick_early() -> None:
     assert gw.now_us == 10_000 and gw.counters["ticks"] == 1
 
 
-def test_lockstep_a_copy_never_refreshes_the_commands_expiry() -> None:
+def test_lockstep_a_copy_reaches_the_robot_as_a_stale_seq() -> None:
+    """A copy runs no tick; the gateway holds it like any COMMAND (the board does the same) and
+    the robot ignores its seq: one command accepted, the copies counted as stale."""
     gw = gateway(policy="host", addresses=(1,))
     gw.receive(command(1, 1, expiry_ms=25))
-    deadline = gw._held[1].deadline_us
-    gw.receive(command(1, 1, expiry_ms=25))
-    assert gw._held[1].deadline_us == deadline
+    assert gw.now_us == 10_000
+    gw.receive(command(1, 1, expiry_ms=25) * 2)
+    gw.receive(command(1, 2, expiry_ms=25))
+    assert gw.now_us == 20_000 and gw.counters["duplicate_commands"] == 2
+    fw = gw.robots[1].firmware
+    assert (fw.accepted, fw.last_seq) == (2, 2)
 
 
 def test_lockstep_a_hello_starts_a_new_host_session() -> None:
@@ -361,35 +380,78 @@ def test_lockstep_never_deadlocks_whatever_the_line_loses(fates: list[str], mark
                 break
         else:
             raise AssertionError(f"tick {k} never ended")
-        assert gw.counters["ticks"] == k + 1 and seen == 10 * (k + 1)
+        assert gw.counters["ticks"] == k + 1 and seen // 10 == k  # the marker of the tick from 10k ms
 
 
-@pytest.mark.parametrize("link", [LinkParams(), LinkParams(retries=15, retry_delay=15)])
-def test_the_radio_schedule_overflows_fairly_with_many_robots(link: LinkParams) -> None:
-    gw = gateway(addresses=tuple(range(32)), link=link)
-    drive(gw, 10)
-    served = [r.link.sent for r in gw.robots.values()]
-    assert 10 * 8 < sum(served) < 32 * 10  # a 10 ms tick carries some, not all, of 32 robots
-    assert max(served) - min(served) <= 1  # the start rotates: nobody starves
-    assert gw.counters["exchanges_skipped"] == 32 * 10 - sum(served)
+@pytest.mark.parametrize("loss", [0.0, 0.5])
+def test_the_radio_schedule_overflows_fairly_with_many_robots(loss: float) -> None:
+    """16 robots (max_robots) on a 5 ms tick: the firmware defers what does not fit, rotates the
+    start, and nobody starves."""
+    gw = gateway(addresses=tuple(range(16)), link=LinkParams(loss=loss))
+    cfg = protocol.Config(channel=protocol.messages.DEFAULT_CHANNEL, data_rate=protocol.messages.DEFAULT_DATA_RATE,
+                          tick_us=5000, retries=2, retry_delay=1, robot_mask=0xFFFF,
+                          address_base=protocol.messages.DEFAULT_ADDRESS_BASE)
+    gw.receive(protocol.encode_frame(cfg))
+    windows = []
+    for k in range(32):
+        gw.receive(b"".join(command(a, k + 1) for a in range(16)))
+        gw.advance(0.005)
+        if k % 16 == 15:
+            windows.append([gw.slot(a)["sent"] for a in range(16)])
+    served = windows[-1]
+    assert 32 * 3 < sum(served) < 16 * 32  # a 5 ms tick carries some, not all, of 16 robots
+    # the start rotates by one a tick: every robot is served within 16 ticks, nobody starves
+    assert min(b - a for a, b in zip([0] * 16, windows[0], strict=True)) >= 1
+    assert min(b - a for a, b in zip(windows[0], windows[1], strict=True)) >= 1
+    if loss == 0.0:
+        assert max(served) == min(served)  # 16 ticks: a full rotation, the same share for all
+    assert gw.firmware_counters()["deferred"] == 16 * 32 - sum(served)
+
+
+def test_more_robots_than_the_firmware_schedules_are_refused() -> None:
+    with pytest.raises(ParameterError, match="at most 16"):
+        gateway(addresses=tuple(range(17)))
+    gw = gateway(addresses=(1,))
+    gw.read()
+    cfg = protocol.Config(channel=76, data_rate=1, tick_us=10000, retries=2, retry_delay=1,
+                          robot_mask=(1 << 17) - 1, address_base=b"daft")
+    gw.receive(protocol.encode_frame(cfg))
+    (err,) = decode(gw.read())
+    assert (err.code, err.ref_id, err.detail) == (EC.OUT_OF_RANGE, protocol.Config.MSG_ID, 17)
+    assert gw.team() == [1]
 
 
 def test_ghost_robot_in_the_mask_is_lost() -> None:
     gw = gateway(addresses=(1,))
     cfg = protocol.Config(
-        channel=1,
+        channel=76,
         data_rate=1,
         tick_us=10000,
         retries=2,
         retry_delay=1,
         robot_mask=0b110,
-        address_base=b"abcd",
+        address_base=b"daft",
     )
-    gw.receive(protocol.encode_frame(cfg))
     gw.read()
+    gw.receive(protocol.encode_frame(cfg))
+    (ok,) = decode(gw.read())
+    assert (ok.code, ok.detail & 0xFF) == (EC.OK, 2)  # effective ARC 2 for a team of 2
     drive(gw, 2, robots=[1, 2])
-    stats = gw.link_stats(2)
-    assert (stats.sent, stats.acked, stats.lost, stats.retries) == (2, 0, 2, 4)
+    ghost = gw.slot(2)
+    assert (ghost["sent"], ghost["acked"], ghost["lost"], ghost["retries"]) == (2, 0, 2, 4)
+    assert gw.slot(1)["acked"] == 2
+
+
+def test_a_robot_listening_on_another_address_is_unreachable() -> None:
+    gw = gateway(addresses=(1,))
+    cfg = protocol.Config(channel=76, data_rate=1, tick_us=10000, retries=2, retry_delay=1,
+                          robot_mask=0b10, address_base=b"abcd")
+    gw.receive(protocol.encode_frame(cfg))
+    drive(gw, 3, robots=[1])
+    assert gw.slot(1)["acked"] == 0 and gw.robots[1].firmware.accepted == 0
+    gw.receive(protocol.encode_frame(protocol.RobotAddress(robot=1, address=b"daft\x01")))
+    drive(gw, 3, seq0=10, robots=[1])
+    assert gw.slot(1)["acked"] == 3 and gw.robots[1].firmware.accepted == 3
 
 
 def test_link_stats_report_the_serial_counters() -> None:
@@ -398,7 +460,9 @@ def test_link_stats_report_the_serial_counters() -> None:
     gw.receive(good[:-3] + bytes([good[-3] ^ 0xFF]) + good[-2:])  # CRC error
     gw.receive(b"\x05\x01\x02\x00")  # COBS says 4 more bytes: cobs error
     gw.receive(build_frame(protocol.PROTOCOL_VERSION, 0x66, b""))
-    stats = gw.link_stats(1)
+    gw.read()
+    gw.advance(0.01)
+    (stats,) = of_type(decode(gw.read()), protocol.LinkStats)
     assert (stats.serial_crc_errors, stats.serial_framing_errors, stats.serial_unknown) == (1, 1, 1)
 
 
@@ -438,8 +502,10 @@ def test_fault_scenario_runs_the_paper_case() -> None:
     assert gw.robots[1].state.phi == 0.0
 
 
-def test_unexpected_messages_are_counted() -> None:
+def test_messages_of_the_other_direction_are_answered_unknown_message() -> None:
     gw = gateway()
+    gw.read()
     gw.receive(protocol.encode_frame(protocol.Error(code=0, ref_id=0, ref_seq=0, detail=0)))
-    assert gw.counters["unexpected"] == 1
-    assert gw.decoder.counters["frames"] == 1
+    (err,) = decode(gw.read())
+    assert (err.code, err.ref_id) == (EC.UNKNOWN_MESSAGE, protocol.Error.MSG_ID)
+    assert gw.decoder.counters["frames"] == 1 and gw.firmware_counters()["wrong_direction"] == 1
