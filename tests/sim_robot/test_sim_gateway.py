@@ -153,7 +153,8 @@ def test_bad_frames_are_counted_and_never_answered() -> None:
     gw.receive(build_frame(protocol.PROTOCOL_VERSION, protocol.Command.MSG_ID, bytes(raw)))
     gw.receive(protocol.encode_frame(protocol.Error(code=0, ref_id=0, ref_seq=0, detail=0)))
     errs = decode(gw.read())
-    assert [(e.code, e.ref_id) for e in errs] == [(EC.OUT_OF_RANGE, 0x10), (EC.UNKNOWN_MESSAGE, protocol.Error.MSG_ID)]
+    want = [(EC.OUT_OF_RANGE, 0x10), (EC.UNKNOWN_MESSAGE, protocol.Error.MSG_ID)]
+    assert [(e.code, e.ref_id) for e in errs] == want
     assert gw.decoder.counters["range"] == 1 and gw.firmware_counters()["wrong_direction"] == 1
 
 
@@ -388,9 +389,9 @@ def test_the_radio_schedule_overflows_fairly_with_many_robots(loss: float) -> No
     """16 robots (max_robots) on a 5 ms tick: the firmware defers what does not fit, rotates the
     start, and nobody starves."""
     gw = gateway(addresses=tuple(range(16)), link=LinkParams(loss=loss))
-    cfg = protocol.Config(channel=protocol.messages.DEFAULT_CHANNEL, data_rate=protocol.messages.DEFAULT_DATA_RATE,
-                          tick_us=5000, retries=2, retry_delay=1, robot_mask=0xFFFF,
-                          address_base=protocol.messages.DEFAULT_ADDRESS_BASE)
+    d = protocol.messages
+    cfg = protocol.Config(channel=d.DEFAULT_CHANNEL, data_rate=d.DEFAULT_DATA_RATE, tick_us=5000, retries=2,
+                          retry_delay=1, robot_mask=0xFFFF, address_base=d.DEFAULT_ADDRESS_BASE)
     gw.receive(protocol.encode_frame(cfg))
     windows = []
     for k in range(32):
