@@ -31,7 +31,8 @@ def at(fw: RobotFirmware, t_us: int, b: bytes | None = None) -> None:
 
 def test_seq_ordering_wraps() -> None:
     """The firmware's newer-seq rule (src/logic/seq.h), seen through the robot."""
-    cases = ((0, 1, True), (65535, 0, True), (0, 32767, True), (0, 32768, False), (5, 5, False), (5, 4, False))
+    cases = ((0, 1, True), (65535, 0, True), (0, 32767, True), (0, 32768, False), (5, 5, False),
+             (5, 4, False))
     for last, seq, newer in cases:
         fw = RobotFirmware(FirmwareParams())
         at(fw, 0, body(last))
