@@ -19,7 +19,7 @@ gateway:
   radio:
     channel: 76                 # 2476 MHz
     data_rate: 2mbps            # 250kbps, 1mbps or 2mbps
-    retries: 3                  # auto-retransmits per exchange
+    retries: 2                  # auto-retransmits per exchange (the gateway may clamp it)
     retry_delay: 1              # (n + 1) * 250 us between retransmits
     address_base: daft          # robot i listens on "daft" + byte i (the robot firmware's default:
                                 # channel, rate and base are fixed when the robot is built)

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import protocol
+import protocol.messages
 from host.config_yaml import LabConfigError, line_of, read_yaml
 from host.errors import ConfigError
 from host.estimation.config_dict import ConfigBase, require
@@ -65,11 +66,13 @@ LINK_LOSS_POLICIES = ("abort", "resume")
 
 @dataclass(frozen=True)
 class RadioConfig(ConfigBase):
-    channel: int = 76  # nRF24L01 channel, 2400 + n MHz (0..125)
-    data_rate: str = "2mbps"  # 250kbps, 1mbps or 2mbps
-    retries: int = 3  # auto-retransmit count (0..15)
-    retry_delay: int = 1  # (n + 1) * 250 us (0..15)
-    address_base: str = "daft"  # 4 ASCII characters; robot i listens on these + the byte i
+    # defaults: protocol/definition.yaml `defaults:` (what the robot firmware is built with)
+    channel: int = protocol.messages.DEFAULT_CHANNEL  # nRF24L01 channel, 2400 + n MHz (0..125)
+    data_rate: str = next(k for k, v in DATA_RATES.items() if v == protocol.messages.DEFAULT_DATA_RATE)
+    retries: int = protocol.messages.DEFAULT_RETRIES  # auto-retransmit count (0..15; the gateway clamps)
+    retry_delay: int = protocol.messages.DEFAULT_RETRY_DELAY  # (n + 1) * 250 us (0..15)
+    # 4 ASCII characters; robot i listens on these + the byte i
+    address_base: str = protocol.messages.DEFAULT_ADDRESS_BASE.decode("ascii")
     addresses: tuple[tuple[int, str], ...] = ()  # explicit [robot, 10 hex digits] overrides
 
     def __post_init__(self) -> None:

@@ -30,6 +30,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import protocol
+import protocol.messages
 from host.link.errors import HandshakeError, IncompatibleGatewayError, LinkLostError, NoGatewayError
 from host.link.transport import Transport
 from host.runtime.clock import Clock
@@ -66,12 +67,13 @@ COUNTER_NAMES = (
 class RadioSettings:
     """What CONFIG tells the gateway."""
 
-    channel: int = 76
-    data_rate: int = protocol.DataRate.RATE_2MBPS
-    tick_us: int = 10_000
-    retries: int = 3
-    retry_delay: int = 1
-    address_base: bytes = b"daft"  # the robot firmware's build-time default
+    # defaults: protocol/definition.yaml `defaults:` (what the robot firmware is built with)
+    channel: int = protocol.messages.DEFAULT_CHANNEL
+    data_rate: int = protocol.messages.DEFAULT_DATA_RATE
+    tick_us: int = protocol.messages.DEFAULT_TICK_US
+    retries: int = protocol.messages.DEFAULT_RETRIES
+    retry_delay: int = protocol.messages.DEFAULT_RETRY_DELAY
+    address_base: bytes = protocol.messages.DEFAULT_ADDRESS_BASE
     robot_addresses: dict[int, bytes] = field(default_factory=dict)  # robot -> 5-byte address
 
     def config_messages(self, robots: Iterable[int]) -> list[protocol.Message]:

@@ -130,7 +130,7 @@ def test_the_defaults_check_catches_a_disagreement(tmp_path: Path, monkeypatch: 
     """The check above, planted with each kind of lie, fails."""
     text = LAB4.read_text(encoding="utf-8")
     lies = [
-        text.replace("retries: 3 ", "retries: 4 ", 1),  # a changed value still presented as the default
+        text.replace("retries: 2 ", "retries: 4 ", 1),  # a changed value still presented as the default
         text.replace("[not the default: circle]", "[not the default: line]", 1),  # a wrong stated default
         text.replace("# 2476 MHz", "# [not the default: 76] 2476 MHz", 1),  # a default marked as a choice
         text.replace("# [required] team", "# team", 1),  # required but unmarked
@@ -149,7 +149,10 @@ def test_the_radio_defaults_are_the_ones_the_robot_firmware_is_built_with() -> N
     (firmware/src/logic/fw_config.h), so the host's defaults must be those values."""
     from host.config import DATA_RATES, GatewayConfig, LoopConfig, RadioConfig
 
+    # fw_config.h takes the shared ones from protocol/definition.yaml, generated into
+    # daftc_protocol.h as DAFTC_DEFAULT_<name>
     text = (ROOT / "firmware" / "src" / "logic" / "fw_config.h").read_text()
+    text += (ROOT / "protocol" / "cpp" / "daftc_protocol.h").read_text().replace("DAFTC_DEFAULT_", "DAFTC_")
     fw = {m[1]: int(m[2], 0) for m in re.finditer(r"#define (DAFTC_\w+) (0x[0-9a-fA-F]+|\d+)", text)}
     radio, gateway, loop = RadioConfig(), GatewayConfig(), LoopConfig()
     assert radio.channel == fw["DAFTC_RF_CHANNEL"]
@@ -157,6 +160,7 @@ def test_the_radio_defaults_are_the_ones_the_robot_firmware_is_built_with() -> N
     assert radio.address_base.encode() == bytes(fw[f"DAFTC_ADDRESS_BASE{i}"] for i in range(4))
     assert gateway.baudrate == fw["DAFTC_SERIAL_BAUD"]
     assert round(loop.period_s * 1e6) == fw["DAFTC_TICK_US"]
+    assert (radio.retries, radio.retry_delay) == (fw["DAFTC_RF_RETRIES"], fw["DAFTC_RF_RETRY_DELAY"])
 
 
 # --- every bad input: file:line:key -----------------------------------------------------------------
