@@ -327,6 +327,22 @@ class Gateway:
             self.counters["markers_resent"] += 1
             self._write(self._marker)
 
+    def reboot(self) -> None:
+        """Power-cycle the gateway (not the robots): the firmware boots as on the board, with no
+        team until a CONFIG comes, sends READY, and every counter restarts."""
+        self._ready_frame = self.native.begin(self.now_us)
+        self.native.reset_sniffer()
+        self._write(self._ready_frame)
+        self.decoder = DecoderView(self)
+        self._team = self.native.team()
+        self._team_set = frozenset(self._team)
+        self.tick_us = self.native.tick_us()
+        self._batch.clear()
+        self._expected = None
+        self._last_seq.clear()
+        self._consumed = frozenset()
+        self._resent.clear()
+
     # -- gateway -> host ----------------------------------------------------------------------
     def announce(self) -> None:
         """Queue the firmware's READY again (at start, on a new client)."""

@@ -290,6 +290,9 @@ class NativeGateway:
         n = self._lib.dg_gw_begin(self.ptr, now_us)
         return self._take(n)
 
+    def reset_sniffer(self) -> None:
+        self._lib.dg_sniffer_init(self._sniffer_ptr)
+
     def attach(self, robot: NativeRobot, address: bytes) -> None:
         if self._lib.dg_gw_attach(self.ptr, robot.ptr, bytes(address)) < 0:
             raise SimRobotError("the native radio reaches at most 32 robots")

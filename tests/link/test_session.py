@@ -144,7 +144,8 @@ def test_wait_tick_returns_each_tick_up_to_its_marker() -> None:
     assert session.wait_tick(timeout_s=1.0) == []  # nothing sent yet: nothing to wait for
     for k in range(1, 6):
         got = _tick(session, k)
-        assert isinstance(got[-1], protocol.LinkStats) and got[-1].uptime_ms == 10 * k
+        # the marker of the tick that started at 10 (k - 1) ms (written when its radio work ends)
+        assert isinstance(got[-1], protocol.LinkStats) and got[-1].uptime_ms // 10 == k - 1
         assert sum(isinstance(m, protocol.LinkStats) for m in got) == 1
     assert gw.counters["ticks"] == 5 and session.counters["tick_resends"] == 0  # type: ignore[attr-defined]
 
@@ -156,7 +157,8 @@ def test_wait_tick_resends_what_a_damaged_line_lost_and_every_tick_ends_once() -
     for k in range(1, 301):
         got = _tick(session, k)
         markers = [m.uptime_ms for m in got if isinstance(m, protocol.LinkStats)]
-        assert markers == [10 * k]  # exactly this tick's marker: stale and doubled ones are dropped
+        # exactly this tick's marker (the tick from 10 (k - 1) ms): stale and doubled ones are dropped
+        assert [u // 10 for u in markers] == [k - 1]
     assert gw.counters["ticks"] == 300  # type: ignore[attr-defined]
     c = session.counters
     assert c["tick_resends"] > 20 and gw.counters["markers_resent"] > 0  # type: ignore[attr-defined]
@@ -200,17 +202,16 @@ def _answer_hello_only(fake: FakeGateway) -> Callable[[float], None]:
 def test_wait_tick_handles_a_gateway_reset_and_nacks_like_poll() -> None:
     session, gw = _lockstep("sim://fault_free?clock=host")
     _tick(session, 1)
-    gw.announce()  # type: ignore[attr-defined]  # the gateway rebooted: READY comes before the tick
-    gw.settings.robot_mask = 0  # type: ignore[attr-defined]  # ... and it forgot the team
+    gw.reboot()  # type: ignore[attr-defined]  # the gateway rebooted: READY, and it forgot the team
     session.send([protocol.Command(robot=r, seq=2, duty_left=0, duty_right=0, flags=0, expiry_ms=100)
                   for r in (*ROBOTS, 9)])  # every one refused until the team is configured again
     got = session.wait_tick(timeout_s=1.0)
     assert session.gateway_resets == 1 and gw.counters["configs"] == 2  # type: ignore[attr-defined]
-    assert gw.settings.robot_mask == 0b11110  # type: ignore[attr-defined]
+    assert gw.team() == [1, 2, 3, 4]  # type: ignore[attr-defined]
     assert session.counters["tick_resends"] >= 1  # the tick the reboot refused, sent again
-    assert isinstance(got[-1], protocol.LinkStats) and got[-1].uptime_ms == 20
-    refused = [m.detail for m in got
-               if isinstance(m, protocol.Error) and m.code == protocol.ErrorCode.UNKNOWN_ROBOT]
+    assert isinstance(got[-1], protocol.LinkStats) and got[-1].uptime_ms // 10 == 1
+    refused = [m.detail for m in got  # the firmware: no team yet -> not_configured
+               if isinstance(m, protocol.Error) and m.code == protocol.ErrorCode.NOT_CONFIGURED]
     assert sorted(refused) == [1, 2, 3, 4, 9]
     # the resend's NACK for robot 9 came after the marker: it is the next call's, not lost
     (late,) = session.poll()
@@ -245,7 +246,7 @@ def test_after_a_reconnect_the_new_session_waits_for_no_tick_the_old_one_left_un
     fresh.handshake(timeout_s=1.0)  # HELLO: the gateway drops the torn batch
     assert fresh.wait_tick(timeout_s=1.0) == []  # nothing of its own outstanding: no wait
     got = _tick(fresh, 3)
-    assert isinstance(got[-1], protocol.LinkStats) and got[-1].uptime_ms == 20
+    assert isinstance(got[-1], protocol.LinkStats) and got[-1].uptime_ms // 10 == 1
     assert gw.counters["ticks"] == 2 and fresh.counters["tick_resends"] == 0  # type: ignore[attr-defined]
 
 
