@@ -62,7 +62,21 @@ TEST(gateway_ready_at_boot_and_on_hello) {
     w.send_at(8 * MS, f, n);
     w.step_until(10 * MS);
     CHECK_EQ(w.host.by_id[MSG_READY], 4);
-    CHECK(find_error(w.host, MSG_HELLO, ERROR_CODE_SCHEMA_MISMATCH) != nullptr);
+    const Error* e = find_error(w.host, MSG_HELLO, ERROR_CODE_SCHEMA_MISMATCH);
+    CHECK(e != nullptr);
+    if (e != nullptr) CHECK_EQ(e->detail, static_cast<uint16_t>(SCHEMA_HASH & 0xFFFFu));  // ours
+}
+
+TEST(gateway_ready_carries_the_hardware_layers_extra_capabilities) {
+    World& w = fresh_world();
+    w.gateway.set_extra_capabilities(CAPABILITIES_EMULATED);
+    w.begin();
+    w.step_until(1 * MS);
+    CHECK_EQ(w.host.last_ready.capabilities, CAPABILITIES_RADIO | CAPABILITIES_EMULATED);
+    World& plain = fresh_world();  // a fresh gateway (w is gone): none
+    plain.begin();
+    plain.step_until(1 * MS);
+    CHECK_EQ(plain.host.last_ready.capabilities, CAPABILITIES_RADIO);
 }
 
 TEST(gateway_config_and_robot_address_answer_ok) {

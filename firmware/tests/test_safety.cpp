@@ -151,3 +151,26 @@ TEST(safety_millis_wrap) {
     s.update(t0 + 100u);
     CHECK(!s.motors_enabled());
 }
+
+TEST(safety_stop_due_is_the_earlier_of_failsafe_and_expiry) {
+    Safety s;
+    s.init(100, 0);
+    CHECK_EQ(s.on_command(1, 100, 100, EN, 30, 1000), VERDICT_APPLIED);
+    CHECK_EQ(s.stop_due_ms(), 1030u);  // expiry first
+    s.update(1029);
+    CHECK(s.motors_enabled());
+    s.update(1030);
+    CHECK(!s.motors_enabled());
+    CHECK_EQ(s.on_command(2, 100, 100, EN, 500, 2000), VERDICT_APPLIED);
+    CHECK_EQ(s.stop_due_ms(), 2100u);  // failsafe first
+    CHECK_EQ(s.on_command(2, 100, 100, EN, 500, 2050), VERDICT_STALE_SEQ);
+    CHECK_EQ(s.stop_due_ms(), 2100u);  // a stale seq refreshes nothing
+    s.update(2099);
+    CHECK(s.motors_enabled());
+    s.update(2100);
+    CHECK(!s.motors_enabled());
+    CHECK((s.status() & TELEMETRY_STATUS_FAILSAFE) != 0);
+    // across the millis() wrap
+    CHECK_EQ(s.on_command(3, 1, 1, EN, 200, 0xFFFFFFF0u), VERDICT_APPLIED);
+    CHECK_EQ(s.stop_due_ms(), static_cast<uint32_t>(0xFFFFFFF0u + 100u));
+}
