@@ -61,7 +61,6 @@ from typing import Literal
 import numpy as np
 
 from protocol import (
-    PROTOCOL_VERSION,
     Capabilities,
     Command,
     Config,
@@ -70,7 +69,6 @@ from protocol import (
     Pose,
     encode_frame,
 )
-from protocol.framing import build_frames
 from protocol.messages import (
     DEFAULT_ADDRESS_BASE,
     DEFAULT_CHANNEL,
@@ -96,6 +94,7 @@ _ESTOP_ID = Estop.MSG_ID
 _CONFIG_ID = Config.MSG_ID
 _POSE_ID = Pose.MSG_ID
 _POSE_PACK = Pose.STRUCT.pack
+_POSE_SIZE = Pose.PAYLOAD_SIZE
 #: the firmware's decoder counters, under the Python decoder's names (protocol.stream)
 _DECODER_KEYS = ("frames", "cobs", "oversize", "truncated", "crc", "version", "unknown_id", "bad_length")
 
@@ -438,12 +437,14 @@ class Gateway:
     def _poses(self, t_us: int) -> bytes:
         ms = (t_us // 1000) & 0xFFFF
         robots = self.robots
-        frames = []
+        payloads = []
         for addr in self._team:
             robot = robots.get(addr)
             if robot is not None and robot.pose_enabled:
-                frames.append((_POSE_ID, _POSE_PACK(addr, ms, *robot.pose_raw())))
-        return build_frames(PROTOCOL_VERSION, frames) if frames else b""
+                payloads.append(_POSE_PACK(addr, ms, *robot.pose_raw()))
+        if not payloads:
+            return b""
+        return self.native.encode_frames(_POSE_ID, b"".join(payloads), _POSE_SIZE)
 
     # -- observation ------------------------------------------------------------------------------
     def firmware_counters(self) -> dict[str, int]:

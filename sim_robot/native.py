@@ -119,6 +119,13 @@ def build() -> Path:
         return LIBRARY
 
 
+#: called every tick: no argtypes; callers pass c_void_p / c_uint64 objects, bytes and small ints
+_HOT = frozenset(
+    ("dg_robot_rx_ack", "dg_robot_update", "dg_gw_feed", "dg_gw_tick", "dg_sniff", "dg_gw_out_taken",
+     "dg_encode_frames")
+)
+
+
 def _declare(lib: ctypes.CDLL) -> None:
     vp, u8p, i32p, u32p = (
         ctypes.c_void_p,
@@ -139,6 +146,8 @@ def _declare(lib: ctypes.CDLL) -> None:
         "dg_robot_receive": ([vp, u8p, u32, u32, i32p], i32),
         "dg_robot_update": ([vp, u32, i32p], None),
         "dg_robot_load_ack": ([vp, i32, i32, i32, i32, i32, i32, i32, i32, u32, u32, u32], u32),
+        "dg_robot_rx_ack": ([vp, u8p, u32, u32, u8p, u32, u32, u32, i32p], i32),
+        "dg_encode_frames": ([u32, u8p, u32, u32, vp, u32], u32),
         "dg_robot_ack": ([vp, vp], u32),
         "dg_robot_counters": ([vp, u32p], None),
         "dg_gw_size": ([], sz),
@@ -146,7 +155,7 @@ def _declare(lib: ctypes.CDLL) -> None:
         "dg_gw_begin": ([vp, u64], sz),
         "dg_gw_attach": ([vp, vp, u8p], i32),
         "dg_gw_out_taken": ([vp], None),
-        "dg_gw_feed": ([vp, u8p, sz, u64], sz),
+        "dg_gw_feed": ([vp, u8p, u32, u64], u32),
         "dg_gw_tick": ([vp, u64, i32p], i32),
         "dg_gw_tick_us": ([vp], u32),
         "dg_gw_team": ([vp, vp], u32),
@@ -154,11 +163,12 @@ def _declare(lib: ctypes.CDLL) -> None:
         "dg_gw_counters": ([vp, u32p], None),
         "dg_sniffer_size": ([], sz),
         "dg_sniffer_init": ([vp], None),
-        "dg_sniff": ([vp, u8p, sz, i32p, i32, ctypes.POINTER(ctypes.c_size_t)], i32),
+        "dg_sniff": ([vp, u8p, u32, i32p, i32, u32p], i32),
     }
     for name, (args, res) in sig.items():
         fn = getattr(lib, name)
-        fn.argtypes = args
+        if name not in _HOT:  # hot calls skip argtypes (their conversion costs more than the call)
+            fn.argtypes = args
         fn.restype = res
 
 
@@ -208,7 +218,7 @@ def _storage(size: int) -> ctypes.Array[ctypes.c_uint64]:
 class NativeRobot:
     """One robot's firmware logic (src/logic/robot.cpp + safety.cpp)."""
 
-    __slots__ = ("_lib", "_load_ack", "_mem", "_receive", "_update", "ptr", "state")
+    __slots__ = ("_lib", "_load_ack", "_mem", "_receive", "_rx_ack", "_update", "_vp", "ptr", "state")
 
     def __init__(self, robot_id: int, failsafe_ms: int, capabilities: int, reset_status: int = 0) -> None:
         lib = library()
@@ -217,18 +227,29 @@ class NativeRobot:
         self.ptr = ctypes.addressof(self._mem)
         #: [motors enabled, duty_left, duty_right, status bits, stop due (millis), last seq]
         self.state = (ctypes.c_int32 * 6)()
+        self._vp = ctypes.c_void_p(self.ptr)
         lib.dg_robot_init(self.ptr, robot_id, reset_status, failsafe_ms, capabilities)
-        lib.dg_robot_update(self.ptr, 0, self.state)
         self._receive = lib.dg_robot_receive
         self._update = lib.dg_robot_update
         self._load_ack = lib.dg_robot_load_ack
+        self._rx_ack = lib.dg_robot_rx_ack
+        self._update(self._vp, 0, self.state)
 
     def receive(self, body: bytes, now_ms: int) -> int:
         """A radio body reaches the robot at millis() = now_ms; returns the firmware's RxKind."""
         return int(self._receive(self.ptr, body, len(body), now_ms & 0xFFFFFFFF, self.state))
 
     def update(self, now_ms: int) -> None:
-        self._update(self.ptr, now_ms & 0xFFFFFFFF, self.state)
+        self._update(self._vp, now_ms & 0x7FFFFFFF, self.state)
+
+    def receive_and_ack(self, body: bytes, now_ms: int, sample: bytes, battery: int, imu_ok: bool) -> int:
+        """:meth:`receive` then :meth:`load_ack` with a sample taken at now_ms, in one call.
+
+        sample: 8 little-endian int16 (accel x y z, gyro x y z, encoder left, right).
+        """
+        ms = now_ms & 0x7FFFFFFF
+        ok = 1 if imu_ok else 0
+        return int(self._rx_ack(self._vp, body, len(body), ms, sample, battery, ok, ms, self.state))
 
     def load_ack(
         self,
@@ -279,12 +300,18 @@ class NativeGateway:
         self._sniffer_ptr = ctypes.addressof(self._sniffer)
         lib.dg_sniffer_init(self._sniffer_ptr)
         self.events = (ctypes.c_int32 * (4 * MAX_EVENTS))()
-        self._used = ctypes.c_size_t(0)
+        self._used = ctypes.c_uint32(0)
+        self._vp = ctypes.c_void_p(self.ptr)
+        self._sniffer_vp = ctypes.c_void_p(self._sniffer_ptr)
+        self._used_ref = ctypes.byref(self._used)
+        self._encode = lib.dg_encode_frames
         self._feed = lib.dg_gw_feed
         self._tick = lib.dg_gw_tick
         self._sniff = lib.dg_sniff
         self._taken = lib.dg_gw_out_taken
         self._team_buf = (ctypes.c_uint8 * 32)()
+        self._enc_buf = (ctypes.c_uint8 * (32 * _defs.MAX_ENCODED_FRAME))()
+        self._enc_view = memoryview(self._enc_buf).cast("B")
 
     def begin(self, now_us: int) -> bytes:
         n = self._lib.dg_gw_begin(self.ptr, now_us)
@@ -301,12 +328,12 @@ class NativeGateway:
         if not n:
             return b""
         data = self._out_view[:n].tobytes()
-        self._taken(self.ptr)
+        self._taken(self._vp)
         return data
 
     def feed(self, data: bytes, now_us: int) -> bytes:
         """Host bytes reach the gateway at now_us (served, no tick); returns its serial output."""
-        return self._take(self._feed(self.ptr, data, len(data), now_us))
+        return self._take(self._feed(self._vp, data, len(data), ctypes.c_uint64(now_us)))
 
     def sniff(self, data: bytes) -> list[tuple[int, int, int, int]]:
         """(end offset, msg id, robot, seq) of every good frame in data, as the gateway decodes it."""
@@ -315,7 +342,7 @@ class NativeGateway:
         base = 0
         while True:
             chunk = data[base:] if base else data
-            n = self._sniff(self._sniffer_ptr, chunk, len(chunk), ev, MAX_EVENTS, ctypes.byref(self._used))
+            n = self._sniff(self._sniffer_vp, chunk, len(chunk), ev, MAX_EVENTS, self._used_ref)
             for k in range(0, 4 * n, 4):
                 out.append((base + ev[k], ev[k + 1], ev[k + 2], ev[k + 3]))
             used = self._used.value
@@ -327,7 +354,7 @@ class NativeGateway:
         """Run the tick due at now_us: (serial output, offset of its LINK_STATS or -1,
         [(robot index, arrival us, body)], clock after the tick in us)."""
         info = self.info
-        n = self._tick(self.ptr, now_us, info)
+        n = self._tick(self._vp, ctypes.c_uint64(now_us), info)
         out_len, stats_off = info[0], info[1]
         clock = (info[3] & 0xFFFFFFFF) | ((info[4] & 0xFFFFFFFF) << 32)
         deliveries: list[tuple[int, int, bytes]] = []
@@ -340,6 +367,12 @@ class NativeGateway:
                 off = k * RADIO_MAX_PAYLOAD
                 deliveries.append((d[j], t, bodies[off : off + d[j + 3]].tobytes()))
         return self._take(out_len), stats_off, deliveries, clock
+
+    def encode_frames(self, msg_id: int, payloads: bytes, payload_len: int) -> bytes:
+        """Frames of msg_id, one per payload_len bytes of payloads, by the firmware's encoder."""
+        n = len(payloads) // payload_len
+        m = self._encode(msg_id, payloads, payload_len, n, self._enc_buf, len(self._enc_buf))
+        return self._enc_view[:m].tobytes()
 
     def tick_us(self) -> int:
         return int(self._lib.dg_gw_tick_us(self.ptr))

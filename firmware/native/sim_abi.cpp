@@ -17,7 +17,8 @@
 //               (dg_robot_receive) while it steps their physics, and loads each robot's next ACK
 //               payload (dg_robot_load_ack) from a sensor sample taken at that instant.
 //
-// Memory: every object lives in caller-owned, 8-byte aligned storage of dg_*_size() bytes
+// Calls made every tick take fixed-width integers only (the caller may pass them without ctypes
+// argtypes).  Memory: every object lives in caller-owned, 8-byte aligned storage of dg_*_size() bytes
 // (placement new; no heap, like the firmware).  Few calls per tick: dg_gw_sniff (the lockstep's
 // view of a chunk of host bytes), dg_gw_feed, dg_gw_tick, and per robot and tick one
 // dg_robot_receive and one dg_robot_load_ack.
@@ -304,6 +305,37 @@ DG_EXPORT uint32_t dg_robot_load_ack(void* mem, int32_t ax, int32_t ay, int32_t 
     return n;
 }
 
+// dg_robot_receive then dg_robot_load_ack in one call (what the robot's loop does when a packet
+// arrives: Robot::on_radio, then the next ACK payload from the sample).  sample: 8 int16,
+// little-endian: accel x y z, gyro x y z, encoder left, right.  Returns the RxKind.
+DG_EXPORT int32_t dg_robot_rx_ack(void* mem, const uint8_t* body, uint32_t len, uint32_t now_ms,
+                                  const uint8_t* sample, uint32_t battery, uint32_t imu_ok,
+                                  uint32_t sample_ms, int32_t* state) {
+    NativeRobot* r = static_cast<NativeRobot*>(mem);
+    const uint8_t n = len > RADIO_MAX_PAYLOAD ? static_cast<uint8_t>(RADIO_MAX_PAYLOAD)
+                                              : static_cast<uint8_t>(len);
+    const RxKind k = r->robot.on_radio(body, n, now_ms);
+    int16_t v[8];
+    for (uint8_t i = 0; i < 8u; ++i) {
+        v[i] = static_cast<int16_t>(static_cast<uint16_t>(sample[2 * i]) |
+                                    (static_cast<uint16_t>(sample[2 * i + 1]) << 8));
+    }
+    Sensors s;
+    for (uint8_t i = 0; i < 3u; ++i) {
+        s.accel[i] = v[i];
+        s.gyro[i] = v[3 + i];
+    }
+    s.encoder_left = v[6];
+    s.encoder_right = v[7];
+    s.imu_ok = imu_ok != 0u;
+    s.battery = static_cast<uint8_t>(battery > 255u ? 255u : battery);
+    s.sample_ms = sample_ms;
+    const uint8_t a = r->robot.build_ack(s, r->ack, sizeof r->ack);
+    if (a > 0u) r->ack_len = a;
+    robot_state(r, state);
+    return k;
+}
+
 // The ACK payload queued now (copied into out, RADIO_MAX_PAYLOAD bytes); returns its length.
 DG_EXPORT uint32_t dg_robot_ack(const void* mem, uint8_t* out) {
     const NativeRobot* r = static_cast<const NativeRobot*>(mem);
@@ -363,7 +395,7 @@ DG_EXPORT void dg_gw_out_taken(void* mem) {
 
 // Hands host bytes to the gateway at simulated time now_us (never earlier than the clock) and
 // serves them without running a tick; returns the bytes of serial output now waiting.
-DG_EXPORT size_t dg_gw_feed(void* mem, const uint8_t* data, size_t len, uint64_t now_us) {
+DG_EXPORT uint32_t dg_gw_feed(void* mem, const uint8_t* data, uint32_t len, uint64_t now_us) {
     NativeGateway* g = static_cast<NativeGateway*>(mem);
     if (now_us > g->clock.now_us) g->clock.now_us = now_us;
     size_t pos = 0u;
@@ -385,7 +417,7 @@ DG_EXPORT size_t dg_gw_feed(void* mem, const uint8_t* data, size_t len, uint64_t
     g->serial.in_len = 0u;
     g->serial.in_pos = 0u;
     g->gateway.serve_serial();  // applies a CONFIG that ended the input
-    return g->serial.out_len;
+    return static_cast<uint32_t>(g->serial.out_len);
 }
 
 // Runs the gateway's loop at simulated time now_us until the tick due then has run (and an extra
@@ -441,6 +473,23 @@ DG_EXPORT void dg_gw_counters(const void* mem, uint32_t* out) {
     fill_counters(static_cast<const NativeGateway*>(mem), out);
 }
 
+// n frames of message msg_id, each with a payload of payload_len bytes (payloads back to back),
+// encoded into out (cap bytes) with the firmware's encoder; returns the bytes written (0 if they
+// do not fit or a payload is too long).
+DG_EXPORT uint32_t dg_encode_frames(uint32_t msg_id, const uint8_t* payloads, uint32_t payload_len,
+                                    uint32_t n, uint8_t* out, uint32_t cap) {
+    size_t total = 0u;
+    for (uint32_t i = 0; i < n; ++i) {
+        size_t written = 0u;
+        if (frame_encode(static_cast<uint8_t>(msg_id), payloads + i * payload_len, payload_len,
+                         out + total, cap - total, &written) != STATUS_OK) {
+            return 0u;
+        }
+        total += written;
+    }
+    return static_cast<uint32_t>(total);
+}
+
 // ---- the lockstep's view of the host's frames ---------------------------------------------------
 
 DG_EXPORT size_t dg_sniffer_size(void) { return sizeof(Sniffer); }
@@ -454,11 +503,11 @@ DG_EXPORT void dg_sniffer_init(void* mem) {
 // (COMMAND, else -1); a COMMAND whose fields are out of range reports robot -1.  Returns the
 // number of events (at most max_events; the rest of data is then not looked at: *used says how
 // far it got).
-DG_EXPORT int32_t dg_sniff(void* mem, const uint8_t* data, size_t len, int32_t* events,
-                           int32_t max_events, size_t* used) {
+DG_EXPORT int32_t dg_sniff(void* mem, const uint8_t* data, uint32_t len, int32_t* events,
+                           int32_t max_events, uint32_t* used) {
     Sniffer* s = static_cast<Sniffer*>(mem);
     int32_t n = 0;
-    size_t i = 0u;
+    uint32_t i = 0u;
     for (; i < len && n < max_events; ++i) {
         uint8_t id = 0u;
         const uint8_t* payload = nullptr;
@@ -478,6 +527,6 @@ DG_EXPORT int32_t dg_sniff(void* mem, const uint8_t* data, size_t len, int32_t* 
         }
         ++n;
     }
-    *used = i;
+    *used = static_cast<uint32_t>(i);
     return n;
 }
