@@ -30,7 +30,7 @@ Format (every key except ``robots`` is optional; units SI unless the key says ms
         retry_delay: 1                #   ARD code, (n+1)*250 us         } from the first robot
         data_rate: 2mbps              #   1mbps | 2mbps | 250kbps        } (set them in defaults)
         processing_us: 100
-      firmware: {failsafe_ms: 100, battery_v: 6.0, build_id: 0}
+      firmware: {failsafe_ms: 100, battery_v: 6.0}
     robots:
       - id: 1                         # the protocol address (COMMAND.robot), 0..31
         pose: [0.0, 0.0, 0.0]         # initial x (m), y (m), phi (rad) of the axle middle
