@@ -291,7 +291,7 @@ class NativeGateway:
         self.deliveries = (ctypes.c_int32 * (4 * self.max_deliveries))()
         self.bodies = (ctypes.c_uint8 * (RADIO_MAX_PAYLOAD * self.max_deliveries))()
         self._bodies_view = memoryview(self.bodies).cast("B")
-        self.info = (ctypes.c_int32 * 5)()
+        self.info = (ctypes.c_int32 * 7)()
         self._channel = CHANNEL_CFUNC(channel)  # kept alive as long as the gateway
         lib.dg_gw_init(
             self.ptr, self._channel, extra_capabilities, self.out, OUT_CAP, self.deliveries, self.bodies
@@ -352,10 +352,15 @@ class NativeGateway:
 
     def tick(self, now_us: int) -> tuple[bytes, int, list[tuple[int, int, bytes]], int]:
         """Run the tick due at now_us: (serial output, offset of its LINK_STATS or -1,
-        [(robot index, arrival us, body)], clock after the tick in us)."""
+        [(robot index, arrival us, body)], clock after the tick in us).
+
+        When an ESTOP's extra radio tick ran before the regular one, its LINK_STATS is left out
+        of the output: one tick period, one LINK_STATS (the lockstep's tick marker).
+        """
         info = self.info
         n = self._tick(self._vp, ctypes.c_uint64(now_us), info)
         out_len, stats_off = info[0], info[1]
+        extra_off, extra_len = info[5], info[6]
         clock = (info[3] & 0xFFFFFFFF) | ((info[4] & 0xFFFFFFFF) << 32)
         deliveries: list[tuple[int, int, bytes]] = []
         if n:
@@ -366,7 +371,11 @@ class NativeGateway:
                 t = (d[j + 1] & 0xFFFFFFFF) | ((d[j + 2] & 0xFFFFFFFF) << 32)
                 off = k * RADIO_MAX_PAYLOAD
                 deliveries.append((d[j], t, bodies[off : off + d[j + 3]].tobytes()))
-        return self._take(out_len), stats_off, deliveries, clock
+        out = self._take(out_len)
+        if extra_off >= 0:
+            out = out[:extra_off] + out[extra_off + extra_len :]
+            stats_off -= extra_len
+        return out, stats_off, deliveries, clock
 
     def encode_frames(self, msg_id: int, payloads: bytes, payload_len: int) -> bytes:
         """Frames of msg_id, one per payload_len bytes of payloads, by the firmware's encoder."""

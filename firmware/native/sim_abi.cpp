@@ -86,6 +86,9 @@ public:
     size_t out_cap = 0u;
     size_t out_len = 0u;
     int32_t stats_off = -1;  // where the last LINK_STATS frame starts in out (-1: none)
+    int32_t stats_extra_off = -1;  // an earlier LINK_STATS in out (an extra ESTOP tick's), if any
+    int32_t stats_extra_len = 0;
+    int32_t stats_len = 0;
 
     int16_t read() override {
         if (in_pos >= in_len) return -1;
@@ -94,7 +97,14 @@ public:
     size_t write(const uint8_t* data, size_t len) override {
         if (len > out_cap - out_len) return 0u;  // whole frames or nothing
         // A frame's COBS code byte is >= 3 (version and msg_id are never 0), so data[2] is its id.
-        if (len >= 3u && data[2] == MSG_LINK_STATS) stats_off = static_cast<int32_t>(out_len);
+        if (len >= 3u && data[2] == MSG_LINK_STATS) {
+            if (stats_off >= 0 && stats_extra_off < 0) {
+                stats_extra_off = stats_off;
+                stats_extra_len = stats_len;
+            }
+            stats_off = static_cast<int32_t>(out_len);
+            stats_len = static_cast<int32_t>(len);
+        }
         memcpy(out + out_len, data, len);
         out_len += len;
         return len;
@@ -391,6 +401,8 @@ DG_EXPORT void dg_gw_out_taken(void* mem) {
     NativeGateway* g = static_cast<NativeGateway*>(mem);
     g->serial.out_len = 0u;
     g->serial.stats_off = -1;
+    g->serial.stats_extra_off = -1;
+    g->serial.stats_extra_len = 0;
 }
 
 // Hands host bytes to the gateway at simulated time now_us (never earlier than the clock) and
@@ -423,7 +435,9 @@ DG_EXPORT uint32_t dg_gw_feed(void* mem, const uint8_t* data, uint32_t len, uint
 // Runs the gateway's loop at simulated time now_us until the tick due then has run (and an extra
 // ESTOP tick before it, if one is waiting).  info[0] = serial output bytes waiting, [1] offset of
 // the last LINK_STATS frame in it (-1: none), [2] radio ticks run, [3..4] the clock after the
-// tick (low, high 32 bits of us).  Returns the bodies queued for the robots (see dg_gw_init).
+// tick (low, high 32 bits of us), [5..6] offset and length of the first LINK_STATS when the loop
+// ran two ticks (an ESTOP's extra tick, then the regular one), else -1, 0.  Returns the bodies
+// queued for the robots (see dg_gw_init).
 DG_EXPORT int32_t dg_gw_tick(void* mem, uint64_t now_us, int32_t* info) {
     NativeGateway* g = static_cast<NativeGateway*>(mem);
     if (now_us > g->clock.now_us) g->clock.now_us = now_us;
@@ -440,6 +454,8 @@ DG_EXPORT int32_t dg_gw_tick(void* mem, uint64_t now_us, int32_t* info) {
     info[2] = ran;
     info[3] = static_cast<int32_t>(static_cast<uint32_t>(g->clock.now_us & 0xFFFFFFFFu));
     info[4] = static_cast<int32_t>(static_cast<uint32_t>(g->clock.now_us >> 32));
+    info[5] = g->serial.stats_extra_off;
+    info[6] = g->serial.stats_extra_len;
     return g->radio.n_deliveries;
 }
 

@@ -116,3 +116,15 @@ def test_a_body_reaches_the_robot_at_its_modelled_arrival() -> None:
         gw.advance(0.01)
     tel = of_type(decode(gw.read()), protocol.Telemetry)
     assert tel and all(t.timestamp_ms % 10 < 5 for t in tel)  # early in each 10 ms tick
+
+
+def test_an_estop_tick_period_writes_one_marker() -> None:
+    """The firmware runs an extra radio tick for the ESTOP before the regular one; the period still
+    ends with exactly one LINK_STATS (the lockstep's tick marker)."""
+    gw = gateway(policy="host")
+    gw.receive(b"".join(command(a, 1) for a in gw.team()))
+    gw.read()
+    gw.receive(protocol.encode_frame(protocol.Estop(reason=0)))
+    out = decode(gw.read())
+    assert len(of_type(out, protocol.LinkStats)) == 1 and isinstance(out[-1], protocol.LinkStats)
+    assert gw.firmware_counters()["ticks"] == 3  # the first tick, the ESTOP's extra one, the regular one
