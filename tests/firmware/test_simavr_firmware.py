@@ -15,6 +15,7 @@ import pytest
 from fw_build import BUILD, make
 
 import protocol
+import protocol.messages
 from protocol import Hello
 
 RUNNER = BUILD / "host" / "simavr_run"
@@ -61,7 +62,8 @@ def test_gateway_boots_ready_and_answers_hello(runner: Path, tmp_path: Path) -> 
     readies = [m for m in msgs if m.NAME == "READY"]
     assert len(readies) == 3  # boot + two HELLOs, the garbage in between did no harm
     for r in readies:
-        assert r.role == 1 and r.schema_hash == protocol.SCHEMA_HASH and r.max_robots == 12
+        assert r.role == 1 and r.schema_hash == protocol.SCHEMA_HASH
+        assert r.max_robots == protocol.messages.MAX_ROBOTS
         assert r.capabilities == 0  # no radio attached in this run
     assert {k: v for k, v in dec.counters.items() if k != "frames" and v} == {}
     assert 50 < report["stack_used"] < FREE_RAM["gateway"]
