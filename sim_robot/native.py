@@ -300,6 +300,7 @@ class NativeGateway:
         self._sniffer_ptr = ctypes.addressof(self._sniffer)
         lib.dg_sniffer_init(self._sniffer_ptr)
         self.events = (ctypes.c_int32 * (4 * MAX_EVENTS))()
+        self._events_view = memoryview(self.events).cast("B").cast("i")
         self._used = ctypes.c_uint32(0)
         self._vp = ctypes.c_void_p(self.ptr)
         self._sniffer_vp = ctypes.c_void_p(self._sniffer_ptr)
@@ -327,9 +328,7 @@ class NativeGateway:
     def _take(self, n: int) -> bytes:
         if not n:
             return b""
-        data = self._out_view[:n].tobytes()
-        self._taken(self._vp)
-        return data
+        return self._out_view[:n].tobytes()  # the next feed/tick starts with an empty buffer
 
     def feed(self, data: bytes, now_us: int) -> bytes:
         """Host bytes reach the gateway at now_us (served, no tick); returns its serial output."""
@@ -343,8 +342,10 @@ class NativeGateway:
         while True:
             chunk = data[base:] if base else data
             n = self._sniff(self._sniffer_vp, chunk, len(chunk), ev, MAX_EVENTS, self._used_ref)
-            for k in range(0, 4 * n, 4):
-                out.append((base + ev[k], ev[k + 1], ev[k + 2], ev[k + 3]))
+            if n:
+                v = self._events_view[: 4 * n].tolist()
+                ends = v[0::4] if not base else [base + e for e in v[0::4]]
+                out += zip(ends, v[1::4], v[2::4], v[3::4], strict=True)
             used = self._used.value
             if n < MAX_EVENTS or used >= len(chunk):
                 return out

@@ -202,6 +202,14 @@ struct NativeGateway {
     }
 };
 
+// The caller takes the output of every call before the next one: each call starts empty.
+void clear_out(NativeGateway* g) {
+    g->serial.out_len = 0u;
+    g->serial.stats_off = -1;
+    g->serial.stats_extra_off = -1;
+    g->serial.stats_extra_len = 0;
+}
+
 void fill_counters(const NativeGateway* g, uint32_t* out) {
     const GatewayCounters& c = g->gateway.counters();
     const DecoderCounters& d = g->gateway.decoder_counters();
@@ -381,6 +389,7 @@ DG_EXPORT void dg_gw_init(void* mem, ChannelFn channel, uint32_t extra_caps, uin
 // Boots the gateway at simulated time now_us (sends READY).
 DG_EXPORT size_t dg_gw_begin(void* mem, uint64_t now_us) {
     NativeGateway* g = static_cast<NativeGateway*>(mem);
+    clear_out(g);
     g->clock.now_us = now_us;
     g->gateway.begin();
     return g->serial.out_len;
@@ -396,19 +405,15 @@ DG_EXPORT int32_t dg_gw_attach(void* mem, void* robot, const uint8_t* address) {
     return r.n_robots++;
 }
 
-// The caller emptied the output buffer.
-DG_EXPORT void dg_gw_out_taken(void* mem) {
-    NativeGateway* g = static_cast<NativeGateway*>(mem);
-    g->serial.out_len = 0u;
-    g->serial.stats_off = -1;
-    g->serial.stats_extra_off = -1;
-    g->serial.stats_extra_len = 0;
-}
+// The caller emptied the output buffer (dg_gw_begin, _feed and _tick also start with an empty one:
+// the caller takes each call's output before the next).
+DG_EXPORT void dg_gw_out_taken(void* mem) { clear_out(static_cast<NativeGateway*>(mem)); }
 
 // Hands host bytes to the gateway at simulated time now_us (never earlier than the clock) and
 // serves them without running a tick; returns the bytes of serial output now waiting.
 DG_EXPORT uint32_t dg_gw_feed(void* mem, const uint8_t* data, uint32_t len, uint64_t now_us) {
     NativeGateway* g = static_cast<NativeGateway*>(mem);
+    clear_out(g);
     if (now_us > g->clock.now_us) g->clock.now_us = now_us;
     size_t pos = 0u;
     while (pos < len) {
@@ -440,6 +445,7 @@ DG_EXPORT uint32_t dg_gw_feed(void* mem, const uint8_t* data, uint32_t len, uint
 // queued for the robots (see dg_gw_init).
 DG_EXPORT int32_t dg_gw_tick(void* mem, uint64_t now_us, int32_t* info) {
     NativeGateway* g = static_cast<NativeGateway*>(mem);
+    clear_out(g);
     if (now_us > g->clock.now_us) g->clock.now_us = now_us;
     g->radio.n_deliveries = 0u;
     int32_t ran = 0;
