@@ -64,7 +64,9 @@ def build(n: int, seconds: float, seed: int) -> tuple[list[Gateway], list[list[b
     ticks = round(seconds / TICK)
     for g, addresses in enumerate(gateways_for(n)):
         specs = [RobotSpec(a, RobotState(0.0, 0.4 * a, 0.0, 0.0, 0.0)) for a in addresses]
-        gws.append(Gateway(specs, FaultSchedule(), seed + g, policy="host"))
+        gw = Gateway(specs, FaultSchedule(), seed + g, policy="host")
+        gw.receive(gw.config_frame(addresses))  # the host's CONFIG (the gateway boots with no team)
+        gws.append(gw)
         streams.append(
             [
                 b"".join(

@@ -22,8 +22,10 @@ SITL, as ArduPilot and PX4 do it: the gateway's behaviour is ``firmware/src/logi
 * **READY**: the firmware's own, with EMULATED (and POSE_SOURCE when the scenario sends POSE)
   among its capabilities; :meth:`Gateway.announce` repeats it for a new client.
 
-Unlike the board, the emulated gateway boots configured: its scenario's team, with the shared
-defaults, as if the host had sent CONFIG (the answer is not sent).  A host sends CONFIG anyway.
+Like the board, the emulated gateway boots with the shared defaults and an EMPTY team: a COMMAND
+before the host's CONFIG is answered ERROR(not_configured), and nothing is sent per tick until a
+CONFIG names the team.  The robots given to :class:`Gateway` are the ones within its radio's
+reach (each listening on its own address), not its team.
 
 Clocks (who advances time) -- see :mod:`sim_robot.endpoints` for the endpoints:
 
@@ -104,17 +106,15 @@ class DecoderView:
 
     def __init__(self, gateway: Gateway) -> None:
         self._gateway = gateway
-        self._boot = dict.fromkeys(COUNTER_NAMES, 0)
-        self._boot = self.counters  # the boot CONFIG's frame is not the host's
 
     @property
     def counters(self) -> dict[str, int]:
-        """Counts since the emulator booted (protocol.stream.COUNTER_NAMES)."""
+        """Counts since the gateway booted (protocol.stream.COUNTER_NAMES)."""
         c = self._gateway.firmware_counters()
         out = {k: c[k] for k in _DECODER_KEYS}
         out["frames"] -= c["range_errors"]  # good messages: framed well and in range
         out["range"] = c["range_errors"]
-        return {k: out[k] - self._boot[k] for k in COUNTER_NAMES}
+        return {k: out[k] for k in COUNTER_NAMES}
 
     @property
     def errors(self) -> int:
@@ -149,8 +149,11 @@ class Gateway:
     ) -> None:
         if policy not in TICK_POLICIES:
             raise ParameterError(f"tick policy must be one of {TICK_POLICIES}, got {policy!r}")
-        if not 1000 <= tick_us <= 60000:
-            raise ParameterError(f"tick_us must lie in 1000..60000, got {tick_us!r}")
+        if tick_us != DEFAULT_TICK_US:
+            raise ParameterError(
+                f"tick_us {tick_us}: the emulated gateway runs the firmware, whose tick before CONFIG is "
+                f"{DEFAULT_TICK_US} us (protocol/definition.yaml defaults); the host's CONFIG sets another"
+            )
         addresses = [r.address for r in robots]
         if len(set(addresses)) != len(addresses):
             raise ParameterError(f"robot addresses must be unique, got {addresses}")
@@ -180,17 +183,6 @@ class Gateway:
         self._target_us = 0
         self._out = bytearray()
         self._ready_frame = self.native.begin(0)  # the firmware's READY at boot
-        mask = sum(1 << a for a in addresses)
-        boot_config = Config(
-            channel=DEFAULT_CHANNEL,
-            data_rate=DEFAULT_DATA_RATE,
-            tick_us=tick_us,
-            retries=DEFAULT_RETRIES,
-            retry_delay=DEFAULT_RETRY_DELAY,
-            robot_mask=mask,
-            address_base=DEFAULT_ADDRESS_BASE,
-        )
-        self.native.feed(encode_frame(boot_config), 0)  # its answer, ERROR(ok), is not sent
         self.decoder = DecoderView(self)
         self.tick_us = self.native.tick_us()
         self._team: list[int] = self.native.team()
@@ -325,6 +317,22 @@ class Gateway:
             self._resent.clear()
             self.counters["markers_resent"] += 1
             self._write(self._marker)
+
+    def config_frame(self, robots: Sequence[int] | None = None, tick_us: int = DEFAULT_TICK_US) -> bytes:
+        """A CONFIG frame with the shared defaults for ``robots`` (default: every robot in reach),
+        what a host sends after its HELLO (for tools and tests that drive the gateway directly)."""
+        team = self.robots.keys() if robots is None else robots
+        return encode_frame(
+            Config(
+                channel=DEFAULT_CHANNEL,
+                data_rate=DEFAULT_DATA_RATE,
+                tick_us=tick_us,
+                retries=DEFAULT_RETRIES,
+                retry_delay=DEFAULT_RETRY_DELAY,
+                robot_mask=sum(1 << a for a in team),
+                address_base=DEFAULT_ADDRESS_BASE,
+            )
+        )
 
     def reboot(self) -> None:
         """Power-cycle the gateway (not the robots): the firmware boots as on the board, with no

@@ -38,13 +38,28 @@ def gateway(
     policy: str = "explicit",
     link: LinkParams | None = None,
     firmware: FirmwareParams | None = None,
+    configure: bool = True,
 ) -> Gateway:
-    return Gateway(
+    """A gateway with these robots in reach; ``configure``: as a host's handshake left it (CONFIG
+    for all of them applied, its answer read; the boot READY waiting to be read)."""
+    gw = Gateway(
         team(addresses, link, firmware),
         FaultSchedule(tuple(faults)),
         seed,
         policy=policy,  # type: ignore[arg-type]
     )
+    if configure:
+        configure_all(gw)
+    return gw
+
+
+def configure_all(gw: Gateway) -> None:
+    """Send the CONFIG for every robot in reach, drop its answer, leave the boot READY waiting."""
+    gw.read()
+    gw.receive(gw.config_frame())
+    (ok,) = decode(gw.read())
+    assert isinstance(ok, protocol.Error) and ok.code == protocol.ErrorCode.OK, ok
+    gw.announce()
 
 
 def command(

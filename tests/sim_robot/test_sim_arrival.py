@@ -27,6 +27,7 @@ TICK_US = 10_000
 def _drive(gw: object, ticks: int) -> list[tuple[int, bytes]]:
     """Advance tick by tick with commands flowing, reading after each tick like the host does;
     returns (tick number, bytes read) per tick."""
+    gw.receive(gw.config_frame())  # type: ignore[attr-defined]  # the host's CONFIG: the team
     out = []
     for k in range(1, ticks + 1):
         for r in (1, 2):
@@ -87,7 +88,8 @@ def test_jitter_is_seeded() -> None:
     assert a != c
     # fraction defaults to 1: every frame of a tick is late, none is read in the tick it was written
     first = protocol.FrameDecoder().feed(a[0][1])
-    assert [type(m) for m in first] == [protocol.Ready]  # only what was written outside a tick
+    # only what was written outside a tick: READY at boot, CONFIG's answer
+    assert [type(m) for m in first] == [protocol.Ready, protocol.Error]
     plain = protocol.FrameDecoder().feed(_drive(parse_scenario(BASE).gateway(), 1)[0][1])
     assert any(isinstance(m, protocol.Pose) for m in plain)
     assert arrival_rng(11).random() == arrival_rng(11).random() != arrival_rng(12).random()

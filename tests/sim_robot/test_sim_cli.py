@@ -12,10 +12,11 @@ import time
 from pathlib import Path
 
 import protocol
+import protocol.messages
 from sim_robot import cli
 
 ROOT = Path(__file__).resolve().parents[2]
-TIMEOUT = 10.0
+TIMEOUT = 30.0  # a bound on start-up under load, not a timing assertion
 
 
 def test_register_adds_the_sim_subcommand_with_help_on_every_option() -> None:
@@ -57,6 +58,11 @@ def test_lockstep_cli_over_a_socket_runs_to_the_scenario_end(tmp_path: Path) -> 
         match = re.search(r"socket://127\.0\.0\.1:(\d+)", line)
         assert match, line
         client = socket.create_connection(("127.0.0.1", int(match.group(1))), timeout=TIMEOUT)
+        d = protocol.messages  # the host's CONFIG first: the gateway boots with an empty team
+        client.sendall(protocol.encode_frame(protocol.Config(
+            channel=d.DEFAULT_CHANNEL, data_rate=d.DEFAULT_DATA_RATE, tick_us=d.DEFAULT_TICK_US,
+            retries=d.DEFAULT_RETRIES, retry_delay=d.DEFAULT_RETRY_DELAY, robot_mask=0b110,
+            address_base=d.DEFAULT_ADDRESS_BASE)))
         for seq in range(1, 6):  # five lockstep ticks = the 50 ms duration
             client.sendall(
                 b"".join(

@@ -9,12 +9,13 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from sim_helpers import command, decode, gateway, of_type
+from sim_helpers import command, decode, gateway, of_type, team
 
 import protocol
 from protocol.framing import build_frame
 from sim_robot.errors import ParameterError
 from sim_robot.faults import Fault
+from sim_robot.gateway import Gateway
 from sim_robot.radio import BurstParams, LinkParams
 from sim_robot.robot import FirmwareParams
 from sim_robot.scenario import load_scenario
@@ -37,7 +38,33 @@ def drive(gw, ticks: int, seq0: int = 1, robots=None, **kw) -> list:
     return out
 
 
-# -- handshake ------------------------------------------------------------------------------
+# -- boot and handshake ---------------------------------------------------------------------
+def test_boots_like_the_board_with_an_empty_team() -> None:
+    """Nothing is scheduled before the host's CONFIG: COMMANDs are refused not_configured, no
+    tick writes anything, then CONFIG names the team."""
+    for policy in ("explicit", "host"):
+        gw = gateway(policy=policy, configure=False)
+        (ready,) = decode(gw.read())
+        assert isinstance(ready, protocol.Ready) and gw.team() == []
+        gw.receive(command(1, 1))
+        (err,) = decode(gw.read())
+        assert (err.code, err.ref_id, err.ref_seq, err.detail) == (EC.NOT_CONFIGURED, 0x10, 1, 1)
+        gw.advance(0.05)
+        assert decode(gw.read()) == [] and gw.robots[1].firmware.accepted == 0
+        gw.receive(gw.config_frame([1, 2]))
+        (ok,) = decode(gw.read())
+        assert (ok.code, ok.ref_id) == (EC.OK, protocol.Config.MSG_ID) and gw.team() == [1, 2]
+        gw.receive(command(1, 2) + command(2, 2))
+        gw.advance(0.01)
+        assert of_type(decode(gw.read()), protocol.LinkStats), policy
+
+
+def test_another_tick_before_config_is_refused() -> None:
+    with pytest.raises(ParameterError, match="tick before CONFIG"):
+        Gateway(team(), tick_us=20_000)
+
+
+
 def test_ready_at_start_and_on_hello() -> None:
     gw = gateway()
     (ready,) = decode(gw.read())
@@ -106,7 +133,7 @@ def test_every_valid_host_frame_of_the_golden_vectors_is_accepted() -> None:
     for v in valid:
         if v["leg"] != "serial" or v["message"] not in HOST_TO_GATEWAY:
             continue
-        gw = gateway()
+        gw = gateway(configure=False)
         gw.receive(bytes.fromhex(v["frame_hex"]))
         assert gw.decoder.counters["frames"] == 1, v["name"]
         assert gw.decoder.errors == 0, v["name"]
@@ -120,7 +147,7 @@ def test_every_invalid_frame_of_the_golden_vectors_is_counted_under_its_kind() -
     for v in invalid:
         if v["leg"] != "serial":
             continue
-        gw = gateway()
+        gw = gateway(configure=False)
         gw.receive(bytes.fromhex(v["stream_hex"]))
         c = gw.decoder.counters
         if v["name"].startswith("range/ready-"):
@@ -138,7 +165,7 @@ def test_bad_frames_are_counted_and_never_answered() -> None:
     """Line damage and unknown ids are only counted (LINK_STATS); a good frame that the gateway
     cannot take is answered: out of range -> out_of_range, a gateway->host message ->
     unknown_message (both naming the message)."""
-    gw = gateway()
+    gw = gateway(configure=False)
     gw.read()
     good = command(1, 1)
     gw.receive(good[:-3] + bytes([good[-3] ^ 0xFF]) + good[-2:])  # CRC
@@ -482,6 +509,7 @@ def host_stream(ticks: int) -> list[bytes]:
 
 def transcript(scenario: str, seed: int | None = None, ticks: int = 300) -> bytes:
     gw = load_scenario(scenario).gateway(policy="host", seed=seed)
+    gw.receive(gw.config_frame())
     out = [gw.read()]
     for frame in host_stream(ticks):
         gw.receive(frame)
@@ -504,7 +532,7 @@ def test_fault_scenario_runs_the_paper_case() -> None:
 
 
 def test_messages_of_the_other_direction_are_answered_unknown_message() -> None:
-    gw = gateway()
+    gw = gateway(configure=False)
     gw.read()
     gw.receive(protocol.encode_frame(protocol.Error(code=0, ref_id=0, ref_seq=0, detail=0)))
     (err,) = decode(gw.read())

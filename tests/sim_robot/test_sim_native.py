@@ -70,6 +70,7 @@ def test_same_seed_same_bytes_on_every_shipped_scenario() -> None:
         runs = []
         for _ in range(2):
             gw = load_scenario(name).gateway(policy="host", seed=11)
+            gw.receive(gw.config_frame())
             out = [gw.read()]
             for k in range(150):
                 gw.receive(b"".join(command(a, k + 1) for a in gw.team()))

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from sim_robot.errors import ScenarioError
+from sim_robot.errors import ParameterError, ScenarioError
 from sim_robot.scenario import builtin_scenarios, load_scenario, parse_scenario
 
 
@@ -67,7 +67,8 @@ faults:
     assert (r3.initial.x, r3.initial.y, r3.initial.phi) == (1.0, 2.0, 0.5)
     assert [f.kind for f in s.faults.faults] == ["loce", "stuck"]
     assert s.faults.faults[1].end == 4.0
-    assert s.gateway().settings.tick_us == 20000
+    with pytest.raises(ParameterError, match="tick before CONFIG"):  # the firmware's is 10 ms
+        s.gateway()
 
 
 @pytest.mark.parametrize(
