@@ -397,6 +397,26 @@ TEST(gateway_robot_ready_mismatch_is_reported) {
     CHECK(s != nullptr && (s->state & SLOT_READY_SEEN) != 0);
 }
 
+TEST(gateway_robot_ready_of_another_version_and_length_is_reported) {
+    World& w = fresh_world();
+    w.radio.add_robot(5);
+    // version 2's READY, 4 bytes longer: only its 6-byte prefix (id, version, hash) is frozen
+    uint8_t* a = w.radio.robots[5].ack;
+    const uint8_t body[18] = {MSG_READY, PROTOCOL_VERSION + 1, 0x11, 0x22, 0x33, 0x44};
+    for (uint8_t i = 0; i < sizeof body; ++i) a[i] = body[i];
+    w.radio.robots[5].ack_len = sizeof body;
+    w.begin();
+    configure(w, 0, 1u << 5);
+    command_at(w, 2 * MS, 5, 1, 10);
+    w.step_until(30 * MS);
+    const Error* e = find_error(w.host, MSG_READY, ERROR_CODE_VERSION_MISMATCH);
+    CHECK(e != nullptr);
+    if (e != nullptr) CHECK_EQ(e->detail, 5);
+    const Slot* s = w.gateway.slot_for_robot(5);
+    CHECK(s != nullptr && (s->state & SLOT_READY_SEEN) != 0);
+    CHECK_EQ(w.gateway.counters().ack_errors, 0);
+}
+
 TEST(gateway_command_held_behind_an_estop_still_expires) {
     World& w = fresh_world();
     w.radio.add_robot(0);

@@ -385,6 +385,22 @@ void Gateway::account(Slot& s, const RadioResult& r, bool is_estop) {
 }
 
 void Gateway::handle_ack(Slot& s, const uint8_t* ack, uint8_t len) {
+    // A READY of another length is a robot of another protocol version: its frozen prefix (id,
+    // version, schema hash) still names both, whatever follows.
+    if (len >= 6u && ack[0] == MSG_READY && len != READY_RADIO_BODY_SIZE) {
+        s.state = static_cast<uint8_t>(s.state | SLOT_READY_SEEN);
+        const uint32_t hash = static_cast<uint32_t>(ack[2]) | (static_cast<uint32_t>(ack[3]) << 8) |
+                              (static_cast<uint32_t>(ack[4]) << 16) |
+                              (static_cast<uint32_t>(ack[5]) << 24);
+        if (ack[1] != PROTOCOL_VERSION) {
+            send_error(ERROR_CODE_VERSION_MISMATCH, MSG_READY, 0u, s.robot);
+        } else if (hash != SCHEMA_HASH) {
+            send_error(ERROR_CODE_SCHEMA_MISMATCH, MSG_READY, 0u, s.robot);
+        } else {
+            ++counters_.ack_errors;  // our version, yet not our READY's length: a bad body
+        }
+        return;
+    }
     uint8_t id = 0u;
     if (radio_body_check(ack, len, &id) != STATUS_OK) {
         ++counters_.ack_errors;
