@@ -83,7 +83,7 @@ from protocol.messages import (
 from protocol.stream import COUNTER_NAMES
 from sim_robot.errors import ParameterError, SimRobotError
 from sim_robot.faults import FaultSchedule
-from sim_robot.native import NativeGateway
+from sim_robot.native import NativeGateway, pack_exchange
 from sim_robot.radio import LinkParams, RadioLink
 from sim_robot.world import RobotSpec, SimRobot
 
@@ -212,27 +212,17 @@ class Gateway:
 
     # -- the radio's channel model (called by the firmware's radio port, once per transaction) ----
     def _channel(
-        self,
-        idx: int,
-        body_len: int,
-        ack_len: int,
-        retries: int,
-        retry_delay: int,
-        data_rate: int,
-        out: object,
-    ) -> None:
+        self, idx: int, body_len: int, ack_len: int, retries: int, retry_delay: int, data_rate: int
+    ) -> int:
         try:
             link = self._links[idx] if idx >= 0 else self._ghost
             ex = link.exchange(body_len, ack_len, retries, retry_delay, data_rate)
-            o = out  # ctypes int32 pointer
-            o[0] = ex.attempts  # type: ignore[index]
-            o[1] = 1 if ex.delivered else 0  # type: ignore[index]
-            o[2] = ex.arrival_us  # type: ignore[index]
-            o[3] = 1 if ex.acked else 0  # type: ignore[index]
-            o[4] = ex.duration_us  # type: ignore[index]
-            o[5] = link.signal_ok  # type: ignore[index]
+            return pack_exchange(
+                ex.attempts, ex.delivered, ex.acked, link.signal_ok, ex.arrival_us, ex.duration_us
+            )
         except BaseException as exc:
             self._callback_error = exc
+            return 1  # one attempt, nothing delivered
 
     # -- host -> gateway ----------------------------------------------------------------------
     def receive(self, data: bytes | bytearray | memoryview) -> None:

@@ -59,24 +59,36 @@ GATEWAY_COUNTERS: tuple[str, ...] = (
     "team_size",
     "lost_deliveries",
 )
-#: channel-model answer fields (sim_abi.cpp CH_*)
-CH_ATTEMPTS, CH_DELIVERED, CH_ARRIVAL_US, CH_ACKED, CH_DURATION_US, CH_SIGNAL_OK = range(6)
 RADIO_MAX_PAYLOAD = _defs.RADIO_MAX_PAYLOAD
 MAX_EVENTS = 1024
 OUT_CAP = 1 << 16
 
-#: robot index (-1: nobody listens), body_len, ack_len, retries, retry_delay, data_rate, out[6]
-ChannelFn = Callable[[int, int, int, int, int, int, "ctypes._Pointer[ctypes.c_int32]"], None]
+#: robot index (-1: nobody listens), body_len, ack_len, retries, retry_delay, data_rate ->
+#: the answer packed by :func:`pack_exchange`
+ChannelFn = Callable[[int, int, int, int, int, int], int]
 CHANNEL_CFUNC = ctypes.CFUNCTYPE(
-    None,
+    ctypes.c_int64,
     ctypes.c_int32,
     ctypes.c_int32,
     ctypes.c_int32,
     ctypes.c_int32,
     ctypes.c_int32,
     ctypes.c_int32,
-    ctypes.POINTER(ctypes.c_int32),
 )
+_US_MAX = (1 << 24) - 1
+
+
+def pack_exchange(attempts: int, delivered: bool, acked: bool, signal_ok: int, arrival_us: int,
+                  duration_us: int) -> int:
+    """The channel model's answer as the radio port reads it (sim_abi.cpp ChannelFn)."""
+    return (
+        min(attempts, 31)
+        | (32 if delivered else 0)
+        | (64 if acked else 0)
+        | (128 if signal_ok else 0)
+        | (min(arrival_us, _US_MAX) << 8)
+        | (min(duration_us, _US_MAX) << 32)
+    )
 
 
 class NativeBuildError(SimRobotError):

@@ -46,21 +46,14 @@ constexpr size_t IN_CAP = 1u << 16;      // host bytes per dg_gw_feed call
 constexpr uint8_t MAX_ATTACHED = 32u;    // robots the radio can reach (the address space)
 constexpr uint16_t MAX_DELIVERIES = 64u; // bodies queued for the robots in one dg_gw_tick
 
-// The channel model's answer for one transaction (filled by the caller's callback).
-enum : uint8_t {
-    CH_ATTEMPTS = 0,   // transmissions made, 1..retries + 1
-    CH_DELIVERED,      // the body reached the robot
-    CH_ARRIVAL_US,     // when, from the transaction's start
-    CH_ACKED,          // an ACK (with the ACK payload) came back
-    CH_DURATION_US,    // radio time the transaction used
-    CH_SIGNAL_OK,      // RPD bit
-    CH_FIELDS
-};
-
-// robot index (-1: nobody listens on that address), body length, ACK payload length, retries
-// (ARC), retry delay (ARD), data rate, out[CH_FIELDS].
-typedef void (*ChannelFn)(int32_t robot, int32_t body_len, int32_t ack_len, int32_t retries,
-                          int32_t retry_delay, int32_t data_rate, int32_t* out);
+// The channel model's answer for one transaction, packed in the callback's return value:
+//   bits 0..4 attempts made (1..retries + 1), bit 5 the body reached the robot, bit 6 an ACK (with
+//   the ACK payload) came back, bit 7 the RPD bit, bits 8..31 when the body arrived (us from the
+//   transaction's start), bits 32..55 the radio time the transaction used (us).
+// Arguments: robot index (-1: nobody listens on that address), body length, ACK payload length,
+// retries (ARC), retry delay (ARD), data rate.
+typedef int64_t (*ChannelFn)(int32_t robot, int32_t body_len, int32_t ack_len, int32_t retries,
+                             int32_t retry_delay, int32_t data_rate);
 
 struct NativeRobot {
     Robot robot;
@@ -152,14 +145,17 @@ public:
             }
         }
         const uint8_t ack_len = idx >= 0 ? robots[idx]->ack_len : 0u;
-        int32_t ch[CH_FIELDS] = {1, 0, 0, 0, 0, 0};
-        channel_fn(idx, len, ack_len, settings.retries, settings.retry_delay, settings.data_rate,
-                   ch);
+        const uint64_t ch = static_cast<uint64_t>(channel_fn(
+            idx, len, ack_len, settings.retries, settings.retry_delay, settings.data_rate));
+        const uint32_t attempts_made = static_cast<uint32_t>(ch & 0x1Fu);
+        const bool delivered = ((ch >> 5) & 1u) != 0u;
+        const bool ack_back = ((ch >> 6) & 1u) != 0u;
+        const bool signal_ok = ((ch >> 7) & 1u) != 0u;
+        uint32_t arrival = static_cast<uint32_t>((ch >> 8) & 0xFFFFFFu);
+        const uint32_t duration = static_cast<uint32_t>((ch >> 32) & 0xFFFFFFu);
         const uint64_t start = clock->now_us;
-        const uint32_t duration = ch[CH_DURATION_US] > 0 ? static_cast<uint32_t>(ch[CH_DURATION_US]) : 0u;
-        uint32_t arrival = ch[CH_ARRIVAL_US] > 0 ? static_cast<uint32_t>(ch[CH_ARRIVAL_US]) : 0u;
         if (arrival > duration) arrival = duration;
-        if (idx >= 0 && ch[CH_DELIVERED] != 0) {
+        if (idx >= 0 && delivered) {
             if (n_deliveries < MAX_DELIVERIES) {
                 Delivery& d = deliveries[n_deliveries];
                 const uint64_t t = start + arrival;
@@ -178,12 +174,12 @@ public:
         clock->now_us = start + arrival;
         if (idle != nullptr) (*idle)();
         if (clock->now_us < start + duration) clock->now_us = start + duration;
-        const bool acked = idx >= 0 && ch[CH_ACKED] != 0;
+        const bool acked = idx >= 0 && ack_back;
         out->acked = acked;
         out->timed_out = false;
-        const int32_t attempts = ch[CH_ATTEMPTS] < 1 ? 1 : ch[CH_ATTEMPTS];
-        out->arc = static_cast<uint8_t>(attempts - 1 > 15 ? 15 : attempts - 1);
-        out->rpd = ch[CH_SIGNAL_OK] != 0 ? 1u : 0u;
+        const uint32_t attempts = attempts_made < 1u ? 1u : attempts_made;
+        out->arc = static_cast<uint8_t>(attempts - 1u > 15u ? 15u : attempts - 1u);
+        out->rpd = signal_ok ? 1u : 0u;
         out->ack_len = 0u;
         if (acked && ack_len > 0u) {
             memcpy(out->ack, robots[idx]->ack, ack_len);
