@@ -25,7 +25,7 @@ from sim_robot.errors import SimRobotError
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware"
 LIBRARY = FIRMWARE / "build" / "native" / "libdaftc_sim.so"
-ABI_VERSION = 1
+ABI_VERSION = 2
 #: sources the library is built from (a newer one triggers a rebuild)
 _SOURCES = (
     FIRMWARE / "native" / "sim_abi.cpp",

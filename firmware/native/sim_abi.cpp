@@ -41,7 +41,7 @@ using namespace daftc::fw;
 
 namespace {
 
-constexpr uint32_t ABI_VERSION = 1u;
+constexpr uint32_t ABI_VERSION = 2u;  // 2: the channel callback returns its answer packed
 constexpr size_t IN_CAP = 1u << 16;      // host bytes per dg_gw_feed call
 constexpr uint8_t MAX_ATTACHED = 32u;    // robots the radio can reach (the address space)
 constexpr uint16_t MAX_DELIVERIES = 64u; // bodies queued for the robots in one dg_gw_tick
