@@ -157,7 +157,9 @@ $(eval $(call TARGET_RULES,gateway,src/hw/gateway_main.cpp src/hw/boot.cpp src/h
 $(eval $(call TARGET_RULES,robot,src/hw/robot_main.cpp src/hw/boot.cpp $(LOGIC_ROBOT),$(RF24_SRC) $(SPI_DIR)/SPI.cpp $(WIRE_DIR)/Wire.cpp,$(WIRE_DIR)/utility/twi.c,-DDAFTC_ROBOT -DDAFTC_ROBOT_ID=$(ROBOT_ID) $(if $(FAILSAFE_MS),-DDAFTC_FAILSAFE_MS=$(FAILSAFE_MS)u)))
 
 # The cycle benchmark (tools/cycle_bench.cpp): the gateway logic's CPU cycles per tick in simavr.
-$(eval $(call TARGET_RULES,cycle_bench,tools/cycle_bench.cpp src/hw/uart.cpp src/hw/boot.cpp $(LOGIC_GATEWAY),,,-DDAFTC_GATEWAY))
+# It measures 4 and 12 robots, so it is built with a 12-slot table: its own buffers (~450 B) and
+# 16 slots would leave its stack no room.
+$(eval $(call TARGET_RULES,cycle_bench,tools/cycle_bench.cpp src/hw/uart.cpp src/hw/boot.cpp $(LOGIC_GATEWAY),,,-DDAFTC_GATEWAY -DDAFTC_MAX_ROBOTS=12))
 cycles: $(BUILD)/cycle_bench.elf
 	tools/measure_cycles.sh $(BUILD)/cycle_bench.elf
 
