@@ -93,7 +93,10 @@ def test_lockstep_on_the_emulators_own_tick_policy(profile: str) -> None:
     m, summary = _mission(f"hostile:{PROFILES[profile]}:sim://{SCENARIO}?clock=host")
     gateway = _line(m).inner.gateway  # type: ignore[attr-defined]
     assert summary["completed"] and summary["loop"]["ticks"] == TICKS
-    assert gateway.counters["ticks"] == TICKS + 1  # each host tick exactly once, + the final ESTOP's
+    # each host tick exactly once, + the final ESTOP's -- unless the line lost part of the last
+    # tick's COMMANDs: then the ESTOP's tick is the one that runs that last, partial batch
+    assert gateway.counters["ticks"] in (TICKS, TICKS + 1)
+    assert gateway.counters["estops"] == 1
     assert not [e for e in m.events if e["kind"] in ("link_lost", "reconnect_failed")]
     _assert_every_error_is_counted(m, summary, gateway.decoder.errors)
     _assert_the_fault_is_found_and_nothing_else(summary)
