@@ -71,11 +71,14 @@ def test_a_figure_that_cannot_be_drawn_is_named_and_the_others_are_written(
     out = tmp_path / "figs"
     assert main(["plot", str(p), "--out", str(out)]) == 1
     captured = capsys.readouterr()
+    need_pose = ("trajectories", "separation")  # the figures drawn from the estimated poses
     assert captured.err.splitlines() == [
-        "daftc plot: could not draw trajectories.png: the records lack what it draws (KeyError: 'pose')"
+        "daftc plot: could not draw trajectories.png: the records lack what it draws (KeyError: 'pose')",
+        "daftc plot: could not draw separation.png: the records lack what it draws (ValueError: no tick "
+        "has estimates of two robots: there is no distance to draw)",
     ]
-    assert captured.out.splitlines() == [str(out / f"{n}.png") for n in FIGURES if n != "trajectories"]
-    assert sorted(f.stem for f in out.iterdir()) == sorted(n for n in FIGURES if n != "trajectories")
+    assert captured.out.splitlines() == [str(out / f"{n}.png") for n in FIGURES if n not in need_pose]
+    assert sorted(f.stem for f in out.iterdir()) == sorted(n for n in FIGURES if n not in need_pose)
 
 
 def test_records_not_written_by_daftc_are_a_clear_error_before_any_file(
@@ -108,7 +111,7 @@ def test_a_failing_write_leaves_the_old_figure_and_no_partial_file(
     for name, data in before.items():
         (out / name).write_bytes(data)
     monkeypatch.setattr(Figure, "savefig", _failing_savefig(OSError(28, "No space left on device")))
-    result = plot_log(path, out)
+    result = plot_log(path, out, workers=0)  # in this process, where savefig is patched
     assert result.written == [] and set(result.failed) == set(FIGURES)
     assert "No space left on device" in result.failed["trajectories"]
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # untouched, nothing else there
@@ -121,5 +124,5 @@ def test_a_crash_while_writing_leaves_no_partial_file(
     out = tmp_path / "figs"
     monkeypatch.setattr(Figure, "savefig", _failing_savefig(KeyboardInterrupt()))
     with pytest.raises(KeyboardInterrupt):
-        plot_log(path, out)
+        plot_log(path, out, workers=0)
     assert list(out.iterdir()) == []  # neither the figure nor its temporary file
