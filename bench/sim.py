@@ -81,22 +81,6 @@ def _command_body(a: int, k: int) -> protocol.Command:
     )
 
 
-def config_frame(addresses: list[int]) -> bytes:
-    """The CONFIG a host sends first: the emulator's default radio settings, this team."""
-    link = LinkParams()
-    return protocol.encode_frame(
-        protocol.Config(
-            channel=76,
-            data_rate=link.data_rate,
-            tick_us=round(TICK * 1e6),
-            retries=link.retries,
-            retry_delay=link.retry_delay,
-            robot_mask=sum(1 << a for a in addresses),
-            address_base=b"\xe7\xe7\xe7\xe7",
-        )
-    )
-
-
 def build(n: int, seconds: float, seed: int) -> tuple[list[Gateway], list[list[bytes]]]:
     gws: list[Gateway] = []
     streams: list[list[bytes]] = []
@@ -104,7 +88,7 @@ def build(n: int, seconds: float, seed: int) -> tuple[list[Gateway], list[list[b
     for g, addresses in enumerate(gateways_for(n)):
         specs = [RobotSpec(a, RobotState(0.0, 0.4 * a, 0.0, 0.0, 0.0)) for a in addresses]
         gw = Gateway(specs, FaultSchedule(), seed + g, policy="host")
-        gw.receive(config_frame(addresses))
+        gw.receive(gw.config_frame(addresses))  # the host's CONFIG (the gateway boots with no team)
         gws.append(gw)
         streams.append(
             [

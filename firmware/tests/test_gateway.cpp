@@ -62,7 +62,21 @@ TEST(gateway_ready_at_boot_and_on_hello) {
     w.send_at(8 * MS, f, n);
     w.step_until(10 * MS);
     CHECK_EQ(w.host.by_id[MSG_READY], 4);
-    CHECK(find_error(w.host, MSG_HELLO, ERROR_CODE_SCHEMA_MISMATCH) != nullptr);
+    const Error* e = find_error(w.host, MSG_HELLO, ERROR_CODE_SCHEMA_MISMATCH);
+    CHECK(e != nullptr);
+    if (e != nullptr) CHECK_EQ(e->detail, static_cast<uint16_t>(SCHEMA_HASH & 0xFFFFu));  // ours
+}
+
+TEST(gateway_ready_carries_the_hardware_layers_extra_capabilities) {
+    World& w = fresh_world();
+    w.gateway.set_extra_capabilities(CAPABILITIES_EMULATED);
+    w.begin();
+    w.step_until(1 * MS);
+    CHECK_EQ(w.host.last_ready.capabilities, CAPABILITIES_RADIO | CAPABILITIES_EMULATED);
+    World& plain = fresh_world();  // a fresh gateway (w is gone): none
+    plain.begin();
+    plain.step_until(1 * MS);
+    CHECK_EQ(plain.host.last_ready.capabilities, CAPABILITIES_RADIO);
 }
 
 TEST(gateway_config_and_robot_address_answer_ok) {
@@ -381,6 +395,26 @@ TEST(gateway_robot_ready_mismatch_is_reported) {
     if (e != nullptr) CHECK_EQ(e->detail, 6);
     const Slot* s = w.gateway.slot_for_robot(6);
     CHECK(s != nullptr && (s->state & SLOT_READY_SEEN) != 0);
+}
+
+TEST(gateway_robot_ready_of_another_version_and_length_is_reported) {
+    World& w = fresh_world();
+    w.radio.add_robot(5);
+    // version 2's READY, 4 bytes longer: only its 6-byte prefix (id, version, hash) is frozen
+    uint8_t* a = w.radio.robots[5].ack;
+    const uint8_t body[18] = {MSG_READY, PROTOCOL_VERSION + 1, 0x11, 0x22, 0x33, 0x44};
+    for (uint8_t i = 0; i < sizeof body; ++i) a[i] = body[i];
+    w.radio.robots[5].ack_len = sizeof body;
+    w.begin();
+    configure(w, 0, 1u << 5);
+    command_at(w, 2 * MS, 5, 1, 10);
+    w.step_until(30 * MS);
+    const Error* e = find_error(w.host, MSG_READY, ERROR_CODE_VERSION_MISMATCH);
+    CHECK(e != nullptr);
+    if (e != nullptr) CHECK_EQ(e->detail, 5);
+    const Slot* s = w.gateway.slot_for_robot(5);
+    CHECK(s != nullptr && (s->state & SLOT_READY_SEEN) != 0);
+    CHECK_EQ(w.gateway.counters().ack_errors, 0);
 }
 
 TEST(gateway_command_held_behind_an_estop_still_expires) {
