@@ -12,8 +12,11 @@ timed ticks after W warm-up ticks.  The controller is single-threaded (BLAS thre
 it uses one core; --cpu N pins it to core N as well.  The garbage collector stays on; the objects
 built during setup are frozen (gc.freeze) first, as the real-time loop should do.  On a shared
 machine the wall-clock p99 mostly measures preemption by other processes, so the thread's CPU time
-per tick (time.thread_time) is reported beside it.
-Target: 64 robots at p99 ≤ 5 ms per tick.
+per tick (time.thread_time) is reported beside it.  The fixed reference workload
+(bench/reference.py) is timed before and after the cases in the same run, so figures from a loaded
+or different machine can be read against its speed at the time.
+Targets (batched, wall-clock p99 per tick): the standing budget 64 robots ≤ 5 ms; issue 16's
+64 robots ≤ 2.5 ms and 4 robots ≤ 0.5 ms.  ``--skip-filterpy`` leaves out the (slow) filterpy runs.
 """
 
 from __future__ import annotations
@@ -35,8 +38,15 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+TARGETS = (  # (robots, wall-clock p99 limit in ms, where the target comes from)
+    (64, 5.0, "standing budget"),
+    (64, 2.5, "issue 16"),
+    (4, 0.5, "issue 16"),
+)
+
 import numpy as np  # noqa: E402
 
+from bench.reference import reference_workload  # noqa: E402
 from host.control.formation import robot_reference  # noqa: E402
 from host.team.config import TeamControllerConfig  # noqa: E402
 from host.team.controller import Measurement, TeamController  # noqa: E402
@@ -95,48 +105,75 @@ def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0
             "estimator_median_ms": float(np.median(et)), "estimator_p99_ms": float(np.percentile(et, 99))}
 
 
+def check_targets(results: dict[str, dict]) -> list[dict]:
+    """Each target of TARGETS whose team size was run: its figure, limit and whether it is met."""
+    out = []
+    for n, limit, source in TARGETS:
+        r = results.get(str(n))
+        if r is None:
+            continue
+        v = r["batched"]["tick_p99_ms"]
+        out.append({"robots": n, "figure": "tick_p99_ms", "value": v, "limit_ms": limit, "source": source,
+                    "met": v <= limit, "cpu_p99_ms": r["batched"]["tick_cpu_p99_ms"]})
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=500)
     ap.add_argument("--warmup", type=int, default=100)
     ap.add_argument("--sizes", default="4,16,64")
     ap.add_argument("--cpu", type=int, default=None, help="pin the process to this core")
+    ap.add_argument("--skip-filterpy", action="store_true", help="leave out the filterpy comparison")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.cpu is not None:
         os.sched_setaffinity(0, {args.cpu})
     sizes = [int(s) for s in args.sizes.split(",")]
-    results = {}
+    ref_before = reference_workload(repeats=3)
+    results: dict[str, dict] = {}
     for n in sizes:
         batched = run_case(n, "batched", args.ticks, args.warmup)
-        naive = run_case(n, "filterpy", args.ticks, args.warmup)
-        results[str(n)] = {
-            "batched": batched, "filterpy": naive,
-            "ratio_tick_median": naive["tick_median_ms"] / batched["tick_median_ms"],
-            "ratio_estimator_median": naive["estimator_median_ms"] / batched["estimator_median_ms"],
-            "target_met": n != 64 or batched["tick_p99_ms"] <= 5.0,
-        }
+        entry: dict = {"batched": batched, "controller_median_ms": batched["tick_median_ms"]
+                       - batched["estimator_median_ms"]}
+        if not args.skip_filterpy:
+            naive = run_case(n, "filterpy", args.ticks, args.warmup)
+            entry.update(filterpy=naive,
+                         ratio_tick_median=naive["tick_median_ms"] / batched["tick_median_ms"],
+                         ratio_estimator_median=naive["estimator_median_ms"] / batched["estimator_median_ms"])
+        entry["target_met"] = n != 64 or batched["tick_p99_ms"] <= 5.0
+        results[str(n)] = entry
+    ref_after = reference_workload(repeats=3)
     out = {"benchmark": "controller", "ticks": args.ticks, "warmup": args.warmup,
            "python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
-           "results": results}
+           "results": results, "targets": check_targets(results),
+           "reference": {"before": ref_before, "after": ref_after}}
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
     print(f"controller tick (FDI + SMC), {args.ticks} timed ticks after {args.warmup} warm-up, one core, ms")
-    print(f"{'robots':>6} | {'batched tick med':>16} {'p99':>7} {'cpu p99':>7} | {'filterpy tick med':>17} "
-          f"{'p99':>7} | {'ratio':>6} | {'est. batched':>12} {'est. filterpy':>13} {'ratio':>6}")
+    print(f"{'robots':>6} | {'batched tick med':>16} {'p99':>7} {'cpu p99':>7} {'est. med':>8} "
+          f"{'rest med':>8} | {'filterpy tick med':>17} {'p99':>7} | {'ratio':>6} | {'est. filterpy':>13} "
+          f"{'ratio':>6}")
     for n, r in results.items():
-        b, f = r["batched"], r["filterpy"]
-        print(f"{n:>6} | {b['tick_median_ms']:>16.3f} {b['tick_p99_ms']:>7.3f} "
-              f"{b['tick_cpu_p99_ms']:>7.3f} | "
-              f"{f['tick_median_ms']:>17.3f} {f['tick_p99_ms']:>7.3f} | {r['ratio_tick_median']:>5.1f}x | "
-              f"{b['estimator_median_ms']:>12.3f} {f['estimator_median_ms']:>13.3f} "
-              f"{r['ratio_estimator_median']:>5.1f}x")
-    if "64" in results:
-        ok = results["64"]["target_met"]
-        cpu = results["64"]["batched"]["tick_cpu_p99_ms"]
-        print(f"target 64 robots p99 <= 5 ms (batched, wall clock): {'met' if ok else 'NOT met'}; "
-              f"p99 of the thread's CPU time (immune to preemption by other processes): {cpu:.3f} ms")
+        b = r["batched"]
+        line = (f"{n:>6} | {b['tick_median_ms']:>16.3f} {b['tick_p99_ms']:>7.3f} "
+                f"{b['tick_cpu_p99_ms']:>7.3f} {b['estimator_median_ms']:>8.3f} "
+                f"{r['controller_median_ms']:>8.3f} | ")
+        if "filterpy" in r:
+            f = r["filterpy"]
+            line += (f"{f['tick_median_ms']:>17.3f} {f['tick_p99_ms']:>7.3f} | "
+                     f"{r['ratio_tick_median']:>5.1f}x | "
+                     f"{f['estimator_median_ms']:>13.3f} {r['ratio_estimator_median']:>5.1f}x")
+        else:
+            line += f"{'skipped':>17} {'':>7} | {'':>6} | {'':>13} {'':>6}"
+        print(line)
+    for t in out["targets"]:
+        print(f"target {t['robots']} robots p99 <= {t['limit_ms']:g} ms ({t['source']}, batched, "
+              f"wall clock): {t['value']:.3f} ms, {'met' if t['met'] else 'NOT met'}; p99 of the thread's CPU time "
+              f"(immune to preemption by other processes): {t['cpu_p99_ms']:.3f} ms")
+    print(f"reference workload: {ref_before['reference_ms']:.0f} ms before, "
+          f"{ref_after['reference_ms']:.0f} ms after the cases (median of {ref_before['repeats']}; bench/reference.py)")
     return 0
 
 
