@@ -170,10 +170,12 @@ def main(argv: list[str] | None = None) -> int:
         print(line)
     for t in out["targets"]:
         print(f"target {t['robots']} robots p99 <= {t['limit_ms']:g} ms ({t['source']}, batched, "
-              f"wall clock): {t['value']:.3f} ms, {'met' if t['met'] else 'NOT met'}; p99 of the thread's CPU time "
-              f"(immune to preemption by other processes): {t['cpu_p99_ms']:.3f} ms")
+              f"wall clock): {t['value']:.3f} ms, {'met' if t['met'] else 'NOT met'}; "
+              f"p99 of the thread's CPU time (immune to preemption by other processes): "
+              f"{t['cpu_p99_ms']:.3f} ms")
     print(f"reference workload: {ref_before['reference_ms']:.0f} ms before, "
-          f"{ref_after['reference_ms']:.0f} ms after the cases (median of {ref_before['repeats']}; bench/reference.py)")
+          f"{ref_after['reference_ms']:.0f} ms after the cases "
+          f"(median of {ref_before['repeats']}; bench/reference.py)")
     return 0
 
 
