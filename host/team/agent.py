@@ -140,9 +140,9 @@ class RobotAgent:
         """Move the path clock to ``s`` (the runtime's re-base after a link loss: no catch-up)."""
         self.clock.s = s
 
-    def _out(self, duty_right: int, duty_left: int, enable: bool) -> WheelCommand:
-        self._last_duty = (duty_right, duty_left) if enable else (0, 0)
-        return WheelCommand(duty_right, duty_left, enable)
+    def commanded(self, cmd: WheelCommand) -> None:
+        """The COMMAND actually sent for this tick (the duty rate limit starts from it next tick)."""
+        self._last_duty = (cmd.duty_right, cmd.duty_left) if cmd.enable else (0, 0)
 
     def offset(self) -> tuple[float, float]:
         """The robot's current formation offset (forward, left), blended after a change."""
@@ -177,7 +177,19 @@ class RobotAgent:
              supply: float | None = None) -> WheelCommand:
         """One control tick: diag is this robot's diagnosis, eta_out its wheel speeds (measured or
         predicted), dt the tick length in seconds, pose the estimate carried to the present (None:
-        the diagnosis's pose is current), supply the robot's battery voltage (None: nominal)."""
+        the diagnosis's pose is current), supply the robot's battery voltage (None: nominal).
+        :meth:`control`, its duties quantised as the COMMAND, and :meth:`commanded`."""
+        d0, d1, enable = self.control(diag, eta_out, dt, pose, supply)
+        cmd = WheelCommand(quantise_duty(d0), quantise_duty(d1), enable)
+        self.commanded(cmd)
+        return cmd
+
+    def control(self, diag: Diagnosis, eta_out: tuple[float, float], dt: float,
+                pose: tuple[float, float, float] | list[float] | None = None,
+                supply: float | None = None) -> tuple[float, float, bool]:
+        """The control tick (arguments as :meth:`tick`) up to the SMC's output: the (right, left) duty
+        fractions in [−1, 1] and the enable flag.  The caller turns them into the COMMAND and reports
+        it with :meth:`commanded` (host.team.controller.TeamController._motor_commands)."""
         self.tick_no += 1
         self.t += dt
         changed = self.view.apply(self.bus.status_events(self.robot))
@@ -197,7 +209,7 @@ class RobotAgent:
             self.status = AgentStatus(self.excluded, self.members, self._nr, own_zeta,
                                       zeta_team, s, None, (0.0, 0.0), e, (0.0, 0.0), (0.0, 0.0),
                                       self.unreachable, self.hold)
-            return self._out(0, 0, not (self.excluded or self.unreachable))
+            return 0.0, 0.0, not (self.excluded or self.unreachable)
         cfg = self.cfg
         ref = robot_reference(self.path, s, self.clock.rate, self.offset())
         x, y, phi = diag.pose_tuple if pose is None else pose
@@ -224,4 +236,4 @@ class RobotAgent:
         self.bus.publish(ErrorMessage(self.robot, self.tick_no, e))
         self.status = AgentStatus(False, self.members, self._nr, own_zeta,
                                   zeta_team, s, ref, eta_ref, e, (g0, g1), out.torque)
-        return self._out(quantise_duty(out.duty[0]), quantise_duty(out.duty[1]), True)
+        return out.duty[0], out.duty[1], True

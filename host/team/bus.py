@@ -12,7 +12,14 @@ Semantics any implementation must keep:
   latest ``deliver`` only.
 
 A deployment over a pub/sub engine (retained status topic, per-robot error topics) implements the
-same calls.  ``drop`` (optional) lets tests lose messages deterministically.
+same calls.  ``drop`` (optional) lets tests lose messages deterministically; it must be a function
+of (message, receiver) alone (the order in which it is asked is not part of the contract).
+
+:class:`InProcessBus` also takes an :class:`~host.team.messages.ErrorBatch` (the e_i of the agents
+batched in one process, host.team.batch) and routes each of its messages like a single one (``drop``
+is asked about each); its error mailboxes are arrays indexed by (receiver, sender), which
+:meth:`InProcessBus.mailbox_arrays` hands to a batched reader: row r holds what was delivered to
+receiver r, and only from the senders r subscribed to.
 """
 
 from __future__ import annotations
@@ -20,8 +27,10 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Protocol
 
+import numpy as np
+
 from host.errors import BusError
-from host.team.messages import AgentMessage, ErrorMessage, StatusMessage
+from host.team.messages import AgentMessage, ErrorBatch, ErrorMessage, StatusMessage
 
 
 class Bus(Protocol):
@@ -43,30 +52,55 @@ class InProcessBus:
 
     def __init__(self, subscribers: Iterable[int]) -> None:
         ids = list(subscribers)
-        self._error_boxes: dict[int, dict[int, ErrorMessage]] = {r: {} for r in ids}
+        self.ids = ids
+        self.position = {r: k for k, r in enumerate(ids)}  # robot id -> its row in the mailbox arrays
+        n = len(ids)
+        self._routes = np.zeros((n, n), dtype=bool)  # [sender, receiver]: receiver subscribed to sender
+        self._err_value = np.zeros((n, n, 2))  # [receiver, sender]: the newest e_sender delivered
+        self._err_tick = np.zeros((n, n), dtype=np.int64)  # ... its tick
+        self._err_has = np.zeros((n, n), dtype=bool)  # ... whether one was delivered at all
         self._status_boxes: dict[int, dict[int, StatusMessage]] = {r: {} for r in ids}
         self._events: dict[int, list[StatusMessage]] = {r: [] for r in ids}
-        self._routes: dict[int, list[int]] = {r: [] for r in ids}  # sender -> error subscribers
         self._pending: list[AgentMessage] = []
         self.published = 0
         self.dropped = 0
         self.drop: Callable[[AgentMessage, int], bool] | None = None  # True: lose msg for receiver
 
-    def _check(self, robot: int) -> None:
-        if robot not in self._error_boxes:
+    def _check(self, robot: int) -> int:
+        k = self.position.get(robot)
+        if k is None:
             raise BusError(f"robot {robot} is not a subscriber of this bus")
+        return k
 
     def subscribe_errors(self, robot: int, senders: Iterable[int]) -> None:
-        self._check(robot)
+        k = self._check(robot)
         for s in senders:
-            self._check(s)
-            if robot not in self._routes[s]:
-                self._routes[s].append(robot)
+            self._routes[self._check(s), k] = True
 
     def publish(self, msg: AgentMessage) -> None:
-        self._check(msg.sender)
+        if isinstance(msg, ErrorBatch):
+            for s in msg.senders:
+                self._check(s)
+            self.published += len(msg.senders)
+        else:
+            self._check(msg.sender)
+            self.published += 1
         self._pending.append(msg)
-        self.published += 1
+
+    def _deliver_errors(self, senders: list[int], tick: int, values: np.ndarray,
+                        make: Callable[[int], ErrorMessage]) -> None:
+        """Route the errors values[i] (N, 2) of senders (rows in the mailbox arrays); make(i) builds
+        message i for ``drop``."""
+        src, dst = np.nonzero(self._routes[senders])  # pairs (index into senders, receiver row)
+        if self.drop is not None and len(src):
+            ids, drop = self.ids, self.drop
+            keep = [not drop(make(i), ids[r]) for i, r in zip(src.tolist(), dst.tolist(), strict=True)]
+            self.dropped += keep.count(False)
+            src, dst = src[keep], dst[keep]
+        cols = np.asarray(senders)[src]
+        self._err_value[dst, cols] = values[src]
+        self._err_tick[dst, cols] = tick
+        self._err_has[dst, cols] = True
 
     def deliver(self) -> None:
         pending, self._pending = self._pending, []
@@ -74,12 +108,13 @@ class InProcessBus:
             events.clear()
         drop = self.drop
         for msg in pending:
-            if isinstance(msg, ErrorMessage):
-                for robot in self._routes[msg.sender]:
-                    if drop is not None and drop(msg, robot):
-                        self.dropped += 1
-                        continue
-                    self._error_boxes[robot][msg.sender] = msg
+            if isinstance(msg, ErrorBatch):
+                msgs = msg.messages() if drop is not None else []
+                self._deliver_errors([self.position[s] for s in msg.senders], msg.tick, msg.errors,
+                                     msgs.__getitem__)
+            elif isinstance(msg, ErrorMessage):
+                value = np.array([msg.error], dtype=float)
+                self._deliver_errors([self.position[msg.sender]], msg.tick, value, lambda _i, m=msg: m)
             else:
                 for robot, box in self._status_boxes.items():
                     if drop is not None and drop(msg, robot):
@@ -89,8 +124,17 @@ class InProcessBus:
                     self._events[robot].append(msg)
 
     def errors(self, robot: int) -> Mapping[int, ErrorMessage]:
-        self._check(robot)
-        return self._error_boxes[robot]
+        k = self._check(robot)
+        has = self._err_has[k]
+        ids = self.ids
+        ticks, values = self._err_tick[k].tolist(), self._err_value[k].tolist()
+        return {ids[j]: ErrorMessage(ids[j], ticks[j], (values[j][0], values[j][1]))
+                for j in np.nonzero(has)[0].tolist()}
+
+    def mailbox_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The error mailboxes, indexed [receiver row, sender row] (rows: ``position``): the newest
+        e delivered (n, n, 2), its tick (n, n) and whether one was delivered (n, n).  Read-only."""
+        return self._err_value, self._err_tick, self._err_has
 
     def status(self, robot: int) -> Mapping[int, StatusMessage]:
         self._check(robot)

@@ -14,8 +14,11 @@ corrected (a lost or expired command must not look like a fault);
 horizon, ``fusion.horizon_ticks`` ticks behind now, with whatever the buffer holds for that
 interval (a slot without samples is a gap), and the pose and wheel speeds are carried forward to
 now (host.estimation.latency, the output predictor);
-(4) each robot's agent runs on its own diagnosis and its bus inbox and publishes its message;
-(5) the bus delivers, so every agent sees the same messages next tick.
+(4) each robot's agent runs on its own diagnosis and its bus inbox and publishes its message; the
+agents of this process run batched (host.team.batch.AgentBatch, the default) or as one
+host.team.agent.RobotAgent each (``agents="per-agent"``, the reference the batch is tested against);
+(5) their SMC duties become the COMMANDs in one place, :meth:`TeamController._motor_commands`;
+(6) the bus delivers, so every agent sees the same messages next tick.
 No clock is read: time is the sum of the dt arguments, and Measurement.stamp is on the same scale.
 """
 
@@ -28,21 +31,24 @@ from typing import Any
 
 import numpy as np
 
+from host.control.batch import quantise_duty
 from host.control.dynamics import WheelDynamics
 from host.control.formation import robot_reference
 from host.control.motor_model import DUTY_STEPS, HealthyMotorTwin
-from host.errors import TeamError
+from host.errors import ControlError, TeamError
 from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis, FaultEstimator
 from host.estimation.fusion import SampleBuffer
 from host.estimation.latency import DelayedInputs, predict_pose
 from host.estimation.link import LinkMonitor
 from host.team.agent import AgentStatus, RobotAgent, WheelCommand
+from host.team.batch import AgentBatch, BatchAgent
 from host.team.bus import Bus, InProcessBus
 from host.team.config import TeamControllerConfig
 from host.team.graph import TeamGraph
 from host.team.rebase import nearest_path_parameter
 
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
+AGENT_KINDS = ("batched", "per-agent")  # TeamController(agents=...): host.team.batch or host.team.agent
 
 
 @dataclass(frozen=True)
@@ -83,9 +89,11 @@ class RobotDiagnostics:
 
 class TeamController:
     def __init__(self, robots: Sequence[int], cfg: TeamControllerConfig | None = None,
-                 bus: Bus | None = None) -> None:
+                 bus: Bus | None = None, agents: str = "batched") -> None:
         if len(set(robots)) != len(robots) or not robots:
             raise TeamError(f"robot ids must be distinct and non-empty, got {list(robots)}")
+        if agents not in AGENT_KINDS:
+            raise TeamError(f"agents must be one of {', '.join(AGENT_KINDS)}, got {agents!r}")
         self.cfg = cfg = cfg or TeamControllerConfig()
         self.robots = list(robots)
         self.index = {r: k for k, r in enumerate(self.robots)}
@@ -107,13 +115,20 @@ class TeamController:
         self._supply_seen = [False] * n  # the first report sets the filter, later ones low-pass
         self.estimator = FaultEstimator(n, cfg.estimator, cfg.robot.r, cfg.robot.L)
         self.link = LinkMonitor(n, cfg.estimator.link)
-        self.agents = {r: RobotAgent(r, self.robots, cfg, self.bus, self.path, self.graph)
-                       for r in self.robots}
+        self.batch: AgentBatch | None = None
+        self.agents: dict[int, RobotAgent] | dict[int, BatchAgent]
+        if agents == "batched":
+            self.batch = AgentBatch(self.robots, self.robots, cfg, self.bus, self.path, self.graph)
+            self.agents = self.batch.agents
+        else:
+            self.agents = {r: RobotAgent(r, self.robots, cfg, self.bus, self.path, self.graph)
+                           for r in self.robots}
         self._agent_rows = [self.agents[r] for r in self.robots]  # the agents in row order
         for k, r in enumerate(self.robots):  # where a robot starts if no pose ever comes
             ref = robot_reference(self.path, 0.0, 1.0, self.agents[r].offset())
             self.estimator.initial_pose[k] = (ref.x, ref.y, ref.phi)
         self.duty = np.zeros((n, 2))  # (B, 2) last commanded duties as fractions, (right, left)
+        self.poses_now = np.zeros((n, 3))  # (B, 3) the pose estimates (x, y, φ) the agents used this tick
         self.t = 0.0
         self.tick_no = 0
         self.diagnostics: dict[int, RobotDiagnostics] = {}
@@ -268,29 +283,56 @@ class TeamController:
         # the model's wheel speeds at each interval of the window, θ̂-scaled: (B, 2) lists per tick
         at_tick = {iv.tick: ((iv.mean + loss * iv.drive_mean) if average else (iv.end + loss * iv.drive_end)
                              ).tolist() for iv in inputs.window}
-        commands: dict[int, WheelCommand] = {}
-        duties: list[tuple[float, float]] = []
-        u_mean_list = u_mean.tolist()
-        supply = self.supply.tolist()
-        for k, r in enumerate(self.robots):
-            diag = est.diagnosis(k)
+        diags = [est.diagnosis(k) for k in range(self.n)]
+        eta_out: list[tuple[float, float]] = []  # (B,) each row's wheel speeds now
+        for k in range(self.n):
             now = model_now[k]
             newest = self._newest_wheels[k]
             model = at_tick.get(newest[0]) if newest is not None else None
             if newest is not None and model is not None:  # measured speeds, carried forward by the model
                 then = model[k]
-                eta_out = (newest[1] + now[0] - then[0], newest[2] + now[1] - then[1])
+                eta_out.append((newest[1] + now[0] - then[0], newest[2] + now[1] - then[1]))
             else:  # predicted: healthy response scaled by θ̂ of the isolated wheel
-                eta_out = (now[0], now[1])
-            agent = self._agent_rows[k]
-            cmd = agent.tick(diag, eta_out, dt, None if poses is None else poses[k], supply[k])
-            commands[r] = cmd
-            duties.append((cmd.duty_right / DUTY_STEPS, cmd.duty_left / DUTY_STEPS) if cmd.enable
-                          else (0.0, 0.0))
+                eta_out.append((now[0], now[1]))
+        supply = self.supply.tolist()
+        if self.batch is not None:
+            duty, enable = self.batch.control(diags, np.array(eta_out), dt, poses, self.supply)
+        else:
+            out = [agent.control(diags[k], eta_out[k], dt, None if poses is None else poses[k], supply[k])
+                   for k, agent in enumerate(self._agent_rows)]
+            duty = np.array([(d0, d1) for d0, d1, _ in out]).reshape(self.n, 2)
+            enable = [en for _, _, en in out]
+        self.poses_now = est.pose if poses is None else np.array(poses)  # (B, 3) the poses the agents used
+        commands = self._motor_commands(duty, enable)
+        u_mean_list = u_mean.tolist()
+        statuses = self.batch.status if self.batch is not None else [a.status for a in self._agent_rows]
+        for k, r in enumerate(self.robots):
             um = u_mean_list[k]
-            self.diagnostics[r] = RobotDiagnostics(diag, agent.status, (um[0], um[1]))
-        self.duty = np.array(duties)
+            self.diagnostics[r] = RobotDiagnostics(diags[k], statuses[k], (um[0], um[1]))
         self.bus.deliver()
+        return commands
+
+    def _motor_commands(self, duty: np.ndarray, enable: Sequence[bool]) -> dict[int, WheelCommand]:
+        """The one place where the SMC's duties become the motor commands, for the batched and the
+        per-agent agents alike.  duty (B, 2): the SMC's duty fractions in [−1, 1], (right, left), rows in
+        ``self.robots`` order; enable (B,): the COMMAND's enable flag (False: motors off, duty 0).
+        Quantises them to COMMAND integers, tells the agents what was sent (the duty rate limit of
+        the next tick starts from it) and keeps the sent duties for the healthy-motor twin."""
+        if not np.isfinite(duty).all():
+            bad = self.robots[int(np.nonzero(~np.isfinite(duty).all(axis=1))[0][0])]
+            raise ControlError(f"robot {bad}: the SMC gave a non-finite duty {duty.tolist()!r}; "
+                               "nothing is sent")
+        q = quantise_duty(duty)  # (B, 2) integers in −255..255
+        on = np.asarray(enable, dtype=bool)
+        if self.batch is not None:
+            self.batch.commanded(q, enable)
+        q_list = q.tolist()
+        commands: dict[int, WheelCommand] = {}
+        for k, r in enumerate(self.robots):
+            cmd = commands[r] = WheelCommand(q_list[k][0], q_list[k][1], bool(on[k]))
+            if self.batch is None:
+                self._agent_rows[k].commanded(cmd)  # type: ignore[union-attr]
+        self.duty = np.where(on[:, None], q / DUTY_STEPS, 0.0)
         return commands
 
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from host.errors import BusError
 
 
@@ -45,4 +47,30 @@ class StatusMessage:
             raise BusError(f"message from {self.sender}: zeta must lie in [0, 1], got {self.zeta!r}")
 
 
-AgentMessage = ErrorMessage | StatusMessage
+@dataclass(frozen=True)
+class ErrorBatch:
+    """The ErrorMessages of several agents that share a process, published at once (one tick):
+    ``ErrorMessage(senders[i], tick, errors[i])`` for each i.  A bus routes and delivers each of
+    them exactly as if it had been published on its own; it only saves building the objects."""
+
+    senders: tuple[int, ...]  # robot ids, distinct
+    tick: int  # the senders' tick number when it was published
+    errors: np.ndarray  # (N, 2) e_i = η_out − η_υ, rad/s, (right, left), row i from senders[i]
+
+    def __post_init__(self) -> None:
+        e = self.errors
+        if e.shape != (len(self.senders), 2):
+            raise BusError(f"error batch: errors must have shape ({len(self.senders)}, 2), got {e.shape}")
+        if len(set(self.senders)) != len(self.senders):
+            raise BusError(f"error batch: senders must be distinct, got {self.senders}")
+        if not np.isfinite(e).all():
+            bad = self.senders[int(np.nonzero(~np.isfinite(e).all(axis=1))[0][0])]
+            raise BusError(f"message from {bad}: error must be two finite numbers, got {e.tolist()!r}")
+
+    def messages(self) -> list[ErrorMessage]:
+        """The single messages this batch stands for."""
+        return [ErrorMessage(s, self.tick, (v[0], v[1])) for s, v in zip(self.senders, self.errors.tolist(),
+                                                                          strict=True)]
+
+
+AgentMessage = ErrorMessage | StatusMessage | ErrorBatch

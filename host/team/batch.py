@@ -1,0 +1,363 @@
+"""The agents that share a process, batched: B robots' agents as one struct of arrays.
+
+:class:`AgentBatch` runs, per tick, what every :class:`host.team.agent.RobotAgent` of the process
+would run (read that module for the team rules; this one implements the same rules, not new ones),
+with the numeric control law of all its robots at once (host.control.batch) and the event-driven
+team logic (status events, members, formation slots) per robot in Python, as before.  It is the
+default of :class:`host.team.controller.TeamController`; ``agents="per-agent"`` runs the plain
+RobotAgent objects instead, the reference it is tested against (tests/controller/test_batch_equivalence.py:
+the same commands, statuses and messages, bit for bit, over whole missions).
+
+The coupling stays message-only.  Each agent publishes its (e_i, ζ_i, NR_i) on the bus, and reads
+only what the bus delivered to it: its own status events and its own error mailbox, whose entries
+come only from the neighbours it subscribed to.  The e_i of the batch go out as one
+:class:`host.team.messages.ErrorBatch` (one message per agent to the bus's routing and ``drop``);
+a bus with ``mailbox_arrays`` (host.team.bus.InProcessBus) hands each agent's mailbox row to it as
+an array, any other bus (the Bus protocol alone) gets single messages and is read per agent.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from host.control.batch import PathArrays, SmcBank, duty_bounds, kanayama, references, wheel_speeds
+from host.control.dynamics import WheelDynamics
+from host.control.formation import RobotReference, assign_offset
+from host.control.trajectory import TeamPath
+from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis
+from host.estimation.severity import Severity
+from host.team.agent import AgentStatus
+from host.team.bus import Bus
+from host.team.config import TeamControllerConfig
+from host.team.graph import TeamGraph
+from host.team.health import TeamView
+from host.team.messages import ErrorBatch, ErrorMessage, StatusMessage
+
+
+class AgentBatch:
+    """The agents of ``robots`` (the rows, in this order) in a team of ``team``; see the module
+    docstring.  Per-robot state: path clock s and rate (B,), offsets (B, 2), SMC (host.control.batch.SmcBank),
+    last COMMAND duties (B, 2); team logic state in lists of length B."""
+
+    def __init__(self, robots: Sequence[int], team: Sequence[int], cfg: TeamControllerConfig, bus: Bus,
+                 path: TeamPath, graph: TeamGraph) -> None:
+        self.robots = list(robots)
+        n = self.n = len(self.robots)
+        self.cfg = cfg
+        self.bus = bus
+        self.path = path
+        self.graph = graph
+        self.smc = SmcBank(n, cfg.smc, WheelDynamics.from_config(cfg.robot), cfg.robot.motor)
+        self.views = [TeamView(r, team) for r in self.robots]
+        self.s = np.zeros(n)  # (B,) path clocks
+        self.rate = np.ones(n)  # (B,) their rates ds/dt
+        self.zeta_team = [0.0] * n  # each agent's view.zeta_team
+        self.tick_no = 0
+        self.t = 0.0
+        self.excluded = [False] * n
+        self.unreachable = [False] * n
+        self.hold = [False] * n
+        self.last_duty = np.zeros((n, 2), dtype=np.int64)  # (B, 2) the last COMMAND's duties, 0 if disabled
+        everyone = tuple(sorted(team))
+        self.members: list[tuple[int, ...]] = [everyone] * n
+        self.neighbours = [graph.neighbours(r, everyone) for r in self.robots]
+        self.offset_from = np.array([assign_offset(cfg.formation, everyone, r) for r in self.robots],
+                                    dtype=float).reshape(n, 2)  # (B, 2)
+        self.offset_to = self.offset_from.copy()  # (B, 2)
+        self.blend_start = np.zeros(n)  # (B,)
+        self._sent: list[tuple[float, int] | None] = [None] * n  # (ζ, health) of the last status sent
+        self._sent_tick = [0] * n
+        for r in self.robots:
+            bus.subscribe_errors(r, graph.neighbours(r, team))
+        self.status: list[AgentStatus | None] = [None] * n
+        self.nr = [tuple(v.health_vector()) for v in self.views]
+        self._arrays = getattr(bus, "mailbox_arrays", None)  # the fast read path, if the bus has it
+        if self._arrays is not None:
+            pos = bus.position  # type: ignore[attr-defined]
+            self._recv = np.array([pos[r] for r in self.robots])  # (B,) each agent's mailbox row
+            self._position = pos
+        self._neighbour_arrays()
+        self.agents = {r: BatchAgent(self, k) for k, r in enumerate(self.robots)}
+
+    # -- the team logic, per agent (host.team.agent.RobotAgent's, row k) ------------------------------
+
+    def offset(self, k: int) -> tuple[float, float]:
+        """Row k's formation offset (forward, left), blended after a change (RobotAgent.offset)."""
+        T = self.cfg.formation.transition_time
+        w = 1.0 if T <= 0 else min(max((self.t - float(self.blend_start[k])) / T, 0.0), 1.0)
+        a, b = self.offset_from[k].tolist(), self.offset_to[k].tolist()
+        return a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1])
+
+    def _offsets(self) -> np.ndarray:
+        """Every row's offset, (B, 2): :meth:`offset` as arrays."""
+        T = self.cfg.formation.transition_time
+        w = np.ones(self.n) if T <= 0 else np.minimum(np.maximum((self.t - self.blend_start) / T, 0.0), 1.0)
+        a, b = self.offset_from, self.offset_to
+        return a + w[:, None] * (b - a)
+
+    def update_members(self, k: int) -> None:
+        robot = self.robots[k]
+        others = [r for r in self.views[k].healthy() if r != robot]
+        out = self.excluded[k] or self.unreachable[k]
+        members = tuple(sorted(others + ([] if out else [robot])))
+        if members != self.members[k]:
+            if not out:
+                self.offset_from[k] = self.offset(k)
+                self.offset_to[k] = assign_offset(self.cfg.formation, members, robot)
+                self.blend_start[k] = self.t
+            self.members[k] = members
+            self.neighbours[k] = self.graph.neighbours(robot, members)
+            self._neighbour_arrays()
+
+    def _neighbour_arrays(self) -> None:
+        """Each row's neighbours as arrays padded to the largest degree D: sender ids, mailbox
+        columns and a_ij (0 where padded), each (B, D), in the order RobotAgent sums them."""
+        deg = max((len(nb) for nb in self.neighbours), default=0)
+        self._nb_ids = [list(nb) for nb in self.neighbours]
+        w = np.zeros((self.n, deg))
+        cols = np.zeros((self.n, deg), dtype=np.int64)
+        for k, nb in enumerate(self.neighbours):
+            for d, (j, a) in enumerate(nb.items()):
+                w[k, d] = a
+                if self._arrays is not None:
+                    cols[k, d] = self._position[j]
+        self._nb_w, self._nb_cols = w, cols
+        self._nb_real = np.arange(deg)[None, :] < np.array([len(nb) for nb in self.neighbours])[:, None]
+
+    def readmit(self, k: int) -> None:
+        self.excluded[k] = False
+        self.smc.reset(k)
+        self.update_members(k)
+
+    def set_unreachable(self, k: int, unreachable: bool) -> None:
+        if unreachable != self.unreachable[k]:
+            self.unreachable[k] = unreachable
+            self.smc.reset(k)
+            self.update_members(k)
+
+    def set_hold(self, k: int, hold: bool) -> None:
+        if hold != self.hold[k]:
+            self.hold[k] = hold
+            self.smc.reset(k)
+
+    def _publish_status(self, k: int, zeta: float, health: int) -> None:
+        team = self.cfg.team
+        sent = self._sent[k]
+        due = self.tick_no - self._sent_tick[k] >= team.status_period
+        if (sent is None or due or health != sent[1]
+                or abs(zeta - sent[0]) >= team.zeta_quantum or (zeta == 0.0) != (sent[0] == 0.0)):
+            self.bus.publish(StatusMessage(self.robots[k], self.tick_no, zeta, health))
+            self._sent[k] = (zeta, health)
+            self._sent_tick[k] = self.tick_no
+
+    # -- the tick --------------------------------------------------------------------------------------
+
+    def control(self, diags: Sequence[Diagnosis], eta_out: np.ndarray, dt: float,
+                poses: Sequence[Sequence[float]] | None, supply: np.ndarray) -> tuple[np.ndarray, list[bool]]:
+        """RobotAgent.control for every row: diags (B,) this tick's diagnoses, eta_out (B, 2) wheel
+        speeds, poses (B, 3) the estimates carried to now (None: the diagnoses' poses), supply (B,)
+        battery voltages; returns the SMC duty fractions (B, 2) and the enable flags (B,)."""
+        self.tick_no += 1
+        self.t += dt
+        bus, views, robots = self.bus, self.views, self.robots
+        excluded, unreachable, hold = self.excluded, self.unreachable, self.hold
+        own_zeta: list[float] = []
+        active: list[int] = []
+        for k, d in enumerate(diags):
+            events = bus.status_events(robots[k])
+            changed = views[k].apply(events) if events else False
+            if not excluded[k] and d.severe_confirmed:
+                excluded[k] = True
+                changed = True
+            if changed:
+                self.update_members(k)
+                self.nr[k] = tuple(views[k].health_vector())
+            if events:
+                self.zeta_team[k] = views[k].zeta_team
+            own_zeta.append(d.zeta if d.severity != Severity.HEALTHY else 0.0)
+            if not (excluded[k] or unreachable[k] or hold[k] or not d.initialised):
+                active.append(k)
+        zeta_team = self.zeta_team
+        self.rate = rate = np.minimum(np.maximum(1.0 - np.array(zeta_team), 0.0), 1.0)
+        self.s = s = self.s + rate * (np.where(hold, 0.0, dt) if any(hold) else dt)
+        n = self.n
+        duty = np.zeros((n, 2))
+        e_all = np.zeros((n, 2))
+        enable = [not (excluded[k] or unreachable[k]) for k in range(n)]
+        s_list = s.tolist()
+        status: list[AgentStatus | None] = self.status
+        if active:
+            rows: np.ndarray | slice = slice(None) if len(active) == n else np.array(active)
+            ref, eta_ref, e, gamma, torque, out_duty = self._control_law(rows, active, diags, eta_out, dt,
+                                                                        poses, supply)
+            duty[rows] = out_duty
+            e_all[rows] = e
+            refs = zip(ref.x.tolist(), ref.y.tolist(), ref.phi.tolist(), ref.v.tolist(), ref.omega.tolist(),
+                       strict=True)
+            for k, rr, er, ee, gg, tt in zip(active, refs, eta_ref.tolist(), e.tolist(), gamma.tolist(),
+                                              torque.tolist(), strict=True):
+                status[k] = AgentStatus(False, self.members[k], self.nr[k], own_zeta[k], zeta_team[k],
+                                        s_list[k], RobotReference(*rr), (er[0], er[1]), (ee[0], ee[1]),
+                                        (gg[0], gg[1]), (tt[0], tt[1]))
+        is_active = [False] * n
+        for k in active:
+            is_active[k] = True
+        zero = (0.0, 0.0)
+        for k in range(n):  # statuses, in row order as the agents would publish them
+            if is_active[k]:
+                self._publish_status(k, own_zeta[k], 1)
+                continue
+            self._publish_status(k, own_zeta[k], 0 if excluded[k] or unreachable[k] else 1)
+            status[k] = AgentStatus(excluded[k], self.members[k], self.nr[k], own_zeta[k], zeta_team[k],
+                                    s_list[k], None, zero, zero, zero, zero, unreachable[k], hold[k])
+        if self._arrays is not None:
+            bus.publish(ErrorBatch(tuple(robots), self.tick_no, e_all))
+        else:
+            for r, ee in zip(robots, e_all.tolist(), strict=True):
+                bus.publish(ErrorMessage(r, self.tick_no, (ee[0], ee[1])))
+        return duty, enable
+
+    def _path(self, s: np.ndarray) -> PathArrays:
+        """The team path at each row's s (N,): floats when all agree, else (N,) arrays."""
+        lo, hi = float(s.min()), float(s.max())
+        if lo == hi:
+            p = self.path.sample(lo)
+            return PathArrays(p.x, p.y, p.dx, p.dy, p.ddx, p.ddy, p.psi, p.psi_rate, p.psi_acc,
+                              math.cos(p.psi), math.sin(p.psi))
+        ps = [self.path.sample(v) for v in s.tolist()]
+        f = [np.array([getattr(p, name) for p in ps]) for name in
+             ("x", "y", "dx", "dy", "ddx", "ddy", "psi", "psi_rate", "psi_acc")]
+        return PathArrays(*f, np.cos(f[6]), np.sin(f[6]))
+
+    def _control_law(self, rows: np.ndarray | slice, active: list[int], diags: Sequence[Diagnosis],
+                     eta_out: np.ndarray, dt: float, poses: Sequence[Sequence[float]] | None,
+                     supply: np.ndarray) -> tuple:
+        """Reference, tracker, γ and SMC of the active rows (N of them, ``rows`` indexes them)."""
+        cfg = self.cfg
+        off = self._offsets()[rows]
+        ref = references(self._path(self.s[rows]), self.rate[rows], off[:, 0], off[:, 1])
+        if poses is None:
+            pose = np.array([diags[k].pose_tuple for k in active])
+        else:
+            pose = np.array([poses[k] for k in active])
+        v, w = kanayama(ref, pose[:, 0], pose[:, 1], pose[:, 2], cfg.tracker)
+        wr, wl = wheel_speeds(v, w, cfg.robot.r, cfg.robot.L, cfg.tracker.wheel_speed_limit)
+        eta_ref = np.stack((wr, wl), axis=1)  # (N, 2)
+        eta = eta_out[rows]
+        e = eta - eta_ref
+        gamma = self._gamma(rows, active, e)
+        theta = np.ones((len(active), 2))
+        for i, k in enumerate(active):
+            d = diags[k]
+            if d.isolated == RIGHT_WHEEL:
+                theta[i, 0] = d.theta_tuple[0]
+            elif d.isolated == LEFT_WHEEL:
+                theta[i, 1] = d.theta_tuple[1]
+        bounds = duty_bounds(self.last_duty[rows], cfg.smc.max_duty_step)
+        out = self.smc.step(rows, eta, eta_ref, e, gamma, theta, dt, supply[rows], bounds)
+        return ref, eta_ref, e, gamma, out.torque, out.duty
+
+    def _gamma(self, rows: np.ndarray | slice, active: list[int], e: np.ndarray) -> np.ndarray:
+        """γ_i = Σ_j a_ij (e_i − e_j) over each active row's neighbours' fresh messages, (N, 2),
+        summed in the neighbours' order from 0 as RobotAgent does (so the same floats)."""
+        oldest = self.tick_no - 1 - self.cfg.team.message_max_age
+        w = self._nb_w[rows]  # (N, D)
+        deg = w.shape[1]
+        if self._arrays is not None:
+            values, ticks, has = self._arrays()
+            recv = self._recv[rows][:, None]
+            cols = self._nb_cols[rows]
+            ej = values[recv, cols]  # (N, D, 2)
+            ok = has[recv, cols] & (ticks[recv, cols] >= oldest) & self._nb_real[rows]
+        else:
+            ej = np.zeros((len(active), deg, 2))
+            ok = np.zeros((len(active), deg), dtype=bool)
+            for i, k in enumerate(active):
+                inbox = self.bus.errors(self.robots[k])
+                for d, j in enumerate(self._nb_ids[k]):
+                    msg = inbox.get(j)
+                    if msg is not None and msg.tick >= oldest:
+                        ej[i, d] = msg.error
+                        ok[i, d] = True
+        g = np.zeros_like(e)
+        for d in range(deg):
+            g = g + np.where(ok[:, d, None], w[:, d, None] * (e - ej[:, d]), 0.0)
+        return g
+
+    def commanded(self, duty: np.ndarray, enable: Sequence[bool]) -> None:
+        """The COMMAND duties (B, 2) integers actually sent (RobotAgent.commanded for every row)."""
+        self.last_duty = np.where(np.asarray(enable)[:, None], duty, 0)
+
+
+class _RowClock:
+    """Row k's path clock (host.control.trajectory.PathClock's s and rate)."""
+
+    def __init__(self, batch: AgentBatch, k: int) -> None:
+        self._b, self._k = batch, k
+
+    @property
+    def s(self) -> float:
+        return float(self._b.s[self._k])
+
+    @s.setter
+    def s(self, value: float) -> None:
+        self._b.s[self._k] = value
+
+    @property
+    def rate(self) -> float:
+        return float(self._b.rate[self._k])
+
+
+class BatchAgent:
+    """One robot's agent in an :class:`AgentBatch`: RobotAgent's attributes and calls, on row k."""
+
+    def __init__(self, batch: AgentBatch, k: int) -> None:
+        self._b, self._k = batch, k
+        self.robot = batch.robots[k]
+        self.clock = _RowClock(batch, k)
+
+    @property
+    def excluded(self) -> bool:
+        return self._b.excluded[self._k]
+
+    @excluded.setter
+    def excluded(self, value: bool) -> None:
+        self._b.excluded[self._k] = value
+
+    @property
+    def unreachable(self) -> bool:
+        return self._b.unreachable[self._k]
+
+    @property
+    def hold(self) -> bool:
+        return self._b.hold[self._k]
+
+    @property
+    def members(self) -> tuple[int, ...]:
+        return self._b.members[self._k]
+
+    @property
+    def _neighbours(self) -> dict[int, float]:
+        return self._b.neighbours[self._k]
+
+    @property
+    def status(self) -> AgentStatus | None:
+        return self._b.status[self._k]
+
+    def offset(self) -> tuple[float, float]:
+        return self._b.offset(self._k)
+
+    def readmit(self) -> None:
+        self._b.readmit(self._k)
+
+    def set_unreachable(self, unreachable: bool) -> None:
+        self._b.set_unreachable(self._k, unreachable)
+
+    def set_hold(self, hold: bool) -> None:
+        self._b.set_hold(self._k, hold)
+
+    def rebase(self, s: float) -> None:
+        self.clock.s = s
