@@ -68,8 +68,10 @@ class AgentBatch:
                                     dtype=float).reshape(n, 2)  # (B, 2)
         self.offset_to = self.offset_from.copy()  # (B, 2)
         self.blend_start = np.zeros(n)  # (B,)
-        self._sent: list[tuple[float, int] | None] = [None] * n  # (ζ, health) of the last status sent
-        self._sent_tick = [0] * n
+        self._sent_zeta = np.zeros(n)  # (B,) ζ of the last status sent
+        self._sent_health = np.zeros(n, dtype=np.int64)  # (B,) its health bit
+        self._sent_tick = np.zeros(n, dtype=np.int64)  # (B,) its tick
+        self._has_sent = np.zeros(n, dtype=bool)  # (B,) whether one was sent at all
         for r in self.robots:
             bus.subscribe_errors(r, graph.neighbours(r, team))
         self.status: list[AgentStatus | None] = [None] * n
@@ -143,52 +145,68 @@ class AgentBatch:
             self.hold[k] = hold
             self.smc.reset(k)
 
-    def _publish_status(self, k: int, zeta: float, health: int) -> None:
+    def _publish_statuses(self, zeta: list[float], health: list[int]) -> None:
+        """Each row's status message when RobotAgent would send it: the first, a change of health, a
+        move of ζ by the quantum or to/from 0, or the refresh period (zeta, health: (B,) each)."""
         team = self.cfg.team
-        sent = self._sent[k]
-        due = self.tick_no - self._sent_tick[k] >= team.status_period
-        if (sent is None or due or health != sent[1]
-                or abs(zeta - sent[0]) >= team.zeta_quantum or (zeta == 0.0) != (sent[0] == 0.0)):
-            self.bus.publish(StatusMessage(self.robots[k], self.tick_no, zeta, health))
-            self._sent[k] = (zeta, health)
-            self._sent_tick[k] = self.tick_no
+        z = np.array(zeta)
+        h = np.array(health)
+        sz, sh = self._sent_zeta, self._sent_health
+        send = ((self.tick_no - self._sent_tick >= team.status_period) | (h != sh)
+                | (np.abs(z - sz) >= team.zeta_quantum) | ((z == 0.0) != (sz == 0.0)) | ~self._has_sent)
+        if send.any():
+            for k in np.nonzero(send)[0].tolist():
+                self.bus.publish(StatusMessage(self.robots[k], self.tick_no, zeta[k], health[k]))
+            sz[send] = z[send]
+            sh[send] = h[send]
+            self._sent_tick[send] = self.tick_no
+            self._has_sent[send] = True
 
     # -- the tick --------------------------------------------------------------------------------------
 
     def control(self, diags: Sequence[Diagnosis], eta_out: np.ndarray, dt: float,
-                poses: Sequence[Sequence[float]] | None, supply: np.ndarray) -> tuple[np.ndarray, list[bool]]:
+                poses: np.ndarray, supply: np.ndarray) -> tuple[np.ndarray, list[bool]]:
         """RobotAgent.control for every row: diags (B,) this tick's diagnoses, eta_out (B, 2) wheel
-        speeds, poses (B, 3) the estimates carried to now (None: the diagnoses' poses), supply (B,)
+        speeds, poses (B, 3) the pose estimates carried to now, supply (B,)
         battery voltages; returns the SMC duty fractions (B, 2) and the enable flags (B,)."""
         self.tick_no += 1
         self.t += dt
-        bus, views, robots = self.bus, self.views, self.robots
+        views, robots, n = self.views, self.robots, self.n
         excluded, unreachable, hold = self.excluded, self.unreachable, self.hold
-        own_zeta: list[float] = []
-        active: list[int] = []
-        for k, d in enumerate(diags):
-            events = bus.status_events(robots[k])
-            changed = views[k].apply(events) if events else False
-            if not excluded[k] and d.severe_confirmed:
-                excluded[k] = True
-                changed = True
-            if changed:
-                self.update_members(k)
-                self.nr[k] = tuple(views[k].health_vector())
-            if events:
-                self.zeta_team[k] = views[k].zeta_team
-            own_zeta.append(d.zeta if d.severity != Severity.HEALTHY else 0.0)
-            if not (excluded[k] or unreachable[k] or hold[k] or not d.initialised):
-                active.append(k)
+        status_events = self.bus.status_events
+        events = [status_events(r) for r in robots]
+        severe = [d.severe_confirmed for d in diags]
+        if any(events) or any(severe):  # the team logic, on the rows that have something to do
+            for k in range(n):
+                ev = events[k]
+                changed = views[k].apply(ev) if ev else False
+                if not excluded[k] and severe[k]:
+                    excluded[k] = True
+                    changed = True
+                if changed:
+                    self.update_members(k)
+                    self.nr[k] = tuple(views[k].health_vector())
+                if ev:
+                    self.zeta_team[k] = views[k].zeta_team
+        healthy = Severity.HEALTHY
+        own_zeta = [d.zeta if d.severity != healthy else 0.0 for d in diags]
+        out = [excluded[k] or unreachable[k] for k in range(n)]
+        active = [k for k, d in enumerate(diags) if d.initialised and not (out[k] or hold[k])]
         zeta_team = self.zeta_team
         self.rate = rate = np.minimum(np.maximum(1.0 - np.array(zeta_team), 0.0), 1.0)
         self.s = s = self.s + rate * (np.where(hold, 0.0, dt) if any(hold) else dt)
-        n = self.n
         duty = np.zeros((n, 2))
         e_all = np.zeros((n, 2))
-        enable = [not (excluded[k] or unreachable[k]) for k in range(n)]
+        enable = [not o for o in out]
         s_list = s.tolist()
         status: list[AgentStatus | None] = self.status
+        health = [0 if o else 1 for o in out]
+        members, nr = self.members, self.nr
+        if len(active) < n:
+            zero = (0.0, 0.0)
+            for k in range(n):
+                status[k] = AgentStatus(excluded[k], members[k], nr[k], own_zeta[k], zeta_team[k], s_list[k],
+                                        None, zero, zero, zero, zero, unreachable[k], hold[k])
         if active:
             rows: np.ndarray | slice = slice(None) if len(active) == n else np.array(active)
             ref, eta_ref, e, gamma, torque, out_duty = self._control_law(rows, active, diags, eta_out, dt,
@@ -199,25 +217,16 @@ class AgentBatch:
                        strict=True)
             for k, rr, er, ee, gg, tt in zip(active, refs, eta_ref.tolist(), e.tolist(), gamma.tolist(),
                                               torque.tolist(), strict=True):
-                status[k] = AgentStatus(False, self.members[k], self.nr[k], own_zeta[k], zeta_team[k],
-                                        s_list[k], RobotReference(*rr), (er[0], er[1]), (ee[0], ee[1]),
-                                        (gg[0], gg[1]), (tt[0], tt[1]))
-        is_active = [False] * n
-        for k in active:
-            is_active[k] = True
-        zero = (0.0, 0.0)
-        for k in range(n):  # statuses, in row order as the agents would publish them
-            if is_active[k]:
-                self._publish_status(k, own_zeta[k], 1)
-                continue
-            self._publish_status(k, own_zeta[k], 0 if excluded[k] or unreachable[k] else 1)
-            status[k] = AgentStatus(excluded[k], self.members[k], self.nr[k], own_zeta[k], zeta_team[k],
-                                    s_list[k], None, zero, zero, zero, zero, unreachable[k], hold[k])
+                health[k] = 1
+                status[k] = AgentStatus(False, members[k], nr[k], own_zeta[k], zeta_team[k], s_list[k],
+                                        RobotReference(*rr), (er[0], er[1]), (ee[0], ee[1]), (gg[0], gg[1]),
+                                        (tt[0], tt[1]))
+        self._publish_statuses(own_zeta, health)
         if self._arrays is not None:
-            bus.publish(ErrorBatch(tuple(robots), self.tick_no, e_all))
+            self.bus.publish(ErrorBatch(tuple(robots), self.tick_no, e_all))
         else:
             for r, ee in zip(robots, e_all.tolist(), strict=True):
-                bus.publish(ErrorMessage(r, self.tick_no, (ee[0], ee[1])))
+                self.bus.publish(ErrorMessage(r, self.tick_no, (ee[0], ee[1])))
         return duty, enable
 
     def _path(self, s: np.ndarray) -> PathArrays:
@@ -233,16 +242,13 @@ class AgentBatch:
         return PathArrays(*f, np.cos(f[6]), np.sin(f[6]))
 
     def _control_law(self, rows: np.ndarray | slice, active: list[int], diags: Sequence[Diagnosis],
-                     eta_out: np.ndarray, dt: float, poses: Sequence[Sequence[float]] | None,
+                     eta_out: np.ndarray, dt: float, poses: np.ndarray,
                      supply: np.ndarray) -> tuple:
         """Reference, tracker, γ and SMC of the active rows (N of them, ``rows`` indexes them)."""
         cfg = self.cfg
         off = self._offsets()[rows]
         ref = references(self._path(self.s[rows]), self.rate[rows], off[:, 0], off[:, 1])
-        if poses is None:
-            pose = np.array([diags[k].pose_tuple for k in active])
-        else:
-            pose = np.array([poses[k] for k in active])
+        pose = poses[rows]
         v, w = kanayama(ref, pose[:, 0], pose[:, 1], pose[:, 2], cfg.tracker)
         wr, wl = wheel_speeds(v, w, cfg.robot.r, cfg.robot.L, cfg.tracker.wheel_speed_limit)
         eta_ref = np.stack((wr, wl), axis=1)  # (N, 2)

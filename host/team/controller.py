@@ -273,36 +273,23 @@ class TeamController:
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
         theta = est.bank.states()[:, 1:, 3]  # (B, 2) θ_R of the right filter, θ_L of the left one
         scale = np.where(est.isolated[:, None] == _WHEELS, theta, 1.0)
-        if newer and sampled is not None:  # carry the estimate from the horizon to now
-            poses = predict_pose(est.pose, scale, newer, self.cfg.robot.r, self.cfg.robot.L).tolist()
-        else:
-            poses = None
-        loss = scale - 1.0
-        average = ekf.wheel_speed_average
-        model_now = (inputs.now + loss * inputs.now_drive).tolist()
-        # the model's wheel speeds at each interval of the window, θ̂-scaled: (B, 2) lists per tick
-        at_tick = {iv.tick: ((iv.mean + loss * iv.drive_mean) if average else (iv.end + loss * iv.drive_end)
-                             ).tolist() for iv in inputs.window}
         diags = [est.diagnosis(k) for k in range(self.n)]
-        eta_out: list[tuple[float, float]] = []  # (B,) each row's wheel speeds now
-        for k in range(self.n):
-            now = model_now[k]
-            newest = self._newest_wheels[k]
-            model = at_tick.get(newest[0]) if newest is not None else None
-            if newest is not None and model is not None:  # measured speeds, carried forward by the model
-                then = model[k]
-                eta_out.append((newest[1] + now[0] - then[0], newest[2] + now[1] - then[1]))
-            else:  # predicted: healthy response scaled by θ̂ of the isolated wheel
-                eta_out.append((now[0], now[1]))
-        supply = self.supply.tolist()
+        if newer and sampled is not None:  # carry the estimate from the horizon to now
+            poses = predict_pose(est.pose, scale, newer, self.cfg.robot.r, self.cfg.robot.L)  # (B, 3)
+        else:  # the diagnoses' poses are current
+            poses = np.array([d.pose_tuple for d in diags]).reshape(self.n, 3)
+        loss = scale - 1.0
+        model_now = inputs.now + loss * inputs.now_drive  # (B, 2)
+        eta_out = self._eta_out(model_now, loss, ekf.wheel_speed_average)  # (B, 2)
         if self.batch is not None:
-            duty, enable = self.batch.control(diags, np.array(eta_out), dt, poses, self.supply)
+            duty, enable = self.batch.control(diags, eta_out, dt, poses, self.supply)
         else:
-            out = [agent.control(diags[k], eta_out[k], dt, None if poses is None else poses[k], supply[k])
+            supply, pose_list, eta_list = self.supply.tolist(), poses.tolist(), eta_out.tolist()
+            out = [agent.control(diags[k], (eta_list[k][0], eta_list[k][1]), dt, pose_list[k], supply[k])
                    for k, agent in enumerate(self._agent_rows)]
             duty = np.array([(d0, d1) for d0, d1, _ in out]).reshape(self.n, 2)
             enable = [en for _, _, en in out]
-        self.poses_now = est.pose if poses is None else np.array(poses)  # (B, 3) the poses the agents used
+        self.poses_now = poses  # (B, 3) the poses the agents used
         commands = self._motor_commands(duty, enable)
         u_mean_list = u_mean.tolist()
         statuses = self.batch.status if self.batch is not None else [a.status for a in self._agent_rows]
@@ -311,6 +298,24 @@ class TeamController:
             self.diagnostics[r] = RobotDiagnostics(diags[k], statuses[k], (um[0], um[1]))
         self.bus.deliver()
         return commands
+
+    def _eta_out(self, model_now: np.ndarray, loss: np.ndarray, average: bool) -> np.ndarray:
+        """Each row's wheel speeds now, (B, 2): its newest measured speeds carried forward by the
+        θ̂-scaled model (measured + model now − model at the measurement's interval) where that
+        interval is still in the window, else the model's own (the healthy response scaled by θ̂ of
+        the isolated wheel).  model_now (B, 2), loss = θ̂ scale − 1 (B, 2)."""
+        eta = model_now.copy()
+        newest = self._newest_wheels
+        if not any(newest):
+            return eta
+        slots = np.array([-3 if w is None else w[0] for w in newest])  # (B,) -3: none
+        measured = np.array([(0.0, 0.0) if w is None else (w[1], w[2]) for w in newest])  # (B, 2)
+        for iv in self.inputs.window:
+            rows = slots == iv.tick
+            if rows.any():
+                model = (iv.mean + loss * iv.drive_mean) if average else (iv.end + loss * iv.drive_end)
+                eta[rows] = measured[rows] + model_now[rows] - model[rows]
+        return eta
 
     def _motor_commands(self, duty: np.ndarray, enable: Sequence[bool]) -> dict[int, WheelCommand]:
         """The one place where the SMC's duties become the motor commands, for the batched and the
