@@ -36,6 +36,8 @@ from host.team.graph import TeamGraph
 from host.team.health import TeamView
 from host.team.messages import ErrorBatch, ErrorMessage, StatusMessage
 
+_WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation whose θ̂ column 0, 1 uses
+
 
 class AgentBatch:
     """The agents of ``robots`` (the rows, in this order) in a team of ``team``; see the module
@@ -255,13 +257,9 @@ class AgentBatch:
         eta = eta_out[rows]
         e = eta - eta_ref
         gamma = self._gamma(rows, active, e)
-        theta = np.ones((len(active), 2))
-        for i, k in enumerate(active):
-            d = diags[k]
-            if d.isolated == RIGHT_WHEEL:
-                theta[i, 0] = d.theta_tuple[0]
-            elif d.isolated == LEFT_WHEEL:
-                theta[i, 1] = d.theta_tuple[1]
+        # θ̂ of the isolated wheel, 1 elsewhere (N, 2)
+        iso = np.array([diags[k].isolated for k in active])[:, None]
+        theta = np.where(iso == _WHEELS, np.array([diags[k].theta_tuple for k in active]), 1.0)
         bounds = duty_bounds(self.last_duty[rows], cfg.smc.max_duty_step)
         out = self.smc.step(rows, eta, eta_ref, e, gamma, theta, dt, supply[rows], bounds)
         return ref, eta_ref, e, gamma, out.torque, out.duty

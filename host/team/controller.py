@@ -187,8 +187,10 @@ class TeamController:
         """Put robot row k's samples in the fusion buffer at their slots; apply a reported duty."""
         now = self.t
         buf = self.buffer
+        wheel_slot: int | None = None
+        end = math.nan
         if math.isfinite(m.omega_r) and math.isfinite(m.omega_l):  # a TELEMETRY part
-            slot = buf.slot_of(m.stamp, ends, now, dt)
+            wheel_slot = slot = buf.slot_of(m.stamp, ends, now, dt)
             end = _slot_end(ends, slot)
             u = m.stamp_uncertainty
             if buf.add(k, "wheels", (m.omega_r, m.omega_l), m.stamp, slot, end, u):
@@ -203,8 +205,10 @@ class TeamController:
                 and not (m.pose_dead_reckoned and self._fuses_encoders)):
             ps = m.stamp if m.pose_stamp is None else m.pose_stamp
             ps -= self._pose_delay
-            slot = buf.slot_of(ps, ends, now, dt)
-            buf.add(k, "pose", (m.x, m.y, m.phi), ps, slot, _slot_end(ends, slot))
+            if ps != m.stamp or wheel_slot is None:  # else the TELEMETRY part's slot (slot_of is pure)
+                wheel_slot = buf.slot_of(ps, ends, now, dt)
+                end = _slot_end(ends, wheel_slot)
+            buf.add(k, "pose", (m.x, m.y, m.phi), ps, wheel_slot, end)
 
     def consistency(self) -> dict[str, Any]:
         """The latest estimator step's consistency record of the robots that had an update, as the
@@ -222,28 +226,30 @@ class TeamController:
              ) -> dict[int, WheelCommand]:
         """One tick; measurements holds per robot what arrived since the last tick: None, one
         Measurement, or several (oldest first; e.g. two TELEMETRY bunched by arrival jitter)."""
-        for r in measurements:
-            if r not in self.index:
-                raise TeamError(f"measurement for unknown robot {r!r}")
+        if not self.index.keys() >= measurements.keys():
+            unknown = next(r for r in measurements if r not in self.index)
+            raise TeamError(f"measurement for unknown robot {unknown!r}")
         self.tick_no += 1
         self.t += dt
         inputs = self.inputs
         alpha = min(dt / self.cfg.robot.motor.battery_filter_time, 1.0)
-        arrived: list[Sequence[Measurement]] = []  # (B,) each row's samples, oldest first
-        for r in self.robots:
-            got = measurements.get(r)
-            arrived.append(() if got is None else (got,) if isinstance(got, Measurement) else got)
-        ms = [a[-1] if a else None for a in arrived]  # (B,) each row's newest measurement or None
-        for k, m in enumerate(ms):
-            if m is None:
-                continue
-            v = m.battery_voltage
-            if v is not None and v > 0:
-                if self._supply_seen[k]:
-                    self.supply[k] += alpha * (v - self.supply[k])
-                else:
+        get = measurements.get
+        arrived: list[Sequence[Measurement]] = [  # (B,) each row's samples, oldest first
+            () if got is None else (got,) if isinstance(got, Measurement) else got
+            for got in (get(r) for r in self.robots)]
+        # each row's newest battery voltage, where one came: the first sets the filter, later ones low-pass
+        volts = [(k, a[-1].battery_voltage) for k, a in enumerate(arrived) if a]
+        volts = [(k, v) for k, v in volts if v is not None and v > 0]
+        if volts:
+            seen = self._supply_seen
+            later = [(k, v) for k, v in volts if seen[k]]
+            if later:
+                rows, v_new = np.array([k for k, _ in later]), np.array([v for _, v in later], dtype=float)
+                self.supply[rows] = self.supply[rows] + alpha * (v_new - self.supply[rows])
+            for k, v in volts:
+                if not seen[k]:
                     self.supply[k] = v
-                    self._supply_seen[k] = True
+                    seen[k] = True
         inputs.push(self.duty, dt, self.supply, self.tick_no, self.t)
         ends = [(iv.tick, iv.t_end) for iv in inputs.window]  # (tick, end time), the horizon first
         self._duty_reports: list[tuple[int, tuple[float, float], int]] = []
