@@ -16,7 +16,6 @@ import pytest
 
 from host.estimation.config import FusionConfig
 from host.estimation.fusion import SampleBuffer
-from host.team.agent import WheelCommand
 from host.team.config import TeamControllerConfig
 from host.team.controller import Measurement, TeamController
 
@@ -45,15 +44,15 @@ def run(arrivals: list[list[Measurement]], cfg: TeamControllerConfig = CFG) -> t
     The agent's control law is replaced by a fixed duty schedule: control reacts to the newest
     arrival (as it should), and these tests compare the estimation path alone, with the same inputs.
     """
-    ctl = TeamController([1], cfg)
+    ctl = TeamController([1], cfg, agents="per-agent")
     agent = ctl._agent_rows[0]
     steps = iter(range(10**6))
 
-    def fixed_duties(*_args: object) -> WheelCommand:
+    def fixed_duties(*_args: object) -> tuple[float, float, bool]:
         k = next(steps)
-        return WheelCommand(60 + (k * 7) % 50, 55 + (k * 3) % 40, True)
+        return (60 + (k * 7) % 50) / 255, (55 + (k * 3) % 40) / 255, True
 
-    agent.tick = fixed_duties  # type: ignore[method-assign]
+    agent.control = fixed_duties  # type: ignore[method-assign]
     out = []
     for batch in arrivals:
         ctl.tick({1: tuple(batch) if len(batch) > 1 else batch[0] if batch else None}, DT)
