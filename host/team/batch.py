@@ -53,7 +53,20 @@ class AgentBatch:
         self.path = path
         self.graph = graph
         self.smc = SmcBank(n, cfg.smc, WheelDynamics.from_config(cfg.robot), cfg.robot.motor)
-        self.views = [TeamView(r, team) for r in self.robots]
+        self.team = sorted(team)
+        self._round = getattr(bus, "status_round", None)  # the fast status path, if the bus has it
+        if self._round is None:  # each agent's TeamView takes its status events (the Bus protocol)
+            self.views: list[TeamView] | None = [TeamView(r, team) for r in self.robots]
+        else:  # the same views as arrays: row k is agent k's health vector and ζ per team member
+            self.views = None
+            self.health = np.ones((n, len(self.team)), dtype=np.int64)  # (B, T)
+            self.zeta = np.zeros((n, len(self.team)))  # (B, T)
+            col = {r: j for j, r in enumerate(self.team)}
+            pos = bus.position  # type: ignore[attr-defined]
+            self._team_col = np.full(len(pos), -1)  # bus row -> team column (-1: not in the team)
+            for r, k in pos.items():
+                self._team_col[k] = col.get(r, -1)
+            self._bus_rows = np.array([pos[r] for r in self.robots])  # (B,) each agent's row on the bus
         self.s = np.zeros(n)  # (B,) path clocks
         self.rate = np.ones(n)  # (B,) their rates ds/dt
         self.zeta_team = [0.0] * n  # each agent's view.zeta_team
@@ -77,7 +90,7 @@ class AgentBatch:
         for r in self.robots:
             bus.subscribe_errors(r, graph.neighbours(r, team))
         self.status: list[AgentStatus | None] = [None] * n
-        self.nr = [tuple(v.health_vector()) for v in self.views]
+        self.nr = [tuple(self._health_vector(k)) for k in range(n)]
         self._arrays = getattr(bus, "mailbox_arrays", None)  # the fast read path, if the bus has it
         if self._arrays is not None:
             pos = bus.position  # type: ignore[attr-defined]
@@ -102,9 +115,58 @@ class AgentBatch:
         a, b = self.offset_from, self.offset_to
         return a + w[:, None] * (b - a)
 
+    def _healthy(self, k: int) -> list[int]:
+        """Row k's view: the team members it holds healthy (TeamView.healthy)."""
+        if self.views is not None:
+            return self.views[k].healthy()
+        return [r for r, h in zip(self.team, self.health[k].tolist(), strict=True) if h == 1]
+
+    def _health_vector(self, k: int) -> list[int]:
+        """Row k's NR_i in id order of the other robots (TeamView.health_vector)."""
+        if self.views is not None:
+            return self.views[k].health_vector()
+        owner = self.robots[k]
+        return [h for r, h in zip(self.team, self.health[k].tolist(), strict=True) if r != owner]
+
+    def _apply_status_round(self) -> list[bool]:
+        """TeamView.apply on every row from the bus's status round (the arrays path): returns, per
+        row, whether a health bit changed; updates the rows' ζ_team where events came."""
+        msgs, got = self._round()  # type: ignore[misc]
+        n = self.n
+        if not msgs:
+            return [False] * n
+        cols = self._team_col[[self.bus.position[m.sender] for m in msgs]]  # type: ignore[attr-defined]
+        mine = cols >= 0  # TeamView ignores senders outside the team
+        # (M, B) which agents got each message
+        got_rows = np.ones((len(msgs), n), dtype=bool) if got is None else got[:, self._bus_rows]
+        got_rows &= mine[:, None]
+        h = np.array([m.health for m in msgs])
+        z = np.array([m.zeta for m in msgs], dtype=float)
+        changed = np.zeros(n, dtype=bool)
+        if len(set(cols[mine].tolist())) == int(mine.sum()):  # each sender once: all at once
+            c = cols[mine]
+            g = got_rows[mine].T  # (B, M')
+            old = self.health[:, c]
+            new = np.where(g, h[mine], old)
+            changed = (new != old).any(axis=1)
+            self.health[:, c] = new
+            self.zeta[:, c] = np.where(g, z[mine], self.zeta[:, c])
+        else:  # a sender twice in one round: one message after the other, as TeamView does
+            for i in np.nonzero(mine)[0].tolist():
+                rows, c = got_rows[i], cols[i]
+                changed[rows] |= self.health[rows, c] != h[i]
+                self.health[rows, c] = h[i]
+                self.zeta[rows, c] = z[i]
+        touched = got_rows.any(axis=0)
+        if touched.any():  # ζ_team = max ζ over the healthy (0 with none): what TeamView keeps
+            zt = np.max(np.where(self.health == 1, self.zeta, 0.0), axis=1, initial=0.0).tolist()
+            for k in np.nonzero(touched)[0].tolist():
+                self.zeta_team[k] = zt[k]
+        return changed.tolist()
+
     def update_members(self, k: int) -> None:
         robot = self.robots[k]
-        others = [r for r in self.views[k].healthy() if r != robot]
+        others = [r for r in self._healthy(k) if r != robot]
         out = self.excluded[k] or self.unreachable[k]
         members = tuple(sorted(others + ([] if out else [robot])))
         if members != self.members[k]:
@@ -175,21 +237,32 @@ class AgentBatch:
         self.t += dt
         views, robots, n = self.views, self.robots, self.n
         excluded, unreachable, hold = self.excluded, self.unreachable, self.hold
-        status_events = self.bus.status_events
-        events = [status_events(r) for r in robots]
         severe = [d.severe_confirmed for d in diags]
-        if any(events) or any(severe):  # the team logic, on the rows that have something to do
-            for k in range(n):
-                ev = events[k]
-                changed = views[k].apply(ev) if ev else False
-                if not excluded[k] and severe[k]:
-                    excluded[k] = True
-                    changed = True
-                if changed:
-                    self.update_members(k)
-                    self.nr[k] = tuple(views[k].health_vector())
-                if ev:
-                    self.zeta_team[k] = views[k].zeta_team
+        if views is None:  # the arrays path
+            changed = self._apply_status_round()
+            if any(changed) or any(severe):
+                for k in range(n):
+                    if not excluded[k] and severe[k]:
+                        excluded[k] = True
+                        changed[k] = True
+                    if changed[k]:
+                        self.update_members(k)
+                        self.nr[k] = tuple(self._health_vector(k))
+        else:  # each agent's TeamView, from its status events
+            status_events = self.bus.status_events
+            events = [status_events(r) for r in robots]
+            if any(events) or any(severe):  # the team logic, on the rows that have something to do
+                for k in range(n):
+                    ev = events[k]
+                    changed_k = views[k].apply(ev) if ev else False
+                    if not excluded[k] and severe[k]:
+                        excluded[k] = True
+                        changed_k = True
+                    if changed_k:
+                        self.update_members(k)
+                        self.nr[k] = tuple(views[k].health_vector())
+                    if ev:
+                        self.zeta_team[k] = views[k].zeta_team
         healthy = Severity.HEALTHY
         own_zeta = [d.zeta if d.severity != healthy else 0.0 for d in diags]
         out = [excluded[k] or unreachable[k] for k in range(n)]

@@ -19,7 +19,8 @@ of (message, receiver) alone (the order in which it is asked is not part of the 
 batched in one process, host.team.batch) and routes each of its messages like a single one (``drop``
 is asked about each); its error mailboxes are arrays indexed by (receiver, sender), which
 :meth:`InProcessBus.mailbox_arrays` hands to a batched reader: row r holds what was delivered to
-receiver r, and only from the senders r subscribed to.
+receiver r, and only from the senders r subscribed to; :meth:`InProcessBus.status_round` says
+which status messages the latest ``deliver`` brought to which receivers.
 """
 
 from __future__ import annotations
@@ -59,8 +60,9 @@ class InProcessBus:
         self._err_value = np.zeros((n, n, 2))  # [receiver, sender]: the newest e_sender delivered
         self._err_tick = np.zeros((n, n), dtype=np.int64)  # ... its tick
         self._err_has = np.zeros((n, n), dtype=bool)  # ... whether one was delivered at all
-        self._status_boxes: dict[int, dict[int, StatusMessage]] = {r: {} for r in ids}
-        self._events: dict[int, list[StatusMessage]] = {r: [] for r in ids}
+        self._status = np.full((n, n), None, dtype=object)  # [receiver, sender]: the newest StatusMessage
+        self._round: list[StatusMessage] = []  # the status messages of the latest deliver, in order
+        self._round_got: np.ndarray | None = None  # (M, n) which receivers got each of them (None: all)
         self._pending: list[AgentMessage] = []
         self.published = 0
         self.dropped = 0
@@ -104,9 +106,8 @@ class InProcessBus:
 
     def deliver(self) -> None:
         pending, self._pending = self._pending, []
-        for events in self._events.values():
-            events.clear()
         drop = self.drop
+        statuses: list[StatusMessage] = []
         for msg in pending:
             if isinstance(msg, ErrorBatch):
                 msgs = msg.messages() if drop is not None else []
@@ -116,12 +117,17 @@ class InProcessBus:
                 value = np.array([msg.error], dtype=float)
                 self._deliver_errors([self.position[msg.sender]], msg.tick, value, lambda _i, m=msg: m)
             else:
-                for robot, box in self._status_boxes.items():
-                    if drop is not None and drop(msg, robot):
-                        self.dropped += 1
-                        continue
-                    box[msg.sender] = msg
-                    self._events[robot].append(msg)
+                statuses.append(msg)
+        got = None
+        if drop is not None and statuses:  # a broadcast: every receiver, the sender included
+            got = np.array([[not drop(m, r) for r in self.ids] for m in statuses], dtype=bool)
+            self.dropped += int(got.size - got.sum())
+        for i, m in enumerate(statuses):  # in publishing order: the newest per sender is kept
+            if got is None:
+                self._status[:, self.position[m.sender]] = m
+            else:
+                self._status[got[i], self.position[m.sender]] = m
+        self._round, self._round_got = statuses, got
 
     def errors(self, robot: int) -> Mapping[int, ErrorMessage]:
         k = self._check(robot)
@@ -137,9 +143,16 @@ class InProcessBus:
         return self._err_value, self._err_tick, self._err_has
 
     def status(self, robot: int) -> Mapping[int, StatusMessage]:
-        self._check(robot)
-        return self._status_boxes[robot]
+        k = self._check(robot)
+        return {r: m for r, m in zip(self.ids, self._status[k].tolist(), strict=True) if m is not None}
 
     def status_events(self, robot: int) -> Sequence[StatusMessage]:
-        self._check(robot)
-        return self._events[robot]
+        k = self._check(robot)
+        if self._round_got is None:
+            return list(self._round)
+        return [m for m, got in zip(self._round, self._round_got[:, k].tolist(), strict=True) if got]
+
+    def status_round(self) -> tuple[list[StatusMessage], np.ndarray | None]:
+        """The status messages the latest ``deliver`` delivered, in order, and which receivers got
+        each, (M, n) by receiver row (None: every receiver got every one).  Read-only."""
+        return self._round, self._round_got

@@ -7,7 +7,8 @@ AgentStatus (reference, wheel reference, e, γ, torque, members, NR, ζ, path s)
 twin's duties, and every message on the bus (error mailboxes, retained statuses, counts).  The
 missions hold a partial fault, a severe one (exclusion, then the operator's readmission), an
 unreachable robot that comes back, a held team re-based on release, 10 % lost messages, a path that
-ends, a clock re-based on one robot only, and a bus with the Bus protocol alone.
+ends, a clock re-based on one robot only, foreign status messages with a sender twice in one
+delivery, and a bus with the Bus protocol alone.
 """
 
 from __future__ import annotations
@@ -114,6 +115,9 @@ def mission(cfg: TeamControllerConfig, ids: list[int], ticks: int, seed: int, fa
                 if call == "rebase_all":
                     s = c.nearest_path_parameter()
                     c.rebase(s)
+                elif call == "inject":  # foreign status messages, a sender twice in one round
+                    for sender, zeta, health in arg:
+                        c.bus.publish(StatusMessage(sender, 10**6, zeta, health))
                 elif call == "rebase_one":
                     c.agents[robot].rebase(c.agents[robot].clock.s + arg)
                 elif robot is None:
@@ -162,6 +166,8 @@ def test_a_mission_with_faults_exclusion_readmission_unreachable_hold_and_loss_i
         650: [("set_unreachable", 4, False)],
         900: [("set_hold", None, True)],
         1000: [("rebase_all", None, None), ("set_hold", None, False)],
+        1500: [("inject", None, [(3, 0.2, 0), (3, 0.25, 1), (6, 0.1, 1)])],
+        1800: [("inject", None, [(1, 0.3, 1), (1, 0.0, 0)])],
         2100: [("readmit", 5, None)],
     }
     seen = mission(cfg, ids, 2400, seed=4, faults={2: (8.0, 0.6, 1.0), 5: (14.0, 1.0, 0.3)}, events=events,
@@ -175,7 +181,8 @@ def test_a_path_that_ends_a_clock_rebased_alone_and_a_protocol_only_bus_are_bit_
     ids = [3, 7, 8, 11]
     base = TeamControllerConfig()
     cfg = replace(base, trajectory=TrajectoryConfig(kind="line", speed=0.2, length=0.6))
-    events = {200: [("rebase_one", 7, 0.013)], 300: [("set_unreachable", 11, True)]}
+    events = {200: [("rebase_one", 7, 0.013)], 300: [("set_unreachable", 11, True)],
+              400: [("inject", None, [(8, 0.3, 1), (8, 0.1, 0)])]}
     seen = mission(cfg, ids, 700, seed=2, faults={8: (4.0, 0.5, 1.0)}, events=events, drop=True,
                    protocol_bus=True)
     assert seen["path_ended"] and seen["unreachable_status"] >= 390
