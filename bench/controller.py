@@ -69,14 +69,11 @@ def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0
     est_time = []
     inner = ctl.estimator.step
 
-    est_cpu = []
-
-    def timed_step(*args, **kwargs):  # the estimator step alone, inside the tick
-        c0 = time.thread_time()
+    def timed_step(*args, **kwargs):  # the estimator step alone, inside the tick (wall clock: a CPU
+        # clock read inside the tick is a system call on this VM, which perturbs the tick it times)
         t0 = time.perf_counter()
         inner(*args, **kwargs)
         est_time.append(time.perf_counter() - t0)
-        est_cpu.append(time.thread_time() - c0)
 
     ctl.estimator.step = timed_step  # type: ignore[method-assign]
     gc.collect()
@@ -104,11 +101,9 @@ def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0
     tt = np.array(tick_time[warmup:]) * 1e3
     et = np.array(est_time[warmup:]) * 1e3
     ct = np.array(tick_cpu[warmup:]) * 1e3
-    ec = np.array(est_cpu[warmup:]) * 1e3
     return {"tick_median_ms": float(np.median(tt)), "tick_p99_ms": float(np.percentile(tt, 99)),
             "tick_cpu_median_ms": float(np.median(ct)), "tick_cpu_p99_ms": float(np.percentile(ct, 99)),
-            "estimator_median_ms": float(np.median(et)), "estimator_p99_ms": float(np.percentile(et, 99)),
-            "estimator_cpu_median_ms": float(np.median(ec))}
+            "estimator_median_ms": float(np.median(et)), "estimator_p99_ms": float(np.percentile(et, 99))}
 
 
 def check_targets(results: dict[str, dict]) -> list[dict]:
@@ -141,9 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     for n in sizes:
         batched = run_case(n, "batched", args.ticks, args.warmup)
         entry: dict = {"batched": batched,
-                       "controller_median_ms": batched["tick_median_ms"] - batched["estimator_median_ms"],
-                       "controller_cpu_median_ms": batched["tick_cpu_median_ms"]
-                       - batched["estimator_cpu_median_ms"]}
+                       "controller_median_ms": batched["tick_median_ms"] - batched["estimator_median_ms"]}
         if not args.skip_filterpy:
             naive = run_case(n, "filterpy", args.ticks, args.warmup)
             entry.update(filterpy=naive,
@@ -160,16 +153,15 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(out, indent=2))
         return 0
     print(f"controller tick (FDI + SMC), {args.ticks} timed ticks after {args.warmup} warm-up, one core, ms")
-    print("(cpu: the thread's CPU time; est.: the estimator step alone; rest: the tick without it)")
+    print("(cpu: the thread's CPU time; est.: the estimator step alone; rest: the tick's median minus it)")
     print(f"{'robots':>6} | {'batched tick med':>16} {'p99':>7} {'cpu med':>7} {'cpu p99':>7} "
-          f"{'est. med':>8} {'cpu':>6} {'rest cpu':>8} | {'filterpy tick med':>17} {'p99':>7} | "
+          f"{'est. med':>8} {'rest med':>8} | {'filterpy tick med':>17} {'p99':>7} | "
           f"{'ratio':>6} | {'est. filterpy':>13} {'ratio':>6}")
     for n, r in results.items():
         b = r["batched"]
         line = (f"{n:>6} | {b['tick_median_ms']:>16.3f} {b['tick_p99_ms']:>7.3f} "
                 f"{b['tick_cpu_median_ms']:>7.3f} {b['tick_cpu_p99_ms']:>7.3f} "
-                f"{b['estimator_median_ms']:>8.3f} {b['estimator_cpu_median_ms']:>6.3f} "
-                f"{r['controller_cpu_median_ms']:>8.3f} | ")
+                f"{b['estimator_median_ms']:>8.3f} {r['controller_median_ms']:>8.3f} | ")
         if "filterpy" in r:
             f = r["filterpy"]
             line += (f"{f['tick_median_ms']:>17.3f} {f['tick_p99_ms']:>7.3f} | "
