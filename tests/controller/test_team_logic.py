@@ -218,3 +218,49 @@ def test_duty_rate_limit_bounds_each_step_except_braking() -> None:
         assert abs(d[0] - last[0]) <= 10 and abs(d[1] - last[1]) <= 10
         last = d
     assert max(abs(v) for v in limited[-1]) > 40  # it still gets there, 10 steps per tick
+
+
+def test_an_error_batch_is_routed_like_its_single_messages_and_bad_batches_are_refused() -> None:
+    from host.team.messages import ErrorBatch
+
+    single, batched = InProcessBus(IDS), InProcessBus(IDS)
+    for bus in (single, batched):
+        bus.subscribe_errors(1, [2, 3])
+        bus.subscribe_errors(4, [3])
+        bus.drop = lambda msg, r: msg.sender == 3 and r == 4  # lose 3 -> 4
+    errors = np.array([[0.1, 0.2], [0.3, -0.4], [0.5, 0.6]])
+    for s, e in zip((2, 3, 4), errors.tolist(), strict=True):
+        single.publish(ErrorMessage(s, 7, (e[0], e[1])))
+    batched.publish(ErrorBatch((2, 3, 4), 7, errors))
+    for bus in (single, batched):
+        bus.deliver()
+    for r in IDS:
+        assert single.errors(r) == batched.errors(r)
+    assert batched.errors(1) == {2: ErrorMessage(2, 7, (0.1, 0.2)), 3: ErrorMessage(3, 7, (0.3, -0.4))}
+    assert batched.errors(4) == {} and batched.dropped == single.dropped == 1
+    assert batched.published == single.published == 3
+    with pytest.raises(BusError, match="shape"):
+        ErrorBatch((1, 2), 1, np.zeros((3, 2)))
+    with pytest.raises(BusError, match="distinct"):
+        ErrorBatch((1, 1), 1, np.zeros((2, 2)))
+    with pytest.raises(BusError, match="message from 2: error must be two finite numbers"):
+        ErrorBatch((1, 2), 1, np.array([[0.0, 0.0], [np.nan, 0.0]]))
+    with pytest.raises(BusError, match="robot 9 is not a subscriber"):
+        batched.publish(ErrorBatch((1, 9), 1, np.zeros((2, 2))))
+
+
+def test_status_broadcasts_with_losses_reach_each_receiver_as_single_messages_would() -> None:
+    bus = InProcessBus(IDS)
+    bus.drop = lambda msg, r: r == 2 and msg.sender == 1
+    bus.publish(StatusMessage(1, 1, 0.2, 1))
+    bus.publish(StatusMessage(3, 1, 0.0, 0))
+    bus.publish(StatusMessage(1, 1, 0.3, 1))  # the same sender twice in one delivery: the newest is kept
+    bus.deliver()
+    assert [(m.sender, m.zeta) for m in bus.status_events(2)] == [(3, 0.0)]
+    assert [(m.sender, m.zeta) for m in bus.status_events(4)] == [(1, 0.2), (3, 0.0), (1, 0.3)]
+    assert bus.status(4)[1].zeta == 0.3 and 1 not in bus.status(2) and bus.status(2)[3].health == 0
+    assert bus.dropped == 2
+    msgs, got = bus.status_round()
+    assert len(msgs) == 3 and got is not None and got[:, 1].tolist() == [False, True, False]
+    bus.deliver()
+    assert bus.status_events(4) == [] and bus.status(4)[1].zeta == 0.3  # retained
