@@ -2,8 +2,10 @@
 
 :class:`AgentBatch` runs, per tick, what every :class:`host.team.agent.RobotAgent` of the process
 would run (read that module for the team rules; this one implements the same rules, not new ones),
-with the numeric control law of all its robots at once (host.control.batch) and the event-driven
-team logic (status events, members, formation slots) per robot in Python, as before.  It is the
+with the numeric control law of all its robots at once (host.control.batch); each agent's view of
+the team (NR_i and the ζ_j it received) is a row of (B, T) arrays, and the event-driven rest of the
+team logic (members, graph neighbours, formation slots) runs per robot in Python only on the rows
+whose health view changed or that a severe fault excludes.  It is the
 default of :class:`host.team.controller.TeamController`; ``agents="per-agent"`` runs the plain
 RobotAgent objects instead, the reference it is tested against (tests/controller/test_batch_equivalence.py:
 the same commands, statuses and messages, bit for bit, over whole missions).
@@ -12,8 +14,13 @@ The coupling stays message-only.  Each agent publishes its (e_i, ζ_i, NR_i) on 
 only what the bus delivered to it: its own status events and its own error mailbox, whose entries
 come only from the neighbours it subscribed to.  The e_i of the batch go out as one
 :class:`host.team.messages.ErrorBatch` (one message per agent to the bus's routing and ``drop``);
-a bus with ``mailbox_arrays`` (host.team.bus.InProcessBus) hands each agent's mailbox row to it as
-an array, any other bus (the Bus protocol alone) gets single messages and is read per agent.
+a bus with ``mailbox_arrays`` and ``status_round`` (host.team.bus.InProcessBus) hands each agent
+its own mailbox row and the status messages delivered to it as arrays; any other bus (the Bus
+protocol alone) gets single messages, is read per agent, and each agent keeps a
+host.team.health.TeamView.
+
+Measured (bench/controller.py, loaded 2-core VM): the batch pays a fixed numpy cost per tick, so it
+is about as fast as the per-agent agents at 4 robots and several times faster from 16 on.
 """
 
 from __future__ import annotations
