@@ -20,7 +20,7 @@ protocol alone) gets single messages, is read per agent, and each agent keeps a
 host.team.health.TeamView.
 
 Measured (bench/controller.py, loaded 2-core VM): the batch pays a fixed numpy cost per tick, so it
-is about as fast as the per-agent agents at 4 robots and several times faster from 16 on.
+is about as fast as the per-agent agents at 4 robots and faster from about 8 on.
 """
 
 from __future__ import annotations
