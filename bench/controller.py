@@ -15,6 +15,8 @@ machine the wall-clock p99 mostly measures preemption by other processes, so the
 per tick (time.thread_time) is reported beside it.  The fixed reference workload
 (bench/reference.py) is timed before and after the cases in the same run, so figures from a loaded
 or different machine can be read against its speed at the time.
+``--agents per-agent`` runs the agents as one RobotAgent each (the reference implementation) instead
+of batched (host.team.batch), for a comparison on the same code.
 Targets (batched, wall-clock p99 per tick): the standing budget 64 robots ≤ 5 ms; issue 16's
 64 robots ≤ 2.5 ms and 4 robots ≤ 0.5 ms.  ``--skip-filterpy`` leaves out the (slow) filterpy runs.
 """
@@ -53,12 +55,13 @@ from host.team.controller import Measurement, TeamController  # noqa: E402
 from sim_robot.physics import RobotParams, RobotState, step_robot  # noqa: E402
 
 
-def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0) -> dict[str, float]:
+def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0,
+             agents: str = "batched") -> dict[str, float]:
     base = TeamControllerConfig()
     cfg = replace(base, estimator=replace(base.estimator, backend=backend),
                   formation=replace(base.formation, radius=0.3 * max(1.0, math.sqrt(n_robots / 4))))
     ids = list(range(1, n_robots + 1))
-    ctl = TeamController(ids, cfg)
+    ctl = TeamController(ids, cfg, agents=agents)
     params = RobotParams()
     rng = np.random.default_rng(seed)
     sd = np.sqrt([cfg.estimator.ekf.r_xy, cfg.estimator.ekf.r_xy, cfg.estimator.ekf.r_phi])
@@ -126,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="4,16,64")
     ap.add_argument("--cpu", type=int, default=None, help="pin the process to this core")
     ap.add_argument("--skip-filterpy", action="store_true", help="leave out the filterpy comparison")
+    ap.add_argument("--agents", choices=("batched", "per-agent"), default="batched",
+                    help="host.team.batch, or one RobotAgent each (the reference)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.cpu is not None:
@@ -134,25 +139,26 @@ def main(argv: list[str] | None = None) -> int:
     ref_before = reference_workload(repeats=3)
     results: dict[str, dict] = {}
     for n in sizes:
-        batched = run_case(n, "batched", args.ticks, args.warmup)
+        batched = run_case(n, "batched", args.ticks, args.warmup, agents=args.agents)
         entry: dict = {"batched": batched,
                        "controller_median_ms": batched["tick_median_ms"] - batched["estimator_median_ms"]}
         if not args.skip_filterpy:
-            naive = run_case(n, "filterpy", args.ticks, args.warmup)
+            naive = run_case(n, "filterpy", args.ticks, args.warmup, agents=args.agents)
             entry.update(filterpy=naive,
                          ratio_tick_median=naive["tick_median_ms"] / batched["tick_median_ms"],
                          ratio_estimator_median=naive["estimator_median_ms"] / batched["estimator_median_ms"])
         entry["target_met"] = n != 64 or batched["tick_p99_ms"] <= 5.0
         results[str(n)] = entry
     ref_after = reference_workload(repeats=3)
-    out = {"benchmark": "controller", "ticks": args.ticks, "warmup": args.warmup,
+    out = {"benchmark": "controller", "ticks": args.ticks, "warmup": args.warmup, "agents": args.agents,
            "python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
            "results": results, "targets": check_targets(results),
            "reference": {"before": ref_before, "after": ref_after}}
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(f"controller tick (FDI + SMC), {args.ticks} timed ticks after {args.warmup} warm-up, one core, ms")
+    print(f"controller tick (FDI + SMC), agents {args.agents}, {args.ticks} timed ticks after {args.warmup} "
+          "warm-up, one core, ms")
     print("(cpu: the thread's CPU time; est.: the estimator step alone; rest: the tick's median minus it)")
     print(f"{'robots':>6} | {'batched tick med':>16} {'p99':>7} {'cpu med':>7} {'cpu p99':>7} "
           f"{'est. med':>8} {'rest med':>8} | {'filterpy tick med':>17} {'p99':>7} | "
