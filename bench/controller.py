@@ -15,8 +15,8 @@ machine the wall-clock p99 mostly measures preemption by other processes, so the
 per tick (time.thread_time) is reported beside it.  The fixed reference workload
 (bench/reference.py) is timed before and after the cases in the same run, so figures from a loaded
 or different machine can be read against its speed at the time.
-``--agents per-agent`` runs the agents as one RobotAgent each (the reference implementation) instead
-of batched (host.team.batch), for a comparison on the same code.
+``--agents batched|per-agent`` forces the agents' implementation (host.team.batch, or one RobotAgent
+each: the reference) instead of the controller's default ``auto`` (batched from 8 robots).
 Targets (batched, wall-clock p99 per tick): the standing budget 64 robots ≤ 5 ms; issue 16's
 64 robots ≤ 2.5 ms and 4 robots ≤ 0.5 ms.  ``--skip-filterpy`` leaves out the (slow) filterpy runs.
 """
@@ -56,7 +56,7 @@ from sim_robot.physics import RobotParams, RobotState, step_robot  # noqa: E402
 
 
 def run_case(n_robots: int, backend: str, ticks: int, warmup: int, seed: int = 0,
-             agents: str = "batched") -> dict[str, float]:
+             agents: str = "auto") -> dict[str, float]:
     base = TeamControllerConfig()
     cfg = replace(base, estimator=replace(base.estimator, backend=backend),
                   formation=replace(base.formation, radius=0.3 * max(1.0, math.sqrt(n_robots / 4))))
@@ -129,8 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="4,16,64")
     ap.add_argument("--cpu", type=int, default=None, help="pin the process to this core")
     ap.add_argument("--skip-filterpy", action="store_true", help="leave out the filterpy comparison")
-    ap.add_argument("--agents", choices=("batched", "per-agent"), default="batched",
-                    help="host.team.batch, or one RobotAgent each (the reference)")
+    ap.add_argument("--agents", choices=("auto", "batched", "per-agent"), default="auto",
+                    help="auto (the controller's default), host.team.batch, one RobotAgent each")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if args.cpu is not None:

@@ -5,9 +5,9 @@ would run (read that module for the team rules; this one implements the same rul
 with the numeric control law of all its robots at once (host.control.batch); each agent's view of
 the team (NR_i and the ζ_j it received) is a row of (B, T) arrays, and the event-driven rest of the
 team logic (members, graph neighbours, formation slots) runs per robot in Python only on the rows
-whose health view changed or that a severe fault excludes.  It is the
-default of :class:`host.team.controller.TeamController`; ``agents="per-agent"`` runs the plain
-RobotAgent objects instead, the reference it is tested against (tests/controller/test_batch_equivalence.py:
+whose health view changed or that a severe fault excludes.  TeamController (host.team.controller)
+runs it for teams of 8 robots or more by default; ``agents="per-agent"`` runs the plain RobotAgent
+objects instead, the reference it is tested against (tests/controller/test_batch_equivalence.py:
 the same commands, statuses and messages, bit for bit, over whole missions).
 
 The coupling stays message-only.  Each agent publishes its (e_i, ζ_i, NR_i) on the bus, and reads

@@ -15,8 +15,9 @@ horizon, ``fusion.horizon_ticks`` ticks behind now, with whatever the buffer hol
 interval (a slot without samples is a gap), and the pose and wheel speeds are carried forward to
 now (host.estimation.latency, the output predictor);
 (4) each robot's agent runs on its own diagnosis and its bus inbox and publishes its message; the
-agents of this process run batched (host.team.batch.AgentBatch, the default) or as one
+agents of this process run batched (host.team.batch.AgentBatch; ``agents="batched"``) or as one
 host.team.agent.RobotAgent each (``agents="per-agent"``, the reference the batch is tested against);
+the default ``"auto"`` batches teams of ``BATCH_FROM`` robots or more (the same floats either way);
 (5) their SMC duties become the COMMANDs in one place, :meth:`TeamController._motor_commands`;
 (6) the bus delivers, so every agent sees the same messages next tick.
 No clock is read: time is the sum of the dt arguments, and Measurement.stamp is on the same scale.
@@ -48,7 +49,11 @@ from host.team.graph import TeamGraph
 from host.team.rebase import nearest_path_parameter
 
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
-AGENT_KINDS = ("batched", "per-agent")  # TeamController(agents=...): host.team.batch or host.team.agent
+AGENT_KINDS = ("auto", "batched", "per-agent")  # TeamController(agents=...): host.team.batch, host.team.agent
+BATCH_FROM = 8  # agents="auto" batches teams of at least this many robots: below, the batch's fixed numpy
+# cost per tick is more than the per-agent Python it saves (bench/controller.py --agents: 4 robots
+# 1.29 vs 0.96 ms, 8 robots 1.31 vs 1.54 ms, tick minus estimator, CPU time, loaded VM); both give the
+# same floats (tests/controller/test_batch_equivalence.py)
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,7 @@ class RobotDiagnostics:
 
 class TeamController:
     def __init__(self, robots: Sequence[int], cfg: TeamControllerConfig | None = None,
-                 bus: Bus | None = None, agents: str = "batched") -> None:
+                 bus: Bus | None = None, agents: str = "auto") -> None:
         if len(set(robots)) != len(robots) or not robots:
             raise TeamError(f"robot ids must be distinct and non-empty, got {list(robots)}")
         if agents not in AGENT_KINDS:
@@ -117,6 +122,9 @@ class TeamController:
         self.link = LinkMonitor(n, cfg.estimator.link)
         self.batch: AgentBatch | None = None
         self.agents: dict[int, RobotAgent] | dict[int, BatchAgent]
+        if agents == "auto":
+            agents = "batched" if n >= BATCH_FROM else "per-agent"
+        self.agents_kind = agents
         if agents == "batched":
             self.batch = AgentBatch(self.robots, self.robots, cfg, self.bus, self.path, self.graph)
             self.agents = self.batch.agents

@@ -189,9 +189,13 @@ def test_a_path_that_ends_a_clock_rebased_alone_and_a_protocol_only_bus_are_bit_
 
 
 def test_the_implementations_are_named_and_a_non_finite_duty_is_never_sent() -> None:
-    with pytest.raises(TeamError, match="agents must be one of batched, per-agent"):
+    with pytest.raises(TeamError, match="agents must be one of auto, batched, per-agent"):
         TeamController([1, 2], agents="vectorised")
-    ctl = TeamController([1, 2])
+    with pytest.raises(TeamError, match="agents must be one of auto, batched, per-agent"):
+        TeamController([1, 2], agents="")
+    assert TeamController([1, 2, 3, 4]).batch is None  # auto: small teams run one RobotAgent each
+    assert TeamController(list(range(1, 9))).batch is not None  # ... and from 8 robots batched
+    ctl = TeamController([1, 2], agents="batched")
     with pytest.raises(ControlError, match="robot 2: the SMC gave a non-finite duty"):
         ctl._motor_commands(np.array([[0.1, 0.2], [math.nan, 0.0]]), [True, True])
 
