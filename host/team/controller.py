@@ -14,8 +14,12 @@ corrected (a lost or expired command must not look like a fault);
 horizon, ``fusion.horizon_ticks`` ticks behind now, with whatever the buffer holds for that
 interval (a slot without samples is a gap), and the pose and wheel speeds are carried forward to
 now (host.estimation.latency, the output predictor);
-(4) each robot's agent runs on its own diagnosis and its bus inbox and publishes its message;
-(5) the bus delivers, so every agent sees the same messages next tick.
+(4) each robot's agent runs on its own diagnosis and its bus inbox and publishes its message; the
+agents of this process run batched (host.team.batch.AgentBatch; ``agents="batched"``) or as one
+host.team.agent.RobotAgent each (``agents="per-agent"``, the reference the batch is tested against);
+the default ``"auto"`` batches teams of ``BATCH_FROM`` robots or more (the same floats either way);
+(5) their SMC duties become the COMMANDs in one place, :meth:`TeamController._motor_commands`;
+(6) the bus delivers, so every agent sees the same messages next tick.
 No clock is read: time is the sum of the dt arguments, and Measurement.stamp is on the same scale.
 """
 
@@ -28,23 +32,30 @@ from typing import Any
 
 import numpy as np
 
+from host.control.batch import quantise_duty
 from host.control.dynamics import WheelDynamics
 from host.control.formation import robot_reference
 from host.control.motor_model import DUTY_STEPS, HealthyMotorTwin
 from host.control.safety_filter import SafetyFilter
-from host.errors import TeamError
+from host.errors import ControlError, TeamError
 from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis, FaultEstimator
 from host.estimation.fusion import SampleBuffer
 from host.estimation.latency import DelayedInputs, predict_pose
 from host.estimation.link import LinkMonitor
 from host.team.agent import AgentStatus, RobotAgent, WheelCommand
+from host.team.batch import AgentBatch, BatchAgent
 from host.team.bus import Bus, InProcessBus
 from host.team.config import TeamControllerConfig
 from host.team.graph import TeamGraph
 from host.team.rebase import nearest_path_parameter
-from host.team.safety_hook import apply_safety
+from host.team.safety_hook import safety_duties
 
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
+AGENT_KINDS = ("auto", "batched", "per-agent")  # TeamController(agents=...): host.team.batch, host.team.agent
+BATCH_FROM = 8  # agents="auto" batches teams of at least this many robots: below, the batch's fixed numpy
+# cost per tick is more than the per-agent Python it saves (bench/controller.py --agents: 4 robots
+# 1.29 vs 0.96 ms, 8 robots 1.31 vs 1.54 ms, tick minus estimator, CPU time, loaded VM); both give the
+# same floats (tests/controller/test_batch_equivalence.py)
 
 
 @dataclass(frozen=True)
@@ -85,9 +96,11 @@ class RobotDiagnostics:
 
 class TeamController:
     def __init__(self, robots: Sequence[int], cfg: TeamControllerConfig | None = None,
-                 bus: Bus | None = None) -> None:
+                 bus: Bus | None = None, agents: str = "auto") -> None:
         if len(set(robots)) != len(robots) or not robots:
             raise TeamError(f"robot ids must be distinct and non-empty, got {list(robots)}")
+        if agents not in AGENT_KINDS:
+            raise TeamError(f"agents must be one of {', '.join(AGENT_KINDS)}, got {agents!r}")
         self.cfg = cfg = cfg or TeamControllerConfig()
         self.robots = list(robots)
         self.index = {r: k for k, r in enumerate(self.robots)}
@@ -109,13 +122,23 @@ class TeamController:
         self._supply_seen = [False] * n  # the first report sets the filter, later ones low-pass
         self.estimator = FaultEstimator(n, cfg.estimator, cfg.robot.r, cfg.robot.L)
         self.link = LinkMonitor(n, cfg.estimator.link)
-        self.agents = {r: RobotAgent(r, self.robots, cfg, self.bus, self.path, self.graph)
-                       for r in self.robots}
+        self.batch: AgentBatch | None = None
+        self.agents: dict[int, RobotAgent] | dict[int, BatchAgent]
+        if agents == "auto":
+            agents = "batched" if n >= BATCH_FROM else "per-agent"
+        self.agents_kind = agents
+        if agents == "batched":
+            self.batch = AgentBatch(self.robots, self.robots, cfg, self.bus, self.path, self.graph)
+            self.agents = self.batch.agents
+        else:
+            self.agents = {r: RobotAgent(r, self.robots, cfg, self.bus, self.path, self.graph)
+                           for r in self.robots}
         self._agent_rows = [self.agents[r] for r in self.robots]  # the agents in row order
         for k, r in enumerate(self.robots):  # where a robot starts if no pose ever comes
             ref = robot_reference(self.path, 0.0, 1.0, self.agents[r].offset())
             self.estimator.initial_pose[k] = (ref.x, ref.y, ref.phi)
         self.duty = np.zeros((n, 2))  # (B, 2) last commanded duties as fractions, (right, left)
+        self.poses_now = np.zeros((n, 3))  # (B, 3) the pose estimates (x, y, φ) the agents used this tick
         self.t = 0.0
         self.tick_no = 0
         self.diagnostics: dict[int, RobotDiagnostics] = {}
@@ -176,8 +199,10 @@ class TeamController:
         """Put robot row k's samples in the fusion buffer at their slots; apply a reported duty."""
         now = self.t
         buf = self.buffer
+        wheel_slot: int | None = None
+        end = math.nan
         if math.isfinite(m.omega_r) and math.isfinite(m.omega_l):  # a TELEMETRY part
-            slot = buf.slot_of(m.stamp, ends, now, dt)
+            wheel_slot = slot = buf.slot_of(m.stamp, ends, now, dt)
             end = _slot_end(ends, slot)
             u = m.stamp_uncertainty
             if buf.add(k, "wheels", (m.omega_r, m.omega_l), m.stamp, slot, end, u):
@@ -192,8 +217,10 @@ class TeamController:
                 and not (m.pose_dead_reckoned and self._fuses_encoders)):
             ps = m.stamp if m.pose_stamp is None else m.pose_stamp
             ps -= self._pose_delay
-            slot = buf.slot_of(ps, ends, now, dt)
-            buf.add(k, "pose", (m.x, m.y, m.phi), ps, slot, _slot_end(ends, slot))
+            if ps != m.stamp or wheel_slot is None:  # else the TELEMETRY part's slot (slot_of is pure)
+                wheel_slot = buf.slot_of(ps, ends, now, dt)
+                end = _slot_end(ends, wheel_slot)
+            buf.add(k, "pose", (m.x, m.y, m.phi), ps, wheel_slot, end)
 
     def safety_record(self) -> dict[str, Any] | None:
         """The safety filter's last step as the run log's /safety topic holds it (None: filter off):
@@ -218,28 +245,30 @@ class TeamController:
              ) -> dict[int, WheelCommand]:
         """One tick; measurements holds per robot what arrived since the last tick: None, one
         Measurement, or several (oldest first; e.g. two TELEMETRY bunched by arrival jitter)."""
-        for r in measurements:
-            if r not in self.index:
-                raise TeamError(f"measurement for unknown robot {r!r}")
+        if not self.index.keys() >= measurements.keys():
+            unknown = next(r for r in measurements if r not in self.index)
+            raise TeamError(f"measurement for unknown robot {unknown!r}")
         self.tick_no += 1
         self.t += dt
         inputs = self.inputs
         alpha = min(dt / self.cfg.robot.motor.battery_filter_time, 1.0)
-        arrived: list[Sequence[Measurement]] = []  # (B,) each row's samples, oldest first
-        for r in self.robots:
-            got = measurements.get(r)
-            arrived.append(() if got is None else (got,) if isinstance(got, Measurement) else got)
-        ms = [a[-1] if a else None for a in arrived]  # (B,) each row's newest measurement or None
-        for k, m in enumerate(ms):
-            if m is None:
-                continue
-            v = m.battery_voltage
-            if v is not None and v > 0:
-                if self._supply_seen[k]:
-                    self.supply[k] += alpha * (v - self.supply[k])
-                else:
+        get = measurements.get
+        arrived: list[Sequence[Measurement]] = [  # (B,) each row's samples, oldest first
+            () if got is None else (got,) if isinstance(got, Measurement) else got
+            for got in (get(r) for r in self.robots)]
+        # each row's newest battery voltage, where one came: the first sets the filter, later ones low-pass
+        volts = [(k, a[-1].battery_voltage) for k, a in enumerate(arrived) if a]
+        volts = [(k, v) for k, v in volts if v is not None and v > 0]
+        if volts:
+            seen = self._supply_seen
+            later = [(k, v) for k, v in volts if seen[k]]
+            if later:
+                rows, v_new = np.array([k for k, _ in later]), np.array([v for _, v in later], dtype=float)
+                self.supply[rows] = self.supply[rows] + alpha * (v_new - self.supply[rows])
+            for k, v in volts:
+                if not seen[k]:
                     self.supply[k] = v
-                    self._supply_seen[k] = True
+                    seen[k] = True
         inputs.push(self.duty, dt, self.supply, self.tick_no, self.t)
         ends = [(iv.tick, iv.t_end) for iv in inputs.window]  # (tick, end time), the horizon first
         self._duty_reports: list[tuple[int, tuple[float, float], int]] = []
@@ -269,48 +298,100 @@ class TeamController:
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
         theta = est.bank.states()[:, 1:, 3]  # (B, 2) θ_R of the right filter, θ_L of the left one
         scale = np.where(est.isolated[:, None] == _WHEELS, theta, 1.0)
+        diags = [est.diagnosis(k) for k in range(self.n)]
         if newer and sampled is not None:  # carry the estimate from the horizon to now
-            poses = predict_pose(est.pose, scale, newer, self.cfg.robot.r, self.cfg.robot.L).tolist()
-        else:
-            poses = None
+            poses = predict_pose(est.pose, scale, newer, self.cfg.robot.r, self.cfg.robot.L)  # (B, 3)
+        else:  # the diagnoses' poses are current
+            poses = np.array([d.pose_tuple for d in diags]).reshape(self.n, 3)
         loss = scale - 1.0
-        average = ekf.wheel_speed_average
-        model_now = (inputs.now + loss * inputs.now_drive).tolist()
-        # the model's wheel speeds at each interval of the window, θ̂-scaled: (B, 2) lists per tick
-        at_tick = {iv.tick: ((iv.mean + loss * iv.drive_mean) if average else (iv.end + loss * iv.drive_end)
-                             ).tolist() for iv in inputs.window}
-        commands: dict[int, WheelCommand] = {}
-        duties: list[tuple[float, float]] = []
+        model_now = inputs.now + loss * inputs.now_drive  # (B, 2)
+        eta_out = self._eta_out(model_now, loss, ekf.wheel_speed_average)  # (B, 2)
+        held = self._smc_integrals() if self.safety is not None else None  # before this tick's SMC step
+        if self.batch is not None:
+            duty, enable = self.batch.control(diags, eta_out, dt, poses, self.supply)
+        else:
+            supply, pose_list, eta_list = self.supply.tolist(), poses.tolist(), eta_out.tolist()
+            out = [agent.control(diags[k], (eta_list[k][0], eta_list[k][1]), dt, pose_list[k], supply[k])
+                   for k, agent in enumerate(self._agent_rows)]
+            duty = np.array([(d0, d1) for d0, d1, _ in out]).reshape(self.n, 2)
+            enable = [en for _, _, en in out]
+        self.poses_now = poses  # (B, 3) the poses the agents used
+        if self.safety is not None:  # between the SMC and the COMMANDs (docs/safety.md)
+            statuses_now = (self.batch.status if self.batch is not None
+                            else [a.status for a in self._agent_rows])
+            duty = safety_duties(self, duty, enable, eta_out, scale, statuses_now, dt)
+            if held is not None and self.safety.last.modified and self.cfg.smc.anti_windup:
+                self._hold_smc_integrals(held, self.safety.last.modified)
+        commands = self._motor_commands(duty, enable)
         u_mean_list = u_mean.tolist()
-        supply = self.supply.tolist()
-        own: list[tuple[float, float, float] | list[float]] = []  # (B,) poses now, for the safety filter
-        etas: list[tuple[float, float]] = []  # (B,) η_out
-        ints: list[tuple[list[float], list[float]]] = []  # (B,) SMC integrals before this tick
+        statuses = self.batch.status if self.batch is not None else [a.status for a in self._agent_rows]
         for k, r in enumerate(self.robots):
-            diag = est.diagnosis(k)
-            now = model_now[k]
-            newest = self._newest_wheels[k]
-            model = at_tick.get(newest[0]) if newest is not None else None
-            if newest is not None and model is not None:  # measured speeds, carried forward by the model
-                then = model[k]
-                eta_out = (newest[1] + now[0] - then[0], newest[2] + now[1] - then[1])
-            else:  # predicted: healthy response scaled by θ̂ of the isolated wheel
-                eta_out = (now[0], now[1])
-            agent = self._agent_rows[k]
-            ints.append((agent.smc.int_e, agent.smc.int_g))
-            pose = diag.pose_tuple if poses is None else poses[k]
-            own.append(pose)
-            etas.append(eta_out)
-            cmd = agent.tick(diag, eta_out, dt, None if poses is None else poses[k], supply[k])
-            commands[r] = cmd
-            duties.append((cmd.duty_right / DUTY_STEPS, cmd.duty_left / DUTY_STEPS) if cmd.enable
-                          else (0.0, 0.0))
             um = u_mean_list[k]
-            self.diagnostics[r] = RobotDiagnostics(diag, agent.status, (um[0], um[1]))
-        if self.safety is not None:  # the one place the SMC's duties become the COMMANDs' (docs/safety.md)
-            duties = apply_safety(self, commands, duties, own, etas, ints, scale, dt)
-        self.duty = np.array(duties)
+            self.diagnostics[r] = RobotDiagnostics(diags[k], statuses[k], (um[0], um[1]))
         self.bus.deliver()
+        return commands
+
+    def _smc_integrals(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every row's SMC integrals (∫e, ∫γ), each (B, 2), copied (taken before the SMC steps)."""
+        if self.batch is not None:
+            return self.batch.smc.int_e.copy(), self.batch.smc.int_g.copy()
+        rows = self._agent_rows
+        return (np.array([a.smc.int_e for a in rows], dtype=float).reshape(self.n, 2),  # type: ignore[union-attr]
+                np.array([a.smc.int_g for a in rows], dtype=float).reshape(self.n, 2))  # type: ignore[union-attr]
+
+    def _hold_smc_integrals(self, held: tuple[np.ndarray, np.ndarray], rows: Sequence[int]) -> None:
+        """Undo this tick's SMC integration on the rows the safety filter changed, as for a
+        saturated wheel (docs/model.md §7, docs/safety.md): integrating an error the filter causes
+        would wind up."""
+        ie, ig = held
+        if self.batch is not None:
+            idx = np.asarray(list(rows), dtype=int)
+            self.batch.smc.int_e[idx] = ie[idx]
+            self.batch.smc.int_g[idx] = ig[idx]
+            return
+        for k in rows:
+            smc = self._agent_rows[k].smc  # type: ignore[union-attr]
+            smc.int_e, smc.int_g = ie[k].tolist(), ig[k].tolist()
+
+    def _eta_out(self, model_now: np.ndarray, loss: np.ndarray, average: bool) -> np.ndarray:
+        """Each row's wheel speeds now, (B, 2): its newest measured speeds carried forward by the
+        θ̂-scaled model (measured + model now − model at the measurement's interval) where that
+        interval is still in the window, else the model's own (the healthy response scaled by θ̂ of
+        the isolated wheel).  model_now (B, 2), loss = θ̂ scale − 1 (B, 2)."""
+        eta = model_now.copy()
+        newest = self._newest_wheels
+        if not any(newest):
+            return eta
+        slots = np.array([-3 if w is None else w[0] for w in newest])  # (B,) -3: none
+        measured = np.array([(0.0, 0.0) if w is None else (w[1], w[2]) for w in newest])  # (B, 2)
+        for iv in self.inputs.window:
+            rows = slots == iv.tick
+            if rows.any():
+                model = (iv.mean + loss * iv.drive_mean) if average else (iv.end + loss * iv.drive_end)
+                eta[rows] = measured[rows] + model_now[rows] - model[rows]
+        return eta
+
+    def _motor_commands(self, duty: np.ndarray, enable: Sequence[bool]) -> dict[int, WheelCommand]:
+        """The one place where the SMC's duties become the motor commands, for the batched and the
+        per-agent agents alike.  duty (B, 2): the SMC's duty fractions in [−1, 1], (right, left), rows in
+        ``self.robots`` order; enable (B,): the COMMAND's enable flag (False: motors off, duty 0).
+        Quantises them to COMMAND integers, tells the agents what was sent (the duty rate limit of
+        the next tick starts from it) and keeps the sent duties for the healthy-motor twin."""
+        if not np.isfinite(duty).all():
+            bad = self.robots[int(np.nonzero(~np.isfinite(duty).all(axis=1))[0][0])]
+            raise ControlError(f"robot {bad}: the SMC gave a non-finite duty {duty.tolist()!r}; "
+                               "nothing is sent")
+        q = quantise_duty(duty)  # (B, 2) integers in −255..255
+        on = np.asarray(enable, dtype=bool)
+        if self.batch is not None:
+            self.batch.commanded(q, enable)
+        q_list = q.tolist()
+        commands: dict[int, WheelCommand] = {}
+        for k, r in enumerate(self.robots):
+            cmd = commands[r] = WheelCommand(q_list[k][0], q_list[k][1], bool(on[k]))
+            if self.batch is None:
+                self._agent_rows[k].commanded(cmd)  # type: ignore[union-attr]
+        self.duty = np.where(on[:, None], q / DUTY_STEPS, 0.0)
         return commands
 
 

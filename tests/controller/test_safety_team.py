@@ -32,10 +32,11 @@ def demo_config(safety: bool, **controller: Any) -> TeamControllerConfig:
 
 
 def fly(cfg: TeamControllerConfig, ids: list[int], faults: tuple[Fault, ...], seconds: float,
-        seed: int = 4) -> tuple[list[dict[int, tuple[int, int, bool]]], float, TeamController]:
+        seed: int = 4, agents: str = "auto"
+        ) -> tuple[list[dict[int, tuple[int, int, bool]]], float, TeamController]:
     """Closed loop with sim_robot's physics and seeded POSE/encoder noise: every tick's commands,
     the smallest TRUE centre distance, the controller."""
-    ctl = TeamController(ids, cfg)
+    ctl = TeamController(ids, cfg, agents=agents)  # type: ignore[arg-type]
     rng = np.random.default_rng(seed)
     sched = FaultSchedule(faults)
     params = RobotParams()
@@ -90,6 +91,31 @@ def test_a_column_drives_into_its_excluded_leader_without_the_filter_and_round_i
     _, d_on, ctl = fly(demo_config(True, **COLUMN), [1, 2, 3], faults, 14.0)
     assert d_off < 0.16  # contact: closer than the radius sum
     assert d_on >= ctl.cfg.safety.d_min - 0.005
+
+
+def test_the_filter_gives_the_same_commands_to_batched_and_per_agent_agents() -> None:
+    """Where the filter acts (the column round its excluded leader), the batched agents
+    (host/team/batch.py) and the per-agent reference get the same COMMANDs bit for bit, which also
+    pins the SMC-integral hold on the filtered rows (TeamController._hold_smc_integrals) for both."""
+    faults = (Fault(robot=1, wheel="left", kind="loce", loce=0.9, start=2.0),)
+    per, _, ctl_p = fly(demo_config(True, **COLUMN), [1, 2, 3], faults, 14.0, agents="per-agent")
+    bat, _, ctl_b = fly(demo_config(True, **COLUMN), [1, 2, 3], faults, 14.0, agents="batched")
+    assert ctl_p.batch is None and ctl_b.batch is not None
+    assert per == bat
+
+
+def test_a_filtered_wheel_keeps_its_smc_integrals() -> None:
+    """The tick's SMC integration is undone on the rows the filter changed (as for a saturated
+    wheel): with the hold removed, the commands of the column differ."""
+    faults = (Fault(robot=1, wheel="left", kind="loce", loce=0.9, start=2.0),)
+    held, _, ctl = fly(demo_config(True, **COLUMN), [1, 2, 3], faults, 14.0, agents="per-agent")
+    saved = TeamController._hold_smc_integrals
+    try:
+        TeamController._hold_smc_integrals = lambda self, held, rows: None  # type: ignore[method-assign]
+        free, _, _ = fly(demo_config(True, **COLUMN), [1, 2, 3], faults, 14.0, agents="per-agent")
+    finally:
+        TeamController._hold_smc_integrals = saved  # type: ignore[method-assign]
+    assert held != free
 
 
 # -- the scenario format's controller section ----------------------------------------------------------
