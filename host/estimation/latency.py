@@ -35,11 +35,14 @@ class Interval:
 
 
 class DelayedInputs:
-    def __init__(self, twin: HealthyMotorTwin, n_robots: int, lag: int) -> None:
+    def __init__(self, twin: HealthyMotorTwin, n_robots: int, lag: int, history: int = 0) -> None:
         self.twin = twin
         self.lag = lag
         self.n = n_robots
-        self.window: deque[Interval] = deque(maxlen=lag + 1)
+        # the fusion window (lag + 1 intervals) and, before it, ``history`` intervals already fused
+        # that a late report of the applied duty may still correct (the twin is re-integrated over
+        # them; a burst of lost exchanges is longer than the fusion window)
+        self.window: deque[Interval] = deque(maxlen=lag + 1 + history)
         self._now = np.zeros((n_robots, 2))  # (B, 2) twin speeds at the present
         self._now_drive = np.zeros((n_robots, 2))  # (B, 2) their drive-induced part
 
@@ -55,11 +58,19 @@ class DelayedInputs:
 
     def sampled(self) -> Interval | None:
         """The interval ending at the newest sample's time (None while fewer than lag + 1 exist)."""
-        return self.window[0] if len(self.window) == self.lag + 1 else None
+        return self.window[-self.lag - 1] if len(self.window) >= self.lag + 1 else None
 
     def newer(self) -> list[Interval]:
         """The intervals after the sampled one, oldest first (lag of them once the window is full)."""
-        return list(self.window)[1:] if len(self.window) == self.lag + 1 else list(self.window)
+        w = list(self.window)
+        if len(w) < self.lag + 1:
+            return w
+        return w[len(w) - self.lag:]
+
+    def fusion_window(self) -> list[Interval]:
+        """The sampled interval and the newer ones, oldest first (up to lag + 1)."""
+        w = list(self.window)
+        return w[max(len(w) - self.lag - 1, 0):]
 
     def override(self, robot: int, duty: tuple[float, float], tick: int | None = None) -> bool:
         """The robot says it applied duty over the interval of tick (None: the sampled one); True if
@@ -71,7 +82,7 @@ class DelayedInputs:
         return True
 
     def reintegrate(self) -> None:
-        """Recompute the twin over the window from the sampled interval's start."""
+        """Recompute the twin over the whole window (history included) from its oldest start."""
         omega, drive = self.window[0].omega0, self.window[0].drive0
         for iv in self.window:
             iv.omega0, iv.drive0 = omega, drive

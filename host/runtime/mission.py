@@ -35,12 +35,13 @@ from typing import Any
 
 import protocol
 from host.config import LabConfig
+from host.control.motor_model import DUTY_STEPS
 from host.link import LinkLostError, Transport, open_transport
 from host.link.errors import LinkError
 from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock
 from host.runtime.clock_policy import choose_clock
-from host.runtime.input_gate import InputGate
+from host.runtime.input_gate import AppliedDuty, InputGate
 from host.runtime.link_policy import Reconnector
 from host.runtime.loop import FixedRateLoop, SlowTick
 from host.runtime.mission_log import config_record, log_message, measurement_record, slow_tick_record
@@ -124,6 +125,7 @@ class Mission:
         self._tick_t = 0.0  # mission time of the tick in progress
         self._waited = 0.0  # wall seconds spent waiting for a lockstep stream gateway's tick
         self._sent_at: dict[int, dict[int, float]] = {r: {} for r in self.robots}  # robot -> seq -> t sent
+        self.applied = AppliedDuty(self.robots)  # which duty each robot applied, from TELEMETRY
         self.realtime = RealtimeState()  # what loop.realtime got from the OS (wall clock only)
 
     # -- helpers -----------------------------------------------------------------------------
@@ -153,7 +155,8 @@ class Mission:
                     self.gate.saw_telemetry(m.robot, m.last_command_seq, m.status)
                 sent = self._sent_at.get(m.robot, {}).get(m.last_command_seq)
                 # the send time on the controller's scale (mission time + period) bounds the sample time
-                self.odometry.on_telemetry(m, t_ctrl, None if sent is None else sent + self.period)
+                duty = self.applied.on_telemetry(m.robot, m.last_command_seq, m.status)
+                self.odometry.on_telemetry(m, t_ctrl, None if sent is None else sent + self.period, duty)
                 if sent is not None:  # sampled when that command arrived: its age is an upper bound
                     self.telemetry_ages.append(t - sent)
             elif isinstance(m, protocol.Pose):
@@ -178,6 +181,8 @@ class Mission:
             sent = self._sent_at[r]
             sent[self.seq[r]] = t
             sent.pop((self.seq[r] - 256) & 0xFFFF, None)
+            self.applied.sent(r, self.seq[r], (c.duty_right / DUTY_STEPS, c.duty_left / DUTY_STEPS)
+                              if c.enable else (0.0, 0.0))
             flags = protocol.CommandFlags.ENABLE if c.enable else 0
             out.append(
                 protocol.Command(

@@ -41,6 +41,9 @@ from host.team.bus import Bus, InProcessBus
 from host.team.config import TeamControllerConfig
 from host.team.graph import TeamGraph
 
+#: fused intervals the healthy-motor twin keeps so a late applied-duty report can still correct
+#: them (a burst of lost exchanges: the robot held its last command, or stopped at its expiry)
+REPORT_HISTORY_TICKS = 12
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
 
 
@@ -97,7 +100,7 @@ class TeamController:
         self.twin = HealthyMotorTwin(n, cfg.robot.motor, dyn)
         fusion = cfg.estimator.fusion
         self.horizon = max(fusion.horizon_ticks, cfg.estimator.link.latency_ticks)
-        self.inputs = DelayedInputs(self.twin, n, self.horizon)
+        self.inputs = DelayedInputs(self.twin, n, self.horizon, REPORT_HISTORY_TICKS)
         self.buffer = SampleBuffer(n, fusion.max_clock_uncertainty_s)
         self._pose_delay = fusion.pose_delay_s
         self._fuses_encoders = cfg.estimator.ekf.measure_wheel_speeds
@@ -118,6 +121,7 @@ class TeamController:
         self.diagnostics: dict[int, RobotDiagnostics] = {}
         self._dim_y = self.estimator.dim_y
         self._newest_wheels: list[tuple[int, float, float] | None] = [None] * n  # (slot, ω_R, ω_L)
+        self._report_slot = [-1] * n  # per row, the slot of the newest applied-duty report
 
     def readmit(self, robot: int) -> None:
         """Clear robot's latched exclusion and restart its estimator (an operator's decision)."""
@@ -194,14 +198,20 @@ class TeamController:
                     self.supply[k] = v
                     self._supply_seen[k] = True
         inputs.push(self.duty, dt, self.supply, self.tick_no, self.t)
-        ends = [(iv.tick, iv.t_end) for iv in inputs.window]  # (tick, end time), the horizon first
+        ends = [(iv.tick, iv.t_end) for iv in inputs.fusion_window()]  # (tick, end time), the horizon first
         self._duty_reports: list[tuple[int, tuple[float, float], int]] = []
         for k, batch in enumerate(arrived):
             for m in batch:
                 self._buffer(k, m, ends, dt)
         changed = False
+        last = self._report_slot
         for k, duty, slot in self._duty_reports:  # what the robots report they applied beats what we sent
-            changed = inputs.override(k, duty, slot) or changed
+            # the robot held that duty since its previous report (a command lost in between never
+            # reached it): every interval of the window after that report's slot, up to this one
+            for iv in inputs.window:
+                if last[k] < iv.tick <= slot:
+                    changed = inputs.override(k, duty, iv.tick) or changed
+            last[k] = max(last[k], slot)
         if changed:
             inputs.reintegrate()
         sampled, newer = inputs.sampled(), inputs.newer()
@@ -231,7 +241,7 @@ class TeamController:
         model_now = (inputs.now + loss * inputs.now_drive).tolist()
         # the model's wheel speeds at each interval of the window, θ̂-scaled: (B, 2) lists per tick
         at_tick = {iv.tick: ((iv.mean + loss * iv.drive_mean) if average else (iv.end + loss * iv.drive_end)
-                             ).tolist() for iv in inputs.window}
+                             ).tolist() for iv in inputs.fusion_window()}
         commands: dict[int, WheelCommand] = {}
         duties: list[tuple[float, float]] = []
         u_mean_list = u_mean.tolist()
