@@ -110,11 +110,11 @@ def _number(v: Any) -> bool:
 
 def _measurement(fields: Any) -> Measurement:
     """A Measurement from the log's list: x, y, phi, omega_r, omega_l, stamp[, battery, duty, gyro_z,
-    pose_stamp, stamp_uncertainty, pose_dead_reckoned] (the order of Measurement's fields).
+    pose_stamp, stamp_uncertainty, pose_dead_reckoned, applied_span] (the order of Measurement's fields).
 
     Raises ValueError for anything else (a log not written by daftc)."""
-    if not isinstance(fields, list) or not 6 <= len(fields) <= 12 or not all(map(_number, fields[:6])):
-        raise ValueError(f"a measurement is a list of 6 to 12 values, the first 6 numbers, not {fields!r}")
+    if not isinstance(fields, list) or not 6 <= len(fields) <= 13 or not all(map(_number, fields[:6])):
+        raise ValueError(f"a measurement is a list of 6 to 13 values, the first 6 numbers, not {fields!r}")
     for i, what in ((8, "gyro rate"), (9, "pose stamp")):
         if len(fields) > i and fields[i] is not None and not _number(fields[i]):
             raise ValueError(f"a measurement's {what} is a number or null, not {fields[i]!r}")
@@ -130,6 +130,11 @@ def _measurement(fields: Any) -> Measurement:
         if not isinstance(duty, list) or len(duty) != 2 or not all(map(_number, duty)):
             raise ValueError(f"a measurement's applied duty is two numbers, not {duty!r}")
         values[7] = tuple(duty)
+    if len(values) > 12 and values[12] is not None:
+        span = values[12]
+        if not isinstance(span, list) or len(span) != 2 or not all(map(_number, span)):
+            raise ValueError(f"a measurement's applied-duty span is two numbers, not {span!r}")
+        values[12] = (span[0], span[1])
     return Measurement(*values)
 
 

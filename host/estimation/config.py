@@ -47,6 +47,10 @@ class EkfConfig(ConfigBase):
     bias_max: float = 0.02  # rad/s; every filter's b̂ is projected onto [−bias_max, bias_max] after
     # each update (as θ̂ is): without it the fault-free filter explains a fault's yaw rate by a gyro
     # bias (measured: b̂ = −0.19 rad/s after 5 s of a 50 % fault) and stays wrong once the fault is gone
+    wheel_timing_s: float = 0.0  # s, std of a wheel-speed sample's time against the twin's interval end
+    # (the command's arrival and the sample move with the radio's retries); its variance times the
+    # twin's acceleration squared is added to the wheel rows' R (estimator.input_timing_variance)
+    gyro_timing_s: float = 0.0  # s, the same for the gyro row (its IMU may be read on its own clock)
     wheel_speed_average: bool = False  # True when ω comes from encoder counts over the tick (the mean
     # speed over the interval); False when it is the speed at the sample instant
 
@@ -55,6 +59,8 @@ class EkfConfig(ConfigBase):
                      "r_wheel", "r_gyro", "q_bias", "p0_bias"):
             require(getattr(self, name) > 0, f"ekf.{name}", "must be > 0")
         require(self.bias_max > 0, "ekf.bias_max", "must be > 0")
+        for name in ("wheel_timing_s", "gyro_timing_s"):
+            require(0.0 <= getattr(self, name) < 1.0, f"ekf.{name}", "must lie in [0, 1) s")
         require(0.0 <= self.theta_min < 1.0 < self.theta_max, "ekf.theta_min/theta_max",
                 "need 0 <= theta_min < 1 < theta_max")
 

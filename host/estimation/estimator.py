@@ -80,6 +80,30 @@ class Diagnosis:
     theta_tuple: tuple[float, float]  # theta_hat as Python floats
 
 
+def input_timing_variance(omega0: np.ndarray, end: np.ndarray, dt: float, sigma_t: np.ndarray,
+                          rho: float) -> np.ndarray:
+    """The variance a sample's timing uncertainty adds to its wheel-speed and gyro rows, (B, 6).
+
+    The healthy-motor twin switches the duty and is sampled at the interval's nominal ends; the robot
+    switches when the command arrives and samples then (the gyro on its own IMU clock), a few ms
+    off, differently per exchange (retries, the radio order of the team).  A sample δ seconds off
+    sees the twin's speed ω + δ ω̇, so with ω̇ ≈ (end − omega0) / dt over the interval and
+    δ ~ (0, σ_t²) per sensor, the rows get the extra variances
+
+        (σ_t,wheel · ω̇_m)²  for wheel m,    (σ_t,gyro · ρ (ω̇_R − ω̇_L))²  for the gyro, ρ = r / 2L
+
+    (one δ for both wheels of a sample).  Zero in a steady state, large in a hard transient (a
+    braking step), where a 2 ms timing error is ~15 gyro standard deviations.
+    omega0, end (B, 2) the twin's (right, left) speeds at the interval's start and end, dt its
+    length, sigma_t (2,) (wheels, gyro) in s, rho = r / 2L; pose rows get 0.
+    """
+    slope = (end - omega0) / dt  # (B, 2) rad/s²
+    out = np.zeros((slope.shape[0], pm.DIM_Y))
+    out[:, 3:5] = (sigma_t[0] * slope) ** 2
+    out[:, 5] = (sigma_t[1] * rho * (slope[:, 0] - slope[:, 1])) ** 2
+    return out
+
+
 class FaultEstimator:
     """The EKF banks and hypothesis tests of B robots; see the module docstring."""
 
@@ -150,7 +174,8 @@ class FaultEstimator:
 
     def step(self, y: np.ndarray, measured: np.ndarray, u_mean: np.ndarray, u_end: np.ndarray,
              dt: float, d_mean: np.ndarray | None = None, d_end: np.ndarray | None = None,
-             u_gyro: np.ndarray | None = None, d_gyro: np.ndarray | None = None) -> None:
+             u_gyro: np.ndarray | None = None, d_gyro: np.ndarray | None = None,
+             r_input: np.ndarray | None = None) -> None:
         """Advance every robot by dt.
 
         y (B, M) measurements in the M = 6 layout (x, y, φ, ω_R, ω_L, g_z), NaN where a component was
@@ -159,7 +184,9 @@ class FaultEstimator:
         speeds averaged over the interval, u_end (B, 2) the input the wheel-speed rows compare with
         (at the sample, or averaged over it), u_gyro (B, 2) the one the gyro row compares with (None:
         u_end), dt > 0 seconds; d_mean, d_end, d_gyro (B, 2) their drive-induced parts (None: the
-        paper's model, θ scales all of η_in).
+        paper's model, θ scales all of η_in); r_input (B, 6) the variance the input's own uncertainty
+        adds to this step's measurements (:func:`input_timing_variance`; None: none): it is added to R
+        in the filters' S and to H P Hᵀ for the noise adapter, so it is never learnt as sensor noise.
         """
         if (y.ndim != 2 or y.shape[0] != self.n or y.shape[1] > self.dim_y or measured.shape != (self.n,)
                 or u_mean.shape != (self.n, 2)):
@@ -199,7 +226,7 @@ class FaultEstimator:
         self.nis.fill(np.nan)
         self.dof.fill(0)
         if len(rows):
-            r_now = self.r
+            r_now = self.r if r_input is None else self.r + r_input
             self.r_used = r_now.copy()
             ref = self.sigma[rows].argmax(axis=1)  # (k,) the reference filter: most probable before
             loglik = self.bank.update(y, u_end, u_end if u_gyro is None else u_gyro, rows, r_now, d_end,
@@ -220,7 +247,8 @@ class FaultEstimator:
                 if (~suspect).any():
                     self.noise.thaw(rows[~suspect])
                 k = np.arange(len(rows))
-                self.noise.observe(rows, bank.innov[k, ref], bank.hph[k, ref], ok)
+                hph = bank.hph[k, ref] if r_input is None else bank.hph[k, ref] + r_input[rows]
+                self.noise.observe(rows, bank.innov[k, ref], hph, ok)
             floor = self.cfg.hypothesis.probability_floor
             if self.noise is not None and not self.noise.startup_done[rows].all():
                 # while a robot's noise is still being learnt (its start-up window), its R is

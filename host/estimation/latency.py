@@ -5,8 +5,9 @@ fusion horizon, host.estimation.fusion): the oldest feeds the EKF prediction, so
 samples fused there refer to the same instant; the newer ones carry the estimate forward to the
 present for the controller (:func:`predict_pose`, the output predictor).  Each interval is named
 by the tick that integrated it and knows its end time (controller time), which is how a sample's
-time finds its interval.  Where a robot reports the duty it really applied over an interval in the
-window, that interval is corrected and the twin re-integrated from the oldest one.
+time finds its interval.  Where a robot reports the duty it really applied since some time
+(host.runtime.input_gate.AppliedDuty), the intervals from then up to the report's sample are
+corrected and the twin re-integrated from the oldest one (:meth:`DelayedInputs.apply_reports`).
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ class DelayedInputs:
         self.window: deque[Interval] = deque(maxlen=lag + 1 + history)
         self._now = np.zeros((n_robots, 2))  # (B, 2) twin speeds at the present
         self._now_drive = np.zeros((n_robots, 2))  # (B, 2) their drive-induced part
+        # queued by report(): (robot, duty, stamp, span)
+        self._reports: list[tuple[int, tuple[float, float], float, tuple[float, float] | None]] = []
+        self._report_tick = [-1] * n_robots  # per robot, the tick of its newest report's sample
 
     def push(self, duty: np.ndarray, dt: float, supply: np.ndarray | None = None, tick: int = 0,
              t_end: float = 0.0) -> None:
@@ -71,6 +75,58 @@ class DelayedInputs:
         """The sampled interval and the newer ones, oldest first (up to lag + 1)."""
         w = list(self.window)
         return w[max(len(w) - self.lag - 1, 0):]
+
+    def tick_at(self, stamp: float) -> int | None:
+        """The tick of the interval (history included) whose end is nearest to stamp; None when stamp
+        lies more than half an interval after the newest end; the oldest interval's tick − 1 when
+        it lies more than half an interval before the oldest end (before the window)."""
+        w = self.window
+        if not w or stamp > w[-1].t_end + 0.5 * w[-1].dt:
+            return None
+        if stamp < w[0].t_end - 0.5 * w[0].dt:
+            return w[0].tick - 1
+        best, best_d = w[-1].tick, abs(w[-1].t_end - stamp)
+        for iv in reversed(w):  # the usual stamp is recent: search from the newest
+            d = abs(iv.t_end - stamp)
+            if d > best_d:
+                break
+            best, best_d = iv.tick, d
+        return best
+
+    def report(self, robot: int, duty: tuple[float, float], stamp: float,
+               span: tuple[float, float] | None = None) -> None:
+        """A robot's sample taken at stamp says it applied duty from span[0] to span[1], then nothing
+        (its command expired) up to stamp (None: duty since its previous report, up to stamp);
+        queued for :meth:`apply_reports`."""
+        self._reports.append((robot, duty, stamp, span))
+
+    def apply_reports(self) -> bool:
+        """Put the queued reports on the intervals they cover, in arrival order: the duty on the
+        intervals after the one ending at span's since, up to the one ending at its until, (0, 0)
+        on those after, up to the sample's.  True if any interval changed (then the twin has been
+        re-integrated).  A report covers intervals whether or not its sample is still young enough
+        to be fused: a sample too old for the fusion window still says what the robot applied."""
+        changed = False
+        last = self._report_tick
+        off = (0.0, 0.0)
+        for robot, duty, stamp, span in self._reports:
+            end = self.tick_at(stamp)
+            if end is None or (span is None and end <= last[robot]):
+                continue
+            if span is None:
+                start, until = last[robot], end
+            else:
+                start, until = self.tick_at(span[0]), self.tick_at(span[1])
+                if start is None or until is None:
+                    continue
+            for iv in self.window:
+                if start < iv.tick <= end:
+                    changed = self.override(robot, duty if iv.tick <= until else off, iv.tick) or changed
+            last[robot] = max(last[robot], end)
+        self._reports.clear()
+        if changed:
+            self.reintegrate()
+        return changed
 
     def override(self, robot: int, duty: tuple[float, float], tick: int | None = None) -> bool:
         """The robot says it applied duty over the interval of tick (None: the sampled one); True if

@@ -95,40 +95,77 @@ _DUTY_MEMORY = 256
 class AppliedDuty:
     """Per robot: the duty it really applied over the interval ending at each TELEMETRY sample.
 
-    A robot samples its TELEMETRY when a COMMAND arrives (``last_command_seq`` names it), then
-    applies that command.  Over the interval ending at the sample it therefore applied the command
-    it had received before, the one the previous TELEMETRY named (a command lost in between never
-    reached it), or nothing (0, 0) when the sample's status reports failsafe, expiry or E-STOP.
-    The host knows the duty of every seq it sent.  The controller puts the report on the sample's
-    slot and on the slots back to the robot's previous report (it held that duty meanwhile) and
-    re-integrates the healthy-motor twin.  Measured against the emulator's own duties (lossy_link,
-    robot 1, first 4 s): the twin's interval duties agree on 362 of 400 intervals, 324 without
-    the reports.
+    A robot samples its TELEMETRY when a radio body arrives (``last_command_seq`` names the newest
+    command it accepted, ``seq`` counts its samples), then applies that command.  Between two
+    samples the host receives, named p and n with sample counters s₀ and s₁ (g = s₁ − s₀ mod 256
+    samples apart, c = n − p mod 2¹⁶ commands apart):
+
+    * g = 1: no sample in between, so no body reached the robot in between: it applied p's duty
+      from p's arrival up to this sample (commands p+1 … n−1, if any, were lost on the way out);
+    * g = c > 1: one sample per command, so every command in between reached the robot (their
+      samples were lost on the way back, in the ACK): it applied what was sent, n−1's duty over
+      the last interval, from n−1's arrival;
+    * anything else (some commands in between arrived, which ones is unknown): no report.
+
+    A report is the duty and the span of host time (since, until) the robot applied it: since is
+    the send time of the command that started it (the controller adds its own scale), until is
+    since + ``expiry_s`` (the robot stops a command that old, rule 3 of the firmware) or the
+    sample's own send time, whichever is first; after until the motors were off.  The status bits
+    FAILSAFE, COMMAND_EXPIRED and ESTOP_LATCHED at the sample mean the motors were off: (0, 0)
+    with no span (the controller then covers back to its previous report).  Without the sample
+    counter (``telemetry_seq`` None) every gap counts as g = 1, the rule before the counter was
+    used.  The host knows the duty and send time of every seq it sent (the last 256).
     """
 
-    def __init__(self, robots: list[int]) -> None:
-        self._duty: dict[int, dict[int, tuple[float, float]]] = {r: {} for r in robots}  # seq -> duty
+    def __init__(self, robots: list[int], expiry_s: float = float("inf")) -> None:
+        self.expiry_s = expiry_s  # COMMAND.expiry_ms of the commands the host sends, in s
+        # seq -> (duty, send time)
+        self._duty: dict[int, dict[int, tuple[tuple[float, float], float]]] = {r: {} for r in robots}
         self._last: dict[int, int | None] = dict.fromkeys(robots)  # seq the newest TELEMETRY named
+        self._tseq: dict[int, int | None] = dict.fromkeys(robots)  # its sample counter
+        self.ambiguous = dict.fromkeys(robots, 0)  # reports withheld: which commands arrived is unknown
 
-    def sent(self, robot: int, seq: int, duty: tuple[float, float]) -> None:
-        """The host sent COMMAND seq with (right, left) duty fractions (0, 0 when not enabled)."""
+    def sent(self, robot: int, seq: int, duty: tuple[float, float], t: float = 0.0) -> None:
+        """The host sent COMMAND seq with (right, left) duty fractions (0, 0 when not enabled) at
+        host time t."""
         d = self._duty[robot]
-        d[seq] = duty
+        d[seq] = (duty, t)
         d.pop((seq - _DUTY_MEMORY) & 0xFFFF, None)
 
-    def on_telemetry(self, robot: int, last_command_seq: int, status: int) -> tuple[float, float] | None:
-        """The duty ``robot`` applied over the interval ending at this TELEMETRY's sample; None
-        when unknown (first sample, a stale or repeated one, a seq the host no longer remembers)."""
+    def on_telemetry(self, robot: int, last_command_seq: int, status: int,
+                     telemetry_seq: int | None = None
+                     ) -> tuple[tuple[float, float], tuple[float, float] | None] | None:
+        """(duty, span) ``robot`` applied before this TELEMETRY's sample: from span's since to its
+        until in host time, then nothing (None: since its previous report); None when unknown (first
+        sample, a stale or repeated one, a seq the host no longer remembers, an ambiguous gap)."""
         if robot not in self._last:
             return None
-        prev = self._last[robot]
+        prev, prev_t = self._last[robot], self._tseq[robot]
         if prev is not None:
             ahead = (last_command_seq - prev) & 0xFFFF
-            if ahead == 0 or ahead >= 0x8000:  # the same or an older command: nothing new
+            if ahead >= 0x8000:  # an older command (reordered): nothing new
+                return None
+            if ahead == 0:  # the same command (a body that was not a new command): nothing new
+                if telemetry_seq is not None:
+                    self._tseq[robot] = telemetry_seq
                 return None
         self._last[robot] = last_command_seq
-        if status & INPUT_UNKNOWN_STATUS:
-            return (0.0, 0.0)
+        self._tseq[robot] = telemetry_seq
         if prev is None:
             return None
-        return self._duty[robot].get(prev)
+        if status & INPUT_UNKNOWN_STATUS:
+            return (0.0, 0.0), None
+        gap = 1 if telemetry_seq is None or prev_t is None else (telemetry_seq - prev_t) & 0xFF
+        if gap == 1:
+            held = prev
+        elif gap == ahead:
+            held = (last_command_seq - 1) & 0xFFFF
+        else:
+            self.ambiguous[robot] += 1
+            return None
+        got = self._duty[robot].get(held)
+        now = self._duty[robot].get(last_command_seq)
+        if got is None or now is None:
+            return None
+        since = got[1]
+        return got[0], (since, min(since + self.expiry_s, now[1]))

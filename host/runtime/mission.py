@@ -169,7 +169,8 @@ class Mission:
         self._held = False  # the team controller is held (resume policy, link lost or re-arming)
         self._serial_errors_before = 0  # decoder errors of the sessions before a reconnect
         self._gateway_resets_before = 0
-        self.applied = AppliedDuty(self.robots)  # which duty each robot applied, from TELEMETRY
+        # which duty each robot applied, from TELEMETRY (its commands expire after command_expiry_ms)
+        self.applied = AppliedDuty(self.robots, cfg.loop.command_expiry_ms * 1e-3)
         self.realtime = RealtimeState()  # what loop.realtime got from the OS (wall clock only)
 
     @property
@@ -199,8 +200,11 @@ class Mission:
                     self.gate.saw_telemetry(m.robot, m.last_command_seq, m.status)
                 sent = self._sent_at.get(m.robot, {}).get(m.last_command_seq)
                 # the send time on the controller's scale (mission time + period) bounds the sample time
-                duty = self.applied.on_telemetry(m.robot, m.last_command_seq, m.status)
-                self.odometry.on_telemetry(m, t_ctrl, None if sent is None else sent + self.period, duty)
+                report = self.applied.on_telemetry(m.robot, m.last_command_seq, m.status, m.seq)
+                duty, span = (None, None) if report is None else report
+                self.odometry.on_telemetry(m, t_ctrl, None if sent is None else sent + self.period, duty,
+                                           None if span is None else (span[0] + self.period,
+                                                                      span[1] + self.period))
                 if sent is not None:  # sampled when that command arrived: its age is an upper bound
                     self.telemetry_ages.append(t - sent)
             elif isinstance(m, protocol.Pose):
@@ -249,7 +253,7 @@ class Mission:
             sent[self.seq[r]] = t
             sent.pop((self.seq[r] - 256) & 0xFFFF, None)
             self.applied.sent(r, self.seq[r], (c.duty_right / DUTY_STEPS, c.duty_left / DUTY_STEPS)
-                              if c.enable else (0.0, 0.0))
+                              if c.enable else (0.0, 0.0), t)
             flags = protocol.CommandFlags.ENABLE if c.enable else 0
             out.append(
                 protocol.Command(

@@ -80,7 +80,8 @@ def measurement_fields(m: Measurement | tuple[Measurement, ...]) -> list[Any]:
         return [measurement_fields(x) for x in m]
     duty = None if m.applied_duty is None else list(m.applied_duty)
     return [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp, m.battery_voltage, duty, m.gyro_z,
-            m.pose_stamp, m.stamp_uncertainty, m.pose_dead_reckoned]
+            m.pose_stamp, m.stamp_uncertainty, m.pose_dead_reckoned,
+            None if m.applied_span is None else list(m.applied_span)]
 
 
 def slow_tick_record(slow: SlowTick) -> dict[str, Any]:

@@ -119,11 +119,14 @@ class OdometryTracker:
         st.pending_pose = (st.x, st.y, st.phi, stamp)
 
     def on_telemetry(self, msg: protocol.Telemetry, host_time: float, sent_time: float | None = None,
-                     applied_duty: tuple[float, float] | None = None) -> None:
+                     applied_duty: tuple[float, float] | None = None,
+                     applied_span: tuple[float, float] | None = None) -> None:
         """A TELEMETRY received at host_time; sent_time is when the command it answers
         (msg.last_command_seq) was sent, on the same time scale (None: unknown); applied_duty the
         (right, left) duty fractions the robot applied over the interval ending at this sample
-        (host.runtime.input_gate.AppliedDuty; None: unknown, the controller assumes what it sent)."""
+        (host.runtime.input_gate.AppliedDuty; None: unknown, the controller assumes what it sent),
+        applied from applied_span[0] to applied_span[1] then nothing up to this sample (None: since
+        the previous report)."""
         st = self.state.get(msg.robot)
         if st is None:
             return
@@ -187,7 +190,7 @@ class OdometryTracker:
             pose = (st.x, st.y, st.phi)
         st.pending.append(Measurement(*pose, st.omega_r, st.omega_l, stamp, st.battery, gyro_z=st.gyro_z,
                                       stamp_uncertainty=st.uncertainty, pose_dead_reckoned=not fresh_pose,
-                                      applied_duty=applied_duty))
+                                      applied_duty=applied_duty, applied_span=applied_span))
 
     def take(self) -> dict[int, Measurement | tuple[Measurement, ...] | None]:
         """Per robot, what came since the last call: None, one Measurement, or several (oldest first)

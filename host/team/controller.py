@@ -32,7 +32,13 @@ from host.control.dynamics import WheelDynamics
 from host.control.formation import robot_reference
 from host.control.motor_model import DUTY_STEPS, HealthyMotorTwin
 from host.errors import TeamError
-from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis, FaultEstimator
+from host.estimation.estimator import (
+    LEFT_WHEEL,
+    RIGHT_WHEEL,
+    Diagnosis,
+    FaultEstimator,
+    input_timing_variance,
+)
 from host.estimation.fusion import SampleBuffer
 from host.estimation.latency import DelayedInputs, predict_pose
 from host.estimation.link import LinkMonitor
@@ -75,6 +81,9 @@ class Measurement:
     stamp_uncertainty: float = 0.0  # s, width of the bound on stamp (the clock mapping's uncertainty)
     pose_dead_reckoned: bool = False  # the pose is the host's dead reckoning from the encoders: fused
     # only when the encoders are not (the pose-only configuration), else they would count twice
+    applied_span: tuple[float, float] | None = None  # s, controller times (since, until): the robot applied
+    # applied_duty from since to until, then nothing (its command expired) up to this sample; None: since
+    # its previous report, up to this sample
 
 
 @dataclass(slots=True)
@@ -105,6 +114,10 @@ class TeamController:
         self.buffer = SampleBuffer(n, fusion.max_clock_uncertainty_s)
         self._pose_delay = fusion.pose_delay_s
         self._fuses_encoders = cfg.estimator.ekf.measure_wheel_speeds
+        ekf = cfg.estimator.ekf  # the samples' timing uncertainty (s) for wheels and gyro, None if both 0
+        self._timing = (np.array([ekf.wheel_timing_s, ekf.gyro_timing_s])
+                        if ekf.wheel_timing_s or ekf.gyro_timing_s else None)
+        self._rho = cfg.robot.r / (2.0 * cfg.robot.L)
         self._zeros = np.zeros((n, 2))
         self.supply = np.full(n, cfg.robot.motor.v_supply)  # (B,) low-passed battery voltages, V
         self._supply_seen = [False] * n  # the first report sets the filter, later ones low-pass
@@ -122,7 +135,6 @@ class TeamController:
         self.diagnostics: dict[int, RobotDiagnostics] = {}
         self._dim_y = self.estimator.dim_y
         self._newest_wheels: list[tuple[int, float, float] | None] = [None] * n  # (slot, ω_R, ω_L)
-        self._report_slot = [-1] * n  # per row, the slot of the newest applied-duty report
 
     def readmit(self, robot: int) -> None:
         """Clear robot's latched exclusion and restart its estimator (an operator's decision)."""
@@ -186,8 +198,8 @@ class TeamController:
                     self._newest_wheels[k] = (slot, m.omega_r, m.omega_l)
             if m.gyro_z is not None:
                 buf.add(k, "gyro", (m.gyro_z,), m.stamp, slot, end, u)
-            if m.applied_duty is not None and slot >= 0 and u <= buf.max_uncertainty:
-                self._duty_reports.append((k, m.applied_duty, slot))
+            if m.applied_duty is not None and u <= buf.max_uncertainty:  # even when too old to fuse
+                self.inputs.report(k, m.applied_duty, m.stamp, m.applied_span)
         if (math.isfinite(m.x) and math.isfinite(m.y) and math.isfinite(m.phi)
                 and not (m.pose_dead_reckoned and self._fuses_encoders)):
             ps = m.stamp if m.pose_stamp is None else m.pose_stamp
@@ -235,21 +247,10 @@ class TeamController:
                     self._supply_seen[k] = True
         inputs.push(self.duty, dt, self.supply, self.tick_no, self.t)
         ends = [(iv.tick, iv.t_end) for iv in inputs.fusion_window()]  # (tick, end time), the horizon first
-        self._duty_reports: list[tuple[int, tuple[float, float], int]] = []
         for k, batch in enumerate(arrived):
             for m in batch:
                 self._buffer(k, m, ends, dt)
-        changed = False
-        last = self._report_slot
-        for k, duty, slot in self._duty_reports:  # what the robots report they applied beats what we sent
-            # the robot held that duty since its previous report (a command lost in between never
-            # reached it): every interval of the window after that report's slot, up to this one
-            for iv in inputs.window:
-                if last[k] < iv.tick <= slot:
-                    changed = inputs.override(k, duty, iv.tick) or changed
-            last[k] = max(last[k], slot)
-        if changed:
-            inputs.reintegrate()
+        inputs.apply_reports()  # what the robots report they applied beats what we sent
         sampled, newer = inputs.sampled(), inputs.newer()
         est = self.estimator
         ekf = self.cfg.estimator.ekf
@@ -262,7 +263,9 @@ class TeamController:
             u_mean, u_end, dt_s = sampled.mean, sampled.end, sampled.dt
             d_mean, d_end = sampled.drive_mean, sampled.drive_end
             u_wheel, d_wheel = (u_mean, d_mean) if ekf.wheel_speed_average else (u_end, d_end)
-            est.step(y, flags, u_mean, u_wheel, dt_s, d_mean, d_wheel, u_end, d_end)
+            r_input = None if self._timing is None else input_timing_variance(
+                sampled.omega0, sampled.end, dt_s, self._timing, self._rho)
+            est.step(y, flags, u_mean, u_wheel, dt_s, d_mean, d_wheel, u_end, d_end, r_input)
         else:
             u_mean = self._zeros
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)

@@ -52,3 +52,58 @@ def test_predict_pose_by_hand() -> None:
     v, w = 0.033 / 2 * (ur + ul), 0.033 / 0.14 * (ur - ul)
     expected = [1.0 + 0.01 * v * math.cos(0.3), 2.0 + 0.01 * v * math.sin(0.3), 0.3 + 0.01 * w]
     assert out[0] == pytest.approx(expected)
+
+
+def _window(lag: int, history: int, n: int, duty: float = 0.5) -> DelayedInputs:
+    """n intervals of 10 ms, ticks 1..n ending at 0.01 · tick, all commanded at duty."""
+    cfg = RobotModelConfig()
+    d = DelayedInputs(HealthyMotorTwin(1, cfg.motor, WheelDynamics.from_config(cfg)), 1, lag, history)
+    for k in range(1, n + 1):
+        d.push(np.array([[duty, duty]]), 0.01, tick=k, t_end=0.01 * k)
+    return d
+
+
+def _duties(d: DelayedInputs) -> dict[int, float]:
+    return {iv.tick: float(iv.duty[0, 0]) for iv in d.window}
+
+
+def test_tick_at_finds_the_nearest_end_and_says_before_or_after_the_window() -> None:
+    d = _window(2, 5, 10)  # window ticks 3..10
+    assert d.tick_at(0.061) == 6 and d.tick_at(0.0649) == 6 and d.tick_at(0.1) == 10
+    assert d.tick_at(0.0) == 2  # before the window: the tick before its oldest
+    assert d.tick_at(0.2) is None  # after now
+
+
+def test_a_report_covers_its_span_then_the_expired_stretch_then_nothing_else() -> None:
+    d = _window(2, 8, 10)  # ticks 1..10
+    before = d.now.copy()
+    # held 0.2 from the sample ending tick 3 until tick 6 (expired), then off, up to tick 8's sample
+    d.report(0, (0.2, 0.2), 0.08, (0.03, 0.06))
+    assert d.apply_reports()
+    assert _duties(d) == {1: 0.5, 2: 0.5, 3: 0.5, 4: 0.2, 5: 0.2, 6: 0.2, 7: 0.0, 8: 0.0, 9: 0.5, 10: 0.5}
+    assert np.all(d.now < before)  # re-integrated
+    assert not d.apply_reports()  # the queue is empty
+
+
+def test_a_report_without_span_covers_back_to_the_previous_report() -> None:
+    d = _window(2, 8, 10)
+    d.report(0, (0.3, 0.3), 0.03)
+    d.apply_reports()
+    assert _duties(d)[3] == 0.3 and _duties(d)[4] == 0.5
+    d.report(0, (0.1, 0.1), 0.07)  # the previous report's sample was tick 3: ticks 4..7
+    d.apply_reports()
+    assert [v for t, v in sorted(_duties(d).items()) if 3 <= t <= 8] == [0.3, 0.1, 0.1, 0.1, 0.1, 0.5]
+    d.report(0, (0.9, 0.9), 0.05)  # an older sample than the last report: nothing to cover
+    assert not d.apply_reports()
+
+
+def test_a_report_of_a_sample_older_than_the_fusion_window_still_corrects_the_twin() -> None:
+    # the fault-free campaign's false alarms: samples bunched by arrival jitter were too old to be
+    # fused, their reports were dropped, and the next one re-covered their intervals with its duty
+    d = _window(2, 12, 20)  # fusion window: ticks 18..20
+    d.report(0, (0.3, 0.3), 0.15, (0.14, 0.15))
+    d.report(0, (0.4, 0.4), 0.16, (0.15, 0.16))
+    d.report(0, (0.6, 0.6), 0.19, (0.18, 0.19))
+    d.apply_reports()
+    got = _duties(d)
+    assert (got[15], got[16], got[17], got[18], got[19]) == (0.3, 0.4, 0.5, 0.5, 0.6)
