@@ -51,6 +51,9 @@ class EkfConfig(ConfigBase):
     # (the command's arrival and the sample move with the radio's retries); its variance times the
     # twin's acceleration squared is added to the wheel rows' R (estimator.input_timing_variance)
     gyro_timing_s: float = 0.0  # s, the same for the gyro row (its IMU may be read on its own clock)
+    wheel_model_error: float = 0.0  # relative std of the twin's wheel speed: (it · u_m)² is added to
+    # wheel m's R (estimator.input_variance)
+    gyro_model_error: float = 0.0  # relative std of the twin's yaw rate: (it · ρ (u_R − u_L))² on the gyro
     wheel_speed_average: bool = False  # True when ω comes from encoder counts over the tick (the mean
     # speed over the interval); False when it is the speed at the sample instant
 
@@ -61,6 +64,8 @@ class EkfConfig(ConfigBase):
         require(self.bias_max > 0, "ekf.bias_max", "must be > 0")
         for name in ("wheel_timing_s", "gyro_timing_s"):
             require(0.0 <= getattr(self, name) < 1.0, f"ekf.{name}", "must lie in [0, 1) s")
+        for name in ("wheel_model_error", "gyro_model_error"):
+            require(0.0 <= getattr(self, name) < 1.0, f"ekf.{name}", "must lie in [0, 1)")
         require(0.0 <= self.theta_min < 1.0 < self.theta_max, "ekf.theta_min/theta_max",
                 "need 0 <= theta_min < 1 < theta_max")
 

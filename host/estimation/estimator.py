@@ -80,27 +80,29 @@ class Diagnosis:
     theta_tuple: tuple[float, float]  # theta_hat as Python floats
 
 
-def input_timing_variance(omega0: np.ndarray, end: np.ndarray, dt: float, sigma_t: np.ndarray,
-                          rho: float) -> np.ndarray:
-    """The variance a sample's timing uncertainty adds to its wheel-speed and gyro rows, (B, 6).
+def input_variance(omega0: np.ndarray, end: np.ndarray, dt: float, sigma_t: np.ndarray,
+                   kappa: np.ndarray, rho: float) -> np.ndarray:
+    """The variance the healthy-motor twin's own uncertainty adds to a sample's wheel and gyro rows,
+    (B, 6) (pose rows 0).  Two terms (docs/estimator.md, "Input uncertainty"):
 
-    The healthy-motor twin switches the duty and is sampled at the interval's nominal ends; the robot
-    switches when the command arrives and samples then (the gyro on its own IMU clock), a few ms
-    off, differently per exchange (retries, the radio order of the team).  A sample δ seconds off
-    sees the twin's speed ω + δ ω̇, so with ω̇ ≈ (end − omega0) / dt over the interval and
-    δ ~ (0, σ_t²) per sensor, the rows get the extra variances
+    * **timing.**  The twin switches the duty and is sampled at the interval's nominal ends; the
+      robot switches when the command arrives and samples then (the gyro on its own IMU clock), a
+      few ms off, differently per exchange (retries, the team's radio order).  A sample δ off sees
+      ω + δ ω̇; with ω̇ ≈ (end − omega0) / dt and δ ~ (0, σ_t²) (one δ for both wheels):
+      (σ_t,w ω̇_m)² on wheel m, (σ_t,g ρ (ω̇_R − ω̇_L))² on the gyro.  Zero in a steady state; in a
+      hard braking step a 2 ms error is ~15 gyro standard deviations.
+    * **gain.**  The twin's speed is right to a fraction κ (measured on the emulator: 0.3 % at
+      8 rad/s, where the yaw rate is then 2 % off): (κ_w u_m)² on wheel m and (κ_g ρ (u_R − u_L))²
+      on the gyro, u = end.  Zero when standing; driving straight the gyro keeps its full weight.
 
-        (σ_t,wheel · ω̇_m)²  for wheel m,    (σ_t,gyro · ρ (ω̇_R − ω̇_L))²  for the gyro, ρ = r / 2L
-
-    (one δ for both wheels of a sample).  Zero in a steady state, large in a hard transient (a
-    braking step), where a 2 ms timing error is ~15 gyro standard deviations.
-    omega0, end (B, 2) the twin's (right, left) speeds at the interval's start and end, dt its
-    length, sigma_t (2,) (wheels, gyro) in s, rho = r / 2L; pose rows get 0.
+    omega0, end (B, 2) the twin's (right, left) speeds at the interval's start and end (rad/s), dt
+    its length (s), sigma_t (2,) (wheels, gyro) in s, kappa (2,) (wheels, gyro), rho = r / 2L.
     """
     slope = (end - omega0) / dt  # (B, 2) rad/s²
     out = np.zeros((slope.shape[0], pm.DIM_Y))
-    out[:, 3:5] = (sigma_t[0] * slope) ** 2
-    out[:, 5] = (sigma_t[1] * rho * (slope[:, 0] - slope[:, 1])) ** 2
+    out[:, 3:5] = (sigma_t[0] * slope) ** 2 + (kappa[0] * end) ** 2
+    out[:, 5] = ((sigma_t[1] * rho * (slope[:, 0] - slope[:, 1])) ** 2
+                 + (kappa[1] * rho * (end[:, 0] - end[:, 1])) ** 2)
     return out
 
 
@@ -185,7 +187,7 @@ class FaultEstimator:
         (at the sample, or averaged over it), u_gyro (B, 2) the one the gyro row compares with (None:
         u_end), dt > 0 seconds; d_mean, d_end, d_gyro (B, 2) their drive-induced parts (None: the
         paper's model, θ scales all of η_in); r_input (B, 6) the variance the input's own uncertainty
-        adds to this step's measurements (:func:`input_timing_variance`; None: none): it is added to R
+        adds to this step's measurements (:func:`input_variance`; None: none): it is added to R
         in the filters' S and to H P Hᵀ for the noise adapter, so it is never learnt as sensor noise.
         """
         if (y.ndim != 2 or y.shape[0] != self.n or y.shape[1] > self.dim_y or measured.shape != (self.n,)

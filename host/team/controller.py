@@ -37,7 +37,7 @@ from host.estimation.estimator import (
     RIGHT_WHEEL,
     Diagnosis,
     FaultEstimator,
-    input_timing_variance,
+    input_variance,
 )
 from host.estimation.fusion import SampleBuffer
 from host.estimation.latency import DelayedInputs, predict_pose
@@ -114,9 +114,10 @@ class TeamController:
         self.buffer = SampleBuffer(n, fusion.max_clock_uncertainty_s)
         self._pose_delay = fusion.pose_delay_s
         self._fuses_encoders = cfg.estimator.ekf.measure_wheel_speeds
-        ekf = cfg.estimator.ekf  # the samples' timing uncertainty (s) for wheels and gyro, None if both 0
-        self._timing = (np.array([ekf.wheel_timing_s, ekf.gyro_timing_s])
-                        if ekf.wheel_timing_s or ekf.gyro_timing_s else None)
+        ekf = cfg.estimator.ekf  # the twin's timing (s) and gain uncertainty, (wheels, gyro); None if all 0
+        timing = np.array([ekf.wheel_timing_s, ekf.gyro_timing_s])
+        gain = np.array([ekf.wheel_model_error, ekf.gyro_model_error])
+        self._timing = (timing, gain) if timing.any() or gain.any() else None
         self._rho = cfg.robot.r / (2.0 * cfg.robot.L)
         self._zeros = np.zeros((n, 2))
         self.supply = np.full(n, cfg.robot.motor.v_supply)  # (B,) low-passed battery voltages, V
@@ -263,8 +264,8 @@ class TeamController:
             u_mean, u_end, dt_s = sampled.mean, sampled.end, sampled.dt
             d_mean, d_end = sampled.drive_mean, sampled.drive_end
             u_wheel, d_wheel = (u_mean, d_mean) if ekf.wheel_speed_average else (u_end, d_end)
-            r_input = None if self._timing is None else input_timing_variance(
-                sampled.omega0, sampled.end, dt_s, self._timing, self._rho)
+            r_input = None if self._timing is None else input_variance(
+                sampled.omega0, sampled.end, dt_s, self._timing[0], self._timing[1], self._rho)
             est.step(y, flags, u_mean, u_wheel, dt_s, d_mean, d_wheel, u_end, d_end, r_input)
         else:
             u_mean = self._zeros
