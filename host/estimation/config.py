@@ -77,6 +77,8 @@ class HypothesisConfig(ConfigBase):
     probability_floor: float = 1e-3  # each σ_j is kept >= this (docs/model.md §5: 1e-3 … 5e-2)
     detect_probability: float = 0.9  # detection when 1 − σ_0 >= this ...
     detect_samples: int = 3  # ... for this many consecutive measured samples
+    min_zeta: float = 0.0  # ... and the more probable fault filter's ζ̂ is at least this: a smaller loss
+    # is the size of the healthy-motor twin's own error (0: the paper's rule, probability only)
     isolate_probability: float = 0.9  # isolation when σ_m >= this and σ_m is the larger fault hypothesis ...
     isolate_samples: int = 5  # ... for this many consecutive measured samples
     recover_samples: int = 100  # an isolated fault is cleared after this many samples without detection
@@ -85,6 +87,7 @@ class HypothesisConfig(ConfigBase):
         require(0 < self.probability_floor < 1 / 3, "hypothesis.probability_floor", "must lie in (0, 1/3)")
         require(0.5 <= self.detect_probability < 1, "hypothesis.detect_probability", "must lie in [0.5, 1)")
         require(0.5 <= self.isolate_probability < 1, "hypothesis.isolate_probability", "must lie in [0.5, 1)")
+        require(0.0 <= self.min_zeta < 1.0, "hypothesis.min_zeta", "must lie in [0, 1)")
         for name in ("detect_samples", "isolate_samples", "recover_samples"):
             require(getattr(self, name) >= 1, f"hypothesis.{name}", "must be >= 1")
 

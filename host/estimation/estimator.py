@@ -7,7 +7,8 @@ probabilities, counters and decisions stay exactly as they were (the tick is rec
 
 Decisions (all counters count *measured* samples only):
 
-* detected  - 1 − σ_0 ≥ detect_probability for detect_samples consecutive samples;
+* detected  - 1 − σ_0 ≥ detect_probability, and the more probable fault filter's ζ̂ = 1 − θ̂ ≥
+  min_zeta, for detect_samples consecutive samples;
 * isolated  - the larger fault hypothesis m ∈ {right, left} has σ_m ≥ isolate_probability for
   isolate_samples consecutive samples; it then stays isolated (and can switch side only by the
   same rule) until recover_samples consecutive samples without detection clear it (recovery);
@@ -291,6 +292,13 @@ class FaultEstimator:
         s = self.sigma[sel]  # (k, 3)
         p_fault = 1.0 - s[:, 0]
         det = p_fault >= h.detect_probability
+        if h.min_zeta > 0.0 and det.any():
+            # the leading fault filter must also say the loss is real: a θ̂ within min_zeta of 1 is
+            # the size of the twin's own error (its gain is right to a few %), not a fault
+            states = self.bank.states()[sel]  # (k, 3, 5)
+            lead = np.where(s[:, 1] >= s[:, 2], 1, 2)
+            theta_lead = states[np.arange(len(lead)), lead, 3]
+            det = det & (1.0 - theta_lead >= h.min_zeta)
         if not det.any() and not self.isolated[sel].any():
             # the usual tick of a healthy team: nothing detected, nothing isolated; the general rules
             # below then reduce to exactly these assignments (the *_samples counts are >= 1)
