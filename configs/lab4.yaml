@@ -68,28 +68,37 @@ controller:
       - [[0.0, 0.75], [0.0, 0.25], [0.0, -0.25], [0.0, -0.75]]       # the four robots abreast
   estimator:
     ekf:
-      # The paper's pose-only bank, each pose fused at its sample time (docs/estimator.md).  Every
-      # sensor (the encoders' wheel speeds and the gyro's yaw rate, its bias a state; set both to
-      # true with noise.mode adaptive and the values in host/demo.yaml's comment) detects the
-      # paper's fault in 20-30 ms instead of 120 ms, but still flags healthy robots on lossy links
-      # and through the firmware in simavr (bench/fdi.py), so a lab should not rely on it yet.
+      # Every sensor, each fused at its sample time (docs/estimator.md): the pose (POSE), the
+      # encoders' wheel speeds and the gyro's yaw rate (its bias a state).  The paper's pose-only
+      # bank, for comparison: measure_wheel_speeds: false, measure_gyro: false, noise.mode: fixed,
+      # hypothesis.min_zeta: 0 (python bench/fdi.py --config FILE measures either).
       measure_pose: true
-      measure_wheel_speeds: false # [not the default: true]
-      measure_gyro: false         # [not the default: true]
+      measure_wheel_speeds: true
+      measure_gyro: true
+      wheel_speed_average: true   # [not the default: false] encoder counts over the sample interval
       r_xy: 2.5e-5                # (5 mm)^2 localisation
       r_phi: 1.0e-4               # (10 mrad)^2
+      r_wheel: 0.04               # [not the default: 0.010000000000000002] (0.2 rad/s)^2
+      r_gyro: 1.0e-5              # [not the default: 0.0004] (3.2 mrad/s)^2
+      q_bias: 1.0e-7              # [not the default: 1.0e-8] takes up the twin's slow yaw-rate error
+      wheel_timing_s: 0.002       # [not the default: 0.0] a sample's time against the twin's tick (retries)
+      gyro_timing_s: 0.004        # [not the default: 0.0] the firmware reads its IMU every 10 ms
+      wheel_model_error: 0.01     # [not the default: 0.0] the twin's wheel speed is right to 1 %
+      gyro_model_error: 0.03      # [not the default: 0.0] its yaw rate to 3 %
     fusion:
       horizon_ticks: 2            # the banks run 20 ms behind now (TELEMETRY rides in the next ACK);
       # a sample older than that on arrival is counted and dropped.  A camera whose POSE arrives
       # 50 ms late: horizon_ticks: 6 to fuse it
       pose_delay_s: 0.0           # the localisation's capture-to-stamp latency (POSE stamps cannot show it)
     noise:
-      mode: fixed                 # [not the default: adaptive] the ekf values above for the whole run;
-      # adaptive: R learnt from the innovations (start-up window, then covariance matching within bounds)
-      r_min_scale: 1.0            # adaptive only: the ekf values are floors, R is only ever raised
+      mode: adaptive              # R learnt from the innovations (start-up window, then covariance
+      # matching within bounds); fixed: the ekf values above for the whole run
+      r_min_scale: 1.0            # the ekf values are floors, R is only ever raised
+      r_max_scale: 400.0          # [not the default: 25.0] up to 20x the configured deviation
     hypothesis:
       probability_floor: 0.001
       isolate_samples: 5
+      min_zeta: 0.05              # [not the default: 0.0] a detection needs zeta >= 5 % (the twin's own error)
     severity:
       dead_band: 0.1            # ζ below this counts as healthy
       severe_threshold: 0.65    # the paper's partial/severe boundary
