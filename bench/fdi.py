@@ -98,7 +98,7 @@ def _args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--seed", type=int, default=1, metavar="S",
                     help="campaign seed: every mission and every random stream derive from it (default 1)")
     ap.add_argument("--config", default=str(DEFAULT_CONFIG), metavar="FILE",
-                    help="base lab configuration (default host/demo.yaml: pose-only estimator)")
+                    help="base lab configuration (default host/demo.yaml: the shipped all-sensor estimator)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                     help="override a configuration key (dotted path, YAML value), repeatable; e.g. "
                     "--set controller.estimator.ekf.measure_wheel_speeds=true")
