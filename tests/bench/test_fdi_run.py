@@ -44,10 +44,12 @@ def test_config_text_sets_encoders_and_overrides() -> None:
 
 
 def test_a_short_mission_detects_and_isolates_a_dead_motor() -> None:
-    spec = RunSpec(0, seed=5, duration_s=2.5, fault=FaultSpec(2, "left", "dead", 1.0, 1.0))
+    # onset after the shipped adaptive noise's start-up window (100 samples, ~1 s), during which the
+    # test waits and a fault would be learnt as noise (docs/estimator.md, "Known limits")
+    spec = RunSpec(0, seed=5, duration_s=3.0, fault=FaultSpec(2, "left", "dead", 1.8, 1.0))
     res = run_one(spec, DEMO, [])
     assert res.ok, res.error
-    assert res.duration_s == pytest.approx(2.5)
+    assert res.duration_s == pytest.approx(3.0)
     assert sorted(res.robots) == [1, 2, 3, 4]
     lat = detection_latency_ms(spec, res)
     assert 0 < lat < 1000
@@ -55,7 +57,7 @@ def test_a_short_mission_detects_and_isolates_a_dead_motor() -> None:
     for tr in res.robots.values():  # the trace holds edges: sorted, and isolations name a wheel
         assert tr.detections == sorted(tr.detections)
         assert all(w in ("right", "left") for _, w in tr.isolations)
-    assert all(r != 2 or t < 1.0 for r, t in false_alarms(spec, res))
+    assert all(r != 2 or t < 1.8 for r, t in false_alarms(spec, res))
     assert res.robots[2].zeta_hat is not None and res.robots[2].zeta_hat > 0.5
 
 
