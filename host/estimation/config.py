@@ -47,6 +47,13 @@ class EkfConfig(ConfigBase):
     bias_max: float = 0.02  # rad/s; every filter's b̂ is projected onto [−bias_max, bias_max] after
     # each update (as θ̂ is): without it the fault-free filter explains a fault's yaw rate by a gyro
     # bias (measured: b̂ = −0.19 rad/s after 5 s of a 50 % fault) and stays wrong once the fault is gone
+    wheel_timing_s: float = 0.0  # s, std of a wheel-speed sample's time against the twin's interval end
+    # (the command's arrival and the sample move with the radio's retries); its variance times the
+    # twin's acceleration squared is added to the wheel rows' R (estimator.input_timing_variance)
+    gyro_timing_s: float = 0.0  # s, the same for the gyro row (its IMU may be read on its own clock)
+    wheel_model_error: float = 0.0  # relative std of the twin's wheel speed: (it · u_m)² is added to
+    # wheel m's R (estimator.input_variance)
+    gyro_model_error: float = 0.0  # relative std of the twin's yaw rate: (it · ρ (u_R − u_L))² on the gyro
     wheel_speed_average: bool = False  # True when ω comes from encoder counts over the tick (the mean
     # speed over the interval); False when it is the speed at the sample instant
 
@@ -55,6 +62,10 @@ class EkfConfig(ConfigBase):
                      "r_wheel", "r_gyro", "q_bias", "p0_bias"):
             require(getattr(self, name) > 0, f"ekf.{name}", "must be > 0")
         require(self.bias_max > 0, "ekf.bias_max", "must be > 0")
+        for name in ("wheel_timing_s", "gyro_timing_s"):
+            require(0.0 <= getattr(self, name) < 1.0, f"ekf.{name}", "must lie in [0, 1) s")
+        for name in ("wheel_model_error", "gyro_model_error"):
+            require(0.0 <= getattr(self, name) < 1.0, f"ekf.{name}", "must lie in [0, 1)")
         require(0.0 <= self.theta_min < 1.0 < self.theta_max, "ekf.theta_min/theta_max",
                 "need 0 <= theta_min < 1 < theta_max")
 
@@ -66,6 +77,8 @@ class HypothesisConfig(ConfigBase):
     probability_floor: float = 1e-3  # each σ_j is kept >= this (docs/model.md §5: 1e-3 … 5e-2)
     detect_probability: float = 0.9  # detection when 1 − σ_0 >= this ...
     detect_samples: int = 3  # ... for this many consecutive measured samples
+    min_zeta: float = 0.0  # ... and the more probable fault filter's ζ̂ is at least this: a smaller loss
+    # is the size of the healthy-motor twin's own error (0: the paper's rule, probability only)
     isolate_probability: float = 0.9  # isolation when σ_m >= this and σ_m is the larger fault hypothesis ...
     isolate_samples: int = 5  # ... for this many consecutive measured samples
     recover_samples: int = 100  # an isolated fault is cleared after this many samples without detection
@@ -74,6 +87,7 @@ class HypothesisConfig(ConfigBase):
         require(0 < self.probability_floor < 1 / 3, "hypothesis.probability_floor", "must lie in (0, 1/3)")
         require(0.5 <= self.detect_probability < 1, "hypothesis.detect_probability", "must lie in [0.5, 1)")
         require(0.5 <= self.isolate_probability < 1, "hypothesis.isolate_probability", "must lie in [0.5, 1)")
+        require(0.0 <= self.min_zeta < 1.0, "hypothesis.min_zeta", "must lie in [0, 1)")
         for name in ("detect_samples", "isolate_samples", "recover_samples"):
             require(getattr(self, name) >= 1, f"hypothesis.{name}", "must be >= 1")
 

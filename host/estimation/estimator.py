@@ -7,7 +7,8 @@ probabilities, counters and decisions stay exactly as they were (the tick is rec
 
 Decisions (all counters count *measured* samples only):
 
-* detected  - 1 − σ_0 ≥ detect_probability for detect_samples consecutive samples;
+* detected  - 1 − σ_0 ≥ detect_probability, and the more probable fault filter's ζ̂ = 1 − θ̂ ≥
+  min_zeta, for detect_samples consecutive samples;
 * isolated  - the larger fault hypothesis m ∈ {right, left} has σ_m ≥ isolate_probability for
   isolate_samples consecutive samples; it then stays isolated (and can switch side only by the
   same rule) until recover_samples consecutive samples without detection clear it (recovery);
@@ -80,6 +81,32 @@ class Diagnosis:
     theta_tuple: tuple[float, float]  # theta_hat as Python floats
 
 
+def input_variance(omega0: np.ndarray, end: np.ndarray, dt: float, sigma_t: np.ndarray,
+                   kappa: np.ndarray, rho: float) -> np.ndarray:
+    """The variance the healthy-motor twin's own uncertainty adds to a sample's wheel and gyro rows,
+    (B, 6) (pose rows 0).  Two terms (docs/estimator.md, "Input uncertainty"):
+
+    * **timing.**  The twin switches the duty and is sampled at the interval's nominal ends; the
+      robot switches when the command arrives and samples then (the gyro on its own IMU clock), a
+      few ms off, differently per exchange (retries, the team's radio order).  A sample δ off sees
+      ω + δ ω̇; with ω̇ ≈ (end − omega0) / dt and δ ~ (0, σ_t²) (one δ for both wheels):
+      (σ_t,w ω̇_m)² on wheel m, (σ_t,g ρ (ω̇_R − ω̇_L))² on the gyro.  Zero in a steady state; in a
+      hard braking step a 2 ms error is ~15 gyro standard deviations.
+    * **gain.**  The twin's speed is right to a fraction κ (measured on the emulator: 0.3 % at
+      8 rad/s, where the yaw rate is then 2 % off): (κ_w u_m)² on wheel m and (κ_g ρ (u_R − u_L))²
+      on the gyro, u = end.  Zero when standing; driving straight the gyro keeps its full weight.
+
+    omega0, end (B, 2) the twin's (right, left) speeds at the interval's start and end (rad/s), dt
+    its length (s), sigma_t (2,) (wheels, gyro) in s, kappa (2,) (wheels, gyro), rho = r / 2L.
+    """
+    slope = (end - omega0) / dt  # (B, 2) rad/s²
+    out = np.zeros((slope.shape[0], pm.DIM_Y))
+    out[:, 3:5] = (sigma_t[0] * slope) ** 2 + (kappa[0] * end) ** 2
+    out[:, 5] = ((sigma_t[1] * rho * (slope[:, 0] - slope[:, 1])) ** 2
+                 + (kappa[1] * rho * (end[:, 0] - end[:, 1])) ** 2)
+    return out
+
+
 class FaultEstimator:
     """The EKF banks and hypothesis tests of B robots; see the module docstring."""
 
@@ -150,7 +177,8 @@ class FaultEstimator:
 
     def step(self, y: np.ndarray, measured: np.ndarray, u_mean: np.ndarray, u_end: np.ndarray,
              dt: float, d_mean: np.ndarray | None = None, d_end: np.ndarray | None = None,
-             u_gyro: np.ndarray | None = None, d_gyro: np.ndarray | None = None) -> None:
+             u_gyro: np.ndarray | None = None, d_gyro: np.ndarray | None = None,
+             r_input: np.ndarray | None = None) -> None:
         """Advance every robot by dt.
 
         y (B, M) measurements in the M = 6 layout (x, y, φ, ω_R, ω_L, g_z), NaN where a component was
@@ -159,7 +187,9 @@ class FaultEstimator:
         speeds averaged over the interval, u_end (B, 2) the input the wheel-speed rows compare with
         (at the sample, or averaged over it), u_gyro (B, 2) the one the gyro row compares with (None:
         u_end), dt > 0 seconds; d_mean, d_end, d_gyro (B, 2) their drive-induced parts (None: the
-        paper's model, θ scales all of η_in).
+        paper's model, θ scales all of η_in); r_input (B, 6) the variance the input's own uncertainty
+        adds to this step's measurements (:func:`input_variance`; None: none): it is added to R
+        in the filters' S and to H P Hᵀ for the noise adapter, so it is never learnt as sensor noise.
         """
         if (y.ndim != 2 or y.shape[0] != self.n or y.shape[1] > self.dim_y or measured.shape != (self.n,)
                 or u_mean.shape != (self.n, 2)):
@@ -199,7 +229,7 @@ class FaultEstimator:
         self.nis.fill(np.nan)
         self.dof.fill(0)
         if len(rows):
-            r_now = self.r
+            r_now = self.r if r_input is None else self.r + r_input
             self.r_used = r_now.copy()
             ref = self.sigma[rows].argmax(axis=1)  # (k,) the reference filter: most probable before
             loglik = self.bank.update(y, u_end, u_end if u_gyro is None else u_gyro, rows, r_now, d_end,
@@ -220,7 +250,8 @@ class FaultEstimator:
                 if (~suspect).any():
                     self.noise.thaw(rows[~suspect])
                 k = np.arange(len(rows))
-                self.noise.observe(rows, bank.innov[k, ref], bank.hph[k, ref], ok)
+                hph = bank.hph[k, ref] if r_input is None else bank.hph[k, ref] + r_input[rows]
+                self.noise.observe(rows, bank.innov[k, ref], hph, ok)
             floor = self.cfg.hypothesis.probability_floor
             if self.noise is not None and not self.noise.startup_done[rows].all():
                 # while a robot's noise is still being learnt (its start-up window), its R is
@@ -261,6 +292,13 @@ class FaultEstimator:
         s = self.sigma[sel]  # (k, 3)
         p_fault = 1.0 - s[:, 0]
         det = p_fault >= h.detect_probability
+        if h.min_zeta > 0.0 and det.any():
+            # the leading fault filter must also say the loss is real: a θ̂ within min_zeta of 1 is
+            # the size of the twin's own error (its gain is right to a few %), not a fault
+            states = self.bank.states()[sel]  # (k, 3, 5)
+            lead = np.where(s[:, 1] >= s[:, 2], 1, 2)
+            theta_lead = states[np.arange(len(lead)), lead, 3]
+            det = det & (1.0 - theta_lead >= h.min_zeta)
         if not det.any() and not self.isolated[sel].any():
             # the usual tick of a healthy team: nothing detected, nothing isolated; the general rules
             # below then reduce to exactly these assignments (the *_samples counts are >= 1)

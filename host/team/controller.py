@@ -38,7 +38,13 @@ from host.control.formation import robot_reference
 from host.control.motor_model import DUTY_STEPS, HealthyMotorTwin
 from host.control.safety_filter import SafetyFilter
 from host.errors import ControlError, TeamError
-from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis, FaultEstimator
+from host.estimation.estimator import (
+    LEFT_WHEEL,
+    RIGHT_WHEEL,
+    Diagnosis,
+    FaultEstimator,
+    input_variance,
+)
 from host.estimation.fusion import SampleBuffer
 from host.estimation.latency import DelayedInputs, predict_pose
 from host.estimation.link import LinkMonitor
@@ -50,6 +56,9 @@ from host.team.graph import TeamGraph
 from host.team.rebase import nearest_path_parameter
 from host.team.safety_hook import safety_duties
 
+#: fused intervals the healthy-motor twin keeps so a late applied-duty report can still correct
+#: them (a burst of lost exchanges: the robot held its last command, or stopped at its expiry)
+REPORT_HISTORY_TICKS = 12
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
 AGENT_KINDS = ("auto", "batched", "per-agent")  # TeamController(agents=...): host.team.batch, host.team.agent
 BATCH_FROM = 8  # agents="auto" batches teams of at least this many robots: below, the batch's fixed numpy
@@ -85,6 +94,9 @@ class Measurement:
     stamp_uncertainty: float = 0.0  # s, width of the bound on stamp (the clock mapping's uncertainty)
     pose_dead_reckoned: bool = False  # the pose is the host's dead reckoning from the encoders: fused
     # only when the encoders are not (the pose-only configuration), else they would count twice
+    applied_span: tuple[float, float] | None = None  # s, controller times (since, until): the robot applied
+    # applied_duty from since to until, then nothing (its command expired) up to this sample; None: since
+    # its previous report, up to this sample
 
 
 @dataclass(slots=True)
@@ -113,10 +125,15 @@ class TeamController:
         self.twin = HealthyMotorTwin(n, cfg.robot.motor, dyn)
         fusion = cfg.estimator.fusion
         self.horizon = max(fusion.horizon_ticks, cfg.estimator.link.latency_ticks)
-        self.inputs = DelayedInputs(self.twin, n, self.horizon)
+        self.inputs = DelayedInputs(self.twin, n, self.horizon, REPORT_HISTORY_TICKS)
         self.buffer = SampleBuffer(n, fusion.max_clock_uncertainty_s)
         self._pose_delay = fusion.pose_delay_s
         self._fuses_encoders = cfg.estimator.ekf.measure_wheel_speeds
+        ekf = cfg.estimator.ekf  # the twin's timing (s) and gain uncertainty, (wheels, gyro); None if all 0
+        timing = np.array([ekf.wheel_timing_s, ekf.gyro_timing_s])
+        gain = np.array([ekf.wheel_model_error, ekf.gyro_model_error])
+        self._timing = (timing, gain) if timing.any() or gain.any() else None
+        self._rho = cfg.robot.r / (2.0 * cfg.robot.L)
         self._zeros = np.zeros((n, 2))
         self.supply = np.full(n, cfg.robot.motor.v_supply)  # (B,) low-passed battery voltages, V
         self._supply_seen = [False] * n  # the first report sets the filter, later ones low-pass
@@ -211,8 +228,8 @@ class TeamController:
                     self._newest_wheels[k] = (slot, m.omega_r, m.omega_l)
             if m.gyro_z is not None:
                 buf.add(k, "gyro", (m.gyro_z,), m.stamp, slot, end, u)
-            if m.applied_duty is not None and slot >= 0 and u <= buf.max_uncertainty:
-                self._duty_reports.append((k, m.applied_duty, slot))
+            if m.applied_duty is not None and u <= buf.max_uncertainty:  # even when too old to fuse
+                self.inputs.report(k, m.applied_duty, m.stamp, m.applied_span)
         if (math.isfinite(m.x) and math.isfinite(m.y) and math.isfinite(m.phi)
                 and not (m.pose_dead_reckoned and self._fuses_encoders)):
             ps = m.stamp if m.pose_stamp is None else m.pose_stamp
@@ -270,16 +287,11 @@ class TeamController:
                     self.supply[k] = v
                     seen[k] = True
         inputs.push(self.duty, dt, self.supply, self.tick_no, self.t)
-        ends = [(iv.tick, iv.t_end) for iv in inputs.window]  # (tick, end time), the horizon first
-        self._duty_reports: list[tuple[int, tuple[float, float], int]] = []
+        ends = [(iv.tick, iv.t_end) for iv in inputs.fusion_window()]  # (tick, end time), the horizon first
         for k, batch in enumerate(arrived):
             for m in batch:
                 self._buffer(k, m, ends, dt)
-        changed = False
-        for k, duty, slot in self._duty_reports:  # what the robots report they applied beats what we sent
-            changed = inputs.override(k, duty, slot) or changed
-        if changed:
-            inputs.reintegrate()
+        inputs.apply_reports()  # what the robots report they applied beats what we sent
         sampled, newer = inputs.sampled(), inputs.newer()
         est = self.estimator
         ekf = self.cfg.estimator.ekf
@@ -292,7 +304,9 @@ class TeamController:
             u_mean, u_end, dt_s = sampled.mean, sampled.end, sampled.dt
             d_mean, d_end = sampled.drive_mean, sampled.drive_end
             u_wheel, d_wheel = (u_mean, d_mean) if ekf.wheel_speed_average else (u_end, d_end)
-            est.step(y, flags, u_mean, u_wheel, dt_s, d_mean, d_wheel, u_end, d_end)
+            r_input = None if self._timing is None else input_variance(
+                sampled.omega0, sampled.end, dt_s, self._timing[0], self._timing[1], self._rho)
+            est.step(y, flags, u_mean, u_wheel, dt_s, d_mean, d_wheel, u_end, d_end, r_input)
         else:
             u_mean = self._zeros
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
@@ -364,7 +378,7 @@ class TeamController:
             return eta
         slots = np.array([-3 if w is None else w[0] for w in newest])  # (B,) -3: none
         measured = np.array([(0.0, 0.0) if w is None else (w[1], w[2]) for w in newest])  # (B, 2)
-        for iv in self.inputs.window:
+        for iv in self.inputs.fusion_window():  # the sampled interval and newer
             rows = slots == iv.tick
             if rows.any():
                 model = (iv.mean + loss * iv.drive_mean) if average else (iv.end + loss * iv.drive_end)
