@@ -108,7 +108,7 @@ def test_a_filtered_wheel_keeps_its_smc_integrals() -> None:
     """The tick's SMC integration is undone on the rows the filter changed (as for a saturated
     wheel): with the hold removed, the commands of the column differ."""
     faults = (Fault(robot=1, wheel="left", kind="loce", loce=0.9, start=2.0),)
-    held, _, ctl = fly(demo_config(True, **COLUMN), [1, 2, 3], faults, 14.0, agents="per-agent")
+    held, _, _ = fly(demo_config(True, **COLUMN), [1, 2, 3], faults, 14.0, agents="per-agent")
     saved = TeamController._hold_smc_integrals
     try:
         TeamController._hold_smc_integrals = lambda self, held, rows: None  # type: ignore[method-assign]
