@@ -113,8 +113,10 @@ def _measurement(fields: Any) -> Measurement:
     pose_stamp, stamp_uncertainty, pose_dead_reckoned, applied_span] (the order of Measurement's fields).
 
     Raises ValueError for anything else (a log not written by daftc)."""
-    if not isinstance(fields, list) or not 6 <= len(fields) <= 13 or not all(map(_number, fields[:6])):
-        raise ValueError(f"a measurement is a list of 6 to 13 values, the first 6 numbers, not {fields!r}")
+    if (not isinstance(fields, list) or not 6 <= len(fields) <= 13
+            or not all(v is None or _number(v) for v in fields[:5]) or not _number(fields[5])):
+        raise ValueError("a measurement is a list of 6 to 13 values, the first 5 numbers or null (not "
+                         f"measured), the sixth a number, not {fields!r}")
     for i, what in ((8, "gyro rate"), (9, "pose stamp")):
         if len(fields) > i and fields[i] is not None and not _number(fields[i]):
             raise ValueError(f"a measurement's {what} is a number or null, not {fields[i]!r}")
@@ -123,6 +125,7 @@ def _measurement(fields: Any) -> Measurement:
     if len(fields) > 11 and not isinstance(fields[11], bool):
         raise ValueError(f"a measurement's dead-reckoned flag is true or false, not {fields[11]!r}")
     values = list(fields)
+    values[:5] = [math.nan if v is None else v for v in values[:5]]  # null: not measured (NaN)
     if len(values) > 6 and values[6] is not None and not _number(values[6]):
         raise ValueError(f"a measurement's battery voltage is a number, not {values[6]!r}")
     if len(values) > 7 and values[7] is not None:

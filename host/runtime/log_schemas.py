@@ -20,7 +20,7 @@ from typing import Any
 _DRAFT = "https://json-schema.org/draft/2020-12/schema"
 
 INT: dict[str, Any] = {"type": "integer"}
-NUM: dict[str, Any] = {"type": "number"}  # floats; NaN marks "no value" in /consistency's innovations
+NUM: dict[str, Any] = {"type": "number"}  # floats; "no value" is null (JSON has no NaN)
 BOOL: dict[str, Any] = {"type": "boolean"}
 STR: dict[str, Any] = {"type": "string"}
 ROBOT: dict[str, Any] = {"type": "integer", "minimum": 0, "maximum": 31, "description": "robot id"}
@@ -116,7 +116,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     ),
     "/consistency": _object(
         "daftc.consistency",
-        "Per robot (keyed by id): each filter's NIS, innovations (NaN: not measured), its degrees of "
+        "Per robot (keyed by id): each filter's NIS, innovations (null: not measured), its degrees of "
         "freedom and the measurement noise R's diagonal.",
         {"k": TICK,
          "robots": {"type": "object", "additionalProperties": {

@@ -88,7 +88,10 @@ def measurement_fields(m: Measurement | tuple[Measurement, ...]) -> list[Any]:
     if isinstance(m, tuple):
         return [measurement_fields(x) for x in m]
     duty = None if m.applied_duty is None else list(m.applied_duty)
-    return [m.x, m.y, m.phi, m.omega_r, m.omega_l, m.stamp, m.battery_voltage, duty, m.gyro_z,
+    # a component not measured (NaN: e.g. no wheel speeds in this sample) is written as null, since
+    # JSON has no NaN; daftc replay reads null there back as NaN
+    x, y, phi, w_r, w_l = (None if v != v else v for v in (m.x, m.y, m.phi, m.omega_r, m.omega_l))
+    return [x, y, phi, w_r, w_l, m.stamp, m.battery_voltage, duty, m.gyro_z,
             m.pose_stamp, m.stamp_uncertainty, m.pose_dead_reckoned,
             None if m.applied_span is None else list(m.applied_span)]
 

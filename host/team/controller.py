@@ -249,13 +249,16 @@ class TeamController:
     def consistency(self) -> dict[str, Any]:
         """The latest estimator step's consistency record of the robots that had an update, as the
         run log's /consistency topic holds it: {"<id>": {"nis": [n0, nR, nL], "innovation": 3 lists of 6
-        (NaN where not measured), "dof": measured components, "r": the 6 R variances used}}."""
+        (null where not measured: JSON has no NaN, so Foxglove and any JSON reader decode it), "dof":
+        measured components, "r": the 6 R variances used}}."""
         est = self.estimator
         rows = est.dof.nonzero()[0]
         if not len(rows):
             return {}
-        return {str(self.robots[k]): {"nis": est.nis[k].tolist(), "innovation": est.innovation[k].tolist(),
-                                      "dof": int(est.dof[k]), "r": est.r_used[k].tolist()}
+        nis, inn, r_used = est.nis.tolist(), est.innovation.tolist(), est.r_used.tolist()
+        return {str(self.robots[k]): {"nis": _json_numbers(nis[k]),
+                                      "innovation": [_json_numbers(row) for row in inn[k]],
+                                      "dof": int(est.dof[k]), "r": _json_numbers(r_used[k])}
                 for k in rows.tolist()}
 
     def tick(self, measurements: Mapping[int, Measurement | Sequence[Measurement] | None], dt: float
@@ -407,6 +410,11 @@ class TeamController:
                 self._agent_rows[k].commanded(cmd)  # type: ignore[union-attr]
         self.duty = np.where(on[:, None], q / DUTY_STEPS, 0.0)
         return commands
+
+
+def _json_numbers(values: list[float]) -> list[float | None]:
+    """values with NaN (not measured) as None, which the run log writes as JSON null."""
+    return [None if v != v else v for v in values]
 
 
 def _slot_end(ends: list[tuple[int, float]], slot: int) -> float:

@@ -35,14 +35,21 @@ def _channels(path: Path) -> dict[str, tuple[str, dict[str, object], list[object
             assert schema is not None, f"{channel.topic} has no schema"
             assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
             entry = out.setdefault(channel.topic, (schema.name, json.loads(schema.data), []))
-            entry[2].append(json.loads(message.data))
+            # strict JSON, as Foxglove parses it: NaN and Infinity are not JSON
+            entry[2].append(json.loads(message.data, parse_constant=_not_json(channel.topic)))
     return out
+
+
+def _not_json(topic: str):
+    def refuse(name: str) -> object:
+        raise AssertionError(f"{topic}: {name} in a record (not JSON: Foxglove cannot decode it)")
+    return refuse
 
 
 def test_every_channel_has_its_own_schema_and_it_validates_every_message(demo_log: Path) -> None:
     channels = _channels(demo_log)
     expected = {"/config", "/tick", "/telemetry", "/pose", "/link_stats", "/measurement", "/estimate",
-                "/command", "/team", "/event", "/summary"}
+                "/command", "/team", "/event", "/summary", "/consistency"}
     assert expected <= set(channels), sorted(channels)
     for topic, (name, schema, messages) in channels.items():
         assert name != GENERIC["title"], f"{topic} is logged without a schema of its own"
