@@ -108,7 +108,7 @@ def _draw(t: np.ndarray, d: np.ndarray, safety: Iterable[tuple[float, dict[str, 
     k = int(np.argmin(d))
     a1.plot([t[k]], [d[k]], "o", color="tab:blue")
     a1.annotate(f"{d[k]:.3f} m at {t[k]:.2f} s", (t[k], d[k]), textcoords="offset points", xytext=(6, -12))
-    a1.legend(loc="upper right", fontsize=8)
+    a1.legend(loc="center right", fontsize=8)
     recs = list(safety)
     if recs:
         st = np.array([tt for tt, _ in recs])
@@ -125,6 +125,6 @@ def _draw(t: np.ndarray, d: np.ndarray, safety: Iterable[tuple[float, dict[str, 
         a2.text(0.5, 0.5, "no /safety records: the safety filter was off", ha="center", va="center",
                 transform=a2.transAxes)
     a2.set_ylabel("robots")
-    a2.set_xlabel("t (s)")
+    a2.set_xlabel("mission time t (s)")
     fig.suptitle("Minimum distance between robots, and the safety filter's activity")
     return fig
