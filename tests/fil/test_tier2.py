@@ -58,6 +58,10 @@ def test_partial_fault_mission_through_the_firmware_matches_the_emulator(tmp_pat
             "--out",
             str(tmp_path / "fil"),
             "--no-plots",
+            # both runs arm without the pre-arm checks: on the pty they take the firmware's own
+            # (simulated) time, so the fault at the scenario's 20 s would fall ~0.6 s earlier in
+            # mission time than on the in-process emulator (tests/fil/test_checks_firmware.py runs them)
+            "--skip-checks",
         )
     assert run.returncode == 0, run.stdout + run.stderr
     emu = _daftc(
@@ -69,6 +73,7 @@ def test_partial_fault_mission_through_the_firmware_matches_the_emulator(tmp_pat
         "--out",
         str(tmp_path / "emu"),
         "--no-plots",
+        "--skip-checks",
     )
     assert emu.returncode == 0, emu.stdout + emu.stderr
 

@@ -107,6 +107,7 @@ def test_bad_dt_still_raises_and_zero_dt_is_no_move() -> None:
 
 def _transcript(ticks: int = 400) -> bytes:
     gw = load_scenario("partial_fault").gateway(policy="host", seed=5)
+    gw.receive(gw.config_frame())  # the host's CONFIG: the gateway boots with no team, like the board
     out = [gw.read()]
     for k in range(ticks):
         gw.receive(b"".join(command(a, k + 1, 180 - 25 * a + (k % 7) * 9, 150 + (k % 5) * 11)

@@ -56,6 +56,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "avr_adc.h"
 #include "avr_eeprom.h"
 #include "avr_extint.h"
 #include "avr_ioport.h"
@@ -483,6 +484,9 @@ static void on_radio(void *ctx, uint64_t cycle, const char *kind, int tx, int rx
 	logf_(cycle, "radio %s %d %d", kind, rx > 0 ? H.ids[rx - 1] : -1, value);
 }
 
+/* the robots' battery voltage in the harness, mV: sim_robot's scenario default (firmware.battery_v 6.0) */
+#define HARNESS_BATTERY_MV 6000
+
 static void load_mcu(mcu *m, const char *elf, const char *name, int robot)
 {
 	elf_firmware_t fw;
@@ -517,6 +521,11 @@ static void load_mcu(mcu *m, const char *elf, const char *name, int robot)
 			die("cannot set the EEPROM of robot %d", robot);
 		if (mpu6050_attach(&m->imu, m->avr) != 0)
 			die("robot %d: no TWI", robot);
+		/* the battery: HARNESS_BATTERY_MV through the 20k/10k divider on ADC7 (firmware/src/hw/pins.h),
+		 * AVCC = AREF = 5 V, as on the board (without it the ADC reads 0 V and the host's pre-arm
+		 * battery check refuses the team) */
+		m->avr->vcc = m->avr->avcc = m->avr->aref = 5000;
+		avr_raise_irq(avr_io_getirq(m->avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC7), HARNESS_BATTERY_MV / 3);
 		const int pins[4] = {2, 4, 3, 7};
 		for (int i = 0; i < 4; i++)
 			m->enc_pin[i] = avr_io_getirq(m->avr, AVR_IOCTL_IOPORT_GETIRQ('D'), pins[i]);
