@@ -123,7 +123,7 @@ controller:
     edges: []                   # []: the ring over the robots in address order, weights 1; here the same as
                                 # [[1, 2, 1.0], [2, 3, 1.0], [3, 4, 1.0], [4, 1, 1.0]]
   safety:                       # the collision-avoidance safety filter (docs/safety.md)
-    enabled: true               # false: the SMC's duties go out unchanged
+    enabled: false              # opt-in (docs/safety.md §5); false: the SMC's duties go out unchanged
     d_min: 0.2                  # m, the smallest centre distance it lets two robots reach
     robot_radius: 0.08          # m, the footprint: centres closer than 2x this touch (d_min >= 2x it)
     gamma: 4.0                  # 1/s, barrier gain: an approach may go on at gamma x (distance left)

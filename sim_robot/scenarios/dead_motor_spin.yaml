@@ -21,6 +21,7 @@ faults:
   - {robot: 2, wheel: right, kind: dead, at: 10.0}
   - {robot: 2, wheel: left, kind: stuck, duty: 0.9, at: 10.0}
 controller:
+  safety: {enabled: true}   # the collision-avoidance filter (opt-in; docs/safety.md)
   trajectory: {kind: line, speed: 0.05}
   formation:
     plans:

@@ -17,6 +17,7 @@ robots:
 faults:
   - {robot: 1, wheel: left, kind: loce, loce: 0.9, at: 8.0}
 controller:
+  safety: {enabled: true}   # the collision-avoidance filter (opt-in; docs/safety.md)
   trajectory: {kind: line, speed: 0.15}
   formation:
     plans:

@@ -20,6 +20,7 @@ robots:
   - {id: 7, pose: [0.0, -0.9, 0.0]}
   - {id: 8, pose: [-0.6, -0.9, 0.0]}
 controller:
+  safety: {enabled: true}   # the collision-avoidance filter (opt-in; docs/safety.md)
   trajectory: {kind: line, speed: 0.1}
   formation:
     plans:   # plans[n-1] for n members (robots in id order); the crossing is the 8-robot plan

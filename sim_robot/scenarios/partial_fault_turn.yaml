@@ -15,6 +15,7 @@ robots:
 faults:
   - {robot: 2, wheel: right, kind: loce, loce: 0.5, at: 12.0}
 controller:
+  safety: {enabled: true}   # the collision-avoidance filter (opt-in; docs/safety.md)
   trajectory: {kind: circle, speed: 0.15, radius: 1.5, x0: 0.0, y0: 1.5}
   formation:
     plans:

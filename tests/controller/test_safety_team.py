@@ -130,7 +130,8 @@ def test_a_scenario_controller_section_is_merged_over_the_demo_configuration() -
     assert list(cfg.robots) == [1, 2, 3, 4]
     assert cfg.controller.formation.plans[3][0] == (1.5, 0.0)
     assert cfg.controller.trajectory.kind == "line"
-    assert not cfg.controller.estimator.ekf.measure_wheel_speeds  # the demo's own keys stay
+    demo = parse_lab_config(DEMO.read_text(encoding="utf-8"), "demo")
+    assert cfg.controller.estimator == demo.controller.estimator  # the demo's own keys stay
 
 
 @pytest.mark.parametrize("name", ["excluded_in_path", "formations_crossing", "partial_fault_turn",

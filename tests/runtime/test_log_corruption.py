@@ -242,7 +242,7 @@ def test_the_commands_report_damage_in_one_line_and_write_nothing(
         assert "cut short at byte" in err  # the plot's warning
         assert sorted(f.name for f in out.iterdir()) == sorted(
             f"{n}.png" for n in ("trajectories", "probabilities", "theta_zeta", "wheel_speeds",
-                                 "formation_link", "consistency"))
+                                 "formation_link", "consistency", "separation"))
         return
     assert codes == (2, 2)
     lines = err.splitlines()

@@ -17,7 +17,8 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def records(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[str, float, dict[str, Any]]]]:
-    path = mission_log(tmp_path_factory.mktemp("sep") / "log.mcap", duration_s=0.3, flush_every_s=0.1)
+    path = mission_log(tmp_path_factory.mktemp("sep") / "log.mcap", duration_s=0.3, flush_every_s=0.1,
+                       safety=True)
     return path, list(read_log(path))
 
 
