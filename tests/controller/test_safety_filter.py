@@ -28,7 +28,8 @@ def make(n: int, **kw: object) -> SafetyFilter:
 
 def test_defaults_are_valid_and_documented_limits_hold() -> None:
     cfg = TeamControllerConfig().safety
-    assert cfg.enabled and cfg.d_min >= 2 * cfg.robot_radius
+    assert not cfg.enabled  # opt-in (docs/safety.md §5)
+    assert cfg.d_min >= 2 * cfg.robot_radius
     assert not cfg.has_arena
 
 
