@@ -333,15 +333,13 @@ class TeamController:
             duty = np.array([(d0, d1) for d0, d1, _ in out]).reshape(self.n, 2)
             enable = [en for _, _, en in out]
         self.poses_now = poses  # (B, 3) the poses the agents used
+        statuses = self.batch.status if self.batch is not None else [a.status for a in self._agent_rows]
         if self.safety is not None:  # between the SMC and the COMMANDs (docs/safety.md)
-            statuses_now = (self.batch.status if self.batch is not None
-                            else [a.status for a in self._agent_rows])
-            duty = safety_duties(self, duty, enable, eta_out, scale, statuses_now, dt)
+            duty = safety_duties(self, duty, enable, eta_out, scale, statuses, dt)
             if held is not None and self.safety.last.modified and self.cfg.smc.anti_windup:
                 self._hold_smc_integrals(held, self.safety.last.modified)
         commands = self._motor_commands(duty, enable)
         u_mean_list = u_mean.tolist()
-        statuses = self.batch.status if self.batch is not None else [a.status for a in self._agent_rows]
         for k, r in enumerate(self.robots):
             um = u_mean_list[k]
             self.diagnostics[r] = RobotDiagnostics(diags[k], statuses[k], (um[0], um[1]))
