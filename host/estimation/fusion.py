@@ -21,6 +21,13 @@ What happens to a sample (counters per robot, :class:`FusionCounters`):
   sample whose time is nearer to the slot's end;
 * its time bound is wider than ``max_clock_uncertainty_s``: ``unbounded``, dropped.
 
+Two ways in, the same buffer: :meth:`SampleBuffer.add` stores one group of one sample (the plain
+reference, one call per group), :meth:`SampleBuffer.add_sample` a whole sample (its TELEMETRY part
+and its pose) in one call, with the common case (a fresh slot in the window) on a short path and
+anything else handed to :meth:`add` itself; tests/controller/test_tick_glue.py runs both on the
+same samples (late, duplicated, out-of-order, unbounded, too old, future) and compares the buffers
+and counters.
+
 Pure bookkeeping: no clock is read; the same calls give the same buffer, so replay is bit-exact.
 """
 
@@ -34,6 +41,10 @@ import numpy as np
 from host.estimation import process_model as pm
 
 GROUPS = {"pose": pm.POSE, "wheels": pm.WHEELS, "gyro": pm.GYRO}
+_GROUP_INDEX = {"pose": 0, "wheels": 1, "gyro": 2}  # where a group's sample time is kept in _Slot.stamps
+_W0, _W1 = pm.WHEELS
+(_GZ,) = pm.GYRO
+_PX, _PY, _PPHI = pm.POSE
 
 
 @dataclass
@@ -59,7 +70,8 @@ class _Slot:
 
     def __init__(self) -> None:
         self.y = [math.nan] * pm.DIM_Y  # (6,) as a list, NaN where nothing is stored
-        self.stamps: dict[str, float] = {}  # group -> sample time of what is stored
+        self.stamps: list[float | None] = [None, None, None]  # (3,) sample time of the stored pose,
+        # wheels, gyro (None: nothing stored)
 
 
 class SampleBuffer:
@@ -112,7 +124,8 @@ class SampleBuffer:
         if s is None:
             s = slots[slot] = _Slot()
         idx = GROUPS[group]
-        old = s.stamps.get(group)
+        g = _GROUP_INDEX[group]
+        old = s.stamps[g]
         if old is not None:
             if old == stamp:
                 c.duplicate += 1
@@ -120,11 +133,58 @@ class SampleBuffer:
             c.superseded += 1
             if abs(old - slot_end) <= abs(stamp - slot_end):
                 return False
-        s.stamps[group] = stamp
+        s.stamps[g] = stamp
         for i, v in zip(idx, values, strict=True):
             s.y[i] = v
         c.stored += 1
         return True
+
+    def add_sample(self, row: int, stamp: float, slot: int, slot_end: float, uncertainty: float,
+                   omega_r: float, omega_l: float, gyro: float | None,
+                   pose_stamp: float, pose_slot: int, pose_end: float,
+                   x: float, y: float, phi: float, telemetry: bool, pose: bool) -> bool:
+        """One sample at once, as :meth:`add` would store it group by group: its TELEMETRY part
+        (``telemetry``: the wheels (omega_r, omega_l) and, unless ``gyro`` is None, the gyro, taken at
+        stamp, in slot) and its pose (``pose``: (x, y, φ) taken at pose_stamp, in pose_slot, with no
+        time bound of its own; the caller checked it is finite).  Returns whether the wheels were
+        stored.  A group whose place in a slot of the window is free is written here; anything else
+        (a slot outside the window, an unbounded or non-finite sample, a group already there) goes
+        through :meth:`add`, so the buffer and its counters are the same as with :meth:`add` alone."""
+        wheels_ok = False
+        slots = self._slots[row]
+        if telemetry:
+            s = slots.get(slot)
+            if (slot >= 0 and uncertainty <= self.max_uncertainty and math.isfinite(omega_r)
+                    and math.isfinite(omega_l) and (gyro is None or math.isfinite(gyro))
+                    and (s is None or (s.stamps[1] is None and (gyro is None or s.stamps[2] is None)))):
+                if s is None:
+                    s = slots[slot] = _Slot()
+                c = self.counters[row]
+                yv = s.y
+                s.stamps[1] = stamp
+                yv[_W0], yv[_W1] = omega_r, omega_l
+                c.stored += 1
+                if gyro is not None:
+                    s.stamps[2] = stamp
+                    yv[_GZ] = gyro
+                    c.stored += 1
+                wheels_ok = True
+            else:
+                wheels_ok = self.add(row, "wheels", (omega_r, omega_l), stamp, slot, slot_end, uncertainty)
+                if gyro is not None:
+                    self.add(row, "gyro", (gyro,), stamp, slot, slot_end, uncertainty)
+        if pose:
+            s = slots.get(pose_slot)
+            if pose_slot >= 0 and (s is None or s.stamps[0] is None):
+                if s is None:
+                    s = slots[pose_slot] = _Slot()
+                s.stamps[0] = pose_stamp
+                yv = s.y
+                yv[_PX], yv[_PY], yv[_PPHI] = x, y, phi
+                self.counters[row].stored += 1
+            else:
+                self.add(row, "pose", (x, y, phi), pose_stamp, pose_slot, pose_end)
+        return wheels_ok
 
     def take(self, slot: int) -> np.ndarray:
         """The measurement vectors of every robot for slot, (B, 6), NaN where nothing came; removes

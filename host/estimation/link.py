@@ -36,3 +36,20 @@ class LinkMonitor:
             self.gap_ticks[robot].append(tick)
             self.gap_count[robot] += 1
         return ok
+
+    def accept_rows(self, arrived: list[bool], stamp: float, now: float, tick: int) -> None:
+        """:meth:`accept` for every robot at once, in row order: row k's measurement has this stamp
+        when arrived[k], else nothing arrived (the same bookkeeping, one call per tick)."""
+        last_stamp, gap_ticks, gap_count = self.last_stamp, self.gap_ticks, self.gap_count
+        old = now - self.cfg.max_age
+        for k, ok in enumerate(arrived):
+            if ok:
+                last = last_stamp[k]
+                if (last is not None and stamp <= last) or stamp < old:
+                    ok = False
+                    self.stale_count[k] += 1
+            if ok:
+                last_stamp[k] = stamp
+            else:
+                gap_ticks[k].append(tick)
+                gap_count[k] += 1

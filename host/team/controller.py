@@ -28,6 +28,7 @@ No clock is read: time is the sum of the dt arguments, and Measurement.stamp is 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -67,6 +68,8 @@ from host.team.safety_hook import safety_duties
 #: them (a burst of lost exchanges: the robot held its last command, or stopped at its expiry)
 REPORT_HISTORY_TICKS = 12
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
+GLUE_KINDS = ("fast", "plain")  # TeamController(glue=...): how the tick's per-robot input/output is handled
+GLUE_ENV = "DAFTC_GLUE"  # "plain": the default glue="fast" runs the plain reference instead
 AGENT_KINDS = ("auto", "batched", "per-agent")  # TeamController(agents=...): host.team.batch, host.team.agent
 BATCH_FROM = 8  # agents="auto" without the compiled law (host.team.batch_kernel: then every team is
 # batched) batches teams of at least this many robots: below, the batch's fixed numpy
@@ -119,11 +122,17 @@ class TeamController:
     def __init__(self, robots: Sequence[int], cfg: TeamControllerConfig | None = None,
                  bus: Bus | None = None, agents: str = "auto",
                  wheel_params: Mapping[int, WheelParams] | None = None,
-                 team: Sequence[int] | None = None) -> None:
+                 team: Sequence[int] | None = None, glue: str = "fast") -> None:
         if len(set(robots)) != len(robots) or not robots:
             raise TeamError(f"robot ids must be distinct and non-empty, got {list(robots)}")
         if agents not in AGENT_KINDS:
             raise TeamError(f"agents must be one of {', '.join(AGENT_KINDS)}, got {agents!r}")
+        if glue not in GLUE_KINDS:
+            raise TeamError(f"glue must be one of {', '.join(GLUE_KINDS)}, got {glue!r}")
+        # the tick's per-robot glue (samples into the fusion buffer, link checks, diagnostics,
+        # COMMANDs): "fast" one call per tick over the rows, "plain" the reference, one call per robot
+        # and sensor group (the same results, tests/controller/test_tick_glue.py)
+        self.glue = "plain" if os.environ.get(GLUE_ENV, "").lower() == "plain" else glue
         self.cfg = cfg = cfg or TeamControllerConfig()
         self.robots = list(robots)
         self.index = {r: k for k, r in enumerate(self.robots)}
@@ -291,6 +300,51 @@ class TeamController:
                 wheel_slot, end = self._slot(ps, ends, dt, slots)
             buf.add(k, "pose", (m.x, m.y, m.phi), ps, wheel_slot, end)
 
+    def _buffer_rows(self, arrived: Sequence[Sequence[Measurement]], ends: list[tuple[int, float]],
+                     dt: float, slots: dict[float, tuple[int, float]]) -> None:
+        """:meth:`_buffer` for every row's samples of this tick in one call (glue "fast"): the same
+        calls on the buffer, the twin's reports and the estimator, in the same order, with each
+        sample's groups stored by one SampleBuffer.add_sample."""
+        buf = self.buffer
+        add_sample = buf.add_sample
+        max_u = buf.max_uncertainty
+        slot_of = self._slot
+        report = self.inputs.report
+        newest = self._newest_wheels
+        seen = self._reports_seen
+        pose_delay = self._pose_delay
+        fuses = self._fuses_encoders
+        isfinite = math.isfinite
+        nan = math.nan
+        for k, batch in enumerate(arrived):
+            for m in batch:
+                stamp = m.stamp
+                wr, wl = m.omega_r, m.omega_l
+                tel = isfinite(wr) and isfinite(wl)
+                slot, end = slot_of(stamp, ends, dt, slots) if tel else (-1, nan)
+                x, y, phi = m.x, m.y, m.phi
+                pose = (isfinite(x) and isfinite(y) and isfinite(phi)
+                        and not (m.pose_dead_reckoned and fuses))
+                pslot, pend, ps = slot, end, stamp
+                if pose:
+                    ps = stamp if m.pose_stamp is None else m.pose_stamp
+                    ps -= pose_delay
+                    if ps != stamp or not tel:
+                        pslot, pend = slot_of(ps, ends, dt, slots)
+                u = m.stamp_uncertainty
+                if add_sample(k, stamp, slot, end, u, wr, wl, m.gyro_z, ps, pslot, pend, x, y, phi, tel,
+                              pose):
+                    prev = newest[k]
+                    if prev is None or slot >= prev[0]:
+                        newest[k] = (slot, wr, wl)
+                if tel:
+                    if m.applied_duty is not None:
+                        seen[k] = True
+                        if u <= max_u:  # even when too old to fuse
+                            report(k, m.applied_duty, stamp, m.applied_span)
+                    elif seen[k]:  # its samples carry reports, this one cannot (see _buffer)
+                        self.estimator.widen_input(k, *self._input_spread(k))
+
     def safety_record(self) -> dict[str, Any] | None:
         """The safety filter's last step as the run log's /safety topic holds it (None: filter off):
         {"modified": robots whose duties it changed, "infeasible": robots it stopped, "constraints":
@@ -344,9 +398,12 @@ class TeamController:
         inputs.push(self.duty, dt, self.supply, self.tick_no, self.t)
         ends = [(iv.tick, iv.t_end) for iv in inputs.fusion_window()]  # (tick, end time), the horizon first
         slots: dict[float, tuple[int, float]] = {}  # stamp -> (slot, end): the team's samples share stamps
-        for k, batch in enumerate(arrived):
-            for m in batch:
-                self._buffer(k, m, ends, dt, slots)
+        if self.glue == "fast":
+            self._buffer_rows(arrived, ends, dt, slots)
+        else:
+            for k, batch in enumerate(arrived):
+                for m in batch:
+                    self._buffer(k, m, ends, dt, slots)
         inputs.apply_reports()  # what the robots report they applied beats what we sent
         sampled, newer = inputs.sampled(), inputs.newer()
         est = self.estimator
@@ -354,10 +411,13 @@ class TeamController:
         if sampled is not None:  # the window is full: the banks step at the horizon
             y = self.buffer.take(sampled.tick)
             flags = np.isfinite(y).any(axis=1)
-            accept = self.link.accept
             t_end, s_tick = sampled.t_end, sampled.tick
-            for k, flag in enumerate(flags.tolist()):
-                accept(k, t_end if flag else None, t_end, s_tick)
+            if self.glue == "fast":
+                self.link.accept_rows(flags.tolist(), t_end, t_end, s_tick)
+            else:
+                accept = self.link.accept
+                for k, flag in enumerate(flags.tolist()):
+                    accept(k, t_end if flag else None, t_end, s_tick)
             u_mean, u_end, dt_s = sampled.mean, sampled.end, sampled.dt
             d_mean, d_end = sampled.drive_mean, sampled.drive_end
             u_wheel, d_wheel = (u_mean, d_mean) if ekf.wheel_speed_average else (u_end, d_end)
@@ -390,14 +450,18 @@ class TeamController:
         self.poses_now = poses  # (B, 3) the poses the agents used
         statuses = self.batch.status if self.batch is not None else [a.status for a in self._agent_rows]
         if self.safety is not None:  # between the SMC and the COMMANDs (docs/safety.md)
-            duty = safety_duties(self, duty, enable, eta_out, scale, statuses, dt)
+            duty = safety_duties(self, duty, enable, eta_out, scale, statuses, dt, diags)
             if held is not None and self.safety.last.modified and self.cfg.smc.anti_windup:
                 self._hold_smc_integrals(held, self.safety.last.modified)
         commands = self._motor_commands(duty, enable)
-        u_mean_list = u_mean.tolist()
-        for k, r in enumerate(self.robots):
-            um = u_mean_list[k]
-            self.diagnostics[r] = RobotDiagnostics(diags[k], statuses[k], (um[0], um[1]))
+        if self.glue == "fast":  # the same records, built by map over the rows
+            self.diagnostics.update(zip(self.robots, map(RobotDiagnostics, diags, statuses,
+                                                         map(tuple, u_mean.tolist())), strict=True))
+        else:
+            u_mean_list = u_mean.tolist()
+            for k, r in enumerate(self.robots):
+                um = u_mean_list[k]
+                self.diagnostics[r] = RobotDiagnostics(diags[k], statuses[k], (um[0], um[1]))
         self.bus.deliver()
         return commands
 
@@ -455,12 +519,17 @@ class TeamController:
         on = np.asarray(enable, dtype=bool)
         if self.batch is not None:
             self.batch.commanded(q, enable)
-        q_list = q.tolist()
-        commands: dict[int, WheelCommand] = {}
-        for k, r in enumerate(self.robots):
-            cmd = commands[r] = WheelCommand(q_list[k][0], q_list[k][1], bool(on[k]))
-            if self.batch is None:
-                self._agent_rows[k].commanded(cmd)  # type: ignore[union-attr]
+        commands: dict[int, WheelCommand]
+        if self.glue == "fast" and self.batch is not None:  # the same commands, built by map
+            commands = dict(zip(self.robots, map(WheelCommand, q[:, 0].tolist(), q[:, 1].tolist(),
+                                                 on.tolist()), strict=True))
+        else:
+            q_list = q.tolist()
+            commands = {}
+            for k, r in enumerate(self.robots):
+                cmd = commands[r] = WheelCommand(q_list[k][0], q_list[k][1], bool(on[k]))
+                if self.batch is None:
+                    self._agent_rows[k].commanded(cmd)  # type: ignore[union-attr]
         self.duty = np.where(on[:, None], q / DUTY_STEPS, 0.0)
         return commands
 

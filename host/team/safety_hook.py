@@ -21,23 +21,28 @@ import numpy as np
 from host.control.motor_model import DUTY_STEPS
 
 if TYPE_CHECKING:
+    from host.estimation.estimator import Diagnosis
     from host.team.controller import TeamController
 
 
 def safety_duties(ctl: TeamController, duty: np.ndarray, enable: Sequence[bool], eta_out: np.ndarray,
-                  theta: np.ndarray, statuses: Sequence[object | None], dt: float) -> np.ndarray:
+                  theta: np.ndarray, statuses: Sequence[object | None], dt: float,
+                  diags: Sequence[Diagnosis] | None = None) -> np.ndarray:
     """The same filter for a controller whose SMC duties arrive as one array (the batched agents):
     duty (B, 2) duty fractions in [−1, 1], enable (B,), eta_out (B, 2), theta (B, 2) θ̂ scale,
     statuses (B,) each row's AgentStatus (``reference`` None: not driven this tick), poses from
-    ``ctl.poses_now`` (B, 3).  Returns duty fractions (B, 2): rows the filter leaves alone are the
-    very rows given (so their quantised COMMANDs are bit-exact), a changed row is its integer duty
-    / 255.  The caller holds the changed rows' SMC integrals (TeamController._hold_smc_integrals)."""
+    ``ctl.poses_now`` (B, 3); diags (B,) this tick's diagnoses in row order (None: asked of the
+    estimator row by row, the same values).  Returns duty fractions (B, 2): rows the filter leaves
+    alone are the very rows given (so their quantised COMMANDs are bit-exact), a changed row is its
+    integer duty / 255.  The caller holds the changed rows' SMC integrals (TeamController._hold_smc_integrals)."""
     filt = ctl.safety
     n = ctl.n
     active = np.array([bool(enable[k]) and st is not None and getattr(st, "reference", None) is not None
                        for k, st in enumerate(statuses)], dtype=bool)
-    known = np.array([ctl.estimator.diagnosis(k).initialised for k in range(n)], dtype=bool)
-    measured = np.array([ctl.estimator.diagnosis(k).measured for k in range(n)], dtype=bool)
+    if diags is None:
+        diags = [ctl.estimator.diagnosis(k) for k in range(n)]
+    known = np.array([d.initialised for d in diags], dtype=bool)
+    measured = np.array([d.measured for d in diags], dtype=bool)
     q = np.clip(np.rint(np.asarray(duty) * DUTY_STEPS), -DUTY_STEPS, DUTY_STEPS).astype(np.int64)
     out = filt.step(np.asarray(ctl.poses_now, dtype=float), np.asarray(eta_out, dtype=float), theta,
                     ctl.supply, q, active, active, known, measured, dt, ctl.t)
