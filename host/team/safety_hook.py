@@ -34,7 +34,8 @@ def safety_duties(ctl: TeamController, duty: np.ndarray, enable: Sequence[bool],
     ``ctl.poses_now`` (B, 3); diags (B,) this tick's diagnoses in row order (None: asked of the
     estimator row by row, the same values).  Returns duty fractions (B, 2): rows the filter leaves
     alone are the very rows given (so their quantised COMMANDs are bit-exact), a changed row is its
-    integer duty / 255.  The caller holds the changed rows' SMC integrals (TeamController._hold_smc_integrals)."""
+    integer duty / 255.  The caller holds the changed rows' SMC integrals
+    (TeamController._hold_smc_integrals)."""
     filt = ctl.safety
     n = ctl.n
     active = np.array([bool(enable[k]) and st is not None and getattr(st, "reference", None) is not None
