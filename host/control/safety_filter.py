@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from host.control import safety_kernel
 from host.control.config import MotorModelConfig, RobotModelConfig, SmcConfig, TrackerConfig
 from host.control.dynamics import WheelDynamics
 from host.control.motor_model import DUTY_STEPS
@@ -59,7 +60,7 @@ class SafetyFilter:
     """The safety filter of B robots (rows 0..B−1); see the module docstring."""
 
     def __init__(self, n: int, cfg: SafetyConfig, robot: RobotModelConfig, tracker: TrackerConfig,
-                 smc: SmcConfig) -> None:
+                 smc: SmcConfig, compiled: bool = True) -> None:
         if n < 1:
             raise ControlError(f"the safety filter needs at least one robot, got {n}")
         self.n = n
@@ -78,6 +79,17 @@ class SafetyFilter:
         self.base = cfg.d_min + 2.0 * cfg.projection + cfg.max_speed * cfg.response_time  # m
         self.last = SafetyStep()
         self.qp_log: list[tuple[np.ndarray, ...]] | None = None  # a list: every QP kept (bench)
+        # the screening as one C call (host.control.safety_kernel; None: the numpy filter, the plain
+        # reference, screens too): compiled=False, DAFTC_SAFETY=numpy, no compiler, a failed check
+        self.screen: safety_kernel.Screen | None = None
+        lib = safety_kernel.load() if compiled else None
+        if lib is not None:
+            self.screen = safety_kernel.Screen(lib, n, {
+                "ell": cfg.projection, "k": self.r / 2.0, "lat": cfg.projection / self.L,
+                "r2": cfg.sensing_radius ** 2, "base": self.base, "max_speed": cfg.max_speed,
+                "max_age": cfg.max_age, "gamma": cfg.gamma, "wheel_limit": self.wheel_limit,
+                "k_t": self.motor.k_t, "r_a": self.motor.r_a, "tau_coulomb": self.motor.tau_coulomb,
+                "damping": self.motor.damping, "steps": float(DUTY_STEPS)})
 
     # -- the motor model -------------------------------------------------------------------------
 
@@ -120,7 +132,51 @@ class SafetyFilter:
         COMMAND duties as integers −255..255; active (B,) the robot is driven this tick (its duties
         may change); coop (B,) it cooperates (a member: neither excluded, unreachable nor held);
         known (B,) it has a pose; measured (B,) its estimate had a measurement this tick.
+
+        With the kernel (``self.screen``) the screening is one C call and the numpy filter runs only
+        on a tick where some row needs a QP; without it, :meth:`step_numpy` (the same results,
+        tests/controller/test_safety_kernel.py).
         """
+        if self.screen is None:
+            return self.step_numpy(poses, eta, theta, supply, duty, active, coop, known, measured, dt, t)
+        cfg = self.cfg
+        f64, c_arr = np.float64, np.ascontiguousarray
+        poses = c_arr(poses, dtype=f64)
+        eta, theta, supply = c_arr(eta, dtype=f64), c_arr(theta, dtype=f64), c_arr(supply, dtype=f64)
+        duty_int = c_arr(duty, dtype=np.int64)
+        active, known = c_arr(active, dtype=bool), c_arr(known, dtype=bool)
+        out = duty_int.copy()
+        rec = SafetyStep()
+        self.last = rec
+        board = self.board
+        heading = poses[:, 2]
+        screen = self.n > 1 or cfg.has_arena
+        k = self.screen
+        k.run((poses, np.cos(heading), np.sin(heading), eta, theta, supply, duty_int, active, known,
+               board.p, board.u, board.cap, board.coop, board.known, board.t_pub, board.age),
+              t, math.exp(-dt / self.tau), screen)
+        if screen:
+            need = k.need
+            if cfg.has_arena:
+                need = need | self._walls(k.p, k.gR, k.gL, k.eta0, active)[2]
+            if need.any():  # a QP to solve: the numpy filter's own tick (the plain reference)
+                self._filter(rec, out, poses, k.p, k.gR, k.gL, eta, theta, supply, duty_int, active, dt, t)
+        _, d2, a, b = k.result.tolist()
+        if a >= 0:  # what _record_distance finds: the first smallest distance (rows a, b)
+            rec.min_distance = math.sqrt(d2)
+            rec.min_pair = (int(min(a, b)), int(max(a, b)))
+        elif int(known.sum()) >= 2:  # every distance inf: argmin's answer, the first diagonal entry
+            first = int(np.flatnonzero(known)[0])
+            rec.min_distance, rec.min_pair = math.sqrt(d2), (first, first)
+        board.publish(k.p, k.u_obs, k.cap, coop, known, measured, t)
+        board.deliver(t)
+        self.last_duty = np.where(active[:, None], out, 0)
+        return out
+
+    def step_numpy(self, poses: np.ndarray, eta: np.ndarray, theta: np.ndarray, supply: np.ndarray,
+                   duty: np.ndarray, active: np.ndarray, coop: np.ndarray, known: np.ndarray,
+                   measured: np.ndarray, dt: float, t: float) -> np.ndarray:
+        """:meth:`step` in numpy throughout (the plain reference the kernel is tested against)."""
         cfg = self.cfg
         duty_int = np.asarray(duty, dtype=np.int64)
         out = duty_int.copy()
