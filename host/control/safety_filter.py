@@ -29,6 +29,7 @@ Order (right, left) everywhere.  The filter reads no clock: time is the sum of t
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -44,6 +45,8 @@ from host.control.safety_config import SafetyConfig
 from host.control.safety_qp import SOLVE, least_violation
 from host.errors import ControlError
 
+_log = logging.getLogger(__name__)
+
 
 @dataclass(slots=True)
 class SafetyStep:
@@ -54,6 +57,45 @@ class SafetyStep:
     constraints: int = 0  # barrier and arena rows handed to QPs this tick
     min_distance: float = math.inf  # m, smallest centre distance between known robots (own estimates)
     min_pair: tuple[int, int] | None = None  # rows of that pair
+
+
+_KERNEL_CHECK: list[bool] = []  # the self check's answer, once per process
+
+
+def _kernel_agrees() -> bool:
+    """Whether the compiled screening gives the numpy filter's results on fixed inputs (a crowded
+    team of 6 with weak wheels, an arena, unknown and excluded robots, 40 ticks); False (logged):
+    the two drifted apart (an equation changed on one side only), the numpy filter runs."""
+    if _KERNEL_CHECK:
+        return _KERNEL_CHECK[0]
+    _KERNEL_CHECK.append(True)  # the filters built below must not check again
+    from host.control.config import RobotModelConfig, SmcConfig, TrackerConfig
+
+    n = 6
+    cfg = SafetyConfig(x_min=-0.7, y_max=0.7)
+    fast = SafetyFilter(n, cfg, RobotModelConfig(), TrackerConfig(), SmcConfig())
+    plain = SafetyFilter(n, cfg, RobotModelConfig(), TrackerConfig(), SmcConfig(), compiled=False)
+    rng = np.random.default_rng(20171)
+    ok = fast.screen is not None
+    for k in range(40 if ok else 0):
+        poses = np.column_stack([rng.uniform(-0.6, 0.6, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
+        eta, duty = rng.normal(0.0, 6.0, (n, 2)), rng.integers(-255, 256, (n, 2))
+        theta = np.where(rng.random((n, 2)) < 0.2, rng.uniform(0.0, 1.0, (n, 2)), 1.0)
+        active, known = rng.random(n) < 0.85, rng.random(n) < 0.9
+        args = (poses, eta, theta, rng.uniform(6.5, 7.6, n), duty, active, active, known, rng.random(n) < 0.8)
+        a = fast.step(*args, 0.01, 0.01 * (k + 1))
+        b = plain.step(*args, 0.01, 0.01 * (k + 1))
+        ra, rb = fast.last, plain.last
+        if not (np.array_equal(a, b) and ra.modified == rb.modified and ra.min_pair == rb.min_pair
+                and ra.min_distance == rb.min_distance and np.array_equal(fast.board.p, plain.board.p)
+                and np.array_equal(fast.board.u, plain.board.u)):
+            ok = False
+            break
+    if not ok:
+        _log.warning("safety_kernel: the compiled screening differs from the numpy filter on the self "
+                     "check; the numpy filter runs")
+    _KERNEL_CHECK[0] = ok
+    return ok
 
 
 class SafetyFilter:
@@ -83,6 +125,8 @@ class SafetyFilter:
         # reference, screens too): compiled=False, DAFTC_SAFETY=numpy, no compiler, a failed check
         self.screen: safety_kernel.Screen | None = None
         lib = safety_kernel.load() if compiled else None
+        if lib is not None and not _kernel_agrees():
+            lib = None
         if lib is not None:
             self.screen = safety_kernel.Screen(lib, n, {
                 "ell": cfg.projection, "k": self.r / 2.0, "lat": cfg.projection / self.L,

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from host.control import safety_kernel
+from host.control import safety_filter, safety_kernel
 from host.control.config import RobotModelConfig, SmcConfig, TrackerConfig
 from host.control.safety_config import SafetyConfig
 from host.control.safety_filter import SafetyFilter
@@ -107,3 +107,19 @@ def test_far_apart_robots_never_reach_the_numpy_filter() -> None:
 def test_the_numpy_screening_is_selectable(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(safety_kernel.ENV, "numpy")
     assert make(3, True).screen is None
+
+
+def test_a_kernel_that_drifts_from_the_numpy_filter_is_not_used(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The self check at first use: a kernel that never asks for a QP (a planted drift) loses."""
+    monkeypatch.setattr(safety_filter, "_KERNEL_CHECK", [])
+    run = safety_kernel.Screen.run
+
+    def blind(self: safety_kernel.Screen, *a: object) -> None:
+        run(self, *a)  # type: ignore[arg-type]
+        self.need[:] = False
+
+    monkeypatch.setattr(safety_kernel.Screen, "run", blind)
+    assert make(3, True).screen is None
+    monkeypatch.setattr(safety_filter, "_KERNEL_CHECK", [])
+    monkeypatch.setattr(safety_kernel.Screen, "run", run)
+    assert make(3, True).screen is not None
