@@ -165,7 +165,8 @@ class TeamController:
         self._rho = cfg.robot.r / (2.0 * cfg.robot.L)
         self._zeros = np.zeros((n, 2))
         self.supply = np.full(n, cfg.robot.motor.v_supply)  # (B,) low-passed battery voltages, V
-        self._supply_seen = [False] * n  # the first report sets the filter, later ones low-pass
+        self._supply_seen = np.zeros(n, dtype=bool)  # (B,) the first report sets the filter, later ones
+        # low-pass
         self.estimator = FaultEstimator(n, cfg.estimator, cfg.robot.r, cfg.robot.L)
         self.link = LinkMonitor(n, cfg.estimator.link)
         self.batch: AgentBatch | None = None
@@ -300,6 +301,36 @@ class TeamController:
                 wheel_slot, end = self._slot(ps, ends, dt, slots)
             buf.add(k, "pose", (m.x, m.y, m.phi), ps, wheel_slot, end)
 
+    def _battery(self, arrived: Sequence[Sequence[Measurement]], alpha: float) -> None:
+        """Each row's newest battery voltage, where a valid one came, into ``self.supply`` (B,): the
+        first sets the filter, later ones low-pass with alpha (the plain reference, row by row)."""
+        volts = [(k, a[-1].battery_voltage) for k, a in enumerate(arrived) if a]
+        volts = [(k, v) for k, v in volts if v is not None and v > 0]
+        if volts:
+            seen = self._supply_seen
+            later = [(k, v) for k, v in volts if seen[k]]
+            if later:
+                rows, v_new = np.array([k for k, _ in later]), np.array([v for _, v in later], dtype=float)
+                self.supply[rows] = self.supply[rows] + alpha * (v_new - self.supply[rows])
+            for k, v in volts:
+                if not seen[k]:
+                    self.supply[k] = v
+                    seen[k] = True
+
+    def _battery_rows(self, arrived: Sequence[Sequence[Measurement]], alpha: float) -> None:
+        """:meth:`_battery` as array operations (glue "fast"): the same values per row."""
+        v = np.array([a[-1].battery_voltage if a else None for a in arrived], dtype=float)  # (B,) NaN: none
+        valid = v > 0
+        if not valid.any():
+            return
+        seen = self._supply_seen
+        later, first = valid & seen, valid & ~seen
+        supply = self.supply
+        if later.any():
+            supply[later] = supply[later] + alpha * (v[later] - supply[later])
+        supply[first] = v[first]
+        seen |= valid
+
     def _buffer_rows(self, arrived: Sequence[Sequence[Measurement]], ends: list[tuple[int, float]],
                      dt: float, slots: dict[float, tuple[int, float]]) -> None:
         """:meth:`_buffer` for every row's samples of this tick in one call (glue "fast"): the same
@@ -383,18 +414,10 @@ class TeamController:
             () if got is None else (got,) if isinstance(got, Measurement) else got
             for got in (get(r) for r in self.robots)]
         # each row's newest battery voltage, where one came: the first sets the filter, later ones low-pass
-        volts = [(k, a[-1].battery_voltage) for k, a in enumerate(arrived) if a]
-        volts = [(k, v) for k, v in volts if v is not None and v > 0]
-        if volts:
-            seen = self._supply_seen
-            later = [(k, v) for k, v in volts if seen[k]]
-            if later:
-                rows, v_new = np.array([k for k, _ in later]), np.array([v for _, v in later], dtype=float)
-                self.supply[rows] = self.supply[rows] + alpha * (v_new - self.supply[rows])
-            for k, v in volts:
-                if not seen[k]:
-                    self.supply[k] = v
-                    seen[k] = True
+        if self.glue == "fast":
+            self._battery_rows(arrived, alpha)
+        else:
+            self._battery(arrived, alpha)
         inputs.push(self.duty, dt, self.supply, self.tick_no, self.t)
         ends = [(iv.tick, iv.t_end) for iv in inputs.fusion_window()]  # (tick, end time), the horizon first
         slots: dict[float, tuple[int, float]] = {}  # stamp -> (slot, end): the team's samples share stamps
