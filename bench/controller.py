@@ -1,7 +1,8 @@
 """Benchmark the team controller's compute per tick (FDI + SMC), batched bank vs filterpy objects.
 
     python bench/controller.py [--ticks N] [--warmup W] [--sizes 4,16,64] [--numpy-bank]
-                               [--config FILE|defaults] [--compare-agents] [--safety] [--json]
+                               [--config FILE|defaults] [--compare-agents] [--compare-plain] [--safety]
+                               [--json]
 
 For each team size it runs the controller section of the shipped demo configuration (host/demo.yaml:
 the all-sensor bank; --config another lab file, or "defaults") in closed loop with sim_robot.physics
@@ -27,7 +28,9 @@ or different machine can be read against its speed at the time.
 ``--agents batched|per-agent`` forces the agents' implementation (host.team.batch, or one RobotAgent
 each: the reference) instead of the controller's default ``auto`` (batched, with the compiled control
 law host.team.batch_kernel when it loads; ``DAFTC_AGENTS=numpy`` in the environment: the numpy law,
-batched from 8 robots).  ``--compare-agents`` also runs the per-agent reference interleaved tick by
+batched from 8 robots).  ``--compare-plain`` also runs the plain references interleaved (the tick's
+per-robot glue, ``TeamController(glue="plain")``, and with ``--safety`` the safety filter's numpy
+screening) and reports the ratios.  ``--compare-agents`` also runs the per-agent reference interleaved tick by
 tick with the default, and the batch with its numpy law, and reports the ratios (the same-run
 A/B).  Every run also times a fixed jitter probe (a workload that allocates nothing) between the
 ticks: its CPU p99 / median is the machine's spread, to read the tick's p99 / median against.
@@ -68,7 +71,7 @@ from host.control.formation import robot_reference  # noqa: E402
 from host.estimation.bank import BatchedBank  # noqa: E402
 from host.team import batch_kernel  # noqa: E402
 from host.team.config import TeamControllerConfig  # noqa: E402
-from host.team.controller import Measurement, TeamController  # noqa: E402
+from host.team.controller import GLUE_ENV, Measurement, TeamController  # noqa: E402
 from sim_robot.physics import RobotParams, RobotState, step_robot  # noqa: E402
 
 DEMO_CONFIG = Path(__file__).resolve().parent.parent / "host" / "demo.yaml"
@@ -272,6 +275,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compare-agents", action="store_true",
                     help="also run one RobotAgent per robot (the plain reference of the batched agents), "
                     "interleaved tick by tick with the default; reports the ratios")
+    ap.add_argument("--compare-plain", action="store_true",
+                    help="also run the plain references interleaved: the tick's per-robot glue "
+                         "(glue='plain') and, with --safety, the numpy safety screening")
     ap.add_argument("--safety", action="store_true",
                     help="switch the safety filter on (controller.safety.enabled; the demo ships it off)")
     ap.add_argument("--json", action="store_true")
@@ -295,8 +301,19 @@ def main(argv: list[str] | None = None) -> int:
                 cases.append(Case(n, "batched", agents="batched", base=base))
             finally:
                 del os.environ[batch_kernel.ENV]
+        if args.compare_plain:  # the plain references (one call per robot; numpy safety screening)
+            os.environ[GLUE_ENV] = "plain"
+            try:
+                plain = Case(n, "batched", agents=args.agents, base=base)
+            finally:
+                del os.environ[GLUE_ENV]
+            if plain.ctl.safety is not None:
+                plain.ctl.safety.screen = None
+            cases.append(plain)
         probe = Probe()
         summaries = run_cases(cases, args.ticks, args.warmup, probe)
+        if args.compare_plain:
+            pl = summaries.pop()
         batched = summaries[0]
         entry: dict = {"batched": batched, "tick_p99_ms": batched["tick_p99_ms"],
                        "tick_median_ms": batched["tick_median_ms"],
@@ -307,6 +324,11 @@ def main(argv: list[str] | None = None) -> int:
             entry.update(numpy_bank=nb, ratio_numpy_bank={
                 key: nb[key] / batched[key] for key in ("tick_median_ms", "tick_p99_ms", "tick_cpu_median_ms",
                                                         "estimator_median_ms")})
+        if args.compare_plain:
+            keys = ("tick_median_ms", "tick_p99_ms", "tick_cpu_median_ms", "tick_cpu_p99_ms",
+                    "safety_cpu_median_ms", "safety_cpu_p99_ms")
+            entry.update(plain=pl, ratio_plain={key: pl[key] / batched[key] if batched[key] else math.nan
+                                                for key in keys})
         entry["probe"] = probe.summary(args.warmup)
         entry["tick_cpu_p99_over_median"] = batched["tick_cpu_p99_ms"] / batched["tick_cpu_median_ms"]
         if args.compare_agents:
@@ -365,6 +387,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{'':>6} | batched, numpy law (interleaved): tick cpu med {nl['tick_cpu_median_ms']:.3f} "
                   f"p99 {nl['tick_cpu_p99_ms']:.3f}; numpy law / {b['agents']}: cpu med "
                   f"{ratio['tick_cpu_median_ms']:.2f}x, cpu p99 {ratio['tick_cpu_p99_ms']:.2f}x")
+        if "plain" in r:
+            pl, ratio = r["plain"], r["ratio_plain"]
+            what = "plain glue + numpy safety screening" if out["safety"] else "plain glue"
+            print(f"{'':>6} | {what} (interleaved): "
+                  f"tick cpu med {pl['tick_cpu_median_ms']:.3f} p99 {pl['tick_cpu_p99_ms']:.3f}; plain / "
+                  f"default: cpu med {ratio['tick_cpu_median_ms']:.2f}x, "
+                  f"cpu p99 {ratio['tick_cpu_p99_ms']:.2f}x"
+                  + (f"; safety filter cpu med {b['safety_cpu_median_ms']:.3f} vs plain "
+                     f"{pl['safety_cpu_median_ms']:.3f} ({ratio['safety_cpu_median_ms']:.2f}x)"
+                     if out["safety"] else ""))
         if "numpy_bank" in r:
             nb, ratio = r["numpy_bank"], r["ratio_numpy_bank"]
             print(f"{'':>6} | numpy bank (interleaved): tick med {nb['tick_median_ms']:.3f} p99 "
