@@ -472,4 +472,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    _code = main()
+    # every answer is written and the file finished (or the error reported): leave without the
+    # interpreter's teardown (freeing matplotlib, numpy and the figures' data took 0.9 s at load 8,
+    # all of it waited for by the parent, after the figures were done)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_code)

@@ -201,3 +201,24 @@ def test_the_burst_reader_waits_for_a_pipe_without_blocking_in_read() -> None:
         assert reader.read(1) is None  # end-of-file
         writer.join()
 
+
+
+def test_the_child_leaves_without_teardown_but_keeps_its_exit_status(tmp_path: Path) -> None:
+    """The writer ends with os._exit (no interpreter teardown for the parent to wait for): its exit
+    status still says what happened (0 a finished file, 2 a bad start), and its answers are all out."""
+    import subprocess
+    import sys
+
+    from host.runtime.runlog_process import ROOT
+
+    def child(*args: str, stdin: bytes = b"") -> subprocess.CompletedProcess[bytes]:
+        return subprocess.run([sys.executable, "-m", "host.runtime.runlog_process", *args], cwd=ROOT,
+                              input=stdin, capture_output=True, timeout=120, check=False)
+
+    usage = child("only-one-argument")
+    assert usage.returncode == 2 and b"usage:" in usage.stderr
+    no_meta = child(str(tmp_path / "x.mcap"), "1.0")  # end-of-file before the metadata frame
+    assert no_meta.returncode == 2 and no_meta.stdout == b"error no metadata frame\n"
+    with RunLogProcess(tmp_path / "ok.mcap", 0.5) as log:
+        _fill(log, 20)
+    assert log._proc.returncode == 0 and _finished(tmp_path / "ok.mcap")
