@@ -15,6 +15,7 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from protocol.errors import DaftcError
 
@@ -72,11 +73,33 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _writer_ahead(args_list: list[str]) -> Any:
+    """``daftc demo`` always writes a run log (and its figures, unless --no-plots): its writer's
+    process (host.runtime.runlog_process.WriterAhead) is started now, so that its interpreter and
+    imports start alongside ours instead of after the handshake (the mission takes it, or starts
+    its own if this one does not fit; it writes nothing until the mission names the file)."""
+    if args_list[:1] != ["demo"] or any(a in ("-h", "--help") for a in args_list):
+        return None
+    from host.runtime.runlog_process import WriterAhead
+
+    return WriterAhead(figures="--no-plots" not in args_list)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
+    ahead = _writer_ahead(args_list)
+    try:
+        return _main(args_list, ahead)
+    finally:
+        if ahead is not None:
+            ahead.discard()  # unused (the start failed, or bad arguments): stopped, nothing written
+
+
+def _main(args_list: list[str], ahead: Any) -> int:
     # a known subcommand first: only its module's parsers (anything else, e.g. --help: all of them)
     parser = build_parser(args_list[0] if args_list else None)
     args = parser.parse_args(args_list)
+    args.writer_ahead = ahead
     try:
         return int(args.func(args) or 0)
     except DaftcError as exc:

@@ -190,6 +190,7 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
             stream_tick_timeout_s=stream_tick_timeout_s,
             metadata={} if checks is None else {"checks": checks["text"]},
             calibration=calibration,
+            writer_ahead=getattr(args, "writer_ahead", None),
         )
     )
     summary = result.summary

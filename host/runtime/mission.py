@@ -77,7 +77,7 @@ from host.runtime.outcome import Reason, decide, mission_reasons
 from host.runtime.reachability import Reachability
 from host.runtime.realtime import RealtimeState, apply_realtime
 from host.runtime.runlog import RunLog
-from host.runtime.runlog_process import FiguresDone, RunLogProcess
+from host.runtime.runlog_process import FiguresDone, RunLogProcess, WriterAhead
 from host.runtime.thread_usage import ThreadUsageProbe
 from host.team.bus_registry import make_bus
 from host.team.controller import TeamController
@@ -129,6 +129,8 @@ class MissionOptions:
     #: the lab's auth.keys, resolved (issue 15: v2 command units sealed, uplinks opened with the
     #: robots' keys; an in-process emulator with keyed robots gives its own keys instead)
     key_file: Path | None = None
+    #: the log writer's process, started early by the caller (host.cli: its start-up overlaps ours)
+    writer_ahead: WriterAhead | None = None
 
 
 class Mission:
@@ -489,7 +491,7 @@ class Mission:
                 # written by a child process: chunk compression and disk writes stay out of the ticks
                 self.log = self._log_process = RunLogProcess(
                     opts.log_path, self.cfg.log.flush_every_s, metadata=meta,
-                    figures=opts.figures_dir is not None,
+                    figures=opts.figures_dir is not None, ahead=opts.writer_ahead,
                 )
                 self.record.log = self.log
                 self.log.write("/config", 0.0, config_record(

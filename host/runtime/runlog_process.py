@@ -37,7 +37,17 @@ once the file is finished, says ``closed`` (``close`` returns then) and draws th
 its summary; :meth:`RunLogProcess.figures` waits for them.  The PNGs are the ones
 ``daftc plot LOG`` draws from the finished file, without reading it back.
 
+Started ahead (:class:`WriterAhead`, what the mission does): the child is started before the
+handshake, as ``python -m host.runtime.runlog_process --ahead [--figures]``, so that its interpreter
+start and imports (and in figures mode matplotlib's) overlap the mission's own setup instead of
+being waited for (0.44 s at load 7); it creates nothing until a ``P`` frame names its file, and
+exits having written nothing when its pipe closes first (:meth:`WriterAhead.discard`, or the
+parent dying).  :class:`RunLogProcess` ``(..., ahead=WriterAhead(...))`` then works as if it had
+started it.
+
 Pipe framing (little-endian), parent to child::
+
+    b"P" u32 len, JSON object      {"path": ..., "flush_every_s": ...} (started ahead only; first)
 
     b"A" u32 len, JSON object      the metadata record (first frame, exactly once)
     b"B" u32 len, pickle           a batch: a list of (topic, log time ns, record) tuples
@@ -94,8 +104,57 @@ class FiguresDone:
     failed: dict[str, str] = field(default_factory=dict)
 
 
+def _spawn(args: list[str], errors: IO[bytes]) -> subprocess.Popen[bytes]:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "host.runtime.runlog_process", *args],
+        cwd=ROOT,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=errors,
+        start_new_session=True,  # Ctrl-C at the terminal stops the mission, not its log
+    )
+    assert proc.stdin is not None
+    with contextlib.suppress(OSError):  # a larger pipe rides out a slow disk
+        import fcntl
+
+        fcntl.fcntl(proc.stdin.fileno(), _F_SETPIPE_SZ, 1 << 20)
+    return proc
+
+
+class WriterAhead:
+    """A log writer's process started before its file is known: it starts Python and imports what
+    it needs (in figures mode matplotlib too) while the caller does its own setup; it creates
+    nothing until :class:`RunLogProcess` (``ahead=``) names the file.  :meth:`discard` (or the
+    caller exiting) closes its pipe: it then exits having written nothing."""
+
+    def __init__(self, figures: bool = False) -> None:
+        self.figures = figures
+        # the child's stderr: a file, so that it can never fill up and stall the child
+        self.errors = tempfile.TemporaryFile()  # noqa: SIM115 (closed by its RunLogProcess or discard)
+        self.proc = _spawn(["--ahead", *(["--figures"] if figures else [])], self.errors)
+        self.taken = False
+
+    def discard(self) -> None:
+        """Not needed after all (no log): the child, which has written nothing, is stopped."""
+        if self.taken:
+            return
+        self.taken = True
+        assert self.proc.stdin is not None
+        with contextlib.suppress(OSError):
+            self.proc.stdin.close()
+        try:
+            self.proc.kill()  # it may still be importing: no need to wait for it to read end-of-file
+            self.proc.wait()
+        finally:
+            if self.proc.stdout is not None:
+                self.proc.stdout.close()
+            self.errors.close()
+
+
 class RunLogProcess:
-    """Same interface as :class:`RunLogWriter` (``write``, ``sync``, ``close``), written by a child."""
+    """Same interface as :class:`RunLogWriter` (``write``, ``sync``, ``close``), written by a child
+    (started here, or ahead of time: ``ahead``, used if it is unused, alive and of the same
+    ``figures`` mode, else discarded)."""
 
     def __init__(
         self,
@@ -104,6 +163,7 @@ class RunLogProcess:
         metadata: dict[str, str] | None = None,
         ready_timeout_s: float = 60.0,
         figures: bool = False,
+        ahead: WriterAhead | None = None,
     ) -> None:
         self.path = Path(path).resolve()
         self._path_as_given = str(path)  # how errors about the figures name the log
@@ -115,23 +175,21 @@ class RunLogProcess:
         self._figures_done: FiguresDone | None = None
         self._batch: list[tuple[str, int, dict[str, Any]]] = []
         self._buf = bytearray()
-        # the child's stderr: a file, so that it can never fill up and stall the child
-        self._errors = tempfile.TemporaryFile()  # noqa: SIM115 (closed in close())
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "host.runtime.runlog_process", str(self.path), repr(flush_every_s),
-             *(["--figures"] if figures else [])],
-            cwd=ROOT,
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=self._errors,
-            start_new_session=True,  # Ctrl-C at the terminal stops the mission, not its log
-        )
+        if ahead is not None and (ahead.taken or ahead.figures != figures or ahead.proc.poll() is not None):
+            ahead.discard()  # not the writer wanted (or gone): start one as always
+            ahead = None
+        if ahead is not None:
+            ahead.taken = True
+            self._errors, self._proc = ahead.errors, ahead.proc
+            where = json.dumps({"path": str(self.path), "flush_every_s": flush_every_s}).encode()
+            self._buf += _FRAME.pack(b"P", len(where)) + where
+        else:
+            # the child's stderr: a file, so that it can never fill up and stall the child
+            self._errors = tempfile.TemporaryFile()  # noqa: SIM115 (closed in close())
+            self._proc = _spawn([str(self.path), repr(flush_every_s), *(["--figures"] if figures else [])],
+                                self._errors)
         assert self._proc.stdin is not None and self._proc.stdout is not None
         self._fd = self._proc.stdin.fileno()
-        with contextlib.suppress(OSError):  # a larger pipe rides out a slow disk
-            import fcntl
-
-            fcntl.fcntl(self._fd, _F_SETPIPE_SZ, 1 << 20)
         meta = json.dumps(metadata or {}).encode()
         self._buf += _FRAME.pack(b"A", len(meta)) + meta
         self.sync()
@@ -317,10 +375,30 @@ def _read_exact(stream: _Bursts, n: int) -> bytes | None:
     return stream.read(n)
 
 
-def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str], figures: bool = False) -> int:
-    """The child: read frames from ``stdin`` until end-of-file, write them with a RunLogWriter
-    (and in figures mode keep the records and draw the figures when asked)."""
+def serve_ahead(stdin: IO[bytes], stdout: IO[str], figures: bool = False) -> int:
+    """The child started ahead: import what it needs, wait for the ``P`` frame naming its file,
+    then :func:`serve`.  End-of-file first: exit 0, nothing written."""
+    preload = _preload_plots() if figures else None  # the writer's own modules are imported already
     pipe = _Bursts(stdin)
+    head = _read_exact(pipe, _FRAME.size)
+    if head is None:
+        return 0  # discarded: no log after all
+    data = _read_exact(pipe, _FRAME.unpack(head)[1]) if head[:1] == b"P" else None
+    if data is None:
+        stdout.write("error no file named\n")
+        stdout.flush()
+        return 2
+    where = json.loads(data)
+    return serve(str(where["path"]), float(where["flush_every_s"]), stdin, stdout, figures,
+                 pipe=pipe, preload=preload)
+
+
+def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str], figures: bool = False,
+          *, pipe: _Bursts | None = None, preload: threading.Thread | None = None) -> int:
+    """The child: read frames from ``stdin`` until end-of-file, write them with a RunLogWriter
+    (and in figures mode keep the records and draw the figures when asked).  ``pipe``/``preload``:
+    the stdin reader and the plots' import already started (:func:`serve_ahead`)."""
+    pipe = pipe if pipe is not None else _Bursts(stdin)
     head = _read_exact(pipe, _FRAME.size)
     if head is None or head[:1] != b"A":
         stdout.write("error no metadata frame\n")
@@ -341,7 +419,8 @@ def serve(path: str, flush_every_s: float, stdin: IO[bytes], stdout: IO[str], fi
     # unpickling alone took 5x longer with the collector on); it is back on before the drawing
     gc.disable()
     kept: _Kept | None = _Kept() if figures else None
-    preload = _preload_plots() if figures else None
+    if figures and preload is None:
+        preload = _preload_plots()
     request: dict[str, Any] | None = None
     try:
         while (head := _read_exact(pipe, _FRAME.size)) is not None:
@@ -463,9 +542,13 @@ def draw_kept(path: str, kept: _Kept, out: Path, log_end: str) -> dict[str, Any]
 
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
+    if args[:1] == ["--ahead"] and args[1:] in ([], ["--figures"]):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        return serve_ahead(sys.stdin.buffer, sys.stdout, figures=args[1:] == ["--figures"])
     figures = args[2:] == ["--figures"]
     if len(args) != 2 and not figures:
-        sys.stderr.write("usage: python -m host.runtime.runlog_process PATH FLUSH_EVERY_S [--figures]\n")
+        sys.stderr.write("usage: python -m host.runtime.runlog_process PATH FLUSH_EVERY_S [--figures]\n"
+                         "       python -m host.runtime.runlog_process --ahead [--figures]\n")
         return 2
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # stop at end-of-file only, never half-way
     return serve(args[0], float(args[1]), sys.stdin.buffer, sys.stdout, figures)

@@ -222,3 +222,63 @@ def test_the_child_leaves_without_teardown_but_keeps_its_exit_status(tmp_path: P
     with RunLogProcess(tmp_path / "ok.mcap", 0.5) as log:
         _fill(log, 20)
     assert log._proc.returncode == 0 and _finished(tmp_path / "ok.mcap")
+
+
+def test_a_writer_started_ahead_writes_the_same_file_and_nothing_before_it_is_named(tmp_path: Path) -> None:
+    from host.runtime.runlog_process import WriterAhead
+
+    meta = {"scenario": "partial_fault"}
+    with RunLogProcess(tmp_path / "a.mcap", 0.5, metadata=meta) as a:
+        _fill(a, 120)
+    ahead = WriterAhead()
+    assert ahead.proc.poll() is None and not list(tmp_path.glob("b*"))  # running, nothing written
+    with RunLogProcess(tmp_path / "b.mcap", 0.5, metadata=meta, ahead=ahead) as b:
+        assert b._proc is ahead.proc and ahead.taken
+        _fill(b, 120)
+    assert b._proc.returncode == 0
+    assert (tmp_path / "b.mcap").read_bytes() == (tmp_path / "a.mcap").read_bytes()
+    ahead.discard()  # taken: nothing happens
+    assert b._proc.returncode == 0
+
+
+def test_a_writer_ahead_that_does_not_fit_is_stopped_and_one_started_as_always(tmp_path: Path) -> None:
+    from host.runtime.runlog_process import WriterAhead
+
+    figures = WriterAhead(figures=True)
+    with RunLogProcess(tmp_path / "a.mcap", 0.5, ahead=figures) as a:  # figures mode not asked
+        assert a._proc is not figures.proc and not a.figures_mode
+        _fill(a, 10)
+    assert figures.proc.returncode is not None and _finished(tmp_path / "a.mcap")
+    dead = WriterAhead()
+    dead.proc.kill()
+    dead.proc.wait()
+    with RunLogProcess(tmp_path / "b.mcap", 0.5, ahead=dead) as b:
+        assert b._proc is not dead.proc
+        _fill(b, 10)
+    assert _finished(tmp_path / "b.mcap")
+    used = WriterAhead()
+    with RunLogProcess(tmp_path / "c.mcap", 0.5, ahead=used):
+        pass
+    with RunLogProcess(tmp_path / "d.mcap", 0.5, ahead=used) as d:  # already taken: its own child
+        assert d._proc is not used.proc
+    assert _finished(tmp_path / "c.mcap") and _finished(tmp_path / "d.mcap")
+
+
+def test_a_discarded_writer_ahead_exits_having_written_nothing(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from host.runtime.runlog_process import ROOT, WriterAhead
+
+    ahead = WriterAhead(figures=True)
+    ahead.discard()
+    assert ahead.proc.returncode is not None and ahead.taken
+    # end-of-file before the frame that names the file: exit 0, nothing written, nothing said
+    done = subprocess.run([sys.executable, "-m", "host.runtime.runlog_process", "--ahead"], cwd=ROOT,
+                          input=b"", capture_output=True, timeout=120, check=False)
+    assert done.returncode == 0 and done.stdout == b""
+    # anything else first: refused
+    bad = subprocess.run([sys.executable, "-m", "host.runtime.runlog_process", "--ahead"], cwd=ROOT,
+                         input=b"A\x02\x00\x00\x00{}", capture_output=True, timeout=120, check=False)
+    assert bad.returncode == 2 and bad.stdout == b"error no file named\n"
+    assert not list(tmp_path.iterdir())
