@@ -45,8 +45,22 @@ class RobotRecord:
     max_gap_end_s: float = 0.0  # ... and when it ended (or the mission did)
 
 
+_SEVERITY_NAMES: dict[tuple[type, Any], str] = {}
+#: an /estimate record's team keys for a robot without a team status (its members: a new [] each)
+_NO_STATUS = {"excluded": False, "members": None, "reference": None, "wheel_reference": None,
+              "zeta_team": 0.0, "path_s": 0.0}
+
+
 def _severity_name(sev: Severity) -> str:
-    return str(getattr(sev, "name", sev)).lower()
+    """The severity's name in lower case (a Severity member, or what else the diagnosis holds)."""
+    key = (type(sev), sev)  # by type too: Severity.HEALTHY == 0, but a plain 0 is named "0"
+    try:
+        return _SEVERITY_NAMES[key]
+    except KeyError:
+        name = _SEVERITY_NAMES[key] = str(getattr(sev, "name", sev)).lower()
+        return name
+    except TypeError:  # not hashable
+        return str(getattr(sev, "name", sev)).lower()
 
 
 def _floats(values: Any) -> list[float]:
@@ -135,14 +149,16 @@ class MissionRecord:
         """Record tick k (at mission time t) after the controller ran and ``cmds`` went out."""
         ctl = self.controller
         log = self.log
+        diagnostics, records = ctl.diagnostics, self.records
         refs: dict[int, tuple[float, float]] = {}
         poses: dict[int, tuple[float, float]] = {}
         members: tuple[int, ...] = ()
         for r in self.robots:
-            d = ctl.diagnostics[r]
+            d = diagnostics[r]
             diag, status = d.diagnosis, d.status
-            rec = self.records[r]
-            if diag.detected and rec.fault_detected_at_s is None:
+            rec = records[r]
+            detected = diag.detected
+            if detected and rec.fault_detected_at_s is None:
                 rec.fault_detected_at_s = t
                 self.event(t, "detected", f"robot {r}: fault detected (P(fault) = {diag.p_fault:.3f})", r)
             wheel = WHEELS.get(int(diag.isolated))
@@ -156,6 +172,7 @@ class MissionRecord:
                 self.event(t, "severity", f"robot {r}: {rec.severity} -> {sev}", r)
                 rec.severity = sev
             rec.measurement_gaps = int(diag.gap_count)
+            ref_xy: list[float] | None = None
             if status is not None:
                 if status.excluded and not rec.excluded:
                     rec.excluded = True
@@ -163,55 +180,48 @@ class MissionRecord:
                     self.event(t, "excluded", f"robot {r}: excluded from the team, motors off", r)
                 if not status.excluded:
                     members = status.members
-                if status.reference is not None:
-                    refs[r] = (float(status.reference.x), float(status.reference.y))
+                reference = status.reference
+                if reference is not None:
+                    ref_xy = [float(reference.x), float(reference.y)]
+                    refs[r] = (ref_xy[0], ref_xy[1])
             pose = diag.pose
             poses[r] = (float(pose[0]), float(pose[1]))
             if log is not None:
-                log.write(
-                    "/estimate",
-                    t,
-                    {
-                        "robot": r,
-                        "k": k,
-                        "measured": bool(diag.measured),
-                        "p": _floats(diag.probabilities),
-                        "p_fault": float(diag.p_fault),
-                        "detected": bool(diag.detected),
-                        "isolated": wheel,
-                        "theta_hat": _floats(diag.theta_hat),
-                        "zeta": float(diag.zeta),
-                        "severity": sev,
-                        "pose": _floats(diag.pose),
-                        "eta_in": list(d.eta_in),
-                        "excluded": bool(status.excluded) if status else False,
-                        "members": list(status.members) if status else [],
-                        "reference": [float(status.reference.x), float(status.reference.y)]
-                        if status and status.reference is not None
-                        else None,
-                        "wheel_reference": list(status.wheel_reference) if status else None,
-                        "zeta_team": float(status.zeta_team) if status else 0.0,
-                        "path_s": float(status.path_s) if status else 0.0,
-                    },
-                )
+                est = {
+                    "robot": r,
+                    "k": k,
+                    "measured": bool(diag.measured),
+                    "p": _floats(diag.probabilities),
+                    "p_fault": float(diag.p_fault),
+                    "detected": bool(detected),
+                    "isolated": wheel,
+                    "theta_hat": _floats(diag.theta_hat),
+                    "zeta": float(diag.zeta),
+                    "severity": sev,
+                    "pose": _floats(pose),
+                    "eta_in": list(d.eta_in),
+                }
+                if status is not None:
+                    est["excluded"] = bool(status.excluded)
+                    est["members"] = list(status.members)
+                    est["reference"] = ref_xy
+                    est["wheel_reference"] = list(status.wheel_reference)
+                    est["zeta_team"] = float(status.zeta_team)
+                    est["path_s"] = float(status.path_s)
+                else:
+                    est.update(_NO_STATUS)
+                    est["members"] = []
+                log.write("/estimate", t, est)
         # formation error: max over member pairs of |(p_i - p_j) - (r_i - r_j)|
         err = formation_error(members, poses, refs)
         self.formation_errors.append(err)
         if log is not None:
+            write = log.write
             for c in cmds:
                 assert isinstance(c, protocol.Command)
-                log.write(
-                    "/command",
-                    t,
-                    {
-                        "robot": c.robot,
-                        "seq": c.seq,
-                        "duty_right": c.duty_right,
-                        "duty_left": c.duty_left,
-                        "flags": c.flags,
-                    },
-                )
-            log.write("/team", t, {"k": k, "members": list(members), "formation_error": err})
+                write("/command", t, {"robot": c.robot, "seq": c.seq, "duty_right": c.duty_right,
+                                      "duty_left": c.duty_left, "flags": c.flags})
+            write("/team", t, {"k": k, "members": list(members), "formation_error": err})
 
     def summary(
         self,
