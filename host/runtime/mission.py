@@ -283,24 +283,30 @@ class Mission:
         out: list[protocol.Message] = []
         expiry = self.cfg.loop.command_expiry_ms
         t = self._tick_t
-        # authenticated: the seq IS the unit's ctr_lo (the robot reports it back as
-        # last_command_seq), so it is the counter the sealer uses next
-        auth = self.unit_auth if self.unit_auth is not None and self.session.schedule == "v2" else None
-        seqs, sent_at, applied_sent = self.seq, self._sent_at, self.applied.sent
-        command, enable_flag = protocol.Command, int(protocol.CommandFlags.ENABLE)
         for r in self.robots:
             c = wheel_cmds[r]
-            seq = seqs[r] = auth.next_seq(r) if auth is not None else (seqs[r] + 1) & 0xFFFF
-            sent = sent_at[r]
-            sent[seq] = t
-            sent.pop((seq - 256) & 0xFFFF, None)
-            if c.enable:
-                applied_sent(r, seq, (c.duty_right / DUTY_STEPS, c.duty_left / DUTY_STEPS), t)
-                out.append(command(robot=r, seq=seq, duty_left=int(c.duty_left), duty_right=int(c.duty_right),
-                                   flags=enable_flag, expiry_ms=expiry))
+            # authenticated: the seq IS the unit's ctr_lo (the robot reports it back as
+            # last_command_seq), so it is the counter the sealer uses next
+            if self.unit_auth is not None and self.session.schedule == "v2":
+                self.seq[r] = self.unit_auth.next_seq(r)
             else:
-                applied_sent(r, seq, (0.0, 0.0), t)
-                out.append(command(robot=r, seq=seq, duty_left=0, duty_right=0, flags=0, expiry_ms=expiry))
+                self.seq[r] = (self.seq[r] + 1) & 0xFFFF
+            sent = self._sent_at[r]
+            sent[self.seq[r]] = t
+            sent.pop((self.seq[r] - 256) & 0xFFFF, None)
+            self.applied.sent(r, self.seq[r], (c.duty_right / DUTY_STEPS, c.duty_left / DUTY_STEPS)
+                              if c.enable else (0.0, 0.0), t)
+            flags = protocol.CommandFlags.ENABLE if c.enable else 0
+            out.append(
+                protocol.Command(
+                    robot=r,
+                    seq=self.seq[r],
+                    duty_left=int(c.duty_left) if c.enable else 0,
+                    duty_right=int(c.duty_right) if c.enable else 0,
+                    flags=int(flags),
+                    expiry_ms=expiry,
+                )
+            )
         return out
 
     # -- the link ----------------------------------------------------------------------------
