@@ -29,7 +29,7 @@ class _Recorder:
     (pickled and unpickled)."""
 
     def __init__(self, path: Path, flush_every_s: float, metadata: dict[str, str] | None = None,
-                 figures: bool = False) -> None:
+                 figures: bool = False, ahead: object = None) -> None:
         self.batches: list[Batch] = []
         self._batch: Batch = []
         _Recorder.last = self
