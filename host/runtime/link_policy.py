@@ -76,10 +76,15 @@ class LinkLoss:
     reason: str
     robots_stopped_by_s: float  # the last command sent + its expiry: every robot's failsafe has acted
     end_s: float | None = None  # reconnected (None: not within the mission)
+    gateway: str = ""  # which gateway, with several (host.runtime.gateway_link); "": the one
 
     def as_dict(self) -> dict[str, float | str | None]:
-        return {"detected_s": self.detected_s, "last_heard_s": self.last_heard_s, "end_s": self.end_s,
-                "robots_stopped_by_s": self.robots_stopped_by_s, "reason": self.reason}
+        out: dict[str, float | str | None] = {
+            "detected_s": self.detected_s, "last_heard_s": self.last_heard_s, "end_s": self.end_s,
+            "robots_stopped_by_s": self.robots_stopped_by_s, "reason": self.reason}
+        if self.gateway:
+            out["gateway"] = self.gateway
+        return out
 
 
 @dataclass
@@ -97,6 +102,7 @@ class LinkWatch:
     losses: list[LinkLoss] = field(default_factory=list)
     reconnected_at: list[float] = field(default_factory=list)
     estop_attempts: list[dict[str, float | bool | str]] = field(default_factory=list)
+    name: str = ""  # the gateway's name with several gateways (LinkLoss.gateway); "": the one
 
     def silent_too_long(self, t: float, frames: int) -> bool:
         """``frames`` good frames arrived in the tick at ``t``; True once silence passes the bound."""
@@ -110,7 +116,7 @@ class LinkWatch:
     def lost(self, t: float, reason: str, robots_stopped_by_s: float) -> LinkLoss:
         self.up = False
         self.rearming = False
-        loss = LinkLoss(t, self.last_heard_s, reason, robots_stopped_by_s)
+        loss = LinkLoss(t, self.last_heard_s, reason, robots_stopped_by_s, gateway=self.name)
         self.losses.append(loss)
         return loss
 

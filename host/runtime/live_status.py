@@ -4,10 +4,11 @@ at once when the link or a robot's reachability changes).
     "  5.1/60 s  LINK LOST 0.1 s, reconnects 0, serial errors 0 in/0 out | R1 link -- P(f) 0.00 ..."
 
 The head says the gateway link (``link up``, ``LINK LOST`` with how long since the gateway was last
-heard, ``link re-arming`` after a reconnect), the reconnects, and the serial errors so far (bad frames
-the host received / bad frames the gateway reported receiving).  Then one part per robot: its radio
-exchanges acknowledged (``--`` while the link is lost), P(fault), ζ̂ and its state (``healthy``,
-``partial``, ``severe``, ``EXCL`` for a fault exclusion, ``UNREACHABLE`` for no TELEMETRY).
+heard (with several gateways: ``2 of 4 gateways LOST``), ``link re-arming`` after a reconnect),
+the reconnects, and the serial errors so far (bad frames the host received / bad frames the gateway
+reported receiving).  Then one part per robot: its radio exchanges acknowledged (``--`` while the
+link is lost), P(fault), ζ̂ and its state (``healthy``, ``partial``, ``severe``, ``EXCL`` for a fault
+exclusion, ``UNREACHABLE`` for no TELEMETRY).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ def status_text(
     diagnostics: Mapping[int, RobotDiagnostics],
     link_stats: Mapping[int, protocol.LinkStats],
     unreachable: set[int],
+    gateways_lost: tuple[int, int] | None = None,
 ) -> str:
     """The status line at mission time ``t``: the head, then " | " and one part per robot."""
     parts = []
@@ -41,7 +43,9 @@ def status_text(
         state = "UNREACHABLE" if r in unreachable else "EXCL" if rec.excluded else rec.severity
         z = f"{rec.zeta_hat:.2f}" if rec.zeta_hat is not None else "-"
         parts.append(f"R{r} link {q} P(f) {pf:.2f} zeta {z} {state}")
-    if not link.up:
+    if gateways_lost is not None and gateways_lost[0]:  # several gateways: (lost, of)
+        state = f"{gateways_lost[0]} of {gateways_lost[1]} gateways LOST"
+    elif not link.up:
         state = f"LINK LOST {t - link.losses[-1].last_heard_s:.1f} s"
     elif link.rearming:
         state = "link re-arming"

@@ -51,13 +51,14 @@ from host.calibrate.file import calibration_build_warning, calibration_dict
 from host.calibrate.model import Calibration, apply_noise_floor, wheel_params, wheel_scale
 from host.config import LabConfig
 from host.control.motor_model import DUTY_STEPS
-from host.gateways import refuse_gateways
-from host.link import LinkLostError, Transport, open_transport
+from host.errors import ConfigError
+from host.link import LinkLostError, Transport
 from host.link.errors import LinkError
 from host.link.secure import security_summary, session_hooks, unit_auth_for
 from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock
-from host.runtime.clock_policy import choose_clock
+from host.runtime.clock_policy import choose_clock, is_inprocess
+from host.runtime.gateway_link import GatewayLink, gateway_plan, open_transports, radio_settings_for, retag
 from host.runtime.ground_truth import TOPIC as GROUND_TRUTH_TOPIC
 from host.runtime.ground_truth import ground_truth
 from host.runtime.input_gate import AppliedDuty, InputGate
@@ -138,23 +139,55 @@ class Mission:
         self.cfg = cfg
         self.period = cfg.loop.period_s
         self.duration = opts.duration_s if opts.duration_s is not None else cfg.loop.duration_s
-        refuse_gateways(cfg.gateways, "the mission runtime")  # host/gateways.py: not driven yet
         self.robots = list(cfg.robots)
+        plan = gateway_plan(cfg, opts.port)  # host/runtime/gateway_link.py: one entry per gateway
+        self.multi = bool(cfg.gateways)  # several gateways (the lab file's gateways:)
+        if self.multi and opts.key_file:
+            raise ConfigError("auth.keys", "authenticated robots on several gateways (gateways:) are "
+                              "not supported yet: use one gateway, or no key file")
         self.bus = make_bus(cfg.team_bus, self.robots)  # the agents' bus (the lab file's team_bus:)
-        self.transport: Transport = open_transport(opts.port, baudrate=cfg.gateway.baudrate)
-        for note in getattr(self.transport, "warnings", ()):
-            if opts.on_warning is not None:
-                opts.on_warning(note)
-        self.clock_policy = policy = choose_clock(opts.clock, opts.port, self.transport)
+        transports = open_transports([p for p, _, _, _ in plan], cfg.gateway.baudrate)
+        for transport in transports:
+            for note in getattr(transport, "warnings", ()):
+                if opts.on_warning is not None:
+                    opts.on_warning(note)
+        try:
+            self.clock_policy = policy = choose_clock(opts.clock, plan[0][0], transports[0])
+            if any(is_inprocess(t) != policy.inprocess for t in transports):
+                raise ConfigError("gateways", "mix of in-process emulators (sim://) and other ports: "
+                                  "one clock cannot drive both; use sim:// for every gateway or none")
+        except BaseException:
+            for transport in transports:
+                transport.close()
+            raise
         self.mode = policy.mode
         self.clock: Clock = policy.clock
         self.inprocess = policy.inprocess
         self.stream_lockstep = policy.stream_lockstep
-        self.unit_auth = unit_auth_for(opts.key_file, self.robots, self.transport)
-        self.session = GatewaySession(self.transport, self.clock, self.robots, cfg.radio_settings(),
-                                      **session_hooks(self.unit_auth))
-        if self.stream_lockstep:
-            self.session.read_timeout = 0.05
+        self.unit_auth = unit_auth_for(opts.key_file, self.robots, transports[0])
+        hooks = session_hooks(self.unit_auth)
+        self.links: list[GatewayLink] = []
+        for g, (entry, transport) in enumerate(zip(plan, transports, strict=True)):
+            port, channel, robots, radio_of = entry
+            radio = cfg.radio_settings() if not self.multi else radio_settings_for(
+                cfg.radio_settings(), channel, radio_of)
+            session = GatewaySession(transport, self.clock, sorted(radio_of.values()), radio, **hooks)
+            if self.stream_lockstep:
+                session.read_timeout = 0.05
+            watch = LinkWatch(cfg.gateway.silence_ticks, cfg.gateway.on_link_loss)
+            reconnector = Reconnector(
+                port, cfg.gateway.baudrate, sorted(radio_of.values()), radio,
+                cfg.gateway.handshake_timeout_s, opts.reconnect_interval_s,
+                read_timeout=0.05 if self.stream_lockstep else 0.0, session_hooks=hooks,
+            )
+            self.links.append(GatewayLink(g, port, robots, radio_of, transport, session, watch,
+                                          reconnector, channel))
+            if self.multi:
+                watch.name = self.links[-1].name
+        if self.multi and self.inprocess:  # every emulator moves with the clock (shared worlds: once)
+            assert isinstance(self.clock, SimClock)
+            self.clock.advance_hooks[:] = [t.advance_to for t in transports]  # type: ignore[attr-defined]
+        self._radio_id = {r: rid for link in self.links for r, rid in link.radio_of.items()}
         cal = opts.calibration
         self.controller = TeamController(self.robots, cfg.controller, bus=self.bus,
                                          wheel_params=None if cal is None else wheel_params(cal))
@@ -176,17 +209,10 @@ class Mission:
         self.link_stats: dict[int, protocol.LinkStats] = {}
         self.log: RunLog | None = None
         self._log_process: RunLogProcess | None = None  # self.log, when written by a child process
-        self.link = LinkWatch(cfg.gateway.silence_ticks, cfg.gateway.on_link_loss)
         self.reach = Reachability(
             self.robots, cfg.loop.unreachable_after_ticks, cfg.loop.reachable_after_ticks
         )
         self.reconnects = 0
-        self.reconnector = Reconnector(
-            opts.port, cfg.gateway.baudrate, self.robots, cfg.radio_settings(),
-            cfg.gateway.handshake_timeout_s, opts.reconnect_interval_s,
-            read_timeout=0.05 if self.stream_lockstep else 0.0,
-            session_hooks=session_hooks(self.unit_auth),
-        )
         self._next_progress = 0.0
         self.completed = False  # every tick of the mission ran
         self.started = False  # the handshake succeeded: from here on a summary is always written
@@ -195,34 +221,60 @@ class Mission:
         self._tick_t = 0.0  # mission time of the tick in progress
         self._waited = 0.0  # wall seconds spent waiting for a lockstep stream gateway's tick
         self._sent_at: dict[int, dict[int, float]] = {r: {} for r in self.robots}  # robot -> seq -> t sent
-        self._last_sent_t: float | None = None  # mission time of the last COMMAND write that went out
         self._heard: set[int] = set()  # robots whose TELEMETRY arrived this tick
         self._first_status: dict[int, int] = {}  # robot -> the status of its first TELEMETRY
         self._rearm_fresh: set[int] = set()  # resume: members measured since the reconnect
         self._rearm_ticks = 0
         self._rebase: float | None = None  # path parameter the team was re-based to this tick
         self._held = False  # the team controller is held (resume policy, link lost or re-arming)
-        self._serial_errors_before = 0  # decoder errors of the sessions before a reconnect
-        self._gateway_resets_before = 0
         # which duty each robot applied, from TELEMETRY (its commands expire after command_expiry_ms)
         self.applied = AppliedDuty(self.robots, cfg.loop.command_expiry_ms * 1e-3)
         self.realtime = RealtimeState()  # what loop.realtime got from the OS (wall clock only)
 
+    # the first (with the one ``gateway:``, the only) gateway's link, transport and session
+    @property
+    def transport(self) -> Transport:
+        return self.links[0].transport
+
+    @property
+    def session(self) -> GatewaySession:
+        return self.links[0].session
+
+    @property
+    def link(self) -> LinkWatch:
+        """The link state; with several gateways a snapshot over all of them (:meth:`_links_view`)."""
+        return self.links[0].link if not self.multi else self._links_view()
+
     @property
     def link_up(self) -> bool:
-        return self.link.up
+        return all(link.link.up for link in self.links)
+
+    def _links_view(self) -> LinkWatch:
+        """Several gateways: one LinkWatch for the outcome and the summary (up: every gateway up;
+        every gateway's losses, reconnects and E-STOP attempts in time order)."""
+        first = self.links[0].link
+        view = LinkWatch(first.silence_ticks, first.policy, up=self.link_up)
+        for link in self.links:
+            view.losses += link.link.losses
+            view.reconnected_at += link.link.reconnected_at
+            view.estop_attempts += link.link.estop_attempts
+        view.losses.sort(key=lambda loss: loss.detected_s)
+        view.reconnected_at.sort()
+        view.estop_attempts.sort(key=lambda a: float(a["t"]))
+        return view
 
     # -- helpers -----------------------------------------------------------------------------
 
-    def _collect(self, t_ctrl: float, t: float) -> None:
-        if not self.link_up:
+    def _collect(self, gw: GatewayLink, t_ctrl: float, t: float) -> None:
+        if not gw.link.up:
             return
         if self.stream_lockstep:  # the last tick's messages; resends its COMMANDs if the line lost some
             waited = time.perf_counter()
-            msgs = self.session.wait_tick(self.opts.stream_tick_timeout_s)
+            msgs = gw.session.wait_tick(self.opts.stream_tick_timeout_s)
             self._waited += time.perf_counter() - waited
         else:
-            msgs = self.session.poll()
+            msgs = gw.session.poll()
+        msgs = gw.incoming(msgs)  # team ids (the one gateway: as they came)
         log = self.log
         for m in msgs:
             if log is not None:
@@ -250,7 +302,8 @@ class Mission:
                 self.record.event(
                     t,
                     "nack",
-                    f"gateway: {protocol.ErrorCode(m.code).name.lower()} for message "
+                    f"{gw.name if self.multi else 'gateway'}: "
+                    f"{protocol.ErrorCode(m.code).name.lower()} for message "
                     f"0x{m.ref_id:02X} seq {m.ref_seq} (detail {m.detail})",
                 )
 
@@ -281,6 +334,7 @@ class Mission:
         out: list[protocol.Message] = []
         expiry = self.cfg.loop.command_expiry_ms
         t = self._tick_t
+        radio_id = self._radio_id
         for r in self.robots:
             c = wheel_cmds[r]
             # authenticated: the seq IS the unit's ctr_lo (the robot reports it back as
@@ -295,72 +349,106 @@ class Mission:
             self.applied.sent(r, self.seq[r], (c.duty_right / DUTY_STEPS, c.duty_left / DUTY_STEPS)
                               if c.enable else (0.0, 0.0), t)
             flags = protocol.CommandFlags.ENABLE if c.enable else 0
-            out.append(
-                protocol.Command(
-                    robot=r,
-                    seq=self.seq[r],
-                    duty_left=int(c.duty_left) if c.enable else 0,
-                    duty_right=int(c.duty_right) if c.enable else 0,
-                    flags=int(flags),
-                    expiry_ms=expiry,
-                )
+            rid = radio_id[r]
+            cmd = protocol.Command(
+                robot=rid,
+                seq=self.seq[r],
+                duty_left=int(c.duty_left) if c.enable else 0,
+                duty_right=int(c.duty_right) if c.enable else 0,
+                flags=int(flags),
+                expiry_ms=expiry,
             )
+            out.append(cmd if rid == r else retag(cmd, r))  # team ids (GatewayLink.outgoing)
         return out
 
     # -- the link ----------------------------------------------------------------------------
 
-    def _link_lost(self, t: float, reason: str) -> None:
-        """LINK LOST: E-STOP attempted, the team held (resume) or the mission ended (abort)."""
+    def _link_lost(self, gw: GatewayLink, t: float, reason: str) -> None:
+        """LINK LOST: E-STOP attempted, the team held (resume) or the mission ended (abort).  With
+        several gateways (resume) only this gateway's robots are lost: unreachable at once, the
+        others drive on (host/runtime/gateway_link.py)."""
         expiry = self.cfg.loop.command_expiry_ms * 1e-3
-        stopped_by = (t if self._last_sent_t is None else self._last_sent_t) + expiry
-        self.link.lost(t, reason, stopped_by)
-        self.record.event(t, "link_lost", f"LINK LOST: {reason}; every robot's failsafe has stopped it "
-                                          f"by t = {stopped_by:.2f} s (command expiry)")
-        self._estop_attempt(t, ESTOP_ERROR)
-        if self.link.policy == "abort":
+        stopped_by = (t if gw.last_sent_t is None else gw.last_sent_t) + expiry
+        gw.link.lost(t, reason, stopped_by)
+        if not self.multi:
+            self.record.event(t, "link_lost", f"LINK LOST: {reason}; every robot's failsafe has stopped "
+                                              f"it by t = {stopped_by:.2f} s (command expiry)")
+        else:
+            self.record.event(t, "link_lost", f"LINK LOST: {gw.name}: {reason}; the failsafe of its "
+                                              f"robots {gw.robots} has stopped them by t = "
+                                              f"{stopped_by:.2f} s (command expiry)")
+        self._estop_attempt(gw, t, ESTOP_ERROR)
+        if gw.link.policy == "abort":
             self.reasons.append(Reason(
-                "link_lost", f"gateway link lost at t = {t:.2f} s ({reason}); on_link_loss: abort",
+                "link_lost", f"{gw.name if self.multi else 'gateway'} link lost at t = {t:.2f} s "
+                             f"({reason}); on_link_loss: abort",
                 aborts=True,
             ))
+        elif self.multi:
+            for r in self.reach.mark_unreachable(t, gw.robots):
+                self.controller.set_unreachable(r, True)
+                self.record.event(t, "unreachable", f"robot {r}: unreachable, its gateway {gw.index} "
+                                                    "is lost; dropped from the formation (not a fault)", r)
         else:
             self.controller.set_hold(True)
             self._held = True
         self._next_progress = 0.0  # show it now
 
-    def _estop_attempt(self, t: float, reason: int) -> None:
+    def _estop_attempt(self, gw: GatewayLink, t: float, reason: int) -> None:
         ok, detail = True, "sent"
-        if self.transport.closed:
+        if gw.transport.closed:
             ok, detail = False, "the port is closed"
         else:
             try:
-                self.session.estop(reason)
+                gw.session.estop(reason)
             except LinkError as exc:
                 ok, detail = False, str(exc)
-        self.link.estop_attempts.append({"t": t, "ok": ok, "detail": detail})
-        self.record.event(t, "estop", f"E-STOP {'sent' if ok else 'failed: ' + detail}")
+        attempt: dict[str, float | bool | str] = {"t": t, "ok": ok, "detail": detail}
+        if self.multi:
+            attempt["gateway"] = gw.index
+        gw.link.estop_attempts.append(attempt)
+        name = f"{gw.name}: " if self.multi else ""
+        self.record.event(t, "estop", f"{name}E-STOP {'sent' if ok else 'failed: ' + detail}")
 
-    def _reconnect(self, t: float) -> None:
+    def _attach(self, gw: GatewayLink) -> Callable[[Transport], None]:
+        """How a reopened transport of ``gw`` joins the clock (several emulators: its own hook)."""
+        if not self.multi:
+            return self.clock_policy.attach
+
+        def attach(transport: Transport) -> None:
+            if isinstance(self.clock, SimClock) and hasattr(transport, "advance_to"):
+                self.clock.advance_hooks[gw.index] = transport.advance_to
+
+        return attach
+
+    def _reconnect(self, gw: GatewayLink, t: float) -> None:
         began = self.clock.now()
-        if not self.reconnector.due(began):
+        if not gw.reconnector.due(began):
             return
-        old = self.session
+        old = gw.session
         try:
-            self.transport, self.session = self.reconnector.reopen(
-                self.transport, self.clock, self.clock_policy.attach
-            )
+            gw.transport, gw.session = gw.reconnector.reopen(gw.transport, self.clock, self._attach(gw))
         except LinkError as exc:
-            self.record.event(t, "reconnect_failed", str(exc))
+            self.record.event(t, "reconnect_failed", f"{gw.name}: {exc}" if self.multi else str(exc))
             return
         t = round(t + self.clock.now() - began, 6)  # the handshake took time: its deadlines are skipped
-        self._serial_errors_before += int(old.decoder.errors)
-        self._gateway_resets_before += old.gateway_resets
-        self.link.restored(t)
-        self.reach.restart()
-        self._rearm_fresh.clear()
-        self._rearm_ticks = 0
+        gw.serial_errors_before += int(old.decoder.errors)
+        gw.gateway_resets_before += old.gateway_resets
+        gw.link.restored(t)
+        gw.reconnects += 1
         self.reconnects += 1
-        self.record.event(t, "reconnected", f"{self.opts.port}: link restored, gateway re-configured "
-                                            "(HELLO/READY, CONFIG); re-arming the robots")
+        if self.multi:  # no team hold: its robots rejoin once reachable again (TELEMETRY, the count)
+            gw.link.rearming = False
+            self.reach.restart(gw.robots)
+            self.record.event(t, "reconnected", f"{gw.name}: link restored, gateway re-configured "
+                                                f"(HELLO/READY, CONFIG); robots {gw.robots} rejoin "
+                                                "once reachable")
+        else:
+            self.reach.restart()
+            self._rearm_fresh.clear()
+            self._rearm_ticks = 0
+            self.record.event(t, "reconnected", f"{self.opts.port}: link restored, gateway re-configured "
+                                                "(HELLO/READY, CONFIG); re-arming the robots")
         self._next_progress = 0.0
 
     def _resume_if_ready(self, t: float) -> None:
@@ -377,7 +465,7 @@ class Mission:
         self.controller.rebase(s)
         self.controller.set_hold(False)
         self._held = False
-        self.link.rearming = False
+        self.links[0].link.rearming = False
         self._rebase = s
         self.record.event(t, "resumed", f"team resumed: reference re-based from path s = {s0:.2f} s "
                                         f"to {s:.2f} s, at the robots' positions (no catch-up)")
@@ -397,7 +485,7 @@ class Mission:
 
     def serial_errors(self) -> tuple[int, int]:
         """(bad frames the host received, bad frames the gateway received from the host so far)."""
-        host = self._serial_errors_before + int(self.session.decoder.errors)
+        host = sum(gw.serial_errors_before + int(gw.session.decoder.errors) for gw in self.links)
         gw = max((s.serial_crc_errors + s.serial_framing_errors for s in self.link_stats.values()), default=0)
         return host, gw
 
@@ -406,8 +494,10 @@ class Mission:
         if cb is None or t < self._next_progress:
             return
         self._next_progress = t + self.opts.progress_every_s
+        lost = (sum(not gw.link.up for gw in self.links), len(self.links)) if self.multi else None
         cb(t, status_text(t, self.duration, self.link, self.reconnects, self.serial_errors(), self.records,
-                          self.controller.diagnostics, self.link_stats, set(self.reach.unreachable())))
+                          self.controller.diagnostics, self.link_stats, set(self.reach.unreachable()),
+                          lost))
 
     # -- the loop ----------------------------------------------------------------------------
 
@@ -415,29 +505,35 @@ class Mission:
         t = k * self.period
         self._tick_t = t
         t_ctrl = self.controller.t + self.period
-        if not self.link_up and self.link.policy == "resume":
-            self._reconnect(t)
+        for gw in self.links:
+            if not gw.link.up and gw.link.policy == "resume":
+                self._reconnect(gw, t)
         self._heard.clear()
         self._rebase = None
-        if self.link_up:
-            frames = self.session.decoder.counters["frames"]
+        for gw in self.links:
+            if not gw.link.up:
+                continue
+            frames = gw.session.decoder.counters["frames"]
             try:
-                self._collect(t_ctrl, t)
+                self._collect(gw, t_ctrl, t)
             except LinkLostError as exc:
-                self._link_lost(t, str(exc))
+                self._link_lost(gw, t, str(exc))
             else:
-                if self.link.silent_too_long(t, self.session.decoder.counters["frames"] - frames):
-                    ms = self.link.silent * self.period * 1e3
-                    self._link_lost(t, f"{self.transport.url}: the gateway sent nothing for "
-                                       f"{self.link.silent} ticks ({ms:.0f} ms)")
-        if self.link_up:
+                if gw.link.silent_too_long(t, gw.session.decoder.counters["frames"] - frames):
+                    ms = gw.link.silent * self.period * 1e3
+                    self._link_lost(gw, t, f"{gw.transport.url}: the gateway sent nothing for "
+                                           f"{gw.link.silent} ticks ({ms:.0f} ms)")
+        up = self.link_up if not self.multi else any(gw.link.up for gw in self.links)
+        rearming = self.links[0].link.rearming  # several gateways: never (no team hold)
+        if up:
             self._update_reachability(t)
-            if self.link.rearming:
+            if rearming:
                 self._resume_if_ready(t)
+                rearming = self.links[0].link.rearming
         meas = self.gate.apply(self.odometry.take(), self.seq, self.controller)
-        if self.link.rearming:
+        if rearming:
             self._rearm_fresh.update(r for r, m in meas.items() if m is not None)
-        self.record.measured(t, meas, set(self.reach.unreachable()), not self.link_up or self.link.rearming)
+        self.record.measured(t, meas, set(self.reach.unreachable()), not up or rearming)
         if self.log is not None:
             rec = measurement_record(k, meas, self.gate.restarted_now)
             rec.update(hold=self._held, unreachable=self.reach.unreachable(), rebase=self._rebase)
@@ -448,15 +544,21 @@ class Mission:
         if self.log is not None and (safety := self.controller.safety_record()) is not None:
             self.log.write("/safety", t, safety_record(k, safety))  # the safety filter's activity
         cmds = self._commands(wheel_cmds)
-        if self.link_up:
+        for gw in self.links:
+            if not gw.link.up:
+                continue
             try:
-                self.session.send(cmds)
-                self._last_sent_t = t
+                gw.session.send(cmds if not self.multi else gw.outgoing(cmds))  # type: ignore[arg-type]
+                gw.last_sent_t = t
             except LinkLostError as exc:
-                self._link_lost(t, str(exc))
+                self._link_lost(gw, t, str(exc))
         self.record.tick(k, t, cmds)
         if self.log is not None:
-            self.log.write("/tick", t, {"k": k, "link_up": self.link_up})
+            if self.multi:
+                self.log.write("/tick", t, {"k": k, "link_up": self.link_up,
+                                            "gateways_up": [gw.link.up for gw in self.links]})
+            else:
+                self.log.write("/tick", t, {"k": k, "link_up": self.link_up})
             self.log.sync()
         self.ticks_run = k + 1
         self._progress(t)
@@ -467,7 +569,7 @@ class Mission:
     def run(self) -> MissionResult:
         opts = self.opts
         meta = {
-            "port": opts.port,
+            "port": opts.port if not self.multi else ",".join(gw.port for gw in self.links),
             "clock": self.mode,
             "scenario": opts.scenario,
             "protocol_version": str(protocol.PROTOCOL_VERSION),
@@ -480,6 +582,8 @@ class Mission:
         error: BaseException | None = None
         try:
             ready = self.session.handshake(timeout_s=self.cfg.gateway.handshake_timeout_s)
+            for gw in self.links[1:]:  # several gateways: every one answers before anything starts
+                gw.session.handshake(timeout_s=self.cfg.gateway.handshake_timeout_s)
             self.started = True
             cal = opts.calibration
             if cal is not None and ready.build_id != cal.build_id and opts.on_warning is not None:
@@ -495,7 +599,8 @@ class Mission:
                 self.log.write("/config", 0.0, config_record(
                     opts.config_text, self.duration, self.cfg,
                     None if opts.calibration is None else calibration_dict(opts.calibration)))
-                truth = ground_truth(self.transport)  # the emulator's fault schedule, for the figures
+                # the emulator's fault schedule, for the figures (several gateways: not told yet)
+                truth = ground_truth(self.transport) if not self.multi else None
                 if truth is not None:
                     self.log.write(GROUND_TRUTH_TOPIC, 0.0, truth)
             if self.mode == "wall" and self.cfg.loop.realtime.wanted:
@@ -549,7 +654,8 @@ class Mission:
                     writer.request_figures(opts.figures_dir)
                     figures = writer.figures
                 self.log.close()
-            self.transport.close()
+            for gw in self.links:
+                gw.transport.close()
         return MissionResult(summary, opts.log_path, figures)
 
     def _compute_time(self) -> float:
@@ -561,11 +667,14 @@ class Mission:
 
     def _safe_stop(self, reason: int) -> None:
         """E-STOP to every robot before the link closes (also attempted after a link loss)."""
-        if self.transport.closed:
-            return
         t = self.ticks_run * self.period
-        self._estop_attempt(t, reason)
-        if self.inprocess and self.link.estop_attempts[-1]["ok"]:  # let the emulator deliver it
+        sent = False
+        for gw in self.links:
+            if gw.transport.closed:
+                continue
+            self._estop_attempt(gw, t, reason)
+            sent = sent or bool(gw.link.estop_attempts[-1]["ok"])
+        if self.inprocess and sent:  # let the emulator deliver it
             assert isinstance(self.clock, SimClock)
             with contextlib.suppress(LinkError):
                 self.clock.spend(2 * self.period)
@@ -579,21 +688,34 @@ class Mission:
 
     def _summary(self, stats: LoopStats | None) -> dict[str, Any]:
         host_err, gw_err = self.serial_errors()
-        link = {
+        watch = self.link
+        session: dict[str, int] = {}
+        for gw in self.links:
+            for key, n in gw.session.counters.items():
+                session[key] = session.get(key, 0) + n
+        link: dict[str, Any] = {
             "serial_errors": host_err,
             "serial_errors_at_gateway": gw_err,
-            "gateway_resets": self._gateway_resets_before + self.session.gateway_resets,
-            "session": dict(self.session.counters),  # handshake retries, tick resends (host/link/session.py)
+            "gateway_resets": sum(gw.gateway_resets_before + gw.session.gateway_resets for gw in self.links),
+            "session": session,  # handshake retries, tick resends (host/link/session.py)
             "reconnects": self.reconnects,
-            "reconnected_at_s": list(self.link.reconnected_at),
-            "on_link_loss": self.link.policy,
-            "losses": [loss.as_dict() for loss in self.link.losses],
-            "estop_attempts": list(self.link.estop_attempts),
+            "reconnected_at_s": list(watch.reconnected_at),
+            "on_link_loss": watch.policy,
+            "losses": [loss.as_dict() for loss in watch.losses],
+            "estop_attempts": list(watch.estop_attempts),
             "per_robot": {
                 str(r): {"sent": s.sent, "acked": s.acked, "lost": s.lost, "retries": s.retries}
                 for r, s in sorted(self.link_stats.items())
             },
         }
+        if self.multi:  # each gateway: where, which robots, what became of its link
+            link["gateways"] = [{
+                "index": gw.index, "port": gw.port, "channel": gw.channel, "robots": list(gw.robots),
+                "radio_ids": [gw.radio_of[r] for r in gw.robots], "up_at_end": gw.link.up,
+                "reconnects": gw.reconnects, "losses": [loss.as_dict() for loss in gw.link.losses],
+                "serial_errors": gw.serial_errors_before + int(gw.session.decoder.errors),
+                "gateway_resets": gw.gateway_resets_before + gw.session.gateway_resets,
+            } for gw in self.links]
         reasons = self.outcome_reasons(stats)
         outcome = decide(reasons)
         end = self.ticks_run * self.period

@@ -4,6 +4,8 @@
                - no deadline of the 100 Hz grid passed without a tick (``loop.skipped_slots``);
                - the gateway link was never lost (no LINK LOST interval: no read or write failed
                  and the gateway was never silent for more than ``gateway.silence_ticks`` ticks);
+                 with several gateways (``gateways:``) this holds for each, and a reason names the
+                 gateway that was lost, when, and whether it came back;
                - no robot was ever unreachable (no TELEMETRY for ``loop.unreachable_after_ticks``);
                - *fresh*: no team member (a robot neither excluded for a fault nor unreachable)
                  went more than ``loop.stale_after_ticks`` ticks in a row without a measurement the
@@ -80,8 +82,8 @@ def mission_reasons(
     if link.policy == "resume":  # under abort the loss is among ``aborts`` already
         for loss in link.losses:
             until = f"reconnected at {loss.end_s:.2f} s" if loss.end_s is not None else "never reconnected"
-            reasons.append(Reason("link_lost", f"gateway link lost at t = {loss.detected_s:.2f} s "
-                                               f"({loss.reason}); {until}"))
+            reasons.append(Reason("link_lost", f"{loss.gateway or 'gateway'} link lost at t = "
+                                               f"{loss.detected_s:.2f} s ({loss.reason}); {until}"))
     for r, rec in records.items():
         intervals = reach.robots[r].intervals
         if intervals:

@@ -7,7 +7,9 @@ nothing is known about its motors, its estimator is not fed, and the team logic 
 formation graph until it is back (:meth:`host.team.controller.TeamController.set_unreachable`).
 
 While the gateway link itself is lost nothing is counted (the gateway, not the robots, is silent);
-counting starts afresh after a reconnect.
+counting starts afresh after a reconnect.  With several gateways (``gateways:``) a lost gateway's
+robots are unreachable at once (:meth:`Reachability.mark_unreachable`), the others' are counted as
+always, and after that gateway's reconnect its robots become reachable by the usual count.
 """
 
 from __future__ import annotations
@@ -35,10 +37,25 @@ class Reachability:
         """The robots unreachable now, in id order."""
         return [r for r, s in self.robots.items() if not s.reachable]
 
-    def restart(self) -> None:
-        """The link was re-opened: count afresh (the states stay until the evidence changes them)."""
-        for s in self.robots.values():
-            s.silent_ticks = s.heard_ticks = 0
+    def restart(self, robots: list[int] | None = None) -> None:
+        """The link (of ``robots``' gateway; None: every robot) was re-opened: count afresh (the
+        states stay until the evidence changes them)."""
+        for r, s in self.robots.items():
+            if robots is None or r in robots:
+                s.silent_ticks = s.heard_ticks = 0
+
+    def mark_unreachable(self, t: float, robots: list[int]) -> list[int]:
+        """``robots``' gateway was lost at ``t``: unreachable now, without waiting for the count
+        (several gateways: the others keep running); returns those that were reachable."""
+        changed = []
+        for r in robots:
+            s = self.robots[r]
+            s.heard_ticks = 0
+            if s.reachable:
+                s.reachable = False
+                s.intervals.append([t, None])
+                changed.append(r)
+        return changed
 
     def update(self, t: float, heard: set[int]) -> list[tuple[int, bool]]:
         """One tick at mission time ``t`` in which TELEMETRY came from ``heard``; returns the
