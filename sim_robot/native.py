@@ -167,6 +167,7 @@ def _declare(lib: ctypes.CDLL) -> None:
         "dg_build_settings": ([u32p], None),
         "dg_robot_size": ([], sz),
         "dg_robot_init": ([vp, u32, u32, u32, u32], None),
+        "dg_robot_set_channel": ([vp, u32], None),
         "dg_robot_receive": ([vp, u8p, u32, u32, i32p], i32),
         "dg_robot_update": ([vp, u32, i32p], None),
         "dg_robot_load_ack": ([vp, i32, i32, i32, i32, i32, i32, i32, i32, u32, u32, u32], u32),
@@ -260,6 +261,10 @@ class NativeRobot:
         self._load_ack = lib.dg_robot_load_ack
         self._rx_ack = lib.dg_robot_rx_ack
         self._update(self._vp, 0, self.state)
+
+    def set_channel(self, channel: int) -> None:
+        """The radio channel it listens on (default: its build's, protocol defaults: 76)."""
+        self._lib.dg_robot_set_channel(self.ptr, channel)
 
     def receive(self, body: bytes, now_ms: int) -> int:
         """A radio body reaches the robot at millis() = now_ms; returns the firmware's RxKind."""

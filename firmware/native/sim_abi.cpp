@@ -398,6 +398,12 @@ DG_EXPORT void dg_robot_init(void* mem, uint32_t robot_id, uint32_t reset_status
     r->ack_len = r->robot.build_ack(s, r->ack, sizeof r->ack);  // READY: nothing received yet
 }
 
+// The radio channel the robot listens on (its build's DAFTC_RF_CHANNEL by default): a robot of a
+// multi-gateway lab is built for its gateway's channel (sim_robot/multi.py).
+DG_EXPORT void dg_robot_set_channel(void* mem, uint32_t channel) {
+    static_cast<NativeRobot*>(mem)->channel = static_cast<uint8_t>(channel);
+}
+
 // The robot's outputs now: out[0] motors enabled, [1] duty_left, [2] duty_right, [3] status
 // bits (TELEMETRY_STATUS_*), [4] millis() at which update() stops the motors (when enabled),
 // [5] last applied seq.  Returns the RxKind of a receive, 0 otherwise.

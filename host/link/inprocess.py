@@ -6,6 +6,11 @@ its :class:`~host.runtime.clock.SimClock`, so host and emulator run in lockstep,
 deterministically for a given seed.  SCENARIO is a shipped scenario name (``partial_fault``,
 ``severe_fault``, ``fault_free``, ``lossy_link``) or a path to a scenario file.
 
+``gateway=K`` opens gateway K of a multi-gateway scenario (sim_robot/multi.py: several gateways,
+each with its robots on its own channel, one team); the ports of one scenario and seed open at
+once share its gateways, and a reopen reaches the same gateway (which resets, like a board whose
+port opens).  Its unplugged stretches (``MultiWorld.unplug``) fail reads, writes and opens.
+
 ``clock=host`` gives the gateway's ``host`` tick policy instead, the one ``daftc sim``
 serves over a pty or socket: a gateway tick runs when the host's COMMANDs for it have
 arrived (protocol/README.md, "Lockstep over a stream").  That transport has no
@@ -19,7 +24,7 @@ from __future__ import annotations
 from typing import Any
 from urllib.parse import parse_qs
 
-from host.link.errors import TransportError
+from host.link.errors import LinkLostError, TransportError
 from host.link.transport import Transport
 
 _CLOCKS = ("sim", "host")
@@ -32,9 +37,10 @@ def parse_sim_url(url: str) -> tuple[str, int | None, str]:
     if not name:
         raise TransportError(f"{url}: sim:// needs a scenario, e.g. sim://partial_fault")
     params = parse_qs(query, keep_blank_values=True)
-    unknown = set(params) - {"seed", "clock"}
+    unknown = set(params) - {"seed", "clock", "gateway"}
     if unknown:
-        raise TransportError(f"{url}: unknown parameter(s) {sorted(unknown)}; known: seed=N, clock=sim|host")
+        raise TransportError(f"{url}: unknown parameter(s) {sorted(unknown)}; known: seed=N, clock=sim|host, "
+                             "gateway=K")
     try:
         seed = int(params["seed"][0]) if "seed" in params else None
     except ValueError:
@@ -45,6 +51,20 @@ def parse_sim_url(url: str) -> tuple[str, int | None, str]:
     return name, seed, clock
 
 
+def sim_gateway(url: str) -> int | None:
+    """``gateway=K`` of a sim:// URL (None: a one-gateway scenario); TransportError if not a number."""
+    params = parse_qs(url.partition("://")[2].partition("?")[2], keep_blank_values=True)
+    if "gateway" not in params:
+        return None
+    try:
+        k = int(params["gateway"][0])
+    except ValueError:
+        raise TransportError(f"{url}: gateway must be an integer (0, 1, ...)") from None
+    if k < 0:
+        raise TransportError(f"{url}: gateway must be >= 0")
+    return k
+
+
 class _InProcess(Transport):
     def __init__(self, url: str, policy: str) -> None:
         super().__init__(url)
@@ -53,21 +73,41 @@ class _InProcess(Transport):
         from sim_robot.scenario import load_scenario
 
         name, seed, _ = parse_sim_url(url)
+        self._index = sim_gateway(url)
+        self._world: Any = None
         try:
-            self.scenario = load_scenario(name)
-            self.gateway = self.scenario.gateway(policy=policy, seed=seed)  # type: ignore[arg-type]
+            if self._index is None:
+                self.scenario = load_scenario(name)
+                self.gateway = self.scenario.gateway(policy=policy, seed=seed)  # type: ignore[arg-type]
+            else:
+                from sim_robot.multi import world
+
+                self._world = found = world(name, seed, policy)
+                if found.unplugged(self._index):
+                    raise TransportError(f"{url}: [Errno 2] No such file or directory (unplugged)")
+                self.gateway = found.open(self._index)
+                self.scenario = found.scenario.parts[self._index].scenario
         except SimRobotError as exc:
             raise TransportError(f"{url}: {exc}") from exc
         self._endpoint = InProcessEndpoint(self.gateway)
 
+    def _unplugged(self) -> bool:
+        return self._world is not None and self._world.unplugged(self._index)
+
     def _write_internal(self, data: bytes) -> None:
+        if self._unplugged():
+            raise LinkLostError(f"{self.url}: write failed: [Errno 5] Input/output error (unplugged)")
         self._endpoint.write(data)
 
     def _read_internal(self, timeout: float) -> bytes:
+        if self._unplugged():
+            raise LinkLostError(f"{self.url}: read failed: [Errno 5] Input/output error (unplugged)")
         return self._endpoint.read()
 
     def _close_internal(self) -> None:
         self._endpoint.close()
+        if self._world is not None:
+            self._world.close(self._index)
 
 
 class InProcessTransport(_InProcess):
