@@ -16,9 +16,16 @@ file, the line and the key (``gateways[1].robots[2]``): ports and channels disti
 MAX_ROBOTS (protocol defaults: 16) robots per gateway, radio ids 0..31 (CONFIG's robot_mask)
 distinct on their gateway, every team robot assigned exactly once.
 
-Not done yet (issue 16): the runtime (host/runtime) still drives the one ``gateway:``; a mission
-whose lab file states ``gateways:`` is refused at its start (:func:`refuse_gateways`), never run on
-the wrong gateway.
+The mission runtime drives them (issue 16; host/runtime/gateway_link.py): one transport, session,
+handshake, link watch and reconnect per gateway, team ids translated to each gateway's radio ids;
+a lost gateway's robots are unreachable at once while the others drive on (docs/architecture.md,
+"Several gateways").  The emulator serves them as ``sim://NAME?gateway=K`` (sim_robot/multi.py).
+
+Not done yet: the pre-arm checks (``daftc check``, ``daftc run``'s ``checks.before_run``) drive one
+gateway, so they refuse a ``gateways:`` section (:func:`refuse_gateways`; ``daftc run
+--skip-checks`` or ``checks.before_run: []`` runs the mission without them); authenticated robots
+(``auth.keys``) on several gateways are refused at the mission's start; ``daftc replay`` of such a
+run and the fault schedule the figures draw (``/ground_truth``) are not checked or written.
 """
 
 from __future__ import annotations
@@ -91,5 +98,5 @@ def refuse_gateways(entries: Sequence[GatewayEntry], what: str) -> None:
     """Refuse a ``gateways:`` section where ``what`` cannot drive it yet (the module docstring)."""
     if entries:
         raise ConfigError("gateways", f"{len(entries)} gateway(s) in gateways: {what} drives only the one "
-                          "`gateway:` section so far (several gateways per mission: the runtime part is "
-                          "not done); remove gateways: and use gateway.port / gateway.radio.channel")
+                          "`gateway:` section so far; the mission itself drives several (daftc run "
+                          "--skip-checks, or checks.before_run: [])")

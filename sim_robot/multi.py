@@ -121,7 +121,8 @@ def parse_multi(text: str, source: str = "<string>", default_name: str = "multi"
     for key, node in top.items():
         if key not in _TOP:
             raise ScenarioError(source, key, _line(node), f"unknown key; known: {', '.join(_TOP)}")
-    if "gateways" not in top or not isinstance(top["gateways"], yaml.SequenceNode) or not top["gateways"].value:
+    gnodes = top.get("gateways")
+    if not isinstance(gnodes, yaml.SequenceNode) or not gnodes.value:
         raise ScenarioError(source, "gateways", _line(top.get("gateways", root)),
                             "a multi-gateway scenario needs a non-empty list of gateways")
     seed = _int(top["seed"], source, "seed", 0, 2**32 - 1) if "seed" in top else 0
@@ -133,7 +134,8 @@ def parse_multi(text: str, source: str = "<string>", default_name: str = "multi"
         items = _items(gnode)
         for key, node in items.items():
             if key not in ("channel", "robots"):
-                raise ScenarioError(source, f"{where}.{key}", _line(node), "unknown key; known: channel, robots")
+                raise ScenarioError(source, f"{where}.{key}", _line(node),
+                                    "unknown key; known: channel, robots")
         if "channel" not in items:
             raise ScenarioError(source, where, _line(gnode), "needs a channel (0..125)")
         channel = _int(items["channel"], source, f"{where}.channel", 0, MAX_CHANNEL)
@@ -209,8 +211,8 @@ def load_multi(name_or_path: str | Path) -> MultiScenario:
         candidate = MULTI_DIR / f"{name_or_path}.yaml"
         if not candidate.is_file():
             shipped = sorted(p.stem for p in MULTI_DIR.glob("*.yaml"))
-            raise ScenarioError(str(name_or_path), "(file)", 0, "no such file, and not a shipped multi-gateway "
-                                f"scenario; shipped: {', '.join(shipped)}")
+            raise ScenarioError(str(name_or_path), "(file)", 0, "no such file, and not a shipped "
+                                f"multi-gateway scenario; shipped: {', '.join(shipped)}")
         path = candidate
     try:
         text = path.read_text(encoding="utf-8")
@@ -250,8 +252,8 @@ class MultiWorld:
         cut = self.cuts.get(gateway)
         if cut is None:
             return False
-        now = self.gateways[gateway].now_us * 1e-6
-        return cut[0] <= now and (cut[1] is None or now < cut[1])
+        now = self.gateways[gateway].now_us  # whole µs: no rounding at the cut's ends
+        return round(cut[0] * 1e6) <= now and (cut[1] is None or now < round(cut[1] * 1e6))
 
     def open(self, gateway: int) -> Any:
         """Gateway ``gateway`` for a new port; a reopen resets it (READY, no team until CONFIG)."""

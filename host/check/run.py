@@ -11,6 +11,7 @@ from host.check.context import CheckContext
 from host.check.drive import CheckDrive
 from host.check.result import GATEWAY, CheckResult
 from host.config import LabConfig
+from host.gateways import refuse_gateways
 from host.link.errors import IncompatibleGatewayError, LinkError
 
 REST_S = 0.6  # the rest window
@@ -53,6 +54,7 @@ def run_checks(lab: LabConfig, port: str, families: Iterable[str] = FAMILIES,
     (daftc run: a gateway that is not there fails the start as it always did, with the same
     error); wheels spin only when ``wheels`` or ``failsafe`` is selected.
     """
+    refuse_gateways(lab.gateways, "daftc check")  # one gateway per check run (host/gateways.py)
     wanted = tuple(f for f in FAMILIES if f in set(families))
     report = CheckReport(families=wanted)
     cfg = lab.checks

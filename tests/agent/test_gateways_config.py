@@ -1,6 +1,6 @@
 """The lab file's ``gateways:`` section (host/gateways.py): several gateways with their ports,
-channels and robots; every mistake names the file, the line and the key; a mission refuses the
-section until the runtime drives several gateways (never flies on the wrong one)."""
+channels and robots; every mistake names the file, the line and the key; the pre-arm checks, which
+drive one gateway, refuse the section (the mission drives several: tests/multigw)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ from host.cli_mission import DEMO_CONFIG
 from host.config import parse_lab_config
 from host.config_yaml import LabConfigError
 from host.errors import ConfigError
-from host.runtime.mission import Mission, MissionOptions
 
 BASE = DEMO_CONFIG.read_text()
 
@@ -85,8 +84,10 @@ def test_team_ids_beyond_31_need_gateways_and_radio_ids() -> None:
         parse_lab_config(_gw(_entry("sim://a", 76, "[1, 2, 3, 40]")) + _replace_robots(BASE, [1, 2, 3, 40]))
 
 
-def test_a_mission_refuses_gateways_until_the_runtime_drives_them() -> None:
+def test_the_pre_arm_checks_refuse_gateways_they_cannot_drive() -> None:
+    # the mission drives several gateways (tests/multigw); the checks drive one, so they refuse
+    from host.check.run import run_checks
+
     text = _gw(_entry("sim://partial_fault", 76, "[1, 2]"), _entry("sim://fault_free", 90, "[3, 4]")) + BASE
-    with pytest.raises(ConfigError, match="the runtime part is not done"):
-        Mission(MissionOptions(parse_lab_config(text), "sim://partial_fault", config_text=text,
-                               duration_s=0.1))
+    with pytest.raises(ConfigError, match="daftc check drives only the one `gateway:`"):
+        run_checks(parse_lab_config(text), "sim://partial_fault")

@@ -159,5 +159,5 @@ def test_authenticated_robots_on_several_gateways_are_refused() -> None:
     from host.errors import ConfigError
 
     cfg, text = two()
-    with pytest.raises(ConfigError, match="auth.keys"):
+    with pytest.raises(ConfigError, match=r"auth\.keys"):
         Mission(MissionOptions(cfg, "", config_text=text, duration_s=0.1, key_file="keys.json"))  # type: ignore[arg-type]
