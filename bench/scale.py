@@ -21,9 +21,14 @@ late or computed for longer than a period; wall only) and, in lockstep, ``same_a
 localhost): neighbour age p99 ≤ 15 ms, 0 overruns.  The fixed reference workload (bench/reference.py)
 is timed before and after the cases in the same run.
 
-Not modelled here: the gateways' radio (the robots are simulated directly; the emulator's
-multi-gateway serving is not wired into this bench), and the safety filter (off: it would see only
-its own process's robots).
+``--emulated`` adds one case through the emulator's gateways (``radio: emulated``): a whole
+``Mission`` (host/runtime/mission.py) on ``sim://four_gateways?gateway=0..3`` (64 robots, 4 x 16;
+``sim://two_gateways`` for ``--robots 4 --gateways 2``), one GatewayLink per gateway, lockstep, in
+this process; its ``tick_compute_p99_ms`` is the mission's whole tick (4 collects, the controller,
+4 writes, the log-less record), ``neighbour_age_ms`` is not measured there (null),
+``formation_error_rms_m`` the same RMS over the mission's per-tick formation error.  Without it the
+gateways' radio is not modelled (the robots are simulated directly).  The safety filter is off in
+every case (in the split cases it would see only its own process's robots).
 """
 
 from __future__ import annotations
@@ -101,6 +106,39 @@ def one_process(n: int, gateways: int, clock: str, duration: float) -> dict:
     return _summary([res.to_json()], n, gateways, 1, clock)
 
 
+EMULATED = {(64, 4): "four_gateways", (4, 2): "two_gateways"}  # sim_robot/scenarios/multi/
+
+
+def through_gateways(n: int, gateways: int, duration: float) -> dict:
+    """The ``--emulated`` case (module docstring)."""
+    from host.config import parse_lab_config
+    from host.runtime.mission import Mission, MissionOptions
+    from sim_robot.multi import load_multi
+
+    name = EMULATED.get((n, gateways))
+    if name is None:
+        raise SystemExit(f"--emulated: no shipped multi-gateway scenario for {n} robots on {gateways} "
+                         f"gateways (have: {sorted(EMULATED)})")
+    scenario = load_multi(name)
+    lines = [f"  - {{port: \"sim://{name}?gateway={g}\", channel: {p.channel}, robots: {list(p.team_ids)}, "
+             f"radio_ids: {list(p.radio_ids)}}}" for g, p in enumerate(scenario.parts)]
+    text = "gateways:\n" + "\n".join(lines) + "\n" + DEMO_CONFIG.read_text()
+    text = text.replace("robots: [1, 2, 3, 4]", f"robots: {scenario.team}", 1)
+    base = parse_lab_config(text, "bench")
+    controller = team_config(n) if n > 4 else replace(base.controller, safety=replace(
+        base.controller.safety, enabled=False))
+    cfg = replace(base, controller=controller)
+    m = Mission(MissionOptions(cfg, "", config_text=text, duration_s=duration))
+    summary = m.run().summary
+    errors = np.asarray(m.formation_errors[round(SETTLE_S / DT):])
+    return {"robots": n, "gateways": gateways, "processes": 1, "clock": "lockstep", "radio": "emulated",
+            "outcome": summary["outcome"],
+            "tick_compute_p99_ms": [m.stats_for_bench.percentiles_ms(m.stats_for_bench.compute, (99,))[0]],
+            "neighbour_age_ms": {"p50": None, "p99": None},
+            "formation_error_rms_m": float(np.sqrt(np.mean(errors ** 2))) if errors.size else float("nan"),
+            "overruns": m.stats_for_bench.overruns, "deliver_timeouts": 0, "digest": ""}
+
+
 def _port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -176,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--clocks", default="lockstep,wall")
     ap.add_argument("--duration", type=float, default=2.0, help="simulated seconds per case")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--emulated", action="store_true",
+                    help="also run the mission through the emulator's gateways (module docstring)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--peers", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--prefix", help=argparse.SUPPRESS)
@@ -198,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
                 elif lockstep_one is not None:
                     case["same_as_one_process"] = case["digest"] == lockstep_one["digest"]
             cases.append(case)
+    if args.emulated:
+        cases.append(through_gateways(args.robots, args.gateways, args.duration))
     ref_after = reference_workload(repeats=3)
     for c in cases:
         c.pop("digest")
@@ -211,9 +253,10 @@ def main(argv: list[str] | None = None) -> int:
     for c in cases:
         p99 = ",".join(f"{v:.2f}" for v in c["tick_compute_p99_ms"])
         age = c["neighbour_age_ms"]
-        same = c.get("same_as_one_process", "")
+        same = c.get("same_as_one_process", "emulated radio" if c.get("radio") else "")
+        ages = f"{age['p50']:>6.2f}/{age['p99']:<8.2f}" if age["p50"] is not None else f"{'-':>15}"
         print(f"{c['clock']:9} {c['processes']:>5} {c['robots']:>6} {c['gateways']:>3} {p99:>32} "
-              f"{age['p50']:>6.2f}/{age['p99']:<8.2f} {c['formation_error_rms_m'] * 1e3:>12.3f} "
+              f"{ages} {c['formation_error_rms_m'] * 1e3:>12.3f} "
               f"{c['overruns']:>8} {same!s:>5}")
     print(f"reference workload: {ref_before['reference_ms']:.0f} ms before, "
           f"{ref_after['reference_ms']:.0f} ms after the cases (median of {ref_before['repeats']}; "

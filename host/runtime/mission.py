@@ -13,6 +13,12 @@ Per tick k (mission time t_k = k · period, controller time t_k + period):
 
 The outcome (``completed``, ``degraded``, ``aborted``) and its reasons: :mod:`host.runtime.outcome`.
 
+Gateways: one :class:`~host.runtime.gateway_link.GatewayLink` per gateway (``self.links``): the one
+``gateway:`` (every robot, radio id = team id), or each entry of ``gateways:``.  Steps 1 and 4 run
+per gateway; link loss, E-STOP and reconnect are per gateway; with several, a lost gateway's robots
+are unreachable at once and the others drive on (no team hold; docs/architecture.md, "Several
+gateways").
+
 Clocks: :mod:`host.runtime.clock_policy` (lockstep or wall, and how the gateway keeps in step).
 Link loss and reconnect: :mod:`host.runtime.link_policy`.  Reachability:
 :mod:`host.runtime.reachability`.  The run log's records: :mod:`host.runtime.mission_log`
