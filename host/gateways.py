@@ -24,8 +24,10 @@ a lost gateway's robots are unreachable at once while the others drive on (docs/
 Not done yet: the pre-arm checks (``daftc check``, ``daftc run``'s ``checks.before_run``) drive one
 gateway, so they refuse a ``gateways:`` section (:func:`refuse_gateways`; ``daftc run
 --skip-checks`` or ``checks.before_run: []`` runs the mission without them); authenticated robots
-(``auth.keys``) on several gateways are refused at the mission's start; ``daftc replay`` of such a
-run and the fault schedule the figures draw (``/ground_truth``) are not checked or written.
+(``auth.keys``) on several gateways are refused at the mission's start; the emulator's fault
+schedule (the run log's ``/ground_truth`` the figures draw) is not written for such a run.  ``daftc
+replay`` of a two-gateway run (with a loss and reconnect) is exact (tests/multigw); ``daftc sim``
+serves one gateway per process.
 """
 
 from __future__ import annotations

@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from host.cli_mission import DEMO_CONFIG
 from host.config import LabConfig, parse_lab_config
+from host.replay import replay
 from host.runtime.mission import Mission, MissionOptions
+from host.runtime.runlog import RunLogReader
 from sim_robot.multi import world
 
 BASE = DEMO_CONFIG.read_text()
@@ -32,8 +35,9 @@ def two(channel1: int = 90, policy: str = "resume") -> tuple[LabConfig, str]:
     return replace(cfg, gateway=replace(cfg.gateway, on_link_loss=policy)), text
 
 
-def run(cfg: LabConfig, text: str, duration: float) -> tuple[Mission, dict[str, Any]]:
-    m = Mission(MissionOptions(cfg, "", config_text=text, duration_s=duration))
+def run(cfg: LabConfig, text: str, duration: float,
+        log: Path | None = None) -> tuple[Mission, dict[str, Any]]:
+    m = Mission(MissionOptions(cfg, "", config_text=text, duration_s=duration, log_path=log))
     return m, m.run().summary
 
 
@@ -114,11 +118,11 @@ def test_a_lost_gateway_loses_only_its_robots_and_the_outcome_names_it() -> None
     assert {e["robot"] for e in events[1:]} == {3, 4}
 
 
-def test_a_gateway_plugged_back_restores_its_robots() -> None:
+def test_a_gateway_plugged_back_restores_its_robots(tmp_path: Path) -> None:
     w = world("two_gateways")
     w.unplug(1, 1.0, 1.6)
     cfg, text = two()
-    m, s = run(cfg, text, 4.0)
+    m, s = run(cfg, text, 4.0, tmp_path / "log.mcap")
     assert s["outcome"] == "degraded"  # honest: a link was lost, even if it came back
     (lost,) = [r for r in s["reasons"] if r["code"] == "link_lost"]
     assert "gateway 1" in lost["text"] and "reconnected at" in lost["text"]
@@ -136,6 +140,11 @@ def test_a_gateway_plugged_back_restores_its_robots() -> None:
     # stopped by the failsafe at about 0.15 m while the cable was out, then driven on: at 0.15 m/s
     # the reference is at 0.6 m at 4 s; they catch up after rejoining
     assert all(e1.robots[r].state.x > 0.35 for r in (1, 2)), [e1.robots[r].state.x for r in (1, 2)]
+    ticks = [rec for topic, _, rec in RunLogReader(tmp_path / "log.mcap") if topic == "/tick"]
+    assert [rec["gateways_up"] for rec in ticks[95:105]].count([True, False]) >= 1
+    assert ticks[-1]["gateways_up"] == [True, True]
+    result = replay(tmp_path / "log.mcap")  # the controller's decisions replay from the log alone
+    assert result.ticks == 400 and result.exact, result.mismatches
 
 
 def test_a_lost_gateway_aborts_under_the_abort_policy_and_says_which() -> None:
