@@ -170,8 +170,10 @@ def _mission(cfg: LabConfig, text: str, port: str, args: argparse.Namespace, sce
     log_path = out / "log.mcap" if out is not None else None  # the mission creates out once started
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     started = time.monotonic()
+    ports = ", ".join(g.port for g in cfg.gateways)
+    where = port if not cfg.gateways else f"{len(cfg.gateways)} gateways ({ports})"
     print(
-        f"daftc: {len(cfg.robots)} robots on {port} ({args.clock} clock), "
+        f"daftc: {len(cfg.robots)} robots on {where} ({args.clock} clock), "
         f"{args.duration if args.duration else cfg.loop.duration_s:g} s mission"
     )
     result = run_mission(
@@ -233,6 +235,11 @@ def _run(args: argparse.Namespace) -> int:
         missing = [r for r in cfg.robots if r not in calibration.robots]
         print(f"daftc: calibration {calibration.source} ({calibration.date})"
               + (f"; robots {missing} not in it: nominal model" if missing else ""))
+    if cfg.gateways and args.port:
+        from host.errors import ConfigError
+
+        raise ConfigError("gateways", f"--port {args.port} and a gateways: section: the gateways' ports "
+                          "are in the lab file (drop --port)")
     port = args.port or cfg.gateway.port
     scenario = port.partition("://")[2].partition("?")[0] if port.startswith("sim://") else ""
     from host.cli_check import before_run
