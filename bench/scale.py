@@ -124,6 +124,10 @@ def through_gateways(n: int, gateways: int, duration: float) -> dict:
              f"radio_ids: {list(p.radio_ids)}}}" for g, p in enumerate(scenario.parts)]
     text = "gateways:\n" + "\n".join(lines) + "\n" + DEMO_CONFIG.read_text()
     text = text.replace("robots: [1, 2, 3, 4]", f"robots: {scenario.team}", 1)
+    if n > 4:  # the demo's formation plans stop at 4: the polygon of team_config(n) instead
+        start = text.index("    plans:\n")
+        end = text.index("\n", text.index("[[0.0, 0.75]", start)) + 1
+        text = text[:start] + text[end:]
     base = parse_lab_config(text, "bench")
     controller = team_config(n) if n > 4 else replace(base.controller, safety=replace(
         base.controller.safety, enabled=False))
