@@ -59,6 +59,9 @@ def register(subparsers: Any) -> None:
         "TCP server (PORT 0 picks a free port)",
     )
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    p.add_argument("--gateway", type=int, default=None, metavar="K",
+                   help="serve gateway K of a multi-gateway scenario (sim_robot/scenarios/multi/, e.g. "
+                   "four_gateways; one daftc sim per gateway, each on its own --port)")
     p.add_argument(
         "--exit-at-end",
         action="store_true",
@@ -69,8 +72,16 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    scenario = load_scenario(args.scenario)
-    gateway = scenario.gateway(policy="explicit" if args.realtime else "host", seed=args.seed)
+    policy = "explicit" if args.realtime else "host"
+    if args.gateway is None:
+        scenario = load_scenario(args.scenario)
+        gateway = scenario.gateway(policy=policy, seed=args.seed)
+    else:  # one gateway of several (sim_robot/multi.py)
+        from sim_robot.multi import load_multi, part_gateway
+
+        multi = load_multi(args.scenario)
+        gateway = part_gateway(multi, args.gateway, args.seed, policy)
+        scenario = multi.parts[args.gateway].scenario
     endpoint = open_stream_endpoint(parse_port(args.port))
     clock = "real time" if args.realtime else "lockstep (ticks driven by the host's COMMANDs)"
     print(f"daftc sim: {scenario.name} on {endpoint.describe()} ({clock})", flush=True)
