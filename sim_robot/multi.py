@@ -205,7 +205,7 @@ def parse_multi(text: str, source: str = "<string>", default_name: str = "multi"
 
 
 def load_multi(name_or_path: str | Path) -> MultiScenario:
-    """A shipped multi-gateway scenario by name (``sim_robot/scenarios/multi/NAME.yaml``) or a file."""
+    """A shipped multi-gateway scenario by name (a file in sim_robot/scenarios/multi/) or a file."""
     path = Path(name_or_path)
     if not path.is_file():
         candidate = MULTI_DIR / f"{name_or_path}.yaml"
