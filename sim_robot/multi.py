@@ -31,9 +31,12 @@ host whose CONFIG names another channel reaches none of them (every exchange los
 The emulated radio has no interference model: robots of another gateway are never heard, whatever
 the channels.
 
-``sim://NAME?gateway=K`` (host/link/inprocess.py) opens gateway K; every open of the same NAME and
+``daftc sim --scenario NAME --gateway K`` serves gateway K alone on a pty or socket (one process
+per gateway: the same robots, seed and physics as in process).  ``sim://NAME?gateway=K``
+(host/link/inprocess.py) opens gateway K in the host's process; every open of the same NAME and
 seed while one is open reaches the same gateways (a reopened port reaches the same board, which
-resets: :meth:`MultiWorld.open`).  :meth:`MultiWorld.unplug` pulls a gateway's "USB cable" for a
+resets: :meth:`MultiWorld.open`) until the mission that opened them ends
+(:meth:`MultiWorld.release`).  :meth:`MultiWorld.unplug` pulls a gateway's "USB cable" for a
 stretch of simulated time: its port's reads and writes fail and it cannot be opened, while the
 gateway and its robots run on (their commands expire: the robots' failsafe stops them).
 
@@ -221,6 +224,20 @@ def load_multi(name_or_path: str | Path) -> MultiScenario:
     return parse_multi(text, str(path), default_name=path.stem)
 
 
+def part_gateway(scenario: MultiScenario, g: int, seed: int | None = None, policy: str = "explicit") -> Any:
+    """Gateway ``g`` of ``scenario`` alone (its robots listening on its channel; seed as in the
+    module docstring): what ``daftc sim --gateway g`` serves, one process per gateway."""
+    if not 0 <= g < len(scenario.parts):
+        raise ScenarioError(scenario.source, "gateway", 0, f"gateway {g} does not exist: this scenario "
+                            f"has gateways 0..{len(scenario.parts) - 1}")
+    part = scenario.parts[g]
+    base = scenario.seed if seed is None else seed
+    gw = part.scenario.gateway(policy=policy, seed=base + SEED_STRIDE * g)
+    for robot in gw.robots.values():  # built for its gateway's channel
+        robot.firmware.native.set_channel(part.channel)
+    return gw
+
+
 @dataclass
 class MultiWorld:
     """The gateways of one multi-gateway scenario run (module docstring)."""
@@ -234,12 +251,8 @@ class MultiWorld:
     cuts: dict[int, tuple[float, float | None]] = field(default_factory=dict)  # gateway -> [start, end) s
 
     def __post_init__(self) -> None:
-        base = self.scenario.seed if self.seed is None else self.seed
-        self.gateways = [p.scenario.gateway(policy=self.policy, seed=base + SEED_STRIDE * g)
-                         for g, p in enumerate(self.scenario.parts)]
-        for part, gw in zip(self.scenario.parts, self.gateways, strict=True):
-            for robot in gw.robots.values():  # built for its gateway's channel
-                robot.firmware.native.set_channel(part.channel)
+        self.gateways = [part_gateway(self.scenario, g, self.seed, self.policy)
+                         for g in range(len(self.scenario.parts))]
         self.opened = [0] * len(self.gateways)
         self.open_now = [0] * len(self.gateways)
 
@@ -268,9 +281,15 @@ class MultiWorld:
         return gw
 
     def close(self, gateway: int) -> None:
+        """A port of ``gateway`` closed (a reconnect reopens it: the world stays)."""
         self.open_now[gateway] -= 1
-        if not any(self.open_now):
-            _WORLDS.pop(_key(self.scenario.source, self.seed, self.policy), None)
+
+    def release(self) -> None:
+        """The run is over (the mission's end): the next open of this scenario and seed starts a
+        new world.  Closing every port is not enough: a reconnect closes before it reopens."""
+        key = _key(self.scenario.source, self.seed, self.policy)
+        if _WORLDS.get(key) is self:
+            del _WORLDS[key]
 
 
 _WORLDS: dict[tuple[str, int | None, str], MultiWorld] = {}
@@ -281,8 +300,8 @@ def _key(source: str, seed: int | None, policy: str) -> tuple[str, int | None, s
 
 
 def world(name_or_path: str | Path, seed: int | None = None, policy: str = "explicit") -> MultiWorld:
-    """The world of ``name_or_path`` and ``seed`` that ports open now share, or a new one (kept
-    until the last port of it closes)."""
+    """The world of ``name_or_path`` and ``seed`` that ports share, or a new one (kept until
+    :meth:`MultiWorld.release`: a mission releases its worlds at its end)."""
     scenario = load_multi(name_or_path)
     key = _key(scenario.source, seed, policy)
     found = _WORLDS.get(key)

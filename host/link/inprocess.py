@@ -109,6 +109,11 @@ class _InProcess(Transport):
         if self._world is not None:
             self._world.close(self._index)
 
+    def release(self) -> None:
+        """The run is over: a multi-gateway world is not shared with the next open (sim_robot/multi.py)."""
+        if self._world is not None:
+            self._world.release()
+
 
 class InProcessTransport(_InProcess):
     """The emulator on the host's simulated clock (the gateway's ``explicit`` policy)."""

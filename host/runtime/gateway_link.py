@@ -121,7 +121,16 @@ def open_transports(ports: Sequence[str], baudrate: int) -> list[Transport]:
         for port in ports:
             opened.append(open_transport(port, baudrate=baudrate))
     except BaseException:
-        for t in opened:
-            t.close()
+        release(opened)
         raise
     return opened
+
+
+def release(transports: Sequence[Transport]) -> None:
+    """Close ``transports`` and end what they share (an in-process multi-gateway world: the next
+    mission starts a new one; host/link/inprocess.py)."""
+    for t in transports:
+        t.close()
+        end = getattr(t, "release", None)
+        if callable(end):
+            end()

@@ -64,7 +64,14 @@ from host.link.secure import security_summary, session_hooks, unit_auth_for
 from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock
 from host.runtime.clock_policy import choose_clock, is_inprocess
-from host.runtime.gateway_link import GatewayLink, gateway_plan, open_transports, radio_settings_for, retag
+from host.runtime.gateway_link import (
+    GatewayLink,
+    gateway_plan,
+    open_transports,
+    radio_settings_for,
+    release,
+    retag,
+)
 from host.runtime.ground_truth import TOPIC as GROUND_TRUTH_TOPIC
 from host.runtime.ground_truth import ground_truth
 from host.runtime.input_gate import AppliedDuty, InputGate
@@ -163,8 +170,7 @@ class Mission:
                 raise ConfigError("gateways", "mix of in-process emulators (sim://) and other ports: "
                                   "one clock cannot drive both; use sim:// for every gateway or none")
         except BaseException:
-            for transport in transports:
-                transport.close()
+            release(transports)
             raise
         self.mode = policy.mode
         self.clock: Clock = policy.clock
@@ -660,8 +666,7 @@ class Mission:
                     writer.request_figures(opts.figures_dir)
                     figures = writer.figures
                 self.log.close()
-            for gw in self.links:
-                gw.transport.close()
+            release([gw.transport for gw in self.links])
         return MissionResult(summary, opts.log_path, figures)
 
     def _compute_time(self) -> float:

@@ -118,6 +118,22 @@ def test_a_lost_gateway_loses_only_its_robots_and_the_outcome_names_it() -> None
     assert {e["robot"] for e in events[1:]} == {3, 4}
 
 
+def test_every_gateway_lost_for_good_stays_lost_and_the_others_plugged_back_return() -> None:
+    w = world("two_gateways")
+    w.unplug(0, 0.5, 1.0)
+    w.unplug(1, 0.5)  # for good: with both ports closed at once the world must stay the same
+    cfg, text = two()
+    _, s = run(cfg, text, 2.0)
+    g0, g1 = s["link"]["gateways"]
+    assert g0["reconnects"] == 1 and g0["up_at_end"]
+    assert g1["reconnects"] == 0 and not g1["up_at_end"]
+    per = robots(s)
+    assert [per[r]["reachability"] for r in (1, 2, 3, 4)] == ["reachable"] * 2 + ["unreachable"] * 2
+    fresh = world("two_gateways")
+    assert fresh is not w  # the mission's end released it: a new run starts afresh
+    fresh.release()
+
+
 def test_a_gateway_plugged_back_restores_its_robots(tmp_path: Path) -> None:
     w = world("two_gateways")
     w.unplug(1, 1.0, 1.6)

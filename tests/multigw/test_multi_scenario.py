@@ -86,12 +86,18 @@ def test_ports_of_one_scenario_share_its_gateways_and_a_reopen_resets_the_same_o
         (ready,) = FrameDecoder().feed(again.read(0.0))  # reset by the open: READY again
         assert isinstance(ready, Ready)
         again.close()
+        b.close()
+        stays = open_transport("sim://two_gateways?gateway=1")  # every port closed: the same world
+        assert stays.gateway is w.gateways[1]  # type: ignore[attr-defined]
+        stays.close()
     finally:
         a.close()
         b.close()
-    fresh = open_transport("sim://two_gateways?gateway=0")  # every port closed: a new world
+        b.release()  # type: ignore[attr-defined]  # the run is over (a mission does it at its end)
+    fresh = open_transport("sim://two_gateways?gateway=0")  # released: a new world
     assert fresh.gateway.now_us == 0  # type: ignore[attr-defined]
     fresh.close()
+    fresh.release()  # type: ignore[attr-defined]
 
 
 def test_an_unplugged_port_fails_reads_writes_and_opens_until_plugged_back() -> None:
@@ -117,6 +123,7 @@ def test_an_unplugged_port_fails_reads_writes_and_opens_until_plugged_back() -> 
     finally:
         t.close()
         keep.close()
+        w.release()
 
 
 @pytest.mark.parametrize(("url", "words"), [
