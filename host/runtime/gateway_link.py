@@ -131,6 +131,9 @@ def release(transports: Sequence[Transport]) -> None:
     mission starts a new one; host/link/inprocess.py)."""
     for t in transports:
         t.close()
-        end = getattr(t, "release", None)
-        if callable(end):
-            end()
+        inner: object | None = t
+        while inner is not None:  # through wrappers (hostile:...:sim://NAME?gateway=K)
+            end = getattr(inner, "release", None)
+            if callable(end):
+                end()
+            inner = getattr(inner, "inner", None)

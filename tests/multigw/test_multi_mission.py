@@ -186,3 +186,15 @@ def test_authenticated_robots_on_several_gateways_are_refused() -> None:
     cfg, text = two()
     with pytest.raises(ConfigError, match=r"auth\.keys"):
         Mission(MissionOptions(cfg, "", config_text=text, duration_s=0.1, key_file="keys.json"))  # type: ignore[arg-type]
+
+
+def test_two_gateways_behind_a_damaging_line_complete_and_release_their_world() -> None:
+    text = (TWO.replace("CH1", "90").replace('"sim://two', '"hostile:flip=1e-5,seed=3:sim://two')
+            + BASE)
+    cfg = parse_lab_config(text, "lab.yaml")
+    m, s = run(cfg, text, 1.5)
+    assert s["outcome"] in ("completed", "degraded"), s["reasons"]
+    assert all(r["telemetry_received"] > 100 for r in s["robots"])
+    used = m.links[0].transport.inner._world  # type: ignore[attr-defined]
+    assert world("two_gateways") is not used  # released through the hostile wrapper
+    world("two_gateways").release()
