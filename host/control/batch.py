@@ -13,13 +13,14 @@ which numpy lacks, is :func:`ieee_remainder`.  Each robot's row uses only that r
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from host.control.config import MotorModelConfig, SmcConfig, TrackerConfig
 from host.control.dynamics import WheelDynamics
-from host.control.motor_model import DUTY_STEPS
+from host.control.motor_model import DUTY_STEPS, WheelParams
 
 TWO_PI = 2 * math.pi
 
@@ -113,13 +114,19 @@ def wheel_speeds(v: np.ndarray, w: np.ndarray, r: float, L: float, limit: float
 
 
 def duty_for_torque(tau: np.ndarray, omega: np.ndarray, motor: MotorModelConfig, theta: np.ndarray,
-                    direction_hint: np.ndarray, supply: np.ndarray) -> np.ndarray:
+                    direction_hint: np.ndarray, supply: np.ndarray, wheel: np.ndarray | None = None
+                    ) -> np.ndarray:
     """:func:`host.control.motor_model.duty_for_torque` for B wheels, all arguments (B,) but
-    ``motor``; supply is each wheel's battery voltage (V)."""
+    ``motor``; supply is each wheel's battery voltage (V).  wheel (B, 4) is each wheel's inverse
+    model (:func:`wheel_table`'s columns; None: the nominal ``motor`` for all)."""
     sgn = np.where(omega != 0.0, np.copysign(1.0, omega),
                    np.where(direction_hint != 0.0, np.copysign(1.0, direction_hint), 0.0))
-    needed = tau + motor.damping * omega + motor.tau_coulomb * sgn
-    gain = motor.k_t * supply / motor.r_a
+    if wheel is None:
+        needed = tau + motor.damping * omega + motor.tau_coulomb * sgn
+        gain = motor.k_t * supply / motor.r_a
+    else:
+        needed = tau + wheel[..., 2] * omega + wheel[..., 3] * sgn
+        gain = wheel[..., 0] * supply / wheel[..., 1]
     duty = needed / (gain * theta)
     return np.minimum(np.maximum(duty, -1.0), 1.0)
 
@@ -140,6 +147,22 @@ def quantise_duty(duty: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(duty * DUTY_STEPS), -DUTY_STEPS, DUTY_STEPS).astype(np.int64)
 
 
+def wheel_table(n: int, motor: MotorModelConfig, wheels: Sequence[WheelParams | None] | None = None
+                ) -> np.ndarray:
+    """The inverse motor model of B robots' wheels, (B, 2, 4) [robot, (right, left), column]: the
+    columns (gain numerator, gain denominator, damping, Coulomb friction), the drive gain being
+    numerator · V / denominator.  A nominal wheel is (k_t, r_a, damping, tau_coulomb), the floats
+    the scalar model uses; a calibrated one (host.control.motor_model.WheelMotor) is (drive_gain,
+    v_ref, damping, tau_coulomb).  wheels (B,) the robots' WheelParams, None for a nominal robot."""
+    table = np.empty((n, 2, 4))
+    table[...] = (motor.k_t, motor.r_a, motor.damping, motor.tau_coulomb)
+    for k, wp in enumerate(wheels or ()):
+        if wp is not None:
+            for j, w in enumerate((wp.right, wp.left)):
+                table[k, j] = (w.drive_gain, w.v_ref, w.damping, w.tau_coulomb)
+    return table
+
+
 @dataclass(slots=True)
 class SmcBatchOutput:
     duty: np.ndarray  # (N, 2) (right, left) in [−1, 1]
@@ -148,12 +171,17 @@ class SmcBatchOutput:
 
 class SmcBank:
     """The SMC state of B robots (host.control.smc.DistributedSmc as arrays): the integrals of e
-    and γ, (B, 2) each, and the previous wheel-speed reference (B, 2) with whether there is one (B,)."""
+    and γ, (B, 2) each, and the previous wheel-speed reference (B, 2) with whether there is one (B,);
+    the inverse motor model of every wheel, ``wheel`` (B, 2, 4) (:func:`wheel_table`), and
+    ``calibrated`` whether any robot has its own (else the nominal arithmetic runs)."""
 
-    def __init__(self, n: int, cfg: SmcConfig, dyn: WheelDynamics, motor: MotorModelConfig) -> None:
+    def __init__(self, n: int, cfg: SmcConfig, dyn: WheelDynamics, motor: MotorModelConfig,
+                 wheels: Sequence[WheelParams | None] | None = None) -> None:
         self.cfg = cfg
         self.dyn = dyn
         self.motor = motor
+        self.wheel = wheel_table(n, motor, wheels)
+        self.calibrated = any(w is not None for w in wheels or ())
         self.int_e = np.zeros((n, 2))
         self.int_g = np.zeros((n, 2))
         self.prev_ref = np.zeros((n, 2))
@@ -193,7 +221,8 @@ class SmcBank:
         else:
             th = np.ones_like(theta)
         supply2 = supply[:, None]
-        duty = duty_for_torque(torque, eta_out, self.motor, th, eta_ref, supply2)
+        duty = duty_for_torque(torque, eta_out, self.motor, th, eta_ref, supply2,
+                               self.wheel[rows] if self.calibrated else None)
         held = np.abs(duty) >= 1.0
         if bounds is not None:  # the rate limit: clamp, and count a clamped wheel as saturated
             lo, hi = bounds

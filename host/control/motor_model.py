@@ -25,16 +25,24 @@ _PLUS_MINUS = np.array([1.0, -1.0])  # (2,) forms (a + b, a − b) as a + b·(1,
 
 
 def duty_for_torque(tau: float, omega: float, motor: MotorModelConfig, theta: float = 1.0,
-                    direction_hint: float = 0.0, supply: float | None = None) -> float:
+                    direction_hint: float = 0.0, supply: float | None = None,
+                    wheel: WheelMotor | None = None) -> float:
     """Duty in [−1, 1] giving net wheel torque tau at wheel speed omega with effectiveness theta.
 
     The Coulomb friction sign is sgn(omega), or sgn(direction_hint) when the wheel is at rest;
-    supply is the measured battery voltage (None: the nominal v_supply).
+    supply is the measured battery voltage (None: the nominal v_supply).  wheel is this wheel's
+    calibrated motor (host.calibrate; None: the nominal ``motor``): its damping, Coulomb friction
+    (hence its dead zone tau_coulomb / drive_gain) and drive gain, scaled by supply / v_ref, replace
+    the nominal ones: duty = (τ + D_w ω + c_w sgn ω) / ((g_w V / v_ref) θ).
     """
     sgn = math.copysign(1.0, omega) if omega != 0.0 else (
         math.copysign(1.0, direction_hint) if direction_hint != 0.0 else 0.0)
-    needed = tau + motor.damping * omega + motor.tau_coulomb * sgn
-    gain = motor.drive_gain if supply is None else motor.k_t * supply / motor.r_a
+    if wheel is None:
+        needed = tau + motor.damping * omega + motor.tau_coulomb * sgn
+        gain = motor.drive_gain if supply is None else motor.k_t * supply / motor.r_a
+    else:  # the same form as the nominal k_t V / r_a: the compiled law computes num · V / den for both
+        needed = tau + wheel.damping * omega + wheel.tau_coulomb * sgn
+        gain = wheel.drive_gain * (motor.v_supply if supply is None else supply) / wheel.v_ref
     duty = needed / (gain * theta)
     return -1.0 if duty < -1.0 else 1.0 if duty > 1.0 else duty
 

@@ -6,6 +6,9 @@
     τ_i = V̄ η_out,i + M̄ [ η̇_υ,i − C⁻¹(λ e_i + β γ_i + K sat(S_i / Φ)) ],   |τ| ≤ tau_limit
     duty = inverse motor model(τ, ω, θ̂)            (host.control.motor_model.duty_for_torque)
 
+The inverse motor model is the lab's nominal motor, or, for a calibrated robot (``wheels``, from
+``daftc calibrate``), each wheel's own: duty_w = (τ_w + D_w ω_w + c_w sgn ω_w) / ((g_w V / v_ref) θ̂_w).
+
 η̇_υ is the backward difference of the reference over the tick (zero on the first tick).  With
 ``compensate_effectiveness`` the inverse motor model divides the drive by θ̂ of the isolated wheel
 (active fault compensation); with ``anti_windup`` a wheel's integrals are held while its duty is
@@ -21,7 +24,7 @@ from dataclasses import dataclass
 
 from host.control.config import MotorModelConfig, SmcConfig
 from host.control.dynamics import WheelDynamics
-from host.control.motor_model import duty_for_torque
+from host.control.motor_model import WheelParams, duty_for_torque
 
 
 def sat(x: float) -> float:
@@ -56,10 +59,12 @@ class SmcOutput:
 class DistributedSmc:
     """One robot's SMC state (integrals and the previous reference)."""
 
-    def __init__(self, cfg: SmcConfig, dyn: WheelDynamics, motor: MotorModelConfig) -> None:
+    def __init__(self, cfg: SmcConfig, dyn: WheelDynamics, motor: MotorModelConfig,
+                 wheels: WheelParams | None = None) -> None:
         self.cfg = cfg
         self.dyn = dyn
         self.motor = motor
+        self.wheels = wheels  # the robot's calibrated wheels (None: the nominal motor for both)
         self.int_e = [0.0, 0.0]
         self.int_g = [0.0, 0.0]
         self.prev_ref: tuple[float, float] | None = None
@@ -100,8 +105,9 @@ class DistributedSmc:
             th1 = min(max(theta[1], c.theta_min), 1.0)
         else:
             th0 = th1 = 1.0
-        d0 = duty_for_torque(t0, w0, self.motor, th0, eta_ref[0], supply)
-        d1 = duty_for_torque(t1, w1, self.motor, th1, eta_ref[1], supply)
+        wh = self.wheels
+        d0 = duty_for_torque(t0, w0, self.motor, th0, eta_ref[0], supply, None if wh is None else wh.right)
+        d1 = duty_for_torque(t1, w1, self.motor, th1, eta_ref[1], supply, None if wh is None else wh.left)
         held0, held1 = abs(d0) >= 1.0, abs(d1) >= 1.0
         if bounds is not None:  # the rate limit: clamp, and count a clamped wheel as saturated
             (lo0, hi0), (lo1, hi1) = bounds

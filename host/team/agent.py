@@ -50,7 +50,7 @@ from dataclasses import dataclass
 
 from host.control.dynamics import WheelDynamics
 from host.control.formation import RobotReference, assign_offset, robot_reference
-from host.control.motor_model import DUTY_STEPS, quantise_duty
+from host.control.motor_model import DUTY_STEPS, WheelParams, quantise_duty
 from host.control.smc import DistributedSmc, duty_bounds
 from host.control.tracker import kanayama, wheel_speeds
 from host.control.trajectory import PathClock, TeamPath
@@ -94,7 +94,7 @@ class AgentStatus:
 
 class RobotAgent:
     def __init__(self, robot: int, team: list[int], cfg: TeamControllerConfig, bus: Bus, path: TeamPath,
-                 graph: TeamGraph) -> None:
+                 graph: TeamGraph, wheel_params: WheelParams | None = None) -> None:
         self.robot = robot
         self.cfg = cfg
         self.bus = bus
@@ -104,7 +104,8 @@ class RobotAgent:
         self.path = path
         self.graph = graph
         self.dyn = WheelDynamics.from_config(cfg.robot)
-        self.smc = DistributedSmc(cfg.smc, self.dyn, cfg.robot.motor)
+        # the SMC's inverse motor model: the robot's calibrated wheels (host.calibrate), else nominal
+        self.smc = DistributedSmc(cfg.smc, self.dyn, cfg.robot.motor, wheel_params)
         self.view = TeamView(robot, team)
         self.clock = PathClock()
         self.tick_no = 0

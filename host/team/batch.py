@@ -30,13 +30,14 @@ numpy law 1.15-1.2x slower than the compiled one at 4 robots, 1.1x at 64 (docs/t
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from host.control.batch import PathArrays, SmcBank, duty_bounds, kanayama, references, wheel_speeds
 from host.control.dynamics import WheelDynamics
 from host.control.formation import RobotReference, assign_offset
+from host.control.motor_model import WheelParams
 from host.control.trajectory import TeamPath
 from host.errors import TeamError
 from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis
@@ -60,7 +61,8 @@ class AgentBatch:
     last COMMAND duties (B, 2); team logic state in lists of length B."""
 
     def __init__(self, robots: Sequence[int], team: Sequence[int], cfg: TeamControllerConfig, bus: Bus,
-                 path: TeamPath, graph: TeamGraph, law: str = "auto") -> None:
+                 path: TeamPath, graph: TeamGraph, law: str = "auto",
+                 wheel_params: Mapping[int, WheelParams] | None = None) -> None:
         if law not in LAWS:
             raise TeamError(f"law must be one of {', '.join(LAWS)}, got {law!r}")
         self.robots = list(robots)
@@ -69,7 +71,9 @@ class AgentBatch:
         self.bus = bus
         self.path = path
         self.graph = graph
-        self.smc = SmcBank(n, cfg.smc, WheelDynamics.from_config(cfg.robot), cfg.robot.motor)
+        # the SMC's inverse motor model: each calibrated robot's own wheels (host.calibrate), else nominal
+        self.smc = SmcBank(n, cfg.smc, WheelDynamics.from_config(cfg.robot), cfg.robot.motor,
+                           [(wheel_params or {}).get(r) for r in self.robots])
         self.team = sorted(team)
         self._round = getattr(bus, "status_round", None)  # the fast status path, if the bus has it
         if self._round is None:  # each agent's TeamView takes its status events (the Bus protocol)
@@ -372,7 +376,7 @@ class AgentBatch:
         for name, a in (("off_from", self.offset_from), ("off_to", self.offset_to),
                         ("blend_start", self.blend_start), ("int_e", smc.int_e), ("int_g", smc.int_g),
                         ("prev_ref", smc.prev_ref), ("has_prev", smc.has_prev), ("mb_values", values),
-                        ("recv", self._recv),
+                        ("recv", self._recv), ("wheel", smc.wheel),
                         ("nb_cols", self._nb_cols), ("nb_w", self._nb_w), ("nb_real", self._nb_real)):
             bind(name, a)
         out = law.call(self.t, dt, len(active), lo != hi, values.shape[0], self._nb_w.shape[1])

@@ -4,7 +4,9 @@
  * tracker and the inverse kinematics (host.control.tracker), e = η_out − η_υ, γ from the row's own
  * error mailbox (the neighbours' e_j the team bus delivered to this agent, host.team.agent), the
  * duty rate limit (host.control.smc.duty_bounds) and the distributed SMC with the inverse motor
- * model (host.control.smc.DistributedSmc.step, host.control.motor_model.duty_for_torque).
+ * model (host.control.smc.DistributedSmc.step, host.control.motor_model.duty_for_torque), each
+ * wheel's own (wheel (B, 2, 4): gain numerator, gain denominator, damping, Coulomb friction; the
+ * nominal motor's k_t, r_a, damping, tau_coulomb for a robot without calibration).
  *
  * The same double operations in the same order as the scalar Python (the per-agent reference),
  * with the C library's cos, sin, atan2, sqrt and remainder, which are the ones Python's math module
@@ -18,7 +20,7 @@
  * prev_ref (B, 2); last_duty (B, 2) int64; has_prev (B,) uint8; poses (B, 3); mailbox values
  * (R, R, 2) and the weight of each entry (R, R) [receiver, sender] (the agents' rule for which
  * neighbour messages count and how much, host.team.agent rule 9: 0 = left out); recv (B,) int64;
- * nb_cols (B, D) int64; nb_w (B, D) the a_ij; nb_real (B, D) uint8; out (B, OUT_COLS).
+ * nb_cols (B, D) int64; nb_w (B, D) the a_ij; nb_real (B, D) uint8; wheel (B, 2, 4); out (B, OUT_COLS).
  */
 #include <math.h>
 #include <stdint.h>
@@ -28,8 +30,8 @@
 
 enum {
     P_T, P_TRANSITION, P_KX, P_KY, P_KPHI, P_VMAX, P_R, P_L, P_WLIMIT, P_C, P_LAM, P_BETA, P_K, P_PHI,
-    P_TAU_LIMIT, P_THETA_MIN, P_COMPENSATE, P_ANTI_WINDUP, P_CV, P_RHO, P_M11, P_M12, P_DAMPING,
-    P_TAU_COULOMB, P_KT, P_RA, P_DT, P_MAX_STEP, P_STEPS, P_BOUNDS, P_TWO_PI, P_COUNT
+    P_TAU_LIMIT, P_THETA_MIN, P_COMPENSATE, P_ANTI_WINDUP, P_CV, P_RHO, P_M11, P_M12,
+    P_DT, P_MAX_STEP, P_STEPS, P_BOUNDS, P_TWO_PI, P_COUNT
 };
 
 /* out columns: reference x, y, phi, v, omega; eta_ref R, L; e R, L; gamma R, L; torque R, L; duty R, L */
@@ -37,11 +39,12 @@ enum {
 
 static double sat(double x) { return x < -1.0 ? -1.0 : (x > 1.0 ? 1.0 : x); }
 
+/* w: this wheel's (gain numerator, gain denominator, damping, Coulomb friction) */
 static double duty_for_torque(double tau, double omega, double theta, double hint, double supply,
-                              const double *p) {
+                              const double *w) {
     double sgn = omega != 0.0 ? copysign(1.0, omega) : (hint != 0.0 ? copysign(1.0, hint) : 0.0);
-    double needed = tau + p[P_DAMPING] * omega + p[P_TAU_COULOMB] * sgn;
-    double gain = p[P_KT] * supply / p[P_RA];
+    double needed = tau + w[2] * omega + w[3] * sgn;
+    double gain = w[0] * supply / w[1];
     double duty = needed / (gain * theta);
     return duty < -1.0 ? -1.0 : (duty > 1.0 ? 1.0 : duty);
 }
@@ -63,7 +66,7 @@ void daftc_team_law(long n_active, const int64_t *rows, const double *path, long
                     double *int_e, double *int_g, double *prev_ref, uint8_t *has_prev,
                     long n_bus, const double *mb_values, const double *mb_weight,
                     const int64_t *recv, long deg, const int64_t *nb_cols, const double *nb_w,
-                    const uint8_t *nb_real, const double *p, double *out) {
+                    const uint8_t *nb_real, const double *wheel, const double *p, double *out) {
     const double dt = p[P_DT], T = p[P_TRANSITION];
     for (long i = 0; i < n_active; i++) {
         const long k = (long)rows[i];
@@ -162,8 +165,8 @@ void daftc_team_law(long n_active, const int64_t *rows, const double *path, long
             th0 = PMIN(m0, 1.0);
             th1 = PMIN(m1, 1.0);
         }
-        double d0 = duty_for_torque(t0, w0, th0, wr, supply[k], p);
-        double d1 = duty_for_torque(t1, wq, th1, wl, supply[k], p);
+        double d0 = duty_for_torque(t0, w0, th0, wr, supply[k], wheel + 8 * k);
+        double d1 = duty_for_torque(t1, wq, th1, wl, supply[k], wheel + 8 * k + 4);
         int held0 = fabs(d0) >= 1.0, held1 = fabs(d1) >= 1.0;
         if (p[P_BOUNDS] != 0.0) {
             double lo0, hi0, lo1, hi1;
@@ -186,7 +189,7 @@ void daftc_team_law(long n_active, const int64_t *rows, const double *path, long
 /* The same call with its arrays as one table of addresses (one foreign-call argument instead of 25:
  * ctypes converts each argument on every call).  a[] in the order of daftc_team_law's pointers:
  * rows, path, rate, off_from, off_to, blend_start, poses, eta_out, theta, supply, last_duty, int_e,
- * int_g, prev_ref, has_prev, mb_values, mb_weight, recv, nb_cols, nb_w, nb_real, p, out. */
+ * int_g, prev_ref, has_prev, mb_values, mb_weight, recv, nb_cols, nb_w, nb_real, wheel, p, out. */
 void daftc_team_law_packed(const uintptr_t *a, long n_active, long path_per_row, long n_bus, long deg) {
     daftc_team_law(n_active, (const int64_t *)a[0], (const double *)a[1], path_per_row,
                    (const double *)a[2], (const double *)a[3], (const double *)a[4], (const double *)a[5],
@@ -194,5 +197,5 @@ void daftc_team_law_packed(const uintptr_t *a, long n_active, long path_per_row,
                    (const int64_t *)a[10], (double *)a[11], (double *)a[12], (double *)a[13],
                    (uint8_t *)a[14], n_bus, (const double *)a[15], (const double *)a[16],
                    (const int64_t *)a[17], deg, (const int64_t *)a[18], (const double *)a[19],
-                   (const uint8_t *)a[20], (const double *)a[21], (double *)a[22]);
+                   (const uint8_t *)a[20], (const double *)a[21], (const double *)a[22], (double *)a[23]);
 }

@@ -37,8 +37,9 @@ from pathlib import Path
 import numpy as np
 
 from host import ckernel
+from host.control.batch import wheel_table
 from host.control.dynamics import WheelDynamics
-from host.control.motor_model import DUTY_STEPS
+from host.control.motor_model import DUTY_STEPS, WheelMotor, WheelParams
 from host.team.config import TeamControllerConfig
 
 SOURCE = Path(__file__).with_name("batch_kernel.c")
@@ -47,12 +48,12 @@ ENV = "DAFTC_AGENTS"  # "numpy": the numpy law; "per-agent": the controller's de
 OUT_COLS = 15  # out (B, 15): reference x, y, φ, v, ω; η_υ (R, L); e (R, L); γ (R, L); τ (R, L); duty (R, L)
 PARAMS = ("t", "transition", "k_x", "k_y", "k_phi", "v_max", "r", "L", "wheel_speed_limit", "C", "lam",
           "beta", "K", "phi", "tau_limit", "theta_min", "compensate", "anti_windup", "cv", "rho", "m11",
-          "m12", "damping", "tau_coulomb", "k_t", "r_a", "dt", "max_step", "steps", "bounds", "two_pi")
+          "m12", "dt", "max_step", "steps", "bounds", "two_pi")
 _T, _DT = PARAMS.index("t"), PARAMS.index("dt")
 # the address table's slots (daftc_team_law_packed)
 SLOTS = ("rows", "path", "rate", "off_from", "off_to", "blend_start", "poses", "eta_out", "theta",
          "supply", "last_duty", "int_e", "int_g", "prev_ref", "has_prev", "mb_values", "mb_weight",
-         "recv", "nb_cols", "nb_w", "nb_real", "p", "out")
+         "recv", "nb_cols", "nb_w", "nb_real", "wheel", "p", "out")
 SLOT = {name: i for i, name in enumerate(SLOTS)}
 STAGED = ("rows", "path", "poses", "eta_out", "theta", "supply", "rate", "last_duty")  # TeamLaw's own buffers
 
@@ -119,15 +120,14 @@ def addr(a: np.ndarray) -> int:
 def params(cfg: TeamControllerConfig) -> np.ndarray:
     """The kernel's parameter vector (len(PARAMS),) for cfg; t and dt are set per call."""
     dyn = WheelDynamics.from_config(cfg.robot)
-    smc, tr, motor = cfg.smc, cfg.tracker, cfg.robot.motor
+    smc, tr = cfg.smc, cfg.tracker
     bounds = smc.max_duty_step < 2 * DUTY_STEPS  # smc.duty_bounds: None when the limit cannot bind
     values = {"t": 0.0, "transition": cfg.formation.transition_time, "k_x": tr.k_x, "k_y": tr.k_y,
               "k_phi": tr.k_phi, "v_max": tr.v_max, "r": cfg.robot.r, "L": cfg.robot.L,
               "wheel_speed_limit": tr.wheel_speed_limit, "C": smc.C, "lam": smc.lam, "beta": smc.beta,
               "K": smc.K, "phi": smc.phi, "tau_limit": smc.tau_limit, "theta_min": smc.theta_min,
               "compensate": float(smc.compensate_effectiveness), "anti_windup": float(smc.anti_windup),
-              "cv": dyn.cv, "rho": dyn.rho, "m11": dyn.m11, "m12": dyn.m12, "damping": motor.damping,
-              "tau_coulomb": motor.tau_coulomb, "k_t": motor.k_t, "r_a": motor.r_a, "dt": 0.0,
+              "cv": dyn.cv, "rho": dyn.rho, "m11": dyn.m11, "m12": dyn.m12, "dt": 0.0,
               "max_step": float(smc.max_duty_step), "steps": float(DUTY_STEPS), "bounds": float(bounds),
               "two_pi": 2 * math.pi}
     return np.array([float(values[k]) for k in PARAMS])
@@ -160,6 +160,8 @@ class TeamLaw:
         self.last_duty = np.zeros((n, 2), dtype=np.int64)
         for name in STAGED:
             self.bind(name, getattr(self, name))
+        # the wheels' inverse motor model (B, 2, 4), nominal until the batch binds its SmcBank's table
+        self.bind("wheel", wheel_table(n, cfg.robot.motor))
         self.bind("p", self.p)
         self.bind("out", self.out)
 
@@ -240,7 +242,7 @@ def _scalar_law(cfg: TeamControllerConfig, k: int, s: dict) -> list[float]:
         ej = s["mb_values"][me, j].tolist()
         g0 += a * (e[0] - ej[0])
         g1 += a * (e[1] - ej[1])
-    smc = DistributedSmc(cfg.smc, WheelDynamics.from_config(cfg.robot), cfg.robot.motor)
+    smc = DistributedSmc(cfg.smc, WheelDynamics.from_config(cfg.robot), cfg.robot.motor, s["wheels"][k])
     smc.int_e, smc.int_g = s["int_e"][k].tolist(), s["int_g"][k].tolist()
     smc.prev_ref = tuple(s["prev_ref"][k].tolist()) if s["has_prev"][k] else None
     last = s["last_duty"][k].tolist()
@@ -254,7 +256,8 @@ def _scalar_law(cfg: TeamControllerConfig, k: int, s: dict) -> list[float]:
 def self_check(lib: ctypes.CDLL, cfg: TeamControllerConfig | None = None) -> bool:
     """Run the kernel and the scalar Python side by side on fixed pseudo-random inputs (24 rows:
     saturated and rate-limited duties, a path at rest, isolated wheels, stale and missing neighbour
-    messages, weighted ones) and say whether they agree to the last bit."""
+    messages, weighted ones, calibrated wheels on every other row) and say whether they agree to
+    the last bit."""
     cfg = cfg if cfg is not None else TeamControllerConfig()
     n, deg = 24, 3
     rng = np.random.default_rng(20261217)
@@ -279,6 +282,15 @@ def self_check(lib: ctypes.CDLL, cfg: TeamControllerConfig | None = None) -> boo
         "nb_cols": rng.integers(0, n, (n, deg)).astype(np.int64), "nb_w": rng.uniform(0.2, 1.5, (n, deg)),
         "nb_real": rng.random((n, deg)) < 0.8,
     }
+    motor = cfg.robot.motor
+
+    def wheel(f: np.ndarray) -> WheelMotor:  # a calibrated wheel, each constant ±20 % off nominal
+        return WheelMotor(motor.drive_gain * f[0], motor.damping * f[1], motor.tau_coulomb * f[2],
+                          motor.v_supply * f[3])
+
+    f = rng.uniform(0.8, 1.2, (n, 2, 4))
+    s["wheels"] = [WheelParams(wheel(f[k, 0]), wheel(f[k, 1])) if k % 2 else None for k in range(n)]
+    s["wheel"] = wheel_table(n, motor, s["wheels"])
     expected = [_scalar_law(cfg, k, s) for k in range(n)]
     law = TeamLaw(lib, cfg, n)
     arrays = {k: np.ascontiguousarray(s[k]) for k in SLOTS if k in s}

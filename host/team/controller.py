@@ -166,10 +166,12 @@ class TeamController:
                       "batched" if n >= BATCH_FROM or batch_kernel.load() is not None else "per-agent")
         self.agents_kind = agents
         if agents == "batched":
-            self.batch = AgentBatch(self.robots, self.team, cfg, self.bus, self.path, self.graph)
+            self.batch = AgentBatch(self.robots, self.team, cfg, self.bus, self.path, self.graph,
+                                    wheel_params=wheel_params)
             self.agents = self.batch.agents
         else:
-            self.agents = {r: RobotAgent(r, self.team, cfg, self.bus, self.path, self.graph)
+            self.agents = {r: RobotAgent(r, self.team, cfg, self.bus, self.path, self.graph,
+                                         (wheel_params or {}).get(r))
                            for r in self.robots}
         self._agent_rows = [self.agents[r] for r in self.robots]  # the agents in row order
         for k, r in enumerate(self.robots):  # where a robot starts if no pose ever comes
