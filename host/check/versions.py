@@ -1,6 +1,6 @@
 """``versions``: the firmware's protocol version, schema and build id match.
 
-What "match" means (protocol v1 carries no more):
+What "match" means (the protocol carries no more):
 
 * the gateway: its READY names this host's protocol version and schema hash (the handshake
   refuses anything else), and its ``build_id`` is ``checks.build_id`` when the lab names one;
@@ -48,5 +48,5 @@ def check(ctx: CheckContext) -> list[CheckResult]:
         else:
             out.append(CheckResult(r, "versions", True,
                                    f"protocol v{protocol.PROTOCOL_VERSION}, no mismatch reported "
-                                   "(a robot's build id is not relayed by protocol v1)"))
+                                   "(the gateway does not relay a robot's build id)"))
     return out

@@ -62,7 +62,39 @@ def test_with_calibration_the_papers_mission_has_no_false_alarm(calibration: Cal
     assert summary["completed"] and summary["loop"]["ticks"] == 6000
     for r in summary["robots"]:
         assert r["fault_detected_at_s"] is None and r["severity"] == "healthy" and not r["excluded"], r
-    assert summary["team"]["formation_error_max_m"] < 0.05
+    # the SMC inverts each wheel's own motor: the varied team holds its formation as a nominal one
+    # does (measured 2.4 mm rms, 5.4 mm max; a nominal team on fault_free: 2.4 mm rms)
+    assert summary["team"]["formation_error_rms_m"] < 0.005
+    assert summary["team"]["formation_error_max_m"] < 0.01
+
+
+def _nominal_smc(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The SMC's inverse motor model back to the nominal motor for every robot (what it was before
+    the per-wheel inverse), the healthy-motor twin and the odometry still calibrated: every kind of
+    agents builds its SMC without the robots' wheels."""
+    import host.team.agent
+    import host.team.batch
+    from host.control.batch import SmcBank
+    from host.control.smc import DistributedSmc
+
+    monkeypatch.setattr(host.team.batch, "SmcBank",
+                        lambda n, cfg, dyn, motor, wheels=None: SmcBank(n, cfg, dyn, motor))
+    monkeypatch.setattr(host.team.agent, "DistributedSmc",
+                        lambda cfg, dyn, motor, wheels=None: DistributedSmc(cfg, dyn, motor))
+
+
+def test_without_the_per_wheel_smc_the_calibrated_team_holds_its_formation_worse(
+        calibration: Calibration, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The twin alone calibrated (the FDI is right) but the SMC inverting the nominal motor: no false
+    alarm, yet each robot's wheels are driven off their model and the integral action only partly
+    absorbs it; the formation error grows ~8x (measured 60 s: 19.5 mm rms, 23.8 mm max against
+    2.4 / 5.4 mm with the per-wheel inverse)."""
+    _nominal_smc(monkeypatch)
+    summary = _fly("sim://bringup/varied_team", calibration, duration=20.0)
+    assert summary["completed"]
+    for r in summary["robots"]:
+        assert r["fault_detected_at_s"] is None and r["severity"] == "healthy", r
+    assert summary["team"]["formation_error_rms_m"] > 0.01
 
 
 def test_with_calibration_a_real_fault_is_detected_isolated_and_sized(calibration: Calibration) -> None:
@@ -77,6 +109,23 @@ def test_with_calibration_a_real_fault_is_detected_isolated_and_sized(calibratio
     for r, rec in robots.items():
         if r != fault.robot:
             assert rec["fault_detected_at_s"] is None and rec["severity"] == "healthy"
+
+
+def test_with_calibration_a_severe_fault_is_detected_sized_and_excluded(calibration: Calibration) -> None:
+    """The paper's severe mission on the varied team: robot 2's left motor loses 70 % at 25 s; it is
+    detected, isolated, sized, excluded, and nobody else is alarmed (measured: detected 25.04 s,
+    ζ̂ 0.702)."""
+    sc = load_scenario("bringup/varied_team_severe")
+    (fault,) = sc.faults.faults
+    summary = _fly("sim://bringup/varied_team_severe", calibration, duration=32.0)
+    robots = _robots(summary)
+    r2 = robots[fault.robot]
+    assert fault.start < r2["fault_detected_at_s"] <= fault.start + 0.5
+    assert r2["isolated"] == fault.wheel and r2["severity"] == "severe" and r2["excluded"]
+    assert abs(r2["zeta_hat"] - fault.loce) <= 0.03
+    for r, rec in robots.items():
+        if r != fault.robot:
+            assert rec["fault_detected_at_s"] is None and rec["severity"] == "healthy" and not rec["excluded"]
 
 
 def test_a_calibrated_run_replays_bit_exactly(calibration: Calibration, tmp_path: Path) -> None:
