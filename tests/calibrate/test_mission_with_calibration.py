@@ -63,7 +63,8 @@ def test_with_calibration_the_papers_mission_has_no_false_alarm(calibration: Cal
     for r in summary["robots"]:
         assert r["fault_detected_at_s"] is None and r["severity"] == "healthy" and not r["excluded"], r
     # the SMC inverts each wheel's own motor: the varied team holds its formation as a nominal one
-    # does (measured 2.4 mm rms, 5.4 mm max; a nominal team on fault_free: 2.4 mm rms)
+    # does (measured 2.4 mm rms, 5.4 mm max; a nominal team on fault_free: 2.4 mm rms; planted: the
+    # SMC inverting the nominal motor 19.4 mm, the two wheels' models swapped 57 mm)
     assert summary["team"]["formation_error_rms_m"] < 0.005
     assert summary["team"]["formation_error_max_m"] < 0.01
 
