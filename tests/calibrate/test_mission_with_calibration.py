@@ -1,11 +1,14 @@
 """After calibration, a team that is merely different from the nominal robot flies the paper's
-mission with no false alarm, and a real fault is still detected, isolated and sized; without the
-calibration the same team raises false alarms (so the calibration is what makes the difference).
+missions (fault-free, partial fault, severe fault) with no false alarm and holds its formation as a
+nominal team does, and a real fault is still detected, isolated and sized; without the calibration
+the same team raises false alarms, and without the SMC's per-wheel inverse motor model (the twin
+alone calibrated) it holds its formation ~8x worse.
 
-The team (sim://bringup/varied_team): per-wheel motor gain 0.86..1.15, per-robot chassis mass,
-wheel radius and friction.  The calibration is identified on the emulator through the protocol
-(daftc calibrate's run_calibration), written to a file and read back, as an operator would.
-In-process emulator, simulated lockstep time, the scenarios' seeds.
+The team (sim://bringup/varied_team): per-wheel motor gain 0.86..1.15, per-wheel friction ±15 %
+on robots 2 and 3, per-robot chassis mass, wheel radius and friction.  The calibration is
+identified on the emulator through the protocol (daftc calibrate's run_calibration), written to a
+file and read back, as an operator would.  In-process emulator, simulated lockstep time, the
+scenarios' seeds.
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ def test_the_team_really_varies() -> None:
     gains = [g for s in sc.robots for g in (s.wiring.motor_gain_right, s.wiring.motor_gain_left)]
     assert min(gains) <= 0.87 and max(gains) >= 1.14
     assert len({s.params.m_c for s in sc.robots}) >= 3 and len({s.params.r for s in sc.robots}) >= 3
+    frictions = [(m.b_viscous, m.tau_coulomb) for s in sc.robots for m in s.params.wheel_motors]
+    assert len(set(frictions)) >= 4  # per-wheel friction too, not only per robot
 
 
 def test_without_calibration_the_varied_team_raises_false_alarms() -> None:
