@@ -68,8 +68,9 @@ def test_with_calibration_the_papers_mission_has_no_false_alarm(calibration: Cal
     for r in summary["robots"]:
         assert r["fault_detected_at_s"] is None and r["severity"] == "healthy" and not r["excluded"], r
     # the SMC inverts each wheel's own motor: the varied team holds its formation as a nominal one
-    # does (measured 2.4 mm rms, 5.4 mm max; a nominal team on fault_free: 2.4 mm rms; planted: the
-    # SMC inverting the nominal motor 19.4 mm, the two wheels' models swapped 57 mm)
+    # does (measured 2.4 mm rms, 5.3 mm max; a nominal team on fault_free: 2.4 mm rms; planted: the
+    # SMC inverting the nominal motor 19.4 mm, the two wheels' models swapped 57 mm, before the
+    # per-wheel friction was added to the scenario)
     assert summary["team"]["formation_error_rms_m"] < 0.005
     assert summary["team"]["formation_error_max_m"] < 0.01
 
@@ -93,8 +94,8 @@ def test_without_the_per_wheel_smc_the_calibrated_team_holds_its_formation_worse
         calibration: Calibration, monkeypatch: pytest.MonkeyPatch) -> None:
     """The twin alone calibrated (the FDI is right) but the SMC inverting the nominal motor: no false
     alarm, yet each robot's wheels are driven off their model and the integral action only partly
-    absorbs it; the formation error grows ~8x (measured 60 s: 19.5 mm rms, 23.8 mm max against
-    2.4 / 5.4 mm with the per-wheel inverse)."""
+    absorbs it; the formation error grows ~8x (measured 60 s: 19.5 mm rms, 24.0 mm max against
+    2.4 / 5.3 mm with the per-wheel inverse; 20 s: 19.6 mm rms)."""
     _nominal_smc(monkeypatch)
     summary = _fly("sim://bringup/varied_team", calibration, duration=20.0)
     assert summary["completed"]
@@ -119,8 +120,8 @@ def test_with_calibration_a_real_fault_is_detected_isolated_and_sized(calibratio
 
 def test_with_calibration_a_severe_fault_is_detected_sized_and_excluded(calibration: Calibration) -> None:
     """The paper's severe mission on the varied team: robot 2's left motor loses 70 % at 25 s; it is
-    detected, isolated, sized, excluded, and nobody else is alarmed (measured: detected 25.04 s,
-    ζ̂ 0.702)."""
+    detected, isolated, sized, excluded, and nobody else is alarmed (measured: detected 25.03 s,
+    ζ̂ 0.703)."""
     sc = load_scenario("bringup/varied_team_severe")
     (fault,) = sc.faults.faults
     summary = _fly("sim://bringup/varied_team_severe", calibration, duration=32.0)
