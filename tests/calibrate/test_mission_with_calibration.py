@@ -95,7 +95,7 @@ def test_without_the_per_wheel_smc_the_calibrated_team_holds_its_formation_worse
     """The twin alone calibrated (the FDI is right) but the SMC inverting the nominal motor: no false
     alarm, yet each robot's wheels are driven off their model and the integral action only partly
     absorbs it; the formation error grows ~8x (measured 60 s: 19.5 mm rms, 24.0 mm max against
-    2.4 / 5.3 mm with the per-wheel inverse; 20 s: 19.6 mm rms)."""
+    2.4 / 5.3 mm with the per-wheel inverse)."""
     _nominal_smc(monkeypatch)
     summary = _fly("sim://bringup/varied_team", calibration, duration=20.0)
     assert summary["completed"]
