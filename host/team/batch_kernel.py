@@ -4,6 +4,9 @@
 :meth:`host.team.agent.RobotAgent.control` computes after the team rules: the formation reference,
 the Kanayama tracker, the inverse kinematics, e_i, γ_i from the agent's own error mailbox, the duty
 rate limit and the distributed SMC with the inverse motor model, updating the SMC state in place.
+The inverse motor model is per row and wheel: the ``wheel`` slot (B, 2, 4) is the batch's
+``SmcBank.wheel`` (host.control.batch.wheel_table: each calibrated robot's own wheels, the nominal
+motor's constants for the others).
 The per-agent Python (host.team.agent, host.control.*) is the tested plain reference and the
 numpy law (host.control.batch) the fallback; the kernel does the same double operations in the
 same order as the scalar Python, with the C library's cos, sin, atan2, sqrt and remainder (the ones
