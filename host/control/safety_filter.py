@@ -37,9 +37,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from host.control import safety_kernel
+from host.control.batch import wheel_table
 from host.control.config import MotorModelConfig, RobotModelConfig, SmcConfig, TrackerConfig
 from host.control.dynamics import WheelDynamics
-from host.control.motor_model import DUTY_STEPS
+from host.control.motor_model import DUTY_STEPS, WheelParams
 from host.control.safety_board import SafetyBoard
 from host.control.safety_config import SafetyConfig
 from host.control.safety_qp import SOLVE, least_violation
@@ -102,7 +103,8 @@ class SafetyFilter:
     """The safety filter of B robots (rows 0..B−1); see the module docstring."""
 
     def __init__(self, n: int, cfg: SafetyConfig, robot: RobotModelConfig, tracker: TrackerConfig,
-                 smc: SmcConfig, compiled: bool = True) -> None:
+                 smc: SmcConfig, compiled: bool = True,
+                 wheels: Sequence[WheelParams | None] | None = None) -> None:
         if n < 1:
             raise ControlError(f"the safety filter needs at least one robot, got {n}")
         self.n = n
@@ -112,6 +114,17 @@ class SafetyFilter:
         self.motor: MotorModelConfig = robot.motor
         dyn = WheelDynamics.from_config(robot)
         self.tau = dyn.m11 / robot.motor.damping  # s, one wheel's electromechanical time constant
+        # a calibration (host.calibrate): every wheel its own motor model, (B, 2, 4) [robot, (right,
+        # left), (gain numerator, gain denominator, damping, Coulomb)] (host.control.batch.
+        # wheel_table), and its own time constant (B, 2); None: the nominal motor for every wheel
+        self.wheel: np.ndarray | None = None
+        self.tau_w: np.ndarray | None = None
+        self._decay_w: list[list[float]] | None = None  # this tick's e^(−dt/τ_w) per row (_filter)
+        if wheels is not None and any(w is not None for w in wheels):
+            if len(wheels) != n:
+                raise ControlError(f"the safety filter has {n} robots but {len(wheels)} wheel models")
+            self.wheel = wheel_table(n, robot.motor, wheels)
+            self.tau_w = dyn.m11 / self.wheel[:, :, 2]
         self.wheel_limit = tracker.wheel_speed_limit  # rad/s, a healthy wheel's envelope
         self.theta_min = smc.theta_min
         self.max_step = smc.max_duty_step
@@ -124,7 +137,8 @@ class SafetyFilter:
         # the screening as one C call (host.control.safety_kernel; None: the numpy filter, the plain
         # reference, screens too): compiled=False, DAFTC_SAFETY=numpy, no compiler, a failed check
         self.screen: safety_kernel.Screen | None = None
-        lib = safety_kernel.load() if compiled else None
+        # the compiled screening models the nominal motor only: a calibrated team screens in numpy
+        lib = safety_kernel.load() if compiled and self.wheel is None else None
         if lib is not None and not _kernel_agrees():
             lib = None
         if lib is not None:
@@ -146,6 +160,14 @@ class SafetyFilter:
         """(B, 2) wheel speeds at the end of a tick of ``duty`` (B, 2) from ``eta`` (B, 2), per wheel
         M̄₁₁ η̇ = gain·θ·duty − damping·η − τ_c sgn, solved exactly (the coupling M̄₁₂ is 2 % of M̄₁₁)."""
         m = self.motor
+        if self.wheel is not None:  # a calibration: every wheel's own gain, friction, time constant
+            w = self.wheel
+            drive = w[:, :, 0] * np.asarray(supply, dtype=float)[:, None] / w[:, :, 1] * theta * duty
+            tc = w[:, :, 3]
+            net = np.where(np.abs(drive) > tc, drive - tc * np.sign(drive), 0.0)
+            ss = net / w[:, :, 2]
+            aw = np.exp(-dt / self.tau_w)  # type: ignore[operator]
+            return ss + (eta - ss) * aw
         drive = self._gain(supply)[:, None] * theta * duty
         net = np.where(np.abs(drive) > m.tau_coulomb, drive - m.tau_coulomb * np.sign(drive), 0.0)
         ss = net / m.damping
@@ -153,14 +175,21 @@ class SafetyFilter:
         return ss + (eta - ss) * a
 
     def duty_for(self, target: np.ndarray, eta: np.ndarray, theta: np.ndarray, supply: float,
-                 dt: float) -> np.ndarray:
+                 dt: float, row: int | None = None) -> np.ndarray:
         """(2,) duty fractions that bring one robot's wheels from ``eta`` (2,) to ``target`` (2,) in
-        one tick (the inverse of :meth:`predict`), clipped to [−1, 1]."""
+        one tick (the inverse of :meth:`predict`), clipped to [−1, 1]; ``row`` the robot's row, whose
+        calibrated wheels are used when the filter has a calibration."""
         m = self.motor
+        th = np.clip(theta, self.theta_min, 1.0)
+        if self.wheel is not None and row is not None:
+            w = self.wheel[row]  # (2, 4)
+            a = np.exp(-dt / self.tau_w[row])  # type: ignore[index]
+            ss = (target - a * eta) / (1.0 - a)
+            need = w[:, 2] * ss + w[:, 3] * np.sign(ss)
+            return np.clip(need / (w[:, 0] * supply / w[:, 1] * th), -1.0, 1.0)
         a = math.exp(-dt / self.tau)
         ss = (target - a * eta) / (1.0 - a)
         need = m.damping * ss + m.tau_coulomb * np.sign(ss)
-        th = np.clip(theta, self.theta_min, 1.0)
         gain = self.motor.k_t * supply / m.r_a
         return np.clip(need / (gain * th), -1.0, 1.0)
 
@@ -306,6 +335,8 @@ class SafetyFilter:
         etal, thl, supl = eta.tolist(), theta.tolist(), supply.tolist()
         lastl, outl = self.last_duty.tolist(), out.tolist()
         decay = math.exp(-dt / self.tau)
+        # a calibration: each wheel's own e^(−dt/τ_w), (B, 2) as lists, for _duty_int
+        self._decay_w = None if self.tau_w is None else np.exp(-dt / self.tau_w).tolist()
         for i in np.flatnonzero(need).tolist():
             (a0, a1), (b0, b1) = gRl[i], gLl[i]
             G: list[tuple[float, float]] = []
@@ -336,22 +367,30 @@ class SafetyFilter:
                 rec.infeasible.append(i)
                 sol = least_violation(Ga, ba, -hi, hi)
             q0, q1 = self._duty_int(float(sol[0]), float(sol[1]), etal[i], thl[i], supl[i], decay,
-                                    lastl[i])
+                                    lastl[i], i)
             if q0 != outl[i][0] or q1 != outl[i][1]:
                 out[i, 0], out[i, 1] = q0, q1
                 rec.modified.append(i)
 
     def _duty_int(self, w0: float, w1: float, eta: list[float], theta: list[float], supply: float, a: float,
-                  last: list[int]) -> tuple[int, int]:
+                  last: list[int], row: int | None = None) -> tuple[int, int]:
         """:meth:`duty_for` and the duty rate limit in scalars, for one robot: the COMMAND integers
-        that bring its wheels from ``eta`` to (w0, w1) in one tick (a = e^(−dt/T))."""
+        that bring its wheels from ``eta`` to (w0, w1) in one tick (a = e^(−dt/T), the nominal
+        wheel's; with a calibration, row's own wheels and their own time constants)."""
         m = self.motor
-        gain = m.k_t * supply / m.r_a
         ms = self.max_step
+        if self.wheel is not None and row is not None:
+            wr = self.wheel[row].tolist()  # [(num, den, damping, coulomb)] per wheel
+            aw = self._decay_w[row] if self._decay_w is not None else (a, a)
+            models = [(wr[j][0] * supply / wr[j][1], wr[j][2], wr[j][3], aw[j]) for j in (0, 1)]
+        else:
+            gain = m.k_t * supply / m.r_a
+            models = [(gain, m.damping, m.tau_coulomb, a)] * 2
         res = []
-        for target, now, th, d in ((w0, eta[0], theta[0], last[0]), (w1, eta[1], theta[1], last[1])):
-            ss = (target - a * now) / (1.0 - a)
-            need = m.damping * ss + (math.copysign(m.tau_coulomb, ss) if ss != 0.0 else 0.0)
+        for (gain, damping, coulomb, aj), target, now, th, d in zip(
+                models, (w0, w1), eta, theta, last, strict=True):
+            ss = (target - aj * now) / (1.0 - aj)
+            need = damping * ss + (math.copysign(coulomb, ss) if ss != 0.0 else 0.0)
             duty = need / (gain * min(max(th, self.theta_min), 1.0))
             duty = -1.0 if duty < -1.0 else 1.0 if duty > 1.0 else duty
             q = round(duty * DUTY_STEPS)

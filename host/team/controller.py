@@ -197,7 +197,8 @@ class TeamController:
         # per row: a sample with an applied-duty report came (the runtime reports); a later sample
         # without one is then an unknown input (an ambiguous gap), not "no reports here"
         self._reports_seen = [False] * n
-        self.safety = (SafetyFilter(n, cfg.safety, cfg.robot, cfg.tracker, cfg.smc)
+        cal = [wheel_params.get(r) for r in self.robots] if wheel_params else None
+        self.safety = (SafetyFilter(n, cfg.safety, cfg.robot, cfg.tracker, cfg.smc, wheels=cal)
                        if cfg.safety.enabled else None)  # docs/safety.md; None: the SMC's duties go out
 
     def readmit(self, robot: int) -> None:
