@@ -65,32 +65,32 @@ def test_bad_team_size_is_refused(bench: ModuleType) -> None:
 
 def test_v2_schedule_on_the_real_images_commands_every_robot_every_tick(bench: ModuleType) -> None:
     """Radio schedule v2 (COMMAND_BATCH -> GROUP broadcast -> UPLINK slots) with gateway.elf and
-    robot.elf over RF24: every command of every counted tick reaches its robot's PWM within the
-    tick, and every robot's TELEMETRY_V2 reaches the host.  The issue's targets are NOT met on
-    these images (firmware/README.md: the gateway's CPU is the limit), so they are not asserted."""
+    robot.elf: every command of every counted tick reaches its robot's PWM within the tick, and
+    every robot's TELEMETRY_V2 reaches the host within it.  (At 16 robots the targets are NOT met
+    on these images, firmware/README.md: the gateway's CPU is the limit.)"""
     s = bench.schedule(4, 0.2, v2=True)
     assert s["commands"] == 4 * s["ticks"]
-    # measured 1.91 ms with the lean gateway driver (2.01 over RF24, 2.71 before the UART fix)
-    assert s["command_to_pwm_p99_ms"] is not None and 0.0 < s["command_to_pwm_p99_ms"] < 3.0
-    assert min(s["served_by_robot"]) > 0.0  # every robot's telemetry got through at times
-    assert s["telemetry_age_median_ms"] is not None and s["telemetry_age_median_ms"] < 20.0
+    # at 4 robots the issue's targets hold (issue 14's third round: the robot's failsafe no
+    # longer trips when millis() ticks inside its loop, the window gives the robots time to
+    # sample before their slot and hears the last slot): measured 1.0, 1.91 ms, 11 ms
+    assert s["served_fraction"] == 1.0
+    assert s["command_to_pwm_p99_ms"] is not None and 0.0 < s["command_to_pwm_p99_ms"] <= 2.0
+    assert s["telemetry_age_p99_ms"] is not None and s["telemetry_age_p99_ms"] <= 12.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect (firmware/README.md, v2 status): at the real 1 Mbaud line rate robot 3, "
-    "whose unit shares robot 2's GROUP packet, is never served while robot 2 is dead "
-    "(served_by_robot [0.7, 0.7, 0.0, 0.0]; [0.7, 0.7, 0.5, 0.3] with robot 2 alive); not "
-    "explained yet. strict: this fails the suite once it is fixed, so the mark goes then.",
-)
-def test_v2_a_dead_robot_is_never_served_and_the_others_still_are(bench: ModuleType) -> None:
-    """On these CPU-bound images the others' share moves with the timing (0.9 -> 0.8 was seen),
-    so "costs the others nothing" is shown by the simulated-time model
-    (firmware/tests/test_schedule_v2.cpp), not asserted here; firmware/README.md says so."""
+def test_v2_a_dead_robot_costs_the_others_nothing(bench: ModuleType) -> None:
+    """Robot 2 of 4 dead: it is never served; everybody else, robot 3 (its GROUP packet-mate,
+    whose slot is the last) included, is served in every counted tick, as with robot 2 alive.
+
+    This was a strict xfail until issue 14's third round: the gateway closed its telemetry window
+    one slot after the last slot's nominal start, while the robots time their slots from when
+    they READ the GROUP (poll latency) and start their radio ahead of it, so the last slot's
+    UPLINK landed after the window; with robot 2 alive the gateway happened to be still busy
+    relaying robot 2's frame and read robot 3's late; with robot 2 dead it was idle and closed
+    the window first (firmware/README.md; radio_v2.h WINDOW_GUARD_US)."""
     dead = bench.schedule(4, 0.2, v2=True, losses=((2, 100, 100),))
     assert dead["served_by_robot"][2] == 0.0
-    for r in (0, 1, 3):
-        assert dead["served_by_robot"][r] > 0.0
+    assert [dead["served_by_robot"][r] for r in (0, 1, 3)] == [1.0, 1.0, 1.0]
 
 
 def test_v2_uplink_slots_give_the_same_event_log_with_one_and_two_threads(bench: ModuleType) -> None:

@@ -191,7 +191,9 @@ void radio_poll(uint32_t now_ms) {
         g_radio.read(body, n);
         if (pipe == 0u) {  // v2 GROUP (broadcast): our unit, if any, and our slot
             const uint32_t seen_us = micros();
-            const daftc::fw::GroupResult g = g_robot.on_group(body, n, millis(), seen_us, g_auth);
+            // now_ms (read before this poll), not millis(): loop() runs update(now) with it next,
+            // and a newer apply time than that read as 2^32 ms elapsed (failsafe + expired)
+            const daftc::fw::GroupResult g = g_robot.on_group(body, n, now_ms, seen_us, g_auth);
             if (g.mine) {
                 g_last_group_ms = now_ms;
                 if (g.has_slot) {

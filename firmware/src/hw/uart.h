@@ -7,7 +7,10 @@
 // ring and hardware overruns (DOR0).
 //
 //   RX ring 256 bytes (255 usable): one tick of host traffic for 12 robots (firmware/README.md).
-//   TX ring  64 bytes ( 63 usable): write() waits for room only when it is full.
+//   TX ring 128 bytes (127 usable): write() waits for room only when it is full.  Radio
+//   schedule v2 relays a 36-byte TELEMETRY_V2 every 360 us slot while the line needs 360 us
+//   (396 in simavr, 11-bit bytes) per frame: the backlog of a 16-slot window (~2 frames) and the
+//   tick's LINK_STATS fit, so the window's loop never waits in write() (it did with 64).
 #ifndef DAFTC_FW_UART_H
 #define DAFTC_FW_UART_H
 
@@ -19,7 +22,7 @@ namespace fw {
 namespace uart {
 
 constexpr uint16_t RX_RING = 256u;  // must be 256: the indices are uint8_t and wrap by themselves
-constexpr uint8_t TX_RING = 64u;    // a power of two
+constexpr uint8_t TX_RING = 128u;   // a power of two
 
 // 8N1 with U2X; baud must divide F_CPU / 8 exactly (1 Mbaud: UBRR0 = 1 at 16 MHz).
 void begin(uint32_t baud);

@@ -610,9 +610,12 @@ __attribute__((noinline)) void Gateway::run_window() {
     uint8_t addr[5];
     copy(addr, base_, 4u);
     addr[4] = v2::GATEWAY_ADDRESS_BYTE;
-    // one slot more at the end: a robot's radio lead is not known to the microsecond
-    const uint32_t until =
-        v2_tick_.window_start_us() + static_cast<uint32_t>(v2_slots_ + 1u) * v2::SLOT_US;
+    // a guard past the last slot (a robot's slot timing is not known to the microsecond), but
+    // never into the next tick's first batch (v2::WINDOW_END_MARGIN_US)
+    uint32_t until = v2_tick_.window_start_us() +
+                     static_cast<uint32_t>(v2_slots_) * v2::SLOT_US + v2::WINDOW_GUARD_US;
+    const uint32_t deadline = v2_tick_.tick_start_us() + tick_us_ - v2::WINDOW_END_MARGIN_US;
+    if (static_cast<int32_t>(until - deadline) > 0) until = deadline;
     IdleHook idle;
     idle.fn = &Gateway::window_idle;
     idle.ctx = this;

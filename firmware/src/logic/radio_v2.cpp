@@ -258,6 +258,7 @@ void TickAssembler::reset(uint32_t now_us, uint8_t robots, uint8_t slots) {
         (batches == 0u ? 0u : static_cast<uint32_t>(batches - 1u) * BATCH_FRAME_US) + RELAY_US;
     if (phase < ROBOT_PREP_US) phase = ROBOT_PREP_US;
     window_start_us_ = now_us + phase;
+    tick_start_us_ = now_us;
 }
 
 uint8_t TickAssembler::add_batch(const uint8_t* payload, uint32_t now_us,

@@ -73,9 +73,23 @@ constexpr uint16_t RELAY_US = 700u;
 // counts 11 bits a byte), plus decode jitter.  A batch relayed later than the plan allows gets
 // no slots (its robots still get their commands), so this errs on the late side.
 constexpr uint16_t BATCH_FRAME_US = 720u;
-// The first slot opens at least this long after the first batch was relayed: a robot needs its
-// unit, its IMU read (~450 us) and its radio's turn-around (RF24: ~390 us) before its slot.
-constexpr uint16_t ROBOT_PREP_US = 1500u;
+// The first slot opens at least this long after the first batch was relayed.  A robot reads its
+// IMU and seals its UPLINK IMU_LEAD_US = 2 100 us before its slot (robot_main.cpp: I2C read
+// ~450 us + a CMAC seal ~930 us), and only if its GROUP came early enough for that; slot 0's
+// robot hears its GROUP at the earliest RELAY_US after the relay began, so 700 + 2 100 us plus
+// the robot's poll latency (~100 us): with less (1 500 us until issue 14's third round) the first
+// batch's robots always sent the sample of the previous tick (telemetry age ~20 ms at 4 robots).
+constexpr uint16_t ROBOT_PREP_US = 2900u;
+// The gateway listens this long past the last slot's start: the robots time their slots from
+// when they READ the GROUP packet (poll latency) and start their RF24 write UPLINK_LEAD_US ahead
+// of a slot, so their packets land up to ~0.4 ms after the gateway's nominal slot; with one slot
+// of guard the LAST slot's UPLINK was missed whenever the gateway was idle at the window's end
+// (the "dead robot costs its packet-mate" defect: with robot 2 of 4 dead, robot 3's slot was the
+// last one heard, and the gateway, no longer busy relaying robot 2, closed the window first).
+constexpr uint16_t WINDOW_GUARD_US = 800u;
+// The window never runs past the tick's first batch + tick_us - this: the next tick's first
+// batch is relayed then (half-duplex radio), and a window that overran made every later tick late.
+constexpr uint16_t WINDOW_END_MARGIN_US = 300u;
 // Kept free at the tick's end (LINK_STATS, host jitter).
 constexpr uint16_t TICK_RESERVE_US = 700u;
 // The robot turns its radio to TX this long before its slot (PLL settling).
@@ -211,6 +225,7 @@ public:
         return slot < MAX_SLOTS ? slot_robot_[slot] : NO_ROBOT;
     }
     uint32_t window_start_us() const { return window_start_us_; }
+    uint32_t tick_start_us() const { return tick_start_us_; }
     uint8_t units() const { return units_; }
     uint8_t packets() const { return packets_; }
     uint8_t rotation() const { return rot_; }
@@ -219,6 +234,7 @@ public:
 private:
     static constexpr uint8_t MAX_SLOTS = DAFTC_DEFAULT_MAX_ROBOTS;  // slots <= team <= max_robots
     uint32_t window_start_us_;
+    uint32_t tick_start_us_;  // the first batch's relay (reset's now_us)
     uint8_t slot_robot_[MAX_SLOTS];
     uint8_t robots_;
     uint8_t slots_;
