@@ -35,7 +35,9 @@ public:
 
 class BenchSerial : public SerialPort {
 public:
-    uint8_t q[80];
+    // the bytes are read in place from the caller's frame buffer (no copy: this bench runs the
+    // 16-robot gateway with the real UART rings in 2 KB, and its stack margin is small)
+    const uint8_t* q = nullptr;
     uint8_t head = 0, tail = 0;
     int16_t read() override { return head == tail ? -1 : q[head++]; }
     uint8_t sink[8];
@@ -46,9 +48,10 @@ public:
         return n;
     }
     uint16_t take_overruns() override { return 0u; }
-    void push(const uint8_t* d, size_t n) {
-        head = tail = 0;
-        for (size_t i = 0; i < n && tail < sizeof q; ++i) q[tail++] = d[i];
+    void push(const uint8_t* d, size_t n) {  // d must stay valid until it has been read
+        q = d;
+        head = 0;
+        tail = static_cast<uint8_t>(n);
     }
 };
 

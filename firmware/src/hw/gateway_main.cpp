@@ -154,6 +154,7 @@ public:
             }
             if (static_cast<int32_t>(::micros() - until_us) >= 0) break;
             if (idle != nullptr) (*idle)();
+            if (sink->done != nullptr && sink->done(sink->ctx)) break;
         }
         radio_.stopListening();
         radio_.flush_rx();
@@ -313,6 +314,7 @@ public:
             }
             if (static_cast<int32_t>(::micros() - until_us) >= 0) break;
             if (idle != nullptr) (*idle)();
+            if (sink->done != nullptr && sink->done(sink->ctx)) break;
         }
         ce_off();
         nrf::write_reg(nrf::REG_CONFIG, CONFIG_TX);

@@ -40,6 +40,8 @@ void Gateway::begin() {
     v2_rot_ = 0u;
     v2_slots_ = 0u;
     v2_answered_ = 0u;
+    v2_given_ = 0u;
+    team_mask_ = 0u;
     Config c;
     c.channel = DAFTC_RF_CHANNEL;
     c.data_rate = DAFTC_RF_DATA_RATE;
@@ -261,8 +263,10 @@ void Gateway::apply_config(const Config& c, bool answer) {
     if (n > GATEWAY_MAX_ROBOTS) n = GATEWAY_MAX_ROBOTS;  // handle_config refuses such a CONFIG
     int16_t j = static_cast<int16_t>(kept) - 1;
     int16_t p = static_cast<int16_t>(n) - 1;
+    team_mask_ = 0u;
     for (int16_t robot = 31; robot >= 0 && p >= 0; --robot) {
         if ((c.robot_mask & (static_cast<uint32_t>(1u) << robot)) == 0u) continue;
+        team_mask_ |= static_cast<uint32_t>(1u) << robot;
         Slot& s = slots_[p];
         if (j >= 0 && slots_[j].robot == robot) {
             if (p != j) s = slots_[j];
@@ -505,12 +509,12 @@ __attribute__((noinline)) void Gateway::handle_command_batch(const uint8_t* payl
         send_error(ERROR_CODE_OUT_OF_RANGE, MSG_COMMAND_BATCH, 0u, 0u);
         return;
     }
-    // every used unit must be a valid unit; a bad one refuses the whole frame
+    // every used unit must be a valid unit; a bad one refuses the whole frame (unit_ok: the
+    // checks of unit_decode on the bytes, without decoding: this runs on the command -> PWM path)
     for (uint8_t j = 0; j < v2::BATCH_UNITS; ++j) {
         const uint8_t* u = payload + 1u + j * v2::UNIT_SIZE;
         if (u[0] == v2::NO_ROBOT) continue;
-        v2::CommandUnit cu;
-        if (v2::unit_decode(u, &cu) != STATUS_OK) {
+        if (!v2::unit_ok(u)) {
             ++counters_.range_errors;
             send_error(ERROR_CODE_OUT_OF_RANGE, MSG_COMMAND_BATCH, 0u, u[0]);
             return;
@@ -521,7 +525,8 @@ __attribute__((noinline)) void Gateway::handle_command_batch(const uint8_t* payl
     for (uint8_t j = 0; j < v2::BATCH_UNITS; ++j) {
         const uint8_t* u = payload + 1u + j * v2::UNIT_SIZE;
         if (u[0] == v2::NO_ROBOT) continue;
-        if (find_slot(u[0]) == nullptr) {  // not in the team: answered, the others go out
+        // a bit test, not find_slot's scan of the team table (u[0] <= 31: unit_ok)
+        if ((team_mask_ & (static_cast<uint32_t>(1u) << u[0])) == 0u) {  // not in the team: answered, the others go out
             const uint16_t ctr = static_cast<uint16_t>(u[8] | (static_cast<uint16_t>(u[9]) << 8));
             send_error(configured_ ? ERROR_CODE_UNKNOWN_ROBOT : ERROR_CODE_NOT_CONFIGURED,
                        MSG_COMMAND_BATCH, ctr, u[0]);
@@ -603,6 +608,14 @@ void Gateway::uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t 
     ++g->counters_.v2_uplinks;
 }
 
+// The window ends early when every slot given has been answered, or when the host's NEXT tick
+// has begun (a FIRST batch is waiting: its commands come before any late UPLINK of this one).
+bool Gateway::window_done(void* ctx) {
+    const Gateway* g = static_cast<const Gateway*>(ctx);
+    if ((g->v2_answered_ & g->v2_given_) == g->v2_given_) return true;
+    return g->v2_batch_pending_ && (g->v2_batch_[0] & v2::BATCH_FIRST) != 0u;
+}
+
 __attribute__((noinline)) void Gateway::run_window() {
     v2_window_pending_ = false;
     ++counters_.v2_ticks;
@@ -622,7 +635,12 @@ __attribute__((noinline)) void Gateway::run_window() {
     PacketSink sink;
     sink.fn = &Gateway::uplink_sink;
     sink.ctx = this;
+    sink.done = &Gateway::window_done;
     v2_answered_ = 0u;
+    v2_given_ = 0u;
+    for (uint8_t k = 0; k < v2_slots_ && k < 32u; ++k) {
+        if (v2_tick_.slot_robot(k) != v2::NO_ROBOT) v2_given_ |= static_cast<uint32_t>(1u) << k;
+    }
     radio_.listen(addr, until, &idle, &sink);
     // LINK_STATS' per-robot counters in v2: sent = slots given, acked = UPLINKs relayed
     for (uint8_t k = 0; k < v2_slots_ && k < 32u; ++k) {

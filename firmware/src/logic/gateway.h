@@ -168,6 +168,8 @@ private:
     uint8_t v2_slots_;      // slots that fit a tick (plan_tick)
     uint8_t v2_rot_;
     uint32_t v2_answered_;  // slots whose UPLINK was relayed this window
+    uint32_t v2_given_;     // slots given to a robot this window
+    uint32_t team_mask_;    // bit r: robot r has a slot (the CONFIG's robot_mask as applied)
     bool v2_mode_;
     bool v2_batch_pending_;
     bool v2_window_pending_;
@@ -177,6 +179,7 @@ private:
     void run_window();
     static void uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t at_us);
     static void window_idle(void* ctx);
+    static bool window_done(void* ctx);
 
     struct TickIdle {
         Gateway* gateway;

@@ -59,6 +59,9 @@ struct RadioResult {
 struct PacketSink {
     void (*fn)(void* ctx, const uint8_t* body, uint8_t len, uint32_t at_us);
     void* ctx;
+    // May be null.  A port calls it between packets while it listens; true ends the window
+    // before until_us (the gateway: every slot answered, or the host's next tick has begun).
+    bool (*done)(void* ctx);
 };
 
 class RadioPort {

@@ -247,6 +247,12 @@ uint8_t packet_slot0(uint8_t p, uint8_t packets, uint8_t rot, uint8_t slots) {
 
 // ---- TickAssembler ------------------------------------------------------------------------------
 
+TickAssembler::TickAssembler()
+    : group_air_us_(static_cast<uint16_t>(radio_air_us(DATA_RATE_RATE_2MBPS, GROUP_MAX))),
+      rot_(0u) {
+    reset(0u, 0u, 0u);
+}
+
 void TickAssembler::reset(uint32_t now_us, uint8_t robots, uint8_t slots) {
     robots_ = robots;
     slots_ = slots;
@@ -283,7 +289,7 @@ uint8_t TickAssembler::add_batch(const uint8_t* payload, uint32_t now_us,
         // this packet's expected end: the batch's last packet ends RELAY_US after now_us
         const uint32_t end_us =
             now_us + RELAY_US -
-            static_cast<uint32_t>(n_packets - 1u - k) * radio_air_us(DATA_RATE_RATE_2MBPS, GROUP_MAX);
+            static_cast<uint32_t>(n_packets - 1u - k) * group_air_us_;
         uint8_t slot0 = packet_slot0(packets_, all_packets, rot_, slots_);
         uint16_t window = 0u;
         if (slot0 != NO_SLOT) {

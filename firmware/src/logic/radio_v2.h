@@ -109,6 +109,16 @@ struct CommandUnit {
 // Decodes and range-checks one 14-byte unit (robot 0..31, duties -255..255, flags only defined
 // bits, expiry 1..1000).  NO_ROBOT is STATUS_ERR_RANGE too (callers skip it first).
 Status unit_decode(const uint8_t* in, CommandUnit* out);
+// unit_decode's checks on the 14 bytes, without decoding (the gateway's path: it only copies).
+inline bool unit_ok(const uint8_t* in) {
+    if (in[0] > 31u) return false;
+    const int16_t l = static_cast<int16_t>(in[1] | (static_cast<uint16_t>(in[2]) << 8));
+    const int16_t r = static_cast<int16_t>(in[3] | (static_cast<uint16_t>(in[4]) << 8));
+    if (l < -255 || l > 255 || r < -255 || r > 255) return false;
+    if ((in[5] & static_cast<uint8_t>(~COMMAND_FLAGS_MASK)) != 0u) return false;
+    const uint16_t e = static_cast<uint16_t>(in[6] | (static_cast<uint16_t>(in[7]) << 8));
+    return e >= 1u && e <= 1000u;
+}
 // Writes the 14 bytes of u (no check; tests and tools).
 void unit_encode(const CommandUnit& u, uint8_t* out);
 
@@ -209,7 +219,7 @@ uint8_t packet_slot0(uint8_t p, uint8_t packets, uint8_t rot, uint8_t slots);
 // ---- the gateway's per-tick state (what it needs to relay batches and check slots) -----------
 class TickAssembler {
 public:
-    TickAssembler() : rot_(0u) { reset(0u, 0u, 0u); }
+    TickAssembler();
     // A new host tick: first batch's last byte at now_us; team of n robots, `slots` that fit.
     void reset(uint32_t now_us, uint8_t robots, uint8_t slots);
     // The units of one COMMAND_BATCH payload (after its checks): writes GROUP packets into
@@ -235,6 +245,7 @@ private:
     static constexpr uint8_t MAX_SLOTS = DAFTC_DEFAULT_MAX_ROBOTS;  // slots <= team <= max_robots
     uint32_t window_start_us_;
     uint32_t tick_start_us_;  // the first batch's relay (reset's now_us)
+    uint16_t group_air_us_;   // one full GROUP packet on air at 2 Mbps (computed once)
     uint8_t slot_robot_[MAX_SLOTS];
     uint8_t robots_;
     uint8_t slots_;
