@@ -32,7 +32,10 @@ host tick k is the moment its COMMAND burst starts (40 + 10 k ms), the first
                               is the robot's millis() of the sample; every MCU starts at cycle 0,
                               so it is common time to about 1 ms); a robot with no TELEMETRY yet
                               counts as the time since the first counted tick's start.
-  ``ticks``, ``commands``, ``command_to_pwm_median_ms``, ``telemetry_age_median_ms`` as well.
+  ``ticks``, ``commands``, ``command_to_pwm_median_ms``, ``telemetry_age_median_ms`` as well;
+  ``stack_unused_gateway`` / ``stack_unused_robot_min``: the stack canary at the run's end (free
+  RAM above the static data the stack never reached, boot.cpp paints it); ``stack_headroom`` in
+  the output is the minimum over the schedule runs against the 400-byte target.
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ SCHEDULE_WARMUP_TICKS = 5
 HARNESS_MAX_ROBOTS = 16  # firmware/simavr/src/harness.c MAX_ROBOTS
 THREADS = (1, 2)
 BYTE_CYCLES = 176  # simavr's 11-bit frame at 1 Mbaud
+STACK_HEADROOM_TARGET = 400  # bytes of free RAM the stack never reached (issue 14)
 #: the gateway image over RF24 (``make -C firmware gateway_rf24``), for ``--rf24``
 RF24_GATEWAY_ELF = fil.GATEWAY_ELF.with_name("gateway_rf24.elf")
 
@@ -210,7 +214,10 @@ def schedule(
                 ages.append(now_ms - first / fil.CYCLES_PER_MS)
             else:
                 ages.append(float((int(now_ms) - newest) % 65536) + now_ms % 1.0)
+    stack = stack_unused(log)
     return {
+        "stack_unused_gateway": stack.get("gw"),
+        "stack_unused_robot_min": min((v for k, v in stack.items() if k != "gw"), default=None),
         "served_fraction": served / pairs if pairs else 0.0,
         "command_to_pwm_p99_ms": _p99(to_pwm),
         "command_to_pwm_median_ms": statistics.median(to_pwm) if to_pwm else None,
@@ -220,6 +227,15 @@ def schedule(
         "ticks": len(counted),
         "commands": pairs,
     }
+
+
+def stack_unused(log: fil.FilLog) -> dict[str, int]:
+    """The harness's stack canary at the end of a run: {mcu ("gw", "r0", ...): bytes of free
+    RAM above the static data that the stack never reached} (boot.cpp paints them 0xA5)."""
+    out: dict[str, int] = {}
+    for e in log.of("stack"):
+        out[e.args[0]] = int(e.args[1].split("=")[1])
+    return out
 
 
 def summary(xs: list[float]) -> dict[str, float]:
@@ -344,6 +360,15 @@ def main() -> int:
             "telemetry_age_p99_ms<=12": s16["telemetry_age_p99_ms"] is not None
             and float(s16["telemetry_age_p99_ms"]) <= 12.0,
         }
+    runs_all = list(sched.values()) + list(degradation.values())
+    gw = [int(v["stack_unused_gateway"]) for v in runs_all if v.get("stack_unused_gateway") is not None]  # type: ignore[call-overload]
+    rb = [int(v["stack_unused_robot_min"]) for v in runs_all if v.get("stack_unused_robot_min") is not None]  # type: ignore[call-overload]
+    out["stack_headroom"] = {
+        "gateway_min_bytes": min(gw) if gw else None,
+        "robot_min_bytes": min(rb) if rb else None,
+        "target_bytes": STACK_HEADROOM_TARGET,
+        "met": bool(gw and rb) and min(gw + rb) >= STACK_HEADROOM_TARGET,
+    }
     if a.json:
         sys.stdout.write(json.dumps(out, indent=1) + "\n")
         return 0
@@ -385,6 +410,14 @@ def main() -> int:
     for name, v in degradation.items():
         per = v["served_by_robot"]  # type: ignore[index]
         w(f"{name}: served by robot {' '.join(f'{x:.2f}' for x in per)}\n")
+    sh: dict[str, object] = out["stack_headroom"]  # type: ignore[assignment]
+    if sched:
+        verdict = "met" if sh["met"] else "NOT met"
+        w(
+            f"stack headroom measured (canary, min over the schedule runs): gateway "
+            f"{sh['gateway_min_bytes']} B, robot {sh['robot_min_bytes']} B "
+            f"(target >= {STACK_HEADROOM_TARGET}: {verdict})\n"
+        )
     return 0
 
 

@@ -195,9 +195,18 @@ upload: $(if $(filter gateway robot,$(TARGET)),$(BUILD)/$(TARGET).hex)
 	@test -n "$(filter gateway robot,$(TARGET))" -a -n "$(PORT)" || { echo "usage: make upload TARGET=gateway|robot PORT=/dev/ttyUSB0 [UPLOAD_BAUD=115200]"; exit 2; }
 	avrdude -p m328p -c arduino -P $(PORT) -b $(UPLOAD_BAUD) -D -U flash:w:$(BUILD)/$(TARGET).hex:i
 
+# Static bound (loose: every indirect call may reach every virtual), then the MEASURED headroom:
+# the stack canary (boot.cpp paints free RAM) read at the end of firmware-in-the-loop runs of the
+# real images (16 robots, schedule v2, with a dead robot and a lossy one; bench/fil.py), when
+# the harness (make -C simavr) and the repository's Python environment are there.
+PYTHON ?= $(firstword $(wildcard ../.venv/bin/python) python3)
 stack: all
 	python3 tools/stack_usage.py $(BUILD)/gateway.elf --su $(BUILD)/gateway/su
 	python3 tools/stack_usage.py $(BUILD)/robot.elf
+	@if [ -x simavr/build/fil_harness ]; then \
+		$(PYTHON) ../bench/fil.py --only-schedule --v2 --schedule-sizes 16 --schedule-seconds 0.3 \
+			--degradation | grep '^stack headroom'; \
+	else echo "stack headroom measured: skipped (build the FIL harness: make -C firmware/simavr)"; fi
 
 # ---- host builds ------------------------------------------------------------------------------
 HOST_FLAGS := -std=c++11 -O1 -g -Wall -Wextra -Werror -I$(PROTO_DIR) -Isrc/logic -Itests

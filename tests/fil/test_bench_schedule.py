@@ -108,3 +108,15 @@ def test_v2_uplink_slots_give_the_same_event_log_with_one_and_two_threads(bench:
     events = [e for e in one.events if e.kind != "end"]
     assert events == [e for e in two.events if e.kind != "end"]
     assert any(e.kind == "radio" and e.args[0] == "sent" for e in events)
+
+
+def test_stack_headroom_is_measured_with_the_canary_on_the_16_robot_v2_run(bench: ModuleType) -> None:
+    """Issue 14's RAM target, measured: the canary boot.cpp paints over free RAM, read by the
+    harness at the run's end (`stack <mcu> unused=<n>`), leaves >= 400 B on the gateway after a
+    16-robot schedule-v2 run with a dead robot (the window's and the relay's deepest paths run),
+    and on every robot.  Measured 512 B (gateway, 1 205 B static) and 940 B (robot)."""
+    s = bench.schedule(16, 0.12, v2=True, losses=((3, 100, 100),))
+    assert s["stack_unused_gateway"] is not None and s["stack_unused_gateway"] >= 400
+    assert s["stack_unused_robot_min"] is not None and s["stack_unused_robot_min"] >= 400
+    # and the figure is a measurement, not a constant: it is below the RAM the static data leaves
+    assert s["stack_unused_gateway"] < 2048 - 1100

@@ -23,7 +23,8 @@
  * mode): `uart_tx <hex>` (gateway output, one line per chunk), `pwm <robot> <left> <right>`
  * (signed duty -255..255 from OCR0A/OCR0B, COM0x, IN1/IN2 and STBY, on change, sampled at
  * chunk ends), `baud gw <ubrr> <u2x> <baud>`, `overrun gw <unread>`, `reset <mcu> <mcusr>`,
- * `radio <kind> <robot> <attempt>`, `crash <mcu> <state>`, `end`.
+ * `radio <kind> <robot> <attempt>`, `crash <mcu> <state>`, `stack <mcu> unused=<n> static_end=<a>`
+ * (at the end: the stack canary's untouched bytes above the static data), `end`.
  *
  * --pty --lockstep: time stops whenever the gateway has answered all the host's input (see
  * lockstep_wait); for `daftc run --clock lockstep`, deterministic whatever the CPU speed.
@@ -105,6 +106,7 @@ typedef struct mcu {
 	logbuf log;         /* events of this MCU's chunk (robot threads) */
 	avr_irq_t *enc_pin[4];  /* PD2 A left, PD4 B left, PD3 A right, PD7 B right */
 	timer_hold hold[2];     /* Timer1, Timer2 (see timer_hold.h) */
+	uint32_t static_end;    /* first RAM byte after .data and .bss (the canary's start) */
 } mcu;
 
 typedef struct script_ev {
@@ -481,6 +483,22 @@ static void enc_set_rate(mcu *m, int w, double rate)
 	}
 }
 
+/* The stack canary (boot.cpp paints free RAM with 0xA5 in .init3, from the end of the static
+ * data up to the initial stack pointer): `stack <mcu> unused=<n> static_end=<addr>`, n = canary
+ * bytes never overwritten from the static data's end up, i.e. the headroom the run left. */
+#define STACK_CANARY 0xA5
+static void log_stack(mcu *m, uint64_t cycle)
+{
+	const uint32_t ramend = 0x8FFu;
+	uint32_t a = m->static_end, n = 0;
+	/* .noinit (the boot's saved reset cause, 2 bytes) follows .bss and is not painted */
+	for (int k = 0; k < 16 && a <= ramend && m->avr->data[a] != STACK_CANARY; k++)
+		a++;
+	while (a + n <= ramend && m->avr->data[a + n] == STACK_CANARY)
+		n++;
+	logf_(cycle, "stack %s unused=%u static_end=%u", m->name, n, a);
+}
+
 /* ---- setup ---------------------------------------------------------------------------------- */
 
 static void on_radio(void *ctx, uint64_t cycle, const char *kind, int tx, int rx, int value)
@@ -505,6 +523,7 @@ static void load_mcu(mcu *m, const char *elf, const char *name, int robot)
 	m->avr->frequency = F_CPU;
 	fw.frequency = F_CPU;
 	avr_load_firmware(m->avr, &fw);
+	m->static_end = 0x100u + fw.datasize + fw.bsssize;
 	m->avr->frequency = F_CPU;
 	m->avr->sleep = no_sleep;
 	m->avr->log = LOG_ERROR;
@@ -1134,6 +1153,9 @@ int main(int argc, char **argv)
 		t = next;
 	}
 	stop_workers();
+	log_stack(&H.gw, t);
+	for (int i = 0; i < H.n_robots; i++)
+		log_stack(&H.robots[i], t);
 	logf_(t, "end rx=%llu tx=%llu overruns=%llu wall_s=%.3f", (unsigned long long)H.rx_bytes,
 	      (unsigned long long)H.tx_bytes, (unsigned long long)H.overruns, wall_now() - wall0);
 	if (H.log)
