@@ -84,12 +84,13 @@ def test_the_window_is_the_firmwares_plan_one_slot_per_robot() -> None:
     owners, start = gw.native.v2_slots()
     assert owners == [1, 2, 3, 4]
     c = gw.firmware_counters()
-    # the gateway listens for slots + 1 slot (gateway.cpp run_window), from the window's start
-    assert c["v2_last_window_us"] == (c["v2_slots"] + 1) * SLOT_US
-    # the window opens ROBOT_PREP_US (1500 us) after the (single) batch was relayed, which is when
+    # the gateway listens for its slots + WINDOW_GUARD_US (800 us; gateway.cpp run_window, radio_v2.h),
+    # from the window's start (the cap at the tick's end does not bind for 4 robots)
+    assert c["v2_last_window_us"] == c["v2_slots"] * SLOT_US + 800
+    # the window opens ROBOT_PREP_US (2900 us) after the (single) batch was relayed, which is when
     # its last byte is in: the frame's bytes at 10 us each (1 Mbaud) from the tick's start
     frame = len(batches([1, 2, 3, 4], 3))
-    assert (start - 20_000) % (1 << 32) == frame * 10 + 1500
+    assert (start - 20_000) % (1 << 32) == frame * 10 + 2900
 
 
 def test_sixteen_robots_four_batches_all_served() -> None:
@@ -202,15 +203,16 @@ def test_the_compiled_team_kernel_and_the_python_robots_agree(monkeypatch: pytes
 
 
 def test_more_robots_than_slots_rotate_fairly() -> None:
-    """A 5 ms tick fits 6 slots for 8 robots (radio_v2.cpp plan_tick): the slots rotate by GROUP
-    packet, so each pair of robots sits out one tick in four."""
+    """A 6 ms tick fits 6 slots for 8 robots (radio_v2.cpp plan_tick: (6000 - ROBOT_PREP_US 2900 -
+    reserve 700) / 360 = 6; it was a 5 ms tick before ROBOT_PREP_US went from 1500 to 2900): the
+    slots rotate by GROUP packet, so each pair of robots sits out one tick in four."""
     robots = list(range(1, 9))
     specs = [RobotSpec(a, RobotState(0.0, 0.5 * a, 0.0, 0.0, 0.0)) for a in robots]
     gw = Gateway(specs, FaultSchedule(()), 3)
     gw.read()
-    gw.receive(gw.config_frame(robots, tick_us=5000))
+    gw.receive(gw.config_frame(robots, tick_us=6000))
     gw.read()
-    assert gw.tick_us == 5000
+    assert gw.tick_us == 6000
     ticks = run(gw, robots, 40)
     assert gw.firmware_counters()["v2_slots"] == 6
     got = served(ticks)
