@@ -28,6 +28,9 @@
  *
  * --pty --lockstep: time stops whenever the gateway has answered all the host's input (see
  * lockstep_wait); for `daftc run --clock lockstep`, deterministic whatever the CPU speed.
+ * --lockstep-us US: ... but not before US simulated microseconds since the turn's input came (the
+ * host's tick period): a radio-schedule-v2 gateway is paced by the host's batches and answers a
+ * tick in ~7.5 ms, so without it 24 s of lockstep mission were ~18 s of firmware time.
  *
  * --eeprom INDEX:FILE: robot INDEX (0..N-1) boots with FILE (raw bytes, <= 1024) as its EEPROM, then
  * its id byte (byte 0) as above: a provisioned robot (`daftc keys eeprom`'s image, key + counter
@@ -158,6 +161,8 @@ static struct {
 	int lockstep;
 	uint8_t frame_pos, frame_code, frame_id;
 	int turn_done;          /* the gateway finished a LINK_STATS/READY/ERROR since the input ran out */
+	uint64_t turn_min;      /* --lockstep-us: a turn lasts at least this many cycles (0: no minimum) */
+	uint64_t turn_start;    /* the cycle the current turn's input arrived at */
 } H;
 
 static int hexval(int c);
@@ -770,6 +775,8 @@ static void lockstep_wait(uint64_t t)
 {
 	if (H.q_head != H.q_tail || !H.turn_done)
 		return;
+	if (H.turn_min && t - H.turn_start < H.turn_min)
+		return;  /* --lockstep-us: the host's tick period has not elapsed in simulated time yet */
 	struct pollfd p = {.fd = H.pty, .events = POLLIN};
 	for (;;) {
 		const int r = poll(&p, 1, 1000);
@@ -780,6 +787,7 @@ static void lockstep_wait(uint64_t t)
 			nanosleep(&ts, NULL);  /* no client (yet, or any more): wait for one */
 		}
 	}
+	H.turn_start = t;
 	for (;;) {
 		pump_pty(t);
 		const int r = poll(&p, 1, 2);
@@ -1055,6 +1063,7 @@ int main(int argc, char **argv)
 		else if (!strcmp(a, "--pty")) want_pty = 1;
 		else if (!strcmp(a, "--wall")) H.wall = 1;
 		else if (!strcmp(a, "--lockstep")) H.lockstep = 1;
+		else if (!strcmp(a, "--lockstep-us") && i + 1 < argc) H.turn_min = (uint64_t)strtoull(argv[++i], NULL, 10) * (F_CPU / 1000000u);
 		else if (!strcmp(a, "--physics")) H.physics = 1;
 		else if (!strcmp(a, "--threads") && v) { n_threads = atoi(v); i++; }
 		else if (!strcmp(a, "--physics-us") && v) { phys_us = atof(v); i++; }
