@@ -241,8 +241,8 @@ messages:
     legs: [serial]
     direction: gateway->host
     doc: >
-      Radio schedule v2: a robot's UPLINK relayed verbatim (TELEMETRY's fields
-      then the robot's authentication trailer), written as the UPLINK arrives
+      Radio schedule v2: a robot's UPLINK relayed verbatim (TELEMETRY's fields,
+      the robot's authentication-failure count, then the robot's authentication trailer), written as the UPLINK arrives
       in its slot; the host checks the trailer.
     fields:
       - {name: robot, type: u8, max: 31}
@@ -259,6 +259,7 @@ messages:
       - {name: encoder_right, type: i16, unit: ticks}
       - {name: battery, type: u8, scale: 0.05, unit: V}
       - {name: status, type: u8, flags: telemetry_status}
+      - {name: auth_failures, type: u8, doc: "what the robot refused for authentication so far (units with a bad tag, replayed or before its counter reservation; v1 COMMAND/ESTOP of a keyed robot), wraps; covered by the tag"}
       - {name: ctr_lo, type: u16, doc: "auth trailer: low 16 bits of the robot->host counter"}
       - {name: tag, type: bytes4, doc: "auth trailer: AES-128-CMAC tag, 4 bytes"}
 

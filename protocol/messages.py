@@ -15,7 +15,7 @@ from typing import ClassVar, NoReturn
 from protocol.errors import EnumValueError, FieldRangeError, FieldTypeError, FlagBitsError
 
 PROTOCOL_VERSION = 2
-SCHEMA_HASH = 0x0CA50202
+SCHEMA_HASH = 0x0E9361C2
 MAX_PAYLOAD = 60
 MAX_RAW_FRAME = 64
 MAX_ENCODED_FRAME = 66
@@ -696,8 +696,9 @@ class CommandBatch:
 class TelemetryV2:
     """TELEMETRY_V2 (id 0x16, serial; gateway->host).
 
-    Radio schedule v2: a robot's UPLINK relayed verbatim (TELEMETRY's fields then the robot's
-    authentication trailer), written as the UPLINK arrives in its slot; the host checks the trailer.
+    Radio schedule v2: a robot's UPLINK relayed verbatim (TELEMETRY's fields, the robot's
+    authentication-failure count, then the robot's authentication trailer), written as the UPLINK
+    arrives in its slot; the host checks the trailer.
     """
 
     # u8, range 0..31
@@ -728,6 +729,9 @@ class TelemetryV2:
     battery: int
     # u8, flags TelemetryStatus
     status: int
+    # u8; what the robot refused for authentication so far (units with a bad tag, replayed or before
+    # its counter reservation; v1 COMMAND/ESTOP of a keyed robot), wraps; covered by the tag
+    auth_failures: int
     # u16; auth trailer: low 16 bits of the robot->host counter
     ctr_lo: int
     # bytes4; auth trailer: AES-128-CMAC tag, 4 bytes
@@ -737,8 +741,8 @@ class TelemetryV2:
     NAME: ClassVar[str] = 'TELEMETRY_V2'
     LEGS: ClassVar[tuple[str, ...]] = ('serial',)
     ROBOT_FIELD: ClassVar[bool] = False
-    PAYLOAD_SIZE: ClassVar[int] = 30
-    STRUCT: ClassVar[struct.Struct] = struct.Struct('<BBHHhhhhhhhhBBH4s')
+    PAYLOAD_SIZE: ClassVar[int] = 31
+    STRUCT: ClassVar[struct.Struct] = struct.Struct('<BBHHhhhhhhhhBBBH4s')
 
     def __post_init__(self) -> None:
         v = self.robot
@@ -785,6 +789,9 @@ class TelemetryV2:
             _bad_int('TELEMETRY_V2', 'status', v, 0, 255)
         if v & ~_TELEMETRY_STATUS_MASK:
             _bad_flags('TELEMETRY_V2', 'status', v, 'telemetry_status', _TELEMETRY_STATUS_MASK)
+        v = self.auth_failures
+        if v.__class__ is not int or not 0 <= v <= 255:
+            _bad_int('TELEMETRY_V2', 'auth_failures', v, 0, 255)
         v = self.ctr_lo
         if v.__class__ is not int or not 0 <= v <= 65535:
             _bad_int('TELEMETRY_V2', 'ctr_lo', v, 0, 65535)
@@ -809,6 +816,7 @@ class TelemetryV2:
             self.encoder_right,
             self.battery,
             self.status,
+            self.auth_failures,
             self.ctr_lo,
             self.tag,
         )
@@ -1280,12 +1288,12 @@ def decode_command_batch(data: bytes) -> CommandBatch:
     s[28](m, tag3)
     return m
 
-_SET_TELEMETRY_V2 = tuple(TelemetryV2.__dict__[n].__set__ for n in ('robot', 'seq', 'timestamp_ms', 'last_command_seq', 'accel_x', 'accel_y', 'accel_z', 'gyro_x', 'gyro_y', 'gyro_z', 'encoder_left', 'encoder_right', 'battery', 'status', 'ctr_lo', 'tag'))
+_SET_TELEMETRY_V2 = tuple(TelemetryV2.__dict__[n].__set__ for n in ('robot', 'seq', 'timestamp_ms', 'last_command_seq', 'accel_x', 'accel_y', 'accel_z', 'gyro_x', 'gyro_y', 'gyro_z', 'encoder_left', 'encoder_right', 'battery', 'status', 'auth_failures', 'ctr_lo', 'tag'))
 
 
 def decode_telemetry_v2(data: bytes) -> TelemetryV2:
-    """TELEMETRY_V2 from its 30-byte serial payload (exact size)."""
-    (robot, seq, timestamp_ms, last_command_seq, accel_x, accel_y, accel_z, gyro_x, gyro_y, gyro_z, encoder_left, encoder_right, battery, status, ctr_lo, tag,) = TelemetryV2.STRUCT.unpack(data)
+    """TELEMETRY_V2 from its 31-byte serial payload (exact size)."""
+    (robot, seq, timestamp_ms, last_command_seq, accel_x, accel_y, accel_z, gyro_x, gyro_y, gyro_z, encoder_left, encoder_right, battery, status, auth_failures, ctr_lo, tag,) = TelemetryV2.STRUCT.unpack(data)
     if not 0 <= robot <= 31:
         _bad_int('TELEMETRY_V2', 'robot', robot, 0, 31)
     if status & ~_TELEMETRY_STATUS_MASK:
@@ -1306,8 +1314,9 @@ def decode_telemetry_v2(data: bytes) -> TelemetryV2:
     s[11](m, encoder_right)
     s[12](m, battery)
     s[13](m, status)
-    s[14](m, ctr_lo)
-    s[15](m, tag)
+    s[14](m, auth_failures)
+    s[15](m, ctr_lo)
+    s[16](m, tag)
     return m
 
 _SET_LINK_STATS = tuple(LinkStats.__dict__[n].__set__ for n in ('robot', 'sent', 'acked', 'retries', 'lost', 'signal_ok', 'serial_crc_errors', 'serial_framing_errors', 'serial_unknown', 'serial_overruns', 'uptime_ms'))

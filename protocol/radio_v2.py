@@ -12,9 +12,10 @@ Layouts (little-endian):
 * COMMAND_BATCH serial payload (id 0x14), 57 bytes: flags:u8 (bit 0 FIRST) + 4 units
   (robot 0xFF = unused);
 * GROUP radio body (id 0x13), 18 or 32 bytes: id window_us:u16 slot0:u8 + 1 or 2 units;
-* UPLINK radio body (id 0x15), 31 bytes: id robot:u8 + the 23 TELEMETRY radio field bytes
-  + ctr_lo:u16 + tag:4;
-* TELEMETRY_V2 serial payload (id 0x16), 30 bytes: the UPLINK after its id, verbatim.
+* UPLINK radio body (id 0x15), 32 bytes: id robot:u8 + the 23 TELEMETRY radio field bytes
+  + auth_failures:u8 (what the robot refused for authentication, wraps) + ctr_lo:u16 + tag:4;
+  the tag covers robot..auth_failures (25 bytes);
+* TELEMETRY_V2 serial payload (id 0x16), 31 bytes: the UPLINK after its id, verbatim.
 
 Errors: :class:`protocol.errors.FieldRangeError` for a field out of range,
 :class:`protocol.errors.LengthError` for a body of the wrong size and
@@ -48,12 +49,13 @@ GROUP_HEADER = 4
 UNITS_PER_GROUP = 2
 GROUP_MAX = GROUP_HEADER + UNITS_PER_GROUP * UNIT_SIZE
 TELEMETRY_FIELDS = 23
-UPLINK_SIZE = 2 + TELEMETRY_FIELDS + AUTH_TRAILER
+UPLINK_COVERED = 1 + TELEMETRY_FIELDS + 1  # robot, the telemetry fields, auth_failures
+UPLINK_SIZE = 1 + UPLINK_COVERED + AUTH_TRAILER
 BATCH_UNITS = 4
 BATCH_FIRST = 0x01
 BATCH_PAYLOAD = 1 + BATCH_UNITS * UNIT_SIZE
 TELEMETRY_V2_PAYLOAD = UPLINK_SIZE - 1
-SLOT_US = 360
+SLOT_US = 370
 
 _UNIT = struct.Struct("<BhhBHH4s")
 _FLAGS_MASK = int(CommandFlags.ENABLE) | int(CommandFlags.ESTOP)
@@ -148,18 +150,29 @@ def batch_unpack(payload: bytes) -> tuple[bool, list[CommandUnit | None]]:
     ]
 
 
-def uplink_pack(robot: int, telemetry: Telemetry, ctr_lo: int, tag: bytes) -> bytes:
-    """An UPLINK radio body: the TELEMETRY radio fields behind id + robot, then the trailer."""
+def uplink_pack(robot: int, telemetry: Telemetry, ctr_lo: int, tag: bytes,
+                auth_failures: int = 0) -> bytes:
+    """An UPLINK radio body: the TELEMETRY radio fields behind id + robot, the robot's
+    authentication-failure count (mod 256), then the trailer."""
     _check("robot", robot, 0, 31)
     _check("ctr_lo", ctr_lo, 0, 0xFFFF)
+    _check("auth_failures", auth_failures, 0, 0xFF)
     if len(tag) != 4:
         raise LengthError("radio v2 tag", 4, len(tag))
     fields = encode_radio(telemetry)[1:]
-    return bytes([MSG_UPLINK, robot]) + fields + struct.pack("<H", ctr_lo) + tag
+    return (bytes([MSG_UPLINK, robot]) + fields + bytes([auth_failures])
+            + struct.pack("<H", ctr_lo) + tag)
+
+
+def uplink_auth_failures(body: bytes) -> int:
+    """The auth_failures byte of an UPLINK radio body (checked like :func:`uplink_unpack`)."""
+    uplink_unpack(body)
+    return body[1 + UPLINK_COVERED - 1]
 
 
 def uplink_unpack(body: bytes) -> tuple[Telemetry, int, bytes]:
-    """(telemetry with its robot, ctr_lo, tag) of an UPLINK radio body."""
+    """(telemetry with its robot, ctr_lo, tag) of an UPLINK radio body (its auth_failures:
+    :func:`uplink_auth_failures`)."""
     if not body:
         raise LengthError("radio body", 1, 0)
     if body[0] != MSG_UPLINK:
@@ -170,7 +183,7 @@ def uplink_unpack(body: bytes) -> tuple[Telemetry, int, bytes]:
     _check("robot", robot, 0, 31)
     t = decode_radio(bytes([0x11]) + body[2 : 2 + TELEMETRY_FIELDS], robot=robot)
     assert isinstance(t, Telemetry)
-    (ctr_lo,) = struct.unpack_from("<H", body, 2 + TELEMETRY_FIELDS)
+    (ctr_lo,) = struct.unpack_from("<H", body, 1 + UPLINK_COVERED)
     return t, ctr_lo, bytes(body[-4:])
 
 
@@ -213,7 +226,7 @@ def vectors() -> dict[str, Any]:
             "name": "batch/first-with-holes",
             "hex": batch_pack([None, u["robot2_estop"], None, u["robot5"]], True).hex(),
         },
-        {"name": "uplink/robot6", "hex": uplink_pack(6, _sample_telemetry(), 1, b"\x00" * 4).hex()},
+        {"name": "uplink/robot6", "hex": uplink_pack(6, _sample_telemetry(), 1, b"\x00" * 4, 3).hex()},
     ]
     valid.append(
         {"name": "telemetry_v2/robot6", "hex": telemetry_v2_payload(bytes.fromhex(valid[5]["hex"])).hex()}
@@ -228,7 +241,7 @@ def vectors() -> dict[str, Any]:
         {"name": "group/31-bytes", "kind": "group", "hex": two[:31].hex(), "error": "bad_length"},
         {"name": "group/command-id", "kind": "group", "hex": "10" + two[1:].hex(), "error": "unknown_id"},
         {"name": "group/duty-256", "kind": "group", "hex": bytes(bad_duty).hex(), "error": "range"},
-        {"name": "uplink/30-bytes", "kind": "uplink", "hex": up[:30].hex(), "error": "bad_length"},
+        {"name": "uplink/31-bytes", "kind": "uplink", "hex": up[:31].hex(), "error": "bad_length"},
         {
             "name": "uplink/robot-32",
             "kind": "uplink",

@@ -520,8 +520,13 @@ class Gateway:
                         out = out[:stats_off]
                     stats_off = len(out) + wstats
                 out += wout
-        if self.security is not None:
-            self.security.after_tick(t0, t1, deliveries)
+        if self.security is not None:  # rogue uplinks: relayed after the tick's genuine ones
+            rogue = self.security.after_tick(t0, t1, deliveries, out)
+            if rogue and stats_off >= 0:
+                out = out[:stats_off] + rogue + out[stats_off:]
+                stats_off += len(rogue)
+            elif rogue:
+                out += rogue
         self.now_us = t1
         self._target_us = max(self._target_us, t1)
         self.counters["ticks"] += 1

@@ -13,8 +13,9 @@ It holds no key.  :class:`RogueTransmitter` is pure: explicit time, seeded rando
 model of its own.  :func:`run_attack` interleaves a genuine stream with its units into any
 ``open`` (the host's ``host.link.auth.Endpoint.open``, or the firmware's ``auth_open`` through
 firmware/tools/auth_tool.cpp in tests/auth/test_rogue.py) and scores the verdicts as
-:class:`SecurityCounts` (the ``security`` keys issue 15 wants in summary.json, once the radio v2
-wiring puts the rogue into the emulator's radio model; not done yet).
+:class:`SecurityCounts` (the ``security`` keys issue 15 wants in summary.json).  :class:`RogueRadio`
+puts it on the emulator's channel (sim_robot/security.py), toward the robots and, with
+``uplink_rate_hz``, toward the gateway and the host (forged uplinks).
 """
 
 from __future__ import annotations
@@ -190,6 +191,10 @@ def run_attack(genuine: Sequence[tuple[float, bytes]], rogue: RogueTransmitter,
 GROUP_ID = 0x13          # protocol/radio_v2.py MSG_GROUP
 NO_SLOT = 0xFF
 UNIT_SIZE = 14
+UPLINK_PAYLOAD = 31      # protocol/radio_v2.py TELEMETRY_V2_PAYLOAD: an UPLINK after its id byte
+STATUS_AT = 23           # the TELEMETRY status byte in that payload (the gateway range-checks it)
+STATUS_MASK = 0x7F       # the defined telemetry_status bits
+UPLINK_SEED = 1000       # the uplink rogues' seeds: seed + UPLINK_SEED + robot
 
 
 def rogue_group(unit: bytes) -> bytes:
@@ -208,23 +213,84 @@ class RadioInjection:
     body: bytes
 
 
+@dataclass(frozen=True)
+class UplinkInjection:
+    """One rogue UPLINK on the air at ``t``, as the gateway would relay it: its kind, the robot
+    it names, the TELEMETRY_V2 payload (the UPLINK after its id byte)."""
+
+    t: float
+    kind: str
+    robot: int
+    payload: bytes
+
+
 class RogueRadio:
     """A rogue transmitter on the emulator's channel: per target robot one
     :class:`RogueTransmitter` (rate split evenly, seeds ``seed + robot``) that hears that robot's
     units in the genuine GROUP broadcasts (:meth:`overhear`) and sends GROUP bodies of its own
     (:meth:`emit`).  Forged units name a target robot (else no robot would even look at them);
     :meth:`score` takes the receiver's verdict and keeps :attr:`counts`.  ``start_s``: quiet
-    before (the host's start-up)."""
+    before (the host's start-up).
 
-    def __init__(self, config: RogueConfig, robots: Sequence[int], start_s: float = 0.0) -> None:
+    ``uplink_rate_hz`` > 0: it also forges the robots' UPLINKs toward the gateway (and so the
+    host): per target robot one more :class:`RogueTransmitter` (seeds ``seed + UPLINK_SEED +
+    robot``) hears that robot's uplinks (:meth:`overhear_uplink`) and sends forged, replayed,
+    reordered and bit-flipped ones (:meth:`emit_uplinks`), scored by the host's verdicts
+    (:meth:`score_uplink`, :attr:`uplink_counts`)."""
+
+    def __init__(self, config: RogueConfig, robots: Sequence[int], start_s: float = 0.0,
+                 uplink_rate_hz: float = 0.0) -> None:
         if not robots:
             raise ParameterError("rogue_transmitter.robots: needs at least one robot")
+        RogueConfig(uplink_rate_hz, config.kinds, 0)  # range check
         self.robots = list(robots)
         self.start_s = start_s
         share = config.rate_hz / len(self.robots)
         self._tx = {r: RogueTransmitter(RogueConfig(share, config.kinds, config.seed + r))
                     for r in self.robots}
         self.counts = SecurityCounts()
+        up_share = uplink_rate_hz / len(self.robots)
+        self._up = {r: RogueTransmitter(RogueConfig(up_share, config.kinds,
+                                                    config.seed + UPLINK_SEED + r))
+                    for r in self.robots} if uplink_rate_hz > 0 else {}
+        self.uplink_counts = SecurityCounts()
+
+    @property
+    def forges_uplinks(self) -> bool:
+        return bool(self._up)
+
+    def overhear_uplink(self, payload: bytes) -> None:
+        """A robot's UPLINK went over the air (``payload``: the TELEMETRY_V2 payload it makes)."""
+        tx = self._up.get(payload[0]) if len(payload) == UPLINK_PAYLOAD else None
+        if tx is not None:
+            tx.overhear(payload)
+
+    def emit_uplinks(self, t_from: float, t_to: float) -> list[UplinkInjection]:
+        """The UPLINKs the rogue sends in (t_from, t_to], in time order.  A forged one names its
+        target robot and carries defined status bits (what gets past the gateway's checks)."""
+        t_from = max(t_from, self.start_s)
+        if t_to <= t_from or not self._up:
+            return []
+        out: list[UplinkInjection] = []
+        for r, tx in self._up.items():
+            for inj in tx.emit(t_from, t_to):
+                p = bytearray(inj.data)
+                if len(p) != UPLINK_PAYLOAD:
+                    continue  # forged before any uplink was heard: it does not know the size
+                if inj.kind == "forged":
+                    p[0] = r
+                    p[STATUS_AT] &= STATUS_MASK
+                out.append(UplinkInjection(inj.t, inj.kind, p[0], bytes(p)))
+        out.sort(key=lambda i: i.t)
+        return out
+
+    def score_uplink(self, kind: str, accepted: bool) -> None:
+        """The host's verdict on one rogue uplink (accepted: the host used it as telemetry)."""
+        self.uplink_counts.sent[kind] += 1
+        if accepted:
+            self.uplink_counts.accepted_forged += 1
+        else:
+            self.uplink_counts.rejected[kind] += 1
 
     def overhear(self, body: bytes) -> None:
         """A radio body went over the air: the units of a GROUP are recorded per robot."""
@@ -262,7 +328,15 @@ class RogueRadio:
             self.counts.rejected[inj.kind] += 1
 
     def summary(self) -> dict[str, int]:
-        """summary.json's ``security`` keys, plus what was sent by kind."""
-        out = self.counts.summary()
-        out.update({f"sent_{k}": v for k, v in self.counts.sent.items()})
+        """summary.json's ``security`` keys over both directions, what was sent by kind (to the
+        robots), and the uplink side's own figures (``uplink_*``)."""
+        down, up = self.counts, self.uplink_counts
+        out = {"forged_rejected": down.forged_rejected + up.forged_rejected,
+               "replayed_rejected": down.replayed_rejected + up.replayed_rejected,
+               "accepted_forged": down.accepted_forged + up.accepted_forged}
+        out.update({f"sent_{k}": v for k, v in down.sent.items()})
+        out.update({f"uplink_sent_{k}": v for k, v in up.sent.items()})
+        out.update({"uplink_forged_rejected": up.forged_rejected,
+                    "uplink_replayed_rejected": up.replayed_rejected,
+                    "uplink_accepted_forged": up.accepted_forged})
         return out

@@ -59,6 +59,7 @@ Format (every key except ``robots`` is optional; units SI unless the key says ms
     rogue_transmitter:                # optional, needs auth: an attacker on the channel
       rate_hz: 50                     #   (sim_robot/security.py, sim_robot/rogue.py)
       kinds: [forged, replayed, reordered, bitflip]
+      uplink_rate_hz: 20              #   forged robot UPLINKs toward the gateway/host (default 0)
 
 Robot numbering: the paper's robots 1..4 are protocol addresses 1..4 (``id`` is the
 address; nothing is renumbered), so "robot 2" in the paper, a scenario, a COMMAND and a
@@ -417,7 +418,7 @@ def _rogue(node: _Node, ids: set[int], source: str) -> Any:
     from sim_robot.rogue import KINDS
     from sim_robot.security import RogueSpec
 
-    m = node.mapping(("rate_hz", "kinds", "robots", "start_s", "seed"))
+    m = node.mapping(("rate_hz", "kinds", "robots", "start_s", "seed", "uplink_rate_hz"))
     kwargs: dict[str, Any] = {}
     if "rate_hz" in m:
         kwargs["rate_hz"] = m["rate_hz"].number(0.0, 10_000.0)
@@ -438,6 +439,8 @@ def _rogue(node: _Node, ids: set[int], source: str) -> Any:
         kwargs["start_s"] = m["start_s"].number(0.0)
     if "seed" in m:
         kwargs["seed"] = m["seed"].integer(0)
+    if "uplink_rate_hz" in m:
+        kwargs["uplink_rate_hz"] = m["uplink_rate_hz"].number(0.0, 10_000.0)
     return _build(RogueSpec, node, kwargs, source)
 _ROBOT = ("id", "pose", *_SECTIONS)
 

@@ -444,7 +444,8 @@ DG_EXPORT int32_t dg_robot_receive(void* mem, const uint8_t* body, uint32_t len,
     const uint8_t n = len > RADIO_MAX_PAYLOAD ? static_cast<uint8_t>(RADIO_MAX_PAYLOAD)
                                               : static_cast<uint8_t>(len);
     if (!is_group(body, n) && !r->auth.v1_allowed(body, n)) {  // keyed: v1 COMMAND/ESTOP
-        r->robot.update(now_ms);                                 // carry no tag: refused
+        r->robot.count_v1_refused();                             // carry no tag: refused
+        r->robot.update(now_ms);
         robot_state(r, state);
         return RX_BAD;
     }
@@ -522,6 +523,7 @@ DG_EXPORT int32_t dg_robot_rx_ack(void* mem, const uint8_t* body, uint32_t len, 
     } else if (r->auth.v1_allowed(body, n)) {
         k = r->robot.on_radio(body, n, now_ms);
     } else {  // keyed: a v1 COMMAND/ESTOP carries no tag (counted in dg_robot_auth_counters)
+        r->robot.count_v1_refused();  // and in the UPLINK's auth_failures
         r->robot.update(now_ms);
     }
     const Sensors s = sample_sensors(sample, battery, imu_ok, sample_ms);

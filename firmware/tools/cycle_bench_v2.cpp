@@ -147,7 +147,7 @@ void bench(uint8_t n) {
     t.accel_z = 16384;
     uint8_t tb[TELEMETRY_RADIO_BODY_SIZE];
     if (telemetry_radio_encode(t, tb, sizeof tb, &len) != STATUS_OK) return;
-    if (v2::uplink_pack(0u, tb, static_cast<uint8_t>(len), g_auth, g_radio.up, sizeof g_radio.up) !=
+    if (v2::uplink_pack(0u, tb, static_cast<uint8_t>(len), 0u, g_auth, g_radio.up, sizeof g_radio.up) !=
         v2::UPLINK_SIZE) {
         return;
     }

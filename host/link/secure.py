@@ -9,18 +9,21 @@ Layouts (protocol/README.md "Radio leg v2", firmware/src/logic/radio_v2.h)::
 
     command unit (14 B)    robot duty_left duty_right flags expiry_ms | ctr_lo:u16 tag:4
                            covered: the first 8 bytes; ctr_lo is the command's seq
-    TELEMETRY_V2 (30 B)    robot + the 23 TELEMETRY radio field bytes | ctr_lo:u16 tag:4
-                           covered: the first 24 bytes
+    TELEMETRY_V2 (31 B)    robot + the 23 TELEMETRY radio field bytes + auth_failures:u8
+                           | ctr_lo:u16 tag:4; covered: the first 25 bytes (auth_failures: what
+                           the robot refused for authentication, mod 256)
 
 :class:`UnitAuth` wraps :class:`host.link.auth.HostAuth`: it persists the host's counter
 reservation beside the key file before a counter is used (fail closed), counts every rejection
-per robot, and reports them without any key material (:meth:`UnitAuth.security`).
+per robot, adds up what each robot reports it refused (its UPLINK's ``auth_failures``, unwrapped
+between authenticated uplinks), and reports them without any key material
+(:meth:`UnitAuth.security`, :meth:`UnitAuth.wrong_key_problems`).
 """
 
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -38,8 +41,11 @@ def keys_file() -> ModuleType:
 
 COVERED_COMMAND = 8     # robot duty_left duty_right flags expiry_ms
 UNIT_SIZE = 14
-COVERED_UPLINK = 24     # robot + 23 TELEMETRY field bytes
-TELEMETRY_V2_SIZE = 30
+COVERED_UPLINK = 25     # robot + 23 TELEMETRY field bytes + auth_failures
+TELEMETRY_V2_SIZE = 31
+AUTH_FAILURES_AT = 24   # the auth_failures byte in a TELEMETRY_V2 payload
+#: uplinks from a robot, none of them authentic, before it is reported as having another key
+WRONG_KEY_MIN_UPLINKS = 5
 
 __all__ = ["COVERED_COMMAND", "COVERED_UPLINK", "TELEMETRY_V2_SIZE", "UNIT_SIZE", "OpenedUplink",
            "UnitAuth"]
@@ -74,6 +80,12 @@ class UnitAuth:
         state = keys_file().load_state(self._key_path) if self._key_path is not None else {}
         self.auth = HostAuth(keys, self.robots, state)
         self.foreign = 0   # uplinks naming a robot outside the team (counted, dropped)
+        #: robot -> what it reported refusing (auth_failures summed over authenticated uplinks)
+        self.robot_reported: dict[int, int] = dict.fromkeys(self.robots, 0)
+        self._last_reported: dict[int, int] = {}
+        #: told the verdict on every TELEMETRY_V2 payload of the right size (the in-process
+        #: emulator's rogue scores its forged uplinks with it)
+        self.observer: Callable[[bytes, bool], None] | None = None
         self._reserve()
 
     @classmethod
@@ -117,11 +129,24 @@ class UnitAuth:
         robot = payload[0]
         if robot not in self.auth.endpoints:
             self.foreign += 1
+            if self.observer is not None:
+                self.observer(bytes(payload), False)
             return OpenedUplink(robot, Opened(OpenStatus.NO_KEY))
         opened = self.auth.open(robot, bytes(payload))
         if opened.ok:
             self._reserve()  # the send counter may have followed a rebooted robot
+            self._robot_reported(robot, payload[AUTH_FAILURES_AT])
+        if self.observer is not None:
+            self.observer(bytes(payload), opened.ok)
         return OpenedUplink(robot, opened)
+
+    def _robot_reported(self, robot: int, value: int) -> None:
+        """Adds what the robot refused since its last authenticated uplink (mod 256: more than
+        255 refusals between two authenticated uplinks are under-counted).  The first value
+        counts whole: the robot counts from its boot."""
+        last = self._last_reported.get(robot)
+        self.robot_reported[robot] += value if last is None else (value - last) % 256
+        self._last_reported[robot] = value
 
     def counters(self, robot: int) -> AuthCounters:
         return self.auth.counters(robot)
@@ -129,7 +154,7 @@ class UnitAuth:
     def security(self) -> dict[str, int]:
         """Team totals for summaries (no key material): uplinks opened, rejected by reason."""
         total = {"sealed": 0, "opened": 0, "bad_tag": 0, "replayed": 0, "too_short": 0,
-                 "foreign": self.foreign}
+                 "foreign": self.foreign, "robot_reported": sum(self.robot_reported.values())}
         for r in self.robots:
             c = self.auth.counters(r)
             total["sealed"] += c.sealed
@@ -138,6 +163,17 @@ class UnitAuth:
             total["replayed"] += c.replayed
             total["too_short"] += c.too_short
         return total
+
+    def wrong_key_robots(self, min_units: int = WRONG_KEY_MIN_UPLINKS) -> list[int]:
+        """Team robots from which ``min_units`` uplinks came and none authenticated."""
+        return self.auth.wrong_keys(min_units)
+
+    def wrong_key_problem(self, robot: int) -> str:
+        """The error for a robot of :meth:`wrong_key_robots` (names the robot, no key material)."""
+        c = self.auth.counters(robot)
+        return (f"robot {robot}: its uplinks fail authentication: wrong key? ({c.bad_tag} uplinks "
+                "failed, none passed; compare `daftc keys list` with the robot and write its "
+                "image again with `daftc keys eeprom --rotate`)")
 
     def check_keys(self, min_units: int = 10) -> None:
         """Raises :class:`AuthError` naming every robot from which ``min_units`` uplinks came and
@@ -190,7 +226,12 @@ def unit_auth_for(key_file: str | Path | None, robots: Iterable[int],
     sec = _emulator_security(transport) if transport is not None else None
     keys = getattr(sec, "keys", None) if sec is not None else None
     if keys:
-        return UnitAuth(keys, team)
+        auth = UnitAuth(keys, team)
+        observe = getattr(sec, "observe_host", None)
+        if observe is not None:  # its rogue's forged uplinks are scored by this host's verdicts
+            observe()
+            auth.observer = sec.host_verdict  # type: ignore[union-attr]
+        return auth
     if key_file:
         return UnitAuth.from_key_file(key_file, team)
     return None
@@ -202,6 +243,18 @@ def session_hooks(auth: UnitAuth | None) -> dict[str, object]:
         return {}
     return {"seal": lambda robot, unit: auth.seal_command(unit),
             "open_uplink": lambda robot, payload: auth.open_uplink(payload).ok}
+
+
+def per_robot(auth: UnitAuth) -> dict[str, dict[str, int]]:
+    """Per robot: the host's verdicts on its uplinks and what it reported it refused."""
+    return {str(r): {"sealed": c.sealed, "opened": c.opened, "bad_tag": c.bad_tag,
+                     "replayed": c.replayed, "robot_reported": auth.robot_reported.get(r, 0)}
+            for r in auth.robots for c in (auth.counters(r),)}
+
+
+def security_record(k: int, auth: UnitAuth) -> dict[str, object]:
+    """The run log's ``/security`` record of tick k (host/runtime/log_schemas.py)."""
+    return {"k": k, "host": auth.security(), "robots": per_robot(auth)}
 
 
 def security_summary(auth: UnitAuth | None, transport: object | None,
@@ -216,12 +269,11 @@ def security_summary(auth: UnitAuth | None, transport: object | None,
     if sec is not None:
         emu = sec.summary()  # type: ignore[attr-defined]
         out.update({k: emu[k] for k in ("forged_rejected", "replayed_rejected", "accepted_forged")})
-        out["rogue"] = {k: v for k, v in emu.items() if k.startswith("sent_") or k == "rogue_unnamed"}
+        out["rogue"] = {k: v for k, v in emu.items()
+                        if k.startswith(("sent_", "uplink_", "rogue_"))}
         out["robots"] = emu["robots"]
     if auth is not None:
         out["host"] = dict(auth.security(), uplinks_refused=uplinks_refused)
-        out["host_per_robot"] = {
-            str(r): {"sealed": c.sealed, "opened": c.opened, "bad_tag": c.bad_tag,
-                     "replayed": c.replayed}
-            for r in auth.robots for c in (auth.counters(r),)}
+        out["host_per_robot"] = per_robot(auth)
+        out["wrong_key"] = [auth.wrong_key_problem(r) for r in auth.wrong_key_robots()]
     return out

@@ -112,6 +112,15 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "daftc.team", "The team at tick k: its members and the formation error (m).",
         {"k": TICK, "members": _array(ROBOT), "formation_error": NUM},
     ),
+    "/security": _object(
+        "daftc.security",
+        "Authentication counters once a second (authenticated missions only; never key material): "
+        "the host's verdicts on the robots' uplinks and what each robot reported it refused.",
+        {"k": TICK,
+         "host": {"type": "object", "additionalProperties": INT},
+         "robots": {"type": "object", "additionalProperties": {
+             "type": "object", "additionalProperties": INT}}},
+    ),
     "/event": _object(
         "daftc.event", "Something that happened: detected, isolated, excluded, link_lost, slow_tick, ...",
         {"t": NUM, "kind": STR, "robot": _nullable(ROBOT), "text": STR},

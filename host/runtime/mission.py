@@ -54,7 +54,7 @@ from host.control.motor_model import DUTY_STEPS
 from host.gateways import refuse_gateways
 from host.link import LinkLostError, Transport, open_transport
 from host.link.errors import LinkError
-from host.link.secure import security_summary, session_hooks, unit_auth_for
+from host.link.secure import security_record, security_summary, session_hooks, unit_auth_for
 from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock
 from host.runtime.clock_policy import choose_clock
@@ -151,6 +151,7 @@ class Mission:
         self.inprocess = policy.inprocess
         self.stream_lockstep = policy.stream_lockstep
         self.unit_auth = unit_auth_for(opts.key_file, self.robots, self.transport)
+        self._wrong_key: set[int] = set()  # robots named by _check_auth
         self.session = GatewaySession(self.transport, self.clock, self.robots, cfg.radio_settings(),
                                       **session_hooks(self.unit_auth))
         if self.stream_lockstep:
@@ -393,6 +394,23 @@ class Mission:
             self.record.event(t, "unreachable" if not reachable else "reachable", text, r)
             self._next_progress = 0.0
 
+    def _check_auth(self, k: int, t: float) -> None:
+        """Names a robot whose uplinks all fail authentication (once: an event, a warning and a
+        reason, so the mission is not ``completed``), and logs ``/security`` once a second."""
+        auth = self.unit_auth
+        assert auth is not None
+        for r in auth.wrong_key_robots():
+            if r in self._wrong_key:
+                continue
+            self._wrong_key.add(r)
+            text = auth.wrong_key_problem(r)
+            self.reasons.append(Reason("wrong_key", text, r))
+            self.record.event(t, "wrong_key", text, r)
+            if self.opts.on_warning is not None:
+                self.opts.on_warning(text)
+        if self.log is not None and k % max(1, round(1.0 / self.period)) == 0:
+            self.log.write("/security", t, security_record(k, auth))
+
     # -- the live line -----------------------------------------------------------------------
 
     def serial_errors(self) -> tuple[int, int]:
@@ -432,6 +450,8 @@ class Mission:
                                        f"{self.link.silent} ticks ({ms:.0f} ms)")
         if self.link_up:
             self._update_reachability(t)
+            if self.unit_auth is not None:
+                self._check_auth(k, t)
             if self.link.rearming:
                 self._resume_if_ready(t)
         meas = self.gate.apply(self.odometry.take(), self.seq, self.controller)

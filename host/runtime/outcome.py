@@ -43,7 +43,7 @@ class Reason:
     """Why a mission is not ``completed``: a short code, a sentence, the robot if one."""
 
     code: str  # link_lost | interrupted | error | deadlines_skipped | unreachable | stale |
-    #            estop_latched | no_member
+    #            estop_latched | no_member | wrong_key
     text: str
     robot: int | None = None
     aborts: bool = False  # the mission stopped before its end

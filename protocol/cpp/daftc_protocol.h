@@ -4,7 +4,7 @@
 // protocol/definition.yaml; regenerate with `python -m protocol.gen_cpp`.
 // `python -m protocol.gen_cpp --check` (run by the test suite) fails when this file is stale.
 //
-// protocol_version 2, schema hash 0x0CA50202.
+// protocol_version 2, schema hash 0x0E9361C2.
 //
 // Header-only, no heap, no library beyond <stdint.h>/<stddef.h>.  Every field is packed byte by
 // byte, little-endian (never memcpy of a struct), so the AVR and a host agree on every byte.
@@ -40,7 +40,7 @@ namespace daftc {
 
 // ---- constants ------------------------------------------------------------------------
 constexpr uint8_t PROTOCOL_VERSION = 2u;
-constexpr uint32_t SCHEMA_HASH = 0x0CA50202UL;
+constexpr uint32_t SCHEMA_HASH = 0x0E9361C2UL;
 constexpr size_t MAX_PAYLOAD = 60u;        // payload bytes in one serial frame
 constexpr size_t FRAME_OVERHEAD = 4u;     // version + msg_id + CRC-16
 constexpr size_t MAX_RAW_FRAME = 64u;      // version|msg_id|payload|crc16
@@ -318,8 +318,8 @@ struct CommandBatch {
 constexpr size_t COMMAND_BATCH_PAYLOAD_SIZE = 57u;
 
 // TELEMETRY_V2 (id 0x16, serial, gateway->host): Radio schedule v2: a robot's UPLINK relayed
-// verbatim (TELEMETRY's fields then the robot's authentication trailer), written as the UPLINK
-// arrives in its slot; the host checks the trailer.
+// verbatim (TELEMETRY's fields, the robot's authentication-failure count, then the robot's
+// authentication trailer), written as the UPLINK arrives in its slot; the host checks the trailer.
 struct TelemetryV2 {
     // u8, range 0..31
     uint8_t robot;
@@ -349,12 +349,15 @@ struct TelemetryV2 {
     uint8_t battery;
     // u8, flags TELEMETRY_STATUS_*
     uint8_t status;
+    // u8; what the robot refused for authentication so far (units with a bad tag, replayed or
+    // before its counter reservation; v1 COMMAND/ESTOP of a keyed robot), wraps; covered by the tag
+    uint8_t auth_failures;
     // u16; auth trailer: low 16 bits of the robot->host counter
     uint16_t ctr_lo;
     // bytes4; auth trailer: AES-128-CMAC tag, 4 bytes
     uint8_t tag[4];
 };
-constexpr size_t TELEMETRY_V2_PAYLOAD_SIZE = 30u;
+constexpr size_t TELEMETRY_V2_PAYLOAD_SIZE = 31u;
 constexpr float TELEMETRY_V2_ACCEL_X_SCALE = 0.00059855f;
 constexpr float TELEMETRY_V2_ACCEL_Y_SCALE = 0.00059855f;
 constexpr float TELEMETRY_V2_ACCEL_Z_SCALE = 0.00059855f;
@@ -1083,8 +1086,9 @@ static inline Status telemetry_v2_encode(const TelemetryV2& m, uint8_t* out, siz
     detail::put_i16(out + 20, m.encoder_right);
     detail::put_u8(out + 22, m.battery);
     detail::put_u8(out + 23, m.status);
-    detail::put_u16(out + 24, m.ctr_lo);
-    detail::copy_bytes(out + 26, m.tag, 4u);
+    detail::put_u8(out + 24, m.auth_failures);
+    detail::put_u16(out + 25, m.ctr_lo);
+    detail::copy_bytes(out + 27, m.tag, 4u);
     *written = TELEMETRY_V2_PAYLOAD_SIZE;
     return STATUS_OK;
 }
@@ -1107,8 +1111,9 @@ static inline Status telemetry_v2_decode(const uint8_t* in, size_t len, Telemetr
     t.encoder_right = detail::get_i16(in + 20);
     t.battery = detail::get_u8(in + 22);
     t.status = detail::get_u8(in + 23);
-    t.ctr_lo = detail::get_u16(in + 24);
-    detail::copy_bytes(t.tag, in + 26, 4u);
+    t.auth_failures = detail::get_u8(in + 24);
+    t.ctr_lo = detail::get_u16(in + 25);
+    detail::copy_bytes(t.tag, in + 27, 4u);
     const Status st = telemetry_v2_validate(t);
     if (st != STATUS_OK) return st;
     *m = t;
@@ -1714,7 +1719,7 @@ static inline Status frame_decoder_push(FrameDecoder* d, uint8_t byte, uint8_t* 
 #define DAFTC_FIELDS_TELEMETRY(I, B) I(robot) I(seq) I(timestamp_ms) I(last_command_seq) I(accel_x) I(accel_y) I(accel_z) I(gyro_x) I(gyro_y) I(gyro_z) I(encoder_left) I(encoder_right) I(battery) I(status)
 #define DAFTC_FIELDS_POSE(I, B) I(robot) I(timestamp_ms) I(x) I(y) I(heading)
 #define DAFTC_FIELDS_COMMAND_BATCH(I, B) I(batch_flags) I(robot0) I(duty_left0) I(duty_right0) I(flags0) I(expiry_ms0) I(ctr_lo0) B(tag0, 4) I(robot1) I(duty_left1) I(duty_right1) I(flags1) I(expiry_ms1) I(ctr_lo1) B(tag1, 4) I(robot2) I(duty_left2) I(duty_right2) I(flags2) I(expiry_ms2) I(ctr_lo2) B(tag2, 4) I(robot3) I(duty_left3) I(duty_right3) I(flags3) I(expiry_ms3) I(ctr_lo3) B(tag3, 4)
-#define DAFTC_FIELDS_TELEMETRY_V2(I, B) I(robot) I(seq) I(timestamp_ms) I(last_command_seq) I(accel_x) I(accel_y) I(accel_z) I(gyro_x) I(gyro_y) I(gyro_z) I(encoder_left) I(encoder_right) I(battery) I(status) I(ctr_lo) B(tag, 4)
+#define DAFTC_FIELDS_TELEMETRY_V2(I, B) I(robot) I(seq) I(timestamp_ms) I(last_command_seq) I(accel_x) I(accel_y) I(accel_z) I(gyro_x) I(gyro_y) I(gyro_z) I(encoder_left) I(encoder_right) I(battery) I(status) I(auth_failures) I(ctr_lo) B(tag, 4)
 #define DAFTC_FIELDS_LINK_STATS(I, B) I(robot) I(sent) I(acked) I(retries) I(lost) I(signal_ok) I(serial_crc_errors) I(serial_framing_errors) I(serial_unknown) I(serial_overruns) I(uptime_ms)
 #define DAFTC_FIELDS_ESTOP(I, B) I(reason)
 #define DAFTC_FIELDS_CONFIG(I, B) I(channel) I(data_rate) I(tick_us) I(retries) I(retry_delay) I(robot_mask) B(address_base, 4)
@@ -1726,7 +1731,7 @@ static inline Status frame_decoder_push(FrameDecoder* d, uint8_t byte, uint8_t* 
 #define DAFTC_LIMITS_TELEMETRY(L) L(robot, 0u, 31u, 0x0UL) L(seq, 0u, 255u, 0x0UL) L(timestamp_ms, 0u, 65535u, 0x0UL) L(last_command_seq, 0u, 65535u, 0x0UL) L(accel_x, -32768, 32767, 0x0UL) L(accel_y, -32768, 32767, 0x0UL) L(accel_z, -32768, 32767, 0x0UL) L(gyro_x, -32768, 32767, 0x0UL) L(gyro_y, -32768, 32767, 0x0UL) L(gyro_z, -32768, 32767, 0x0UL) L(encoder_left, -32768, 32767, 0x0UL) L(encoder_right, -32768, 32767, 0x0UL) L(battery, 0u, 255u, 0x0UL) L(status, 0u, 255u, 0x80UL)
 #define DAFTC_LIMITS_POSE(L) L(robot, 0u, 31u, 0x0UL) L(timestamp_ms, 0u, 65535u, 0x0UL) L(x, (-2147483647L - 1), 2147483647L, 0x0UL) L(y, (-2147483647L - 1), 2147483647L, 0x0UL) L(heading, -31416, 31416, 0x0UL)
 #define DAFTC_LIMITS_COMMAND_BATCH(L) L(batch_flags, 0u, 1u, 0x0UL) L(robot0, 0u, 255u, 0x0UL) L(duty_left0, -255, 255, 0x0UL) L(duty_right0, -255, 255, 0x0UL) L(flags0, 0u, 255u, 0xFCUL) L(expiry_ms0, 0u, 1000u, 0x0UL) L(ctr_lo0, 0u, 65535u, 0x0UL) L(robot1, 0u, 255u, 0x0UL) L(duty_left1, -255, 255, 0x0UL) L(duty_right1, -255, 255, 0x0UL) L(flags1, 0u, 255u, 0xFCUL) L(expiry_ms1, 0u, 1000u, 0x0UL) L(ctr_lo1, 0u, 65535u, 0x0UL) L(robot2, 0u, 255u, 0x0UL) L(duty_left2, -255, 255, 0x0UL) L(duty_right2, -255, 255, 0x0UL) L(flags2, 0u, 255u, 0xFCUL) L(expiry_ms2, 0u, 1000u, 0x0UL) L(ctr_lo2, 0u, 65535u, 0x0UL) L(robot3, 0u, 255u, 0x0UL) L(duty_left3, -255, 255, 0x0UL) L(duty_right3, -255, 255, 0x0UL) L(flags3, 0u, 255u, 0xFCUL) L(expiry_ms3, 0u, 1000u, 0x0UL) L(ctr_lo3, 0u, 65535u, 0x0UL)
-#define DAFTC_LIMITS_TELEMETRY_V2(L) L(robot, 0u, 31u, 0x0UL) L(seq, 0u, 255u, 0x0UL) L(timestamp_ms, 0u, 65535u, 0x0UL) L(last_command_seq, 0u, 65535u, 0x0UL) L(accel_x, -32768, 32767, 0x0UL) L(accel_y, -32768, 32767, 0x0UL) L(accel_z, -32768, 32767, 0x0UL) L(gyro_x, -32768, 32767, 0x0UL) L(gyro_y, -32768, 32767, 0x0UL) L(gyro_z, -32768, 32767, 0x0UL) L(encoder_left, -32768, 32767, 0x0UL) L(encoder_right, -32768, 32767, 0x0UL) L(battery, 0u, 255u, 0x0UL) L(status, 0u, 255u, 0x80UL) L(ctr_lo, 0u, 65535u, 0x0UL)
+#define DAFTC_LIMITS_TELEMETRY_V2(L) L(robot, 0u, 31u, 0x0UL) L(seq, 0u, 255u, 0x0UL) L(timestamp_ms, 0u, 65535u, 0x0UL) L(last_command_seq, 0u, 65535u, 0x0UL) L(accel_x, -32768, 32767, 0x0UL) L(accel_y, -32768, 32767, 0x0UL) L(accel_z, -32768, 32767, 0x0UL) L(gyro_x, -32768, 32767, 0x0UL) L(gyro_y, -32768, 32767, 0x0UL) L(gyro_z, -32768, 32767, 0x0UL) L(encoder_left, -32768, 32767, 0x0UL) L(encoder_right, -32768, 32767, 0x0UL) L(battery, 0u, 255u, 0x0UL) L(status, 0u, 255u, 0x80UL) L(auth_failures, 0u, 255u, 0x0UL) L(ctr_lo, 0u, 65535u, 0x0UL)
 #define DAFTC_LIMITS_LINK_STATS(L) L(robot, 0u, 31u, 0x0UL) L(sent, 0UL, 4294967295UL, 0x0UL) L(acked, 0UL, 4294967295UL, 0x0UL) L(retries, 0UL, 4294967295UL, 0x0UL) L(lost, 0UL, 4294967295UL, 0x0UL) L(signal_ok, 0u, 1u, 0x0UL) L(serial_crc_errors, 0u, 65535u, 0x0UL) L(serial_framing_errors, 0u, 65535u, 0x0UL) L(serial_unknown, 0u, 65535u, 0x0UL) L(serial_overruns, 0u, 65535u, 0x0UL) L(uptime_ms, 0UL, 4294967295UL, 0x0UL)
 #define DAFTC_LIMITS_ESTOP(L) L(reason, 0u, 255u, 0x0UL)
 #define DAFTC_LIMITS_CONFIG(L) L(channel, 0u, 125u, 0x0UL) L(data_rate, 0u, 2u, 0x0UL) L(tick_us, 1000u, 60000u, 0x0UL) L(retries, 0u, 15u, 0x0UL) L(retry_delay, 0u, 15u, 0x0UL) L(robot_mask, 0UL, 4294967295UL, 0x0UL)

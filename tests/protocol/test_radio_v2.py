@@ -24,9 +24,9 @@ def test_layout_leaves_room_for_the_auth_trailer() -> None:
     assert v2.AUTH_TRAILER == 6
     assert v2.UNIT_SIZE == 14
     assert v2.GROUP_MAX == 32  # one nRF24L01 payload
-    assert v2.UPLINK_SIZE == 31
+    assert v2.UPLINK_SIZE == 32  # one nRF24L01 payload, full
     assert v2.BATCH_PAYLOAD == 57  # <= 60, one serial frame
-    assert v2.TELEMETRY_V2_PAYLOAD == 30
+    assert v2.TELEMETRY_V2_PAYLOAD == 31
     u = v2.CommandUnit(1, 2, 3, int(CommandFlags.ENABLE), 4, 0xBEEF, b"\xa1\x00\x00\xd4")
     b = u.encode()
     assert b[8:10] == b"\xef\xbe" and b[10:] == b"\xa1\x00\x00\xd4"
@@ -60,6 +60,8 @@ def test_every_valid_vector_decodes_back_to_its_bytes() -> None:
     t, ctr, tag = v2.uplink_unpack(g["uplink/robot6"])
     assert (t.robot, t.seq, t.last_command_seq, t.encoder_left, ctr, tag) == (6, 9, 77, -5, 1, b"\x00" * 4)
     assert v2.telemetry_v2_payload(g["uplink/robot6"]) == g["telemetry_v2/robot6"]
+    assert v2.uplink_auth_failures(g["uplink/robot6"]) == 3  # the byte before the trailer
+    assert g["uplink/robot6"][25] == 3 and len(g["telemetry_v2/robot6"]) == 31
 
 
 @pytest.mark.parametrize("vector", json.loads(v2.VECTORS.read_text())["invalid"], ids=lambda v: v["name"])
@@ -98,4 +100,4 @@ def test_units_out_of_range_and_bad_sizes() -> None:
     with pytest.raises(FieldRangeError):
         v2.batch_unpack(b"\x02" + b"\xff" * 56)  # an undefined batch flag
     with pytest.raises(UnknownMessageError):
-        v2.uplink_unpack(b"\x11" + b"\x00" * 30)
+        v2.uplink_unpack(b"\x11" + b"\x00" * 31)

@@ -133,7 +133,7 @@ def _emulator(bench: ModuleType, counted: list[int]) -> tuple[dict[int, dict[int
 
 
 def test_the_emulators_v2_timing_is_the_lower_bound_of_the_images(bench: ModuleType) -> None:
-    assert UPLINK_SIZE == 31
+    assert UPLINK_SIZE == 32
     fil_pwm, fil_tel, counted = _fil(bench)
     emu_pwm, emu_tel = _emulator(bench, counted)
     served_fil = sum(len(fil_tel[k]) for k in counted)

@@ -206,7 +206,11 @@ void radio_poll(uint32_t now_ms) {
             }
             continue;
         }
-        if (g_auth.v1_allowed(body, n)) g_robot.on_radio(body, n, now_ms);
+        if (g_auth.v1_allowed(body, n)) {
+            g_robot.on_radio(body, n, now_ms);
+        } else {
+            g_robot.count_v1_refused();  // reported in the UPLINK's auth_failures
+        }
         encoders_read(&g_sensors.encoder_left, &g_sensors.encoder_right);
         preload_ack();
     }

@@ -119,12 +119,13 @@ Status group_find(const uint8_t* body, uint8_t len, uint8_t robot, GroupEntry* o
 // ---- UPLINK -------------------------------------------------------------------------------------
 
 uint8_t uplink_pack(uint8_t robot, const uint8_t* telemetry_body, uint8_t body_len,
-                    AuthSeam& auth, uint8_t* out, uint8_t cap) {
+                    uint8_t auth_failures, AuthSeam& auth, uint8_t* out, uint8_t cap) {
     if (telemetry_body == nullptr || out == nullptr || cap < UPLINK_SIZE) return 0u;
     if (body_len != TELEMETRY_RADIO_BODY_SIZE || telemetry_body[0] != MSG_TELEMETRY) return 0u;
     out[0] = MSG_UPLINK;
     out[1] = robot;
     copy(out + 2, telemetry_body + 1, TELEMETRY_FIELDS);
+    out[2u + TELEMETRY_FIELDS] = auth_failures;
     const uint8_t n = auth.seal(robot, AUTH_DIR_UP, out + 1, UPLINK_COVERED,
                                 static_cast<uint8_t>(cap - 1u));
     if (n != UPLINK_COVERED + AUTH_TRAILER) return 0u;
@@ -194,7 +195,7 @@ uint8_t uplink_frame(const uint8_t* body, uint8_t len, uint8_t expected_robot, u
     }
     if (why != nullptr) *why = st;
     if (st != STATUS_OK) return 0u;
-    // raw frame = version | id | the 30 bytes after the UPLINK's id | crc (high byte first),
+    // raw frame = version | id | the 31 bytes after the UPLINK's id | crc (high byte first),
     // COBS-encoded as it is produced (34 raw bytes: one block per zero, never a 254-byte block)
     static_assert(TELEMETRY_V2_PAYLOAD + FRAME_OVERHEAD < 254u, "no 254-byte COBS block");
     CobsOut c(out);

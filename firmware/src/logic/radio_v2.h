@@ -37,20 +37,21 @@ constexpr uint8_t MSG_UPLINK = 0x15u;  // radio, robot -> gateway, no ACK, in th
 constexpr uint8_t GROUP_HEADER = 4u;   // id, window_us:u16, slot0
 constexpr uint8_t UNITS_PER_GROUP = 2u;
 constexpr uint8_t GROUP_MAX = GROUP_HEADER + UNITS_PER_GROUP * UNIT_SIZE;  // 32
-// UPLINK: id, robot, the 23 TELEMETRY radio field bytes, trailer.  The tag covers robot..status.
+// UPLINK: id, robot, the 23 TELEMETRY radio field bytes, auth_failures (the robot's count of what
+// it refused for authentication, wraps), trailer.  The tag covers robot..auth_failures.
 constexpr uint8_t TELEMETRY_FIELDS = static_cast<uint8_t>(TELEMETRY_RADIO_BODY_SIZE - 1u);  // 23
-constexpr uint8_t UPLINK_COVERED = static_cast<uint8_t>(1u + TELEMETRY_FIELDS);  // 24
-constexpr uint8_t UPLINK_SIZE = static_cast<uint8_t>(1u + UPLINK_COVERED + AUTH_TRAILER);  // 31
+constexpr uint8_t UPLINK_COVERED = static_cast<uint8_t>(1u + TELEMETRY_FIELDS + 1u);  // 25
+constexpr uint8_t UPLINK_SIZE = static_cast<uint8_t>(1u + UPLINK_COVERED + AUTH_TRAILER);  // 32
 // Serial COMMAND_BATCH payload: flags:u8 (bit 0 FIRST: the host tick's first batch) + 4 units.
 constexpr uint8_t BATCH_UNITS = 4u;
 constexpr uint8_t BATCH_FIRST = 0x01u;
 constexpr uint8_t BATCH_PAYLOAD = static_cast<uint8_t>(1u + BATCH_UNITS * UNIT_SIZE);  // 57
 // Serial TELEMETRY_V2 payload: the UPLINK after its id byte, verbatim.
-constexpr uint8_t TELEMETRY_V2_PAYLOAD = static_cast<uint8_t>(UPLINK_SIZE - 1u);  // 30
+constexpr uint8_t TELEMETRY_V2_PAYLOAD = static_cast<uint8_t>(UPLINK_SIZE - 1u);  // 31
 
 static_assert(MSG_COMMAND_BATCH == 0x14u && MSG_TELEMETRY_V2 == 0x16u, "definition.yaml ids");
 static_assert(COMMAND_BATCH_PAYLOAD_SIZE == 57u, "COMMAND_BATCH = flags + 4 units");
-static_assert(TELEMETRY_V2_PAYLOAD_SIZE == 30u, "TELEMETRY_V2 = the UPLINK after its id");
+static_assert(TELEMETRY_V2_PAYLOAD_SIZE == TELEMETRY_V2_PAYLOAD, "TELEMETRY_V2 = the UPLINK after its id");
 static_assert(GROUP_MAX <= RADIO_MAX_PAYLOAD, "a GROUP packet fits one nRF24L01 payload");
 static_assert(UPLINK_SIZE <= RADIO_MAX_PAYLOAD, "an UPLINK fits one nRF24L01 payload");
 static_assert(BATCH_PAYLOAD <= MAX_PAYLOAD, "a COMMAND_BATCH fits one serial frame");
@@ -61,10 +62,10 @@ constexpr uint8_t BROADCAST_ADDRESS_BYTE = 0xFFu;  // robots' pipe 0, auto-ack o
 constexpr uint8_t GATEWAY_ADDRESS_BYTE = 0xFEu;    // the gateway's pipe 1 (PRX), auto-ack off
 
 // ---- timing (microseconds; radio_timing.h's model) ---------------------------------------------
-// One telemetry slot: an UPLINK's air time at 2 Mbps (161 us) + guard for the robot's timing
-// (it polls RX_DR) + what the gateway's serial line needs to carry one 36-byte TELEMETRY_V2
-// frame (360 us at 1 Mbaud): the serial line, not the air, sets the slot.
-constexpr uint16_t SLOT_US = 360u;
+// One telemetry slot: an UPLINK's air time at 2 Mbps (165 us) + guard for the robot's timing
+// (it polls RX_DR) + what the gateway's serial line needs to carry one 37-byte TELEMETRY_V2
+// frame (370 us at 1 Mbaud): the serial line, not the air, sets the slot.
+constexpr uint16_t SLOT_US = 370u;
 // From a batch frame's last byte to its last GROUP packet's end: decode + SPI + TX settling +
 // two packets on air (firmware/README.md, budget).
 constexpr uint16_t RELAY_US = 700u;
@@ -158,11 +159,11 @@ inline uint32_t slot_start_us(uint32_t packet_end_us, uint16_t window_us, uint8_
 
 // ---- UPLINK (robot -> gateway) ------------------------------------------------------------------
 // The robot's UPLINK: id, robot, telemetry radio fields (TELEMETRY radio body without its id),
-// sealed by the seam.  Returns UPLINK_SIZE, or 0 on a bad body or a seam failure.
+// auth_failures, sealed by the seam.  Returns UPLINK_SIZE, or 0 on a bad body or a seam failure.
 uint8_t uplink_pack(uint8_t robot, const uint8_t* telemetry_body, uint8_t body_len,
-                    AuthSeam& auth, uint8_t* out, uint8_t cap);
+                    uint8_t auth_failures, AuthSeam& auth, uint8_t* out, uint8_t cap);
 // Gateway: checks an UPLINK (id, length, robot = the slot's, TELEMETRY fields in range) and
-// writes the TELEMETRY_V2 serial payload (30 bytes).  The tag is not checked (no keys here).
+// writes the TELEMETRY_V2 serial payload (31 bytes).  The tag is not checked (no keys here).
 Status uplink_to_serial(const uint8_t* body, uint8_t len, uint8_t expected_robot,
                         uint8_t* payload, uint8_t cap);
 

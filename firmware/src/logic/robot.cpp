@@ -13,12 +13,17 @@ void Robot::init(uint8_t robot_id, uint8_t reset_status, uint16_t failsafe_ms,
     counters_.bad = 0u;
     counters_.stale = 0u;
     counters_.auth_refused = 0u;
+    counters_.v1_refused = 0u;
     capabilities_ = capabilities;
     robot_id_ = robot_id;
     telemetry_seq_ = 0u;
     got_packet_ = false;
     last_ctr_ = 0u;
     have_ctr_ = false;
+    last_open_ms_ = 0u;
+    refused_slot_ms_ = 0u;
+    have_open_ = false;
+    have_refused_slot_ = false;
 }
 
 RxKind Robot::on_radio(const uint8_t* body, uint8_t len, uint32_t now_ms) {
@@ -109,8 +114,20 @@ GroupResult Robot::on_group(const uint8_t* body, uint8_t len, uint32_t now_ms, u
         v2::AUTH_OK) {
         ++counters_.auth_refused;  // refreshes nothing, like a stale seq
         safety_.update(now_ms);
+        // the slot's UPLINK anyway, when nothing opened lately (robot.h, REFUSED_UPLINK_QUIET_MS)
+        const bool quiet = !have_open_ || now_ms - last_open_ms_ >= REFUSED_UPLINK_QUIET_MS;
+        const bool spaced =
+            !have_refused_slot_ || now_ms - refused_slot_ms_ >= REFUSED_UPLINK_QUIET_MS;
+        if (e.slot != v2::NO_SLOT && quiet && spaced) {
+            have_refused_slot_ = true;
+            refused_slot_ms_ = now_ms;
+            out.has_slot = true;
+            out.slot_us = v2::slot_start_us(end_us, e.window_us, e.slot);
+        }
         return out;
     }
+    have_open_ = true;
+    last_open_ms_ = now_ms;
     got_packet_ = true;
     if (e.slot != v2::NO_SLOT) {
         out.has_slot = true;
@@ -138,7 +155,7 @@ uint8_t Robot::build_uplink(const Sensors& s, v2::AuthSeam& auth, uint8_t* out, 
                        safety_.last_seq(), safety_.status(), tb, sizeof tb, &len) != STATUS_OK) {
         return 0u;
     }
-    const uint8_t n = v2::uplink_pack(robot_id_, tb, len, auth, out, cap);
+    const uint8_t n = v2::uplink_pack(robot_id_, tb, len, auth_failures(), auth, out, cap);
     if (n != 0u) telemetry_seq_ = static_cast<uint8_t>(telemetry_seq_ + 1u);
     return n;
 }

@@ -38,7 +38,15 @@ struct RobotCounters {
     uint16_t bad;       // RX_BAD
     uint16_t stale;     // RX_COMMAND_STALE
     uint16_t auth_refused;  // v2 units the auth seam refused (bad tag, replay)
+    uint16_t v1_refused;    // v1 COMMAND/ESTOP bodies a keyed robot refused (count_v1_refused)
 };
+
+// A unit for this robot that the seam refused still gets its slot's UPLINK (so a host whose key
+// or counter is wrong hears the robot and can name the problem, and learns the robot's counter
+// after a REPLAY), but only when no unit opened for REFUSED_UPLINK_QUIET_MS and at most one such
+// UPLINK per REFUSED_UPLINK_QUIET_MS: forged GROUPs never move a working robot's slot, and an
+// attacker makes a robot spend at most 10 counters a second (its EEPROM reservation, §4).
+constexpr uint16_t REFUSED_UPLINK_QUIET_MS = 100u;
 
 // What a v2 GROUP packet meant for this robot (Robot::on_group).
 struct GroupResult {
@@ -71,7 +79,14 @@ public:
                          v2::AuthSeam& auth);
     // This slot's UPLINK (TELEMETRY sealed by the seam, dir 1) into out; returns its length
     // (v2::UPLINK_SIZE) or 0.
+    // Its auth_failures byte is (auth_refused + v1_refused) mod 256.
     uint8_t build_uplink(const Sensors& s, v2::AuthSeam& auth, uint8_t* out, uint8_t cap);
+    // The v1 gate of a keyed robot (auth_seam.h RobotAuth::v1_allowed) refused a body: counted
+    // here so that UPLINK's auth_failures reports it.
+    void count_v1_refused() { ++counters_.v1_refused; }
+    uint8_t auth_failures() const {
+        return static_cast<uint8_t>((counters_.auth_refused + counters_.v1_refused) & 0xFFu);
+    }
 
     const Safety& safety() const { return safety_; }
     const RobotCounters& counters() const { return counters_; }
@@ -83,9 +98,13 @@ private:
     uint16_t capabilities_;
     uint8_t robot_id_;
     uint32_t last_ctr_;  // v2: the 32-bit counter of the last applied unit (valid with have_ctr_)
+    uint32_t last_open_ms_;     // v2: when a unit for us last opened (valid with have_open_)
+    uint32_t refused_slot_ms_;  // v2: when a refused unit last got a slot (valid with have_refused_slot_)
     uint8_t telemetry_seq_;
     bool got_packet_;
     bool have_ctr_;
+    bool have_open_;
+    bool have_refused_slot_;
 };
 
 // TELEMETRY (radio body, robot field dropped) from a sample and the safety status.
