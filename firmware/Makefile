@@ -243,8 +243,13 @@ $(BUILD)/fuzz/fuzz_gateway_radio: fuzz/fuzz_gateway_radio.cpp $(HOST_LOGIC) $(wi
 	@mkdir -p $(dir $@)
 	$(FUZZCXX) $(FUZZ_FLAGS) -o $@ fuzz/fuzz_gateway_radio.cpp $(HOST_LOGIC)
 
+# The gateway's radio schedule v2 relay path: the UPLINK window's packets from the fuzzer.
+$(BUILD)/fuzz/fuzz_gateway_v2_radio: fuzz/fuzz_gateway_v2_radio.cpp $(HOST_LOGIC) $(wildcard src/logic/*.h) tests/sim.h
+	@mkdir -p $(dir $@)
+	$(FUZZCXX) $(FUZZ_FLAGS) -o $@ fuzz/fuzz_gateway_v2_radio.cpp $(HOST_LOGIC)
+
 fuzz: $(BUILD)/fuzz/fuzz_gateway_serial $(BUILD)/fuzz/fuzz_robot_radio $(BUILD)/fuzz/fuzz_auth_structured \
-      $(BUILD)/fuzz/fuzz_gateway_radio $(BUILD)/fuzz/fuzz_robot_v2_auth
+      $(BUILD)/fuzz/fuzz_gateway_radio $(BUILD)/fuzz/fuzz_robot_v2_auth $(BUILD)/fuzz/fuzz_gateway_v2_radio
 
 # The emulator's native core (sim_robot/native.py): the same src/logic sources, built with the
 # host's g++ into a shared library with a C ABI (native/sim_abi.cpp).  `./run setup` builds it.

@@ -7,6 +7,8 @@
 #   fuzz_gateway_radio    the gateway's radio relay path: ACK payloads from the fuzzer
 #   fuzz_robot_v2_auth    the robot's wired v2 path: GROUP bodies through Robot::on_group and the
 #                         keyed RobotAuth seam, validly tagged units + replays/flips/forgeries, v1
+#   fuzz_gateway_v2_radio the gateway's radio schedule v2 relay path: the UPLINK window's packets
+#                         from the fuzzer, relayed verbatim as TELEMETRY_V2 or counted
 #   fuzz/run_fuzz.sh SECONDS [LIBFUZZER_FLAG...]   from firmware/ or anywhere
 # FUZZ_TARGETS="name ..." runs only those.  Builds with clang++ -fsanitize=fuzzer,address,undefined
 # into build/fuzz/ (gitignored), keeps a corpus per target (build/fuzz/corpus/ for the gateway's,
@@ -22,7 +24,7 @@ make -C "$HERE" --no-print-directory fuzz >/dev/null
 OUT="$HERE/build/fuzz"
 mkdir -p "$OUT/artifacts"
 status=0
-for target in ${FUZZ_TARGETS:-fuzz_gateway_serial fuzz_robot_radio fuzz_auth_structured fuzz_gateway_radio fuzz_robot_v2_auth}; do
+for target in ${FUZZ_TARGETS:-fuzz_gateway_serial fuzz_robot_radio fuzz_auth_structured fuzz_gateway_radio fuzz_robot_v2_auth fuzz_gateway_v2_radio}; do
     if [ "$target" = fuzz_gateway_serial ]; then
         LOG="$OUT/fuzz.log"
         CORPUS="$OUT/corpus"

@@ -42,11 +42,11 @@ TEST(v2_layout_has_room_for_the_auth_trailer) {
     CHECK_EQ(UNIT_SIZE, 14);
     CHECK_EQ(GROUP_MAX, 32);  // 4-byte header + 2 units: exactly one nRF24L01 payload
     CHECK(GROUP_MAX <= RADIO_MAX_PAYLOAD);
-    CHECK_EQ(UPLINK_SIZE, 31);
+    CHECK_EQ(UPLINK_SIZE, 32);
     CHECK(UPLINK_SIZE <= RADIO_MAX_PAYLOAD);
     CHECK_EQ(BATCH_PAYLOAD, 57);
     CHECK(BATCH_PAYLOAD <= MAX_PAYLOAD);
-    CHECK_EQ(TELEMETRY_V2_PAYLOAD, 30);
+    CHECK_EQ(TELEMETRY_V2_PAYLOAD, 31);
     // the trailer sits at the unit's end: ctr_lo at 8..9 (LE), tag at 10..13
     CommandUnit u = unit(3, -255, 255, 0xBEEF);
     u.tag[0] = 0xA1;
@@ -188,10 +188,11 @@ TEST(v2_uplink_round_trip_and_checks) {
     size_t w = 0;
     CHECK_EQ(telemetry_radio_encode(t, tb, sizeof tb, &w), STATUS_OK);
     uint8_t up[RADIO_MAX_PAYLOAD];
-    CHECK_EQ(uplink_pack(6, tb, static_cast<uint8_t>(w), a, up, sizeof up), UPLINK_SIZE);
+    CHECK_EQ(uplink_pack(6, tb, static_cast<uint8_t>(w), 3u, a, up, sizeof up), UPLINK_SIZE);
     CHECK_EQ(up[0], MSG_UPLINK);
     CHECK_EQ(up[1], 6);
     CHECK(memcmp(up + 2, tb + 1, TELEMETRY_FIELDS) == 0);
+    CHECK_EQ(up[2 + TELEMETRY_FIELDS], 3);  // auth_failures, covered by the tag
     uint8_t payload[TELEMETRY_V2_PAYLOAD];
     CHECK_EQ(uplink_to_serial(up, UPLINK_SIZE, 6, payload, sizeof payload), STATUS_OK);
     CHECK(memcmp(payload, up + 1, TELEMETRY_V2_PAYLOAD) == 0);
@@ -207,8 +208,8 @@ TEST(v2_uplink_round_trip_and_checks) {
     up[2 + 22] = 0x80;  // TELEMETRY.status: an undefined bit -> out of range
     CHECK_EQ(uplink_to_serial(up, UPLINK_SIZE, 6, payload, sizeof payload), STATUS_ERR_RANGE);
     // the robot refuses to pack anything but a TELEMETRY radio body, or into a short buffer
-    CHECK_EQ(uplink_pack(6, tb, static_cast<uint8_t>(w - 1), a, up, sizeof up), 0);
-    CHECK_EQ(uplink_pack(6, tb, static_cast<uint8_t>(w), a, up, UPLINK_SIZE - 1), 0);
+    CHECK_EQ(uplink_pack(6, tb, static_cast<uint8_t>(w - 1), 0u, a, up, sizeof up), 0);
+    CHECK_EQ(uplink_pack(6, tb, static_cast<uint8_t>(w), 0u, a, up, UPLINK_SIZE - 1), 0);
 }
 
 TEST(v2_plan_16_robots_fit_a_10ms_tick) {
@@ -475,7 +476,7 @@ TEST(v2_vectors_dump) {
     CHECK_EQ(telemetry_radio_encode(t, tb, sizeof tb, &w), STATUS_OK);
     NullAuth auth;
     uint8_t up[RADIO_MAX_PAYLOAD];
-    const uint8_t nu = uplink_pack(6, tb, static_cast<uint8_t>(w), auth, up, sizeof up);
+    const uint8_t nu = uplink_pack(6, tb, static_cast<uint8_t>(w), 0u, auth, up, sizeof up);
     CHECK_EQ(nu, UPLINK_SIZE);
     uint8_t tv2[TELEMETRY_V2_PAYLOAD];
     CHECK_EQ(uplink_to_serial(up, nu, 6, tv2, sizeof tv2), STATUS_OK);

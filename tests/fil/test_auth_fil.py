@@ -7,10 +7,11 @@ rogue transmitter would send them.
 
 What is observable from outside the AVRs, and asserted: the robot's PWM only ever takes genuine
 duties in counter order (never an attack unit's, never an older one), its UPLINKs open with the
-host's key, and their last_command_seq names only genuine units.  The robot's own refusal
-counters (RobotCounters.auth_refused) are not on the wire (TELEMETRY has no field for them), so
-the count is asserted on the emulator's robots (tests/auth/test_emulator_auth.py), which run the
-same logic.
+host's key, and their last_command_seq names only genuine units; the robot's own refusal count
+travels in its UPLINKs (TELEMETRY_V2.auth_failures, covered by the tag) and grows with the
+attack.  A robot provisioned with another key still answers in its slot (at most 10 Hz), so the
+host names it (UnitAuth.wrong_key_problem).  The exact per-kind counts are asserted on the
+emulator's robots (tests/auth/test_emulator_auth.py), which run the same logic.
 """
 
 from __future__ import annotations
@@ -125,16 +126,30 @@ def test_a_provisioned_robot_obeys_only_genuine_units(fil_built: None, tmp_path:
     assert all(o.ok for o in opened), [o.opened.status for o in opened]
     seqs = {m.last_command_seq for m in uplinks}
     assert seqs <= set(genuine.values()) | {0}
+    # what the robot refused, reported in its (authenticated) uplinks: it grows with the attack,
+    # never past what was sent at it (a few genuine units at boot, before its reservation, too)
+    failures = [m.auth_failures for m in uplinks]
+    assert failures == sorted(failures)  # no wrap in this run
+    assert 0 < failures[-1] <= sum(injected.values()) + 5
+    assert host.robot_reported[0] == failures[-1]
 
 
 def test_a_robot_provisioned_with_another_key_obeys_nothing(fil_built: None, tmp_path: Path) -> None:
-    """The robot's key is not the host's: every unit fails its tag, the robot never drives."""
+    """The robot's key is not the host's: every unit fails its tag, the robot never drives; it
+    still answers in its slot (at most every 100 ms), and its uplinks fail the host's key, so the
+    host names the robot."""
     image = tmp_path / "r0.eeprom"
     image.write_bytes(eeprom_image(0, RobotKey(0, bytes(16 * [0x5A]))))
     host = UnitAuth({0: KEY}, [0])
     script = fil.session([0])
-    for k in range(12):
+    for k in range(26):
         script.raw(fil.ms(40 + 10 * k), _batch([host.seal_command(_covered(60, -60))], first=True))
-    log = fil.run(script, robots=1, until_ms=190, extra=("--eeprom", f"0:{image}"))
+    log = fil.run(script, robots=1, until_ms=330, extra=("--eeprom", f"0:{image}"))
     assert [p for _, *p in log.pwm(0) if tuple(p) != (0, 0)] == []
-    assert log.messages(TelemetryV2) == []
+    uplinks = [m for _, m in log.messages(TelemetryV2)]
+    assert 2 <= len(uplinks) <= 3  # 26 refused units over 260 ms: one uplink per 100 ms at most
+    assert not any(host.open_uplink(protocol.encode_payload(m)).ok for m in uplinks)
+    assert host.wrong_key_robots(min_units=2) == [0]
+    assert host.wrong_key_problem(0).startswith("robot 0: its uplinks fail authentication: wrong key?")
+    failures = [m.auth_failures for m in uplinks]
+    assert failures == sorted(failures) and failures[-1] >= 10

@@ -192,6 +192,12 @@ void radio_poll(uint32_t now_ms) {
         if (pipe == 0u) {  // v2 GROUP (broadcast): our unit, if any, and our slot
             const uint32_t seen_us = micros();
             const daftc::fw::GroupResult g = g_robot.on_group(body, n, millis(), seen_us, g_auth);
+            if (g.kind == daftc::fw::RX_COMMAND_APPLIED || g.kind == daftc::fw::RX_ESTOP) {
+                // the PWM follows the unit at once (the command-to-PWM path: not after the
+                // rest of this poll and loop() pass)
+                const daftc::fw::Safety& sf = g_robot.safety();
+                motors_apply(sf.motors_enabled(), sf.duty_left(), sf.duty_right());
+            }
             if (g.mine) {
                 g_last_group_ms = now_ms;
                 if (g.has_slot) {

@@ -24,6 +24,23 @@ uint32_t get_u32(const uint8_t* p) {
 
 void auth_tag(const Cmac* key, uint8_t dir, uint8_t robot, uint32_t ctr, const uint8_t* unit,
               uint8_t len, uint8_t* tag4) {
+    if (AUTH_HEADER_SIZE + len < AES128_BLOCK_SIZE) {
+        // One padded block (radio v2's command unit: 6 + 8 = 14 bytes): built in place, xored
+        // with K2, one AES call -- RFC 4493's last-block rule without the byte-wise CMAC
+        // buffering (the command-to-PWM path, docs/security.md §7; same tag, tested).
+        uint8_t b[AES128_BLOCK_SIZE];
+        b[0] = dir;
+        b[1] = robot;
+        put_u32(&b[2], ctr);
+        uint8_t i = AUTH_HEADER_SIZE;
+        for (uint8_t k = 0; k < len; ++k) b[i++] = unit[k];
+        b[i++] = 0x80u;
+        while (i < AES128_BLOCK_SIZE) b[i++] = 0u;
+        for (uint8_t k = 0; k < AES128_BLOCK_SIZE; ++k) b[k] = static_cast<uint8_t>(b[k] ^ key->k2[k]);
+        aes128_encrypt(&key->aes, b, b);
+        for (uint8_t k = 0; k < AUTH_TAG_SIZE; ++k) tag4[k] = b[k];
+        return;
+    }
     uint8_t head[AUTH_HEADER_SIZE];
     head[0] = dir;
     head[1] = robot;
