@@ -23,6 +23,8 @@
 //      the 14 bytes of each unit, trailer included, are the ones the host put in the batch).
 #include <stddef.h>
 #include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include <new>
@@ -254,5 +256,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
         if (w.clock.now_ns == before) w.clock.now_ns += 10000u;
     }
     check_output(w);
+    if (getenv("DAFTC_FUZZ_REPORT") != nullptr) {  // tests/firmware/test_auth_fuzz.py
+        fprintf(stderr, "delivered=%u relayed=%u bad=%u\n", static_cast<unsigned>(w.radio.delivered),
+                static_cast<unsigned>(w.telemetry_v2),
+                static_cast<unsigned>(w.gateway.counters().v2_bad_uplinks));
+    }
     return 0;
 }

@@ -8,6 +8,8 @@
 #include "check.h"
 #include "robot.h"
 
+using namespace daftc;
+using namespace daftc::fw;
 using namespace daftc::fw::v2;
 
 namespace {
@@ -55,7 +57,7 @@ struct Rig {
         const uint8_t n = robot.build_uplink(s, auth, up, sizeof up);
         CHECK_EQ(n, UPLINK_SIZE);
         uint8_t cov = 0u;
-        *host_opens = auth_open(host, up + 1, static_cast<uint8_t>(n - 1u), &cov) == AUTH_OK;
+        *host_opens = auth_open(host, up + 1, static_cast<uint8_t>(n - 1u), &cov) == daftc::fw::AUTH_OK;
         return up[1u + UPLINK_COVERED - 1u];
     }
 };

@@ -1,6 +1,6 @@
 """The robot's radio receive path, the structure-aware authenticated-unit target and the
 gateway's radio relay path survive a fixed libFuzzer run (firmware/fuzz/fuzz_robot_radio.cpp,
-fuzz_auth_structured.cpp, fuzz_gateway_radio.cpp; clang++ with -fsanitize=fuzzer,address,undefined).
+fuzz_auth_structured.cpp, fuzz_gateway_radio.cpp, fuzz_robot_v2_auth.cpp, fuzz_gateway_v2_radio.cpp; clang++ with -fsanitize=fuzzer,address,undefined).
 Their invariants trap on a violation (see the sources)."""
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from fw_build import BUILD, make
 @pytest.mark.parametrize(("target", "runs"), [("fuzz_robot_radio", 3000),
                                               ("fuzz_auth_structured", 3000),
                                               ("fuzz_gateway_radio", 300),  # a whole gateway each run
-                                              ("fuzz_robot_v2_auth", 3000)])
+                                              ("fuzz_robot_v2_auth", 3000),
+                                              ("fuzz_gateway_v2_radio", 200)])  # a v2 gateway each
 def test_fixed_run(tmp_path: Path, target: str, runs: int) -> None:
     proc = make("fuzz")
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -94,3 +95,30 @@ def test_the_wired_v2_target_gets_past_the_mac(tmp_path: Path, program: bytes, a
                          env={**os.environ, "DAFTC_FUZZ_REPORT": "1"})
     assert run.returncode == 0, run.stderr[-2000:]
     assert f"applied={applied} auth_refused={auth_refused} v1_refused={v1_refused}" in run.stderr
+
+
+def _shaped(slot: int, fill: int, last: bool = False) -> bytes:
+    """One fuzz_gateway_v2_radio record: a well-formed UPLINK for the robot of ``slot``, one
+    slot time (370 us) after the previous packet (earlier than its slot it would be refused)."""
+    return bytes([(0x80 if last else 0) | 0x40 | 14, slot]) + bytes((fill + i) & 0xFF for i in range(30))
+
+
+@pytest.mark.parametrize(("program", "relayed", "bad"), [
+    (b"".join(_shaped(s, 16 * s, last=s == 3) for s in range(4)) * 3, 12, 0),  # 3 windows
+    ((_shaped(0, 1) + _shaped(0, 2) + _shaped(1, 3, last=True)) * 3, 6, 3),  # a slot's second: counted
+    ((bytes([5, 32]) + bytes(range(32))) * 4, 0, 4),                   # not an UPLINK: counted
+], ids=["every_slot", "second_in_a_slot", "garbage"])
+def test_the_v2_gateway_target_relays_verbatim_and_counts(tmp_path: Path, program: bytes,
+                                                          relayed: int, bad: int) -> None:
+    """The v2 relay target reaches the relay (TELEMETRY_V2 out) and the gateway's counting."""
+    proc = make("fuzz")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    seed = tmp_path / "seed"
+    seed.write_bytes(program)
+    run = subprocess.run(
+        [str(BUILD / "fuzz" / "fuzz_gateway_v2_radio"), str(seed)],
+        capture_output=True, text=True, timeout=120, check=False,
+        env={**os.environ, "DAFTC_FUZZ_REPORT": "1"},
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert f"relayed={relayed} bad={bad}" in run.stderr, run.stderr[-2000:]

@@ -29,6 +29,7 @@ Sensors g_sensors;
 // v1 COMMAND/ESTOP refused); one without a key runs the legacy, NOT SECURE null seam.
 daftc::fw::RobotAuth g_auth;
 bool g_slot_pending;       // an UPLINK is due in this tick's slot
+bool g_slot_refused;       // ... for a unit that failed authentication (at most 10 Hz)
 uint32_t g_slot_due_us;    // micros() to start sending it (slot start - the RF24 lead)
 bool g_imu_pending;        // the IMU sample for that UPLINK
 bool g_imu_fired;          // ... was read (and the UPLINK sealed) before this slot
@@ -95,7 +96,7 @@ void motor_channel(uint8_t pwm_pin, uint8_t in1_pin, uint8_t in2_pin, int16_t du
     analogWrite(pwm_pin, d.pwm);  // Timer0 fast PWM; 0 and 255 become plain digital levels
 }
 
-void motors_apply(bool enabled, int16_t left, int16_t right) {
+__attribute__((noinline)) void motors_apply(bool enabled, int16_t left, int16_t right) {
     if (!enabled) {
         left = 0;
         right = 0;
@@ -202,6 +203,7 @@ void radio_poll(uint32_t now_ms) {
                 g_last_group_ms = now_ms;
                 if (g.has_slot) {
                     g_slot_pending = true;
+                    g_slot_refused = g.refused;
                     g_slot_due_us = g.slot_us - UPLINK_LEAD_US;
                     // the IMU read must end before the uplink: if there is no time for it,
                     // it follows the uplink (the sample is then one tick older)
@@ -233,7 +235,11 @@ void prepare_uplink() {
 void send_uplink() {
     g_slot_pending = false;
     // nothing prepared (or from a tick long gone): sealed now, possibly late
-    if (g_uplink_len == 0u || millis() - g_uplink_ms > 15u) prepare_uplink();
+    // a refused unit's slot (robot.h, REFUSED_UPLINK_QUIET_MS: 100 ms apart) takes the one
+    // prepared after the previous slot: sealing now would miss the slot, and what it is for is
+    // the robot's key, counter and auth_failures, not a fresh sample (it names its sample time)
+    const uint32_t max_age_ms = g_slot_refused ? 250u : 15u;
+    if (g_uplink_len == 0u || millis() - g_uplink_ms > max_age_ms) prepare_uplink();
     const uint8_t n = g_uplink_len;
     const uint8_t* up = g_uplink;
     g_uplink_len = 0u;

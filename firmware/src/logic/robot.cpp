@@ -95,6 +95,7 @@ GroupResult Robot::on_group(const uint8_t* body, uint8_t len, uint32_t now_ms, u
     out.mine = false;
     out.has_slot = false;
     out.slot_us = 0u;
+    out.refused = false;
     v2::GroupEntry e;
     const Status st = v2::group_find(body, len, robot_id_, &e);
     if (st == STATUS_NEED_MORE) {  // a good GROUP for other robots: nothing for us
@@ -114,6 +115,7 @@ GroupResult Robot::on_group(const uint8_t* body, uint8_t len, uint32_t now_ms, u
         v2::AUTH_OK) {
         ++counters_.auth_refused;  // refreshes nothing, like a stale seq
         safety_.update(now_ms);
+        out.refused = true;
         // the slot's UPLINK anyway, when nothing opened lately (robot.h, REFUSED_UPLINK_QUIET_MS)
         const bool quiet = !have_open_ || now_ms - last_open_ms_ >= REFUSED_UPLINK_QUIET_MS;
         const bool spaced =

@@ -54,6 +54,7 @@ struct GroupResult {
     bool mine;           // the packet carried a unit for this robot
     bool has_slot;       // ... and a telemetry slot this tick
     uint32_t slot_us;    // the slot's start (micros() of the robot), valid with has_slot
+    bool refused;        // the unit failed authentication (its slot: REFUSED_UPLINK_QUIET_MS)
 };
 
 class Robot {
