@@ -114,7 +114,8 @@ def main() -> int:
     out = {
         "robots": ROBOTS, "seconds": a.seconds, "robot_elf": str(fil.ROBOT_ELF),
         "gateway_elf": str(fil.GATEWAY_ELF), "modes": modes,
-        "reference_ms": [ref_before * 1e3, ref_after * 1e3], "load": [load0[0], os.getloadavg()[0]],
+        "reference_ms": [ref_before["reference_ms"], ref_after["reference_ms"]],
+        "load": [load0[0], os.getloadavg()[0]],
     }
     leg = modes["legacy"]["command_to_pwm_median_ms"]
     key = modes["keyed"]["command_to_pwm_median_ms"]
@@ -130,7 +131,7 @@ def main() -> int:
                      f"{'-' if med is None else f'{med:.3f}':>15}  {'-' if p99 is None else f'{p99:.3f}':>8}")
     if "auth_adds_median_ms" in out:
         lines.append(f"authentication adds {out['auth_adds_median_ms']:.3f} ms (median)")
-    lines.append(f"reference workload {ref_before * 1e3:.0f} / {ref_after * 1e3:.0f} ms, "
+    lines.append(f"reference workload {ref_before['reference_ms']:.0f} / {ref_after['reference_ms']:.0f} ms, "
                  f"load {load0[0]:.1f} -> {os.getloadavg()[0]:.1f}")
     sys.stdout.write("\n".join(lines) + "\n")
     return 0

@@ -192,7 +192,7 @@ void radio_poll(uint32_t now_ms) {
         g_radio.read(body, n);
         if (pipe == 0u) {  // v2 GROUP (broadcast): our unit, if any, and our slot
             const uint32_t seen_us = micros();
-            const daftc::fw::GroupResult g = g_robot.on_group(body, n, millis(), seen_us, g_auth);
+            const daftc::fw::GroupResult g = g_robot.on_group(body, n, now_ms, seen_us, g_auth);
             if (g.kind == daftc::fw::RX_COMMAND_APPLIED || g.kind == daftc::fw::RX_ESTOP) {
                 // the PWM follows the unit at once (the command-to-PWM path: not after the
                 // rest of this poll and loop() pass)
