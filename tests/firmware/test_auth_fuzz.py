@@ -1,7 +1,8 @@
 """The robot's radio receive path, the structure-aware authenticated-unit target and the
-gateway's radio relay path survive a fixed libFuzzer run (firmware/fuzz/fuzz_robot_radio.cpp,
-fuzz_auth_structured.cpp, fuzz_gateway_radio.cpp, fuzz_robot_v2_auth.cpp, fuzz_gateway_v2_radio.cpp; clang++ with -fsanitize=fuzzer,address,undefined).
-Their invariants trap on a violation (see the sources)."""
+gateway's radio relay paths (v1 and v2) survive a fixed libFuzzer run (firmware/fuzz/
+fuzz_robot_radio.cpp, fuzz_auth_structured.cpp, fuzz_gateway_radio.cpp, fuzz_robot_v2_auth.cpp,
+fuzz_gateway_v2_radio.cpp; clang++ with -fsanitize=fuzzer,address,undefined).  Their invariants
+trap on a violation (see the sources)."""
 
 from __future__ import annotations
 

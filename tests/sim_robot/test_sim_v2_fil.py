@@ -32,8 +32,8 @@ ROOT = Path(__file__).resolve().parents[2]
 ROBOTS = 4
 SECONDS = 0.2
 SERIAL_BYTE_US = 10  # 1 Mbaud 8N1
-UPLINK_AIR_US = 161  # 31 bytes at 2 Mbps (radio_timing.cpp)
-TELEMETRY_V2_FRAME = 36  # bytes on the serial line (30 payload + header, CRC, COBS, delimiter)
+UPLINK_AIR_US = 165  # 32 bytes at 2 Mbps (radio_timing.cpp)
+TELEMETRY_V2_FRAME = 37  # bytes on the serial line (31 payload + header, CRC, COBS, delimiter)
 #: the CPU time the emulator does not model, at most (measured 2026-12-17 on these images,
 #: printed by the test: command -> PWM 1.9-2.2 ms later than the emulator, the first TELEMETRY_V2
 #: 2.9 ms and each later slot 0.44 ms more -- the gateway needs ~0.8 ms per relayed TELEMETRY_V2,
