@@ -17,7 +17,7 @@ Layouts (protocol/README.md "Radio leg v2", firmware/src/logic/radio_v2.h)::
 reservation beside the key file before a counter is used (fail closed), counts every rejection
 per robot, adds up what each robot reports it refused (its UPLINK's ``auth_failures``, unwrapped
 between authenticated uplinks), and reports them without any key material
-(:meth:`UnitAuth.security`, :meth:`UnitAuth.wrong_key_problems`).
+(:meth:`UnitAuth.security`, :meth:`UnitAuth.wrong_key_problem`).
 """
 
 from __future__ import annotations

@@ -181,7 +181,8 @@ def test_a_version_1_host_names_this_gateway_by_its_frozen_ready_prefix() -> Non
 def _telemetry_v2(robot: int, seq: int) -> TelemetryV2:
     return TelemetryV2(robot=robot, seq=seq, timestamp_ms=1000 + seq, last_command_seq=seq, accel_x=1,
                        accel_y=-2, accel_z=16000, gyro_x=3, gyro_y=-4, gyro_z=5, encoder_left=-6,
-                       encoder_right=7, battery=200, status=0, ctr_lo=seq, tag=b"\x01\x02\x03\x04")
+                       encoder_right=7, battery=200, status=0, auth_failures=0, ctr_lo=seq,
+                       tag=b"\x01\x02\x03\x04")
 
 
 def test_telemetry_v2_is_read_as_the_telemetry_it_carries() -> None:
@@ -212,7 +213,7 @@ def test_the_open_hook_decides_which_uplinks_count() -> None:
     got = session.poll()
     assert [m.robot for m in got] == [4]  # type: ignore[attr-defined]
     assert session.counters["uplinks_refused"] == 1
-    assert seen[0][0] == 2 and seen[0][1] == _telemetry_v2(2, 1).pack() and len(seen[0][1]) == 30
+    assert seen[0][0] == 2 and seen[0][1] == _telemetry_v2(2, 1).pack() and len(seen[0][1]) == 31
     close()
 
 
