@@ -192,13 +192,9 @@ void radio_poll(uint32_t now_ms) {
         g_radio.read(body, n);
         if (pipe == 0u) {  // v2 GROUP (broadcast): our unit, if any, and our slot
             const uint32_t seen_us = micros();
+            // now_ms (read before this poll), not millis(): loop() runs update(now) with it next,
+            // and a newer apply time than that read as 2^32 ms elapsed (failsafe + expired)
             const daftc::fw::GroupResult g = g_robot.on_group(body, n, now_ms, seen_us, g_auth);
-            if (g.kind == daftc::fw::RX_COMMAND_APPLIED || g.kind == daftc::fw::RX_ESTOP) {
-                // the PWM follows the unit at once (the command-to-PWM path: not after the
-                // rest of this poll and loop() pass)
-                const daftc::fw::Safety& sf = g_robot.safety();
-                motors_apply(sf.motors_enabled(), sf.duty_left(), sf.duty_right());
-            }
             if (g.mine) {
                 g_last_group_ms = now_ms;
                 if (g.has_slot) {
@@ -211,6 +207,12 @@ void radio_poll(uint32_t now_ms) {
                     g_imu_pending = static_cast<int32_t>(g_imu_due_us - seen_us) >= 0;
                     g_imu_fired = false;
                 }
+            }
+            if (g.kind == daftc::fw::RX_COMMAND_APPLIED || g.kind == daftc::fw::RX_ESTOP) {
+                // the PWM follows the unit at once (the command-to-PWM path: not after the
+                // rest of this poll and loop() pass)
+                const daftc::fw::Safety& sf = g_robot.safety();
+                motors_apply(sf.motors_enabled(), sf.duty_left(), sf.duty_right());
             }
             continue;
         }
