@@ -151,7 +151,6 @@ class Mission:
         self.inprocess = policy.inprocess
         self.stream_lockstep = policy.stream_lockstep
         self.unit_auth = unit_auth_for(opts.key_file, self.robots, self.transport)
-        self._wrong_key: set[int] = set()  # robots named by _check_auth
         self.session = GatewaySession(self.transport, self.clock, self.robots, cfg.radio_settings(),
                                       **session_hooks(self.unit_auth))
         if self.stream_lockstep:
@@ -193,6 +192,7 @@ class Mission:
         self.started = False  # the handshake succeeded: from here on a summary is always written
         self.reasons: list[Reason] = []  # why the mission ended early (aborted), if it did
         self.ticks_run = 0
+        self._wrong_key: set[int] = set()  # robots named by _check_auth
         self._tick_t = 0.0  # mission time of the tick in progress
         self._waited = 0.0  # wall seconds spent waiting for a lockstep stream gateway's tick
         self._sent_at: dict[int, dict[int, float]] = {r: {} for r in self.robots}  # robot -> seq -> t sent
@@ -393,6 +393,8 @@ class Mission:
                     f"robot {r}: reachable again (TELEMETRY in {n} ticks in a row); rejoins the formation")
             self.record.event(t, "unreachable" if not reachable else "reachable", text, r)
             self._next_progress = 0.0
+        if self.unit_auth is not None:  # once per tick while the link is up (tick k = ticks_run)
+            self._check_auth(self.ticks_run, t)
 
     def _check_auth(self, k: int, t: float) -> None:
         """Names a robot whose uplinks all fail authentication (once: an event, a warning and a
@@ -450,8 +452,6 @@ class Mission:
                                        f"{self.link.silent} ticks ({ms:.0f} ms)")
         if self.link_up:
             self._update_reachability(t)
-            if self.unit_auth is not None:
-                self._check_auth(k, t)
             if self.link.rearming:
                 self._resume_if_ready(t)
         meas = self.gate.apply(self.odometry.take(), self.seq, self.controller)
