@@ -476,7 +476,8 @@ TEST(v2_vectors_dump) {
     CHECK_EQ(telemetry_radio_encode(t, tb, sizeof tb, &w), STATUS_OK);
     NullAuth auth;
     uint8_t up[RADIO_MAX_PAYLOAD];
-    const uint8_t nu = uplink_pack(6, tb, static_cast<uint8_t>(w), 0u, auth, up, sizeof up);
+    // auth_failures 3: the golden vector uplink/robot6 (protocol/radio_v2.py)
+    const uint8_t nu = uplink_pack(6, tb, static_cast<uint8_t>(w), 3u, auth, up, sizeof up);
     CHECK_EQ(nu, UPLINK_SIZE);
     uint8_t tv2[TELEMETRY_V2_PAYLOAD];
     CHECK_EQ(uplink_to_serial(up, nu, 6, tv2, sizeof tv2), STATUS_OK);

@@ -16,7 +16,7 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 TARGETS = ["fuzz_gateway_serial", "fuzz_robot_radio", "fuzz_auth_structured", "fuzz_gateway_radio",
-           "fuzz_robot_v2_auth"]
+           "fuzz_robot_v2_auth", "fuzz_gateway_v2_radio"]
 
 
 def test_success_prints_one_summary_line_per_target_and_keeps_the_logs() -> None:
