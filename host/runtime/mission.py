@@ -60,7 +60,7 @@ from host.control.motor_model import DUTY_STEPS
 from host.errors import ConfigError
 from host.link import LinkLostError, Transport
 from host.link.errors import LinkError
-from host.link.secure import security_summary, session_hooks, unit_auth_for
+from host.link.secure import security_record, security_summary, session_hooks, unit_auth_for
 from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock
 from host.runtime.clock_policy import choose_clock, is_inprocess
@@ -232,6 +232,7 @@ class Mission:
         self.started = False  # the handshake succeeded: from here on a summary is always written
         self.reasons: list[Reason] = []  # why the mission ended early (aborted), if it did
         self.ticks_run = 0
+        self._wrong_key: set[int] = set()  # robots named by _check_auth
         self._tick_t = 0.0  # mission time of the tick in progress
         self._waited = 0.0  # wall seconds spent waiting for a lockstep stream gateway's tick
         self._sent_at: dict[int, dict[int, float]] = {r: {} for r in self.robots}  # robot -> seq -> t sent
@@ -494,6 +495,25 @@ class Mission:
                     f"robot {r}: reachable again (TELEMETRY in {n} ticks in a row); rejoins the formation")
             self.record.event(t, "unreachable" if not reachable else "reachable", text, r)
             self._next_progress = 0.0
+        if self.unit_auth is not None:  # once per tick while the link is up (tick k = ticks_run)
+            self._check_auth(self.ticks_run, t)
+
+    def _check_auth(self, k: int, t: float) -> None:
+        """Names a robot whose uplinks all fail authentication (once: an event, a warning and a
+        reason, so the mission is not ``completed``), and logs ``/security`` once a second."""
+        auth = self.unit_auth
+        assert auth is not None
+        for r in auth.wrong_key_robots():
+            if r in self._wrong_key:
+                continue
+            self._wrong_key.add(r)
+            text = auth.wrong_key_problem(r)
+            self.reasons.append(Reason("wrong_key", text, r))
+            self.record.event(t, "wrong_key", text, r)
+            if self.opts.on_warning is not None:
+                self.opts.on_warning(text)
+        if self.log is not None and k % max(1, round(1.0 / self.period)) == 0:
+            self.log.write("/security", t, security_record(k, auth))
 
     # -- the live line -----------------------------------------------------------------------
 
