@@ -50,10 +50,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.errors import EstimatorError
+from host.estimation import est_kernel
 from host.estimation import process_model as pm
 from host.estimation.bank import EkfBank, make_bank, measurement_noise
-from host.estimation.bank_kernel import make_batched_bank
+from host.estimation.bank_kernel import CompiledBank, make_batched_bank
 from host.estimation.config import EstimatorConfig
+from host.estimation.est_kernel import StepKernel, make_step_kernel
 from host.estimation.hypothesis import mix, update_probabilities
 from host.estimation.severity import Severity, classify
 
@@ -85,6 +87,20 @@ class Diagnosis:
 def input_variance(omega0: np.ndarray, end: np.ndarray, dt: float, sigma_t: np.ndarray,
                    kappa: np.ndarray, rho: float, theta: np.ndarray | None = None,
                    drive0: np.ndarray | None = None, drive_end: np.ndarray | None = None) -> np.ndarray:
+    """:func:`input_variance_reference`, compiled (host.estimation.est_kernel, the same floats) when the
+    kernel loads and theta is given; else the numpy reference."""
+    if theta is not None and drive0 is not None and drive_end is not None:
+        lib = est_kernel.helpers()
+        if lib is not None:
+            return est_kernel.input_variance(lib, omega0, end, dt, sigma_t, kappa, rho, theta, drive0,
+                                             drive_end)
+    return input_variance_reference(omega0, end, dt, sigma_t, kappa, rho, theta, drive0, drive_end)
+
+
+def input_variance_reference(omega0: np.ndarray, end: np.ndarray, dt: float, sigma_t: np.ndarray,
+                             kappa: np.ndarray, rho: float, theta: np.ndarray | None = None,
+                             drive0: np.ndarray | None = None, drive_end: np.ndarray | None = None
+                             ) -> np.ndarray:
     """The variance the healthy-motor twin's own uncertainty adds to a sample's wheel and gyro rows,
     (B, 6) (pose rows 0), or (B, 3, 6) per filter when theta is given.  Two terms (docs/estimator.md,
     "Input uncertainty"):
@@ -135,7 +151,12 @@ def input_variance(omega0: np.ndarray, end: np.ndarray, dt: float, sigma_t: np.n
 class FaultEstimator:
     """The EKF banks and hypothesis tests of B robots; see the module docstring."""
 
-    def __init__(self, n_robots: int, cfg: EstimatorConfig, r: float, L: float) -> None:
+    def __init__(self, n_robots: int, cfg: EstimatorConfig, r: float, L: float,
+                 compiled: bool | None = None) -> None:
+        """compiled: None (the default) runs the step compiled (host.estimation.est_kernel) when the
+        kernel loads, ``DAFTC_ESTIMATOR`` is not ``numpy`` and the kernel's self check passes for cfg;
+        False always runs the numpy reference; True the kernel whenever it loads, without the self
+        check (the check itself, tests)."""
         if n_robots < 1:
             raise EstimatorError(f"need at least one robot, got {n_robots}")
         self.n = n_robots
@@ -186,6 +207,19 @@ class FaultEstimator:
         self.input_sigma = np.zeros((n_robots, 2))
         self.input_tau = np.ones(n_robots)
         self._snapshot()
+        self._kernel: StepKernel | None = None
+        self._kernel_ticks = 0  # steps the kernel did (the self check counts them)
+        if compiled is None:
+            self._kernel = make_step_kernel(self) if est_kernel.wanted() else None
+        elif compiled:
+            lib = est_kernel.load()
+            if lib is not None and isinstance(self.bank, CompiledBank):
+                self._kernel = StepKernel(self, lib)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether steps run compiled (host.estimation.est_kernel) where the kernel covers them."""
+        return self._kernel is not None
 
     def reset_robot(self, robot: int) -> None:
         """Forget robot's estimate; it restarts from its next measurement (used on readmission)."""
@@ -265,12 +299,33 @@ class FaultEstimator:
             raise EstimatorError(f"dt must be > 0, got {dt!r}")
         if y.shape[1] < self.dim_y:
             y = np.concatenate([y, np.full((self.n, self.dim_y - y.shape[1]), np.nan)], axis=1)
+        kernel = self._kernel
+        if kernel is not None and (self.noise is None or self.noise._ready_all):
+            # the compiled step (est_kernel.c): the same floats; None when this tick needs the
+            # reference below (a robot's first sample), and then nothing has been changed
+            u_w = u_mean if u_end is None else u_end
+            u_g = u_w if u_gyro is None else u_gyro
+            d_m = u_mean if d_mean is None else d_mean
+            d_w = u_w if d_end is None else d_end
+            d_g = (d_end if u_gyro is None else d_gyro)
+            out = kernel.step(y, measured, u_mean, u_w, dt, d_m, d_w, u_g, u_g if d_g is None else d_g,
+                              r_input, self.bank._q_ptr(dt))  # type: ignore[attr-defined]
+            if out is not None:
+                self._kernel_ticks += 1
+                k = int(np.count_nonzero(self.measured))
+                bank = self.bank
+                bank.innov, bank.var, bank.hph = (bank._innov[:k], bank._var[:k],  # type: ignore[attr-defined]
+                                                  bank._hph[:k])  # type: ignore[attr-defined]
+                if self.noise is not None and not self.noise._seen_all:
+                    self.noise._seen_all = bool(self.noise._seen.all())
+                self._snapshot_arrays(*out)
+                return
         if self._off.any():
             y = y.copy()
             y[:, self._off] = np.nan
         finite = np.isfinite(y)
         measured = measured & finite.any(axis=1)
-        self.measured = measured
+        self.measured[:] = measured  # in place: the compiled step holds its address
         self.gap_count += ~measured
         was_initialised = self.initialised.copy()
         running = was_initialised.nonzero()[0]
@@ -305,7 +360,7 @@ class FaultEstimator:
             if r_now.ndim == 3:  # logged: the reference filter's R of the updated rows
                 self.r_used[rows] = r_now[rows, ref]
             else:
-                self.r_used = r_now.copy()
+                self.r_used[:] = r_now
             loglik = self.bank.update(y, u_end, u_end if u_gyro is None else u_gyro, rows, r_now, d_end,
                                       d_end if u_gyro is None else d_gyro)
             bank = self.bank
@@ -336,7 +391,7 @@ class FaultEstimator:
                 calibrating = ~self.noise.startup_done[rows]
                 loglik = np.where(calibrating[:, None], 0.0, loglik)
             if len(rows) == self.n:  # every robot (the usual tick): no gather, the same values
-                self.sigma = update_probabilities(self.sigma, loglik, floor)
+                self.sigma[:] = update_probabilities(self.sigma, loglik, floor)
             else:
                 self.sigma[rows] = update_probabilities(self.sigma[rows], loglik, floor)
             zeta = self._decide(rows)
@@ -374,11 +429,19 @@ class FaultEstimator:
         :meth:`_zeta` of the current state if the caller has it already."""
         states = self.bank.states()
         mean, cov = mix(states, self.bank.covariances(), self.sigma)
-        self.pose = mean[:, :3]
-        self.pose_cov = cov[:, :3, :3]
-        self._sigma_out = self.sigma.copy()
-        self._theta_out = states[:, 1:, 3].copy()  # (B, 2): right filter's θ_R, left filter's θ_L
-        self._zeta_out = self._zeta() if zeta is None else zeta
+        self._snapshot_arrays(mean[:, :3], cov[:, :3, :3], self.sigma.copy(),
+                              states[:, 1:, 3].copy(),  # (B, 2): right filter's θ_R, left filter's θ_L
+                              self._zeta() if zeta is None else zeta)
+
+    def _snapshot_arrays(self, pose: np.ndarray, pose_cov: np.ndarray, sigma: np.ndarray, theta: np.ndarray,
+                         zeta: np.ndarray) -> None:
+        """Keep this tick's outputs: pose (B, 3), pose_cov (B, 3, 3), sigma (B, 3), theta (B, 2) and
+        zeta (B,) (arrays of this tick alone), and the per-robot lists diagnosis() reads."""
+        self.pose = pose
+        self.pose_cov = pose_cov
+        self._sigma_out = sigma
+        self._theta_out = theta
+        self._zeta_out = zeta
         self._pose_list = self.pose.tolist()
         self._theta_list = self._theta_out.tolist()
         self._zeta_list = self._zeta_out.tolist()

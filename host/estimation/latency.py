@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.control.motor_model import HealthyMotorTwin
+from host.estimation import est_kernel
 
 
 @dataclass(slots=True)
@@ -186,6 +187,17 @@ def _override(iv: Interval, robot: int, duty: tuple[float, float]) -> bool:
 
 def predict_pose(pose: np.ndarray, scale: np.ndarray, intervals: list[Interval], r: float,
                  L: float) -> np.ndarray:
+    """:func:`predict_pose_reference`, compiled (host.estimation.est_kernel, the same floats) when the
+    kernel loads; else the numpy reference."""
+    lib = est_kernel.helpers()
+    if lib is None:
+        return predict_pose_reference(pose, scale, intervals, r, L)
+    return est_kernel.predict_pose(lib, pose, scale, [iv.mean for iv in intervals],
+                                   [iv.drive_mean for iv in intervals], [iv.dt for iv in intervals], r, L)
+
+
+def predict_pose_reference(pose: np.ndarray, scale: np.ndarray, intervals: list[Interval], r: float,
+                           L: float) -> np.ndarray:
     """Carry poses (B, 3) forward over intervals with wheel speeds mean + (scale − 1) ⊙ drive_mean
     (scale (B, 2) = θ̂ of the isolated wheel, else 1), with the EKF's own kinematic step; (B, 3)."""
     out = pose.copy()
