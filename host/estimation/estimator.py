@@ -297,6 +297,8 @@ class FaultEstimator:
                 f"u_mean {u_mean.shape}")
         if not dt > 0:
             raise EstimatorError(f"dt must be > 0, got {dt!r}")
+        if measured.dtype != np.bool_:  # an int mask: ~ would be the bitwise not (gap counts of -1, -2)
+            measured = measured != 0
         if y.shape[1] < self.dim_y:
             y = np.concatenate([y, np.full((self.n, self.dim_y - y.shape[1]), np.nan)], axis=1)
         kernel = self._kernel
