@@ -531,6 +531,33 @@ class FaultEstimator:
         zeta = np.where(iso != NO_FAULT, (1.0 - theta).clip(0.0, 1.0), 0.0)
         return np.where(np.isnan(self.zeta_hold), zeta, self.zeta_hold)
 
+    # -- the latest step's outputs as arrays (row order; what diagnoses() holds, without objects) ---
+
+    @property
+    def probabilities(self) -> np.ndarray:
+        """σ (B, 3) after the latest step (fault-free, right, left); this tick's array."""
+        return self._sigma_out
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        """θ̂ (B, 2): the right filter's θ_R, the left filter's θ_L; this tick's array."""
+        return self._theta_out
+
+    @property
+    def zeta(self) -> np.ndarray:
+        """ζ (B,): 1 − θ̂ of the isolated filter (held once a severe fault is confirmed), 0 if none."""
+        return self._zeta_out
+
+    @property
+    def detected(self) -> np.ndarray:
+        """(B,) bool: the detection rule held for detect_samples samples (as Diagnosis.detected)."""
+        return np.array(self._detected_list, dtype=bool)
+
+    @property
+    def severe_confirmed(self) -> np.ndarray:
+        """(B,) bool: as Diagnosis.severe_confirmed."""
+        return np.array(self._severe_list, dtype=bool)
+
     def diagnosis(self, robot: int) -> Diagnosis:
         """Robot's outputs after the latest step (arrays are views of this tick's snapshot)."""
         iso = self._isolated_list[robot]

@@ -13,6 +13,7 @@ corrected and the twin re-integrated from the oldest one (:meth:`DelayedInputs.a
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,6 +106,15 @@ class DelayedInputs:
         queued for :meth:`apply_reports`."""
         self._reports.append((robot, duty, stamp, span))
 
+    def report_rows(self, rows: Sequence[int], duties: np.ndarray, stamps: Sequence[float],
+                    spans: Sequence[tuple[float, float] | None] | None = None) -> None:
+        """:meth:`report` for several samples at once, in order: rows (P,) robot rows, duties (P, 2),
+        stamps (P,), spans (P,) (None: every span None)."""
+        duty_list = np.asarray(duties, dtype=float).reshape(len(rows), 2).tolist()
+        span_list = [None] * len(rows) if spans is None else spans
+        for robot, duty, stamp, span in zip(rows, duty_list, stamps, span_list, strict=True):
+            self._reports.append((int(robot), (duty[0], duty[1]), float(stamp), span))
+
     def apply_reports(self) -> bool:
         """Put the queued reports on the intervals they cover, in arrival order: the duty on the
         intervals after the one ending at span's since, up to the one ending at its until, (0, 0)
@@ -115,14 +125,22 @@ class DelayedInputs:
         first = len(self.window)  # the oldest interval changed (window index), when the ticks are ordered
         last = self._report_tick
         off = (0.0, 0.0)
+        memo: dict[float, int | None] = {}  # stamp -> tick_at(stamp): pure here, the team's stamps repeat
+
+        def tick_at(stamp: float) -> int | None:
+            if stamp in memo:
+                return memo[stamp]
+            got = memo[stamp] = self.tick_at(stamp)
+            return got
+
         for robot, duty, stamp, span in self._reports:
-            end = self.tick_at(stamp)
+            end = tick_at(stamp)
             if end is None or (span is None and end <= last[robot]):
                 continue
             if span is None:
                 start, until = last[robot], end
             else:
-                start, until = self.tick_at(span[0]), self.tick_at(span[1])
+                start, until = tick_at(span[0]), tick_at(span[1])
                 if start is None or until is None:
                     continue
             if self._ordered:  # newest first, down to the first interval the report does not cover
