@@ -289,3 +289,18 @@ def test_the_self_check_catches_a_kernel_that_computes_something_else(
     monkeypatch.setattr(est_kernel, "_loaded", lib)
     cfg = load_lab_config(DEMO).controller
     assert not est_kernel.self_check(cfg.estimator, cfg.robot.r, cfg.robot.L)
+
+
+def test_the_array_outputs_are_the_diagnoses() -> None:
+    _require_kernel()
+    ref, fast, cfg = _estimators(True)
+    _run(ref, fast, 120, cfg.robot.r, cfg.robot.L)  # type: ignore[attr-defined]
+    for est in (ref, fast):
+        diags = est.diagnoses()
+        assert np.array_equal(est.probabilities, np.array([d.probabilities for d in diags]))
+        assert np.array_equal(est.theta_hat, np.array([d.theta_hat for d in diags]))
+        assert est.zeta.tolist() == [d.zeta for d in diags]
+        assert est.detected.tolist() == [d.detected for d in diags]
+        assert est.severe_confirmed.tolist() == [d.severe_confirmed for d in diags]
+        assert est.isolated.tolist() == [d.isolated for d in diags]
+        assert est.detected.any()  # the check inputs' faults were found
