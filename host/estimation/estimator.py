@@ -302,7 +302,8 @@ class FaultEstimator:
         if y.shape[1] < self.dim_y:
             y = np.concatenate([y, np.full((self.n, self.dim_y - y.shape[1]), np.nan)], axis=1)
         kernel = self._kernel
-        if kernel is not None and (self.noise is None or self.noise._ready_all):
+        if (kernel is not None and (self.noise is None or self.noise._ready_all)
+                and isinstance(self.bank, CompiledBank)):  # (a caller may have swapped the bank)
             # the compiled step (est_kernel.c): the same floats; None when this tick needs the
             # reference below (a robot's first sample), and then nothing has been changed
             u_w = u_mean if u_end is None else u_end
@@ -311,7 +312,7 @@ class FaultEstimator:
             d_w = u_w if d_end is None else d_end
             d_g = (d_end if u_gyro is None else d_gyro)
             out = kernel.step(y, measured, u_mean, u_w, dt, d_m, d_w, u_g, u_g if d_g is None else d_g,
-                              r_input, self.bank._q_ptr(dt))  # type: ignore[attr-defined]
+                              r_input, self.bank._q_ptr(dt))
             if out is not None:
                 self._kernel_ticks += 1
                 k = int(np.count_nonzero(self.measured))
