@@ -486,3 +486,58 @@ void daftc_predict_pose(long n, const double *pose, const double *scale, long m,
     }
     for (long b = 0; b < n; b++) out[3 * b + 2] = np_remainder(out[3 * b + 2] + PI, 2 * PI) - PI;
 }
+
+/* motor_model.HealthyMotorTwin.step_parts for B robots: from speeds w0 and their drive part wd0 (B, 2)
+ * under duties (B, 2) for one interval -> out (4, B, 2): mean, end, drive_mean, drive_end.
+ * supply (B,) battery voltages or NULL (then gain_nom); mp: drive_gain, k_t / r_a, tau_coulomb,
+ * damping, omega_max; f: the interval's factors (mean_sum, mean_diff, end_sum, end_diff), the twin's
+ * own _factors(dt).  The same operations in the same order as the numpy twin (a + b·(1, −1) is
+ * a + b and a − b exactly; x·1.0 and x·(−1.0) are exact). */
+static double np_sign(double x) { return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x)); }
+static double np_clip(double x, double lo, double hi) { return np_min(np_max(x, lo), hi); }
+
+void daftc_twin_step(long n, const double *w0, const double *wd0, const double *duty, const double *supply,
+                     const double *mp, const double *f, double *out) {
+    const double gain_nom = mp[0], kt_ra = mp[1], tau_c = mp[2], damping = mp[3], wmax = mp[4];
+    double *mean = out, *end = out + 2 * n, *dmean = out + 4 * n, *dend = out + 6 * n;
+    for (long b = 0; b < n; b++) {
+        const double gain = supply ? kt_ra * supply[b] : gain_nom;
+        double drive[2], force[2];
+        for (int w = 0; w < 2; w++) {
+            const double dc = np_clip(duty[2 * b + w], -1.0, 1.0);
+            drive[w] = gain * dc;
+            const double x0 = w0[2 * b + w];
+            const int moving = fabs(x0) > 1e-9;
+            const int breaks = fabs(drive[w]) > tau_c;
+            const double sgn = moving ? np_sign(x0) : np_sign(drive[w]);
+            force[w] = (moving || breaks) ? drive[w] - tau_c * sgn : 0.0;
+        }
+        /* the full speeds (from w0 towards force / damping) and the drive parts (wd0, drive / damping) */
+        for (int part = 0; part < 2; part++) {
+            const double *x = part ? wd0 + 2 * b : w0 + 2 * b;
+            const double i0 = (part ? drive[0] : force[0]) / damping;
+            const double i1 = (part ? drive[1] : force[1]) / damping;
+            const double m0s = x[0] + x[1] * 1.0, m0d = x[0] + x[1] * -1.0;
+            const double mis = i0 + i1 * 1.0, mid = i0 + i1 * -1.0;
+            double r[2][2]; /* [mean, end][right, left] */
+            for (int t = 0; t < 2; t++) {
+                const double s = mis + (m0s - mis) * f[2 * t], d = mid + (m0d - mid) * f[2 * t + 1];
+                r[t][0] = 0.5 * (s + d * 1.0);
+                r[t][1] = 0.5 * (s + d * -1.0);
+            }
+            if (part) {
+                for (int w = 0; w < 2; w++) {
+                    dmean[2 * b + w] = r[0][w];
+                    dend[2 * b + w] = r[1][w];
+                }
+            } else {
+                for (int w = 0; w < 2; w++) {
+                    mean[2 * b + w] = np_clip(r[0][w], -wmax, wmax);
+                    double e = np_clip(r[1][w], -wmax, wmax);
+                    if (fabs(drive[w]) <= tau_c && e * w0[2 * b + w] < 0.0) e = 0.0;
+                    end[2 * b + w] = e;
+                }
+            }
+        }
+    }
+}

@@ -100,7 +100,8 @@ def _bind(lib: ctypes.CDLL) -> None:
                        ("daftc_input_variance", (_long, _ptr, _ptr, _dbl, _ptr, _ptr, _dbl, _ptr, _long,
                                                  _long, _ptr, _ptr, _ptr)),
                        ("daftc_predict_pose", (_long, _ptr, _ptr, _long, _ptr, _ptr, _ptr, _dbl, _dbl,
-                                               _ptr))):
+                                               _ptr)),
+                       ("daftc_twin_step", (_long, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr))):
         fn = getattr(lib, name)
         fn.argtypes = args
         fn.restype = None
@@ -453,5 +454,72 @@ def _helpers_check(lib: ctypes.CDLL) -> bool:
         b = predict_pose(lib, pose, scale, [iv.mean for iv in ivs], [iv.drive_mean for iv in ivs],
                          [iv.dt for iv in ivs], 0.0325, 0.08)
         if not np.array_equal(a, b):
+            return False
+    return True
+
+
+#: (motor config, τ_sum, τ_diff) -> whether daftc_twin_step reproduced the twin's step_parts
+_twin_checked: dict[tuple[object, float, float], bool] = {}
+
+
+def twin_lib(twin: object) -> ctypes.CDLL | None:
+    """The library for :func:`twin_step` when twin is exactly a host.control.motor_model
+    HealthyMotorTwin (not a subclass: the per-wheel twin stays numpy) and the kernel reproduces its
+    ``step_parts`` bit for bit on fixed pseudo-random inputs (checked once per motor configuration);
+    else None (the caller runs ``twin.step_parts``)."""
+    from host.control.motor_model import HealthyMotorTwin
+
+    if type(twin) is not HealthyMotorTwin:
+        return None
+    lib = load()
+    if lib is None:
+        return None
+    key = (twin.motor, twin.tau_sum, twin.tau_diff)
+    if key not in _twin_checked:
+        _twin_checked[key] = _twin_check(lib, twin)
+        if not _twin_checked[key]:
+            _log.warning("host/estimation/est_kernel.c's twin step does not reproduce "
+                         "HealthyMotorTwin.step_parts: running the numpy twin")
+    return lib if _twin_checked[key] else None
+
+
+def _motor_params(twin: object) -> np.ndarray:
+    m = twin.motor  # type: ignore[attr-defined]
+    return np.array([m.drive_gain, m.k_t / m.r_a, m.tau_coulomb, twin._damping, m.omega_max])  # type: ignore[attr-defined]
+
+
+def twin_step(lib: ctypes.CDLL, twin: object, w0: np.ndarray, wd0: np.ndarray, duty: np.ndarray, dt: float,
+              supply: np.ndarray | None, params: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+    """HealthyMotorTwin.step_parts compiled: (mean, end, drive_mean, drive_end), each (B, 2) (views of
+    one fresh (4, B, 2) array).  params: :func:`_motor_params` of twin, if the caller keeps it."""
+    n = w0.shape[0]
+    f = _c(twin._factors(dt))  # type: ignore[attr-defined]
+    mp = _motor_params(twin) if params is None else params
+    a, b, d = _c(w0), _c(wd0), _c(duty)
+    sup = None if supply is None else _c(supply)
+    out = np.empty((4, n, 2))
+    lib.daftc_twin_step(n, _addr(a), _addr(b), _addr(d), None if sup is None else _addr(sup), _addr(mp),
+                        _addr(f), _addr(out))
+    return out[0], out[1], out[2], out[3]
+
+
+def _twin_check(lib: ctypes.CDLL, twin: object) -> bool:
+    rng = np.random.default_rng(20261219)
+    n = 9
+    wmax = twin.motor.omega_max  # type: ignore[attr-defined]
+    for k in range(24):
+        w0 = rng.uniform(-1.2 * wmax, 1.2 * wmax, (n, 2))
+        w0[0] = 0.0  # at rest
+        w0[1] = (1e-10, -3e-3)  # at rest to the model, and creeping
+        wd0 = w0 + rng.normal(0.0, 0.3, (n, 2))
+        duty = rng.uniform(-1.3, 1.3, (n, 2))
+        duty[2] = (0.0, 1e-4)  # too weak to break away
+        w0[3], w0[4] = (0.005, -0.004), (-0.02, 0.03)  # coasting to a stop: friction would reverse it
+        duty[3], duty[4] = (0.0, 1e-4), (-1e-4, 0.0)  # with drives too weak to hold it: stopped at 0
+        supply = None if k % 2 else rng.uniform(5.0, 7.5, n)
+        dt = 0.01 if k % 3 else 0.004 + 0.001 * k
+        ref = twin.step_parts(w0, wd0, duty, dt, supply)  # type: ignore[attr-defined]
+        got = twin_step(lib, twin, w0, wd0, duty, dt, supply)
+        if not all(np.array_equal(x, y) for x, y in zip(ref, got, strict=True)):
             return False
     return True

@@ -53,6 +53,17 @@ class DelayedInputs:
         self._report_tick = [-1] * n_robots  # per robot, the tick of its newest report's sample
         self._ordered = True  # every push's tick >= the previous one's (the controller's): the window's
         # ticks then increase, and apply_reports walks only the intervals a report covers
+        self._twin_lib = est_kernel.twin_lib(twin)  # the twin's step compiled (the same floats), or None
+        self._twin_of_lib = twin
+        self._twin_params = est_kernel._motor_params(twin) if self._twin_lib is not None else None
+
+    def _step_parts(self, w0: np.ndarray, wd0: np.ndarray, duty: np.ndarray, dt: float,
+                    supply: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """The twin's step_parts (compiled, host.estimation.est_kernel, when it reproduces them)."""
+        if self._twin_lib is not None and self.twin is self._twin_of_lib:
+            return est_kernel.twin_step(self._twin_lib, self.twin, w0, wd0, duty, dt, supply,
+                                        self._twin_params)
+        return self.twin.step_parts(w0, wd0, duty, dt, supply)
 
     def push(self, duty: np.ndarray, dt: float, supply: np.ndarray | None = None, tick: int = 0,
              t_end: float = 0.0) -> None:
@@ -61,7 +72,7 @@ class DelayedInputs:
         if self.window and tick <= self.window[-1].tick:
             self._ordered = False
         sup = None if supply is None else supply.copy()
-        mean, end, d_mean, d_end = self.twin.step_parts(self._now, self._now_drive, duty, dt, sup)
+        mean, end, d_mean, d_end = self._step_parts(self._now, self._now_drive, duty, dt, sup)
         self.window.append(Interval(self._now, duty.copy(), dt, sup, mean, end, self._now_drive, d_mean,
                                     d_end, tick, t_end))
         self._now, self._now_drive = end, d_end
@@ -178,8 +189,8 @@ class DelayedInputs:
         for i in range(first, len(w)):
             iv = w[i]
             iv.omega0, iv.drive0 = omega, drive
-            iv.mean, iv.end, iv.drive_mean, iv.drive_end = self.twin.step_parts(omega, drive, iv.duty, iv.dt,
-                                                                               iv.supply)
+            iv.mean, iv.end, iv.drive_mean, iv.drive_end = self._step_parts(omega, drive, iv.duty, iv.dt,
+                                                                           iv.supply)
             omega, drive = iv.end, iv.drive_end
         self._now, self._now_drive = omega, drive
 

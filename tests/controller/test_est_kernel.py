@@ -304,3 +304,47 @@ def test_the_array_outputs_are_the_diagnoses() -> None:
         assert est.severe_confirmed.tolist() == [d.severe_confirmed for d in diags]
         assert est.isolated.tolist() == [d.isolated for d in diags]
         assert est.detected.any()  # the check inputs' faults were found
+
+
+@pytest.mark.parametrize(("old", "new"), [
+    ("if (fabs(drive[w]) <= tau_c && e * w0[2 * b + w] < 0.0) e = 0.0;", ""),  # no static friction stop
+    ("const int moving = fabs(x0) > 1e-9;", "const int moving = fabs(x0) > 0.0;"),
+    ("mean[2 * b + w] = np_clip(r[0][w], -wmax, wmax);", "mean[2 * b + w] = r[0][w];"),
+])
+def test_the_twin_check_catches_a_twin_that_computes_something_else(
+        old: str, new: str, tmp_path: Path) -> None:
+    import ctypes
+
+    from host import ckernel
+    from host.control.dynamics import WheelDynamics
+    from host.control.motor_model import HealthyMotorTwin
+    from host.estimation import bank_kernel
+    from host.team.config import TeamControllerConfig
+
+    _require_kernel()
+    cfg = TeamControllerConfig()
+    twin = HealthyMotorTwin(3, cfg.robot.motor, WheelDynamics.from_config(cfg.robot))
+    good = est_kernel.load()
+    assert good is not None and est_kernel._twin_check(good, twin)
+    src = est_kernel.SOURCE.read_text()
+    assert src.count(old) == 1
+    bad = tmp_path / "est_kernel.c"
+    bad.write_text(src.replace(old, new))
+    path = ckernel.build("est_kernel", (bank_kernel.SOURCE, bad), est_kernel.FLAGS, tmp_path)
+    assert path is not None
+    lib = ctypes.CDLL(str(path))
+    est_kernel._bind(lib)
+    assert not est_kernel._twin_check(lib, twin)
+
+
+def test_the_compiled_twin_runs_in_the_controller_and_the_per_wheel_twin_stays_numpy() -> None:
+    from host.control.dynamics import WheelDynamics
+    from host.control.motor_model import PerWheelMotorTwin
+    from host.estimation.latency import DelayedInputs
+
+    _require_kernel()
+    ctl = TeamController([1, 2])
+    assert ctl.inputs._twin_lib is not None
+    cfg = ctl.cfg
+    per_wheel = PerWheelMotorTwin(2, cfg.robot.motor, WheelDynamics.from_config(cfg.robot), [None, None])
+    assert DelayedInputs(per_wheel, 2, 2)._twin_lib is None
