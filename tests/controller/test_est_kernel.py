@@ -3,9 +3,10 @@
 The paper's mission both ways: the shipped demo configuration's controller (host/demo.yaml: the
 all-sensor bank, adaptive noise, the 2-tick fusion horizon), robot 2's right motor losing 40 % at
 20 s, in closed loop with sim_robot.physics and fed what host.runtime.odometry hands the controller.
-Two controllers get the same measurements every tick; one runs FaultEstimator.step, input_variance
-and predict_pose in numpy (the reference), the other compiled.  Every tick, every state and output
-array of the estimator, every diagnosis and every command must be equal to the last bit.  Then the
+Two controllers get the same measurements every tick; one runs FaultEstimator.step, input_variance,
+predict_pose and the healthy-motor twin in numpy (the reference), the other compiled.  Every tick,
+every state and output array of the estimator, every twin interval, every diagnosis and every
+command must be equal to the last bit.  Then the
 failure paths: the fallbacks (environment, a numpy bank, a failing self check, a first sample), the
 self check catching a changed equation, hostile inputs (non-finite, overflowing, odd dtypes and
 layouts) agreeing with the reference.
@@ -72,9 +73,10 @@ def test_the_papers_mission_gives_the_same_estimates_numpy_and_compiled() -> Non
     cfg = load_lab_config(DEMO).controller
     ids = [1, 2, 3, 4]
     ref = TeamController(ids, cfg)
-    ref.estimator._kernel = None  # the numpy reference
+    ref.estimator._kernel = None  # the numpy reference ...
+    ref.inputs._twin_lib = None  # ... and the numpy healthy-motor twin
     fast = TeamController(ids, cfg)
-    assert fast.estimator.compiled and not ref.estimator.compiled
+    assert fast.estimator.compiled and not ref.estimator.compiled and fast.inputs._twin_lib is not None
     params = RobotParams()
     rho = params.r / (2.0 * params.L)
     rng = np.random.default_rng(7)
@@ -110,6 +112,9 @@ def test_the_papers_mission_gives_the_same_estimates_numpy_and_compiled() -> Non
         _assert_same_estimators(ref.estimator, fast.estimator, where)
         assert np.array_equal(ref.poses_now, fast.poses_now), where
         assert ref.consistency() == fast.consistency(), where
+        for iv_a, iv_b in zip(ref.inputs.window, fast.inputs.window, strict=True):
+            for name in ("omega0", "mean", "end", "drive0", "drive_mean", "drive_end"):
+                assert np.array_equal(getattr(iv_a, name), getattr(iv_b, name)), f"{where} twin {name}"
         for r in ids:
             a, b = ref.diagnostics[r].diagnosis, fast.diagnostics[r].diagnosis
             for f in fields(a):
