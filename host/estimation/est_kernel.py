@@ -247,6 +247,12 @@ class StepKernel:
         if stale and not self.rebind():
             return None
         n = est.n
+        two = (n, 2)
+        if (y.shape != (n, 6) or measured.shape != (n,) or u_mean.shape != two or d_mean.shape != two
+                or u_wheel.shape != two or d_wheel.shape != two or u_gyro.shape != two
+                or d_gyro.shape != two
+                or (r_input is not None and r_input.shape not in ((n, 6), (n, 3, 6)))):
+            return None  # the reference runs (and says what is wrong): the C reads these blindly
         keep = (_c(y), np.ascontiguousarray(measured, dtype=np.bool_), _c(u_mean), _c(d_mean), _c(u_wheel),
                 _c(d_wheel), _c(u_gyro), _c(d_gyro))
         tab = self.tab

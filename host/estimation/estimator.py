@@ -295,6 +295,14 @@ class FaultEstimator:
             raise EstimatorError(
                 f"shapes: y {y.shape} (want {(self.n, self.dim_y)}), measured {measured.shape}, "
                 f"u_mean {u_mean.shape}")
+        for name, arr in (("u_end", u_end), ("d_mean", d_mean), ("d_end", d_end), ("u_gyro", u_gyro),
+                          ("d_gyro", d_gyro)):
+            if arr is not None and np.shape(arr) != (self.n, 2):  # the compiled bank reads them blindly
+                raise EstimatorError(f"shapes: {name} {np.shape(arr)} (want {(self.n, 2)})")
+        r_shapes = ((self.n, pm.DIM_Y), (self.n, pm.N_FILTERS, pm.DIM_Y))
+        if r_input is not None and np.shape(r_input) not in r_shapes:
+            raise EstimatorError(f"shapes: r_input {np.shape(r_input)} (want {(self.n, pm.DIM_Y)} or "
+                                 f"{(self.n, pm.N_FILTERS, pm.DIM_Y)})")
         if not dt > 0:
             raise EstimatorError(f"dt must be > 0, got {dt!r}")
         if measured.dtype != np.bool_:  # an int mask: ~ would be the bitwise not (gap counts of -1, -2)

@@ -353,3 +353,27 @@ def test_the_compiled_twin_runs_in_the_controller_and_the_per_wheel_twin_stays_n
     cfg = ctl.cfg
     per_wheel = PerWheelMotorTwin(2, cfg.robot.motor, WheelDynamics.from_config(cfg.robot), [None, None])
     assert DelayedInputs(per_wheel, 2, 2)._twin_lib is None
+
+
+def test_wrong_input_shapes_are_refused_before_anything_changes() -> None:
+    """A (B, 2) input of the wrong size or an r_input of another shape (the compiled bank and step
+    would read past the arrays): an EstimatorError naming it, on both paths, nothing changed."""
+    from host.errors import EstimatorError
+
+    _require_kernel()
+    ref, fast, cfg = _estimators(True)
+    _run(ref, fast, 60, cfg.robot.r, cfg.robot.L)  # type: ignore[attr-defined]
+    n0 = fast._kernel_ticks
+    y = np.zeros((4, 6))
+    u = np.ones((4, 2))
+    short = np.ones((3, 2))
+    x0 = fast.bank.X.copy()
+    for bad in ({"u_end": short}, {"d_end": short}, {"u_gyro": short}, {"d_mean": short},
+                {"r_input": np.ones((4, 5))}, {"r_input": np.ones((3, 3, 6))}):
+        args = {"u_end": u, "d_mean": u, "d_end": u, "u_gyro": u, "d_gyro": u, "r_input": None}
+        args.update(bad)
+        for est in (ref, fast):
+            with pytest.raises(EstimatorError, match=next(iter(bad))):
+                est.step(y, np.ones(4, dtype=bool), u, dt=0.01, **args)  # type: ignore[arg-type]
+        _assert_same_estimators(ref, fast, f"bad {list(bad)}")
+    assert fast._kernel_ticks == n0 and np.array_equal(fast.bank.X, x0)
