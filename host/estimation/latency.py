@@ -13,11 +13,13 @@ corrected and the twin re-integrated from the oldest one (:meth:`DelayedInputs.a
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from host.control.motor_model import HealthyMotorTwin
+from host.estimation import est_kernel
 
 
 @dataclass(slots=True)
@@ -51,6 +53,17 @@ class DelayedInputs:
         self._report_tick = [-1] * n_robots  # per robot, the tick of its newest report's sample
         self._ordered = True  # every push's tick >= the previous one's (the controller's): the window's
         # ticks then increase, and apply_reports walks only the intervals a report covers
+        self._twin_lib = est_kernel.twin_lib(twin)  # the twin's step compiled (the same floats), or None
+        self._twin_of_lib = twin
+        self._twin_params = est_kernel._motor_params(twin) if self._twin_lib is not None else None
+
+    def _step_parts(self, w0: np.ndarray, wd0: np.ndarray, duty: np.ndarray, dt: float,
+                    supply: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """The twin's step_parts (compiled, host.estimation.est_kernel, when it reproduces them)."""
+        if self._twin_lib is not None and self.twin is self._twin_of_lib:
+            return est_kernel.twin_step(self._twin_lib, self.twin, w0, wd0, duty, dt, supply,
+                                        self._twin_params)
+        return self.twin.step_parts(w0, wd0, duty, dt, supply)
 
     def push(self, duty: np.ndarray, dt: float, supply: np.ndarray | None = None, tick: int = 0,
              t_end: float = 0.0) -> None:
@@ -59,7 +72,7 @@ class DelayedInputs:
         if self.window and tick <= self.window[-1].tick:
             self._ordered = False
         sup = None if supply is None else supply.copy()
-        mean, end, d_mean, d_end = self.twin.step_parts(self._now, self._now_drive, duty, dt, sup)
+        mean, end, d_mean, d_end = self._step_parts(self._now, self._now_drive, duty, dt, sup)
         self.window.append(Interval(self._now, duty.copy(), dt, sup, mean, end, self._now_drive, d_mean,
                                     d_end, tick, t_end))
         self._now, self._now_drive = end, d_end
@@ -104,6 +117,15 @@ class DelayedInputs:
         queued for :meth:`apply_reports`."""
         self._reports.append((robot, duty, stamp, span))
 
+    def report_rows(self, rows: Sequence[int], duties: np.ndarray, stamps: Sequence[float],
+                    spans: Sequence[tuple[float, float] | None] | None = None) -> None:
+        """:meth:`report` for several samples at once, in order: rows (P,) robot rows, duties (P, 2),
+        stamps (P,), spans (P,) (None: every span None)."""
+        duty_list = np.asarray(duties, dtype=float).reshape(len(rows), 2).tolist()
+        span_list = [None] * len(rows) if spans is None else spans
+        for robot, duty, stamp, span in zip(rows, duty_list, stamps, span_list, strict=True):
+            self._reports.append((int(robot), (duty[0], duty[1]), float(stamp), span))
+
     def apply_reports(self) -> bool:
         """Put the queued reports on the intervals they cover, in arrival order: the duty on the
         intervals after the one ending at span's since, up to the one ending at its until, (0, 0)
@@ -114,14 +136,22 @@ class DelayedInputs:
         first = len(self.window)  # the oldest interval changed (window index), when the ticks are ordered
         last = self._report_tick
         off = (0.0, 0.0)
+        memo: dict[float, int | None] = {}  # stamp -> tick_at(stamp): pure here, the team's stamps repeat
+
+        def tick_at(stamp: float) -> int | None:
+            if stamp in memo:
+                return memo[stamp]
+            got = memo[stamp] = self.tick_at(stamp)
+            return got
+
         for robot, duty, stamp, span in self._reports:
-            end = self.tick_at(stamp)
+            end = tick_at(stamp)
             if end is None or (span is None and end <= last[robot]):
                 continue
             if span is None:
                 start, until = last[robot], end
             else:
-                start, until = self.tick_at(span[0]), self.tick_at(span[1])
+                start, until = tick_at(span[0]), tick_at(span[1])
                 if start is None or until is None:
                     continue
             if self._ordered:  # newest first, down to the first interval the report does not cover
@@ -159,8 +189,8 @@ class DelayedInputs:
         for i in range(first, len(w)):
             iv = w[i]
             iv.omega0, iv.drive0 = omega, drive
-            iv.mean, iv.end, iv.drive_mean, iv.drive_end = self.twin.step_parts(omega, drive, iv.duty, iv.dt,
-                                                                               iv.supply)
+            iv.mean, iv.end, iv.drive_mean, iv.drive_end = self._step_parts(omega, drive, iv.duty, iv.dt,
+                                                                           iv.supply)
             omega, drive = iv.end, iv.drive_end
         self._now, self._now_drive = omega, drive
 
@@ -186,6 +216,17 @@ def _override(iv: Interval, robot: int, duty: tuple[float, float]) -> bool:
 
 def predict_pose(pose: np.ndarray, scale: np.ndarray, intervals: list[Interval], r: float,
                  L: float) -> np.ndarray:
+    """:func:`predict_pose_reference`, compiled (host.estimation.est_kernel, the same floats) when the
+    kernel loads; else the numpy reference."""
+    lib = est_kernel.helpers()
+    if lib is None:
+        return predict_pose_reference(pose, scale, intervals, r, L)
+    return est_kernel.predict_pose(lib, pose, scale, [iv.mean for iv in intervals],
+                                   [iv.drive_mean for iv in intervals], [iv.dt for iv in intervals], r, L)
+
+
+def predict_pose_reference(pose: np.ndarray, scale: np.ndarray, intervals: list[Interval], r: float,
+                           L: float) -> np.ndarray:
     """Carry poses (B, 3) forward over intervals with wheel speeds mean + (scale − 1) ⊙ drive_mean
     (scale (B, 2) = θ̂ of the isolated wheel, else 1), with the EKF's own kinematic step; (B, 3)."""
     out = pose.copy()
