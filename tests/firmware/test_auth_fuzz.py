@@ -98,14 +98,18 @@ def test_the_wired_v2_target_gets_past_the_mac(tmp_path: Path, program: bytes, a
     assert f"applied={applied} auth_refused={auth_refused} v1_refused={v1_refused}" in run.stderr
 
 
-def _shaped(slot: int, fill: int, last: bool = False) -> bytes:
-    """One fuzz_gateway_v2_radio record: a well-formed UPLINK for the robot of ``slot``, one
-    slot time (370 us) after the previous packet (earlier than its slot it would be refused)."""
-    return bytes([(0x80 if last else 0) | 0x40 | 14, slot]) + bytes((fill + i) & 0xFF for i in range(30))
+def _shaped(slot: int, fill: int, last: bool = False, wait: int = 14) -> bytes:
+    """One fuzz_gateway_v2_radio record: a well-formed UPLINK for the robot of ``slot``, ``wait`` ×
+    20 us + 90 us after the previous packet (14: one slot time, 370 us; earlier than its slot it
+    would be refused).  The gateway listens from the broadcast on, but the window's slot 0 begins
+    at the tick plan's window start (v2 ROBOT_PREP_US after the first relay), about 1.1 ms later in
+    this harness: a window's first packet waits 63 (1 350 us) so that its slots fall in their own."""
+    return bytes([(0x80 if last else 0) | 0x40 | wait, slot]) + bytes((fill + i) & 0xFF for i in range(30))
 
 
 @pytest.mark.parametrize(("program", "relayed", "bad"), [
-    (b"".join(_shaped(s, 16 * s, last=s == 3) for s in range(4)) * 3, 12, 0),  # 3 windows
+    (b"".join(_shaped(s, 16 * s, last=s == 3, wait=63 if s == 0 else 14) for s in range(4)) * 3,
+     12, 0),  # 3 windows
     ((_shaped(0, 1) + _shaped(0, 2) + _shaped(1, 3, last=True)) * 3, 6, 3),  # a slot's second: counted
     ((bytes([5, 32]) + bytes(range(32))) * 4, 0, 4),                   # not an UPLINK: counted
 ], ids=["every_slot", "second_in_a_slot", "garbage"])
