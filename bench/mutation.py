@@ -126,6 +126,22 @@ class ModuleResult:
     seconds: float = 0.0
     survivors: list[dict[str, Any]] = field(default_factory=list)
     error: str | None = None
+    #: mutants of the module (the sample is drawn from these)
+    generated: int = 0
+    #: copy, generation and the stats run (every targeted test once): paid once per module
+    setup_seconds: float = 0.0
+    #: from the first verdict to the last
+    mutant_seconds: float = 0.0
+
+    @property
+    def seconds_per_mutant(self) -> float | None:
+        return None if self.mutants <= 1 else self.mutant_seconds / (self.mutants - 1)
+
+    @property
+    def projected_full_s(self) -> float | None:
+        """What every mutant of the module would cost at this run's rate (setup + generated x rate)."""
+        spm = self.seconds_per_mutant
+        return None if spm is None else self.setup_seconds + self.generated * spm
 
     @property
     def score(self) -> float | None:
@@ -156,21 +172,89 @@ def _setup_cfg(mod: Module) -> str:
     return "\n".join(lines)
 
 
-def _mutmut(cwd: Path, *args: str, timeout: float) -> subprocess.CompletedProcess[str]:
-    exe = Path(sys.executable).with_name("mutmut")
-    cmd = [str(exe) if exe.exists() else "mutmut", *args]
+#: How bench/mutation.py drives mutmut (run as ``python -c _DRIVER MODE ARGS...`` in the scratch copy).
+#: ``generate``: only write the mutants (no test runs), so the sample can be drawn from their names.
+#: ``run``: mutmut's own ``run`` with two changes that make a module's run one pass of its tests:
+#: (1) its "clean tests" pass is skipped -- the stats run just before ran every targeted test
+#: unmutated and stops the run if one fails, so it proved the same thing; (2) each mutant's tests
+#: run fastest first (by the stats run's durations), so a killed mutant stops (pytest -x) at its
+#: cheapest failing test instead of wherever a set's order put it.  The forced-fail check (every
+#: test must fail with the trampolines set to "fail") is kept.
+_DRIVER = """
+import sys
+import mutmut.__main__ as mm
+from mutmut.runners.harness import PytestRunner
+from mutmut.state import state
+
+mode, args = sys.argv[1], sys.argv[2:]
+if mode == "generate":
+    import os
+    os.makedirs("mutants", exist_ok=True)
+    mm.set_mutant_under_test("mutant_generation")
+    mm.copy_src_dir()
+    mm.copy_also_copy_files()
+    mm.setup_source_paths()
+    mm.create_mutants(int(args[0]))
+    sys.exit(0)
+
+
+class _FastestFirst:
+    def pytest_collection_modifyitems(self, items):
+        durations = state().duration_by_test
+        items.sort(key=lambda item: durations.get(item.nodeid, 0.0))
+
+
+_execute = PytestRunner.execute_pytest
+
+
+def _execute_fastest_first(self, params, **kwargs):
+    kwargs["plugins"] = [*kwargs.get("plugins", []), _FastestFirst()]
+    return _execute(self, params, **kwargs)
+
+
+PytestRunner.execute_pytest = _execute_fastest_first
+_get_runner = mm.get_mutant_runner
+
+
+def _runner_without_clean_pass(*a, **k):
+    runner = _get_runner(*a, **k)
+    runner.run_clean_tests = lambda tests: 0
+    return runner
+
+
+mm.get_mutant_runner = _runner_without_clean_pass
+mm.cli(["run", *args])
+"""
+
+
+def _mutmut(cwd: Path, mode: str, *args: str, timeout: float,
+            poll: Callable[[], None] | None = None) -> subprocess.CompletedProcess[str]:
+    """Run the driver in ``cwd``; ``poll`` is called every few seconds while it runs."""
+    cmd = [sys.executable, "-c", _DRIVER, mode, *args]
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+    t0 = time.perf_counter()
     # its own process group: on a timeout, mutmut's forked workers go with it
-    with subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                          start_new_session=True) as proc:
-        try:
-            out, err = proc.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            out, err = proc.communicate()
-            return subprocess.CompletedProcess(cmd, -9, out, err + f"\n(timed out after {timeout:.0f} s)")
-    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err, \
+            subprocess.Popen(cmd, cwd=cwd, stdout=out, stderr=err, text=True, env=env,
+                             start_new_session=True) as proc:
+        code: int | None = None
+        while code is None:
+            try:
+                code = proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                if time.perf_counter() - t0 > timeout:
+                    with contextlib.suppress(ProcessLookupError):
+                        os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
+                    code = -9
+                elif poll is not None:
+                    poll()
+        out.seek(0)
+        err.seek(0)
+        stdout, stderr = out.read(), err.read()
+    if code == -9:
+        stderr += f"\n(stopped after {timeout:.0f} s)"
+    return subprocess.CompletedProcess(cmd, code, stdout, stderr)
 
 
 def _meta(cwd: Path, sources: tuple[str, ...]) -> dict[str, tuple[str, int | None]]:
@@ -234,7 +318,7 @@ def _diff_line(diff: str, start: int | None) -> int | None:
 
 
 def run_module(name: str, mod: Module, *, quick: bool, sample: int, seed: int,
-               progress: Callable[[str], None], budget_s: float) -> ModuleResult:
+               progress: Callable[[str], None], budget_s: float, jobs: int = 2) -> ModuleResult:
     """Mutate one module in a scratch copy and run its targeted tests against the mutants."""
     res = ModuleResult()
     t0 = time.perf_counter()
@@ -242,36 +326,46 @@ def run_module(name: str, mod: Module, *, quick: bool, sample: int, seed: int,
         work = Path(tmp)
         _copy_tree(work)
         (work / "setup.cfg").write_text(_setup_cfg(mod))
-        # 1. generate the mutants and collect which tests execute which function (no mutant runs:
-        #    the name filter matches nothing, so mutmut stops right after)
-        _mutmut(work, "run", "--max-children", "2", "daftc-no-such-mutant", timeout=max(budget_s, 600.0))
+        # 1. write the mutants (no test runs yet), to draw the sample from their names
+        gen = _mutmut(work, "generate", "2", timeout=max(budget_s, 600.0))
         names = _meta(work, mod.sources)
         if not names:
-            res.error = "mutmut generated no mutants (see its output with --debug)"
+            res.error = f"mutmut generated no mutants (exit {gen.returncode}): {gen.stderr[-400:]}"
             return res
+        res.generated = len(names)
         chosen = sorted(names)
         if quick and len(chosen) > sample:
             chosen = sorted(random.Random(f"{seed}:{name}").sample(chosen, sample))
         progress(f"{name}: {len(names)} mutants, running {len(chosen)}")
-        # 2. run the chosen mutants, in chunks so progress shows on long runs
-        chunk = 6 if quick else 50
-        for i in range(0, len(chosen), chunk):
-            left = budget_s - (time.perf_counter() - t0)
-            if left <= 0 and i > 0:  # the first chunk always runs: a module is never left unmeasured
-                res.error = f"time budget spent after {i} of {len(chosen)} mutants"
-                break
-            proc = _mutmut(work, "run", "--max-children", "2", *chosen[i:i + chunk], timeout=max(left, 300.0))
-            if proc.returncode == -9:
-                res.error = f"a chunk timed out after {i} of {len(chosen)} mutants"
-                break
-            if proc.returncode not in (0, 1) and not _meta(work, mod.sources):
-                tail = proc.stdout[-400:] + proc.stderr[-400:]
-                res.error = f"mutmut run failed (exit {proc.returncode}): {tail}"
-                break
+        # 2. one mutmut run for the chosen mutants: the stats run (every targeted test once,
+        #    recording which test executes which function), then each mutant against the tests of
+        #    its function; the .meta files are polled for progress and the first verdict's time
+        first: list[float] = []
+        last = [0]
+
+        def poll() -> None:
             done = _meta(work, mod.sources)
-            k = sum(1 for n in chosen[: i + chunk] if done.get(n, ("", None))[1] in KILLED)
-            progress(f"{name}: {min(i + chunk, len(chosen))}/{len(chosen)} run, {k} killed, "
-                     f"{time.perf_counter() - t0:.0f} s")
+            n_done = sum(1 for n in chosen if done.get(n, ("", None))[1] is not None)
+            if n_done and not first:
+                first.append(time.perf_counter())
+            if n_done >= last[0] + max(10, len(chosen) // 10):
+                last[0] = n_done
+                k = sum(1 for n in chosen if done.get(n, ("", None))[1] in KILLED)
+                progress(f"{name}: {n_done}/{len(chosen)} run, {k} killed, {time.perf_counter() - t0:.0f} s")
+
+        left = budget_s - (time.perf_counter() - t0)
+        proc = _mutmut(work, "run", "--max-children", str(jobs), *chosen, timeout=max(left, 120.0), poll=poll)
+        done = _meta(work, mod.sources)
+        n_done = sum(1 for n in chosen if done[n][1] is not None)
+        if proc.returncode == -9:
+            res.error = f"time budget spent after {n_done} of {len(chosen)} mutants"
+        elif proc.returncode not in (0, 1) and n_done == 0:
+            tail = proc.stdout[-400:] + proc.stderr[-400:]
+            res.error = f"mutmut run failed (exit {proc.returncode}): {tail}"
+        t_end = time.perf_counter()
+        # the stats run ends about when the first verdict appears (polled every 5 s)
+        res.setup_seconds = (first[0] if first else t_end) - t0
+        res.mutant_seconds = t_end - (first[0] if first else t_end)
         done = _meta(work, mod.sources)
         ran = [n for n in chosen if done[n][1] is not None]
         res.mutants = len(ran)
@@ -314,6 +408,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--modules", default="", help="comma-separated names from the table (default: all)")
     ap.add_argument("--budget-min", type=float, default=0.0,
                     help="minutes for the whole run, shared by the modules (default: 60, 10 with --quick)")
+    ap.add_argument("--jobs", type=int, default=2, help="mutmut's workers per module (default 2)")
     ap.add_argument("--no-firmware", action="store_true", help="skip the bench.mutation_firmware module")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     ap.add_argument("--out", type=Path, default=None,
@@ -338,7 +433,7 @@ def main(argv: list[str] | None = None) -> int:
         share = max(left / (len(names) - i), 30.0)
         progress(f"module {i + 1}/{len(names)}: {name} (budget {share:.0f} s)")
         r = results[name] = run_module(name, MODULES[name], quick=args.quick, sample=args.sample,
-                                       seed=args.seed, progress=progress, budget_s=share)
+                                       seed=args.seed, progress=progress, budget_s=share, jobs=args.jobs)
         progress(f"{name}: {r.killed}/{r.mutants} killed, score {r.score}, {r.seconds:.0f} s"
                  + (f" ({r.error})" if r.error else ""))
         if args.out is not None:
@@ -367,6 +462,9 @@ def _report(args: argparse.Namespace, results: dict[str, ModuleResult], fw: dict
     """The --json object: modules, overall score, survivors (ref_after None: a partial result)."""
     modules: dict[str, dict[str, Any]] = {
         n: {"mutants": r.mutants, "killed": r.killed, "score": r.score, "seconds": round(r.seconds, 1),
+            "generated": r.generated, "setup_seconds": round(r.setup_seconds, 1),
+            "seconds_per_mutant": None if r.seconds_per_mutant is None else round(r.seconds_per_mutant, 2),
+            "projected_full_s": None if r.projected_full_s is None else round(r.projected_full_s),
             **({"error": r.error} if r.error else {})} for n, r in results.items()}
     survivors = [s for r in results.values() for s in r.survivors]
     if fw is not None:
@@ -387,10 +485,14 @@ def _print_table(report: dict[str, Any]) -> None:
     modules, survivors = report["modules"], report["survivors"]
     total, killed = report["mutants"], report["killed"]
     ref_before, ref_after = report["reference"]["before"], report["reference"]["after"]
-    print(f"{'module':28s} {'mutants':>8s} {'killed':>7s} {'score':>6s} {'s':>7s}")
+    print(f"{'module':28s} {'mutants':>8s} {'killed':>7s} {'score':>6s} {'s':>7s} {'of':>6s} {'setup s':>8s}"
+          f" {'s/mutant':>8s} {'full s':>7s}")
     for n, m in modules.items():
         score = "-" if m["score"] is None else f"{m['score']:.2f}"
+        spm, full = m.get("seconds_per_mutant"), m.get("projected_full_s")
         print(f"{n:28s} {m['mutants']:8d} {m['killed']:7d} {score:>6s} {m.get('seconds', 0):7.0f}"
+              f" {m.get('generated', m['mutants']):6d} {m.get('setup_seconds', 0):8.0f}"
+              f" {'-' if spm is None else f'{spm:.1f}':>8s} {'-' if full is None else str(full):>7s}"
               + (f"  ({m['error']})" if m.get("error") else ""))
     overall = "-" if report["overall_score"] is None else f"{report['overall_score']:.3f}"
     print(f"{'overall':28s} {total:8d} {killed:7d} {overall:>6s} {report['seconds']:7.0f}")
