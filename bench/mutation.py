@@ -60,6 +60,8 @@ class Module:
 
     sources: tuple[str, ...]
     tests: tuple[str, ...]
+    #: test ids left out of the module's run (pytest --deselect), each for a stated reason
+    deselect: tuple[str, ...] = ()
 
 
 #: core module -> (sources, its own targeted tests).  Keep the tests to those that exercise the
@@ -74,7 +76,8 @@ MODULES: dict[str, Module] = {
                                "tests/protocol/test_stream_bounds.py")),
     "protocol/codec": Module(("protocol/codec.py",),
                              ("tests/protocol/test_messages.py", "tests/protocol/test_vectors.py",
-                              "tests/protocol/test_framing.py", "tests/protocol/test_codec_rules.py")),
+                              "tests/protocol/test_framing.py", "tests/protocol/test_codec_rules.py",
+                              "tests/protocol/test_codec_error_texts.py")),
     "host/estimation": Module(
         ("host/estimation/bank.py", "host/estimation/estimator.py", "host/estimation/fusion.py",
          "host/estimation/hypothesis.py", "host/estimation/latency.py", "host/estimation/link.py",
@@ -83,7 +86,12 @@ MODULES: dict[str, Module] = {
          "tests/controller/test_bank_equivalence.py", "tests/controller/test_fusion.py",
          "tests/controller/test_hypothesis_test.py", "tests/controller/test_noise.py",
          "tests/controller/test_latency.py", "tests/controller/test_input_uncertainty.py",
-         "tests/controller/test_estimator_rules.py")),
+         "tests/controller/test_estimator_rules.py"),
+        # the batched-vs-filterpy long run is 60 s of the module's 95 s; its "all" variant (11 s)
+        # runs every code path the other three do (pose, wheels, gaps, faults)
+        deselect=tuple(f"tests/controller/test_bank_equivalence.py::"
+                       f"test_batched_matches_filterpy_over_a_long_run_with_faults_and_gaps[{v}]"
+                       for v in ("pose", "pose+wheels", "no-pose"))),
     "host/control": Module(
         ("host/control/smc.py", "host/control/batch.py", "host/control/motor_model.py",
          "host/control/tracker.py", "host/control/formation.py", "host/control/trajectory.py",
@@ -166,7 +174,8 @@ def _setup_cfg(mod: Module) -> str:
     tests = [t for t in mod.tests if (ROOT / t).exists()]
     lines = ["[mutmut]", "source_paths=" + "\n    ".join(tops), "only_mutate=" + "\n    ".join(mod.sources),
              "pytest_add_cli_args_test_selection=" + "\n    ".join(tests),
-             "pytest_add_cli_args=\n    -p\n    no:cacheprovider",
+             "pytest_add_cli_args=\n    -p\n    no:cacheprovider"
+             + "".join(f"\n    --deselect\n    {d}" for d in mod.deselect),
              "also_copy=" + "\n    ".join(o for o in others if not o.startswith(".")),
              "use_git_change_detection=false", ""]
     return "\n".join(lines)
