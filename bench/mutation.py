@@ -113,12 +113,19 @@ MODULES: dict[str, Module] = {
          "tests/runtime/test_odometry_pose.py")),
     "host/runtime/loop": Module(("host/runtime/loop.py",),
                                 ("tests/runtime/test_loop.py", "tests/runtime/test_loop_report.py")),
-    "host/link/session": Module(("host/link/session.py",), ("tests/link/test_session.py",)),
+    "host/link/session": Module(("host/link/session.py",),
+                                ("tests/link/test_session.py", "tests/link/test_session_v2.py",
+                                 "tests/link/test_session_rules.py")),
     "sim_robot/faults": Module(("sim_robot/faults.py",),
                                ("tests/sim_robot/test_sim_faults.py", "tests/sim_robot/test_fault_rules.py")),
     "sim_robot/radio": Module(("sim_robot/radio.py",),
                               ("tests/sim_robot/test_sim_radio.py", "tests/sim_robot/test_radio_rules.py")),
-    "sim_robot/physics": Module(("sim_robot/physics.py",), ("tests/sim_robot/test_sim_physics.py",)),
+    "sim_robot/physics": Module(
+        ("sim_robot/physics.py",),
+        ("tests/sim_robot/test_sim_physics.py", "tests/sim_robot/test_physics_paths_agree.py",
+         "tests/sim_robot/test_sim_kernel.py"),
+        # builds the C kernel with a broken compiler (7 s): sim_robot/kernel.py's, not physics.py's
+        deselect=("tests/sim_robot/test_sim_kernel.py::test_a_failed_build_leaves_nothing_behind",)),
 }
 
 #: mutmut exit codes (mutmut.stats.status_by_exit_code) that count as killed
