@@ -1,0 +1,199 @@
+"""host/link/session.py's timing rules, one per test, in simulated time (issue 20 survivors).
+
+The module docstring promises the retry schedules: HELLO after 0.25 s, then 0.5 s, then every
+1 s; CONFIG / ROBOT_ADDRESS after 0.1 s, then 0.2, 0.4, 0.8 s; a lockstep tick's COMMANDs resent
+into a silence after 40 ms, 80, 160, ... then every 1 s (every 1 s for a firmware gateway), at
+once after a damaged frame; and what arrived before a give-up is still delivered.  The older tests
+only counted the frames, so a retry schedule could change shape without a failure.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+
+import protocol
+from host.link import open_transport
+from host.link.errors import HandshakeError, LinkLostError, NoGatewayError
+from host.link.session import GatewaySession, RadioSettings
+from host.runtime.clock import SimClock
+
+_names = itertools.count()
+
+
+def _ready(caps: int = protocol.Capabilities.RADIO) -> protocol.Ready:
+    return protocol.Ready(protocol_version=protocol.PROTOCOL_VERSION, schema_hash=protocol.SCHEMA_HASH,
+                          build_id=1, role=protocol.Role.GATEWAY, capabilities=caps, max_robots=12)
+
+
+class _Recorder:
+    """The far end of a virtual line: notes when each message reached it; answers HELLO (if asked)."""
+
+    def __init__(self, url: str, answer_hello: bool, answer_config_after: int | None = None) -> None:
+        self.end = open_transport(url)
+        self.decoder = protocol.FrameDecoder()
+        self.answer_hello = answer_hello
+        self.answer_config_after = answer_config_after
+        self.seen: list[tuple[float, protocol.Message]] = []
+
+    def step(self, t: float) -> None:
+        for msg in self.decoder.feed(self.end.read(0.0)):
+            self.seen.append((t, msg))
+            if isinstance(msg, protocol.Hello) and self.answer_hello:
+                self.end.write(protocol.encode_frame(_ready()))
+            n_configs = sum(isinstance(m, protocol.Config) for _, m in self.seen)
+            if (isinstance(msg, protocol.Config) and self.answer_config_after is not None
+                    and n_configs > self.answer_config_after):
+                self.end.write(protocol.encode_frame(protocol.Error(
+                    code=protocol.ErrorCode.OK, ref_id=msg.MSG_ID, ref_seq=0, detail=0)))
+
+    def times(self, kind: type[protocol.Message]) -> list[float]:
+        return [t for t, m in self.seen if isinstance(m, kind)]
+
+
+def _session(**far: object) -> tuple[GatewaySession, _Recorder, SimClock]:
+    url = f"virtual://rules-{next(_names)}"
+    host_end = open_transport(url)
+    rec = _Recorder(url, **far)  # type: ignore[arg-type]
+    clock = SimClock()
+    clock.advance_hooks.append(rec.step)
+    return GatewaySession(host_end, clock, robots=[1, 2]), rec, clock
+
+
+def _gaps(times: list[float]) -> list[float]:
+    return [b - a for a, b in itertools.pairwise(times)]
+
+
+def _about(gaps: list[float]) -> object:
+    """The gaps as scheduled, give or take one 10 ms poll step (the session waits in such steps)."""
+    return pytest.approx(gaps, abs=0.0101)
+
+
+def test_hello_is_retried_after_a_quarter_second_then_half_then_every_second() -> None:
+    session, rec, _ = _session(answer_hello=False)
+    with pytest.raises(NoGatewayError, match=r"\(6 HELLO sent"):
+        session.handshake(timeout_s=4.5)
+    assert _gaps(rec.times(protocol.Hello)) == _about([0.25, 0.5, 1.0, 1.0, 1.0])
+    assert session.counters["hellos_sent"] == 6 and session.counters["hello_retries"] == 5
+
+
+def test_config_is_retried_after_a_tenth_then_doubling_up_to_0_8_s() -> None:
+    session, rec, _ = _session(answer_hello=True, answer_config_after=6)  # the 7th CONFIG is answered
+    session.handshake(timeout_s=10.0)
+    assert _gaps(rec.times(protocol.Config)) == _about([0.1, 0.2, 0.4, 0.8, 0.8, 0.8])
+    assert session.counters["config_sent"] == 7 and session.counters["config_retries"] == 6
+
+
+def test_a_robot_address_gets_its_own_retry_schedule_after_the_config() -> None:
+    url = f"virtual://rules-{next(_names)}"
+    host_end = open_transport(url)
+    rec = _Recorder(url, answer_hello=True, answer_config_after=0)
+    clock = SimClock()
+    clock.advance_hooks.append(rec.step)
+    radio = RadioSettings(robot_addresses={2: b"abcde"})
+    session = GatewaySession(host_end, clock, robots=[1, 2], radio=radio)
+    with pytest.raises(HandshakeError, match=r"no answer to ROBOT_ADDRESS within the handshake's 1\.6 s"):
+        session.handshake(timeout_s=1.6)  # ROBOT_ADDRESS is never answered by this gateway
+    # its schedule starts afresh at 0.1 s (not where the CONFIG's left off)
+    assert _gaps(rec.times(protocol.RobotAddress))[:4] == _about([0.1, 0.2, 0.4, 0.8])
+
+
+class _Line:
+    """A transport whose reads never wait: each read returns the next scripted chunk (or nothing)."""
+
+    url = "script://line"
+
+    def __init__(self, chunks: list[bytes]) -> None:
+        self.chunks = list(chunks)
+        self.written: list[bytes] = []
+        self.bytes_read = 0
+
+    def read(self, timeout: float = 0.0) -> bytes:
+        data = self.chunks.pop(0) if self.chunks else b""
+        self.bytes_read += len(data)
+        return data
+
+    def write(self, data: bytes) -> None:
+        self.written.append(bytes(data))
+
+
+COMMAND = protocol.Command(robot=1, seq=1, duty_left=0, duty_right=0, flags=0, expiry_ms=100)
+
+
+def _ticking(chunks: list[bytes], caps: int) -> tuple[GatewaySession, _Line]:
+    line = _Line(chunks)
+    session = GatewaySession(line, SimClock(), robots=[1])  # type: ignore[arg-type]
+    session.ready = _ready(caps)
+    session.read_timeout = 0.01  # reads of 10 ms (this line returns at once: simulated)
+    session.send([COMMAND])
+    return session, line
+
+
+def test_an_emulated_gateways_tick_is_resent_after_40_80_160_ms_then_every_second() -> None:
+    session, line = _ticking([], protocol.Capabilities.RADIO | protocol.Capabilities.EMULATED)
+    with pytest.raises(LinkLostError, match=r"3\.0 s without a byte, 6 resend\(s\)"):
+        session.wait_tick(timeout_s=3.0)  # 300 silent reads of 10 ms
+    # resends after 4, 8, 16, 32, 64 and then 100 quiet reads (cumulative 4, 12, 28, 60, 124, 224)
+    frame = protocol.encode_frame(COMMAND)
+    assert line.written == [frame] * 7
+    assert session.counters["tick_resends"] == 6
+
+
+def test_a_firmware_gateways_tick_is_resent_every_second_only() -> None:
+    session, line = _ticking([], protocol.Capabilities.RADIO)
+    with pytest.raises(LinkLostError, match=r"3\.0 s without a byte, 2 resend\(s\)"):
+        session.wait_tick(timeout_s=3.0)
+    assert len(line.written) == 3
+
+
+def test_a_damaged_frame_makes_the_next_quiet_read_resend() -> None:
+    garbage = b"\x05\x01\x02\x03\x00"  # a frame that fails its CRC: counted by the decoder
+    # the first read is wait_tick's poll (nothing yet); the damaged frame comes on the next
+    session, line = _ticking([b"", garbage], protocol.Capabilities.RADIO | protocol.Capabilities.EMULATED)
+    with pytest.raises(LinkLostError, match=r"0\.1 s without a byte, 2 resend\(s\)"):
+        session.wait_tick(timeout_s=0.1)
+    assert session.decoder.errors == 1
+    # a read brought the damaged frame, the next is quiet -> resend at once; then the back-off goes on
+    # at 8 quiet reads (the first resend was the 40 ms one) -> the second resend, at 90 ms
+    assert len(line.written) == 3
+
+
+def test_what_arrived_before_a_give_up_is_delivered_by_the_next_poll() -> None:
+    tele = protocol.Telemetry(robot=1, seq=5, timestamp_ms=70, last_command_seq=1, accel_x=0, accel_y=0,
+                              accel_z=0, gyro_x=0, gyro_y=0, gyro_z=0, encoder_left=0, encoder_right=0,
+                              battery=120, status=0)
+    session, _ = _ticking([protocol.encode_frame(tele)], protocol.Capabilities.RADIO)
+    with pytest.raises(LinkLostError):
+        session.wait_tick(timeout_s=0.5)
+    assert session.poll() == [tele]
+    assert session.poll() == []
+
+
+def test_a_reset_gateways_reconfiguration_is_retried_with_back_off_until_acknowledged() -> None:
+    line = _Line([protocol.encode_frame(_ready())])  # the gateway rebooted: a READY after the handshake
+    clock = SimClock()
+    session = GatewaySession(line, clock, robots=[1])  # type: ignore[arg-type]
+    session.ready = _ready()
+    assert session.poll() == []
+    assert session.gateway_resets == 1
+    sent_at: list[float] = [clock.now()]
+    configs = protocol.encode_frame(session.radio.config_messages([1])[0])
+    assert line.written == [configs]
+    for _ in range(300):  # 3 s of polls, 10 ms apart, nothing answers
+        clock.spend(0.01)
+        before = len(line.written)
+        session.poll()
+        if len(line.written) > before:
+            sent_at.append(clock.now())
+    assert _gaps(sent_at)[:5] == _about([0.1, 0.2, 0.4, 0.8, 0.8])
+    assert session.counters["config_retries"] == len(sent_at) - 1
+    # ERROR(ok) for CONFIG: the retries stop
+    ok = protocol.Error(code=protocol.ErrorCode.OK, ref_id=protocol.Config.MSG_ID, ref_seq=0, detail=0)
+    line.chunks.append(protocol.encode_frame(ok))
+    session.poll()
+    n = len(line.written)
+    for _ in range(200):
+        clock.spend(0.01)
+        session.poll()
+    assert len(line.written) == n
