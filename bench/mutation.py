@@ -119,7 +119,8 @@ MODULES: dict[str, Module] = {
     "sim_robot/faults": Module(("sim_robot/faults.py",),
                                ("tests/sim_robot/test_sim_faults.py", "tests/sim_robot/test_fault_rules.py")),
     "sim_robot/radio": Module(("sim_robot/radio.py",),
-                              ("tests/sim_robot/test_sim_radio.py", "tests/sim_robot/test_radio_rules.py")),
+                              ("tests/sim_robot/test_sim_radio.py", "tests/sim_robot/test_radio_rules.py",
+                               "tests/sim_robot/test_radio_exchange_rules.py")),
     "sim_robot/physics": Module(
         ("sim_robot/physics.py",),
         ("tests/sim_robot/test_sim_physics.py", "tests/sim_robot/test_physics_paths_agree.py",
@@ -264,7 +265,12 @@ def _mutmut(cwd: Path, mode: str, *args: str, timeout: float,
                     proc.wait()
                     code = -9
                 elif poll is not None:
-                    poll()
+                    try:
+                        poll()
+                    except Exception as exc:  # progress only: never stop the run for it
+                        poll = None
+                        stderr_note = f"(progress polling stopped: {exc!r})"
+                        print(stderr_note, file=sys.stderr, flush=True)
         out.seek(0)
         err.seek(0)
         stdout, stderr = out.read(), err.read()
@@ -278,9 +284,17 @@ def _meta(cwd: Path, sources: tuple[str, ...]) -> dict[str, tuple[str, int | Non
     out: dict[str, tuple[str, int | None]] = {}
     for src in sources:
         meta = cwd / "mutants" / (src + ".meta")
-        if meta.exists():
-            for name, code in json.loads(meta.read_text())["exit_code_by_key"].items():
+        for attempt in range(20):  # mutmut rewrites the file after every verdict: a read may see half
+            if not meta.exists():
+                break
+            try:
+                codes = json.loads(meta.read_text())["exit_code_by_key"]
+            except (json.JSONDecodeError, KeyError, OSError):
+                time.sleep(0.05 * (attempt + 1))
+                continue
+            for name, code in codes.items():
                 out[name] = (src, code)
+            break
     return out
 
 
