@@ -129,8 +129,11 @@ MODULES: dict[str, Module] = {
         deselect=("tests/sim_robot/test_sim_kernel.py::test_a_failed_build_leaves_nothing_behind",)),
 }
 
-#: mutmut exit codes (mutmut.stats.status_by_exit_code) that count as killed
-KILLED = {1, 3, 36, -24, 24, 152, 255, 37}
+#: mutmut exit codes (mutmut.stats.status_by_exit_code) that count as killed: a test failed (1, 3),
+#: a timeout (36, SIGXCPU -24/24/152, 255), the type check (37), or the tests' process crashed
+#: (-11 SIGSEGV: a mutant that feeds the compiled kernels a bad value; -9: mutmut's own kill past
+#: its CPU limit -- this bench's budget stop kills mutmut itself, which then records nothing)
+KILLED = {1, 3, 36, -24, 24, 152, 255, 37, -11, -9}
 DEFAULT_SAMPLE = 12
 _IGNORE = shutil.ignore_patterns(".venv", ".git", "__pycache__", "mutants", "out", ".pytest_cache", "*.pyc")
 
