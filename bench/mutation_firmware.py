@@ -82,12 +82,38 @@ MODULES: dict[str, tuple[str, ...]] = {
 }
 # the translation units of the host test binary (firmware/Makefile, host-tests)
 _TEST_UNITS = "firmware/tests"
-_LOGIC_UNITS = (
+#: used when firmware/Makefile cannot be read: the units of its HOST_LOGIC
+_LOGIC_UNITS_FALLBACK = (
     "firmware/src/logic/gateway.cpp",
     "firmware/src/logic/radio_timing.cpp",
     "firmware/src/logic/robot.cpp",
     "firmware/src/logic/safety.cpp",
 )
+
+
+def logic_units(root: Path) -> tuple[str, ...]:
+    """The logic translation units of the host test binary: firmware/Makefile's ``HOST_LOGIC``
+    (its ``$(VAR)`` references expanded), so a unit added there (radio_v2, the auth code) is
+    linked here too; the fallback list when the Makefile has no HOST_LOGIC."""
+    try:
+        text = (root / "firmware" / "Makefile").read_text()
+    except OSError:
+        return _LOGIC_UNITS_FALLBACK
+    text = text.replace("\\\n", " ")
+    defs = {m.group(1): m.group(2).split() for m in re.finditer(r"^(\w+)\s*:?=\s*(.*)$", text, re.M)}
+
+    def expand(words: list[str], depth: int = 0) -> list[str]:
+        out: list[str] = []
+        for w in words:
+            ref = re.fullmatch(r"\$\((\w+)\)", w)
+            if ref and depth < 5:
+                out += expand(defs.get(ref.group(1), []), depth + 1)
+            else:
+                out.append(w)
+        return out
+
+    units = [w for w in expand(defs.get("HOST_LOGIC", [])) if w.endswith(".cpp")]
+    return tuple(f"firmware/{u}" for u in units) or _LOGIC_UNITS_FALLBACK
 _COMMON_FLAGS = (
     "-std=c++11", "-O1", "-g0", "-Wall", "-Wextra",
     "-I../protocol/cpp", "-Isrc/logic", "-Itests",
@@ -361,7 +387,7 @@ class Workspace:
         if shutil.which(self.cxx) is None:
             raise MutationError(f"no C++ compiler {self.cxx!r} on PATH (set HOSTCXX)")
         tests = sorted(p.relative_to(base).as_posix() for p in (base / _TEST_UNITS).glob("*.cpp"))
-        self.units = tests + list(_LOGIC_UNITS)
+        self.units = tests + list(logic_units(root))
         self.deps = {u: self._deps(u) for u in self.units}
         for kind in ("plain", "orig"):
             (self.fw / "build" / kind).mkdir(parents=True)
