@@ -135,6 +135,9 @@ MODULES: dict[str, Module] = {
 #: its CPU limit -- this bench's budget stop kills mutmut itself, which then records nothing)
 KILLED = {1, 3, 36, -24, 24, 152, 255, 37, -11, -9}
 DEFAULT_SAMPLE = 12
+#: the part of the run's time budget left for the C++ driver (bench.mutation_firmware), which runs
+#: after the Python modules and samples a fixed number of mutants (its QUICK_PER_MODULE)
+FIRMWARE_SHARE = 0.25
 _IGNORE = shutil.ignore_patterns(".venv", ".git", "__pycache__", "mutants", "out", ".pytest_cache", "*.pyc")
 
 
@@ -419,14 +422,15 @@ def run_module(name: str, mod: Module, *, quick: bool, sample: int, seed: int,
     return res
 
 
-def _firmware(quick: bool, seed: int, progress: Callable[[str], None]) -> dict[str, Any] | None:
+def _firmware(quick: bool, seed: int, progress: Callable[[str], None],
+              jobs: int = 1) -> dict[str, Any] | None:
     """The bench.mutation_firmware module's result, if that driver exists (the C++ logic's mutants)."""
     try:
         fw = importlib.import_module("bench.mutation_firmware")
     except ModuleNotFoundError:
         return None
     try:
-        result: dict[str, Any] = fw.run(quick=quick, seed=seed, progress=progress)
+        result: dict[str, Any] = fw.run(quick=quick, seed=seed, progress=progress, jobs=jobs)
     except TypeError:  # an older signature: run(quick)
         result = fw.run(quick)
     return result
@@ -458,6 +462,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[mutation {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
 
     total_budget = 60.0 * (args.budget_min or (10.0 if args.quick else 60.0))
+    if not args.no_firmware:  # the C++ driver runs after the Python modules: keep its share
+        total_budget -= FIRMWARE_SHARE * total_budget
     ref_before = reference_workload()
     t_start = time.perf_counter()
     results: dict[str, ModuleResult] = {}
@@ -471,7 +477,7 @@ def main(argv: list[str] | None = None) -> int:
                  + (f" ({r.error})" if r.error else ""))
         if args.out is not None:
             _write(args.out, _report(args, results, None, ref_before, None, t_start))
-    fw = None if args.no_firmware else _firmware(args.quick, args.seed, progress)
+    fw = None if args.no_firmware else _firmware(args.quick, args.seed, progress, args.jobs)
     ref_after = reference_workload()
     report = _report(args, results, fw, ref_before, ref_after, t_start)
     if args.out is not None:

@@ -13,9 +13,11 @@ the reference unexercised (the suite only ran the compiled kernel).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
+from sim_robot import kernel, physics
 from sim_robot.errors import ParameterError
 from sim_robot.physics import (
     MotorParams,
@@ -64,6 +66,14 @@ CASES = [
     ("a part of a substep", P, (0.0, 0.0, 0.0, 1.0, 2.0, 0.0, 0.0), 0.3, 0.7, 1.0, 1.0, 0.0004),
     ("not a whole number of substeps", P, (0.0, 0.0, 3.1, 4.0, 4.5, 0.0, 0.0), 0.5, 0.2, 1.0, 0.8, 0.0037),
     ("a long segment", P, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.7, 0.2, 1.0, 1.0, 0.25),
+    # the band is judged on the clipped duty and θ: over-range inputs that clip into the band
+    ("a clipped duty with a weak wheel crosses zero", P, (0.0, 0.0, 0.0, 0.001, -0.001, 0.0, 0.0),
+     -1.7, 1.7, 0.01, 0.01, 0.01),
+    ("a partial fault puts the drive into the band", P, (0.0, 0.0, 0.0, 0.001, -0.001, 0.0, 0.0),
+     -0.02, 0.02, 0.5, 0.5, 0.01),
+    # a standing wheel in its band, pushed off zero by the other wheel's coupling (not a crossing)
+    ("a standing wheel pushed backward by the coupling", P, (0.0, 0.0, 0.0, 0.0, 5.0, 0.0, 0.0),
+     SMALL, -0.8, 1.0, 1.0, 0.01),
 ]
 
 
@@ -86,6 +96,7 @@ CASE_IDS = [c[0] for c in CASES]
 def test_the_python_loop_matches_the_reference(name: str, params: RobotParams, start: tuple[float, ...],
                                                duty_r: float, duty_l: float, theta_r: float, theta_l: float,
                                                dt: float) -> None:
+    params = replace(params)  # a new instance: its per-input drive cache starts empty
     py = state_from_tuple(integrate_python(start, duty_r, duty_l, theta_r, theta_l, params, dt))  # type: ignore[arg-type]
     ref = step_robot_reference(state_from_tuple(start), duty_r, duty_l, params, dt,  # type: ignore[arg-type]
                                theta_r=theta_r, theta_l=theta_l)
@@ -98,6 +109,7 @@ def test_the_python_loop_matches_the_reference(name: str, params: RobotParams, s
 def test_the_compiled_kernel_is_the_python_loop_bit_for_bit(
         name: str, params: RobotParams, start: tuple[float, ...], duty_r: float, duty_l: float,
         theta_r: float, theta_l: float, dt: float) -> None:
+    params = replace(params)  # a new instance: its per-input drive cache starts empty
     py = integrate_python(start, duty_r, duty_l, theta_r, theta_l, params, dt)  # type: ignore[arg-type]
     fast = integrate(start, duty_r, duty_l, theta_r, theta_l, params, dt)  # type: ignore[arg-type]
     assert fast == py
@@ -178,9 +190,11 @@ def test_motor_torque_follows_the_model_on_each_branch() -> None:
     # at rest: static friction takes up to tau_coulomb of the drive, both signs
     assert motor_torque(0.5, 0.0, 1.0, M) == pytest.approx(M.drive_gain * 0.5 - M.tau_coulomb, rel=1e-12)
     assert motor_torque(-0.5, 0.0, 1.0, M) == pytest.approx(-M.drive_gain * 0.5 + M.tau_coulomb, rel=1e-12)
-    # θ and duty clip
+    # θ and duty clip (a weak θ keeps the torque under its limit, so the clip shows)
     assert motor_torque(3.0, 0.0, 5.0, M) == motor_torque(1.0, 0.0, 2.0, M)
     assert motor_torque(-3.0, 0.0, -1.0, M) == 0.0
+    assert motor_torque(1.5, 0.0, 0.2, M) == motor_torque(1.0, 0.0, 0.2, M) != 0.0
+    assert motor_torque(-1.5, 0.0, 0.2, M) == motor_torque(-1.0, 0.0, 0.2, M) != 0.0
     # at the speed limit: no drive beyond it, but braking still acts
     strong = MotorParams(v_supply=12.0)
     assert motor_torque(1.0, strong.omega_max, 1.0, strong) == 0.0
@@ -210,10 +224,12 @@ def test_from_ratings_reproduces_the_default_motor_and_a_custom_one() -> None:
     assert drive_free / fast.damping == pytest.approx(20.0, rel=1e-12)
     limits = MotorParams.from_ratings(tau_max=0.1, omega_max=9.0)
     assert (limits.tau_max, limits.omega_max) == (0.1, 9.0)
-    with pytest.raises(ParameterError, match="friction exceeds the stall torque"):
+    with pytest.raises(ParameterError,
+                       match=r"^motor ratings: friction exceeds the stall torque, no solution for k_e$"):
         MotorParams.from_ratings(stall_torque=0.001)
-    with pytest.raises(ParameterError, match="no_load_speed"):
-        MotorParams.from_ratings(no_load_speed=0.0)
+    for name in ("no_load_speed", "stall_torque", "v_supply"):
+        with pytest.raises(ParameterError, match=rf"^motor\.{name} must be a finite number > 0, got 0\.0$"):
+            MotorParams.from_ratings(**{name: 0.0})
 
 
 @pytest.mark.parametrize("name", ["v_supply", "k_e", "k_t", "r_a", "tau_max", "omega_max"])
@@ -238,10 +254,15 @@ def test_every_robot_dimension_must_be_positive(name: str) -> None:
 
 def test_the_offset_and_diameter_inertia_may_be_zero() -> None:
     assert RobotParams(d=0.0, I_m=0.0).d == 0.0
-    with pytest.raises(ParameterError, match=r"robot\.d must be a finite number >= 0"):
-        RobotParams(d=-0.01)
-    with pytest.raises(ParameterError, match=r"robot\.motor must be a MotorParams"):
-        RobotParams(motor=None)  # type: ignore[arg-type]
+    for name in ("d", "I_m"):
+        with pytest.raises(ParameterError, match=rf"^robot\.{name} must be a finite number >= 0, got -0\.01$"):
+            RobotParams(**{name: -0.01})
+    with pytest.raises(ParameterError, match=r"^robot\.motor must be a MotorParams, got float$"):
+        RobotParams(motor=0.5)  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match=r"^robot\.motor_left must be a MotorParams or None, got str$"):
+        RobotParams(motor_left="strong")  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match=r"set them in motor$"):
+        RobotParams(motor_left=MotorParams(tau_max=0.2))
 
 
 def test_bad_time_steps_are_refused_everywhere() -> None:
@@ -257,12 +278,25 @@ def test_bad_time_steps_are_refused_everywhere() -> None:
             step_robot_reference(rest, 0.1, 0.1, P, 0.01, max_substep=bad_sub)
         with pytest.raises(ParameterError, match="max_substep must lie in"):
             integrate(state_tuple(rest), 0.1, 0.1, 1.0, 1.0, P, 0.01, bad_sub)
-    # dt 0: nothing moves (and the substep is still checked)
-    moving = RobotState(1.0, 2.0, 0.5, 3.0, 4.0, 5.0, 6.0)
+    # dt 0: nothing moves, not even a wheel over the speed limit (and the substep is still checked)
+    moving = RobotState(1.0, 2.0, 0.5, 30.0, -40.0, 5.0, 6.0)
     assert step_robot_reference(moving, 1.0, 1.0, P, 0.0) == moving
     assert integrate_python(state_tuple(moving), 1.0, 1.0, 1.0, 1.0, P, 0.0) == state_tuple(moving)
     with pytest.raises(ParameterError, match="max_substep"):
         step_robot(moving, 1.0, 1.0, P, 0.0, max_substep=0.0)
+
+
+def test_a_one_second_step_moves_the_robot() -> None:
+    end = step_robot_reference(RobotState(0.0, 0.0, 0.0, 0.0, 0.0), 0.5, 0.5, P, 1.0)
+    assert end.x > 0.1 and end.omega_r > 1.0
+
+
+@pytest.mark.skipif(kernel.load() is None, reason="no C compiler: the kernel cannot be built here")
+def test_the_compiled_kernel_is_loaded_once_and_then_reused(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(physics, "_KERNEL", [])
+    fn = physics._kernel_fn()
+    assert fn is not None and [fn] == physics._KERNEL
+    assert physics._kernel_fn() is fn
 
 
 def test_a_smaller_substep_is_taken_as_given() -> None:
