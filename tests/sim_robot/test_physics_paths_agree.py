@@ -255,7 +255,8 @@ def test_every_robot_dimension_must_be_positive(name: str) -> None:
 def test_the_offset_and_diameter_inertia_may_be_zero() -> None:
     assert RobotParams(d=0.0, I_m=0.0).d == 0.0
     for name in ("d", "I_m"):
-        with pytest.raises(ParameterError, match=rf"^robot\.{name} must be a finite number >= 0, got -0\.01$"):
+        refusal = rf"^robot\.{name} must be a finite number >= 0, got -0\.01$"
+        with pytest.raises(ParameterError, match=refusal):
             RobotParams(**{name: -0.01})
     with pytest.raises(ParameterError, match=r"^robot\.motor must be a MotorParams, got float$"):
         RobotParams(motor=0.5)  # type: ignore[arg-type]
