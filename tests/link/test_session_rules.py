@@ -197,3 +197,97 @@ def test_a_reset_gateways_reconfiguration_is_retried_with_back_off_until_acknowl
         clock.spend(0.01)
         session.poll()
     assert len(line.written) == n
+
+
+TELE = protocol.Telemetry(robot=1, seq=5, timestamp_ms=70, last_command_seq=1, accel_x=0, accel_y=0,
+                          accel_z=0, gyro_x=0, gyro_y=0, gyro_z=0, encoder_left=0, encoder_right=0,
+                          battery=120, status=0)
+
+
+def test_ordinary_traffic_does_not_hurry_the_resend() -> None:
+    # a TELEMETRY (no damage, no NACK), then silence: the resend waits the full 4 quiet reads
+    session, line = _ticking([b"", protocol.encode_frame(TELE)],
+                             protocol.Capabilities.RADIO | protocol.Capabilities.EMULATED)
+    with pytest.raises(LinkLostError, match=r"without a byte, 0 resend\(s\)"):
+        session.wait_tick(timeout_s=0.03)
+    assert len(line.written) == 1
+
+
+def test_a_nack_makes_the_next_quiet_read_resend() -> None:
+    nack = protocol.Error(code=protocol.ErrorCode.UNKNOWN_ROBOT, ref_id=protocol.Command.MSG_ID,
+                          ref_seq=1, detail=1)
+    session, line = _ticking([b"", protocol.encode_frame(nack)],
+                             protocol.Capabilities.RADIO | protocol.Capabilities.EMULATED)
+    with pytest.raises(LinkLostError, match=r"1 resend\(s\)"):
+        session.wait_tick(timeout_s=0.03)
+    assert len(line.written) == 2 and session.nacks == [nack]
+
+
+def test_bytes_that_never_bring_the_marker_give_up_and_keep_what_came() -> None:
+    class Chatty(_Line):
+        def read(self, timeout: float = 0.0) -> bytes:
+            return protocol.encode_frame(TELE)  # forever, and never a LINK_STATS
+
+    line = Chatty([])
+    session = GatewaySession(line, SimClock(), robots=[1])  # type: ignore[arg-type]
+    session.ready = _ready()
+    session.send([COMMAND])
+    with pytest.raises(LinkLostError, match=r"its tick: \d\.\d s of bytes without its LINK_STATS"):
+        session.wait_tick(timeout_s=0.001)  # gives up after 10 x 1 ms of (wall) time with bytes
+    kept = session.poll()
+    assert len(kept) > 1 and all(m == TELE for m in kept)
+
+
+def test_null_seal_is_the_seq_and_a_zero_tag() -> None:
+    from host.link.session import null_seal
+
+    unit = bytes(range(8))
+    assert null_seal(0x12345)(7, unit) == unit + bytes([0x45, 0x23, 0, 0, 0, 0])
+    assert null_seal(2)(1, b"") == bytes([2, 0, 0, 0, 0, 0])
+
+
+def test_estop_in_v2_with_a_sealer_adds_one_sealed_estop_unit_per_robot() -> None:
+    from protocol.radio_v2 import batch_unpack
+
+    sealed: list[tuple[int, bytes]] = []
+
+    def seal(robot: int, unit: bytes) -> bytes:
+        sealed.append((robot, unit))
+        return unit + b"\x09\x00TAG!"
+
+    line = _Line([])
+    session = GatewaySession(line, SimClock(), robots=[3, 1], seal=seal)  # type: ignore[arg-type]
+    session.schedule = "v2"
+    session.estop(reason=4)
+    (data,) = line.written
+    msgs = protocol.FrameDecoder().feed(data)
+    assert msgs[0] == protocol.Estop(reason=4)  # the gateway's own ESTOP first (legacy robots obey it)
+    (batch,) = msgs[1:]
+    first, units = batch_unpack(batch.pack())
+    assert first
+    stop = int(protocol.CommandFlags.ESTOP)
+    assert [(u.robot, u.duty_left, u.duty_right, u.flags, u.expiry_ms, u.ctr_lo, u.tag)
+            for u in units if u] == [(1, 0, 0, stop, 1000, 9, b"TAG!"), (3, 0, 0, stop, 1000, 9, b"TAG!")]
+    assert [r for r, _ in sealed] == [1, 3]
+
+
+def test_estop_without_a_sealer_or_in_v1_is_the_plain_estop_only() -> None:
+    for schedule, seal in (("v2", None), ("v1", lambda robot, unit: unit + bytes(6))):
+        line = _Line([])
+        session = GatewaySession(line, SimClock(), robots=[1, 2], seal=seal)  # type: ignore[arg-type]
+        session.schedule = schedule
+        session.estop()
+        assert line.written == [protocol.encode_frame(protocol.Estop(reason=0))]
+
+
+def test_configure_resends_the_configuration_within_its_own_timeout() -> None:
+    session, rec, clock = _session(answer_hello=True, answer_config_after=0)
+    session.handshake(timeout_s=2.0)
+    before = len(rec.times(protocol.Config))
+    session.configure()
+    assert len(rec.times(protocol.Config)) == before + 1
+    rec.answer_config_after = None  # from now on the gateway stays silent
+    start = clock.now()
+    with pytest.raises(HandshakeError, match=r"no answer to CONFIG within the handshake's 1 s"):
+        session.configure()
+    assert clock.now() - start == pytest.approx(1.0, abs=0.011)
