@@ -9,7 +9,10 @@ only counted the frames, so a retry schedule could change shape without a failur
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
+from collections.abc import Callable
+from dataclasses import fields
 
 import pytest
 
@@ -18,6 +21,7 @@ from host.link import open_transport
 from host.link.errors import HandshakeError, LinkLostError, NoGatewayError
 from host.link.session import GatewaySession, RadioSettings
 from host.runtime.clock import SimClock
+from protocol import versions
 
 _names = itertools.count()
 
@@ -291,3 +295,224 @@ def test_configure_resends_the_configuration_within_its_own_timeout() -> None:
     with pytest.raises(HandshakeError, match=r"no answer to CONFIG within the handshake's 1 s"):
         session.configure()
     assert clock.now() - start == pytest.approx(1.0, abs=0.011)
+
+
+# -- what counts as an answer, the READY checks, counters that add up ------------------------------
+
+class _Gateway:
+    """A far end that answers each message it decodes with ``answer(msg)`` (a list of messages)."""
+
+    def __init__(self, url: str, answer: Callable[[protocol.Message], list[protocol.Message]]) -> None:
+        self.end = open_transport(url)
+        self.decoder = protocol.FrameDecoder()
+        self.answer = answer
+        self.seen: list[protocol.Message] = []
+
+    def step(self, _t: float) -> None:
+        for msg in self.decoder.feed(self.end.read(0.0)):
+            self.seen.append(msg)
+            self.end.write(b"".join(protocol.encode_frame(m) for m in self.answer(msg)))
+
+
+def _ok(ref_id: int, detail: int = 0) -> protocol.Error:
+    return protocol.Error(code=protocol.ErrorCode.OK, ref_id=ref_id, ref_seq=0, detail=detail)
+
+
+def _with(answer: Callable[[protocol.Message], list[protocol.Message]], robots: list[int] | None = None,
+          **kw: object) -> tuple[GatewaySession, _Gateway, SimClock]:
+    url = f"virtual://rules-{next(_names)}"
+    host_end = open_transport(url)
+    gw = _Gateway(url, answer)
+    clock = SimClock()
+    clock.advance_hooks.append(gw.step)
+    return GatewaySession(host_end, clock, robots=robots or [1, 2], **kw), gw, clock  # type: ignore[arg-type]
+
+
+def _hello_then(config_answer: Callable[[protocol.Message], list[protocol.Message]],
+                ready: protocol.Ready | None = None) -> Callable[[protocol.Message], list[protocol.Message]]:
+    def answer(msg: protocol.Message) -> list[protocol.Message]:
+        if isinstance(msg, protocol.Hello):
+            return [ready or _ready()]
+        if isinstance(msg, (protocol.Config, protocol.RobotAddress)):
+            return config_answer(msg)
+        return []
+    return answer
+
+
+def test_an_ok_for_another_message_does_not_answer_the_config() -> None:
+    session, gw, _ = _with(_hello_then(lambda m: [_ok(protocol.RobotAddress.MSG_ID)]))
+    refusal = r"no answer to CONFIG within the handshake's 1 s \((\d+) sent\)"
+    with pytest.raises(HandshakeError, match=refusal) as info:
+        session.handshake(timeout_s=1.0)
+    sent = sum(isinstance(m, protocol.Config) for m in gw.seen)
+    assert f"({sent} sent)" in str(info.value) and sent >= 4
+    assert session.counters["config_sent"] == sent and session.counters["config_retries"] == sent - 1
+
+
+def test_a_robot_address_is_answered_only_by_an_ok_naming_its_robot() -> None:
+    radio = RadioSettings(robot_addresses={2: b"abcde"})
+
+    def wrong_robot(m: protocol.Message) -> list[protocol.Message]:
+        return [_ok(m.MSG_ID, detail=1 if isinstance(m, protocol.RobotAddress) else 0)]
+
+    session, _, _ = _with(_hello_then(wrong_robot), radio=radio)
+    with pytest.raises(HandshakeError, match="no answer to ROBOT_ADDRESS"):
+        session.handshake(timeout_s=1.0)
+
+    def right_robot(m: protocol.Message) -> list[protocol.Message]:
+        return [_ok(m.MSG_ID, detail=2 if isinstance(m, protocol.RobotAddress) else 0)]
+
+    session, _, _ = _with(_hello_then(right_robot), radio=radio)
+    session.handshake(timeout_s=1.0)
+    assert session.counters["config_retries"] == 0
+
+
+def test_other_traffic_in_the_same_read_does_not_hide_the_answer() -> None:
+    session, _, _ = _with(_hello_then(lambda m: [TELE, _ok(m.MSG_ID)]))
+    session.handshake(timeout_s=1.0)
+    assert session.counters["config_retries"] == 0
+
+
+def test_a_ready_from_a_robot_is_refused_by_name() -> None:
+    ready = protocol.Ready(protocol_version=protocol.PROTOCOL_VERSION, schema_hash=protocol.SCHEMA_HASH,
+                           build_id=1, role=protocol.Role.ROBOT, capabilities=0, max_robots=0)
+    session, _, _ = _with(_hello_then(lambda m: [_ok(m.MSG_ID)], ready=ready))
+    refusal = r"^virtual://rules-\d+: the device says it is a robot, not a gateway$"
+    with pytest.raises(HandshakeError, match=refusal):
+        session.handshake(timeout_s=1.0)
+
+
+def test_the_gateways_robot_limit_is_inclusive() -> None:
+    def ready(n: int) -> protocol.Ready:
+        return protocol.Ready(protocol_version=protocol.PROTOCOL_VERSION, schema_hash=protocol.SCHEMA_HASH,
+                              build_id=1, role=protocol.Role.GATEWAY, capabilities=0, max_robots=n)
+
+    session, _, _ = _with(_hello_then(lambda m: [_ok(m.MSG_ID)], ready=ready(2)), robots=[1, 2])
+    session.handshake(timeout_s=1.0)  # 2 robots on a gateway of 2: fine
+    session, _, _ = _with(_hello_then(lambda m: [_ok(m.MSG_ID)], ready=ready(2)), robots=[1, 2, 3])
+    with pytest.raises(HandshakeError,
+                       match=r"the gateway schedules at most 2 robots, the configuration has 3$"):
+        session.handshake(timeout_s=1.0)
+
+
+def test_a_keyed_team_on_a_version_1_gateway_is_refused() -> None:
+    legacy = versions.LEGACY
+    ready = protocol.Ready(protocol_version=legacy.protocol_version, schema_hash=legacy.schema_hash,
+                           build_id=1, role=protocol.Role.GATEWAY, capabilities=0, max_robots=8)
+    url = f"virtual://rules-{next(_names)}"
+    host_end = open_transport(url)
+    far = open_transport(url)
+    decoder = protocol.FrameDecoder(version=legacy.protocol_version)
+
+    def step(_t: float) -> None:  # a version-1 gateway: READY for a HELLO in either framing
+        msgs = decoder.feed(far.read(0.0))
+        if decoder.counters["version"] or any(isinstance(m, protocol.Hello) for m in msgs):
+            decoder.counters["version"] = 0
+            far.write(protocol.encode_frame(ready, version=legacy.protocol_version))
+
+    clock = SimClock()
+    clock.advance_hooks.append(step)
+    session = GatewaySession(host_end, clock, robots=[1], seal=lambda robot, unit: unit + bytes(6))
+    # schedule "v1" (the default) with a sealer means v2, which a version-1 gateway does not have
+    with pytest.raises(HandshakeError, match=r"gateway\.radio\.schedule is v2, but the gateway speaks "
+                                             r"protocol version 1"):
+        session.handshake(timeout_s=1.0)
+
+
+def _reset_session(robot_addresses: dict[int, bytes] | None = None) -> tuple[GatewaySession, _Line, SimClock]:
+    line = _Line([])
+    clock = SimClock()
+    radio = RadioSettings(robot_addresses=robot_addresses or {})
+    session = GatewaySession(line, clock, robots=[1, 2], radio=radio)  # type: ignore[arg-type]
+    session.ready = _ready()
+    return session, line, clock
+
+
+def _polls(session: GatewaySession, clock: SimClock, seconds: float) -> None:
+    for _ in range(round(seconds / 0.01)):
+        clock.spend(0.01)
+        session.poll()
+
+
+def test_counters_add_up_over_two_resets() -> None:
+    session, line, clock = _reset_session()
+    for _ in range(2):
+        line.chunks.append(protocol.encode_frame(_ready()))
+        session.poll()
+    assert session.gateway_resets == 2
+    assert session.counters["config_sent"] == 2  # one CONFIG per reset (no ROBOT_ADDRESS here)
+    _polls(session, clock, 0.35)  # unanswered: retried at 0.1 and 0.3 s
+    assert session.counters["config_sent"] == 4 and session.counters["config_retries"] == 2
+
+
+def test_a_refusal_does_not_acknowledge_the_reconfiguration() -> None:
+    session, line, clock = _reset_session()
+    line.chunks.append(protocol.encode_frame(_ready()))
+    session.poll()
+    refusal = protocol.Error(code=protocol.ErrorCode.OUT_OF_RANGE, ref_id=protocol.Config.MSG_ID, ref_seq=0,
+                             detail=0)
+    line.chunks.append(protocol.encode_frame(refusal))
+    assert session.poll() == [refusal] and session.nacks == [refusal]
+    n = len(line.written)
+    _polls(session, clock, 0.2)
+    assert len(line.written) > n  # still retried
+
+
+def test_an_ok_for_the_config_leaves_the_robot_address_pending() -> None:
+    session, line, clock = _reset_session({2: b"abcde"})
+    line.chunks.append(protocol.encode_frame(_ready()))
+    session.poll()
+    assert session.counters["config_sent"] == 2  # CONFIG and ROBOT_ADDRESS
+    line.chunks.append(protocol.encode_frame(_ok(protocol.Config.MSG_ID)))
+    session.poll()
+    line.written.clear()
+    _polls(session, clock, 0.15)
+    (resent,) = line.written
+    assert protocol.FrameDecoder().feed(resent) == [protocol.RobotAddress(robot=2, address=b"abcde")]
+    line.chunks.append(protocol.encode_frame(_ok(protocol.RobotAddress.MSG_ID, detail=2)))
+    session.poll()
+    line.written.clear()
+    _polls(session, clock, 2.0)
+    assert line.written == []
+
+
+def test_stale_markers_are_all_counted() -> None:
+    stats = protocol.LinkStats(**{f.name: 0 for f in fields(protocol.LinkStats)})
+    marker = protocol.encode_frame(dataclasses.replace(stats, uptime_ms=10))
+    session, _ = _ticking([marker], protocol.Capabilities.RADIO)
+    assert session.wait_tick(timeout_s=1.0)[-1].uptime_ms == 10  # type: ignore[attr-defined]
+    session.send([COMMAND])
+    later = protocol.encode_frame(dataclasses.replace(stats, uptime_ms=20))
+    session.transport.chunks += [marker, marker, later]  # type: ignore[attr-defined]
+    got = session.wait_tick(timeout_s=1.0)
+    assert [m.uptime_ms for m in got] == [20]  # type: ignore[attr-defined]
+    assert session.counters["stale_markers"] == 2
+
+
+def test_refused_uplinks_are_each_counted_and_do_not_hide_what_follows() -> None:
+    from protocol.messages import TelemetryV2
+
+    v2 = TelemetryV2(**{f.name: getattr(TELE, f.name) for f in fields(protocol.Telemetry)}, ctr_lo=5,
+                     tag=b"\x01\x02\x03\x04")
+    line = _Line([protocol.encode_frame(v2) * 2 + protocol.encode_frame(TELE)])
+    session = GatewaySession(line, SimClock(), robots=[1],  # type: ignore[arg-type]
+                             open_uplink=lambda robot, payload: False)
+    assert session.poll() == [TELE]
+    assert session.counters["uplinks_refused"] == 2
+
+
+def test_after_a_reset_a_v2_session_warms_up_with_commands_again() -> None:
+    line = _Line([])
+    session = GatewaySession(line, SimClock(), robots=[1], radio=RadioSettings(schedule="v2"),  # type: ignore[arg-type]
+                             v1_warmup_ticks=1)
+    session.ready = _ready()
+    session.schedule = "v2"
+    session._warmup = 0  # the handshake's warm-up is over
+    session.send([COMMAND])
+    assert protocol.FrameDecoder().feed(line.written[-1])[0].MSG_ID == protocol.messages.CommandBatch.MSG_ID
+    line.chunks.append(protocol.encode_frame(_ready()))  # the gateway rebooted
+    session.poll()
+    session.send([COMMAND])
+    assert protocol.FrameDecoder().feed(line.written[-1]) == [COMMAND]  # the warm-up tick: a COMMAND
+    session.send([COMMAND])
+    assert protocol.FrameDecoder().feed(line.written[-1])[0].MSG_ID == protocol.messages.CommandBatch.MSG_ID
