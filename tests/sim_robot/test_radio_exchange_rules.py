@@ -245,3 +245,7 @@ def test_the_uniform_stream_is_the_generators_numbers_in_order() -> None:
     direct = np.random.default_rng(5).random(600).tolist()
     stream = UniformStream(np.random.default_rng(5), block=7)
     assert [stream.next() for _ in range(600)] == direct
+
+
+def test_a_burst_shorter_than_a_millisecond_is_accepted() -> None:
+    assert BurstParams(fraction=0.1, mean_ms=0.5).mean_ms == 0.5
