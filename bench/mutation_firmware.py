@@ -119,8 +119,10 @@ _COMMON_FLAGS = (
     "-I../protocol/cpp", "-Isrc/logic", "-Itests",
 )
 _SANITIZE = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all")
-QUICK_PER_MODULE = {"firmware/safety": 40, "firmware/robot": 40, "firmware/gateway": 80,
-                    "firmware/radio_timing": 20}
+#: --quick's sample per module: ~34 mutants at ~1.5 CPU-s each plus the workspace build, so that
+#: bench/mutation.py --quick (Python modules, then these) fits its 10 minutes on 2 cores
+QUICK_PER_MODULE = {"firmware/safety": 8, "firmware/robot": 8, "firmware/gateway": 12,
+                    "firmware/radio_timing": 6}
 TEST_TIMEOUT_S = 30.0
 COMPILE_TIMEOUT_S = 300.0
 
