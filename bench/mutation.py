@@ -106,7 +106,8 @@ MODULES: dict[str, Module] = {
          "tests/controller/test_team_rules.py")),
     "host/runtime/input_gate": Module(
         ("host/runtime/input_gate.py",),
-        ("tests/runtime/test_input_gate.py", "tests/runtime/test_applied_duty.py")),
+        ("tests/runtime/test_input_gate.py", "tests/runtime/test_applied_duty.py",
+         "tests/runtime/test_input_gate_counts.py")),
     "host/runtime/odometry": Module(
         ("host/runtime/odometry.py",),
         ("tests/runtime/test_odometry.py", "tests/runtime/test_odometry_clock.py",
