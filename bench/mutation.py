@@ -111,7 +111,8 @@ MODULES: dict[str, Module] = {
     "host/runtime/odometry": Module(
         ("host/runtime/odometry.py",),
         ("tests/runtime/test_odometry.py", "tests/runtime/test_odometry_clock.py",
-         "tests/runtime/test_odometry_pose.py", "tests/runtime/test_odometry_with_pose.py")),
+         "tests/runtime/test_odometry_pose.py", "tests/runtime/test_odometry_with_pose.py",
+         "tests/runtime/test_odometry_dead_reckoning.py")),
     "host/runtime/loop": Module(("host/runtime/loop.py",),
                                 ("tests/runtime/test_loop.py", "tests/runtime/test_loop_report.py")),
     "host/link/session": Module(("host/link/session.py",),
