@@ -64,13 +64,15 @@ def test_an_arc_from_another_initial_heading() -> None:
 
 
 def test_the_gyro_weight_blends_the_heading_rate() -> None:
-    # encoders say "straight", the gyro says 0.5 rad/s: with weight 0.4 the heading turns at 0.2 rad/s
+    # the encoders and the gyro disagree on the turn rate: the heading turns at 0.6 x the one plus
+    # 0.4 x the other
     gyro = round(0.5 / GYRO_LSB)
     odo = OdometryTracker([1], OdometryConfig(ticks_per_rev=TPR, use_pose=False, gyro_weight=0.4), R, L)
-    _arc(odo, 100, 8, 8, gyro=gyro)
+    _arc(odo, 100, 10, 6, gyro=gyro)
     m = newest(odo.take()[1])
     assert m is not None
-    assert m.phi == pytest.approx(100 * 0.4 * gyro * GYRO_LSB * 0.01, rel=1e-9)
+    dphi_enc = R * (10 - 6) * (2 * math.pi / TPR) / (2 * L)
+    assert m.phi == pytest.approx(100 * (0.6 * dphi_enc + 0.4 * gyro * GYRO_LSB * 0.01), rel=1e-9)
     assert m.gyro_z == pytest.approx(gyro * GYRO_LSB)
 
 
