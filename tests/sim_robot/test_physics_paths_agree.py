@@ -24,6 +24,7 @@ from sim_robot.physics import (
     RobotParams,
     RobotState,
     body_velocity,
+    duty_for_speed,
     integrate,
     integrate_python,
     motor_torque,
@@ -332,3 +333,12 @@ def test_with_pose_moves_the_robot_and_keeps_its_wheels() -> None:
     moved = with_pose(s, -1.0, -2.0, 3 * math.pi)
     assert (moved.x, moved.y) == (-1.0, -2.0) and moved.phi == pytest.approx(math.pi)
     assert (moved.omega_r, moved.omega_l, moved.wheel_angle_r, moved.wheel_angle_l) == (3.0, 4.0, 5.0, 6.0)
+
+
+def test_the_steady_state_helpers_clip_the_duty_to_one() -> None:
+    weak = MotorParams(v_supply=3.0)  # full duty settles at ~5.2 rad/s, half the speed limit
+    assert steady_state_speed(1.0, weak) < weak.omega_max / 2
+    assert steady_state_speed(1.5, weak) == steady_state_speed(1.0, weak)
+    assert steady_state_speed(-1.5, weak) == steady_state_speed(-1.0, weak)
+    # its speed limit would need twice the full duty: clipped to exactly ±1
+    assert duty_for_speed(weak.omega_max, weak) == 1.0 and duty_for_speed(-weak.omega_max, weak) == -1.0
