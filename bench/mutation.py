@@ -73,7 +73,7 @@ MODULES: dict[str, Module] = {
     "protocol/stream": Module(("protocol/stream.py",),
                               ("tests/protocol/test_properties.py", "tests/protocol/test_vectors.py",
                                "tests/protocol/test_framing.py", "tests/protocol/test_versions.py",
-                               "tests/protocol/test_stream_bounds.py")),
+                               "tests/protocol/test_stream_bounds.py", "tests/protocol/test_stream_error_reports.py")),
     "protocol/codec": Module(("protocol/codec.py",),
                              ("tests/protocol/test_messages.py", "tests/protocol/test_vectors.py",
                               "tests/protocol/test_framing.py", "tests/protocol/test_codec_rules.py",
