@@ -1,6 +1,6 @@
 """Mutation testing of daftc's core: how many realistic bugs do the tests catch?
 
-    python bench/mutation.py --quick            # seeded sample of each module's mutants (~10 min)
+    python bench/mutation.py --quick            # seeded sample of each module's mutants (a 10-min budget)
     python bench/mutation.py                    # every mutant (the issue-20 target: <= 60 min on 2 cores)
     python bench/mutation.py --modules protocol/stream,host/runtime/input_gate --json
 
