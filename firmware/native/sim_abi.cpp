@@ -398,6 +398,12 @@ DG_EXPORT void dg_robot_init(void* mem, uint32_t robot_id, uint32_t reset_status
     r->ack_len = r->robot.build_ack(s, r->ack, sizeof r->ack);  // READY: nothing received yet
 }
 
+// The radio channel the robot listens on (its build's DAFTC_RF_CHANNEL by default): a robot of a
+// multi-gateway lab is built for its gateway's channel (sim_robot/multi.py).
+DG_EXPORT void dg_robot_set_channel(void* mem, uint32_t channel) {
+    static_cast<NativeRobot*>(mem)->channel = static_cast<uint8_t>(channel);
+}
+
 // The robot's outputs now: out[0] motors enabled, [1] duty_left, [2] duty_right, [3] status
 // bits (TELEMETRY_STATUS_*), [4] millis() at which update() stops the motors (when enabled),
 // [5] last applied seq.  Returns the RxKind of a receive, 0 otherwise.
@@ -444,7 +450,8 @@ DG_EXPORT int32_t dg_robot_receive(void* mem, const uint8_t* body, uint32_t len,
     const uint8_t n = len > RADIO_MAX_PAYLOAD ? static_cast<uint8_t>(RADIO_MAX_PAYLOAD)
                                               : static_cast<uint8_t>(len);
     if (!is_group(body, n) && !r->auth.v1_allowed(body, n)) {  // keyed: v1 COMMAND/ESTOP
-        r->robot.update(now_ms);                                 // carry no tag: refused
+        r->robot.count_v1_refused();                             // carry no tag: refused
+        r->robot.update(now_ms);
         robot_state(r, state);
         return RX_BAD;
     }
@@ -522,6 +529,7 @@ DG_EXPORT int32_t dg_robot_rx_ack(void* mem, const uint8_t* body, uint32_t len, 
     } else if (r->auth.v1_allowed(body, n)) {
         k = r->robot.on_radio(body, n, now_ms);
     } else {  // keyed: a v1 COMMAND/ESTOP carries no tag (counted in dg_robot_auth_counters)
+        r->robot.count_v1_refused();  // and in the UPLINK's auth_failures
         r->robot.update(now_ms);
     }
     const Sensors s = sample_sensors(sample, battery, imu_ok, sample_ms);

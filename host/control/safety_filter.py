@@ -29,19 +29,24 @@ Order (right, left) everywhere.  The filter reads no clock: time is the sum of t
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from host.control import safety_kernel
+from host.control.batch import wheel_table
 from host.control.config import MotorModelConfig, RobotModelConfig, SmcConfig, TrackerConfig
 from host.control.dynamics import WheelDynamics
-from host.control.motor_model import DUTY_STEPS
+from host.control.motor_model import DUTY_STEPS, WheelParams
 from host.control.safety_board import SafetyBoard
 from host.control.safety_config import SafetyConfig
 from host.control.safety_qp import SOLVE, least_violation
 from host.errors import ControlError
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass(slots=True)
@@ -55,11 +60,51 @@ class SafetyStep:
     min_pair: tuple[int, int] | None = None  # rows of that pair
 
 
+_KERNEL_CHECK: list[bool] = []  # the self check's answer, once per process
+
+
+def _kernel_agrees() -> bool:
+    """Whether the compiled screening gives the numpy filter's results on fixed inputs (a crowded
+    team of 6 with weak wheels, an arena, unknown and excluded robots, 40 ticks); False (logged):
+    the two drifted apart (an equation changed on one side only), the numpy filter runs."""
+    if _KERNEL_CHECK:
+        return _KERNEL_CHECK[0]
+    _KERNEL_CHECK.append(True)  # the filters built below must not check again
+    from host.control.config import RobotModelConfig, SmcConfig, TrackerConfig
+
+    n = 6
+    cfg = SafetyConfig(x_min=-0.7, y_max=0.7)
+    fast = SafetyFilter(n, cfg, RobotModelConfig(), TrackerConfig(), SmcConfig())
+    plain = SafetyFilter(n, cfg, RobotModelConfig(), TrackerConfig(), SmcConfig(), compiled=False)
+    rng = np.random.default_rng(20171)
+    ok = fast.screen is not None
+    for k in range(40 if ok else 0):
+        poses = np.column_stack([rng.uniform(-0.6, 0.6, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
+        eta, duty = rng.normal(0.0, 6.0, (n, 2)), rng.integers(-255, 256, (n, 2))
+        theta = np.where(rng.random((n, 2)) < 0.2, rng.uniform(0.0, 1.0, (n, 2)), 1.0)
+        active, known = rng.random(n) < 0.85, rng.random(n) < 0.9
+        args = (poses, eta, theta, rng.uniform(6.5, 7.6, n), duty, active, active, known, rng.random(n) < 0.8)
+        a = fast.step(*args, 0.01, 0.01 * (k + 1))
+        b = plain.step(*args, 0.01, 0.01 * (k + 1))
+        ra, rb = fast.last, plain.last
+        if not (np.array_equal(a, b) and ra.modified == rb.modified and ra.min_pair == rb.min_pair
+                and ra.min_distance == rb.min_distance and np.array_equal(fast.board.p, plain.board.p)
+                and np.array_equal(fast.board.u, plain.board.u)):
+            ok = False
+            break
+    if not ok:
+        _log.warning("safety_kernel: the compiled screening differs from the numpy filter on the self "
+                     "check; the numpy filter runs")
+    _KERNEL_CHECK[0] = ok
+    return ok
+
+
 class SafetyFilter:
     """The safety filter of B robots (rows 0..B−1); see the module docstring."""
 
     def __init__(self, n: int, cfg: SafetyConfig, robot: RobotModelConfig, tracker: TrackerConfig,
-                 smc: SmcConfig) -> None:
+                 smc: SmcConfig, compiled: bool = True,
+                 wheels: Sequence[WheelParams | None] | None = None) -> None:
         if n < 1:
             raise ControlError(f"the safety filter needs at least one robot, got {n}")
         self.n = n
@@ -69,6 +114,17 @@ class SafetyFilter:
         self.motor: MotorModelConfig = robot.motor
         dyn = WheelDynamics.from_config(robot)
         self.tau = dyn.m11 / robot.motor.damping  # s, one wheel's electromechanical time constant
+        # a calibration (host.calibrate): every wheel its own motor model, (B, 2, 4) [robot, (right,
+        # left), (gain numerator, gain denominator, damping, Coulomb)] (host.control.batch.
+        # wheel_table), and its own time constant (B, 2); None: the nominal motor for every wheel
+        self.wheel: np.ndarray | None = None
+        self.tau_w: np.ndarray | None = None
+        self._decay_w: list[list[float]] | None = None  # this tick's e^(−dt/τ_w) per row (_filter)
+        if wheels is not None and any(w is not None for w in wheels):
+            if len(wheels) != n:
+                raise ControlError(f"the safety filter has {n} robots but {len(wheels)} wheel models")
+            self.wheel = wheel_table(n, robot.motor, wheels)
+            self.tau_w = dyn.m11 / self.wheel[:, :, 2]
         self.wheel_limit = tracker.wheel_speed_limit  # rad/s, a healthy wheel's envelope
         self.theta_min = smc.theta_min
         self.max_step = smc.max_duty_step
@@ -78,6 +134,20 @@ class SafetyFilter:
         self.base = cfg.d_min + 2.0 * cfg.projection + cfg.max_speed * cfg.response_time  # m
         self.last = SafetyStep()
         self.qp_log: list[tuple[np.ndarray, ...]] | None = None  # a list: every QP kept (bench)
+        # the screening as one C call (host.control.safety_kernel; None: the numpy filter, the plain
+        # reference, screens too): compiled=False, DAFTC_SAFETY=numpy, no compiler, a failed check
+        self.screen: safety_kernel.Screen | None = None
+        # the compiled screening models the nominal motor only: a calibrated team screens in numpy
+        lib = safety_kernel.load() if compiled and self.wheel is None else None
+        if lib is not None and not _kernel_agrees():
+            lib = None
+        if lib is not None:
+            self.screen = safety_kernel.Screen(lib, n, {
+                "ell": cfg.projection, "k": self.r / 2.0, "lat": cfg.projection / self.L,
+                "r2": cfg.sensing_radius ** 2, "base": self.base, "max_speed": cfg.max_speed,
+                "max_age": cfg.max_age, "gamma": cfg.gamma, "wheel_limit": self.wheel_limit,
+                "k_t": self.motor.k_t, "r_a": self.motor.r_a, "tau_coulomb": self.motor.tau_coulomb,
+                "damping": self.motor.damping, "steps": float(DUTY_STEPS)})
 
     # -- the motor model -------------------------------------------------------------------------
 
@@ -90,6 +160,14 @@ class SafetyFilter:
         """(B, 2) wheel speeds at the end of a tick of ``duty`` (B, 2) from ``eta`` (B, 2), per wheel
         M̄₁₁ η̇ = gain·θ·duty − damping·η − τ_c sgn, solved exactly (the coupling M̄₁₂ is 2 % of M̄₁₁)."""
         m = self.motor
+        if self.wheel is not None:  # a calibration: every wheel's own gain, friction, time constant
+            w = self.wheel
+            drive = w[:, :, 0] * np.asarray(supply, dtype=float)[:, None] / w[:, :, 1] * theta * duty
+            tc = w[:, :, 3]
+            net = np.where(np.abs(drive) > tc, drive - tc * np.sign(drive), 0.0)
+            ss = net / w[:, :, 2]
+            aw = np.exp(-dt / self.tau_w)  # type: ignore[operator]
+            return ss + (eta - ss) * aw
         drive = self._gain(supply)[:, None] * theta * duty
         net = np.where(np.abs(drive) > m.tau_coulomb, drive - m.tau_coulomb * np.sign(drive), 0.0)
         ss = net / m.damping
@@ -97,14 +175,21 @@ class SafetyFilter:
         return ss + (eta - ss) * a
 
     def duty_for(self, target: np.ndarray, eta: np.ndarray, theta: np.ndarray, supply: float,
-                 dt: float) -> np.ndarray:
+                 dt: float, row: int | None = None) -> np.ndarray:
         """(2,) duty fractions that bring one robot's wheels from ``eta`` (2,) to ``target`` (2,) in
-        one tick (the inverse of :meth:`predict`), clipped to [−1, 1]."""
+        one tick (the inverse of :meth:`predict`), clipped to [−1, 1]; ``row`` the robot's row, whose
+        calibrated wheels are used when the filter has a calibration."""
         m = self.motor
+        th = np.clip(theta, self.theta_min, 1.0)
+        if self.wheel is not None and row is not None:
+            w = self.wheel[row]  # (2, 4)
+            a = np.exp(-dt / self.tau_w[row])  # type: ignore[index]
+            ss = (target - a * eta) / (1.0 - a)
+            need = w[:, 2] * ss + w[:, 3] * np.sign(ss)
+            return np.clip(need / (w[:, 0] * supply / w[:, 1] * th), -1.0, 1.0)
         a = math.exp(-dt / self.tau)
         ss = (target - a * eta) / (1.0 - a)
         need = m.damping * ss + m.tau_coulomb * np.sign(ss)
-        th = np.clip(theta, self.theta_min, 1.0)
         gain = self.motor.k_t * supply / m.r_a
         return np.clip(need / (gain * th), -1.0, 1.0)
 
@@ -120,7 +205,51 @@ class SafetyFilter:
         COMMAND duties as integers −255..255; active (B,) the robot is driven this tick (its duties
         may change); coop (B,) it cooperates (a member: neither excluded, unreachable nor held);
         known (B,) it has a pose; measured (B,) its estimate had a measurement this tick.
+
+        With the kernel (``self.screen``) the screening is one C call and the numpy filter runs only
+        on a tick where some row needs a QP; without it, :meth:`step_numpy` (the same results,
+        tests/controller/test_safety_kernel.py).
         """
+        if self.screen is None:
+            return self.step_numpy(poses, eta, theta, supply, duty, active, coop, known, measured, dt, t)
+        cfg = self.cfg
+        f64, c_arr = np.float64, np.ascontiguousarray
+        poses = c_arr(poses, dtype=f64)
+        eta, theta, supply = c_arr(eta, dtype=f64), c_arr(theta, dtype=f64), c_arr(supply, dtype=f64)
+        duty_int = c_arr(duty, dtype=np.int64)
+        active, known = c_arr(active, dtype=bool), c_arr(known, dtype=bool)
+        out = duty_int.copy()
+        rec = SafetyStep()
+        self.last = rec
+        board = self.board
+        heading = poses[:, 2]
+        screen = self.n > 1 or cfg.has_arena
+        k = self.screen
+        k.run((poses, np.cos(heading), np.sin(heading), eta, theta, supply, duty_int, active, known,
+               board.p, board.u, board.cap, board.coop, board.known, board.t_pub, board.age),
+              t, math.exp(-dt / self.tau), screen)
+        if screen:
+            need = k.need
+            if cfg.has_arena:
+                need = need | self._walls(k.p, k.gR, k.gL, k.eta0, active)[2]
+            if need.any():  # a QP to solve: the numpy filter's own tick (the plain reference)
+                self._filter(rec, out, poses, k.p, k.gR, k.gL, eta, theta, supply, duty_int, active, dt, t)
+        _, d2, a, b = k.result.tolist()
+        if a >= 0:  # what _record_distance finds: the first smallest distance (rows a, b)
+            rec.min_distance = math.sqrt(d2)
+            rec.min_pair = (int(min(a, b)), int(max(a, b)))
+        elif int(known.sum()) >= 2:  # every distance inf: argmin's answer, the first diagonal entry
+            first = int(np.flatnonzero(known)[0])
+            rec.min_distance, rec.min_pair = math.sqrt(d2), (first, first)
+        board.publish(k.p, k.u_obs, k.cap, coop, known, measured, t)
+        board.deliver(t)
+        self.last_duty = np.where(active[:, None], out, 0)
+        return out
+
+    def step_numpy(self, poses: np.ndarray, eta: np.ndarray, theta: np.ndarray, supply: np.ndarray,
+                   duty: np.ndarray, active: np.ndarray, coop: np.ndarray, known: np.ndarray,
+                   measured: np.ndarray, dt: float, t: float) -> np.ndarray:
+        """:meth:`step` in numpy throughout (the plain reference the kernel is tested against)."""
         cfg = self.cfg
         duty_int = np.asarray(duty, dtype=np.int64)
         out = duty_int.copy()
@@ -206,6 +335,8 @@ class SafetyFilter:
         etal, thl, supl = eta.tolist(), theta.tolist(), supply.tolist()
         lastl, outl = self.last_duty.tolist(), out.tolist()
         decay = math.exp(-dt / self.tau)
+        # a calibration: each wheel's own e^(−dt/τ_w), (B, 2) as lists, for _duty_int
+        self._decay_w = None if self.tau_w is None else np.exp(-dt / self.tau_w).tolist()
         for i in np.flatnonzero(need).tolist():
             (a0, a1), (b0, b1) = gRl[i], gLl[i]
             G: list[tuple[float, float]] = []
@@ -236,22 +367,30 @@ class SafetyFilter:
                 rec.infeasible.append(i)
                 sol = least_violation(Ga, ba, -hi, hi)
             q0, q1 = self._duty_int(float(sol[0]), float(sol[1]), etal[i], thl[i], supl[i], decay,
-                                    lastl[i])
+                                    lastl[i], i)
             if q0 != outl[i][0] or q1 != outl[i][1]:
                 out[i, 0], out[i, 1] = q0, q1
                 rec.modified.append(i)
 
     def _duty_int(self, w0: float, w1: float, eta: list[float], theta: list[float], supply: float, a: float,
-                  last: list[int]) -> tuple[int, int]:
+                  last: list[int], row: int | None = None) -> tuple[int, int]:
         """:meth:`duty_for` and the duty rate limit in scalars, for one robot: the COMMAND integers
-        that bring its wheels from ``eta`` to (w0, w1) in one tick (a = e^(−dt/T))."""
+        that bring its wheels from ``eta`` to (w0, w1) in one tick (a = e^(−dt/T), the nominal
+        wheel's; with a calibration, row's own wheels and their own time constants)."""
         m = self.motor
-        gain = m.k_t * supply / m.r_a
         ms = self.max_step
+        if self.wheel is not None and row is not None:
+            wr = self.wheel[row].tolist()  # [(num, den, damping, coulomb)] per wheel
+            aw = self._decay_w[row] if self._decay_w is not None else (a, a)
+            models = [(wr[j][0] * supply / wr[j][1], wr[j][2], wr[j][3], aw[j]) for j in (0, 1)]
+        else:
+            gain = m.k_t * supply / m.r_a
+            models = [(gain, m.damping, m.tau_coulomb, a)] * 2
         res = []
-        for target, now, th, d in ((w0, eta[0], theta[0], last[0]), (w1, eta[1], theta[1], last[1])):
-            ss = (target - a * now) / (1.0 - a)
-            need = m.damping * ss + (math.copysign(m.tau_coulomb, ss) if ss != 0.0 else 0.0)
+        for (gain, damping, coulomb, aj), target, now, th, d in zip(
+                models, (w0, w1), eta, theta, last, strict=True):
+            ss = (target - aj * now) / (1.0 - aj)
+            need = damping * ss + (math.copysign(coulomb, ss) if ss != 0.0 else 0.0)
             duty = need / (gain * min(max(th, self.theta_min), 1.0))
             duty = -1.0 if duty < -1.0 else 1.0 if duty > 1.0 else duty
             q = round(duty * DUTY_STEPS)

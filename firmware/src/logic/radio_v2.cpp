@@ -119,12 +119,13 @@ Status group_find(const uint8_t* body, uint8_t len, uint8_t robot, GroupEntry* o
 // ---- UPLINK -------------------------------------------------------------------------------------
 
 uint8_t uplink_pack(uint8_t robot, const uint8_t* telemetry_body, uint8_t body_len,
-                    AuthSeam& auth, uint8_t* out, uint8_t cap) {
+                    uint8_t auth_failures, AuthSeam& auth, uint8_t* out, uint8_t cap) {
     if (telemetry_body == nullptr || out == nullptr || cap < UPLINK_SIZE) return 0u;
     if (body_len != TELEMETRY_RADIO_BODY_SIZE || telemetry_body[0] != MSG_TELEMETRY) return 0u;
     out[0] = MSG_UPLINK;
     out[1] = robot;
     copy(out + 2, telemetry_body + 1, TELEMETRY_FIELDS);
+    out[2u + TELEMETRY_FIELDS] = auth_failures;
     const uint8_t n = auth.seal(robot, AUTH_DIR_UP, out + 1, UPLINK_COVERED,
                                 static_cast<uint8_t>(cap - 1u));
     if (n != UPLINK_COVERED + AUTH_TRAILER) return 0u;
@@ -194,7 +195,7 @@ uint8_t uplink_frame(const uint8_t* body, uint8_t len, uint8_t expected_robot, u
     }
     if (why != nullptr) *why = st;
     if (st != STATUS_OK) return 0u;
-    // raw frame = version | id | the 30 bytes after the UPLINK's id | crc (high byte first),
+    // raw frame = version | id | the 31 bytes after the UPLINK's id | crc (high byte first),
     // COBS-encoded as it is produced (34 raw bytes: one block per zero, never a 254-byte block)
     static_assert(TELEMETRY_V2_PAYLOAD + FRAME_OVERHEAD < 254u, "no 254-byte COBS block");
     CobsOut c(out);
@@ -247,6 +248,12 @@ uint8_t packet_slot0(uint8_t p, uint8_t packets, uint8_t rot, uint8_t slots) {
 
 // ---- TickAssembler ------------------------------------------------------------------------------
 
+TickAssembler::TickAssembler()
+    : group_air_us_(static_cast<uint16_t>(radio_air_us(DATA_RATE_RATE_2MBPS, GROUP_MAX))),
+      rot_(0u) {
+    reset(0u, 0u, 0u);
+}
+
 void TickAssembler::reset(uint32_t now_us, uint8_t robots, uint8_t slots) {
     robots_ = robots;
     slots_ = slots;
@@ -258,6 +265,7 @@ void TickAssembler::reset(uint32_t now_us, uint8_t robots, uint8_t slots) {
         (batches == 0u ? 0u : static_cast<uint32_t>(batches - 1u) * BATCH_FRAME_US) + RELAY_US;
     if (phase < ROBOT_PREP_US) phase = ROBOT_PREP_US;
     window_start_us_ = now_us + phase;
+    tick_start_us_ = now_us;
 }
 
 uint8_t TickAssembler::add_batch(const uint8_t* payload, uint32_t now_us,
@@ -282,7 +290,7 @@ uint8_t TickAssembler::add_batch(const uint8_t* payload, uint32_t now_us,
         // this packet's expected end: the batch's last packet ends RELAY_US after now_us
         const uint32_t end_us =
             now_us + RELAY_US -
-            static_cast<uint32_t>(n_packets - 1u - k) * radio_air_us(DATA_RATE_RATE_2MBPS, GROUP_MAX);
+            static_cast<uint32_t>(n_packets - 1u - k) * group_air_us_;
         uint8_t slot0 = packet_slot0(packets_, all_packets, rot_, slots_);
         uint16_t window = 0u;
         if (slot0 != NO_SLOT) {

@@ -37,20 +37,21 @@ constexpr uint8_t MSG_UPLINK = 0x15u;  // radio, robot -> gateway, no ACK, in th
 constexpr uint8_t GROUP_HEADER = 4u;   // id, window_us:u16, slot0
 constexpr uint8_t UNITS_PER_GROUP = 2u;
 constexpr uint8_t GROUP_MAX = GROUP_HEADER + UNITS_PER_GROUP * UNIT_SIZE;  // 32
-// UPLINK: id, robot, the 23 TELEMETRY radio field bytes, trailer.  The tag covers robot..status.
+// UPLINK: id, robot, the 23 TELEMETRY radio field bytes, auth_failures (the robot's count of what
+// it refused for authentication, wraps), trailer.  The tag covers robot..auth_failures.
 constexpr uint8_t TELEMETRY_FIELDS = static_cast<uint8_t>(TELEMETRY_RADIO_BODY_SIZE - 1u);  // 23
-constexpr uint8_t UPLINK_COVERED = static_cast<uint8_t>(1u + TELEMETRY_FIELDS);  // 24
-constexpr uint8_t UPLINK_SIZE = static_cast<uint8_t>(1u + UPLINK_COVERED + AUTH_TRAILER);  // 31
+constexpr uint8_t UPLINK_COVERED = static_cast<uint8_t>(1u + TELEMETRY_FIELDS + 1u);  // 25
+constexpr uint8_t UPLINK_SIZE = static_cast<uint8_t>(1u + UPLINK_COVERED + AUTH_TRAILER);  // 32
 // Serial COMMAND_BATCH payload: flags:u8 (bit 0 FIRST: the host tick's first batch) + 4 units.
 constexpr uint8_t BATCH_UNITS = 4u;
 constexpr uint8_t BATCH_FIRST = 0x01u;
 constexpr uint8_t BATCH_PAYLOAD = static_cast<uint8_t>(1u + BATCH_UNITS * UNIT_SIZE);  // 57
 // Serial TELEMETRY_V2 payload: the UPLINK after its id byte, verbatim.
-constexpr uint8_t TELEMETRY_V2_PAYLOAD = static_cast<uint8_t>(UPLINK_SIZE - 1u);  // 30
+constexpr uint8_t TELEMETRY_V2_PAYLOAD = static_cast<uint8_t>(UPLINK_SIZE - 1u);  // 31
 
 static_assert(MSG_COMMAND_BATCH == 0x14u && MSG_TELEMETRY_V2 == 0x16u, "definition.yaml ids");
 static_assert(COMMAND_BATCH_PAYLOAD_SIZE == 57u, "COMMAND_BATCH = flags + 4 units");
-static_assert(TELEMETRY_V2_PAYLOAD_SIZE == 30u, "TELEMETRY_V2 = the UPLINK after its id");
+static_assert(TELEMETRY_V2_PAYLOAD_SIZE == TELEMETRY_V2_PAYLOAD, "TELEMETRY_V2 = the UPLINK after its id");
 static_assert(GROUP_MAX <= RADIO_MAX_PAYLOAD, "a GROUP packet fits one nRF24L01 payload");
 static_assert(UPLINK_SIZE <= RADIO_MAX_PAYLOAD, "an UPLINK fits one nRF24L01 payload");
 static_assert(BATCH_PAYLOAD <= MAX_PAYLOAD, "a COMMAND_BATCH fits one serial frame");
@@ -61,10 +62,10 @@ constexpr uint8_t BROADCAST_ADDRESS_BYTE = 0xFFu;  // robots' pipe 0, auto-ack o
 constexpr uint8_t GATEWAY_ADDRESS_BYTE = 0xFEu;    // the gateway's pipe 1 (PRX), auto-ack off
 
 // ---- timing (microseconds; radio_timing.h's model) ---------------------------------------------
-// One telemetry slot: an UPLINK's air time at 2 Mbps (161 us) + guard for the robot's timing
-// (it polls RX_DR) + what the gateway's serial line needs to carry one 36-byte TELEMETRY_V2
-// frame (360 us at 1 Mbaud): the serial line, not the air, sets the slot.
-constexpr uint16_t SLOT_US = 360u;
+// One telemetry slot: an UPLINK's air time at 2 Mbps (165 us) + guard for the robot's timing
+// (it polls RX_DR) + what the gateway's serial line needs to carry one 37-byte TELEMETRY_V2
+// frame (370 us at 1 Mbaud): the serial line, not the air, sets the slot.
+constexpr uint16_t SLOT_US = 370u;
 // From a batch frame's last byte to its last GROUP packet's end: decode + SPI + TX settling +
 // two packets on air (firmware/README.md, budget).
 constexpr uint16_t RELAY_US = 700u;
@@ -73,9 +74,23 @@ constexpr uint16_t RELAY_US = 700u;
 // counts 11 bits a byte), plus decode jitter.  A batch relayed later than the plan allows gets
 // no slots (its robots still get their commands), so this errs on the late side.
 constexpr uint16_t BATCH_FRAME_US = 720u;
-// The first slot opens at least this long after the first batch was relayed: a robot needs its
-// unit, its IMU read (~450 us) and its radio's turn-around (RF24: ~390 us) before its slot.
-constexpr uint16_t ROBOT_PREP_US = 1500u;
+// The first slot opens at least this long after the first batch was relayed.  A robot reads its
+// IMU and seals its UPLINK IMU_LEAD_US = 2 100 us before its slot (robot_main.cpp: I2C read
+// ~450 us + a CMAC seal ~930 us), and only if its GROUP came early enough for that; slot 0's
+// robot hears its GROUP at the earliest RELAY_US after the relay began, so 700 + 2 100 us plus
+// the robot's poll latency (~100 us): with less (1 500 us until issue 14's third round) the first
+// batch's robots always sent the sample of the previous tick (telemetry age ~20 ms at 4 robots).
+constexpr uint16_t ROBOT_PREP_US = 2900u;
+// The gateway listens this long past the last slot's start: the robots time their slots from
+// when they READ the GROUP packet (poll latency) and start their RF24 write UPLINK_LEAD_US ahead
+// of a slot, so their packets land up to ~0.4 ms after the gateway's nominal slot; with one slot
+// of guard the LAST slot's UPLINK was missed whenever the gateway was idle at the window's end
+// (the "dead robot costs its packet-mate" defect: with robot 2 of 4 dead, robot 3's slot was the
+// last one heard, and the gateway, no longer busy relaying robot 2, closed the window first).
+constexpr uint16_t WINDOW_GUARD_US = 800u;
+// The window never runs past the tick's first batch + tick_us - this: the next tick's first
+// batch is relayed then (half-duplex radio), and a window that overran made every later tick late.
+constexpr uint16_t WINDOW_END_MARGIN_US = 300u;
 // Kept free at the tick's end (LINK_STATS, host jitter).
 constexpr uint16_t TICK_RESERVE_US = 700u;
 // The robot turns its radio to TX this long before its slot (PLL settling).
@@ -95,6 +110,16 @@ struct CommandUnit {
 // Decodes and range-checks one 14-byte unit (robot 0..31, duties -255..255, flags only defined
 // bits, expiry 1..1000).  NO_ROBOT is STATUS_ERR_RANGE too (callers skip it first).
 Status unit_decode(const uint8_t* in, CommandUnit* out);
+// unit_decode's checks on the 14 bytes, without decoding (the gateway's path: it only copies).
+inline bool unit_ok(const uint8_t* in) {
+    if (in[0] > 31u) return false;
+    const int16_t l = static_cast<int16_t>(in[1] | (static_cast<uint16_t>(in[2]) << 8));
+    const int16_t r = static_cast<int16_t>(in[3] | (static_cast<uint16_t>(in[4]) << 8));
+    if (l < -255 || l > 255 || r < -255 || r > 255) return false;
+    if ((in[5] & static_cast<uint8_t>(~COMMAND_FLAGS_MASK)) != 0u) return false;
+    const uint16_t e = static_cast<uint16_t>(in[6] | (static_cast<uint16_t>(in[7]) << 8));
+    return e >= 1u && e <= 1000u;
+}
 // Writes the 14 bytes of u (no check; tests and tools).
 void unit_encode(const CommandUnit& u, uint8_t* out);
 
@@ -158,11 +183,11 @@ inline uint32_t slot_start_us(uint32_t packet_end_us, uint16_t window_us, uint8_
 
 // ---- UPLINK (robot -> gateway) ------------------------------------------------------------------
 // The robot's UPLINK: id, robot, telemetry radio fields (TELEMETRY radio body without its id),
-// sealed by the seam.  Returns UPLINK_SIZE, or 0 on a bad body or a seam failure.
+// auth_failures, sealed by the seam.  Returns UPLINK_SIZE, or 0 on a bad body or a seam failure.
 uint8_t uplink_pack(uint8_t robot, const uint8_t* telemetry_body, uint8_t body_len,
-                    AuthSeam& auth, uint8_t* out, uint8_t cap);
+                    uint8_t auth_failures, AuthSeam& auth, uint8_t* out, uint8_t cap);
 // Gateway: checks an UPLINK (id, length, robot = the slot's, TELEMETRY fields in range) and
-// writes the TELEMETRY_V2 serial payload (30 bytes).  The tag is not checked (no keys here).
+// writes the TELEMETRY_V2 serial payload (31 bytes).  The tag is not checked (no keys here).
 Status uplink_to_serial(const uint8_t* body, uint8_t len, uint8_t expected_robot,
                         uint8_t* payload, uint8_t cap);
 
@@ -195,7 +220,7 @@ uint8_t packet_slot0(uint8_t p, uint8_t packets, uint8_t rot, uint8_t slots);
 // ---- the gateway's per-tick state (what it needs to relay batches and check slots) -----------
 class TickAssembler {
 public:
-    TickAssembler() : rot_(0u) { reset(0u, 0u, 0u); }
+    TickAssembler();
     // A new host tick: first batch's last byte at now_us; team of n robots, `slots` that fit.
     void reset(uint32_t now_us, uint8_t robots, uint8_t slots);
     // The units of one COMMAND_BATCH payload (after its checks): writes GROUP packets into
@@ -211,6 +236,7 @@ public:
         return slot < MAX_SLOTS ? slot_robot_[slot] : NO_ROBOT;
     }
     uint32_t window_start_us() const { return window_start_us_; }
+    uint32_t tick_start_us() const { return tick_start_us_; }
     uint8_t units() const { return units_; }
     uint8_t packets() const { return packets_; }
     uint8_t rotation() const { return rot_; }
@@ -219,6 +245,8 @@ public:
 private:
     static constexpr uint8_t MAX_SLOTS = DAFTC_DEFAULT_MAX_ROBOTS;  // slots <= team <= max_robots
     uint32_t window_start_us_;
+    uint32_t tick_start_us_;  // the first batch's relay (reset's now_us)
+    uint16_t group_air_us_;   // one full GROUP packet on air at 2 Mbps (computed once)
     uint8_t slot_robot_[MAX_SLOTS];
     uint8_t robots_;
     uint8_t slots_;
