@@ -492,8 +492,10 @@ def test_stale_markers_are_all_counted() -> None:
 def test_refused_uplinks_are_each_counted_and_do_not_hide_what_follows() -> None:
     from protocol.messages import TelemetryV2
 
-    v2 = TelemetryV2(**{f.name: getattr(TELE, f.name) for f in fields(protocol.Telemetry)}, ctr_lo=5,
-                     tag=b"\x01\x02\x03\x04")
+    base = {f.name for f in fields(protocol.Telemetry)}
+    # the TELEMETRY fields, then the trailer's (ctr_lo, tag, and any counter the v2 frame adds: 0)
+    v2 = TelemetryV2(**{f.name: getattr(TELE, f.name) if f.name in base else b"\x01\x02\x03\x04"
+                        if f.name == "tag" else 0 for f in fields(TelemetryV2)})
     line = _Line([protocol.encode_frame(v2) * 2 + protocol.encode_frame(TELE)])
     session = GatewaySession(line, SimClock(), robots=[1],  # type: ignore[arg-type]
                              open_uplink=lambda robot, payload: False)
