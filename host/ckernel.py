@@ -1,20 +1,25 @@
 """Small C kernels built at first use with the system compiler, kept in a per-user cache.
 
-One mechanism for every compiled hot path (host.estimation.bank_kernel, sim_robot.kernel): the
+One mechanism for every compiled hot path (host.estimation.bank_kernel and est_kernel,
+host.control.safety_kernel, host.team.batch_kernel, sim_robot.kernel): the
 library's name carries a hash of its sources and flags, so a changed source builds a new one; the
 build goes to a temporary file renamed into place, so a failed or interrupted build leaves nothing
 behind; no compiler, or a failing one, gives None and the caller runs its Python reference.
+:func:`open_library` loads a built library and binds it (None when it cannot be loaded or is of
+another layout); :func:`addr` is the array address the kernels take.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 
 def cache_dir() -> Path:
@@ -60,3 +65,22 @@ def build(name: str, sources: Sequence[Path], flags: Sequence[str], target_dir: 
     except (OSError, subprocess.SubprocessError):
         return None
     return lib
+
+
+def open_library(path: Path, bind: Callable[[ctypes.CDLL], bool]) -> ctypes.CDLL | None:
+    """The built library at path, or None: not loadable (OSError), an entry point missing
+    (AttributeError), or ``bind`` (which sets the entry points' types) returned False because the
+    library's layout is not the caller's (bind logs why)."""
+    try:
+        lib = ctypes.CDLL(str(path))
+        if not bind(lib):
+            return None
+    except (OSError, AttributeError):
+        return None
+    return lib
+
+
+def addr(a: Any) -> int:
+    """The data address of a numpy array (what a kernel's pointer argument takes)."""
+    address: int = a.__array_interface__["data"][0]
+    return address

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from host import ckernel
+from host.ckernel import addr as _addr
 
 SOURCE = Path(__file__).with_name("safety_kernel.c")
 FLAGS = ("-O2", "-shared", "-fPIC", "-std=c11", "-ffp-contract=off", "-fno-fast-math")
@@ -55,22 +56,21 @@ def load() -> ctypes.CDLL | None:
     path = ckernel.build("safety_kernel", (SOURCE,), FLAGS)
     if path is None:
         return None
-    try:
-        lib = ctypes.CDLL(str(path))
-        fn = lib.daftc_safety_screen
-        fn.restype = None
-        fn.argtypes = (ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p)
-        if lib.daftc_safety_params() != len(PARAMS):
-            _log.warning("safety_kernel: the library's layout differs from safety_kernel.py; numpy runs")
-            return None
-    except (OSError, AttributeError):
+    lib = ckernel.open_library(path, _bind)
+    if lib is None:
         return None
     _loaded = lib
     return lib
 
 
-def _addr(a: np.ndarray) -> int:
-    return int(a.__array_interface__["data"][0])
+def _bind(lib: ctypes.CDLL) -> bool:
+    fn = lib.daftc_safety_screen
+    fn.restype = None
+    fn.argtypes = (ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p)
+    if lib.daftc_safety_params() != len(PARAMS):
+        _log.warning("safety_kernel: the library's layout differs from safety_kernel.py; numpy runs")
+        return False
+    return True
 
 
 class Screen:

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from host import ckernel
+from host.ckernel import addr as _addr
 from host.errors import EstimatorError
 from host.estimation import process_model as pm
 from host.estimation.bank import BatchedBank
@@ -59,7 +60,7 @@ def build(target_dir: Path | None = None, compiler: str | None = None) -> Path |
     return ckernel.build("bank_kernel", (SOURCE,), FLAGS, target_dir, compiler)
 
 
-def _bind(lib: ctypes.CDLL) -> None:
+def _bind(lib: ctypes.CDLL) -> bool:
     pred = lib.daftc_bank_predict
     pred.restype = None
     pred.argtypes = (_long, _long, _ptr, _ptr, _ptr, _ptr, _ptr, _dbl, _ptr, _dbl, _dbl, ctypes.c_int)
@@ -67,6 +68,7 @@ def _bind(lib: ctypes.CDLL) -> None:
     upd.restype = None
     upd.argtypes = (_long, _long, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr, _ptr,
                     _ptr, _ptr)
+    return True
 
 
 def load() -> ctypes.CDLL | None:
@@ -80,10 +82,8 @@ def load() -> ctypes.CDLL | None:
     path = build()
     if path is None:
         return None
-    try:
-        lib = ctypes.CDLL(str(path))
-        _bind(lib)
-    except (OSError, AttributeError):
+    lib = ckernel.open_library(path, _bind)
+    if lib is None:
         return None
     _loaded = lib
     return lib
@@ -96,10 +96,6 @@ def reference_has_stall_rule(cfg: EkfConfig, r: float, L: float) -> bool:
     probe = BatchedBank(1, cfg, r, L)
     out = probe._effective(np.ones((1, pm.N_FILTERS)), np.ones((1, 2)), np.ones((1, 2)))
     return isinstance(out, tuple)
-
-
-def _addr(a: np.ndarray) -> int:
-    return a.__array_interface__["data"][0]
 
 
 def _c(a: np.ndarray) -> np.ndarray:

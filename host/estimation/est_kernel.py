@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from host import ckernel
+from host.ckernel import addr as _addr
 from host.estimation import bank_kernel
 
 if TYPE_CHECKING:
@@ -92,7 +93,7 @@ def build(target_dir: Path | None = None, compiler: str | None = None) -> Path |
     return ckernel.build("est_kernel", (bank_kernel.SOURCE, SOURCE), FLAGS, target_dir, compiler)
 
 
-def _bind(lib: ctypes.CDLL) -> None:
+def _bind(lib: ctypes.CDLL) -> bool:
     for name, args in (("daftc_bank_predict", (_long, _long, _ptr, _ptr, _ptr, _ptr, _ptr, _dbl, _ptr,
                                                _dbl, _dbl, ctypes.c_int)),
                        ("daftc_bank_update", (_long, _long) + (_ptr,) * 14),
@@ -108,6 +109,10 @@ def _bind(lib: ctypes.CDLL) -> None:
     lib.daftc_est_step.restype = _long
     lib.daftc_est_layout.argtypes = ()
     lib.daftc_est_layout.restype = _long
+    if lib.daftc_est_layout() != len(SLOTS) * 1000 + len(PARAMS):
+        _log.warning("host/estimation/est_kernel.c's tables do not match est_kernel.py: numpy estimator")
+        return False
+    return True
 
 
 def load() -> ctypes.CDLL | None:
@@ -121,20 +126,11 @@ def load() -> ctypes.CDLL | None:
     path = build()
     if path is None:
         return None
-    try:
-        lib = ctypes.CDLL(str(path))
-        _bind(lib)
-    except (OSError, AttributeError):
-        return None
-    if lib.daftc_est_layout() != len(SLOTS) * 1000 + len(PARAMS):
-        _log.warning("host/estimation/est_kernel.c's tables do not match est_kernel.py: numpy estimator")
+    lib = ckernel.open_library(path, _bind)
+    if lib is None:
         return None
     _loaded = lib
     return lib
-
-
-def _addr(a: np.ndarray) -> int:
-    return a.__array_interface__["data"][0]
 
 
 def _c(a: np.ndarray) -> np.ndarray:

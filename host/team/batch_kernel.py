@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from host import ckernel
+from host.ckernel import addr
 from host.control.batch import wheel_table
 from host.control.dynamics import WheelDynamics
 from host.control.motor_model import DUTY_STEPS, WheelMotor, WheelParams
@@ -101,23 +102,19 @@ def load() -> ctypes.CDLL | None:
     return lib
 
 
+def _bind(lib: ctypes.CDLL) -> bool:
+    fn = lib.daftc_team_law_packed
+    fn.restype = None
+    fn.argtypes = (ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_long)
+    if lib.daftc_team_law_params() != len(PARAMS) or lib.daftc_team_law_out_cols() != OUT_COLS:
+        _log.warning("batch_kernel: the library's layout differs from batch_kernel.py; numpy law")
+        return False
+    return True
+
+
 def open_library(path: Path) -> ctypes.CDLL | None:
     """The built library at path with its entry point bound, or None (not loadable, another layout)."""
-    try:
-        lib = ctypes.CDLL(str(path))
-        fn = lib.daftc_team_law_packed
-        fn.restype = None
-        fn.argtypes = (ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_long)
-        if lib.daftc_team_law_params() != len(PARAMS) or lib.daftc_team_law_out_cols() != OUT_COLS:
-            _log.warning("batch_kernel: the library's layout differs from batch_kernel.py; numpy law")
-            return None
-    except (OSError, AttributeError):
-        return None
-    return lib
-
-
-def addr(a: np.ndarray) -> int:
-    return a.__array_interface__["data"][0]
+    return ckernel.open_library(path, _bind)
 
 
 def params(cfg: TeamControllerConfig) -> np.ndarray:

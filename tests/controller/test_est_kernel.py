@@ -15,6 +15,7 @@ layouts) agreeing with the reference.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import logging
 from collections.abc import Iterator
 from dataclasses import fields, replace
@@ -260,6 +261,23 @@ def test_no_compiler_gives_no_library(tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())  # nothing half-written left behind
 
 
+def _planted_library(tmp_path: Path, old: str, new: str) -> ctypes.CDLL:
+    """A copy of the kernel library with one line of est_kernel.c changed (old, found exactly once,
+    becomes new), built in tmp_path and bound as the real one is (same layout)."""
+    from host import ckernel
+    from host.estimation import bank_kernel
+
+    src = est_kernel.SOURCE.read_text()
+    assert src.count(old) == 1
+    bad = tmp_path / "est_kernel.c"
+    bad.write_text(src.replace(old, new))
+    path = ckernel.build("est_kernel", (bank_kernel.SOURCE, bad), est_kernel.FLAGS, tmp_path)
+    assert path is not None
+    lib = ckernel.open_library(path, est_kernel._bind)
+    assert lib is not None
+    return lib
+
+
 def test_the_tables_match_the_c_layout() -> None:
     _require_kernel()
     lib = est_kernel.load()
@@ -277,20 +295,8 @@ def test_the_self_check_catches_a_kernel_that_computes_something_else(
         old: str, new: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A changed equation (an off-by-one in recovery, another summation order, the severe hold a
     sample late) in a copy of est_kernel.c: the self check refuses it."""
-    import ctypes
-
-    from host import ckernel
-    from host.estimation import bank_kernel
-
     _require_kernel()
-    src = est_kernel.SOURCE.read_text()
-    assert src.count(old) == 1
-    bad = tmp_path / "est_kernel.c"
-    bad.write_text(src.replace(old, new))
-    path = ckernel.build("est_kernel", (bank_kernel.SOURCE, bad), est_kernel.FLAGS, tmp_path)
-    assert path is not None
-    lib = ctypes.CDLL(str(path))
-    est_kernel._bind(lib)
+    lib = _planted_library(tmp_path, old, new)
     monkeypatch.setattr(est_kernel, "_loaded", lib)
     cfg = load_lab_config(DEMO).controller
     assert not est_kernel.self_check(cfg.estimator, cfg.robot.r, cfg.robot.L)
@@ -318,12 +324,8 @@ def test_the_array_outputs_are_the_diagnoses() -> None:
 ])
 def test_the_twin_check_catches_a_twin_that_computes_something_else(
         old: str, new: str, tmp_path: Path) -> None:
-    import ctypes
-
-    from host import ckernel
     from host.control.dynamics import WheelDynamics
     from host.control.motor_model import HealthyMotorTwin
-    from host.estimation import bank_kernel
     from host.team.config import TeamControllerConfig
 
     _require_kernel()
@@ -331,14 +333,7 @@ def test_the_twin_check_catches_a_twin_that_computes_something_else(
     twin = HealthyMotorTwin(3, cfg.robot.motor, WheelDynamics.from_config(cfg.robot))
     good = est_kernel.load()
     assert good is not None and est_kernel._twin_check(good, twin)
-    src = est_kernel.SOURCE.read_text()
-    assert src.count(old) == 1
-    bad = tmp_path / "est_kernel.c"
-    bad.write_text(src.replace(old, new))
-    path = ckernel.build("est_kernel", (bank_kernel.SOURCE, bad), est_kernel.FLAGS, tmp_path)
-    assert path is not None
-    lib = ctypes.CDLL(str(path))
-    est_kernel._bind(lib)
+    lib = _planted_library(tmp_path, old, new)
     assert not est_kernel._twin_check(lib, twin)
 
 
