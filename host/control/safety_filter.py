@@ -119,7 +119,6 @@ class SafetyFilter:
         # wheel_table), and its own time constant (B, 2); None: the nominal motor for every wheel
         self.wheel: np.ndarray | None = None
         self.tau_w: np.ndarray | None = None
-        self._decay_w: list[list[float]] | None = None  # this tick's e^(−dt/τ_w) per row (_filter)
         if wheels is not None and any(w is not None for w in wheels):
             if len(wheels) != n:
                 raise ControlError(f"the safety filter has {n} robots but {len(wheels)} wheel models")
@@ -335,8 +334,8 @@ class SafetyFilter:
         etal, thl, supl = eta.tolist(), theta.tolist(), supply.tolist()
         lastl, outl = self.last_duty.tolist(), out.tolist()
         decay = math.exp(-dt / self.tau)
-        # a calibration: each wheel's own e^(−dt/τ_w), (B, 2) as lists, for _duty_int
-        self._decay_w = None if self.tau_w is None else np.exp(-dt / self.tau_w).tolist()
+        # per row, each wheel's e^(−dt/T): the nominal wheel's, or with a calibration its own (B, 2)
+        decays = [(decay, decay)] * self.n if self.tau_w is None else np.exp(-dt / self.tau_w).tolist()
         for i in np.flatnonzero(need).tolist():
             (a0, a1), (b0, b1) = gRl[i], gLl[i]
             G: list[tuple[float, float]] = []
@@ -366,26 +365,25 @@ class SafetyFilter:
             if sol is None:  # boxed in, or fleeing something faster: violate the worst row least
                 rec.infeasible.append(i)
                 sol = least_violation(Ga, ba, -hi, hi)
-            q0, q1 = self._duty_int(float(sol[0]), float(sol[1]), etal[i], thl[i], supl[i], decay,
+            q0, q1 = self._duty_int(float(sol[0]), float(sol[1]), etal[i], thl[i], supl[i], decays[i],
                                     lastl[i], i)
             if q0 != outl[i][0] or q1 != outl[i][1]:
                 out[i, 0], out[i, 1] = q0, q1
                 rec.modified.append(i)
 
-    def _duty_int(self, w0: float, w1: float, eta: list[float], theta: list[float], supply: float, a: float,
-                  last: list[int], row: int | None = None) -> tuple[int, int]:
+    def _duty_int(self, w0: float, w1: float, eta: list[float], theta: list[float], supply: float,
+                  a: Sequence[float], last: list[int], row: int | None = None) -> tuple[int, int]:
         """:meth:`duty_for` and the duty rate limit in scalars, for one robot: the COMMAND integers
-        that bring its wheels from ``eta`` to (w0, w1) in one tick (a = e^(−dt/T), the nominal
-        wheel's; with a calibration, row's own wheels and their own time constants)."""
+        that bring its wheels from ``eta`` to (w0, w1) in one tick; a (2,) each wheel's
+        e^(−dt/T) for the tick.  With a calibration, ``row``'s own wheel models (else the nominal)."""
         m = self.motor
         ms = self.max_step
         if self.wheel is not None and row is not None:
             wr = self.wheel[row].tolist()  # [(num, den, damping, coulomb)] per wheel
-            aw = self._decay_w[row] if self._decay_w is not None else (a, a)
-            models = [(wr[j][0] * supply / wr[j][1], wr[j][2], wr[j][3], aw[j]) for j in (0, 1)]
+            models = [(wr[j][0] * supply / wr[j][1], wr[j][2], wr[j][3], a[j]) for j in (0, 1)]
         else:
             gain = m.k_t * supply / m.r_a
-            models = [(gain, m.damping, m.tau_coulomb, a)] * 2
+            models = [(gain, m.damping, m.tau_coulomb, a[j]) for j in (0, 1)]
         res = []
         for (gain, damping, coulomb, aj), target, now, th, d in zip(
                 models, (w0, w1), eta, theta, last, strict=True):

@@ -44,11 +44,12 @@ def test_a_weak_wheels_duty_reaches_the_speed_asked_of_its_own_motor() -> None:
     cal = _filter(2, [weak, None])
     nom = _filter(2, None)
     eta, theta, supply = [3.0, -2.0], [1.0, 1.0], 7.2
-    cal._decay_w = np.exp(-DT / cal.tau_w).tolist()  # what _filter sets for the tick
+    a_cal = np.exp(-DT / cal.tau_w)[0].tolist()  # robot 0's wheels' own e^(−dt/T), as _filter gives
     a = float(np.exp(-DT / cal.tau))
+    a_nom = (a, a)
     last = [150, -150]  # the duty limit allows 0..250 on the right wheel, −250..0 on the left
     for w0, w1 in ((3.3, -1.8), (2.7, -2.3), (3.1, -2.0)):
-        q = cal._duty_int(w0, w1, eta, theta, supply, a, last, 0)
+        q = cal._duty_int(w0, w1, eta, theta, supply, a_cal, last, 0)
         assert 0 < q[0] < 250 and -250 < q[1] < 0  # inside the limit: the motor model decides
         got = cal.predict(np.array([eta, eta]), np.array([q, q]) / DUTY_STEPS,
                           np.ones((2, 2)), np.array([supply, supply]), DT)[0]
@@ -58,12 +59,12 @@ def test_a_weak_wheels_duty_reaches_the_speed_asked_of_its_own_motor() -> None:
                                   np.array([supply, supply]), DT)[0] - got)
         assert np.all(np.abs(got - [w0, w1]) <= step)
         # the nominal model's duty is not that (so a filter ignoring the calibration is caught)
-        qn = nom._duty_int(w0, w1, eta, theta, supply, a, last, 0)
+        qn = nom._duty_int(w0, w1, eta, theta, supply, a_nom, last, 0)
         assert qn != q
     # an uncalibrated row of the same filter keeps the nominal floats
     for w0, w1 in ((3.3, -1.8), (2.7, -2.3)):
-        assert cal._duty_int(w0, w1, eta, theta, supply, a, last, 1) == \
-            nom._duty_int(w0, w1, eta, theta, supply, a, last, 1)
+        assert cal._duty_int(w0, w1, eta, theta, supply, np.exp(-DT / cal.tau_w)[1].tolist(), last, 1) == \
+            nom._duty_int(w0, w1, eta, theta, supply, a_nom, last, 1)
 
 
 def test_predict_and_duty_for_are_inverse_per_wheel() -> None:
