@@ -17,6 +17,7 @@ top-level ``gateways:``) lists the gateways, each on its own radio channel with 
                                      #   any other key as a scenario's robot (params, link, ...)
     faults:
       - {robot: 17, wheel: right, kind: loce, loce: 0.4, at: 5.0}   # by team id
+    auth: {keys: generate}           # optional: every gateway's robots keyed (issue 15), fresh keys
 
 Each gateway is a :class:`~sim_robot.gateway.Gateway` of its own (the firmware's gateway logic,
 its robots listening on their radio ids), built from the part of the scenario it serves; they
@@ -61,8 +62,9 @@ SEED_STRIDE = 1_000_003
 MAX_TEAM_ID = 255
 MAX_RADIO_ID = 31
 MAX_CHANNEL = 125
-_TOP = ("name", "description", "seed", "duration", "tick_ms", "pose", "defaults", "gateways", "faults")
-_PASSED = ("tick_ms", "pose", "defaults")  # copied into each gateway's part as they are
+_TOP = ("name", "description", "seed", "duration", "tick_ms", "pose", "defaults", "gateways", "faults",
+        "auth")
+_PASSED = ("tick_ms", "pose", "defaults", "auth")  # copied into each gateway's part as they are
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,12 @@ def parse_multi(text: str, source: str = "<string>", default_name: str = "multi"
     for key, node in top.items():
         if key not in _TOP:
             raise ScenarioError(source, key, _line(node), f"unknown key; known: {', '.join(_TOP)}")
+    auth = data.get("auth")
+    if "auth" in top and not (isinstance(auth, dict) and auth.get("keys") == "generate"):
+        # a key file names team ids, each gateway's robots are keyed by radio id: only fresh keys
+        raise ScenarioError(source, "auth", _line(top["auth"]),
+                            "a multi-gateway scenario takes auth: {keys: generate} only (fresh keys per "
+                            "gateway's robots, held by the in-process host)")
     gnodes = top.get("gateways")
     if not isinstance(gnodes, yaml.SequenceNode) or not gnodes.value:
         raise ScenarioError(source, "gateways", _line(top.get("gateways", root)),

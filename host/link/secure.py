@@ -74,10 +74,16 @@ class UnitAuth:
     """
 
     def __init__(self, keys: Mapping[int, RobotKey], robots: Iterable[int],
-                 key_path: str | Path | None = None) -> None:
+                 key_path: str | Path | None = None, *, state: Mapping[int, LinkState] | None = None,
+                 persist: Callable[[Mapping[int, LinkState]], None] | None = None) -> None:
         self.robots = list(robots)
         self._key_path = Path(key_path) if key_path is not None else None
-        state = keys_file().load_state(self._key_path) if self._key_path is not None else {}
+        #: without a key path: ``state`` is where the counters start and ``persist`` is told every
+        #: reservation before it is used, and the state at a clean end (several gateways sharing
+        #: one key file: host/runtime/gateway_auth.py)
+        self._persist = persist
+        if state is None:
+            state = keys_file().load_state(self._key_path) if self._key_path is not None else {}
         self.auth = HostAuth(keys, self.robots, state)
         self.foreign = 0   # uplinks naming a robot outside the team (counted, dropped)
         #: robot -> what it reported refusing (auth_failures summed over authenticated uplinks)
@@ -100,6 +106,8 @@ class UnitAuth:
         st = self.auth.reserve()
         if st is not None and self._key_path is not None:
             keys_file().save_state(self._key_path, st)
+        elif st is not None and self._persist is not None:
+            self._persist(st)
 
     def seal_command(self, unit: bytes) -> bytes:
         """The 14-byte unit with this robot's trailer (``unit``: 8 covered bytes, or a 14-byte unit
@@ -187,6 +195,8 @@ class UnitAuth:
         """Persist the counter state at a clean end (no-op without a key file)."""
         if self._key_path is not None:
             keys_file().save_state(self._key_path, self.auth.state())
+        elif self._persist is not None:
+            self._persist(self.auth.state())
 
 
 def ctr_lo(unit: bytes) -> int:

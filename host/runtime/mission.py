@@ -64,6 +64,7 @@ from host.link.secure import security_record, security_summary, session_hooks, u
 from host.link.session import GatewaySession
 from host.runtime.clock import Clock, SimClock
 from host.runtime.clock_policy import choose_clock, is_inprocess
+from host.runtime.gateway_auth import TeamAuth, team_auths, team_security_summary
 from host.runtime.gateway_link import (
     GatewayLink,
     gateway_plan,
@@ -157,9 +158,6 @@ class Mission:
         self.robots = list(cfg.robots)
         plan = gateway_plan(cfg, opts.port)  # host/runtime/gateway_link.py: one entry per gateway
         self.multi = bool(cfg.gateways)  # several gateways (the lab file's gateways:)
-        if self.multi and opts.key_file:
-            raise ConfigError("auth.keys", "authenticated robots on several gateways (gateways:) are "
-                              "not supported yet: use one gateway, or no key file")
         self.bus = make_bus(cfg.team_bus, self.robots)  # the agents' bus (the lab file's team_bus:)
         transports = open_transports([p for p, _, _, _ in plan], cfg.gateway.baudrate)
         for transport in transports:
@@ -178,11 +176,18 @@ class Mission:
         self.clock: Clock = policy.clock
         self.inprocess = policy.inprocess
         self.stream_lockstep = policy.stream_lockstep
-        self.unit_auth = unit_auth_for(opts.key_file, self.robots, transports[0])
-        hooks = session_hooks(self.unit_auth)
+        try:  # several gateways: one UnitAuth per gateway, by radio id (host/runtime/gateway_auth.py)
+            auths = (team_auths(opts.key_file, self.robots, plan, transports) if self.multi else
+                     [unit_auth_for(opts.key_file, self.robots, transports[0])])
+        except BaseException:
+            release(transports)
+            raise
+        self.unit_auth: Any = auths[0] if not self.multi or not any(auths) else TeamAuth(
+            [(f"gateway {g} ({e[0]})", e[3], a) for g, (e, a) in enumerate(zip(plan, auths, strict=True))])
         self.links: list[GatewayLink] = []
         for g, (entry, transport) in enumerate(zip(plan, transports, strict=True)):
             port, channel, robots, radio_of = entry
+            hooks = session_hooks(auths[g])
             radio = cfg.radio_settings() if not self.multi else radio_settings_for(
                 cfg.radio_settings(), channel, radio_of)
             session = GatewaySession(transport, self.clock, sorted(radio_of.values()), radio, **hooks)
@@ -354,7 +359,8 @@ class Mission:
             c = wheel_cmds[r]
             # authenticated: the seq IS the unit's ctr_lo (the robot reports it back as
             # last_command_seq), so it is the counter the sealer uses next
-            if self.unit_auth is not None and self.session.schedule == "v2":
+            if self.unit_auth is not None and (  # several gateways: a keyed robot's is v2
+                    self.unit_auth.keyed(r) if self.multi else self.session.schedule == "v2"):
                 self.seq[r] = self.unit_auth.next_seq(r)
             else:
                 self.seq[r] = (self.seq[r] + 1) & 0xFFFF
@@ -757,8 +763,10 @@ class Mission:
         summary = self.record.summary(self.opts.scenario, outcome, self.mode, stats, link,
                                       reach, intervals, end)
         summary["reasons"] = [r.as_dict() for r in reasons]
-        summary["security"] = security_summary(self.unit_auth, self.transport,
-                                               int(self.session.counters.get("uplinks_refused", 0)))
+        summary["security"] = security_summary(self.unit_auth, self.transport, int(
+            self.session.counters.get("uplinks_refused", 0))) if not self.multi else team_security_summary(
+            self.unit_auth, [(gw.transport, gw.radio_of, int(gw.session.counters.get("uplinks_refused", 0)))
+                             for gw in self.links])
         summary["loop"]["realtime"] = self.realtime.summary()
         slow = stats.slow_ticks[:20] if stats is not None else []
         summary["loop"]["slow_ticks"] = [slow_tick_record(t) for t in slow]
