@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from host.check.config import FAMILIES
@@ -21,9 +22,19 @@ def print_report(report: CheckReport, stream: object = None) -> None:
     print(f"daftc check: {verdict} ({', '.join(report.families)})", file=out)  # type: ignore[arg-type]
 
 
-def before_run(cfg: LabConfig, port: str, clock: str, skip: bool) -> dict[str, Any] | None:
+def key_file(cfg: LabConfig, config: str | None) -> Path | None:
+    """The lab's auth.keys (issue 15), relative to the config file; None: no key file."""
+    if not cfg.auth.keys:
+        return None
+    p = Path(cfg.auth.keys)
+    return p if p.is_absolute() or config is None else Path(config).parent / p
+
+
+def before_run(cfg: LabConfig, port: str, clock: str, skip: bool,
+               keys: Path | None = None) -> dict[str, Any] | None:
     """``daftc run``'s pre-arm checks (``checks.before_run``): what the run log and summary.json
-    record about them, or None when one failed (each failure printed on stderr: refused)."""
+    record about them, or None when one failed (each failure printed on stderr: refused).
+    ``keys``: the lab's key file (a keyed team is checked through the authenticated path)."""
     wanted = cfg.checks.before_run
     if skip:
         print("daftc run: warning: pre-arm checks skipped (--skip-checks)", file=sys.stderr)
@@ -33,7 +44,7 @@ def before_run(cfg: LabConfig, port: str, clock: str, skip: bool) -> dict[str, A
         return {"ran": [], "skipped": False, "ok": None, "results": [],
                 "text": "none (checks.before_run is empty)"}
     print(f"daftc run: pre-arm checks: {', '.join(wanted)}")
-    report = run_checks(cfg, port, wanted, clock=clock, raise_unreachable=True)
+    report = run_checks(cfg, port, wanted, clock=clock, raise_unreachable=True, key_file=keys)
     if not report.ok:
         for res in report.failed:
             print(f"daftc run: refused to start: {res.line()}", file=sys.stderr)
@@ -55,8 +66,14 @@ def _families(text: str) -> tuple[str, ...]:
 
 def _check(args: argparse.Namespace) -> int:
     cfg = load_lab_config(args.config)
+    if cfg.gateways and args.port:
+        from host.errors import ConfigError
+
+        raise ConfigError("gateways", f"--port {args.port} and a gateways: section: the gateways' ports "
+                          "are in the lab file (drop --port)")
     port = args.port or cfg.gateway.port
-    report = run_checks(cfg, port, args.only or FAMILIES, clock=args.clock)
+    report = run_checks(cfg, port, args.only or FAMILIES, clock=args.clock,
+                        key_file=key_file(cfg, args.config))
     print_report(report)
     if args.json:
         print(json.dumps(report.as_dict()))

@@ -246,7 +246,7 @@ def _run(args: argparse.Namespace) -> int:
     from host.cli_check import before_run
 
     try:
-        checks = before_run(cfg, port, args.clock, args.skip_checks)
+        checks = before_run(cfg, port, args.clock, args.skip_checks, _key_file(cfg, args.config))
         if checks is None:
             return 2  # refused to start: the failed checks are named on stderr, nothing is written
         return _mission(cfg, text, port, args, scenario, checks=checks, calibration=calibration)

@@ -21,13 +21,13 @@ handshake, link watch and reconnect per gateway, team ids translated to each gat
 a lost gateway's robots are unreachable at once while the others drive on (docs/architecture.md,
 "Several gateways").  The emulator serves them as ``sim://NAME?gateway=K`` (sim_robot/multi.py).
 
-Not done yet: the pre-arm checks (``daftc check``, ``daftc run``'s ``checks.before_run``) drive one
-gateway, so they refuse a ``gateways:`` section (:func:`refuse_gateways`; ``daftc run
---skip-checks`` or ``checks.before_run: []`` runs the mission without them); authenticated robots
-(``auth.keys``) on several gateways are refused at the mission's start; the emulator's fault
-schedule (the run log's ``/ground_truth`` the figures draw) is not written for such a run.  ``daftc
-replay`` of a two-gateway run (with a loss and reconnect) is exact (tests/multigw); ``daftc sim``
-serves one gateway per process.
+The pre-arm checks (``daftc check``, ``daftc run``'s ``checks.before_run``) check each gateway in
+turn, on its own port and channel, and name it in every verdict (host/check/run.py).  Authenticated
+robots (``auth.keys``, or an emulator's keyed robots) run on several gateways: each gateway's units
+are sealed with its robots' keys under their radio ids (host/runtime/gateway_auth.py).  Not done
+yet: the emulator's fault schedule (the run log's ``/ground_truth`` the figures draw) is not
+written for such a run.  ``daftc replay`` of a two-gateway run (with a loss and reconnect) is exact
+(tests/multigw); ``daftc sim`` serves one gateway per process.
 """
 
 from __future__ import annotations
@@ -36,7 +36,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import protocol.messages
-from host.errors import ConfigError
 from host.estimation.config_dict import ConfigBase, require
 
 MAX_ROBOTS_PER_GATEWAY = protocol.messages.MAX_ROBOTS
@@ -94,11 +93,3 @@ def check_gateways(entries: Sequence[GatewayEntry], team: Sequence[int]) -> None
             owner[r] = g
     missing = [r for r in team if r not in owner]
     require(not missing, "gateways", f"robots {missing} are on no gateway: assign every team robot")
-
-
-def refuse_gateways(entries: Sequence[GatewayEntry], what: str) -> None:
-    """Refuse a ``gateways:`` section where ``what`` cannot drive it yet (the module docstring)."""
-    if entries:
-        raise ConfigError("gateways", f"{len(entries)} gateway(s) in gateways: {what} drives only the one "
-                          "`gateway:` section so far; the mission itself drives several (daftc run "
-                          "--skip-checks, or checks.before_run: [])")

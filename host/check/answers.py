@@ -22,14 +22,18 @@ def _percentile(values: list[float], q: float) -> float:
 def check(ctx: CheckContext) -> list[CheckResult]:
     out: list[CheckResult] = []
     cfg = ctx.cfg
-    for r in ctx.lab.robots:
+    target = ctx.drive.target
+    where = ("(gateway.radio: channel, address_base, addresses)" if target.index is None else
+             f"(gateways[{target.index}].channel: {target.channel}; radio id {{rid}}; gateway.radio: "
+             "address_base, addresses)")
+    for r in ctx.robots:
         log = ctx.log(r)
         rest = log.in_phase("rest")
         if not rest:
             out.append(CheckResult(
                 r, "answers", False, f"no TELEMETRY in {ctx.rest_ticks} ticks",
                 "is it switched on, in range, and on the gateway's channel and address "
-                "(gateway.radio: channel, address_base, addresses)?"))
+                + where.format(rid=ctx.drive.radio_of[r]) + "?"))
             continue
         stats = [s for phase, s in log.link_stats if phase == "rest"]
         if len(stats) >= 2 and stats[-1].sent != stats[0].sent:

@@ -11,7 +11,7 @@ from host.check.result import CheckResult
 def check(ctx: CheckContext) -> list[CheckResult]:
     out: list[CheckResult] = []
     floor = ctx.cfg.min_battery_v
-    for r in ctx.lab.robots:
+    for r in ctx.robots:
         rest = ctx.rest(r)
         if not rest:
             out.append(CheckResult(r, "battery", False, "not heard", "see the answers check"))

@@ -22,6 +22,11 @@ class CheckContext:
     drive: CheckDrive
     rest_ticks: int
 
+    @property
+    def robots(self) -> list[int]:
+        """The team robots of the gateway checked (every team robot with the one ``gateway:``)."""
+        return self.drive.robots
+
     def log(self, robot: int) -> RobotLog:
         return self.drive.logs[robot]
 

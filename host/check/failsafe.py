@@ -8,6 +8,10 @@ a TELEMETRY with the ``failsafe`` status bit and without ``motors_enabled`` with
 ``checks.max_failsafe_ms`` of the last new command (measured on the host: it includes the
 sample's age, 20 ms on a clean link), and the encoders standing still in the last samples of the
 hold.  Afterwards the drive sends commands without ENABLE (motors off).
+
+A keyed team (host/check/drive.py): the hold resends the same sealed unit, which the robot refuses
+as a replay; it still uplinks from that unit's slot every 100 ms, so the hold runs 300 ms longer
+and the last 3 samples must stand still (fewer than 2 samples of the hold: not tested, failed).
 """
 
 from __future__ import annotations
@@ -19,12 +23,15 @@ from host.check.result import CheckResult
 FAILSAFE = int(protocol.TelemetryStatus.FAILSAFE)
 MOTORS = int(protocol.TelemetryStatus.MOTORS_ENABLED)
 STILL_SAMPLES = 5  # the last samples of the hold whose encoders must not change
+#: authenticated (radio schedule v2): a robot uplinks from a refused (replayed) unit's slot only
+#: every 100 ms, so the hold runs longer and its last 3 samples (>= 200 ms after the trip) count
+STILL_SAMPLES_V2 = 3
 
 
 def check(ctx: CheckContext) -> list[CheckResult]:
     out: list[CheckResult] = []
     limit = ctx.cfg.max_failsafe_ms
-    for r in ctx.lab.robots:
+    for r in ctx.robots:
         log = ctx.log(r)
         drive = log.in_phase("failsafe.drive")
         hold = log.in_phase("failsafe.hold")
@@ -42,8 +49,8 @@ def check(ctx: CheckContext) -> list[CheckResult]:
             continue
         moving = any(s.status & MOTORS for s in drive)
         tripped = next((s for s in hold if s.status & FAILSAFE and not s.status & MOTORS), None)
-        tail = hold[-STILL_SAMPLES:]
-        still = len({(s.enc_left, s.enc_right) for s in tail}) == 1
+        tail = hold[-(STILL_SAMPLES_V2 if ctx.drive.authenticated else STILL_SAMPLES):]
+        still = len(tail) >= 2 and len({(s.enc_left, s.enc_right) for s in tail}) == 1
         if not moving:
             out.append(CheckResult(r, "failsafe", False, "its motors never ran during the drive, so the "
                                    "failsafe could not be tested", "see the answers and wheels checks"))

@@ -35,7 +35,7 @@ def _nearest_axis(v: tuple[float, float, float]) -> str:
 def check(ctx: CheckContext) -> list[CheckResult]:
     out: list[CheckResult] = []
     cfg = ctx.cfg
-    for r in ctx.lab.robots:
+    for r in ctx.robots:
         rest = ctx.rest(r)
         if not rest:
             out.append(CheckResult(r, "imu", False, "not heard", "see the answers check"))

@@ -33,8 +33,9 @@ def check(ctx: CheckContext) -> list[CheckResult]:
     ready = ctx.drive.ready
     assert ready is not None  # the handshake succeeded
     out = [gateway_line(ready, ctx.cfg.expected_build)]
-    for r in ctx.lab.robots:
-        bad = [e for e in ctx.drive.errors if e.ref_id == protocol.Ready.MSG_ID and e.detail == r
+    for r in ctx.robots:
+        rid = ctx.drive.radio_of[r]  # the gateway names a robot by its radio id
+        bad = [e for e in ctx.drive.errors if e.ref_id == protocol.Ready.MSG_ID and e.detail == rid
                and e.code in _MISMATCH]
         if bad:
             what = protocol.ErrorCode(bad[0].code).name.lower()

@@ -122,7 +122,7 @@ def yaw(gyro: tuple[float, float, float], up: tuple[float, float, float]) -> flo
 def check(ctx: CheckContext) -> list[CheckResult]:
     out: list[CheckResult] = []
     cfg = ctx.cfg
-    for r in ctx.lab.robots:
+    for r in ctx.robots:
         rest = ctx.rest(r)
         up = up_axis(rest) if rest else (0.0, 0.0, 1.0)
         spins = {w: _spin(ctx, r, w, up) for w in WHEELS}

@@ -1,6 +1,6 @@
 """The lab file's ``gateways:`` section (host/gateways.py): several gateways with their ports,
-channels and robots; every mistake names the file, the line and the key; the pre-arm checks, which
-drive one gateway, refuse the section (the mission drives several: tests/multigw)."""
+channels and robots; every mistake names the file, the line and the key; the pre-arm checks drive
+each gateway of the section (the mission drives them together: tests/multigw)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ import pytest
 from host.cli_mission import DEMO_CONFIG
 from host.config import parse_lab_config
 from host.config_yaml import LabConfigError
-from host.errors import ConfigError
 
 BASE = DEMO_CONFIG.read_text()
 
@@ -84,10 +83,12 @@ def test_team_ids_beyond_31_need_gateways_and_radio_ids() -> None:
         parse_lab_config(_gw(_entry("sim://a", 76, "[1, 2, 3, 40]")) + _replace_robots(BASE, [1, 2, 3, 40]))
 
 
-def test_the_pre_arm_checks_refuse_gateways_they_cannot_drive() -> None:
-    # the mission drives several gateways (tests/multigw); the checks drive one, so they refuse
+def test_the_pre_arm_checks_drive_each_gateway_of_the_section() -> None:
+    # each gateway checked on its own port (tests/multigw/test_multi_checks.py has the failure paths)
     from host.check.run import run_checks
 
     text = _gw(_entry("sim://partial_fault", 76, "[1, 2]"), _entry("sim://fault_free", 90, "[3, 4]")) + BASE
-    with pytest.raises(ConfigError, match="daftc check drives only the one `gateway:`"):
-        run_checks(parse_lab_config(text), "sim://partial_fault")
+    report = run_checks(parse_lab_config(text), "sim://partial_fault", ["answers"])
+    assert report.ok, [r.line() for r in report.failed]
+    assert [(r.robot, r.gateway) for r in report.results if r.check == "answers"] == [
+        (1, "gateway 0"), (2, "gateway 0"), (3, "gateway 1"), (4, "gateway 1")]

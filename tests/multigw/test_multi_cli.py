@@ -1,6 +1,6 @@
 """``daftc run`` on a lab file with a ``gateways:`` section: the gateways' ports come from the file,
-the summary lists them; ``--port`` with it, or pre-arm checks (they drive one gateway), are refused
-with a clear error and nothing written."""
+the summary lists them; ``--port`` with it is refused with a clear error and nothing written (the
+pre-arm checks with gateways: tests/multigw/test_multi_checks.py)."""
 
 from __future__ import annotations
 
@@ -40,7 +40,6 @@ def test_daftc_run_drives_the_gateways_of_the_lab_file(tmp_path: Path,
 @pytest.mark.parametrize(("extra", "words"), [
     (["--port", "sim://partial_fault", "--skip-checks"],
      "--port sim://partial_fault and a gateways: section"),
-    ([], "daftc check drives only the one `gateway:`"),
 ])
 def test_daftc_run_refuses_what_it_cannot_do_with_gateways(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], words: str
