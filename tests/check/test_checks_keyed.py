@@ -190,7 +190,8 @@ def test_a_key_file_others_can_read_is_refused(hardware: None, tmp_path: Path) -
 
 # ---- daftc run / daftc check on a keyed team ------------------------------------------------------
 
-def _lab_file(tmp_path: Path, keys: Path | None, before_run: str = "[answers, versions, battery, imu]") -> Path:
+def _lab_file(tmp_path: Path, keys: Path | None,
+              before_run: str = "[answers, versions, battery, imu]") -> Path:
     from host.cli_mission import DEMO_CONFIG
 
     text = DEMO_CONFIG.read_text() + f"\nchecks: {{before_run: {before_run}}}\n"
@@ -201,7 +202,8 @@ def _lab_file(tmp_path: Path, keys: Path | None, before_run: str = "[answers, ve
     return lab
 
 
-def test_daftc_run_arms_a_keyed_team_after_its_checks(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_daftc_run_arms_a_keyed_team_after_its_checks(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
     scenario = keyed_scenario(tmp_path, "healthy")
     rc = main(["run", "--config", str(_lab_file(tmp_path, None)), "--port", f"sim://{scenario}",
