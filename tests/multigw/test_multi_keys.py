@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import struct
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,6 @@ from host.runtime.ground_truth import _emulator
 from host.runtime.mission import Mission, MissionOptions
 from sim_robot import robot_auth
 from sim_robot.multi import MULTI_DIR
-from sim_robot.scenario import parse_scenario
 
 BASE = DEMO_CONFIG.read_text()
 PLAN = [("a", 76, [1, 2], {1: 1, 2: 2}), ("b", 90, [3, 4], {3: 1, 4: 2})]
@@ -167,6 +167,5 @@ def test_a_multi_gateway_scenario_takes_generated_keys_only() -> None:
 
     text = (MULTI_DIR / "two_gateways.yaml").read_text()
     parse_multi(text + "\nauth: {keys: generate}\n")
-    with pytest.raises(ScenarioError, match="auth: {keys: generate} only"):
+    with pytest.raises(ScenarioError, match=re.escape("auth: {keys: generate} only")):
         parse_multi(text + "\nauth: {keys: robots.keys}\n")
-    assert parse_scenario  # the one-gateway parser keeps its key files (tests/auth)
