@@ -87,8 +87,9 @@ def test_the_pre_arm_checks_drive_each_gateway_of_the_section() -> None:
     # each gateway checked on its own port (tests/multigw/test_multi_checks.py has the failure paths)
     from host.check.run import run_checks
 
-    text = _gw(_entry("sim://partial_fault", 76, "[1, 2]"), _entry("sim://fault_free", 90, "[3, 4]")) + BASE
-    report = run_checks(parse_lab_config(text), "sim://partial_fault", ["answers"])
+    text = _gw(_entry("sim://two_gateways?gateway=0", 76, "[1, 2]"),
+               _entry("sim://two_gateways?gateway=1", 90, "[3, 4]", "[1, 2]")) + BASE
+    report = run_checks(parse_lab_config(text), "", ["answers"])
     assert report.ok, [r.line() for r in report.failed]
     assert [(r.robot, r.gateway) for r in report.results if r.check == "answers"] == [
         (1, "gateway 0"), (2, "gateway 0"), (3, "gateway 1"), (4, "gateway 1")]

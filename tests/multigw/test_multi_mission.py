@@ -180,12 +180,14 @@ def test_a_wrong_channel_in_the_lab_file_reaches_none_of_that_gateways_robots() 
     assert s["link"]["losses"] == []  # the gateway itself answers: its link is up
 
 
-def test_authenticated_robots_on_several_gateways_are_refused() -> None:
-    from host.errors import ConfigError
+def test_a_key_file_on_several_gateways_is_read_not_refused(tmp_path: Path) -> None:
+    # keys x gateways run (tests/multigw/test_multi_keys.py); a key file that is not there is
+    # named at the start, before anything moves
+    from host.link.errors import KeyFileError
 
     cfg, text = two()
-    with pytest.raises(ConfigError, match=r"auth\.keys"):
-        Mission(MissionOptions(cfg, "", config_text=text, duration_s=0.1, key_file="keys.json"))  # type: ignore[arg-type]
+    with pytest.raises(KeyFileError, match="no such key file"):
+        Mission(MissionOptions(cfg, "", config_text=text, duration_s=0.1, key_file=tmp_path / "keys.json"))
 
 
 def test_two_gateways_behind_a_damaging_line_complete_and_release_their_world() -> None:
