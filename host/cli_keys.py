@@ -60,12 +60,29 @@ def _list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _radio_id(args: argparse.Namespace) -> int | None:
+    """The robot's id byte: --radio-id, else its radio id in the lab's gateways: (--config), else
+    None (its team id)."""
+    if args.radio_id is not None:
+        return int(args.radio_id)
+    if not args.config:
+        return None
+    from host.config import load_lab_config
+
+    for entry in load_lab_config(args.config).gateways:
+        if args.robot in entry.robots:
+            return entry.radio_id(args.robot)
+    return None
+
+
 def _eeprom(args: argparse.Namespace) -> int:
     path = _key_file(args)
     out = Path(args.out) if args.out else path.with_name(f"robot{args.robot}.eeprom.hex")
-    image = keys.write_eeprom_image(path, args.robot, out, rotate_key=args.rotate)
+    radio = _radio_id(args)
+    image = keys.write_eeprom_image(path, args.robot, out, rotate_key=args.rotate, radio_id=radio)
     cmd = keys.avrdude_command(image, args.port, args.baud)
-    print(f"daftc keys: robot {args.robot}'s EEPROM image (id, key, check value, counters) written "
+    as_id = "" if radio is None or radio == args.robot else f" as radio id {radio}"
+    print(f"daftc keys: robot {args.robot}'s EEPROM image{as_id} (id, key, check value, counters) written "
           f"to {image} (mode 0600; it holds the key: delete it once written). Write it with:")
     print(shlex.join(cmd))
     return 0
@@ -110,4 +127,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    "the key file)")
     e.add_argument("--rotate", action="store_true", help="a new key first (needed when this robot's "
                    "image was made before)")
+    e.add_argument("--radio-id", type=int, metavar="ID", help="the id byte it answers to on its gateway "
+                   "(default: its radio id in the lab's gateways: with --config, else the robot's id)")
     e.set_defaults(func=_eeprom)

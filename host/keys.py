@@ -233,9 +233,12 @@ def intel_hex(data: bytes, address: int = 0) -> str:
 
 def write_eeprom_image(key_path: str | Path, robot: int, out: str | Path, *,
                        rotate_key: bool = False,
-                       random_bytes: Callable[[int], bytes] = os.urandom) -> Path:
+                       random_bytes: Callable[[int], bytes] = os.urandom,
+                       radio_id: int | None = None) -> Path:
     """Write robot's EEPROM image (Intel HEX, mode 0600) to ``out`` and mark its key used.  A key
-    whose image was made already is refused unless ``rotate_key`` (a new key first)."""
+    whose image was made already is refused unless ``rotate_key`` (a new key first).
+    ``radio_id``: the id byte the robot answers to on its gateway when it differs from its team id
+    (several gateways, the lab file's ``gateways[].radio_ids``): the robot's tags cover that id."""
     entries = read_key_file(key_path)
     if robot not in entries and not rotate_key:
         raise KeyFileError(f"{key_path}: no key for robot {robot} (add --rotate to make one)")
@@ -246,7 +249,7 @@ def write_eeprom_image(key_path: str | Path, robot: int, out: str | Path, *,
     if rotate_key:
         entries[robot] = KeyEntry(RobotKey(robot, random_bytes(KEY_SIZE)))
         forget_state(key_path, [robot])
-    image = eeprom_image(robot, entries[robot].key)
+    image = eeprom_image(robot if radio_id is None else radio_id, entries[robot].key)
     o = Path(out)
     _write_private(o, intel_hex(image).encode())
     entries[robot] = KeyEntry(entries[robot].key, True)

@@ -169,3 +169,36 @@ def test_a_multi_gateway_scenario_takes_generated_keys_only() -> None:
     parse_multi(text + "\nauth: {keys: generate}\n")
     with pytest.raises(ScenarioError, match=re.escape("auth: {keys: generate} only")):
         parse_multi(text + "\nauth: {keys: robots.keys}\n")
+
+
+def test_the_eeprom_image_of_a_robot_on_a_gateway_carries_its_radio_id(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """On hardware the robot's tags cover its own id byte (EEPROM byte 0): on gateway 1 team robot 3
+    answers as radio id 1, so its image must say 1, and the host's gateway 1 seals for that."""
+    from host.cli import main
+
+    keys = tmp_path / "lab.keys"
+    generate(keys, [1, 2, 3, 4])
+    lab = tmp_path / "lab.yaml"
+    lab.write_text("gateways:\n  - {port: /dev/ttyUSB0, channel: 76, robots: [1, 2]}\n"
+                   "  - {port: /dev/ttyUSB1, channel: 90, robots: [3, 4], radio_ids: [1, 2]}\n"
+                   + BASE + "auth: {keys: lab.keys}\n")
+    assert main(["keys", "eeprom", "--config", str(lab), "--robot", "3", "--port", "/dev/ttyUSB7"]) == 0
+    printed = capsys.readouterr().out
+    assert "robot 3's EEPROM image as radio id 1" in printed
+    data = _image(tmp_path / "robot3.eeprom.hex")
+    assert data[0] == 1  # the id byte: its radio id on gateway 1
+    robot = Endpoint(data[0], RobotKey(data[0], data[1:17]), host=False)
+    auths = team_auths(keys, [1, 2, 3, 4], PLAN, [None, None])
+    assert auths[1] is not None and robot.open(auths[1].seal_command(bytes([1]) + bytes(7))).ok
+    assert data[1:17].hex() not in printed
+    # one gateway (no gateways:) or --radio-id: as given
+    assert main(["keys", "eeprom", "--file", str(keys), "--robot", "4", "--radio-id", "2",
+                 "--out", str(tmp_path / "r4.hex")]) == 0
+    assert _image(tmp_path / "r4.hex")[0] == 2
+
+
+def _image(path: Path) -> bytes:
+    """The bytes of an Intel HEX file's data records (in order, from address 0)."""
+    return b"".join(bytes.fromhex(line[9:-2]) for line in path.read_text().splitlines()
+                    if line[7:9] == "00")
