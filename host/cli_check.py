@@ -89,7 +89,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "checks.min_battery_v, the IMU is alive with a small gyro bias and gravity on its axis, a short "
         "low-duty spin of each wheel moves its encoder and the gyro the right way (a swapped or reversed "
         "motor or encoder is named), and the failsafe stops it on command loss.  The wheels turn: "
-        "lift the robots or give them room.  One line per robot and check, with the fix for a failure.",
+        "lift the robots or give them room.  One line per robot and check, with the fix for a failure.  "
+        "A keyed team (auth.keys) is driven through the authenticated radio and each robot's key is "
+        "checked (auth); with a gateways: section each gateway is checked on its own port and channel.",
         epilog="exit status: 0 every check passed, 1 a check failed, 2 the configuration is bad.  "
         "Thresholds: the configuration's checks: section (host/check/config.py).",
     )

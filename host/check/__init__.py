@@ -15,7 +15,14 @@ imu        alive, gyro bias at rest, gravity on ``checks.gravity_axis``
 wheels     each wheel's spin moves its encoder and the gyro the right way; swapped or reversed
            motors and encoders are named (host.check.wheels)
 failsafe   the robot stops on command loss and TELEMETRY says so (host.check.failsafe)
+auth       a keyed team only, always: the robot's uplinks authenticate with the host's key
+           (host.check.keys; a key file problem or a robot without a key fails it first)
 =========  ==============================================================================
+
+A keyed team (the lab's ``auth.keys``, or an emulator with keyed robots) is driven through the
+authenticated path, radio schedule v2 with the mission's sealing (host.check.drive).  With a
+``gateways:`` section each gateway is checked in turn, on its own port, channel and radio ids,
+and every verdict names it (``robot 3 (gateway 1) answers ...``; docs/security.md §12).
 
 Thresholds: the lab configuration's ``checks:`` section (host.check.config.CheckConfig).
 """

@@ -33,7 +33,8 @@ def check(ctx: CheckContext) -> list[CheckResult]:
             out.append(CheckResult(
                 r, "answers", False, f"no TELEMETRY in {ctx.rest_ticks} ticks",
                 "is it switched on, in range, and on the gateway's channel and address "
-                + where.format(rid=ctx.drive.radio_of[r]) + "?"))
+                + where.format(rid=ctx.drive.radio_of[r]) + "?"
+                + (" (a keyed team: see its auth check)" if ctx.drive.auth is not None else "")))
             continue
         stats = [s for phase, s in log.link_stats if phase == "rest"]
         if len(stats) >= 2 and stats[-1].sent != stats[0].sent:
