@@ -138,6 +138,7 @@ class CheckDrive:
             auth = self.auth
             hooks = {"seal": self._seal, "open_uplink": lambda robot, payload: auth.open_uplink(payload).ok}
         self._holding = False
+        self._warm = 0  # v1 warm-up COMMANDs of a keyed team sent so far (see phase)
         self._sealed: dict[int, bytes] = {}  # radio id -> the last sealed unit (resent by a hold)
         self.session = GatewaySession(self.transport, self.clock, sorted(self.radio_of.values()), radio,
                                       **hooks)  # type: ignore[arg-type]
@@ -224,6 +225,7 @@ class CheckDrive:
         for _ in range(ticks):
             self._collect(name)
             now = self.clock.now()
+            self._warm = self._warm + 1 if self.session.warming_up else 0
             cmds: list[protocol.Message] = []
             for r in self.robots:
                 last = self._last.get(r)
@@ -232,7 +234,10 @@ class CheckDrive:
                     continue
                 rid = self.radio_of[r]
                 if self.auth is not None and self.authenticated:
-                    self.seq[r] = self.auth.next_seq(rid)  # the unit's ctr_lo (host/link/secure.py)
+                    # the unit's ctr_lo (host/link/secure.py); the v1 warm-up COMMANDs (refused by
+                    # a keyed robot) count on above it, so a lockstep stream never takes one tick
+                    # for a copy of the last (same seq) nor the first sealed batch for a copy
+                    self.seq[r] = (self.auth.next_seq(rid) + self._warm) & 0xFFFF
                 else:
                     self.seq[r] = (self.seq[r] + 1) & 0xFFFF
                 dl, dr = duties.get(r, (0, 0))

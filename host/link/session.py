@@ -219,6 +219,11 @@ class GatewaySession:
     def gateway_resets(self) -> int:
         return self.counters["gateway_resets"]
 
+    @property
+    def warming_up(self) -> bool:
+        """v2: the next tick's COMMANDs still go out as COMMANDs (V1_WARMUP_TICKS), unsealed."""
+        return self.schedule == "v2" and self._warmup > 0
+
     # -- handshake ---------------------------------------------------------------------------
 
     def _wait(self, seconds: float) -> list[protocol.Message]:

@@ -207,6 +207,8 @@ class Mission:
             assert isinstance(self.clock, SimClock)
             self.clock.advance_hooks[:] = [t.advance_to for t in transports]  # type: ignore[attr-defined]
         self._radio_id = {r: rid for link in self.links for r, rid in link.radio_of.items()}
+        self._gateway_of = {r: g for g, link in enumerate(self.links) for r in link.radio_of}
+        self._warm: list[int] = []  # per gateway: v1 warm-up ticks in a row (_commands)
         cal = opts.calibration
         self.controller = TeamController(self.robots, cfg.controller, bus=self.bus,
                                          wheel_params=None if cal is None else wheel_params(cal))
@@ -355,13 +357,18 @@ class Mission:
         expiry = self.cfg.loop.command_expiry_ms
         t = self._tick_t
         radio_id = self._radio_id
+        if self.unit_auth is not None:  # v1 warm-up ticks in a row, per gateway (below)
+            self._warm = [w + 1 if gw.session.warming_up else 0
+                          for w, gw in zip(self._warm or [0] * len(self.links), self.links, strict=True)]
         for r in self.robots:
             c = wheel_cmds[r]
             # authenticated: the seq IS the unit's ctr_lo (the robot reports it back as
-            # last_command_seq), so it is the counter the sealer uses next
+            # last_command_seq), so it is the counter the sealer uses next; the v1 warm-up
+            # COMMANDs (a keyed robot refuses them) count on above it, so a lockstep stream
+            # gateway takes neither the next warm-up tick nor the first sealed batch for a copy
             if self.unit_auth is not None and (  # several gateways: a keyed robot's is v2
                     self.unit_auth.keyed(r) if self.multi else self.session.schedule == "v2"):
-                self.seq[r] = self.unit_auth.next_seq(r)
+                self.seq[r] = (self.unit_auth.next_seq(r) + self._warm[self._gateway_of[r]]) & 0xFFFF
             else:
                 self.seq[r] = (self.seq[r] + 1) & 0xFFFF
             sent = self._sent_at[r]

@@ -240,3 +240,33 @@ def test_daftc_check_json_lists_the_auth_verdicts(tmp_path: Path, capsys: pytest
     assert rc == 0, printed
     doc = json.loads(printed.strip().splitlines()[-1])
     assert [r["robot"] for r in doc["results"] if r["check"] == "auth" and r["ok"]] == [1, 2, 3, 4]
+
+
+def test_a_keyed_team_over_a_lockstep_stream_and_a_damaging_line(tmp_path: Path) -> None:
+    """The stream daftc sim serves (?clock=host) and a seeded hostile line around it: the keyed team
+    is still driven and opened (answers, wheels, auth pass; the planted reversed motor is named)."""
+    scenario = keyed_scenario(tmp_path, "reversed_motor")
+    for url in (f"sim://{scenario}?clock=host",
+                f"hostile:flip=1e-4,drop=1e-3,dup=1e-3,garbage=0.02,seed=7:sim://{scenario}"):
+        report = run_checks(parse_lab_config(TEAM), url, ("answers", "wheels"),
+                            clock="lockstep" if "clock=host" in url else "auto")
+        assert [(r.robot, r.check) for r in report.failed] == [(2, "wheels")], (
+            url, [r.line() for r in report.failed])
+        assert [r.robot for r in report.results if r.check == "auth" and r.ok] == [1, 2, 3, 4]
+
+
+def test_daftc_run_on_a_keyed_team_over_a_lockstep_stream_completes(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The stream daftc sim serves ticks only on new commands: the v1 warm-up COMMANDs of a keyed
+    team (their seq is not the sealed counter) must not look like copies, in the checks nor in the
+    mission (before: the mission's link was lost at t = 0.02 s, 'bytes without its LINK_STATS')."""
+    out = tmp_path / "out"
+    scenario = keyed_scenario(tmp_path, "healthy")
+    rc = main(["run", "--config", str(_lab_file(tmp_path, None)), "--port", f"sim://{scenario}?clock=host",
+               "--clock", "lockstep", "--duration", "1", "--out", str(out), "--no-plots"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "completed", summary["reasons"]
+    assert summary["checks"]["ok"] is True
+    assert summary["security"]["host"]["opened"] > 350  # 4 robots, ~1 s of uplinks
