@@ -270,3 +270,38 @@ def test_daftc_run_on_a_keyed_team_over_a_lockstep_stream_completes(
     assert summary["outcome"] == "completed", summary["reasons"]
     assert summary["checks"]["ok"] is True
     assert summary["security"]["host"]["opened"] > 350  # 4 robots, ~1 s of uplinks
+
+
+def test_keys_in_a_file_through_daftc_sim_on_a_pty(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The emulator in its own process (daftc sim, keyed from a key file) holds the robots' keys as
+    EEPROMs do; the host has only the lab's key file: `daftc check` passes through a real pty, and a
+    mission on a second daftc sim continues above the counters the checks saved (a forward jump the
+    robots accept).  (One host session per daftc sim process: radio schedule v2 over a lockstep
+    stream loses a second session's link, keyed or not -- reported, not in this area.)"""
+    from sim_robot.spawn import SimProcess
+
+    robots = _robot_keys(tmp_path)
+    scenario = keyed_scenario(tmp_path, "healthy", str(robots))
+    lab = _lab_file(tmp_path, robots)
+    with SimProcess(str(scenario), "pty") as sim:
+        rc = main(["check", "--config", str(lab), "--port", sim.endpoint, "--clock", "lockstep",
+                   "--only", "answers,wheels", "--json"])
+        cap = capsys.readouterr()
+        assert rc == 0, cap.out
+        doc = json.loads(cap.out.strip().splitlines()[-1])
+        assert [r["robot"] for r in doc["results"] if r["check"] == "auth" and r["ok"]] == [1, 2, 3, 4]
+    reserved = json.loads(state_path(robots).read_text())["robots"]["1"]["tx_reserved"]
+    assert reserved > 0
+    out = tmp_path / "out"
+    with SimProcess(str(scenario), "pty") as sim:
+        rc = main(["run", "--config", str(lab), "--port", sim.endpoint, "--clock", "lockstep",
+                   "--duration", "0.5", "--out", str(out), "--no-plots", "--skip-checks"])
+        cap2 = capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "completed", summary["reasons"]
+    assert rc == 0
+    assert summary["security"]["host"]["opened"] > 150
+    assert json.loads(state_path(robots).read_text())["robots"]["1"]["tx_reserved"] > reserved
+    shown = cap.out + cap.err + cap2.out + cap2.err + json.dumps(summary)
+    assert not any(s in shown for s in _secrets(robots))
