@@ -56,13 +56,14 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from bench.reference import reference_workload  # noqa: E402
-from host.agent.group import formation_error_rms, run_group  # noqa: E402
+from host.agent.group import GroupRun, formation_error_rms, percentiles, run_group  # noqa: E402
 from host.cli_mission import DEMO_CONFIG  # noqa: E402
 from host.config import load_lab_config  # noqa: E402
 from host.team.bus import InProcessBus  # noqa: E402
 from host.team.config import TeamControllerConfig  # noqa: E402
 
 DT = 0.01
+EXPRESS = [True]  # the workers' Zenoh publishers express (--no-express: batched)
 SETTLE_S = 0.5
 
 
@@ -96,7 +97,21 @@ def _summary(results: list[dict], n: int, gateways: int, processes: int, clock: 
             "formation_error_rms_m": round(formation_error_rms(deviation, round(SETTLE_S / DT)), 6),
             "overruns": int(sum(r["overruns"] for r in results)),
             "deliver_timeouts": int(sum(r["bus"].get("deliver_timeouts", 0) for r in results)),
-            "digest": {k: v for r in results for k, v in r["digest"].items()}}
+            "digest": {k: v for r in results for k, v in r["digest"].items()},
+            "stages_ms": _stage_summary(results),
+            "cpu_ms_per_tick": [r.get("cpu_ms_per_tick", {}) for r in results]}
+
+
+def _stage_summary(results: list[dict]) -> dict:
+    """Wall clock: the neighbour age per stage (host.agent.group._stages), over every process, in ms
+    after the message's tick was due: tick_late (a tick's wake-up), publish (the put), receive (its
+    arrival in another process), read (the age when an agent read it: neighbour_age_ms)."""
+    out = {}
+    for key in ("tick_late_ms", "publish_ms", "receive_ms"):
+        values = [v for r in results for v in r.get("stages", {}).get(key, [])]
+        if values:
+            out[key.removesuffix("_ms")] = percentiles(values)
+    return out
 
 
 def one_process(n: int, gateways: int, clock: str, duration: float) -> dict:
@@ -161,7 +176,7 @@ def several_processes(n: int, gateways: int, clock: str, duration: float) -> dic
             cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", ",".join(map(str, robots)),
                    "--robots", str(n), "--peers", str(len(parts) - 1), "--clocks", clock,
                    "--duration", str(duration), "--prefix", prefix, "--out", str(Path(tmp) / f"{g}.json"),
-                   *endpoint]
+                   *endpoint, *(["--no-express"] if not EXPRESS[0] else [])]
             procs.append(subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True))
         try:
             for p in procs:  # each says "ready" once it sees every peer
@@ -195,15 +210,16 @@ def worker(args: argparse.Namespace) -> int:
     clock = args.clocks
     bus = ZenohBus(team, listen=tuple(args.listen or ()), connect=tuple(args.connect or ()),
                    key_prefix=args.prefix, deliver_timeout_s=60.0,
-                   lockstep_peers=args.peers if clock == "lockstep" else 0)
+                   lockstep_peers=args.peers if clock == "lockstep" else 0, trace=clock == "wall",
+                   express=not args.no_express)
     try:
         if not bus.wait_peers(args.peers, 300.0):
             return 1
+        group = GroupRun(team_config(args.robots), team, robots, bus, dt=DT, clock=clock)  # + warm-up
         time.sleep(0.2)  # the peers' subscriptions settle
         print("ready", flush=True)
         start = float(sys.stdin.readline())
-        res = run_group(team_config(args.robots), team, robots, bus, duration=args.duration, dt=DT,
-                        clock=clock, wall_start=start if clock == "wall" else None)
+        res = group.run(args.duration, wall_start=start if clock == "wall" else None)
     finally:
         bus.close()
     Path(args.out).write_text(json.dumps(res.to_json()))
@@ -220,6 +236,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--emulated", action="store_true",
                     help="also run the mission through the emulator's gateways (module docstring)")
+    ap.add_argument("--no-express", action="store_true",
+                    help="Zenoh publishers batched (express off): the A/B of the QoS choice")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--peers", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--prefix", help=argparse.SUPPRESS)
@@ -229,6 +247,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.worker:
         return worker(args)
+    EXPRESS[0] = not args.no_express
     ref_before = reference_workload(repeats=3)
     cases = []
     lockstep_one: dict | None = None

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import protocol
+from host.errors import ConfigError
 from host.link import Transport, open_transport
 from host.link.session import GatewaySession, RadioSettings
 from host.runtime.link_policy import LinkWatch, Reconnector
@@ -112,6 +113,25 @@ def gateway_plan(cfg: LabConfig, port: str) -> list[tuple[str, int, list[int], d
     team = set(cfg.robots)
     return [(e.port, e.channel, [r for r in cfg.robots if r in e.robots],
              {r: e.radio_id(r) for r in e.robots if r in team}) for e in cfg.gateways]
+
+
+def group_plan(cfg: LabConfig, plan: list[tuple[str, int, list[int], dict[int, int]]],
+               robots: Sequence[int]) -> tuple[list[int], list[tuple[str, int, list[int], dict[int, int]]]]:
+    """A group of the team (a team split across processes, host.agent.gateway_group): its robots in
+    the team's order and the plan's entries of its gateways.  The group must be whole gateways of
+    the lab's ``gateways:`` (a gateway is driven by one process)."""
+    group = set(robots)
+    outside = sorted(group - set(cfg.robots))
+    if outside:
+        raise ConfigError("robots", f"robots {outside} are not in the team {list(cfg.robots)}")
+    if not cfg.gateways:
+        raise ConfigError("gateways", "a group of the team needs the lab's gateways: section (one "
+                          "gateway is driven by one process: its robots are one group)")
+    split = [e for e in plan if group & set(e[2]) and not set(e[2]) <= group]
+    if split:
+        raise ConfigError("gateways", f"robots {sorted(group)} split the robots {split[0][2]} of "
+                          f"gateway {split[0][0]}: a group is whole gateways")
+    return [r for r in cfg.robots if r in group], [e for e in plan if set(e[2]) <= group]
 
 
 def open_transports(ports: Sequence[str], baudrate: int) -> list[Transport]:

@@ -67,6 +67,7 @@ from host.runtime.clock_policy import choose_clock, is_inprocess
 from host.runtime.gateway_link import (
     GatewayLink,
     gateway_plan,
+    group_plan,
     open_transports,
     radio_settings_for,
     release,
@@ -93,6 +94,7 @@ from host.runtime.realtime import RealtimeState, apply_realtime
 from host.runtime.runlog import RunLog
 from host.runtime.runlog_process import FiguresDone, RunLogProcess, WriterAhead
 from host.runtime.thread_usage import ThreadUsageProbe
+from host.team.bus import TeamBus
 from host.team.bus_registry import make_bus
 from host.team.controller import TeamController
 from protocol.errors import DaftcError
@@ -145,6 +147,12 @@ class MissionOptions:
     key_file: Path | None = None
     #: the log writer's process, started early by the caller (host.cli: its start-up overlaps ours)
     writer_ahead: WriterAhead | None = None
+    #: a team split across processes (host.agent.gateway_group, ``daftc agent --gateway K``): the
+    #: robots of the team (``config.robots``) this mission drives, whole gateways of ``gateways:``
+    #: (None: the whole team), and the team bus to use (opened by the caller, closed with the
+    #: mission; None: make_bus of the lab's team_bus:)
+    robots: list[int] | None = None
+    bus: TeamBus | None = None
 
 
 class Mission:
@@ -156,11 +164,14 @@ class Mission:
         self.duration = opts.duration_s if opts.duration_s is not None else cfg.loop.duration_s
         self.robots = list(cfg.robots)
         plan = gateway_plan(cfg, opts.port)  # host/runtime/gateway_link.py: one entry per gateway
+        if opts.robots is not None:  # a group of the team: its gateways alone
+            self.robots, plan = group_plan(cfg, plan, opts.robots)
         self.multi = bool(cfg.gateways)  # several gateways (the lab file's gateways:)
         if self.multi and opts.key_file:
             raise ConfigError("auth.keys", "authenticated robots on several gateways (gateways:) are "
                               "not supported yet: use one gateway, or no key file")
-        self.bus = make_bus(cfg.team_bus, self.robots)  # the agents' bus (the lab file's team_bus:)
+        # the agents' bus (the lab file's team_bus:), or the caller's for a split team
+        self.bus = opts.bus if opts.bus is not None else make_bus(cfg.team_bus, list(cfg.robots))
         transports = open_transports([p for p, _, _, _ in plan], cfg.gateway.baudrate)
         for transport in transports:
             for note in getattr(transport, "warnings", ()):
@@ -203,7 +214,7 @@ class Mission:
             self.clock.advance_hooks[:] = [t.advance_to for t in transports]  # type: ignore[attr-defined]
         self._radio_id = {r: rid for link in self.links for r, rid in link.radio_of.items()}
         cal = opts.calibration
-        self.controller = TeamController(self.robots, cfg.controller, bus=self.bus,
+        self.controller = TeamController(self.robots, cfg.controller, bus=self.bus, team=list(cfg.robots),
                                          wheel_params=None if cal is None else wheel_params(cal))
         if cal is not None:  # the rest noise it measured is the FDI's noise floor per robot
             apply_noise_floor(cal, self.robots, self.controller.estimator)

@@ -158,6 +158,7 @@ class TeamBus(abc.ABC):
         self.deliveries = 0  # deliver calls so far (readers cache per delivery)
         self.reordered = 0  # delayed (message, receiver) pairs older than what the receiver held
         self.silenced = 0  # silence verdicts given (host.team.neighbours.SilenceWatch)
+        self.silenced_senders: list[tuple[int, float]] = []  # (robot, bus time) of each verdict
         self._held: list[tuple[float, int, int, AgentMessage]] = []  # (due, order, receiver row, msg)
         self._held_order = 0
         self._watch = None if not silence_after else SilenceWatch(n, silence_after)
@@ -463,6 +464,7 @@ class TeamBus(abc.ABC):
             round_.append(verdict)
             rows.append(to[None, :])
             self.silenced += 1
+            self.silenced_senders.append((self.ids[col], now))
         self._round, self._round_got = round_, np.concatenate(rows, axis=0)
 
     # -- reading --------------------------------------------------------------------------------------

@@ -53,6 +53,7 @@ import logging
 import math
 import struct
 import threading
+import time
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
@@ -98,7 +99,8 @@ class ZenohBus(TeamBus):
     def __init__(self, subscribers: Iterable[int], *, clock: Callable[[], float] | None = None,
                  mode: str = "peer", connect: Sequence[str] = (), listen: Sequence[str] = (),
                  key_prefix: str = "daftc/team", deliver_timeout_s: float = 1.0,
-                 silence_after: float | None = DEFAULT_SILENCE_S, lockstep_peers: int = 0) -> None:
+                 silence_after: float | None = DEFAULT_SILENCE_S, lockstep_peers: int = 0,
+                 trace: bool = False, express: bool = True) -> None:
         super().__init__(subscribers, clock=clock, silence_after=silence_after)
         if lockstep_peers < 0:
             raise BusError(f"zenoh team bus: lockstep_peers must be >= 0, got {lockstep_peers}")
@@ -116,6 +118,16 @@ class ZenohBus(TeamBus):
         self._sent = 0  # the sequence number of the newest message published here
         self._echoed = 0  # ... of the newest of them received back
         self._peers: set[str] = set()
+        self.peers_lost = 0  # peer buses whose liveliness token went away (their process ended)
+        self.peers_left_at: list[float] = []  # ... the bus clock's time then (NaN: no clock yet)
+        #: with ``trace``: (sample time, wall time.time()) of every put here / every message received
+        #: from another process (when its Zenoh callback queued it): the stages of a message's age
+        self.trace_tx: list[tuple[float, float]] | None = [] if trace else None
+        self.trace_rx: list[tuple[float, float]] | None = [] if trace else None
+        # QoS (module docstring, "Latency"): express (never batched), and in lockstep BLOCK (a
+        # message lost would stall the lockstep), else DROP (a late tick must not wait for a peer)
+        self._qos = {"express": express, "congestion_control": zenoh.CongestionControl.BLOCK
+                     if lockstep_peers else zenoh.CongestionControl.DROP}
         try:
             self._session = zenoh.open(zenoh_config(mode, connect, listen))
         except zenoh.ZError as exc:
@@ -180,6 +192,9 @@ class ZenohBus(TeamBus):
             if sample.kind == zenoh.SampleKind.PUT:
                 self._peers.add(key)
             else:
+                if key in self._peers:
+                    self.peers_lost += 1
+                    self.peers_left_at.append(math.nan if self._clock is None else float(self._clock()))
                 self._peers.discard(key)
                 with contextlib.suppress(ValueError):
                     self._marks.pop(int(key.rsplit("/", 1)[1], 16), None)
@@ -205,11 +220,13 @@ class ZenohBus(TeamBus):
         pub = self._publishers.get(key)
         try:
             if pub is None:
-                pub = self._publishers[key] = self._session.declare_publisher(key)
+                pub = self._publishers[key] = self._session.declare_publisher(key, **self._qos)
             with self._cond:
                 self._sent += 1
                 seq = self._sent
             pub.put(wrap(self.origin, seq, msg))
+            if self.trace_tx is not None:
+                self.trace_tx.append((math.nan if sample_time is None else sample_time, time.time()))
         except zenoh.ZError as exc:
             raise BusError(f"zenoh team bus: cannot publish on {key}: {exc}") from exc
 
@@ -217,6 +234,9 @@ class ZenohBus(TeamBus):
         self._inbox.append((origin, seq, msg))
         if origin == self.origin:
             self._echoed = seq
+        elif self.trace_rx is not None:
+            stamp = msg.sample_time
+            self.trace_rx.append((math.nan if stamp is None else stamp, time.time()))
 
     def _received(self) -> None:  # holding _rx_lock
         self._cond.notify_all()
@@ -252,7 +272,7 @@ class ZenohBus(TeamBus):
         pub = self._publishers.get(key)
         try:
             if pub is None:
-                pub = self._publishers[key] = self._session.declare_publisher(key)
+                pub = self._publishers[key] = self._session.declare_publisher(key, **self._qos)
             pub.put(CLOCK_MARK.pack(CLOCK_MAGIC, 1, self.origin, now, mine))
         except zenoh.ZError as exc:
             raise BusError(f"zenoh team bus: cannot publish the clock mark on {key}: {exc}") from exc
@@ -314,4 +334,5 @@ class ZenohBus(TeamBus):
             return self._cond.wait_for(lambda: self.received >= n, timeout_s)
 
     def stats(self) -> dict[str, int]:
-        return {**super().stats(), "deliver_timeouts": self.deliver_timeouts, "bad_marks": self.bad_marks}
+        return {**super().stats(), "deliver_timeouts": self.deliver_timeouts, "bad_marks": self.bad_marks,
+                "peers_lost": self.peers_lost}
