@@ -51,17 +51,23 @@ import contextlib
 import json
 import logging
 import math
+import os
 import struct
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
-import zenoh
+#: Zenoh's runtimes (rx, acc, tx, net) hand their work over to the app runtime's one worker thread
+#: (module docstring, "Latency"), unless the environment says otherwise; read once, when Zenoh starts
+ZENOH_RUNTIME = "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app))"
+os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
 
-from host.errors import BusError
-from host.team.bus import DEFAULT_SILENCE_S, Stamped, TeamBus, wrap
-from host.team.messages import AgentMessage, ErrorBatch, ErrorMessage, StatusMessage
+import zenoh  # noqa: E402
+
+from host.errors import BusError  # noqa: E402
+from host.team.bus import DEFAULT_SILENCE_S, Stamped, TeamBus, wrap  # noqa: E402
+from host.team.messages import AgentMessage, ErrorBatch, ErrorMessage, StatusMessage  # noqa: E402
 
 log = logging.getLogger(__name__)
 
