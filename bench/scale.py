@@ -64,6 +64,7 @@ from host.team.config import TeamControllerConfig  # noqa: E402
 
 DT = 0.01
 EXPRESS = [True]  # the workers' Zenoh publishers express (--no-express: batched)
+AT_END = [False]  # the workers deliver at the end of each tick (--deliver-at-end)
 SETTLE_S = 0.5
 
 
@@ -176,7 +177,8 @@ def several_processes(n: int, gateways: int, clock: str, duration: float) -> dic
             cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", ",".join(map(str, robots)),
                    "--robots", str(n), "--peers", str(len(parts) - 1), "--clocks", clock,
                    "--duration", str(duration), "--prefix", prefix, "--out", str(Path(tmp) / f"{g}.json"),
-                   *endpoint, *(["--no-express"] if not EXPRESS[0] else [])]
+                   *endpoint, *(["--no-express"] if not EXPRESS[0] else []),
+                   *(["--deliver-at-end"] if AT_END[0] else [])]
             procs.append(subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True))
         try:
             for p in procs:  # each says "ready" once it sees every peer
@@ -215,7 +217,8 @@ def worker(args: argparse.Namespace) -> int:
     try:
         if not bus.wait_peers(args.peers, 300.0):
             return 1
-        group = GroupRun(team_config(args.robots), team, robots, bus, dt=DT, clock=clock)  # + warm-up
+        group = GroupRun(team_config(args.robots), team, robots, bus, dt=DT, clock=clock,  # + warm-up
+                         deliver_at="end" if args.deliver_at_end else "start")
         time.sleep(0.2)  # the peers' subscriptions settle
         print("ready", flush=True)
         start = float(sys.stdin.readline())
@@ -238,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="also run the mission through the emulator's gateways (module docstring)")
     ap.add_argument("--no-express", action="store_true",
                     help="Zenoh publishers batched (express off): the A/B of the QoS choice")
+    ap.add_argument("--deliver-at-end", action="store_true",
+                    help="wall clock: deliver at each tick's end (the design before; an A/B)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--peers", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--prefix", help=argparse.SUPPRESS)
@@ -248,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.worker:
         return worker(args)
     EXPRESS[0] = not args.no_express
+    AT_END[0] = args.deliver_at_end
     ref_before = reference_workload(repeats=3)
     cases = []
     lockstep_one: dict | None = None

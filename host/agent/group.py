@@ -90,11 +90,16 @@ class GroupRun:
 
     def __init__(self, cfg: TeamControllerConfig, team: Sequence[int], robots: Sequence[int], bus: TeamBus, *,
                  dt: float = 0.01, seed: int = 1, faults: Sequence[WorldFault] = (), clock: str = "lockstep",
-                 agents: str = "auto") -> None:
+                 agents: str = "auto", deliver_at: str = "start") -> None:
         if clock not in CLOCKS:
             raise TeamError(f"clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         self.cfg, self.team, self.bus, self.dt, self.clock = cfg, list(team), bus, dt, clock
         self.seed, self.faults = seed, list(faults)
+        if deliver_at not in ("start", "end"):
+            raise TeamError(f"deliver_at must be start or end, got {deliver_at!r}")
+        # wall clock: "start" (the design) or "end" (the controller's own deliver, as before: the
+        # A/B of bench/scale.py --deliver-at-end); lockstep always delivers at the end (clock marks)
+        self.early = clock == "wall" and deliver_at == "start"
         if clock == "wall":
             _warm_up(cfg, self.team, list(robots), dt, seed, agents)
         self.ctl = ctl = TeamController(list(robots), cfg, bus=bus, agents=agents, team=list(team))
@@ -126,7 +131,8 @@ class GroupRun:
         # wall: the deliver moves to the start of the next tick, after the wait for its due time, so
         # a peer's message that lands while this process sleeps is read in the tick it was meant for
         # (docs/architecture.md, "Delayed neighbour information"); the tick's own deliver does nothing
-        bus.deliver = timed_deliver if clock == "lockstep" else _no_deliver  # type: ignore[method-assign]
+        early = self.early
+        bus.deliver = _no_deliver if early else timed_deliver  # type: ignore[method-assign]
         gc.collect()
         gc.freeze()  # what exists now lives to the end: out of the collector's scans during the ticks
         start = wall_start if wall_start is not None else time.time()
@@ -145,7 +151,8 @@ class GroupRun:
                     late_ms.append(late * 1e3)
                     over = late > dt
                     d0 = time.perf_counter()
-                    timed_deliver()  # the newest messages, at the latest moment before they are read
+                    if early:
+                        timed_deliver()  # the newest messages, at the latest moment before they are read
                 meas = world.measure(t)
                 before = {r: (st.x, st.y) for r, st in world.states.items()}
                 # the ages of the neighbour errors the agents read in this tick, at the reading time:
@@ -161,7 +168,7 @@ class GroupRun:
                 c0 = time.perf_counter()
                 cmds = ctl.tick(meas, dt)
                 c1 = time.perf_counter()
-                if clock == "lockstep":
+                if not early:
                     wait = waited[-1] if waited else 0.0
                     compute.append((c1 - c0 - wait) * 1e3)  # the tick's own work, without the wait
                 else:

@@ -63,7 +63,7 @@ def test_a_peer_message_that_lands_during_the_wait_is_read_one_period_old(
     cfg, bus, fake = split
     monkeypatch.setattr(group, "time", fake)
     res = run_group(cfg, [1, 2, 3, 4], [1, 2], bus, duration=0.3, dt=DT, clock="wall", wall_start=START)
-    assert res.ticks == 30 and res.overruns == 0
+    assert res.ticks == 30  # (overruns: real CPU time, not asserted here)
     assert len(fake.peer_ticks) >= 28  # the peer published every tick
     # robot 1 reads 2 (this process) and 4 (the peer), robot 2 reads 1 and 3 (the peer): every
     # age one period, the peer's as the local neighbour's
