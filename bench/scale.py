@@ -21,6 +21,16 @@ late or computed for longer than a period; wall only) and, in lockstep, ``same_a
 localhost): neighbour age p99 ≤ 15 ms, 0 overruns.  The fixed reference workload (bench/reference.py)
 is timed before and after the cases in the same run.
 
+Also per case: ``cpu_ms_per_tick`` per process ({process, main_thread}: CPU time per tick, the
+whole process with Zenoh's threads and the agents' thread alone; comparable under load, unlike
+the wall-clock figures) and, in wall clock, ``stages_ms`` (p50/p99/n, ms after a message's tick was
+due on the shared wall clock): ``tick_late`` (how late the ticks woke), ``publish`` (when a process
+put its messages), ``receive`` (when another process's messages reached a reader's Zenoh callback);
+the read is ``neighbour_age_ms`` (docs/architecture.md, "Wall clock: where a neighbour's age comes
+from").  A/B switches for the design's choices: ``--deliver-at-end`` (the bus delivers at the end
+of each tick, the design before, instead of at the start of the next), ``--no-express`` (batched
+Zenoh publishers); ``ZENOH_RUNTIME`` in the environment overrides the bus's thread setting.
+
 ``--emulated`` adds one case through the emulator's gateways (``radio: emulated``): a whole
 ``Mission`` (host/runtime/mission.py) on ``sim://four_gateways?gateway=0..3`` (64 robots, 4 x 16;
 ``sim://two_gateways`` for ``--robots 4 --gateways 2``), one GatewayLink per gateway, lockstep, in
