@@ -124,12 +124,12 @@ class GroupMission(Mission):
             reasons.append(Reason("peer_silent", f"robot {robot} (another agent process) went silent on "
                                                  f"the team bus (reported at t = {t:.2f} s); this "
                                                  "group's agents dropped it from the formation", robot))
-        end = self.controller.t - 0.5 * self.period  # a peer leaving after the last tick has finished
-        left = [t for t in getattr(self.bus, "peers_left_at", ()) if not t >= end]
+        left = list(getattr(self.bus, "peers_left_at", ()))  # went without a goodbye: crashed
         if left:
             when = ", ".join("?" if t != t else f"{t:.2f}" for t in left)
             reasons.append(Reason("peer_lost", f"{len(left)} agent process(es) of this mission left the "
-                                               f"team bus before its end (at t = {when} s)"))
+                                               f"team bus without closing it (crashed or killed; at "
+                                               f"t = {when} s)"))
         return reasons
 
     def digests(self) -> dict[int, str]:

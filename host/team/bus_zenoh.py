@@ -32,6 +32,17 @@ Topology (the lab config's ``team_bus`` section, host.team.bus_registry.TeamBusC
 
 Each bus also declares a liveliness token ``PREFIX/bus/ORIGIN``; :meth:`ZenohBus.wait_peers` waits
 until the tokens of n other buses are seen (their subscriptions are declared before their token).
+A bus that closes first puts a goodbye on ``PREFIX/bye/ORIGIN``; a peer whose token goes without
+one (its process crashed or was killed) is counted in ``peers_lost`` (``peers_left_at``: when, on
+this bus's clock), which host.agent.gateway_group makes a reason the mission is not completed.
+
+Latency (wall clock; docs/architecture.md, "Wall clock: where a neighbour's age comes from"):
+publishers are ``express`` (sent at once, never held for batching), with congestion control
+``DROP`` (a tick never blocks on a slow peer) except in lockstep, where a lost message would stall
+the clock marks (``BLOCK``).  Zenoh's rx/acc/tx/net runtimes hand over to its app runtime's one
+worker thread (``ZENOH_RUNTIME``, unless the environment sets it): fewer threads competing with the
+agents' thread.  ``trace=True`` records (sample time, wall time) of every put and every message
+received from another process (``trace_tx``, ``trace_rx``): the stages of a message's age.
 
 Lockstep across processes (``lockstep_peers`` > 0: a team split over processes, host.agent): at
 each ``deliver`` the bus first publishes a clock mark on ``PREFIX/clock/ORIGIN`` (its clock's now,
@@ -76,6 +87,10 @@ DEFAULT_LISTEN = ("tcp/127.0.0.1:0",)
 #: a clock mark: magic, version, origin (u64), the bus time (f64, s), the newest sequence number (u64)
 CLOCK_MARK = struct.Struct("<2sBQdQ")
 CLOCK_MAGIC = b"DC"
+#: goodbye, put on PREFIX/bye/ORIGIN when a bus closes (before its liveliness token goes): magic,
+#: version, origin (u64); a peer whose token goes without it is counted lost (``peers_lost``)
+BYE = struct.Struct("<2sBQ")
+BYE_MAGIC = b"DY"
 
 
 def zenoh_config(mode: str, connect: Sequence[str], listen: Sequence[str]) -> zenoh.Config:
@@ -117,6 +132,7 @@ class ZenohBus(TeamBus):
             raise BusError(f"zenoh team bus: mode must be peer or client, got {mode!r}")
         self.prefix = key_prefix
         self._clock_prefix = f"{key_prefix}/clock/"
+        self._bye_prefix = f"{key_prefix}/bye/"
         self.deliver_timeout_s = deliver_timeout_s
         self.deliver_timeouts = 0
         self._cond = threading.Condition(self._rx_lock)
@@ -124,8 +140,9 @@ class ZenohBus(TeamBus):
         self._sent = 0  # the sequence number of the newest message published here
         self._echoed = 0  # ... of the newest of them received back
         self._peers: set[str] = set()
-        self.peers_lost = 0  # peer buses whose liveliness token went away (their process ended)
-        self.peers_left_at: list[float] = []  # ... the bus clock's time then (NaN: no clock yet)
+        self._left: dict[int, float] = {}  # peer origin -> the bus clock when its token went (NaN: no clock)
+        self._bye: set[int] = set()  # peer origins that said goodbye (closed their bus) before going
+        self.bad_byes = 0
         #: with ``trace``: (sample time, wall time.time()) of every put here / every message received
         #: from another process (when its Zenoh callback queued it): the stages of a message's age
         self.trace_tx: list[tuple[float, float]] | None = [] if trace else None
@@ -166,13 +183,16 @@ class ZenohBus(TeamBus):
     def _on_sample(self, sample: Any) -> None:
         try:
             payload = sample.payload.to_bytes()
-            clock = str(sample.key_expr).startswith(self._clock_prefix)
+            key = str(sample.key_expr)
+            clock = key.startswith(self._clock_prefix)
         except Exception:  # a callback must never raise into Zenoh
             with self._rx_lock:
                 self.bad_payload += 1
             return
         if clock:
             self._on_clock(payload)
+        elif key.startswith(self._bye_prefix):
+            self._on_bye(payload)
         else:
             self.receive_raw(payload)
 
@@ -190,6 +210,30 @@ class ZenohBus(TeamBus):
             if origin != self.origin:
                 self._marks.setdefault(origin, {})[t] = seq
 
+    def _on_bye(self, payload: bytes) -> None:
+        with self._cond:
+            try:
+                magic, version, origin = BYE.unpack(payload)
+            except struct.error:
+                self.bad_byes += 1
+                return
+            if magic != BYE_MAGIC or version != 1:
+                self.bad_byes += 1
+                return
+            self._bye.add(origin)
+
+    @property
+    def peers_left_at(self) -> list[float]:
+        """The bus clock's times at which a peer bus went without saying goodbye (its process
+        crashed or was killed: its liveliness token went, no ``bye``), in time order."""
+        with self._cond:
+            return sorted(t for o, t in self._left.items() if o not in self._bye)
+
+    @property
+    def peers_lost(self) -> int:
+        """How many peer buses went without saying goodbye (:attr:`peers_left_at`)."""
+        return len(self.peers_left_at)
+
     def _on_liveliness(self, sample: Any) -> None:
         key = str(sample.key_expr)
         with self._cond:
@@ -199,8 +243,9 @@ class ZenohBus(TeamBus):
                 self._peers.add(key)
             else:
                 if key in self._peers:
-                    self.peers_lost += 1
-                    self.peers_left_at.append(math.nan if self._clock is None else float(self._clock()))
+                    with contextlib.suppress(ValueError):
+                        self._left[int(key.rsplit("/", 1)[1], 16)] = (
+                            math.nan if self._clock is None else float(self._clock()))
                 self._peers.discard(key)
                 with contextlib.suppress(ValueError):
                     self._marks.pop(int(key.rsplit("/", 1)[1], 16), None)
@@ -316,6 +361,9 @@ class ZenohBus(TeamBus):
         return [(m, m.sample_time) for _, _, m in take]
 
     def _close(self) -> None:
+        with contextlib.suppress(zenoh.ZError):  # goodbye first: a peer tells a close from a crash
+            self._session.put(f"{self._bye_prefix}{self.origin:016x}", BYE.pack(BYE_MAGIC, 1, self.origin),
+                              express=True, congestion_control=zenoh.CongestionControl.BLOCK)
         for undeclare in (self._token.undeclare, self._live_sub.undeclare, self._sub.undeclare,
                           *(p.undeclare for p in self._publishers.values())):
             with contextlib.suppress(zenoh.ZError):  # the session is going anyway
@@ -341,4 +389,4 @@ class ZenohBus(TeamBus):
 
     def stats(self) -> dict[str, int]:
         return {**super().stats(), "deliver_timeouts": self.deliver_timeouts, "bad_marks": self.bad_marks,
-                "peers_lost": self.peers_lost}
+                "peers_lost": self.peers_lost, "bad_byes": self.bad_byes}

@@ -109,6 +109,7 @@ def test_two_agent_processes_send_every_robot_the_commands_of_the_one_process_mi
         bus = got["bus"]
         assert bus["deliver_timeouts"] == 0 and bus["silenced"] == 0 and bus["bad_payload"] == 0
         assert bus["lost"] == 0
+        assert bus["peers_lost"] == 0  # the peer that ended first said goodbye: a close, not a crash
         assert bus["received"] > bus["published"] // 2 + 50  # the other process's messages came
         assert all(m == [1, 2, 3, 4] for m in got["members"].values())  # nobody dropped
         # each process drove only its own gateway, and every robot of it answered
