@@ -159,6 +159,9 @@ def _gateway_agent(args: argparse.Namespace) -> int:
     options = {"lockstep_peers": args.peers if clock == "lockstep" else 0}
     if bus_cfg.backend != "zenoh":
         options = {}
+    if clock == "wall" and split and args.start_at is None:
+        raise TeamError("a team split across processes in wall clock needs --start-at EPOCH: one "
+                        "time.time() for every process, far enough ahead for all of them to be ready")
     bus = make_bus(bus_cfg, team, **options)
     try:
         if args.peers and not bus.wait_peers(args.peers, args.wait):  # type: ignore[attr-defined]
@@ -167,7 +170,8 @@ def _gateway_agent(args: argparse.Namespace) -> int:
         opts = MissionOptions(lab, "", config_text=text, clock=clock, duration_s=args.duration,
                               robots=robots, bus=bus,
                               metadata={"agent_gateway": str(args.gateway), "team": ",".join(map(str, team))})
-        mission = GroupMission(opts, exit_at=args.exit_at)
+        mission = GroupMission(opts, exit_at=args.exit_at,
+                               start_at=args.start_at if clock == "wall" else None)
     except BaseException:
         bus.close()
         raise
@@ -201,7 +205,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--clock", choices=("auto", *CLOCKS), default="auto",
                    help="auto (default): lockstep, but wall with --gateway on a port that is not sim://")
     p.add_argument("--start-at", type=float, metavar="EPOCH",
-                   help="wall clock: the shared start, time.time()")
+                   help="wall clock: the shared start, time.time() (a split team with --gateway: required)")
     p.add_argument("--duration", type=duration_seconds, metavar="S",
                    help="default: the lab's loop.duration_s")
     p.add_argument("--seed", type=int, default=1, help="the simulated robots' noise seed (default 1)")

@@ -23,6 +23,11 @@ the same after its own handshake (as many handshakes as the lab's later gateways
 own, each as long as its own: equal on the emulator), so its robots start the first tick in the
 state the one-process mission's do.  Wall clock: no such wait (the handshakes run side by side).
 
+A wall-clock group starts its first tick at ``start_at`` (time.time(), the same for every process:
+:class:`SharedStartClock`), so the processes' controller times, and so the sample times their
+messages carry, are on one scale; without it a process's neighbours would look as old as the
+difference of their start-ups (and be taken for silent).
+
 Failures.  A peer process that ends (crash, Ctrl-C) takes its liveliness token with it: this
 process stops waiting for it; its robots' messages stop, the bus's silence watch gives them health
 0 after ``team_bus.silence_after_s`` and this process's agents re-form the formation without them
@@ -41,6 +46,7 @@ import time
 from typing import Any
 
 import protocol
+from host.errors import TeamError
 from host.runtime.mission import Mission, MissionOptions
 from host.runtime.outcome import Reason
 from protocol.codec import encode_payload
@@ -53,7 +59,8 @@ class GroupMission(Mission):
     """A mission for a group of a split team (module docstring); ``opts.robots`` None: the whole
     team (the one-process reference the tests compare with)."""
 
-    def __init__(self, opts: MissionOptions, exit_at: float | None = None) -> None:
+    def __init__(self, opts: MissionOptions, exit_at: float | None = None,
+                 start_at: float | None = None) -> None:
         super().__init__(opts)
         self.exit_at = exit_at
         self.command_digest = {r: hashlib.sha256() for r in self.robots}
@@ -72,6 +79,17 @@ class GroupMission(Mission):
         self._timed_deliver = timed
         if self.mode == "lockstep" and opts.robots is not None:
             self._start_like_one_process()
+        if self.mode == "wall" and start_at is not None:
+            self.clock = shared = SharedStartClock(self.clock, start_at)
+            last = self.links[-1].session
+            handshake = last.handshake
+
+            def then_arm(*args: Any, **kwargs: Any) -> Any:
+                ready = handshake(*args, **kwargs)
+                shared.arm()  # the loop's first reading of the clock waits for the shared start
+                return ready
+
+            last.handshake = then_arm  # type: ignore[method-assign]
 
     def _start_like_one_process(self) -> None:
         """Lockstep start (module docstring, "Start"): after each of its gateways' handshakes, spend
@@ -142,6 +160,31 @@ class GroupMission(Mission):
             status = self.controller.diagnostics[r].status if r in self.controller.diagnostics else None
             out[r] = sorted(status.members) if status is not None else []
         return out
+
+
+class SharedStartClock:
+    """A mission's wall clock whose first reading after :meth:`arm` waits until ``start_at``
+    (time.time(), shared by the processes of a split team), so that every process's first tick,
+    and so its controller time 0, is the same instant: their sample times are on one scale."""
+
+    def __init__(self, inner: Any, start_at: float) -> None:
+        self.inner, self.start_at, self.armed = inner, float(start_at), False
+
+    def arm(self) -> None:
+        self.armed = True
+
+    def now(self) -> float:
+        if self.armed:
+            self.armed = False
+            delay = self.start_at - time.time()
+            if delay < 0:
+                raise TeamError(f"the shared start (--start-at) passed {-delay:.2f} s before this agent "
+                                "process was ready: give every process a later one")
+            self.inner.sleep_until(self.inner.now() + delay)
+        return float(self.inner.now())
+
+    def sleep_until(self, t: float) -> None:
+        self.inner.sleep_until(t)
 
 
 def _no_deliver() -> None:

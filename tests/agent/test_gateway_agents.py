@@ -179,3 +179,43 @@ def test_the_safety_filter_in_a_split_team_is_refused(tmp_path: Path) -> None:
     lab.write_text(text)
     rc, err = _run_agent("--config", str(lab), "--gateway", "0", "--duration", "0.1")
     assert rc == 2 and "controller.safety.enabled" in err and "this process's robots only" in err
+
+
+def test_a_wall_clock_split_without_a_shared_start_is_refused(tmp_path: Path) -> None:
+    lab = _lab(tmp_path, "wall")
+    lab.write_text(lab.read_text().replace("sim://two_gateways?gateway=0", "socket://127.0.0.1:9")
+                   .replace("sim://two_gateways?gateway=1", "socket://127.0.0.1:10"))
+    rc, err = _run_agent("--config", str(lab), "--gateway", "0", "--duration", "0.1")
+    assert rc == 2 and "needs --start-at EPOCH" in err
+
+
+class _FakeClock:
+    def __init__(self) -> None:
+        self.t = 50.0
+        self.slept_to: list[float] = []
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep_until(self, t: float) -> None:
+        self.slept_to.append(t)
+        self.t = max(self.t, t)
+
+
+def test_the_shared_start_clock_waits_once_for_the_start_and_refuses_one_already_past() -> None:
+    import time
+
+    from host.agent.gateway_group import SharedStartClock
+    from host.errors import TeamError
+
+    inner = _FakeClock()
+    clock = SharedStartClock(inner, time.time() + 1000.0)
+    assert clock.now() == 50.0 and not inner.slept_to  # not armed: no wait
+    clock.arm()
+    assert clock.now() == pytest.approx(1050.0, abs=5.0)  # waited ~1000 s (on the fake clock)
+    assert len(inner.slept_to) == 1
+    assert clock.now() == inner.t and len(inner.slept_to) == 1  # once only
+    late = SharedStartClock(_FakeClock(), time.time() - 3.0)
+    late.arm()
+    with pytest.raises(TeamError, match="passed 3"):
+        late.now()
