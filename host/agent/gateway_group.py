@@ -15,7 +15,7 @@ Clocks.  Lockstep (every gateway in-process, ``sim://NAME?gateway=K``): the bus'
 every robot exactly the COMMANDs the one-process mission sends (tests/agent).  Wall (serial
 ports): the controller's end-of-tick deliver does nothing and the bus delivers at the start of the
 next tick instead, after the loop's wait, so a peer's message that lands meanwhile is read in the
-tick it was meant for (docs/architecture.md, "Delayed neighbour information").
+tick it was meant for (docs/architecture.md, "Wall clock: where a neighbour's age comes from").
 
 Start.  The one-process mission handshakes its gateways one after the other, and each gateway's
 robots then idle, in simulated time, while the gateways after it handshake; a lockstep group does

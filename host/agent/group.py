@@ -11,7 +11,11 @@ other processes and reach these ones only through ``bus`` (host.team.bus_zenoh.Z
 Clocks: ``lockstep`` (default) ticks as fast as the bus lets it, in simulated time, and is
 deterministic; ``wall`` ticks every ``dt`` of wall time from ``wall_start`` (time.time(), shared by
 the processes of a mission so that their ticks line up), and counts an overrun for each tick that
-starts more than one period late or computes for longer than one period.
+starts more than one period late or computes (its deliver included) for longer than one period.
+In wall clock the bus delivers at the start of each tick, after the wait for it, not at the end
+of the previous one (so a peer's message that lands meanwhile is read one period old), and
+:class:`GroupRun` builds and warms up before the shared start (docs/architecture.md, "Wall clock:
+where a neighbour's age comes from").
 """
 
 from __future__ import annotations
@@ -130,7 +134,7 @@ class GroupRun:
         # lockstep: the controller's own deliver at the end of its tick (the lockstep's clock mark);
         # wall: the deliver moves to the start of the next tick, after the wait for its due time, so
         # a peer's message that lands while this process sleeps is read in the tick it was meant for
-        # (docs/architecture.md, "Delayed neighbour information"); the tick's own deliver does nothing
+        # (docs/architecture.md, "Wall clock: where a neighbour's age comes from"); the tick's own deliver does nothing
         early = self.early
         bus.deliver = _no_deliver if early else timed_deliver  # type: ignore[method-assign]
         gc.collect()
