@@ -134,7 +134,8 @@ class GroupRun:
         # lockstep: the controller's own deliver at the end of its tick (the lockstep's clock mark);
         # wall: the deliver moves to the start of the next tick, after the wait for its due time, so
         # a peer's message that lands while this process sleeps is read in the tick it was meant for
-        # (docs/architecture.md, "Wall clock: where a neighbour's age comes from"); the tick's own deliver does nothing
+        # (docs/architecture.md, "Wall clock: where a neighbour's age comes from"); the tick's own
+        # deliver does nothing
         early = self.early
         bus.deliver = _no_deliver if early else timed_deliver  # type: ignore[method-assign]
         gc.collect()
