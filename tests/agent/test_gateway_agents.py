@@ -219,3 +219,12 @@ def test_the_shared_start_clock_waits_once_for_the_start_and_refuses_one_already
     late.arm()
     with pytest.raises(TeamError, match="passed 3"):
         late.now()
+
+
+@needs_zenoh
+def test_a_peer_that_never_comes_is_reported_and_no_gateway_is_driven(tmp_path: Path) -> None:
+    rc, err = _run_agent("--config", str(_lab(tmp_path, "alone")), "--gateway", "0", "--peers", "1",
+                         "--wait", "1", "--duration", "0.1", "--listen", "tcp/127.0.0.1:0",
+                         "--connect", f"tcp/127.0.0.1:{_port()}", "--out", str(tmp_path / "a.json"))
+    assert rc == 2 and "of 1 peer agent processes appeared" in err
+    assert not (tmp_path / "a.json").exists()
