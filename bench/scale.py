@@ -36,7 +36,12 @@ Zenoh publishers); ``ZENOH_RUNTIME`` in the environment overrides the bus's thre
 ``sim://two_gateways`` for ``--robots 4 --gateways 2``), one GatewayLink per gateway, lockstep, in
 this process; its ``tick_compute_p99_ms`` is the mission's whole tick (4 collects, the controller,
 4 writes, the log-less record), ``neighbour_age_ms`` is not measured there (null),
-``formation_error_rms_m`` the same RMS over the mission's per-tick formation error.  Without it the
+``formation_error_rms_m`` the same RMS over the mission's per-tick formation error.  And one case
+of the same mission split over one ``daftc agent --gateway K`` process per gateway (lockstep over
+Zenoh on localhost; host/agent/gateway_group.py): ``outcome`` (each process's), per-process
+``tick_compute_p99_ms`` (each mission's whole tick, its peers' waits excluded), and
+``same_as_one_process`` (every robot's COMMAND payloads, sha256 over the run, equal to the
+1-process emulated mission's); its formation error is not gathered (null).  Without it the
 gateways' radio is not modelled (the robots are simulated directly).  The safety filter is off in
 every case (in the split cases it would see only its own process's robots).
 """
@@ -135,10 +140,10 @@ def one_process(n: int, gateways: int, clock: str, duration: float) -> dict:
 EMULATED = {(64, 4): "four_gateways", (4, 2): "two_gateways"}  # sim_robot/scenarios/multi/
 
 
-def through_gateways(n: int, gateways: int, duration: float) -> dict:
-    """The ``--emulated`` case (module docstring)."""
-    from host.config import parse_lab_config
-    from host.runtime.mission import Mission, MissionOptions
+def _emulated_lab(n: int, gateways: int, bus: str = "") -> tuple[str, str]:
+    """(scenario name, lab file text) of the ``--emulated`` cases: the shipped multi-gateway scenario's
+    gateways, the demo configuration, a polygon formation of team_config(n)'s radius for n > 4
+    (the demo's plans stop at 4), and ``bus`` (a team_bus: section) in front."""
     from sim_robot.multi import load_multi
 
     name = EMULATED.get((n, gateways))
@@ -148,25 +153,75 @@ def through_gateways(n: int, gateways: int, duration: float) -> dict:
     scenario = load_multi(name)
     lines = [f"  - {{port: \"sim://{name}?gateway={g}\", channel: {p.channel}, robots: {list(p.team_ids)}, "
              f"radio_ids: {list(p.radio_ids)}}}" for g, p in enumerate(scenario.parts)]
-    text = "gateways:\n" + "\n".join(lines) + "\n" + DEMO_CONFIG.read_text()
-    text = text.replace("robots: [1, 2, 3, 4]", f"robots: {scenario.team}", 1)
-    if n > 4:  # the demo's formation plans stop at 4: the polygon of team_config(n) instead
-        start = text.index("    plans:\n")
-        end = text.index("\n", text.index("[[0.0, 0.75]", start)) + 1
-        text = text[:start] + text[end:]
-    base = parse_lab_config(text, "bench")
-    controller = team_config(n) if n > 4 else replace(base.controller, safety=replace(
-        base.controller.safety, enabled=False))
-    cfg = replace(base, controller=controller)
-    m = Mission(MissionOptions(cfg, "", config_text=text, duration_s=duration))
+    base = DEMO_CONFIG.read_text()
+    if n > 4:
+        start = base.index("  formation:\n")
+        end = base.index("\n", base.index("[[0.0, 0.75]", start)) + 1
+        radius = team_config(n).formation.radius
+        base = base[:start] + f"  formation:\n    radius: {radius!r}\n" + base[end:]
+    text = "gateways:\n" + "\n".join(lines) + "\n" + bus + base
+    return name, text.replace("robots: [1, 2, 3, 4]", f"robots: {scenario.team}", 1)
+
+
+def through_gateways(n: int, gateways: int, duration: float) -> tuple[dict, dict[str, str]]:
+    """The ``--emulated`` 1-process case (module docstring) and every robot's COMMAND digest."""
+    from host.agent.gateway_group import GroupMission
+    from host.config import parse_lab_config
+    from host.runtime.mission import MissionOptions
+
+    _, text = _emulated_lab(n, gateways)
+    cfg = parse_lab_config(text, "bench")
+    m = GroupMission(MissionOptions(cfg, "", config_text=text, duration_s=duration))
     summary = m.run().summary
     errors = np.asarray(m.formation_errors[round(SETTLE_S / DT):])
-    return {"robots": n, "gateways": gateways, "processes": 1, "clock": "lockstep", "radio": "emulated",
-            "outcome": summary["outcome"],
-            "tick_compute_p99_ms": [m.stats_for_bench.percentiles_ms(m.stats_for_bench.compute, (99,))[0]],
-            "neighbour_age_ms": {"p50": None, "p99": None},
-            "formation_error_rms_m": float(np.sqrt(np.mean(errors ** 2))) if errors.size else float("nan"),
-            "overruns": m.stats_for_bench.overruns, "deliver_timeouts": 0, "digest": ""}
+    return ({"robots": n, "gateways": gateways, "processes": 1, "clock": "lockstep", "radio": "emulated",
+             "outcome": summary["outcome"],
+             "tick_compute_p99_ms": [m.stats_for_bench.percentiles_ms(m.stats_for_bench.compute, (99,))[0]],
+             "neighbour_age_ms": {"p50": None, "p99": None},
+             "formation_error_rms_m": float(np.sqrt(np.mean(errors ** 2))) if errors.size else float("nan"),
+             "overruns": m.stats_for_bench.overruns, "deliver_timeouts": 0, "digest": ""},
+            {str(r): d for r, d in m.digests().items()})
+
+
+def agents_through_gateways(n: int, gateways: int, duration: float, reference: dict[str, str]) -> dict:
+    """The ``--emulated`` split case: one ``daftc agent --gateway K`` process per gateway, lockstep
+    over Zenoh on localhost; ``same_as_one_process``: every robot's COMMAND digest equals the
+    1-process emulated mission's (``reference``)."""
+    port = _port()
+    bus = (f"team_bus:\n  backend: zenoh\n  key_prefix: daftc_bench/{os.getpid()}/agents\n"
+           "  deliver_timeout_s: 60.0\n")
+    _, text = _emulated_lab(n, gateways, bus)
+    with tempfile.TemporaryDirectory() as tmp:
+        lab = Path(tmp) / "lab.yaml"
+        lab.write_text(text)
+        procs = []
+        for g in range(gateways):
+            endpoint = ["--listen", f"tcp/127.0.0.1:{port}"] if g == 0 else \
+                ["--listen", "tcp/127.0.0.1:0", "--connect", f"tcp/127.0.0.1:{port}"]
+            cmd = [sys.executable, "-m", "host.cli", "agent", "--config", str(lab), "--gateway", str(g),
+                   "--peers", str(gateways - 1), "--duration", str(duration), "--wait", "300",
+                   "--out", str(Path(tmp) / f"{g}.json"), *endpoint]
+            procs.append(subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                          text=True))
+        try:
+            for p in procs:
+                _, err = p.communicate(timeout=3600)
+                if p.returncode != 0:
+                    raise RuntimeError(f"an agent process failed (exit {p.returncode}): {err[-2000:]}")
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+        results = [json.loads((Path(tmp) / f"{g}.json").read_text()) for g in range(gateways)]
+    digests = {k: v for r in results for k, v in r["command_digest"].items()}
+    return {"robots": n, "gateways": gateways, "processes": gateways, "clock": "lockstep",
+            "radio": "emulated", "outcome": sorted({r["outcome"] for r in results}),
+            "tick_compute_p99_ms": [round(r["summary"]["loop"]["tick_compute_p99_ms"], 3) for r in results],
+            "neighbour_age_ms": {"p50": None, "p99": None}, "formation_error_rms_m": None,
+            "overruns": int(sum(r["summary"]["loop"]["overruns"] for r in results)),
+            "deliver_timeouts": int(sum(r["bus"]["deliver_timeouts"] for r in results)), "digest": "",
+            "same_as_one_process": digests == reference}
 
 
 def _port() -> int:
@@ -278,7 +333,9 @@ def main(argv: list[str] | None = None) -> int:
                     case["same_as_one_process"] = case["digest"] == lockstep_one["digest"]
             cases.append(case)
     if args.emulated:
-        cases.append(through_gateways(args.robots, args.gateways, args.duration))
+        case, reference = through_gateways(args.robots, args.gateways, args.duration)
+        cases.append(case)
+        cases.append(agents_through_gateways(args.robots, args.gateways, args.duration, reference))
     ref_after = reference_workload(repeats=3)
     for c in cases:
         c.pop("digest")
@@ -294,8 +351,10 @@ def main(argv: list[str] | None = None) -> int:
         age = c["neighbour_age_ms"]
         same = c.get("same_as_one_process", "emulated radio" if c.get("radio") else "")
         ages = f"{age['p50']:>6.2f}/{age['p99']:<8.2f}" if age["p50"] is not None else f"{'-':>15}"
+        rms = c["formation_error_rms_m"]
+        rms_text = f"{rms * 1e3:>12.3f}" if rms is not None else f"{'-':>12}"
         print(f"{c['clock']:9} {c['processes']:>5} {c['robots']:>6} {c['gateways']:>3} {p99:>32} "
-              f"{ages} {c['formation_error_rms_m'] * 1e3:>12.3f} "
+              f"{ages} {rms_text} "
               f"{c['overruns']:>8} {same!s:>5}")
     print(f"reference workload: {ref_before['reference_ms']:.0f} ms before, "
           f"{ref_after['reference_ms']:.0f} ms after the cases (median of {ref_before['repeats']}; "
