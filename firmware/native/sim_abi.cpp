@@ -694,11 +694,17 @@ DG_EXPORT uint32_t dg_gw_feed(void* mem, const uint8_t* data, uint32_t len, uint
     }
     g->serial.in_len = 0u;
     g->serial.in_pos = 0u;
-    if (g->gateway.v2_mode()) {
+    g->gateway.serve_serial();  // applies a CONFIG that ended the input
+    // The line's time is taken only for a COMMAND_BATCH that ended the input (it is relayed when
+    // its last byte is in); other bytes keep the instantaneous line of v1.  Before, every chunk
+    // took line time while v2 was on, so a new host session's HELLO (or a lone delimiter) moved
+    // the clock before its CONFIG restarted the v1 schedule: that schedule sat off the lockstep's
+    // tick boundaries, its second tick never ran, and a second host session on one emulator lost
+    // its link after its v1 warm-up.
+    if (g->gateway.v2_mode() && g->gateway.v2_batch_pending()) {
         const uint64_t at = line_start + static_cast<uint64_t>(len) * SERIAL_BYTE_US;
         if (at > g->clock.now_us) g->clock.now_us = at;
     }
-    g->gateway.serve_serial();  // applies a CONFIG that ended the input
     return static_cast<uint32_t>(g->serial.out_len);
 }
 

@@ -276,9 +276,9 @@ def test_keys_in_a_file_through_daftc_sim_on_a_pty(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """The emulator in its own process (daftc sim, keyed from a key file) holds the robots' keys as
     EEPROMs do; the host has only the lab's key file: `daftc check` passes through a real pty, and a
-    mission on a second daftc sim continues above the counters the checks saved (a forward jump the
-    robots accept).  (One host session per daftc sim process: radio schedule v2 over a lockstep
-    stream loses a second session's link, keyed or not -- reported, not in this area.)"""
+    mission on the same daftc sim, a second host session on it, continues above the counters the
+    checks saved.  (That second session used to lose its link after its v1 warm-up: the emulator
+    took line time for its HELLO while v2 was still on; tests/sim_robot/test_sim_v2.py pins it.)"""
     from sim_robot.spawn import SimProcess
 
     robots = _robot_keys(tmp_path)
@@ -291,10 +291,9 @@ def test_keys_in_a_file_through_daftc_sim_on_a_pty(
         assert rc == 0, cap.out
         doc = json.loads(cap.out.strip().splitlines()[-1])
         assert [r["robot"] for r in doc["results"] if r["check"] == "auth" and r["ok"]] == [1, 2, 3, 4]
-    reserved = json.loads(state_path(robots).read_text())["robots"]["1"]["tx_reserved"]
-    assert reserved > 0
-    out = tmp_path / "out"
-    with SimProcess(str(scenario), "pty") as sim:
+        reserved = json.loads(state_path(robots).read_text())["robots"]["1"]["tx_reserved"]
+        assert reserved > 0
+        out = tmp_path / "out"
         rc = main(["run", "--config", str(lab), "--port", sim.endpoint, "--clock", "lockstep",
                    "--duration", "0.5", "--out", str(out), "--no-plots", "--skip-checks"])
         cap2 = capsys.readouterr()

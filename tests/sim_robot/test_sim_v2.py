@@ -6,6 +6,7 @@ Simulated time only (the gateway's explicit clock or the host lockstep), seeded 
 
 from __future__ import annotations
 
+import itertools
 from collections import Counter
 
 import pytest
@@ -219,3 +220,39 @@ def test_more_robots_than_slots_rotate_fairly() -> None:
     assert [got[r] for r in robots] == [30] * 8, got  # 40 ticks x 6 / 8
     # every command still reaches its robot every tick: only the telemetry slots rotate
     assert all(gw.robots[r].firmware.accepted == 40 for r in robots)
+
+
+def test_a_second_host_session_after_v2_ticks_every_period() -> None:
+    """Lockstep over a stream (host policy), two host sessions on one emulator: the first ends in
+    v2, the second starts as every session does (HELLO, CONFIG, v1 warm-up COMMANDs, then
+    batches).  Every tick of the second session must run and write its LINK_STATS, one period
+    apart.  (Before the fix the emulator took serial line time for the second session's HELLO
+    while v2 was still on, its CONFIG restarted the v1 schedule off the tick boundaries, and the
+    second warm-up tick never ran: the host lost its link.)"""
+    robots = [1, 2, 3, 4]
+    gw = gateway({a: LinkParams() for a in robots}, policy="host")
+    for k in range(5):  # the first session's batches: each one completes a tick (host policy)
+        gw.receive(batches(robots, 1 + k))
+        assert h.of_type(h.decode(gw.read()), protocol.LinkStats)
+    assert gw.firmware_counters()["v2_mode"] == 1
+    gw.receive(protocol.encode_frame(protocol.Hello(protocol_version=protocol.PROTOCOL_VERSION,
+                                                    schema_hash=protocol.SCHEMA_HASH)))
+    gw.receive(gw.config_frame(robots))
+    ticks_before = gw.counters["ticks"]
+    uptimes = []
+    for k in range(3):  # the v1 warm-up: one COMMAND per robot, one tick per period
+        gw.receive(b"".join(h.command(r, 100 + k) for r in robots))
+        stats = h.of_type(h.decode(gw.read()), protocol.LinkStats)
+        assert stats, f"warm-up tick {k} wrote no LINK_STATS"
+        uptimes.append(stats[-1].uptime_ms)
+    for k in range(3):  # then v2 again
+        gw.receive(batches(robots, 200 + k))
+        tick = h.decode(gw.read())
+        stats = h.of_type(tick, protocol.LinkStats)
+        assert stats
+        uptimes.append(stats[-1].uptime_ms)
+        assert sorted(m.robot for m in tick if isinstance(m, TelemetryV2)) == robots
+    assert gw.counters["ticks"] == ticks_before + 6
+    steps = [b - a for a, b in itertools.pairwise(uptimes)]
+    # one period apart within each schedule (a v2 tick's radio work ends later in its period)
+    assert steps[:2] == [10, 10] and steps[3:] == [10, 10] and 10 <= steps[2] < 20, uptimes

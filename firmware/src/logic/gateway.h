@@ -132,6 +132,8 @@ public:
     bool radio_ok() const { return radio_ok_; }
     // v2: a COMMAND_BATCH arrived since the last CONFIG (the host's batches pace the ticks)
     bool v2_mode() const { return v2_mode_; }
+    // v2: a decoded COMMAND_BATCH waits for poll() to relay it (the serial line is not read meanwhile)
+    bool v2_batch_pending() const { return v2_batch_pending_; }
     const v2::TickAssembler& v2_tick() const { return v2_tick_; }
     uint8_t v2_slots() const { return v2_slots_; }
 
