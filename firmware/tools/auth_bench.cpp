@@ -8,6 +8,9 @@
 //   window), auth_open_forged_24 (a unit with a wrong tag), auth_open_command_unit_8 (radio v2's
 //   command unit: 8 bytes + trailer, one AES block), ct_equal_4
 //   auth_endpoint_ram (sizeof AuthEndpoint, bytes), stack_unused_bytes
+//   aes128_block_portable: the portable C cipher's block on the AVR (the assembly's A/B, same run)
+//   aes_asm_checked / aes_asm_mismatch: the AVR assembly cipher against the portable C one over
+//   chains of blocks under varied keys (out != in and in place), blocks compared / not equal
 // Cycles come from Timer1 at clk/8 (8-cycle steps), as in cycle_bench.cpp.
 #include <Arduino.h>
 #include <avr/eeprom.h>
@@ -86,6 +89,10 @@ __attribute__((noinline)) void run_costs() {
     b = t1();
     print_line("aes128_block", static_cast<uint16_t>(b - a) * 8UL);
     a = t1();
+    aes128_encrypt_portable(&g_aes, block, block);
+    b = t1();
+    print_line("aes128_block_portable", static_cast<uint16_t>(b - a) * 8UL);
+    a = t1();
     cmac_init(&g_key, authvec::CMAC_KEY);
     b = t1();
     print_line("cmac_init", static_cast<uint16_t>(b - a) * 8UL);
@@ -132,6 +139,27 @@ __attribute__((noinline)) void run_costs() {
     const bool eq = ct_equal(tag, tag, AUTH_TAG_SIZE);
     b = t1();
     if (eq) print_line("ct_equal_4", static_cast<uint16_t>(b - a) * 8UL);
+}
+
+// The assembly cipher (aes128_encrypt on the AVR) against the portable C (aes128_encrypt_portable)
+// on the chip: 16 keys, each a chain of 16 blocks (the next plaintext = the last ciphertext, so
+// every byte value meets the S-box), out != in for one cipher and in place for the other.
+uint16_t g_asm_checked = 0, g_asm_mismatch = 0;
+
+__attribute__((noinline)) void run_asm_vs_portable() {
+    Cmac g_key;
+    uint8_t key[16], p[16], c[16];
+    for (uint8_t i = 0; i < 16u; ++i) p[i] = static_cast<uint8_t>(0xA5u ^ (i * 29u));
+    for (uint8_t k = 0; k < 16u; ++k) {
+        for (uint8_t i = 0; i < 16u; ++i) key[i] = static_cast<uint8_t>(k * 37u + i * 101u + (k ^ i));
+        aes128_init(&g_aes, key);
+        for (uint8_t n = 0; n < 16u; ++n) {
+            aes128_encrypt(&g_aes, p, c);
+            aes128_encrypt_portable(&g_aes, p, p);
+            ++g_asm_checked;
+            if (memcmp(p, c, 16) != 0) ++g_asm_mismatch;
+        }
+    }
 }
 
 uint8_t g_ee_checked = 0, g_ee_failed = 0;
@@ -203,11 +231,14 @@ void setup() {
     TCCR1B = _BV(CS11);  // clk/8, free running
     run_vectors();
     run_costs();
+    run_asm_vs_portable();
     run_eeprom();
     print_line("eeprom_checked", g_ee_checked);
     print_line("eeprom_failed", g_ee_failed);
     print_line("vectors_checked", g_checked);
     print_line("vectors_failed", g_failed);
+    print_line("aes_asm_checked", g_asm_checked);
+    print_line("aes_asm_mismatch", g_asm_mismatch);
     print_line("auth_endpoint_ram", sizeof(AuthEndpoint));
     print_line("stack_unused_bytes", stack_unused_bytes());
     print_str("done\n");

@@ -1,8 +1,9 @@
 """AES-128 and AES-CMAC on the AVR: the published vectors and the cycle figures, in simavr.
 
 tools/auth_bench.cpp (part of `make -C firmware cycles`) runs FIPS-197 and RFC 4493 (the tables
-of the host tests, firmware/tests/auth_vectors.h) and a seal/open of a 24-byte unit on the
-ATmega328P model, and the robot's EEPROM handling (src/hw/auth_eeprom.cpp) on simavr's EEPROM.
+of the host tests, firmware/tests/auth_vectors.h), the AVR's assembly AES against the portable C
+one (the host builds' cipher) on the chip, and a seal/open of a 24-byte unit on the ATmega328P
+model, and the robot's EEPROM handling (src/hw/auth_eeprom.cpp) on simavr's EEPROM.
 The vectors and the EEPROM checks must all pass; the cycle figures are reported, not asserted
 (docs/security.md quotes them), apart from their being present and ordered sensibly.
 """
@@ -18,7 +19,8 @@ LINE = re.compile(r"(\w+) robots=0 cycles=(\d+)")
 FIGURES = ["aes128_init", "aes128_block", "cmac_init", "auth_tag_24", "auth_seal_24",
            "auth_open_24", "auth_open_forged_24", "auth_open_command_unit_8", "ct_equal_4", "vectors_checked",
            "vectors_failed", "auth_endpoint_ram", "stack_unused_bytes", "eeprom_reservation_write_us",
-           "eeprom_checked", "eeprom_failed"]
+           "eeprom_checked", "eeprom_failed", "aes128_block_portable", "aes_asm_checked",
+           "aes_asm_mismatch"]
 
 
 def test_vectors_pass_on_the_avr_and_every_figure_is_reported() -> None:
@@ -31,6 +33,11 @@ def test_vectors_pass_on_the_avr_and_every_figure_is_reported() -> None:
     assert sorted(figures) == sorted(FIGURES), run.stdout
     assert figures["vectors_checked"] == 11  # 2 AES, K1, K2, 4 CMAC, 2 opens, one forged open
     assert figures["vectors_failed"] == 0
+    # the AVR's assembly cipher against the portable C one on the chip (16 keys x 16 chained blocks)
+    assert figures["aes_asm_checked"] == 256
+    assert figures["aes_asm_mismatch"] == 0
+    # the assembly is the faster of the two (measured 3 088 vs 6 456 cycles a block)
+    assert figures["aes128_block"] < figures["aes128_block_portable"]
     # src/hw/auth_eeprom.cpp on simavr's EEPROM: an image as `daftc keys eeprom` writes it, boot,
     # the reservation written slot by slot, a reboot, a torn slot, a torn key
     assert figures["eeprom_checked"] == 10

@@ -63,7 +63,7 @@ void aes128_init(Aes128* aes, const uint8_t* key) {
 #define DAFTC_AES_OPTIMIZE
 #endif
 
-DAFTC_AES_OPTIMIZE void aes128_encrypt(const Aes128* aes, const uint8_t* in, uint8_t* out) {
+DAFTC_AES_OPTIMIZE void aes128_encrypt_portable(const Aes128* aes, const uint8_t* in, uint8_t* out) {
     uint8_t s[AES128_BLOCK_SIZE];
     const uint8_t* rk = aes->round_keys;
     for (uint8_t i = 0; i < AES128_BLOCK_SIZE; ++i) s[i] = static_cast<uint8_t>(in[i] ^ rk[i]);
@@ -94,6 +94,88 @@ DAFTC_AES_OPTIMIZE void aes128_encrypt(const Aes128* aes, const uint8_t* in, uin
     }
     for (uint8_t i = 0; i < AES128_BLOCK_SIZE; ++i) out[i] = s[i];
 }
+
+
+#if defined(__AVR__)
+// The AVR cipher: the state in r2..r17 (s[0..15], column-major as above), the round keys read
+// through Y, the S-box through Z (lpm), SubBytes+ShiftRows fused (a register rotation per row),
+// MixColumns with a branch-free xtime (lsl; sbc m,m; andi m,0x1b; eor: 4 cycles whatever the
+// byte), AddRoundKey.  No branch and no address depends on a secret except the S-box index, and
+// lpm takes 3 cycles whatever the address (no cache): constant time.  ~2 900 cycles a block
+// against the portable C's 6 456 (tools/auth_bench.cpp, `make -C firmware cycles`), and smaller.
+// Checked on the AVR against FIPS-197/RFC 4493 and against aes128_encrypt_portable over a chain
+// of blocks (auth_bench: vectors_failed, aes_asm_mismatch).
+#define DAFTC_AES_SB(d, s) \
+    "movw r30, r22\n\t" "add r30, " s "\n\t" "adc r31, __zero_reg__\n\t" "lpm " d ", Z\n\t"
+// state byte d ^= next round-key byte
+#define DAFTC_AES_ARK(d) "ld __tmp_reg__, Y+\n\t" "eor " d ", __tmp_reg__\n\t"
+#define DAFTC_AES_LOAD(d) "ld " d ", X+\n\t" DAFTC_AES_ARK(d)
+// x ^= all ^ xtime(x ^ y)  (all = r18, scratch r19/r20)
+#define DAFTC_AES_MIX1(x, y) \
+    "mov r19, " x "\n\t" "eor r19, " y "\n\t" "lsl r19\n\t" "sbc r20, r20\n\t" \
+    "andi r20, 0x1b\n\t" "eor r19, r20\n\t" "eor " x ", r18\n\t" "eor " x ", r19\n\t"
+#define DAFTC_AES_MIXCOL(a0, a1, a2, a3) \
+    "mov r18, " a0 "\n\t" "eor r18, " a1 "\n\t" "eor r18, " a2 "\n\t" "eor r18, " a3 "\n\t" \
+    "mov r21, " a0 "\n\t" DAFTC_AES_MIX1(a0, a1) DAFTC_AES_MIX1(a1, a2) DAFTC_AES_MIX1(a2, a3) \
+    DAFTC_AES_MIX1(a3, "r21")
+
+__attribute__((noinline)) void aes128_encrypt(const Aes128* aes, const uint8_t* in, uint8_t* out) {
+    register const uint8_t* x asm("r26") = in;
+    register const uint8_t* y asm("r28") = aes->round_keys;
+    register const uint8_t* sbox_p asm("r22") = SBOX;
+    register uint8_t* o asm("r24") = out;
+    asm volatile(
+        // state = in ^ round key 0
+        DAFTC_AES_LOAD("r2") DAFTC_AES_LOAD("r3") DAFTC_AES_LOAD("r4") DAFTC_AES_LOAD("r5")
+        DAFTC_AES_LOAD("r6") DAFTC_AES_LOAD("r7") DAFTC_AES_LOAD("r8") DAFTC_AES_LOAD("r9")
+        DAFTC_AES_LOAD("r10") DAFTC_AES_LOAD("r11") DAFTC_AES_LOAD("r12") DAFTC_AES_LOAD("r13")
+        DAFTC_AES_LOAD("r14") DAFTC_AES_LOAD("r15") DAFTC_AES_LOAD("r16") DAFTC_AES_LOAD("r17")
+        "ldi r26, 10\n\t"  // rounds left (X is free now)
+        "1:\n\t"
+        // SubBytes + ShiftRows: row r moves r columns left
+        DAFTC_AES_SB("r2", "r2") DAFTC_AES_SB("r6", "r6") DAFTC_AES_SB("r10", "r10")
+        DAFTC_AES_SB("r14", "r14")
+        "mov __tmp_reg__, r3\n\t" DAFTC_AES_SB("r3", "r7") DAFTC_AES_SB("r7", "r11")
+        DAFTC_AES_SB("r11", "r15") DAFTC_AES_SB("r15", "__tmp_reg__")
+        "mov __tmp_reg__, r4\n\t" DAFTC_AES_SB("r4", "r12") DAFTC_AES_SB("r12", "__tmp_reg__")
+        "mov __tmp_reg__, r8\n\t" DAFTC_AES_SB("r8", "r16") DAFTC_AES_SB("r16", "__tmp_reg__")
+        "mov __tmp_reg__, r5\n\t" DAFTC_AES_SB("r5", "r17") DAFTC_AES_SB("r17", "r13")
+        DAFTC_AES_SB("r13", "r9") DAFTC_AES_SB("r9", "__tmp_reg__")
+        "dec r26\n\t"
+        "brne 4f\n\t"
+        "rjmp 2f\n\t"  // the last round has no MixColumns
+        "4:\n\t"
+        DAFTC_AES_MIXCOL("r2", "r3", "r4", "r5") DAFTC_AES_MIXCOL("r6", "r7", "r8", "r9")
+        DAFTC_AES_MIXCOL("r10", "r11", "r12", "r13") DAFTC_AES_MIXCOL("r14", "r15", "r16", "r17")
+        "2:\n\t"
+        DAFTC_AES_ARK("r2") DAFTC_AES_ARK("r3") DAFTC_AES_ARK("r4") DAFTC_AES_ARK("r5")
+        DAFTC_AES_ARK("r6") DAFTC_AES_ARK("r7") DAFTC_AES_ARK("r8") DAFTC_AES_ARK("r9")
+        DAFTC_AES_ARK("r10") DAFTC_AES_ARK("r11") DAFTC_AES_ARK("r12") DAFTC_AES_ARK("r13")
+        DAFTC_AES_ARK("r14") DAFTC_AES_ARK("r15") DAFTC_AES_ARK("r16") DAFTC_AES_ARK("r17")
+        "tst r26\n\t"
+        "breq 3f\n\t"
+        "rjmp 1b\n\t"
+        "3:\n\t"
+        "movw r26, %[o]\n\t"
+        "st X+, r2\n\t" "st X+, r3\n\t" "st X+, r4\n\t" "st X+, r5\n\t"
+        "st X+, r6\n\t" "st X+, r7\n\t" "st X+, r8\n\t" "st X+, r9\n\t"
+        "st X+, r10\n\t" "st X+, r11\n\t" "st X+, r12\n\t" "st X+, r13\n\t"
+        "st X+, r14\n\t" "st X+, r15\n\t" "st X+, r16\n\t" "st X+, r17\n\t"
+        : "+r"(x), "+r"(y)
+        : [o] "r"(o), "r"(sbox_p)
+        : "r2", "r3", "r4", "r5", "r6", "r7", "r8", "r9", "r10", "r11", "r12", "r13", "r14",
+          "r15", "r16", "r17", "r18", "r19", "r20", "r21", "r30", "r31", "memory");
+}
+#undef DAFTC_AES_SB
+#undef DAFTC_AES_ARK
+#undef DAFTC_AES_LOAD
+#undef DAFTC_AES_MIX1
+#undef DAFTC_AES_MIXCOL
+#else
+void aes128_encrypt(const Aes128* aes, const uint8_t* in, uint8_t* out) {
+    aes128_encrypt_portable(aes, in, out);
+}
+#endif
 
 void aes128_wipe(Aes128* aes) {
     volatile uint8_t* p = aes->round_keys;

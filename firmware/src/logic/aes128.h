@@ -38,8 +38,12 @@ struct Aes128 {
 
 // Expands key (16 bytes) into aes.
 void aes128_init(Aes128* aes, const uint8_t* key);
-// Encrypts one 16-byte block; in and out may be the same buffer.
+// Encrypts one 16-byte block; in and out may be the same buffer.  On the AVR this is the
+// hand-scheduled assembly round code (aes128.cpp); elsewhere the portable C below.
 void aes128_encrypt(const Aes128* aes, const uint8_t* in, uint8_t* out);
+// The same cipher in portable C (the host builds' aes128_encrypt, and the AVR's reference:
+// tools/auth_bench.cpp checks the assembly against it on the chip).
+void aes128_encrypt_portable(const Aes128* aes, const uint8_t* in, uint8_t* out);
 // Overwrites the expanded key with zeros (a key that is no longer used).
 void aes128_wipe(Aes128* aes);
 
