@@ -89,21 +89,49 @@ void encoders_read(int16_t* left, int16_t* right) {
 }
 
 // ---- motors -----------------------------------------------------------------------------------
-void motor_channel(uint8_t pwm_pin, uint8_t in1_pin, uint8_t in2_pin, int16_t duty) {
-    const MotorDrive d = daftc::fw::motor_drive(duty);
-    digitalWrite(in1_pin, d.in1 ? HIGH : LOW);
-    digitalWrite(in2_pin, d.in2 ? HIGH : LOW);
-    analogWrite(pwm_pin, d.pwm);  // Timer0 fast PWM; 0 and 255 become plain digital levels
+// Direct register writes, what analogWrite/digitalWrite do for these pins (Timer0 fast PWM on
+// OC0A = PD6 left, OC0B = PD5 right: 0 and 255 are plain digital levels with the PWM output off,
+// else OCR0x with COM0x1 set; IN1/IN2 on PC0..PC3, STBY on PB0; pins.h) without their
+// pin-number lookups: ~40 cycles instead of ~600 for both channels, which is most of what the
+// idle loop did between two radio polls, and the last step of the command-to-PWM path.
+void pwm_write(uint8_t com_bit, uint8_t port_bit, volatile uint8_t* ocr, uint8_t v) {
+    if (v == 0u || v == 255u) {
+        TCCR0A = static_cast<uint8_t>(TCCR0A & ~_BV(com_bit));
+        if (v != 0u) {
+            PORTD = static_cast<uint8_t>(PORTD | _BV(port_bit));
+        } else {
+            PORTD = static_cast<uint8_t>(PORTD & ~_BV(port_bit));
+        }
+    } else {
+        *ocr = v;
+        TCCR0A = static_cast<uint8_t>(TCCR0A | _BV(com_bit));
+    }
 }
 
 __attribute__((noinline)) void motors_apply(bool enabled, int16_t left, int16_t right) {
+    static_assert(PIN_MOTOR_LEFT_PWM == 6 && PIN_MOTOR_RIGHT_PWM == 5 && PIN_MOTOR_LEFT_IN1 == 14 &&
+                      PIN_MOTOR_LEFT_IN2 == 15 && PIN_MOTOR_RIGHT_IN1 == 16 &&
+                      PIN_MOTOR_RIGHT_IN2 == 17 && PIN_MOTOR_STBY == 8,
+                  "motors_apply writes PD6/PD5 (OC0A/OC0B), PC0..PC3 and PB0 directly");
     if (!enabled) {
         left = 0;
         right = 0;
     }
-    motor_channel(PIN_MOTOR_LEFT_PWM, PIN_MOTOR_LEFT_IN1, PIN_MOTOR_LEFT_IN2, left);
-    motor_channel(PIN_MOTOR_RIGHT_PWM, PIN_MOTOR_RIGHT_IN1, PIN_MOTOR_RIGHT_IN2, right);
-    digitalWrite(PIN_MOTOR_STBY, enabled ? HIGH : LOW);
+    const MotorDrive l = daftc::fw::motor_drive(left);
+    const MotorDrive r = daftc::fw::motor_drive(right);
+    const uint8_t in = static_cast<uint8_t>((l.in1 ? _BV(PC0) : 0u) | (l.in2 ? _BV(PC1) : 0u) |
+                                            (r.in1 ? _BV(PC2) : 0u) | (r.in2 ? _BV(PC3) : 0u));
+    const uint8_t sreg = SREG;
+    cli();  // PORTC/PORTD/TCCR0A read-modify-write: nothing else may write them between
+    PORTC = static_cast<uint8_t>((PORTC & ~MOTOR_PORTC_MASK) | in);
+    pwm_write(COM0A1, PD6, &OCR0A, l.pwm);
+    pwm_write(COM0B1, PD5, &OCR0B, r.pwm);
+    if (enabled) {
+        PORTB = static_cast<uint8_t>(PORTB | MOTOR_PORTB_MASK);
+    } else {
+        PORTB = static_cast<uint8_t>(PORTB & ~MOTOR_PORTB_MASK);
+    }
+    SREG = sreg;
 }
 
 // ---- MPU-6050 -----------------------------------------------------------------------------------
@@ -161,6 +189,11 @@ void preload_ack() {
 
 bool radio_begin() {
     if (!g_radio.begin() || !g_radio.isChipConnected()) return false;
+    // RF24 waits csDelay (5 us) after every CSN edge, 10 us per SPI command, only to slow down
+    // polling; the nRF24L01+ needs none (CSN high >= 50 ns, CSN to SCK 2 ns: the AVR's
+    // instruction time covers both, as in the gateway's nrf24_lean.h).  A GROUP packet's poll +
+    // width + payload + STATUS clear is 5 commands: 50 us less on the command-to-PWM path.
+    g_radio.csDelay = 0u;
     const uint8_t address[5] = {DAFTC_ADDRESS_BASE0, DAFTC_ADDRESS_BASE1, DAFTC_ADDRESS_BASE2,
                                 DAFTC_ADDRESS_BASE3, g_robot.robot_id()};
     g_radio.setAddressWidth(5);
@@ -181,15 +214,75 @@ bool radio_begin() {
     return true;
 }
 
+// ---- the receive fast path ---------------------------------------------------------------------
+// RF24 configures the radio and sends; the poll and the payload read (every loop pass, and the
+// command-to-PWM path) talk to the nRF24L01+ directly, as the gateway's nrf24_lean.h does: CSN on
+// PB2 by port writes, one CSN window per command, the STATUS byte that comes free with every
+// command's first byte.  RF24 leaves the SPI configured (mode 0, F_CPU/2: its beginTransaction
+// sets the same SPCR/SPSR every time) and nothing else on this board uses the SPI or CSN, so the
+// two never interleave.  Per GROUP packet: ~45 us instead of RF24's ~140 us (available = 2
+// commands, width, payload, STATUS clear: each a beginTransaction, two digitalWrite and, before
+// csDelay = 0, 10 us of CSN delays); an empty poll ~2 us instead of ~20.
+constexpr uint8_t NRF_R_RX_PL_WID = 0x60u;
+constexpr uint8_t NRF_R_RX_PAYLOAD = 0x61u;
+constexpr uint8_t NRF_W_STATUS = 0x27u;  // W_REGISTER | STATUS
+constexpr uint8_t NRF_FLUSH_RX = 0xE2u;
+constexpr uint8_t NRF_NOP = 0xFFu;
+constexpr uint8_t NRF_RX_DR = 0x40u;
+
+inline uint8_t spi_xfer(uint8_t b) {
+    SPDR = b;
+    while ((SPSR & _BV(SPIF)) == 0u) {
+    }
+    return SPDR;
+}
+inline void csn_low() {
+    static_assert(PIN_RADIO_CSN == 10, "the fast path drives CSN as PB2");
+    PORTB = static_cast<uint8_t>(PORTB & ~_BV(PB2));
+}
+inline void csn_high() { PORTB = static_cast<uint8_t>(PORTB | _BV(PB2)); }
+
+// The STATUS register (one NOP byte).
+uint8_t nrf_status() {
+    csn_low();
+    const uint8_t st = spi_xfer(NRF_NOP);
+    csn_high();
+    return st;
+}
+
+// The RX FIFO's head payload into body (32 bytes): its length, or 0 (a width of 0 or over 32 is
+// corrupt: the RX FIFO is flushed, as RF24's getDynamicPayloadSize does).  RX_DR is cleared.
+uint8_t nrf_read_payload(uint8_t* body) {
+    csn_low();
+    (void)spi_xfer(NRF_R_RX_PL_WID);
+    const uint8_t n = spi_xfer(NRF_NOP);
+    csn_high();
+    if (n == 0u || n > daftc::RADIO_MAX_PAYLOAD) {
+        csn_low();
+        (void)spi_xfer(NRF_FLUSH_RX);
+        csn_high();
+        return 0u;
+    }
+    csn_low();
+    (void)spi_xfer(NRF_R_RX_PAYLOAD);
+    for (uint8_t i = 0; i < n; ++i) body[i] = spi_xfer(NRF_NOP);
+    csn_high();
+    csn_low();
+    (void)spi_xfer(NRF_W_STATUS);
+    (void)spi_xfer(NRF_RX_DR);
+    csn_high();
+    return n;
+}
+
 void radio_poll(uint32_t now_ms) {
-    uint8_t pipe = 0u;
     // at most the RX FIFO's depth per pass: a radio that fails and reads all zeroes cannot
-    // keep the loop here
-    for (uint8_t k = 0; k < 3u && g_radio.available(&pipe); ++k) {
-        const uint8_t n = g_radio.getDynamicPayloadSize();  // 0 (and flushed) if corrupt
-        if (n == 0u) continue;
+    // keep the loop here (STATUS 0x00 reads as pipe 0, but then its width 0 flushes the FIFO)
+    for (uint8_t k = 0; k < 3u; ++k) {
+        const uint8_t pipe = static_cast<uint8_t>((nrf_status() >> 1) & 0x07u);
+        if (pipe > 5u) break;  // 0b111: RX FIFO empty (0b110 unused)
         uint8_t body[daftc::RADIO_MAX_PAYLOAD];
-        g_radio.read(body, n);
+        const uint8_t n = nrf_read_payload(body);
+        if (n == 0u) continue;
         if (pipe == 0u) {  // v2 GROUP (broadcast): our unit, if any, and our slot
             const uint32_t seen_us = micros();
             // now_ms (read before this poll), not millis(): loop() runs update(now) with it next,
