@@ -43,6 +43,15 @@ uint32_t g_last_group_ms;  // v2 traffic seen recently: the IMU is read before e
 // From the call to the UPLINK's first bit on air with RF24: stopListening (85 us txDelay + ~7
 // register operations of ~19 us), the payload write, 130 us TX settling.
 constexpr uint32_t UPLINK_LEAD_US = 390u;
+// The UPLINK's first bit goes on air this long after the slot's start as the robot computes it
+// (radio_v2.h slot_start_us): the gateway turns its radio to RX only once its window has begun
+// and then needs its SPI commands + 130 us RX settling, so a packet that starts at the nominal
+// slot start is not heard.  Before the direct receive path below, the robot's own slowness did
+// this (it timed its slot from a GROUP it read 0.2-0.4 ms late); with the GROUP read ~50 us
+// after its end, a lone robot's UPLINKs landed before the gateway listened: none was relayed
+// (measured in simavr, 1 robot: 0 of 46).  Slots are 370 us and an UPLINK's air time 165 us,
+// so a common delay keeps them apart; the gateway's window has 800 us of guard at its end.
+constexpr uint32_t UPLINK_SLOT_GUARD_US = 400u;
 // The IMU read (I2C, 14 bytes at 400 kHz, ~450 us) and the UPLINK's seal (~930 us) end before
 // the slot.
 constexpr uint32_t IMU_LEAD_US = 2100u;
@@ -293,7 +302,7 @@ void radio_poll(uint32_t now_ms) {
                 if (g.has_slot) {
                     g_slot_pending = true;
                     g_slot_refused = g.refused;
-                    g_slot_due_us = g.slot_us - UPLINK_LEAD_US;
+                    g_slot_due_us = g.slot_us + UPLINK_SLOT_GUARD_US - UPLINK_LEAD_US;
                     // the IMU read must end before the uplink: if there is no time for it,
                     // it follows the uplink (the sample is then one tick older)
                     g_imu_due_us = g.slot_us - IMU_LEAD_US;
