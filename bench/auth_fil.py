@@ -5,8 +5,9 @@ COMMAND_BATCH of up to 4 units per 4 robots each tick, the first flagged BATCH_F
 in the same run: LEGACY (robots without a key: the null seam, zero tags) and KEYED (each robot's
 EEPROM holds a key, written as ``daftc keys eeprom`` writes it; the host seals every unit with
 host/link/secure.py's UnitAuth), and reports per mode the command-to-PWM latency (from the batch
-frame's last byte at the gateway to the robot's PWM change, ms: median and p99) and how many
-commands reached the PWM.  ``keyed - legacy`` is what the robot's AES-CMAC verify adds.
+frame's last byte at the gateway to the robot's PWM change, ms: median and p99), how many
+commands reached the PWM, and how many UPLINKs the gateway relayed (one slot per robot a
+tick).  ``keyed - legacy`` is what the robot's AES-CMAC verify adds.
 
 The harness samples the PWM pins at the end of each lockstep chunk (``--chunk-us``, 100 µs as in
 bench/fil.py): a PWM change is dated by the first chunk end after it, so the figures are
@@ -41,6 +42,7 @@ from host.link.auth import RobotKey
 from host.link.secure import UnitAuth
 from protocol import radio_v2
 from protocol.framing import build_frame
+from protocol.messages import TelemetryV2
 from sim_robot import fil
 
 ROBOTS = 4
@@ -104,6 +106,9 @@ def measure(seconds: float, keyed: bool, tmp: Path, robots: int = ROBOTS,
     return {
         "commands": len(sent),
         "applied": len(to_pwm),
+        # the UPLINKs the gateway relayed (one slot per robot per tick): a robot whose slot
+        # timing is off shows here, not in the latency
+        "uplinks": len(log.messages(TelemetryV2)),
         "command_to_pwm_median_ms": statistics.median(to_pwm) if to_pwm else None,
         "command_to_pwm_p99_ms": _p99(to_pwm),
     }
@@ -144,11 +149,12 @@ def main() -> int:
         sys.stdout.write(json.dumps(out) + "\n")
         return 0
     lines = [f"{a.robots} robots, {a.seconds:g} s per mode, PWM sampled every {a.chunk_us:g} us",
-             "mode     applied/sent  cmd->PWM median  p99 (ms)"]
+             "mode     applied/sent  cmd->PWM median  p99 (ms)  uplinks relayed"]
     for name, m in modes.items():
         med, p99 = m["command_to_pwm_median_ms"], m["command_to_pwm_p99_ms"]
         lines.append(f"{name:<8} {m['applied']:>5}/{m['commands']:<6}  "
-                     f"{'-' if med is None else f'{med:.3f}':>15}  {'-' if p99 is None else f'{p99:.3f}':>8}")
+                     f"{'-' if med is None else f'{med:.3f}':>15}  {'-' if p99 is None else f'{p99:.3f}':>8}"
+                     f"  {m['uplinks']:>6}/{m['commands']}")
     if "auth_adds_median_ms" in out:
         lines.append(f"authentication adds {out['auth_adds_median_ms']:.3f} ms (median)")
     lines.append(f"reference workload {ref_before['reference_ms']:.0f} / {ref_after['reference_ms']:.0f} ms, "
