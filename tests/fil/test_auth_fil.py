@@ -19,6 +19,8 @@ from __future__ import annotations
 import random
 from pathlib import Path
 
+import pytest
+
 import protocol
 from host.keys import eeprom_image
 from host.link.auth import RobotKey
@@ -153,3 +155,35 @@ def test_a_robot_provisioned_with_another_key_obeys_nothing(fil_built: None, tmp
     assert host.wrong_key_problem(0).startswith("robot 0: its uplinks fail authentication: wrong key?")
     failures = [m.auth_failures for m in uplinks]
     assert failures == sorted(failures) and failures[-1] >= 10
+
+
+@pytest.mark.parametrize("robots", [1, 4])
+@pytest.mark.parametrize("keyed", [False, True])
+def test_every_slot_s_uplink_is_relayed(fil_built: None, tmp_path: Path, robots: int,
+                                        keyed: bool) -> None:
+    """bench/auth_fil.py's traffic for 0.3 s: every robot's UPLINK reaches the host in every
+    tick's slot, and every command reaches the PWM.  The robot times its UPLINK from when it read
+    the GROUP packet; once it read it ~50 us after its end (the direct receive path), a lone
+    robot's UPLINK went on air before the gateway listened (0 of 26 relayed; with a 200 us guard
+    ~80 %): robot_main.cpp's UPLINK_SLOT_GUARD_US is what this pins."""
+    from bench.auth_fil import _keys, traffic
+
+    extra: list[str] = []
+    auth = None
+    if keyed:
+        keys = _keys(robots)
+        auth = UnitAuth(keys, list(range(robots)))
+        for r, k in keys.items():
+            image = tmp_path / f"r{r}.eeprom"
+            image.write_bytes(eeprom_image(r, k))
+            extra += ["--eeprom", f"{r}:{image}"]
+    script, sent = traffic(0.3, auth, robots)
+    log = fil.run(script, robots=robots, until_ms=350, threads=2, extra=tuple(extra))
+    uplinks = [m for _, m in log.messages(TelemetryV2)]
+    assert len(uplinks) == len(sent), f"{len(uplinks)} of {len(sent)} UPLINKs relayed"
+    for r in range(robots):
+        assert sum(1 for m in uplinks if m.robot == r) == len(sent) // robots
+    if auth is not None:
+        assert all(auth.open_uplink(protocol.encode_payload(m)).ok for m in uplinks)
+    applied = {(left, right) for r in range(robots) for _, left, right in log.pwm(r)}
+    assert all((c.duty_left, c.duty_right) in applied for _, c in sent)
