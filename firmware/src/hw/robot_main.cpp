@@ -239,7 +239,7 @@ constexpr uint8_t NRF_FLUSH_RX = 0xE2u;
 constexpr uint8_t NRF_NOP = 0xFFu;
 constexpr uint8_t NRF_RX_DR = 0x40u;
 
-inline uint8_t spi_xfer(uint8_t b) {
+__attribute__((always_inline)) inline uint8_t spi_xfer(uint8_t b) {
     SPDR = b;
     while ((SPSR & _BV(SPIF)) == 0u) {
     }
@@ -274,7 +274,15 @@ uint8_t nrf_read_payload(uint8_t* body) {
     }
     csn_low();
     (void)spi_xfer(NRF_R_RX_PAYLOAD);
-    for (uint8_t i = 0; i < n; ++i) body[i] = spi_xfer(NRF_NOP);
+    // the next byte's transfer starts as soon as this one is read (16 cycles a byte at F_CPU/2)
+    SPDR = NRF_NOP;
+    for (uint8_t i = 0; i < n; ++i) {
+        while ((SPSR & _BV(SPIF)) == 0u) {
+        }
+        const uint8_t b = SPDR;
+        if (static_cast<uint8_t>(i + 1u) < n) SPDR = NRF_NOP;
+        body[i] = b;
+    }
     csn_high();
     csn_low();
     (void)spi_xfer(NRF_W_STATUS);
