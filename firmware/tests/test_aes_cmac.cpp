@@ -3,6 +3,7 @@
 #include <string.h>
 
 #include "aes128.h"
+#include "auth.h"
 #include "auth_vectors.h"
 #include "check.h"
 #include "cmac.h"
@@ -122,6 +123,35 @@ TEST(ct_equal_compares_every_byte) {
             memcpy(b, a, 4);
             b[i] = static_cast<uint8_t>(b[i] ^ (1u << bit));
             CHECK(!ct_equal(a, b, 4));
+        }
+    }
+}
+
+// auth_tag's one-block path (MAC input 6 + len < 16 bytes: built in place, xored with K2, one
+// AES call; the command unit's open) and its streaming path (longer units) against the plain
+// CMAC of dir | robot | ctr LE | unit, for every length 0..26, both directions, counters with
+// every byte set.
+TEST(auth_tag_is_the_truncated_cmac_of_header_and_unit_at_every_length) {
+    Cmac key;
+    cmac_init(&key, authvec::CMAC_KEY);
+    const uint32_t ctrs[3] = {0u, 0x01020304UL, 0xFFFEFDFCUL};
+    for (uint8_t len = 0; len <= 26u; ++len) {
+        for (uint8_t dir = 0; dir < 2u; ++dir) {
+            for (uint32_t ctr : ctrs) {
+                uint8_t msg[6 + 26];
+                msg[0] = dir;
+                msg[1] = static_cast<uint8_t>(7u + len);
+                msg[2] = static_cast<uint8_t>(ctr);
+                msg[3] = static_cast<uint8_t>(ctr >> 8);
+                msg[4] = static_cast<uint8_t>(ctr >> 16);
+                msg[5] = static_cast<uint8_t>(ctr >> 24);
+                for (uint8_t i = 0; i < len; ++i) msg[6 + i] = static_cast<uint8_t>(i * 37u + len);
+                uint8_t want[16];
+                cmac(&key, msg, 6u + len, want);
+                uint8_t got[4];
+                auth_tag(&key, dir, msg[1], ctr, msg + 6, len, got);
+                CHECK(same(got, want, 4));
+            }
         }
     }
 }

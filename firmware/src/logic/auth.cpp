@@ -25,18 +25,23 @@ uint32_t get_u32(const uint8_t* p) {
 void auth_tag(const Cmac* key, uint8_t dir, uint8_t robot, uint32_t ctr, const uint8_t* unit,
               uint8_t len, uint8_t* tag4) {
     if (AUTH_HEADER_SIZE + len < AES128_BLOCK_SIZE) {
-        // One padded block (radio v2's command unit: 6 + 8 = 14 bytes): built in place, xored
-        // with K2, one AES call -- RFC 4493's last-block rule without the byte-wise CMAC
-        // buffering (the command-to-PWM path, docs/security.md §7; same tag, tested).
+        // One padded block (radio v2's command unit: 6 + 8 = 14 bytes): built in place and
+        // xored with K2 in the same pass, one AES call -- RFC 4493's last-block rule without the
+        // byte-wise CMAC buffering (the command-to-PWM path, docs/security.md §7; same tag,
+        // tested against the streaming CMAC and the RFC vectors).
+        const uint8_t* k2 = key->k2;
         uint8_t b[AES128_BLOCK_SIZE];
-        b[0] = dir;
-        b[1] = robot;
-        put_u32(&b[2], ctr);
-        uint8_t i = AUTH_HEADER_SIZE;
-        for (uint8_t k = 0; k < len; ++k) b[i++] = unit[k];
-        b[i++] = 0x80u;
-        while (i < AES128_BLOCK_SIZE) b[i++] = 0u;
-        for (uint8_t k = 0; k < AES128_BLOCK_SIZE; ++k) b[k] = static_cast<uint8_t>(b[k] ^ key->k2[k]);
+        b[0] = static_cast<uint8_t>(dir ^ k2[0]);
+        b[1] = static_cast<uint8_t>(robot ^ k2[1]);
+        b[2] = static_cast<uint8_t>(static_cast<uint8_t>(ctr) ^ k2[2]);
+        b[3] = static_cast<uint8_t>(static_cast<uint8_t>(ctr >> 8) ^ k2[3]);
+        b[4] = static_cast<uint8_t>(static_cast<uint8_t>(ctr >> 16) ^ k2[4]);
+        b[5] = static_cast<uint8_t>(static_cast<uint8_t>(ctr >> 24) ^ k2[5]);
+        uint8_t* o = b + AUTH_HEADER_SIZE;
+        const uint8_t* kk = k2 + AUTH_HEADER_SIZE;
+        for (uint8_t k = 0; k < len; ++k) *o++ = static_cast<uint8_t>(unit[k] ^ *kk++);
+        *o++ = static_cast<uint8_t>(0x80u ^ *kk++);
+        while (o < b + AES128_BLOCK_SIZE) *o++ = *kk++;  // zero padding ^ K2
         aes128_encrypt(&key->aes, b, b);
         for (uint8_t k = 0; k < AUTH_TAG_SIZE; ++k) tag4[k] = b[k];
         return;
