@@ -32,6 +32,17 @@ Topology (the lab config's ``team_bus`` section, host.team.bus_registry.TeamBusC
 
 Each bus also declares a liveliness token ``PREFIX/bus/ORIGIN``; :meth:`ZenohBus.wait_peers` waits
 until the tokens of n other buses are seen (their subscriptions are declared before their token).
+A bus that closes first puts a goodbye on ``PREFIX/bye/ORIGIN``; a peer whose token goes without
+one (its process crashed or was killed) is counted in ``peers_lost`` (``peers_left_at``: when, on
+this bus's clock), which host.agent.gateway_group makes a reason the mission is not completed.
+
+Latency (wall clock; docs/architecture.md, "Wall clock: where a neighbour's age comes from"):
+publishers are ``express`` (sent at once, never held for batching), with congestion control
+``DROP`` (a tick never blocks on a slow peer) except in lockstep, where a lost message would stall
+the clock marks (``BLOCK``).  Zenoh's rx/acc/tx/net runtimes hand over to its app runtime's one
+worker thread (``ZENOH_RUNTIME``, unless the environment sets it): fewer threads competing with the
+agents' thread.  ``trace=True`` records (sample time, wall time) of every put and every message
+received from another process (``trace_tx``, ``trace_rx``): the stages of a message's age.
 
 Lockstep across processes (``lockstep_peers`` > 0: a team split over processes, host.agent): at
 each ``deliver`` the bus first publishes a clock mark on ``PREFIX/clock/ORIGIN`` (its clock's now,
@@ -51,16 +62,23 @@ import contextlib
 import json
 import logging
 import math
+import os
 import struct
 import threading
+import time
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
-import zenoh
+#: Zenoh's runtimes (rx, acc, tx, net) hand their work over to the app runtime's one worker thread
+#: (module docstring, "Latency"), unless the environment says otherwise; read once, when Zenoh starts
+ZENOH_RUNTIME = "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app))"
+os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
 
-from host.errors import BusError
-from host.team.bus import DEFAULT_SILENCE_S, Stamped, TeamBus, wrap
-from host.team.messages import AgentMessage, ErrorBatch, ErrorMessage, StatusMessage
+import zenoh  # noqa: E402
+
+from host.errors import BusError  # noqa: E402
+from host.team.bus import DEFAULT_SILENCE_S, Stamped, TeamBus, wrap  # noqa: E402
+from host.team.messages import AgentMessage, ErrorBatch, ErrorMessage, StatusMessage  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -69,6 +87,10 @@ DEFAULT_LISTEN = ("tcp/127.0.0.1:0",)
 #: a clock mark: magic, version, origin (u64), the bus time (f64, s), the newest sequence number (u64)
 CLOCK_MARK = struct.Struct("<2sBQdQ")
 CLOCK_MAGIC = b"DC"
+#: goodbye, put on PREFIX/bye/ORIGIN when a bus closes (before its liveliness token goes): magic,
+#: version, origin (u64); a peer whose token goes without it is counted lost (``peers_lost``)
+BYE = struct.Struct("<2sBQ")
+BYE_MAGIC = b"DY"
 
 
 def zenoh_config(mode: str, connect: Sequence[str], listen: Sequence[str]) -> zenoh.Config:
@@ -98,7 +120,8 @@ class ZenohBus(TeamBus):
     def __init__(self, subscribers: Iterable[int], *, clock: Callable[[], float] | None = None,
                  mode: str = "peer", connect: Sequence[str] = (), listen: Sequence[str] = (),
                  key_prefix: str = "daftc/team", deliver_timeout_s: float = 1.0,
-                 silence_after: float | None = DEFAULT_SILENCE_S, lockstep_peers: int = 0) -> None:
+                 silence_after: float | None = DEFAULT_SILENCE_S, lockstep_peers: int = 0,
+                 trace: bool = False, express: bool = True) -> None:
         super().__init__(subscribers, clock=clock, silence_after=silence_after)
         if lockstep_peers < 0:
             raise BusError(f"zenoh team bus: lockstep_peers must be >= 0, got {lockstep_peers}")
@@ -109,6 +132,7 @@ class ZenohBus(TeamBus):
             raise BusError(f"zenoh team bus: mode must be peer or client, got {mode!r}")
         self.prefix = key_prefix
         self._clock_prefix = f"{key_prefix}/clock/"
+        self._bye_prefix = f"{key_prefix}/bye/"
         self.deliver_timeout_s = deliver_timeout_s
         self.deliver_timeouts = 0
         self._cond = threading.Condition(self._rx_lock)
@@ -116,6 +140,17 @@ class ZenohBus(TeamBus):
         self._sent = 0  # the sequence number of the newest message published here
         self._echoed = 0  # ... of the newest of them received back
         self._peers: set[str] = set()
+        self._left: dict[int, float] = {}  # peer origin -> the bus clock when its token went (NaN: no clock)
+        self._bye: set[int] = set()  # peer origins that said goodbye (closed their bus) before going
+        self.bad_byes = 0
+        #: with ``trace``: (sample time, wall time.time()) of every put here / every message received
+        #: from another process (when its Zenoh callback queued it): the stages of a message's age
+        self.trace_tx: list[tuple[float, float]] | None = [] if trace else None
+        self.trace_rx: list[tuple[float, float]] | None = [] if trace else None
+        # QoS (module docstring, "Latency"): express (never batched), and in lockstep BLOCK (a
+        # message lost would stall the lockstep), else DROP (a late tick must not wait for a peer)
+        self._qos = {"express": express, "congestion_control": zenoh.CongestionControl.BLOCK
+                     if lockstep_peers else zenoh.CongestionControl.DROP}
         try:
             self._session = zenoh.open(zenoh_config(mode, connect, listen))
         except zenoh.ZError as exc:
@@ -148,13 +183,16 @@ class ZenohBus(TeamBus):
     def _on_sample(self, sample: Any) -> None:
         try:
             payload = sample.payload.to_bytes()
-            clock = str(sample.key_expr).startswith(self._clock_prefix)
+            key = str(sample.key_expr)
+            clock = key.startswith(self._clock_prefix)
         except Exception:  # a callback must never raise into Zenoh
             with self._rx_lock:
                 self.bad_payload += 1
             return
         if clock:
             self._on_clock(payload)
+        elif key.startswith(self._bye_prefix):
+            self._on_bye(payload)
         else:
             self.receive_raw(payload)
 
@@ -172,6 +210,30 @@ class ZenohBus(TeamBus):
             if origin != self.origin:
                 self._marks.setdefault(origin, {})[t] = seq
 
+    def _on_bye(self, payload: bytes) -> None:
+        with self._cond:
+            try:
+                magic, version, origin = BYE.unpack(payload)
+            except struct.error:
+                self.bad_byes += 1
+                return
+            if magic != BYE_MAGIC or version != 1:
+                self.bad_byes += 1
+                return
+            self._bye.add(origin)
+
+    @property
+    def peers_left_at(self) -> list[float]:
+        """The bus clock's times at which a peer bus went without saying goodbye (its process
+        crashed or was killed: its liveliness token went, no ``bye``), in time order."""
+        with self._cond:
+            return sorted(t for o, t in self._left.items() if o not in self._bye)
+
+    @property
+    def peers_lost(self) -> int:
+        """How many peer buses went without saying goodbye (:attr:`peers_left_at`)."""
+        return len(self.peers_left_at)
+
     def _on_liveliness(self, sample: Any) -> None:
         key = str(sample.key_expr)
         with self._cond:
@@ -180,6 +242,10 @@ class ZenohBus(TeamBus):
             if sample.kind == zenoh.SampleKind.PUT:
                 self._peers.add(key)
             else:
+                if key in self._peers:
+                    with contextlib.suppress(ValueError):
+                        self._left[int(key.rsplit("/", 1)[1], 16)] = (
+                            math.nan if self._clock is None else float(self._clock()))
                 self._peers.discard(key)
                 with contextlib.suppress(ValueError):
                     self._marks.pop(int(key.rsplit("/", 1)[1], 16), None)
@@ -205,11 +271,13 @@ class ZenohBus(TeamBus):
         pub = self._publishers.get(key)
         try:
             if pub is None:
-                pub = self._publishers[key] = self._session.declare_publisher(key)
+                pub = self._publishers[key] = self._session.declare_publisher(key, **self._qos)
             with self._cond:
                 self._sent += 1
                 seq = self._sent
             pub.put(wrap(self.origin, seq, msg))
+            if self.trace_tx is not None:
+                self.trace_tx.append((math.nan if sample_time is None else sample_time, time.time()))
         except zenoh.ZError as exc:
             raise BusError(f"zenoh team bus: cannot publish on {key}: {exc}") from exc
 
@@ -217,6 +285,9 @@ class ZenohBus(TeamBus):
         self._inbox.append((origin, seq, msg))
         if origin == self.origin:
             self._echoed = seq
+        elif self.trace_rx is not None:
+            stamp = msg.sample_time
+            self.trace_rx.append((math.nan if stamp is None else stamp, time.time()))
 
     def _received(self) -> None:  # holding _rx_lock
         self._cond.notify_all()
@@ -252,7 +323,7 @@ class ZenohBus(TeamBus):
         pub = self._publishers.get(key)
         try:
             if pub is None:
-                pub = self._publishers[key] = self._session.declare_publisher(key)
+                pub = self._publishers[key] = self._session.declare_publisher(key, **self._qos)
             pub.put(CLOCK_MARK.pack(CLOCK_MAGIC, 1, self.origin, now, mine))
         except zenoh.ZError as exc:
             raise BusError(f"zenoh team bus: cannot publish the clock mark on {key}: {exc}") from exc
@@ -290,6 +361,9 @@ class ZenohBus(TeamBus):
         return [(m, m.sample_time) for _, _, m in take]
 
     def _close(self) -> None:
+        with contextlib.suppress(zenoh.ZError):  # goodbye first: a peer tells a close from a crash
+            self._session.put(f"{self._bye_prefix}{self.origin:016x}", BYE.pack(BYE_MAGIC, 1, self.origin),
+                              express=True, congestion_control=zenoh.CongestionControl.BLOCK)
         for undeclare in (self._token.undeclare, self._live_sub.undeclare, self._sub.undeclare,
                           *(p.undeclare for p in self._publishers.values())):
             with contextlib.suppress(zenoh.ZError):  # the session is going anyway
@@ -314,4 +388,5 @@ class ZenohBus(TeamBus):
             return self._cond.wait_for(lambda: self.received >= n, timeout_s)
 
     def stats(self) -> dict[str, int]:
-        return {**super().stats(), "deliver_timeouts": self.deliver_timeouts, "bad_marks": self.bad_marks}
+        return {**super().stats(), "deliver_timeouts": self.deliver_timeouts, "bad_marks": self.bad_marks,
+                "peers_lost": self.peers_lost, "bad_byes": self.bad_byes}
