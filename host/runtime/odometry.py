@@ -141,6 +141,34 @@ def with_pose(m: Measurement, p: tuple[float, float, float, float]) -> Measureme
     return out
 
 
+_FIELDS = tuple(f.name for f in fields(Measurement))
+
+
+def measurement(x: float, y: float, phi: float, omega_r: float, omega_l: float, stamp: float,
+                battery_voltage: float | None, applied_duty: tuple[float, float] | None,
+                gyro_z: float | None, pose_stamp: float | None, stamp_uncertainty: float,
+                pose_dead_reckoned: bool, applied_span: tuple[float, float] | None) -> Measurement:
+    """``Measurement(x, y, ..., applied_span)`` with every field given in declaration order,
+    without the frozen dataclass's ``__init__`` (one ``object.__setattr__`` per field: 6 us of the
+    odometry's 14 us per TELEMETRY): the instance's ``__dict__`` filled at once, the same fields in
+    the same order (:data:`_FIELDS`; the plain constructor when Measurement is not a plain copyable
+    dataclass of exactly these fields)."""
+    if not _FAST_NEW:
+        return Measurement(x, y, phi, omega_r, omega_l, stamp, battery_voltage, applied_duty, gyro_z,
+                           pose_stamp, stamp_uncertainty, pose_dead_reckoned, applied_span)
+    out = object.__new__(Measurement)
+    out.__dict__.update(x=x, y=y, phi=phi, omega_r=omega_r, omega_l=omega_l, stamp=stamp,
+                        battery_voltage=battery_voltage, applied_duty=applied_duty, gyro_z=gyro_z,
+                        pose_stamp=pose_stamp, stamp_uncertainty=stamp_uncertainty,
+                        pose_dead_reckoned=pose_dead_reckoned, applied_span=applied_span)
+    return out
+
+
+_FAST_NEW = _COPYABLE and _FIELDS == (
+    "x", "y", "phi", "omega_r", "omega_l", "stamp", "battery_voltage", "applied_duty", "gyro_z",
+    "pose_stamp", "stamp_uncertainty", "pose_dead_reckoned", "applied_span")
+
+
 class OdometryTracker:
     """Keeps each robot's dead reckoning and turns received messages into measurements."""
 
@@ -185,6 +213,96 @@ class OdometryTracker:
                      applied_duty: tuple[float, float] | None = None,
                      applied_span: tuple[float, float] | None = None) -> None:
         """A TELEMETRY received at host_time; sent_time is when the command it answers
+        (msg.last_command_seq) was sent, on the same time scale (None: unknown); applied_duty the
+        (right, left) duty fractions the robot applied over the interval ending at this sample
+        (host.runtime.input_gate.AppliedDuty; None: unknown, the controller assumes what it sent),
+        applied from applied_span[0] to applied_span[1] then nothing up to this sample (None: since
+        the previous report).
+
+        :meth:`on_telemetry_reference` step for step (the same floating-point operations in the same
+        order), with the state read once into locals, the 16-bit unwraps inlined and the Measurement
+        built by :func:`measurement` (every run of the demo's mission calls this 24 000 times);
+        tests/runtime/test_odometry_fast.py checks both give the same state and Measurements."""
+        st = self.state.get(msg.robot)
+        if st is None:
+            return
+        if st.telemetry_seq is not None and msg.seq == st.telemetry_seq:
+            st.duplicates += 1
+            return
+        st.telemetry_seq = msg.seq
+        if msg.battery:
+            st.battery = msg.battery * _BATTERY_SCALE
+        ts = msg.timestamp_ms
+        enc_r = st.enc_r
+        if enc_r is None:  # first sample: only the references
+            st.enc_r, st.enc_l, st.ts_raw = msg.encoder_right, msg.encoder_left, ts
+            st.robot_time = ts / 1000.0
+            st.offset = host_time - st.robot_time
+            st.prev_sent = sent_time
+            return
+        dt_ms = (ts - st.ts_raw) % 65536
+        if dt_ms >= 32768:
+            dt_ms -= 65536
+        prev_sent = st.prev_sent
+        dt_host = None if sent_time is None or prev_sent is None else sent_time - prev_sent
+        if dt_ms < 0 or (dt_ms == 0 and not (dt_host is not None and dt_host > 0)):
+            st.duplicates += 1  # a stale or reordered sample: nothing new in it
+            return
+        st.prev_sent = sent_time
+        raw_r, raw_l = msg.encoder_right, msg.encoder_left
+        d_r = (raw_r - enc_r) % 65536
+        if d_r >= 32768:
+            d_r -= 65536
+        d_l = (raw_l - st.enc_l) % 65536
+        if d_l >= 32768:
+            d_l -= 65536
+        st.enc_r, st.enc_l, st.ts_raw = raw_r, raw_l, ts
+        robot_time = st.robot_time = st.robot_time + dt_ms / 1000.0
+        recv_off, sent_off = st.recv_off, st.sent_off
+        recv_off.push(host_time - robot_time)
+        if sent_time is not None:
+            sent_off.push(sent_time - robot_time)
+        hi = recv_off.value
+        lo = min(sent_off.value, hi) if sent_off else None
+        offset = st.offset = hi if lo is None else lo
+        uncertainty = st.uncertainty = math.inf if lo is None else hi - lo
+        gyro_raw = msg.gyro_z
+        gyro_z = st.gyro_z = gyro_raw * _GYRO_SCALE
+        dt = dt_host if dt_host is not None and dt_host > 0 else dt_ms / 1000.0
+        cfg = self.cfg
+        rad_per_tick = 2.0 * math.pi / cfg.ticks_per_rev
+        a_r, a_l = d_r * rad_per_tick, d_l * rad_per_tick
+        scale = self.wheel_scale.get(msg.robot)
+        if scale is not None:
+            a_r, a_l = a_r * scale[0], a_l * scale[1]
+        omega_r = st.omega_r = a_r / dt
+        omega_l = st.omega_l = a_l / dt
+        r = self.r
+        ds = r * (a_r + a_l) / 2.0
+        dphi_enc = r * (a_r - a_l) / (2.0 * self.L)
+        w = cfg.gyro_weight
+        dphi = (1.0 - w) * dphi_enc + w * gyro_raw * _GYRO_SCALE * dt
+        fresh_pose = (cfg.use_pose and st.pose_time is not None
+                      and host_time - st.pose_time <= cfg.max_pose_age_s)
+        stamp = sent_time if sent_time is not None else robot_time + offset
+        st.last_age = host_time - stamp
+        if fresh_pose:  # the pose source provides the pose (on_pose); no dead-reckoned one
+            x = y = phi = math.nan
+        else:
+            phi0 = st.phi
+            mid = phi0 + dphi / 2.0
+            x = st.x = st.x + ds * math.cos(mid)
+            y = st.y = st.y + ds * math.sin(mid)
+            phi = st.phi = math.atan2(math.sin(phi0 + dphi), math.cos(phi0 + dphi))
+        st.pending.append(measurement(x, y, phi, omega_r, omega_l, stamp, st.battery, applied_duty, gyro_z,
+                                      None, uncertainty, not fresh_pose, applied_span))
+
+    def on_telemetry_reference(self, msg: protocol.Telemetry, host_time: float,
+                               sent_time: float | None = None,
+                     applied_duty: tuple[float, float] | None = None,
+                     applied_span: tuple[float, float] | None = None) -> None:
+        """The plain version of :meth:`on_telemetry` (same state, same Measurement): a TELEMETRY
+        received at host_time; sent_time is when the command it answers
         (msg.last_command_seq) was sent, on the same time scale (None: unknown); applied_duty the
         (right, left) duty fractions the robot applied over the interval ending at this sample
         (host.runtime.input_gate.AppliedDuty; None: unknown, the controller assumes what it sent),
