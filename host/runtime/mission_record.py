@@ -87,17 +87,23 @@ def formation_error_reference(members: list[int], poses: dict[int, Any], refs: d
 def formation_error(members: tuple[int, ...] | list[int], poses: dict[int, tuple[float, float]],
                     refs: dict[int, tuple[float, float]]) -> float:
     """:func:`formation_error_reference` on (x, y) float pairs, the same floats: the differences as
-    Python floats (the same IEEE operations numpy does elementwise) and numpy's norm of a 2-vector
-    without its checks (``norm`` of a 1-D float array is ``sqrt(x.dot(x))``, the square root
-    correctly rounded either way)."""
+    Python floats (the same IEEE operations numpy does elementwise) and the norm of each 2-vector as
+    ``sqrt(dx * dx + dy * dy)``, which is what numpy's ``norm`` (``sqrt(x.dot(x))``) computes for two
+    elements (each product rounded, then their sum: no fused multiply-add), the square root correctly
+    rounded either way.  tests/runtime/test_formation_error.py checks it bit for bit against the
+    numpy reference (on a BLAS whose 2-element dot fused the multiply-add, that test would tell)."""
     ids = [r for r in members if r in refs and r in poses]
     err = 0.0
+    sqrt = math.sqrt
     for a in range(len(ids)):
         (pix, piy), (rix, riy) = poses[ids[a]], refs[ids[a]]
         for b in range(a + 1, len(ids)):
             (pjx, pjy), (rjx, rjy) = poses[ids[b]], refs[ids[b]]
-            d = np.array(((pix - pjx) - (rix - rjx), (piy - pjy) - (riy - rjy)))
-            err = max(err, math.sqrt(d.dot(d)))
+            dx = (pix - pjx) - (rix - rjx)
+            dy = (piy - pjy) - (riy - rjy)
+            d = sqrt(dx * dx + dy * dy)
+            if d > err:
+                err = d
     return err
 
 
@@ -146,7 +152,89 @@ class MissionRecord:
             self._end_gap(rec, t)
 
     def tick(self, k: int, t: float, cmds: list[protocol.Message]) -> None:
-        """Record tick k (at mission time t) after the controller ran and ``cmds`` went out."""
+        """Record tick k (at mission time t) after the controller ran and ``cmds`` went out.
+
+        :meth:`tick_reference` with each robot's arrays converted once (``tolist`` of a float64
+        array gives the floats ``float(a[i])`` does), each ``/estimate`` record built as one dict
+        display (the same keys in the same order) and no per-value helper calls;
+        tests/runtime/test_mission_record_fast.py checks both write the same records and events."""
+        ctl = self.controller
+        log = self.log
+        diagnostics, records = ctl.diagnostics, self.records
+        refs: dict[int, tuple[float, float]] = {}
+        poses: dict[int, tuple[float, float]] = {}
+        members: tuple[int, ...] = ()
+        ndarray, f64 = np.ndarray, np.float64
+        for r in self.robots:
+            d = diagnostics[r]
+            diag, status = d.diagnosis, d.status
+            rec = records[r]
+            detected = diag.detected
+            if detected and rec.fault_detected_at_s is None:
+                rec.fault_detected_at_s = t
+                self.event(t, "detected", f"robot {r}: fault detected (P(fault) = {diag.p_fault:.3f})", r)
+            wheel = WHEELS.get(int(diag.isolated))
+            if wheel is not None:
+                if rec.isolated != wheel:
+                    rec.isolated = wheel
+                    self.event(t, "isolated", f"robot {r}: {wheel} motor, zeta = {diag.zeta:.3f}", r)
+                if not rec.excluded:  # frozen at exclusion: the motors are off then
+                    rec.zeta_hat = float(diag.zeta)
+            sev = _severity_name(diag.severity)
+            if sev != rec.severity and sev in ("healthy", "partial", "severe"):
+                self.event(t, "severity", f"robot {r}: {rec.severity} -> {sev}", r)
+                rec.severity = sev
+            rec.measurement_gaps = int(diag.gap_count)
+            ref_xy: list[float] | None = None
+            if status is not None:
+                if status.excluded and not rec.excluded:
+                    rec.excluded = True
+                    rec.excluded_at_s = t
+                    self.event(t, "excluded", f"robot {r}: excluded from the team, motors off", r)
+                if not status.excluded:
+                    members = status.members
+                reference = status.reference
+                if reference is not None:
+                    ref_xy = [float(reference.x), float(reference.y)]
+                    refs[r] = (ref_xy[0], ref_xy[1])
+            pose = diag.pose
+            pose_list = (pose.tolist() if type(pose) is ndarray and pose.dtype == f64 and pose.ndim == 1
+                         else [float(v) for v in pose])
+            poses[r] = (pose_list[0], pose_list[1])
+            if log is not None:
+                p = diag.probabilities
+                th = diag.theta_hat
+                if status is not None:
+                    est = {
+                        "robot": r, "k": k, "measured": bool(diag.measured), "p": _floats(p),
+                        "p_fault": float(diag.p_fault), "detected": bool(detected), "isolated": wheel,
+                        "theta_hat": _floats(th), "zeta": float(diag.zeta), "severity": sev,
+                        "pose": pose_list, "eta_in": list(d.eta_in), "excluded": bool(status.excluded),
+                        "members": list(status.members), "reference": ref_xy,
+                        "wheel_reference": list(status.wheel_reference),
+                        "zeta_team": float(status.zeta_team), "path_s": float(status.path_s),
+                    }
+                else:
+                    est = {
+                        "robot": r, "k": k, "measured": bool(diag.measured), "p": _floats(p),
+                        "p_fault": float(diag.p_fault), "detected": bool(detected), "isolated": wheel,
+                        "theta_hat": _floats(th), "zeta": float(diag.zeta), "severity": sev,
+                        "pose": pose_list, "eta_in": list(d.eta_in), **_NO_STATUS, "members": [],
+                    }
+                log.write("/estimate", t, est)
+        # formation error: max over member pairs of |(p_i - p_j) - (r_i - r_j)|
+        err = formation_error(members, poses, refs)
+        self.formation_errors.append(err)
+        if log is not None:
+            write = log.write
+            for c in cmds:
+                assert isinstance(c, protocol.Command)
+                write("/command", t, {"robot": c.robot, "seq": c.seq, "duty_right": c.duty_right,
+                                      "duty_left": c.duty_left, "flags": c.flags})
+            write("/team", t, {"k": k, "members": list(members), "formation_error": err})
+
+    def tick_reference(self, k: int, t: float, cmds: list[protocol.Message]) -> None:
+        """The plain version of :meth:`tick`: the same events, records and summary state."""
         ctl = self.controller
         log = self.log
         diagnostics, records = ctl.diagnostics, self.records
