@@ -58,6 +58,12 @@ FIGURES = ("trajectories", "probabilities", "theta_zeta", "wheel_speeds", "forma
 # what a figure's drawing raises on records that lack what it draws
 _DRAW_ERRORS = (KeyError, IndexError, TypeError, ValueError)
 DPI = 110
+#: the figures from the costliest to draw to the cheapest (CPU s on the 60 s demo, one process:
+#: consistency 1.04, wheel_speeds 0.42, probabilities 0.35, theta_zeta 0.33, separation 0.28,
+#: formation_link 0.25, trajectories 0.15): the pool hands them out in this order, so that two
+#: workers end within ~0.1 s of each other (consistency first alone, then the rest after the others)
+_COST_RANK = {name: i for i, name in enumerate(("consistency", "wheel_speeds", "probabilities", "theta_zeta",
+                                                 "separation", "formation_link", "trajectories"))}
 
 
 class PlotError(HostError):
@@ -165,8 +171,8 @@ class FigurePool:
             return dict(draw_figure(n, data, out_dir) for n in names)
         self.start(data)
         assert self._executor is not None
-        # the costliest first, so the others fill the other workers meanwhile
-        order = sorted(names, key=lambda n: n != "consistency")
+        # the costliest first (longest-processing-time order), so that the cheap ones fill in last
+        order = sorted(names, key=lambda n: _COST_RANK.get(n, len(_COST_RANK)))
         executor, inherited = self._executor, self._forked_with is data
         jobs = {n: executor.submit(_draw_inherited, n, out_dir) if inherited
                 else executor.submit(draw_figure, n, data, out_dir) for n in order}

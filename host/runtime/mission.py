@@ -291,26 +291,33 @@ class Mission:
             msgs = gw.session.poll()
         msgs = gw.incoming(msgs)  # team ids (the one gateway: as they came)
         log = self.log
+        # bound once per tick: the loop below runs for each of the ~9 messages of every tick
+        records, heard, sent_at, period = self.records, self._heard, self._sent_at, self.period
+        saw_telemetry, applied_on = self.gate.saw_telemetry, self.applied.on_telemetry
+        odometry = self.odometry
+        telemetry_cls, pose_cls = protocol.Telemetry, protocol.Pose
         for m in msgs:
             if log is not None:
                 log_message(log, t, m)
-            if isinstance(m, protocol.Telemetry):
-                if m.robot in self.records:
-                    self.records[m.robot].telemetry_received += 1
-                    self._heard.add(m.robot)
+            if isinstance(m, telemetry_cls):
+                robot, last_seq = m.robot, m.last_command_seq
+                rec = records.get(robot)
+                if rec is not None:
+                    rec.telemetry_received += 1
+                    heard.add(robot)
                     self._check_latch(m, t)
-                    self.gate.saw_telemetry(m.robot, m.last_command_seq, m.status)
-                sent = self._sent_at.get(m.robot, {}).get(m.last_command_seq)
+                    saw_telemetry(robot, last_seq, m.status)
+                sent_of = sent_at.get(robot)
+                sent = None if sent_of is None else sent_of.get(last_seq)
                 # the send time on the controller's scale (mission time + period) bounds the sample time
-                report = self.applied.on_telemetry(m.robot, m.last_command_seq, m.status, m.seq)
+                report = applied_on(robot, last_seq, m.status, m.seq)
                 duty, span = (None, None) if report is None else report
-                self.odometry.on_telemetry(m, t_ctrl, None if sent is None else sent + self.period, duty,
-                                           None if span is None else (span[0] + self.period,
-                                                                      span[1] + self.period))
+                odometry.on_telemetry(m, t_ctrl, None if sent is None else sent + period, duty,
+                                      None if span is None else (span[0] + period, span[1] + period))
                 if sent is not None:  # sampled when that command arrived: its age is an upper bound
                     self.telemetry_ages.append(t - sent)
-            elif isinstance(m, protocol.Pose):
-                self.odometry.on_pose(m, t_ctrl)
+            elif isinstance(m, pose_cls):
+                odometry.on_pose(m, t_ctrl)
             elif isinstance(m, protocol.LinkStats):
                 self.link_stats[m.robot] = m
             elif isinstance(m, protocol.Error) and m.code != protocol.ErrorCode.OK:
