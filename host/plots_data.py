@@ -71,21 +71,54 @@ class ConsistencySeries:
     dof: list[int] = field(default_factory=list)
     r: list[list[float]] = field(default_factory=list)
     _arrays: tuple[np.ndarray, ...] | None = None
+    #: rows already turned into arrays by :meth:`compact` (t, nis, innovation, dof, r), oldest first
+    _chunks: list[tuple[np.ndarray, ...]] = field(default_factory=list)
+
+    def _rows_as_arrays(self) -> tuple[np.ndarray, ...]:
+        """The rows held in the lists as (t (n,), nis (n, 3), innovation (n, 1, m), dof (n,), r (n, m)),
+        m the longest innovation row, NaN where a row is short."""
+        n = len(self.t)
+        m = max((len(row) for row in self.innovation), default=0)
+        inn = np.full((n, 1, m), np.nan)
+        r = np.full((n, m), np.nan)
+        nis = np.full((n, 3), np.nan)
+        for i in range(n):
+            row, rr, nn = self.innovation[i], self.r[i], self.nis[i][:3]
+            inn[i, 0, : len(row)] = row
+            r[i, : len(rr)] = rr
+            nis[i, : len(nn)] = nn
+        return np.asarray(self.t, dtype=float), nis, inn, np.asarray(self.dof, dtype=float), r
+
+    def compact(self) -> None:
+        """Turn the rows gathered so far into arrays now (while more come in); :meth:`arrays` gives
+        the same arrays as without it (each chunk NaN-padded to the longest row of all)."""
+        if self._arrays is None and self.t:
+            self._chunks.append(self._rows_as_arrays())
+            self.t, self.nis, self.innovation, self.dof, self.r = [], [], [], [], []
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         if self._arrays is None:
-            n = len(self.t)
-            m = max((len(row) for row in self.innovation), default=0)
-            inn = np.full((n, 1, m), np.nan)
-            r = np.full((n, m), np.nan)
-            nis = np.full((n, 3), np.nan)
-            for i in range(n):
-                row, rr, nn = self.innovation[i], self.r[i], self.nis[i][:3]
-                inn[i, 0, : len(row)] = row
-                r[i, : len(rr)] = rr
-                nis[i, : len(nn)] = nn
-            self._arrays = (np.asarray(self.t, dtype=float), nis, inn, np.asarray(self.dof, dtype=float), r)
+            tail = self._rows_as_arrays()
             self.t, self.nis, self.innovation, self.dof, self.r = [], [], [], [], []  # keep one copy
+            if not self._chunks:
+                self._arrays = tail
+            else:
+                parts = [*self._chunks, tail]
+                m = max(part[2].shape[2] for part in parts)
+
+                def padded(a: np.ndarray) -> np.ndarray:  # (n, ..., m_part) -> (n, ..., m), NaN after
+                    if a.shape[-1] == m:
+                        return a
+                    out = np.full((*a.shape[:-1], m), np.nan)
+                    out[..., : a.shape[-1]] = a
+                    return out
+
+                self._arrays = (np.concatenate([part[0] for part in parts]),
+                                np.concatenate([part[1] for part in parts]),
+                                np.concatenate([padded(part[2]) for part in parts]),
+                                np.concatenate([part[3] for part in parts]),
+                                np.concatenate([padded(part[4]) for part in parts]))
+                self._chunks = []
         t, nis, inn, dof, r = self._arrays
         return t, nis, inn, dof, r
 
@@ -110,6 +143,9 @@ class FigureData:
         self.safety: list[tuple[float, dict[str, Any]]] = []  # the /safety records (t, record)
         self.missing: set[tuple[str, str]] = set()  # (topic, key) some record lacked
         self._finished = False
+        # columns already turned into arrays by compact(): (group, robot or None, key) -> chunks
+        self._chunks: dict[tuple[str, int | None, str], list[np.ndarray]] = {}
+        self._est_started: set[int] = set()  # robots with an /estimate row (their first measured one on)
         self._add: dict[str, Callable[[float, dict[str, Any]], None]] = {
             "/estimate": self._estimate, "/measurement": self._measurement, "/team": self._team,
             "/link_stats": self._link_stats, "/consistency": self._consistency, "/event": self._event,
@@ -135,7 +171,7 @@ class FigureData:
 
     def _estimate(self, t: float, rec: dict[str, Any]) -> None:
         r = int(rec["robot"])
-        if not rec["measured"] and (r not in self.est or not self.est[r]["t"]):
+        if not rec["measured"] and r not in self._est_started:
             return  # from the robot's first measurement on
         pose = self._field(rec, "/estimate", "pose", 2)
         p = self._field(rec, "/estimate", "p", 3)
@@ -145,6 +181,7 @@ class FigureData:
                _ISO[rec.get("isolated")], 1.0 if rec.get("excluded") else 0.0, wref[0], wref[1])
         for col, v in zip(self.est[r].values(), row, strict=True):
             col.append(math.nan if v is None else float(v))
+        self._est_started.add(r)
 
     def _field(self, rec: dict[str, Any], topic: str, key: str, n: int) -> Any:
         """rec[key], or n Nones when the record lacks it (noted: a figure drawing it says so)."""
@@ -221,13 +258,39 @@ class FigureData:
 
     # -- reading -------------------------------------------------------------------------------
 
+    def _groups(self) -> list[tuple[str, int | None, dict[str, Any]]]:
+        return [*(("est", r, g) for r, g in self.est.items()),
+                *(("meas", r, g) for r, g in self.meas.items()),
+                *(("link", r, g) for r, g in self.link.items()), ("team", None, self.team)]
+
+    def compact(self) -> None:
+        """Turn the values gathered so far into numpy arrays now, while more records come in (the run
+        log's writer calls it once a second of log time, so that :meth:`finish`, which the figures
+        wait for, has only the last second's lists left to convert and the chunks to join).
+        :meth:`finish` gives the same arrays with or without it
+        (tests/runtime/test_figure_data_compact.py)."""
+        if self._finished:
+            return
+        chunks = self._chunks
+        for name, r, group in self._groups():
+            for k, v in group.items():
+                if v:
+                    chunks.setdefault((name, r, k), []).append(np.asarray(v, dtype=float))
+                    group[k] = []
+        for s in self.consistency.values():
+            s.compact()
+
     def finish(self) -> FigureData:
         """Turn the lists into numpy arrays (once); returns self."""
         if self._finished:
             return self
-        for group in (*self.est.values(), *self.meas.values(), *self.link.values(), self.team):
+        chunks = self._chunks
+        for name, r, group in self._groups():
             for k, v in group.items():
-                group[k] = np.asarray(v, dtype=float)
+                done = chunks.get((name, r, k))
+                tail = np.asarray(v, dtype=float)
+                group[k] = tail if not done else np.concatenate([*done, tail])
+        self._chunks = {}
         for s in self.consistency.values():
             s.arrays()
         self.est, self.meas, self.link = dict(self.est), dict(self.meas), dict(self.link)

@@ -479,6 +479,8 @@ def _preload_plots() -> threading.Thread:
 #: gives FigureData exactly what the JSON the log holds decodes to (floats round-trip through repr,
 #: tuples and lists index alike, their keys are already strings), so they are not decoded back.
 #: tests/runtime/test_runlog_figures.py checks both give the same figures' data.
+#: the figures' data is compacted (FigureData.compact) every this many records: ~1 s of the demo's log
+_COMPACT_EVERY_RECORDS = 2048
 _AS_BUILT = frozenset({"/estimate", "/measurement", "/team", "/link_stats", "/consistency"})
 
 
@@ -495,10 +497,17 @@ class _Kept:
         self.error: Exception | None = None  # the first record that is not what daftc writes
         self.last_time_s: float | None = None
         self.as_built = _AS_BUILT if as_built else frozenset()
+        self._since_compact = 0  # records added since the figures' data was last compacted
 
     def add(self, batch: list[tuple[str, int, dict[str, Any]]], encoded: list[bytes]) -> None:
         if not batch:
             return
+        self._since_compact += len(batch)
+        if self._since_compact >= _COMPACT_EVERY_RECORDS and self.error is None:
+            # the lists gathered so far become arrays now, while the mission runs, not after it
+            # (FigureData.finish, which the figures wait for, then has ~1 s of lists left)
+            self._since_compact = 0
+            self.data.compact()
         self.last_time_s = batch[-1][1] / 1e9
         if self.error is not None:
             return
