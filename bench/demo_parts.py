@@ -9,6 +9,10 @@ demo) and captures, as they happen, the inputs of:
 * ``odometry``: every ``OdometryTracker.on_telemetry`` / ``on_pose`` call (~24 000 TELEMETRY and as
   many POSE in 60 s), replayed into a fresh tracker with ``on_telemetry`` (fast) and with
   ``on_telemetry_reference`` (plain);
+* ``figures_finish``: ``FigureData.finish`` (what the figures wait for after the mission) of the
+  demo's records as the log writer feeds them, compacted every ``_COMPACT_EVERY_RECORDS`` records
+  while they come in (fast) or never (plain; compaction's own cost, spread over the mission, is not
+  in the row);
 * ``formation_error``: the team's formation error of every ``MissionRecord.tick`` (from the
   controller's diagnostics of the tick, copied), by ``formation_error`` (fast) and
   ``formation_error_reference`` (plain, numpy's norm).
@@ -60,9 +64,16 @@ def capture(duration_s: float) -> dict[str, Any]:
     import host.cli
     from host.runtime.mission_record import MissionRecord
     from host.runtime.odometry import OdometryTracker
+    from host.runtime.runlog_process import RunLogProcess
 
-    got: dict[str, Any] = {"odometry": [], "record": [], "tracker": None, "robots": None, "period": None}
+    got: dict[str, Any] = {"odometry": [], "record": [], "tracker": None, "robots": None, "period": None,
+                           "log": []}
     on_tel, on_pose, tick = OdometryTracker.on_telemetry, OdometryTracker.on_pose, MissionRecord.tick
+    write = RunLogProcess.write
+
+    def logged(self: RunLogProcess, topic: str, t: float, record: dict[str, Any]) -> None:
+        got["log"].append((topic, round(t * 1e9), copy.deepcopy(record)))
+        write(self, topic, t, record)
 
     def tel(self: OdometryTracker, *args: Any) -> None:
         if got["tracker"] is None:
@@ -81,6 +92,7 @@ def capture(duration_s: float) -> dict[str, Any]:
 
     OdometryTracker.on_telemetry, OdometryTracker.on_pose = tel, pose  # type: ignore[method-assign]
     MissionRecord.tick = rec  # type: ignore[method-assign]
+    RunLogProcess.write = logged  # type: ignore[method-assign]
     try:
         with tempfile.TemporaryDirectory(prefix="daftc-bench-parts-") as tmp, open(os.devnull, "w") as null:
             saved, sys.stdout = sys.stdout, null
@@ -92,6 +104,7 @@ def capture(duration_s: float) -> dict[str, Any]:
     finally:
         OdometryTracker.on_telemetry, OdometryTracker.on_pose = on_tel, on_pose  # type: ignore[method-assign]
         MissionRecord.tick = tick  # type: ignore[method-assign]
+        RunLogProcess.write = write  # type: ignore[method-assign]
     return got
 
 
@@ -142,7 +155,32 @@ def _quiet(run: Any, got: dict[str, Any], fast: bool) -> tuple[float, list[Any]]
         gc.enable()
 
 
-ROWS = {"odometry": _odometry, "formation_error": _formation}
+def _finish(got: dict[str, Any], fast: bool) -> tuple[float, list[Any]]:
+    """The log writer's figures' data fed with the demo's records (as _Kept feeds it: compacted every
+    _COMPACT_EVERY_RECORDS records when fast, never when plain); the CPU of finish() alone, what the
+    figures wait for after the mission."""
+    from host.plots_data import FigureData
+    from host.runtime.runlog_process import _COMPACT_EVERY_RECORDS
+
+    data = FigureData()
+    compact_cpu = 0.0
+    for i, (topic, ns, rec) in enumerate(got["log"], 1):
+        data.add(topic, ns / 1e9, rec)
+        if fast and i % _COMPACT_EVERY_RECORDS == 0:
+            c0 = time.thread_time()
+            data.compact()
+            compact_cpu += time.thread_time() - c0
+    if fast:
+        got.setdefault("compact_cpu", []).append(compact_cpu)
+    c0 = time.thread_time()
+    data.finish()
+    cpu = time.thread_time() - c0
+    arrays = [a.tobytes() for g in (*data.est.values(), *data.meas.values(), data.team) for a in g.values()]
+    arrays += [a.tobytes() for s in data.consistency.values() for a in s.arrays()]
+    return cpu, arrays
+
+
+ROWS = {"odometry": _odometry, "formation_error": _formation, "figures_finish": _finish}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -166,7 +204,10 @@ def main(argv: list[str] | None = None) -> int:
             fast_s.append(cpu_f)
         rows[name] = {"plain_cpu_s": min(plain_s), "fast_cpu_s": min(fast_s),
                       "saved_cpu_s": min(plain_s) - min(fast_s), "ratio": min(plain_s) / min(fast_s),
-                      "calls": len(got["odometry"]) if name == "odometry" else len(got["record"])}
+                      "calls": {"odometry": len(got["odometry"]),
+                                "figures_finish": 1}.get(name, len(got["record"]))}
+        if name == "figures_finish":  # what the compaction itself cost, in the writer during the mission
+            rows[name]["compact_cpu_s"] = min(got["compact_cpu"])
     ref_after = reference_workload(repeats=3)
     out = {"duration_s": args.duration, "rounds": args.rounds, "rows": rows,
            "reference": {"before": ref_before, "after": ref_after},
@@ -180,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, r in rows.items():
         print(f"{name:<16} {r['calls']:>7} {r['plain_cpu_s']:>8.3f} {r['fast_cpu_s']:>8.3f} "
               f"{r['saved_cpu_s']:>8.3f} {r['ratio']:>5.2f}x")
-    print("(the same results checked in every round)")
+    print(f"(the same results checked in every round; figures_finish's compaction, done by the log writer "
+          f"while the mission runs: {rows['figures_finish']['compact_cpu_s']:.3f} s)")
     print(f"reference workload: {ref_before['reference_ms']:.0f} ms before, "
           f"{ref_after['reference_ms']:.0f} ms after (bench/reference.py)")
     return 0
