@@ -30,8 +30,10 @@ read: the child reads it to the end whatever happens to the parent.
 Figures (``figures=True``, what ``daftc demo`` and ``daftc run --out`` use): the child also feeds
 every record, as :class:`~host.runtime.runlog.RunLogReader` would yield it (decoded back from the
 JSON it wrote, log time ns / 1e9), to a :class:`host.plots_data.FigureData` (only the numbers the
-figures draw are kept) and imports :mod:`host.plots` meanwhile.  If the
-parent asks for figures (:meth:`RunLogProcess.request_figures`) before ``close``, the child,
+figures draw are kept; turned into arrays every ``_COMPACT_EVERY_RECORDS`` records by
+``FigureData.compact``, so that little is left to convert once the mission ends) and imports
+:mod:`host.plots` meanwhile.  If the parent asks for figures
+(:meth:`RunLogProcess.request_figures`) before ``close``, the child,
 once the file is finished, says ``closed`` (``close`` returns then) and draws the figures of
 :func:`host.plots.plot_log` from that data, in host.plots' parallel worker processes, while the parent writes
 its summary; :meth:`RunLogProcess.figures` waits for them.  The PNGs are the ones
