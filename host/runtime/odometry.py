@@ -153,9 +153,11 @@ def measurement(x: float, y: float, phi: float, omega_r: float, omega_l: float, 
     odometry's 14 us per TELEMETRY): the instance's ``__dict__`` filled at once, the same fields in
     the same order (:data:`_FIELDS`; the plain constructor when Measurement is not a plain copyable
     dataclass of exactly these fields)."""
-    if not _FAST_NEW:
-        return Measurement(x, y, phi, omega_r, omega_l, stamp, battery_voltage, applied_duty, gyro_z,
-                           pose_stamp, stamp_uncertainty, pose_dead_reckoned, applied_span)
+    if not _FAST_NEW:  # by keyword: a field added, moved or removed cannot shift the values
+        return Measurement(x=x, y=y, phi=phi, omega_r=omega_r, omega_l=omega_l, stamp=stamp,
+                           battery_voltage=battery_voltage, applied_duty=applied_duty, gyro_z=gyro_z,
+                           pose_stamp=pose_stamp, stamp_uncertainty=stamp_uncertainty,
+                           pose_dead_reckoned=pose_dead_reckoned, applied_span=applied_span)
     out = object.__new__(Measurement)
     out.__dict__.update(x=x, y=y, phi=phi, omega_r=omega_r, omega_l=omega_l, stamp=stamp,
                         battery_voltage=battery_voltage, applied_duty=applied_duty, gyro_z=gyro_z,
