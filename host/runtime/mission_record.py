@@ -87,17 +87,23 @@ def formation_error_reference(members: list[int], poses: dict[int, Any], refs: d
 def formation_error(members: tuple[int, ...] | list[int], poses: dict[int, tuple[float, float]],
                     refs: dict[int, tuple[float, float]]) -> float:
     """:func:`formation_error_reference` on (x, y) float pairs, the same floats: the differences as
-    Python floats (the same IEEE operations numpy does elementwise) and numpy's norm of a 2-vector
-    without its checks (``norm`` of a 1-D float array is ``sqrt(x.dot(x))``, the square root
-    correctly rounded either way)."""
+    Python floats (the same IEEE operations numpy does elementwise) and the norm of each 2-vector as
+    ``sqrt(dx * dx + dy * dy)``, which is what numpy's ``norm`` (``sqrt(x.dot(x))``) computes for two
+    elements (each product rounded, then their sum: no fused multiply-add), the square root correctly
+    rounded either way.  tests/runtime/test_formation_error.py checks it bit for bit against the
+    numpy reference (on a BLAS whose 2-element dot fused the multiply-add, that test would tell)."""
     ids = [r for r in members if r in refs and r in poses]
     err = 0.0
+    sqrt = math.sqrt
     for a in range(len(ids)):
         (pix, piy), (rix, riy) = poses[ids[a]], refs[ids[a]]
         for b in range(a + 1, len(ids)):
             (pjx, pjy), (rjx, rjy) = poses[ids[b]], refs[ids[b]]
-            d = np.array(((pix - pjx) - (rix - rjx), (piy - pjy) - (riy - rjy)))
-            err = max(err, math.sqrt(d.dot(d)))
+            dx = (pix - pjx) - (rix - rjx)
+            dy = (piy - pjy) - (riy - rjy)
+            d = sqrt(dx * dx + dy * dy)
+            if d > err:
+                err = d
     return err
 
 

@@ -30,8 +30,10 @@ read: the child reads it to the end whatever happens to the parent.
 Figures (``figures=True``, what ``daftc demo`` and ``daftc run --out`` use): the child also feeds
 every record, as :class:`~host.runtime.runlog.RunLogReader` would yield it (decoded back from the
 JSON it wrote, log time ns / 1e9), to a :class:`host.plots_data.FigureData` (only the numbers the
-figures draw are kept) and imports :mod:`host.plots` meanwhile.  If the
-parent asks for figures (:meth:`RunLogProcess.request_figures`) before ``close``, the child,
+figures draw are kept; turned into arrays every ``_COMPACT_EVERY_RECORDS`` records by
+``FigureData.compact``, so that little is left to convert once the mission ends) and imports
+:mod:`host.plots` meanwhile.  If the parent asks for figures
+(:meth:`RunLogProcess.request_figures`) before ``close``, the child,
 once the file is finished, says ``closed`` (``close`` returns then) and draws the figures of
 :func:`host.plots.plot_log` from that data, in host.plots' parallel worker processes, while the parent writes
 its summary; :meth:`RunLogProcess.figures` waits for them.  The PNGs are the ones
@@ -479,6 +481,8 @@ def _preload_plots() -> threading.Thread:
 #: gives FigureData exactly what the JSON the log holds decodes to (floats round-trip through repr,
 #: tuples and lists index alike, their keys are already strings), so they are not decoded back.
 #: tests/runtime/test_runlog_figures.py checks both give the same figures' data.
+#: the figures' data is compacted (FigureData.compact) every this many records: ~1 s of the demo's log
+_COMPACT_EVERY_RECORDS = 2048
 _AS_BUILT = frozenset({"/estimate", "/measurement", "/team", "/link_stats", "/consistency"})
 
 
@@ -495,10 +499,17 @@ class _Kept:
         self.error: Exception | None = None  # the first record that is not what daftc writes
         self.last_time_s: float | None = None
         self.as_built = _AS_BUILT if as_built else frozenset()
+        self._since_compact = 0  # records added since the figures' data was last compacted
 
     def add(self, batch: list[tuple[str, int, dict[str, Any]]], encoded: list[bytes]) -> None:
         if not batch:
             return
+        self._since_compact += len(batch)
+        if self._since_compact >= _COMPACT_EVERY_RECORDS and self.error is None:
+            # the lists gathered so far become arrays now, while the mission runs, not after it
+            # (FigureData.finish, which the figures wait for, then has ~1 s of lists left)
+            self._since_compact = 0
+            self.data.compact()
         self.last_time_s = batch[-1][1] / 1e9
         if self.error is not None:
             return
