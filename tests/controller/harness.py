@@ -97,6 +97,10 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
     cmd_drops = {r: (gilbert_elliott_mask(rng, n_ticks, downlink_loss, burst_ticks) if downlink_loss > 0
                      else np.zeros(n_ticks, dtype=bool)) for r in robots}
     applied = dict.fromkeys(robots, (0.0, 0.0))
+    # when the command being applied was received (its tick's time): a sample reports its duty over
+    # (since, stamp), as host.runtime.input_gate.AppliedDuty does (not "since the previous report":
+    # after a burst of lost samples the robot did not apply its last duty over the whole burst)
+    since = dict.fromkeys(robots, 0.0)
     states: dict[int, RobotState] = {}
     battery = round(params.motor.v_supply / 0.05) * 0.05
     for r in robots:
@@ -104,7 +108,8 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
         states[r] = RobotState(ref.x, ref.y, ref.phi, 0.0, 0.0)
     hist = {r: [] for r in robots}
     initial = dict(states)
-    delayed: dict[int, list[tuple[RobotState, tuple[float, float], float]]] = {r: [] for r in robots}
+    delayed: dict[int, list[tuple[RobotState, tuple[float, float], float, float, float]]] = {
+        r: [] for r in robots}
     det: dict[int, float | None] = dict.fromkeys(robots)
     iso: dict[int, tuple[float, int] | None] = dict.fromkeys(robots)
     exc: dict[int, float | None] = dict.fromkeys(robots)
@@ -136,7 +141,7 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
             if pose_every and k % pose_every == 0:  # measured now, arrives pose_delay_ticks later
                 pose_queue[r].append((k + pose_delay_ticks, st.x + sd[0] * noise[0], st.y + sd[1] * noise[1],
                                       math.remainder(st.phi + sd[2] * noise[2], 2 * math.pi), t))
-            delayed[r].append((st, applied[r], t, gz))
+            delayed[r].append((st, applied[r], since[r], t, gz))
             pose = (math.nan, math.nan, math.nan, None)
             while pose_queue[r] and pose_queue[r][0][0] <= k:
                 _, px, py, pphi, pt = pose_queue[r].pop(0)
@@ -144,14 +149,15 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
             if len(delayed[r]) <= latency_ticks:
                 meas[r] = None
                 continue
-            st, app, stamp, gz = delayed[r].pop(0)
+            st, app, app_since, stamp, gz = delayed[r].pop(0)
             if drops[r][k]:
                 meas[r] = None
                 continue
             meas[r] = Measurement(pose[0], pose[1], pose[2],
                                   st.omega_r + wheel_noise * noise[3], st.omega_l + wheel_noise * noise[4],
                                   stamp, battery if report_battery else None, app if report_applied else None,
-                                  gyro_z=gz, pose_stamp=pose[3])
+                                  gyro_z=gz, pose_stamp=pose[3],
+                                  applied_span=(app_since, stamp) if report_applied else None)
         cmds = ctl.tick(meas, dt)
         for r in robots:
             th = {"right": 1.0, "left": 1.0}
@@ -161,6 +167,7 @@ def run(cfg: TeamControllerConfig, duration: float, seed: int, faults: tuple[Fau
             c = cmds[r]
             if not cmd_drops[r][k]:
                 applied[r] = (c.duty_right / 255.0, c.duty_left / 255.0) if c.enable else (0.0, 0.0)
+                since[r] = t
             dr, dl = applied[r]
             states[r] = step_robot(states[r], dr, dl, params, dt, th["right"], th["left"])
             hist[r].append(states[r])
