@@ -17,6 +17,8 @@ Figures (one JSON object with --json; every figure over all runs):
   filter_active_fraction robot-ticks whose duties the filter changed / robot-ticks driven
   formation_error_rms_m  rms over ticks after the first second of the max over member pairs of
                          |(p_i - p_j) - (r_i - r_j)| (true positions)
+  false_alarms           robots the estimator detected as faulty while healthy (no fault on them, or
+                         before its onset), each counted once per run (runs_with_false_alarms: runs)
   filter_ms              the filter's own time per tick (p50, p99, max over ticks of all runs)
 each as {"with_filter": .., "without_filter": ..} where both exist.  With --scenarios the four
 shipped scenarios (sim_robot/scenarios: excluded_in_path, formations_crossing, partial_fault_turn,
@@ -77,6 +79,8 @@ def _side(results: list[RunOutcome]) -> dict[str, Any]:
         "filter_active_fraction": float(np.mean([r.active_fraction for r in ok])) if ok else 0.0,
         "formation_error_rms_m": math.sqrt(sq / ticks) if ticks else 0.0,
         "infeasible": sum(r.infeasible for r in ok),
+        "false_alarms": sum(r.false_alarms for r in ok),
+        "runs_with_false_alarms": sum(r.false_alarms > 0 for r in ok),
         "filter_ms": {"p50": float(np.median(ms)), "p99": float(np.percentile(ms, 99)),
                       "max": float(ms.max())} if len(ms) else None,
         "failed": [r.error for r in results if not r.ok],
@@ -86,7 +90,7 @@ def _side(results: list[RunOutcome]) -> dict[str, Any]:
 def summarise(on: list[RunOutcome], off: list[RunOutcome], d_min: float) -> dict[str, Any]:
     a, b = _side(on), _side(off)
     both = ("min_separation_m", "collisions", "runs_with_collisions", "below_d_min",
-            "filter_active_fraction", "formation_error_rms_m")
+            "filter_active_fraction", "formation_error_rms_m", "false_alarms", "runs_with_false_alarms")
     out: dict[str, Any] = {"runs": len(on), "d_min_m": d_min}
     for k in both:
         out[k] = {"with_filter": a[k], "without_filter": b[k]}
@@ -163,7 +167,8 @@ def _table(out: dict[str, Any]) -> None:
     print(f"{'':>26} | {'with filter':>12} | {'without':>12}")
     for key, fmt in (("min_separation_m", "{:.3f}"), ("collisions", "{}"), ("runs_with_collisions", "{}"),
                      ("below_d_min", "{}"), ("filter_active_fraction", "{:.4f}"),
-                     ("formation_error_rms_m", "{:.3f}")):
+                     ("formation_error_rms_m", "{:.3f}"), ("false_alarms", "{}"),
+                     ("runs_with_false_alarms", "{}")):
         v = out[key]
         print(f"{key:>26} | {fmt.format(v['with_filter']):>12} | {fmt.format(v['without_filter']):>12}")
     print(f"d_min {out['d_min_m']:.3f} m; QPs without a solution (least violation taken): "

@@ -15,8 +15,12 @@ loses that tick's measurement AND that tick's command: the robot keeps applying 
 until it is 100 ms old (the firmware's expiry), then stops (its failsafe).
 
 The loop is the host's :class:`host.team.controller.TeamController` on the demo configuration's
-estimator (host/demo.yaml), fed :class:`~host.team.controller.Measurement`s like the runtime does;
-sim_robot.physics.step_robot moves the robots (faults through sim_robot.faults).  It skips the
+estimator (host/demo.yaml), fed :class:`~host.team.controller.Measurement`s like the runtime does:
+each sample reports the duty the robot applied and over which span (the rule of
+host.runtime.input_gate.AppliedDuty), and passes the runtime's InputGate (after 5 ticks of unknown
+input a robot's filters restart at its next measurement); without both, a command lost in a burst
+looked like a fault to the estimator (15 healthy robots detected in the 6 quick runs without the
+filter).  sim_robot.physics.step_robot moves the robots (faults through sim_robot.faults).  It skips the
 protocol, gateway and radio timing of host.runtime.mission (which bench/fdi.py exercises) so that
 50 runs of up to 16 robots fit a CI budget twice (with and without the filter).
 """
@@ -146,6 +150,10 @@ class RunOutcome:
     formation_sq: float = 0.0  # sum over ticks of the formation error squared (m²)
     formation_ticks: int = 0
     infeasible: int = 0
+    # robots the estimator detected as faulty while they were healthy (no fault on them, or before its
+    # onset), each counted once per run; their ids in false_alarm_robots
+    false_alarms: int = 0
+    false_alarm_robots: list[int] = field(default_factory=list)
     filter_ms: list[float] = field(default_factory=list)  # per tick, the filter's own time (ms)
     tick_ms: list[float] = field(default_factory=list)  # per tick, the whole controller tick (ms)
     wall_s: float = 0.0
@@ -167,6 +175,7 @@ def run_one(draw: RunDraw, safety: bool, qp_log: list[Any] | None = None) -> Run
 
 def _fly(draw: RunDraw, safety: bool, out: RunOutcome, qp_log: list[Any] | None) -> None:
     from host.control.formation import robot_reference
+    from host.runtime.input_gate import InputGate
     from host.team.controller import Measurement, TeamController
     from sim_robot.faults import Fault, FaultSchedule
     from sim_robot.physics import RobotParams, RobotState, step_robot
@@ -197,16 +206,28 @@ def _fly(draw: RunDraw, safety: bool, out: RunOutcome, qp_log: list[Any] | None)
     sxy, sphi = 0.005 * draw.pose_factor, 0.01 * draw.pose_factor
     applied = {r: (0.0, 0.0) for r in ids}
     age = dict.fromkeys(ids, 0)  # ticks since the applied command was received
+    # the last command each robot received and when (its tick's time): every sample reports it as the
+    # runtime's AppliedDuty does (host.runtime.input_gate): applied from then until it expired or up
+    # to the sample, whichever is first (a lost exchange loses the command, so the robot held it)
+    held = {r: ((0.0, 0.0), 0.0) for r in ids}
+    # and the runtime's input gate: a robot whose exchange failed had an unknown input; after
+    # REINIT_AFTER_GAP_TICKS of them its filters restart at its next measurement (host.runtime.mission)
+    gate = InputGate(ids)
+    seqs = dict.fromkeys(ids, 0)  # the COMMAND seq sent this tick (the tick number)
     bad = dict.fromkeys(ids, False)  # Gilbert-Elliott state
     dt = 0.01
+    expiry_s = EXPIRY_TICKS * dt
     radius2 = (2 * cfg.safety.robot_radius) ** 2
     dmin2 = (cfg.safety.d_min - 0.005) ** 2
     touched: set[tuple[int, int]] = set()
     close: set[tuple[int, int]] = set()
     driven = modified = 0
     ticks = round(draw.duration_s / dt)
+    onset = {r: min((f.onset_s for f in draw.faults if f.robot == r), default=math.inf) for r in ids}
+    alarmed: set[int] = set()
     for k in range(ticks):
         t = (k + 1) * dt
+        seqs = dict.fromkeys(ids, (k + 1) & 0xFFFF)
         lost = {}
         for i, r in enumerate(ids):
             good_loss, frac, mean_ms = draw.loss[i]
@@ -222,12 +243,20 @@ def _fly(draw: RunDraw, safety: bool, out: RunOutcome, qp_log: list[Any] | None)
                 meas[r] = None
                 continue
             nz = rng.standard_normal(5)
+            duty, since = held[r]
+            gate.saw_telemetry(r, seqs[r], 0)  # this tick's exchange worked: it names this tick's command
             meas[r] = Measurement(st.x + sxy * nz[0], st.y + sxy * nz[1], st.phi + sphi * nz[2],
                                   st.omega_r + draw.wheel_noise * nz[3],
-                                  st.omega_l + draw.wheel_noise * nz[4], t)
+                                  st.omega_l + draw.wheel_noise * nz[4], t, applied_duty=duty,
+                                  applied_span=(since, min(since + expiry_s, t)))
+        meas = gate.apply(meas, seqs, ctl)
         t0 = time.perf_counter()
         cmds = ctl.tick(meas, dt)
         out.tick_ms.append((time.perf_counter() - t0) * 1e3)
+        for row in np.flatnonzero(ctl.estimator.detected).tolist():
+            r = ctl.robots[row]
+            if t < onset[r]:  # the robot was healthy when its estimator detected a fault
+                alarmed.add(r)
         if ctl.safety is not None:
             rec = ctl.safety.last
             modified += len(rec.modified)
@@ -239,6 +268,7 @@ def _fly(draw: RunDraw, safety: bool, out: RunOutcome, qp_log: list[Any] | None)
             c = cmds[r]
             if not lost[r]:
                 applied[r] = (c.duty_right / 255, c.duty_left / 255) if c.enable else (0.0, 0.0)
+                held[r] = (applied[r], t)
                 age[r] = 0
             else:
                 age[r] += 1
@@ -260,6 +290,8 @@ def _fly(draw: RunDraw, safety: bool, out: RunOutcome, qp_log: list[Any] | None)
         if t >= 1.0:
             out.formation_sq += _formation_error(ctl, ids, states) ** 2
             out.formation_ticks += 1
+    out.false_alarm_robots = sorted(alarmed)
+    out.false_alarms = len(alarmed)
     out.collisions = len(touched)
     out.below_d_min = len(close)
     out.active_fraction = modified / driven if driven else 0.0
