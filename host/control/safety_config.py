@@ -19,7 +19,8 @@ class SafetyConfig(ConfigBase):
     """The safety filter between the SMC's duties and the COMMANDs (host.control.safety_filter)."""
 
     # opt-in (docs/safety.md §5): a filter acting on healthy robots, with the all-sensor FDI on a
-    # lossy link, led to false alarms in the closed-loop tests; on until that is validated: no
+    # bursty lossy link, still gives false alarms on the product path (hard spins the healthy-motor
+    # twin does not model; tests/controller/test_safety_mission_lossy.py); on until fixed: no
     enabled: bool = False  # false: the SMC's duties go out unchanged, nothing is computed
     d_min: float = 0.20  # m, the smallest centre-to-centre distance of two robots the filter allows
     robot_radius: float = 0.08  # m, the physical footprint radius: centres closer than 2x this touch
