@@ -13,7 +13,10 @@ yaw rate about 4 rad/s, with its duties jumping by ~100 between ticks, and the h
 is 0.4-1 rad/s off the emulated wheels there (it neglects the Coriolis term, docs/model.md §10);
 the healthy hypothesis falls 0.61 -> 0.002 in one tick.  Widening the twin's input uncertainty
 by half the duty change on the filtered rows (TeamController.estimator.widen_input) did not help
-(tried, not kept).  The filtered test below is an expected failure until that is fixed.
+(tried, not kept); so did neither ``swerve: 0`` nor ``max_age: 0`` (healthy robots still detected,
+seeds 1 and 3).  Without loss the filter's interventions already drive a healthy robot's P(fault)
+to 0.999 (no confirmed detection in seeds 1 and 3), and 20 % independent loss (no bursts) detects
+one (seed 1): the loss (its filter restarts) only tips it over.  The filtered test below is an expected failure until that is fixed.
 """
 
 from __future__ import annotations
