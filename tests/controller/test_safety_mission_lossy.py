@@ -16,7 +16,8 @@ by half the duty change on the filtered rows (TeamController.estimator.widen_inp
 (tried, not kept); so did neither ``swerve: 0`` nor ``max_age: 0`` (healthy robots still detected,
 seeds 1 and 3).  Without loss the filter's interventions already drive a healthy robot's P(fault)
 to 0.999 (no confirmed detection in seeds 1 and 3), and 20 % independent loss (no bursts) detects
-one (seed 1): the loss (its filter restarts) only tips it over.  The filtered test below is an expected failure until that is fixed.
+one (seed 1): the loss (its filter restarts) only tips it over.  The filtered test below is an
+expected failure until that is fixed.
 """
 
 from __future__ import annotations
