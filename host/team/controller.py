@@ -69,6 +69,7 @@ from host.team.safety_hook import safety_duties
 REPORT_HISTORY_TICKS = 12
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
 GLUE_KINDS = ("fast", "plain")  # TeamController(glue=...): how the tick's per-robot input/output is handled
+ROWS_IN_PYTHON = 16  # glue "fast": per-row steps up to this many robots run as Python floats
 GLUE_ENV = "DAFTC_GLUE"  # "plain": the default glue="fast" runs the plain reference instead
 AGENT_KINDS = ("auto", "batched", "per-agent")  # TeamController(agents=...): host.team.batch, host.team.agent
 BATCH_FROM = 8  # agents="auto" without the compiled law (host.team.batch_kernel: then every team is
@@ -321,18 +322,26 @@ class TeamController:
                     seen[k] = True
 
     def _battery_rows(self, arrived: Sequence[Sequence[Measurement]], alpha: float) -> None:
-        """:meth:`_battery` as array operations (glue "fast"): the same values per row."""
-        v = np.array([a[-1].battery_voltage if a else None for a in arrived], dtype=float)  # (B,) NaN: none
-        valid = v > 0
-        if not valid.any():
-            return
-        seen = self._supply_seen
-        later, first = valid & seen, valid & ~seen
-        supply = self.supply
-        if later.any():
-            supply[later] = supply[later] + alpha * (v[later] - supply[later])
-        supply[first] = v[first]
-        seen |= valid
+        """:meth:`_battery` in one pass over the rows as Python floats (glue "fast"): the same IEEE
+        operations per row (s + alpha (v - s), or v for a row's first), so the same values; the
+        arrays are read and written once, and only on a tick where a valid voltage came."""
+        vals: list[float] | None = None
+        seen: list[bool] = []
+        for k, a in enumerate(arrived):
+            if a:
+                v = a[-1].battery_voltage
+                if v is not None and v > 0:
+                    if vals is None:
+                        vals, seen = self.supply.tolist(), self._supply_seen.tolist()
+                    if seen[k]:
+                        s = vals[k]
+                        vals[k] = s + alpha * (float(v) - s)
+                    else:
+                        vals[k] = float(v)
+                        seen[k] = True
+        if vals is not None:
+            self.supply[:] = vals
+            self._supply_seen[:] = seen
 
     def _buffer_rows(self, arrived: Sequence[Sequence[Measurement]], ends: list[tuple[int, float]],
                      dt: float, slots: dict[float, tuple[int, float]]) -> None:
@@ -463,7 +472,8 @@ class TeamController:
             poses = np.array([d.pose_tuple for d in diags]).reshape(self.n, 3)
         loss = scale - 1.0
         model_now = inputs.now + loss * inputs.now_drive  # (B, 2)
-        eta_out = self._eta_out(model_now, loss, ekf.wheel_speed_average)  # (B, 2)
+        eta_out = (self._eta_out_rows if self.glue == "fast" and self.n <= ROWS_IN_PYTHON else
+                   self._eta_out)(model_now, loss, ekf.wheel_speed_average)  # (B, 2)
         held = self._smc_integrals() if self.safety is not None else None  # before this tick's SMC step
         if self.batch is not None:
             duty, enable = self.batch.control(diags, eta_out, dt, poses, self.supply, scale)
@@ -530,6 +540,35 @@ class TeamController:
                 model = (iv.mean + loss * iv.drive_mean) if average else (iv.end + loss * iv.drive_end)
                 eta[rows] = measured[rows] + model_now[rows] - model[rows]
         return eta
+
+    def _eta_out_rows(self, model_now: np.ndarray, loss: np.ndarray, average: bool) -> np.ndarray:
+        """:meth:`_eta_out` row by row in Python floats (glue "fast", teams up to ``ROWS_IN_PYTHON``
+        robots: below that, a dozen numpy calls on (B, 2) arrays cost more than the loop): the same
+        operations on the same floats per row (measured + model now − (mean + loss · drive)), so
+        the same values."""
+        newest = self._newest_wheels
+        if not any(newest):
+            return model_now.copy()
+        by_tick = {iv.tick: iv for iv in self.inputs.fusion_window()}  # the sampled interval and newer
+        rows: list[list[float]] | None = None  # model_now as lists, rows replaced where measured
+        lists: dict[int, tuple[list[list[float]], list[list[float]]]] = {}
+        for k, w in enumerate(newest):
+            if w is None:
+                continue
+            iv = by_tick.get(w[0])
+            if iv is None:
+                continue
+            if rows is None:
+                rows, loss_l = model_now.tolist(), loss.tolist()
+            got = lists.get(w[0])
+            if got is None:
+                got = lists[w[0]] = ((iv.mean.tolist(), iv.drive_mean.tolist()) if average else
+                                     (iv.end.tolist(), iv.drive_end.tolist()))
+            base, drive = got[0][k], got[1][k]
+            lk, nk = loss_l[k], rows[k]
+            rows[k] = [w[1] + nk[0] - (base[0] + lk[0] * drive[0]),
+                       w[2] + nk[1] - (base[1] + lk[1] * drive[1])]
+        return model_now.copy() if rows is None else np.array(rows, dtype=float).reshape(self.n, 2)
 
     def _motor_commands(self, duty: np.ndarray, enable: Sequence[bool]) -> dict[int, WheelCommand]:
         """The one place where the SMC's duties become the motor commands, for the batched and the

@@ -1,0 +1,92 @@
+"""The tick's per-row fast paths against their plain references, bit for bit.
+
+TeamController's glue "fast" runs some per-row steps as Python floats for small teams
+(``_battery_rows`` for :meth:`TeamController._battery`, ``_eta_out_rows`` for
+:meth:`TeamController._eta_out`): the same IEEE operations in the same order, so the same values.
+tests/controller/test_tick_glue.py compares whole ticks, where no wheel is isolated (θ̂ scale 1,
+loss 0); here the inputs are drawn so that every term counts: random losses, both wheel-speed
+modes, rows whose newest wheel sample is outside the window or missing, and hostile voltages.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from host.team.config import TeamControllerConfig
+from host.team.controller import ROWS_IN_PYTHON, TeamController
+
+DT = 0.01
+
+
+def _controller(n: int) -> TeamController:
+    ctl = TeamController(list(range(1, n + 1)), TeamControllerConfig())
+    rng = np.random.default_rng(n)
+    for k in range(6):  # a few intervals in the window, with real twin speeds
+        ctl.inputs.push(rng.uniform(-1.0, 1.0, (n, 2)), DT, None, k + 1, (k + 1) * DT)
+    return ctl
+
+
+@pytest.mark.parametrize("average", [True, False])
+@pytest.mark.parametrize("n", [1, 4, 7, ROWS_IN_PYTHON])
+def test_eta_out_rows_equals_the_reference(n: int, average: bool) -> None:
+    ctl = _controller(n)
+    rng = np.random.default_rng(100 + n)
+    ticks = [iv.tick for iv in ctl.inputs.fusion_window()]
+    for trial in range(40):
+        choices = [*ticks, ticks[0] - 1, -3]  # in the window, just before it, never sampled
+        ctl._newest_wheels = [None if rng.random() < 0.2 else
+                              (int(rng.choice(choices)), float(rng.normal(0, 5)), float(rng.normal(0, 5)))
+                              for _ in range(n)]
+        if trial == 0:
+            ctl._newest_wheels = [None] * n
+        model_now = rng.normal(0.0, 8.0, (n, 2))
+        loss = np.where(rng.random((n, 2)) < 0.5, rng.uniform(-1.0, 0.0, (n, 2)), 0.0)
+        a = ctl._eta_out(model_now, loss, average)
+        b = ctl._eta_out_rows(model_now, loss, average)
+        assert a.shape == b.shape == (n, 2)
+        assert np.array_equal(a, b), f"trial {trial}"
+        assert b is not model_now
+
+
+def test_eta_out_rows_catches_a_changed_term() -> None:
+    """The comparison above can fail: a row whose loss is not 0 differs if the drive term is dropped."""
+    ctl = _controller(3)
+    tick = ctl.inputs.fusion_window()[0].tick
+    ctl._newest_wheels = [(tick, 1.0, 2.0)] * 3
+    model_now, loss = np.ones((3, 2)), np.full((3, 2), -0.5)
+    a = ctl._eta_out(model_now, loss, True)
+    b = ctl._eta_out(model_now, np.zeros((3, 2)), True)
+    assert not np.array_equal(a, b)
+    assert np.array_equal(ctl._eta_out_rows(model_now, loss, True), a)
+
+
+class _M:
+    def __init__(self, v: object) -> None:
+        self.battery_voltage = v
+
+
+@pytest.mark.parametrize("n", [1, 4, 9])
+def test_battery_rows_equals_the_reference_on_hostile_voltages(n: int) -> None:
+    a, b = _controller(n), _controller(n)
+    rng = np.random.default_rng(7 + n)
+    pool: list[object] = [None, -1.0, 0.0, math.nan, math.inf, 7, 6.9, 7.4, 8.1, np.float64(7.2)]
+    for tick in range(200):
+        arrived: list[tuple[_M, ...]] = []
+        for _ in range(n):
+            u = rng.random()
+            if u < 0.2:
+                arrived.append(())
+            else:
+                count = 1 + int(rng.random() < 0.2)
+                arrived.append(tuple(_M(pool[int(rng.integers(len(pool)))] if rng.random() < 0.4
+                                        else float(rng.uniform(6.0, 8.4))) for _ in range(count)))
+        alpha = float(rng.choice([0.01, 0.2, 1.0]))
+        with np.errstate(invalid="ignore"):  # inf - inf in the reference's low-pass
+            a._battery(arrived, alpha)  # type: ignore[arg-type]
+        b._battery_rows(arrived, alpha)  # type: ignore[arg-type]
+        assert np.array_equal(a.supply, b.supply, equal_nan=True), f"tick {tick}"
+        assert np.array_equal(a._supply_seen, b._supply_seen), f"tick {tick}"
+    assert b._supply_seen.all()
