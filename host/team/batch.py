@@ -369,8 +369,13 @@ class AgentBatch:
         law.supply[...] = supply
         law.rate[...] = self.rate
         law.last_duty[...] = self.last_duty
-        values = self._arrays()[0]
-        law.stage_weights(self.neighbour_weights())
+        values, ticks, has = self._arrays()
+        ages = self._ages
+        if ages is not None:  # neighbour_weights() computed in C into the law's buffer: the same floats
+            law.stage_mailbox_weights(self.bus.mailbox_times(), ticks, has, self.t,  # type: ignore[attr-defined]
+                                      self.tick_no - 1 - ages.max_ticks, ages.full, ages.max_age)
+        else:
+            law.stage_weights(self.neighbour_weights())
         smc = self.smc
         bind = law.bind
         for name, a in (("off_from", self.offset_from), ("off_to", self.offset_to),

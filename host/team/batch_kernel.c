@@ -199,3 +199,27 @@ void daftc_team_law_packed(const uintptr_t *a, long n_active, long path_per_row,
                    (const int64_t *)a[17], deg, (const int64_t *)a[18], (const double *)a[19],
                    (const uint8_t *)a[20], (const double *)a[21], (const double *)a[22], (double *)a[23]);
 }
+
+/* The weight of every error-mailbox entry, host.team.neighbours.NeighbourWeights.matrix with the same
+ * double operations (so the same floats): cells entries of the bus's (R, R) mailbox arrays, a[] =
+ * times (double, NaN: no sample time), ticks (int64), has (uint8), out (double); q = (now, full,
+ * max_age, max_age - full); oldest: the oldest tick an unstamped entry may carry (the tick rule).
+ * out = 0 where nothing was delivered; 1 / 0 by the tick rule where unstamped; else w(now - time):
+ * 1 up to full, 0 from max_age, (max_age - age) / (max_age - full) between. */
+void daftc_mailbox_weights(const uintptr_t *a, long cells, long oldest, const double *q) {
+    const double *times = (const double *)a[0];
+    const int64_t *ticks = (const int64_t *)a[1];
+    const uint8_t *has = (const uint8_t *)a[2];
+    double *out = (double *)a[3];
+    const double now = q[0], full = q[1], max_age = q[2], span = q[3];
+    for (long i = 0; i < cells; ++i) {
+        if (!has[i]) {
+            out[i] = 0.0;
+        } else if (times[i] != times[i]) {
+            out[i] = ticks[i] >= oldest ? 1.0 : 0.0;
+        } else {
+            const double age = now - times[i];
+            out[i] = age <= full ? 1.0 : (age >= max_age ? 0.0 : (max_age - age) / span);
+        }
+    }
+}

@@ -106,6 +106,9 @@ def _bind(lib: ctypes.CDLL) -> bool:
     fn = lib.daftc_team_law_packed
     fn.restype = None
     fn.argtypes = (ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_long)
+    weights = lib.daftc_mailbox_weights
+    weights.restype = None
+    weights.argtypes = (ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_void_p)
     if lib.daftc_team_law_params() != len(PARAMS) or lib.daftc_team_law_out_cols() != OUT_COLS:
         _log.warning("batch_kernel: the library's layout differs from batch_kernel.py; numpy law")
         return False
@@ -164,6 +167,12 @@ class TeamLaw:
         self.bind("wheel", wheel_table(n, cfg.robot.motor))
         self.bind("p", self.p)
         self.bind("out", self.out)
+        # stage_mailbox_weights' own table (times, ticks, has, out) and scalars (now, full, max, span)
+        self._weights = lib.daftc_mailbox_weights
+        self._wkeep: list[np.ndarray | None] = [None] * 4
+        self._wtab = np.zeros(4, dtype=np.uintp)
+        self._wq = np.zeros(4)
+        self._wtab_addr, self._wq_addr = addr(self._wtab), addr(self._wq)
 
     def bind(self, name: str, a: np.ndarray) -> None:
         """Point slot ``name`` at a (C-contiguous, of the kernel's dtype; kept alive here)."""
@@ -183,6 +192,31 @@ class TeamLaw:
             self._keep[SLOT["mb_weight"]] = None
             self.bind("mb_weight", buf)
         buf[...] = w
+
+    def stage_mailbox_weights(self, times: np.ndarray, ticks: np.ndarray, has: np.ndarray, now: float,
+                              oldest: int, full: float, max_age: float) -> np.ndarray:
+        """Compute the mailbox weights (R, R) straight into the law's buffer, in C: what
+        host.team.neighbours.NeighbourWeights.matrix gives for the bus's mailbox arrays times (R, R)
+        float64, ticks (R, R) int64 and has (R, R) bool (C-contiguous) at ``now`` (s), with ``oldest``
+        = the reader's tick - 1 - team.message_max_age, bit for bit.  The arrays' addresses are bound
+        once, and again only when one of them is another object; returns the buffer."""
+        buf = self._keep[SLOT["mb_weight"]]
+        if buf is None or buf.shape != times.shape:
+            buf = np.empty(times.shape)
+            self._keep[SLOT["mb_weight"]] = None
+            self.bind("mb_weight", buf)
+        wk = self._wkeep
+        if wk[0] is not times or wk[1] is not ticks or wk[2] is not has or wk[3] is not buf:
+            for a, dtype in ((times, np.float64), (ticks, np.int64), (has, np.bool_)):
+                if a.dtype != dtype or not a.flags.c_contiguous or a.shape != times.shape:
+                    raise ValueError("batch_kernel: the mailbox arrays must be C-contiguous (R, R) "
+                                     "float64, int64 and bool")
+            self._wkeep = [times, ticks, has, buf]
+            self._wtab[:] = [addr(times), addr(ticks), addr(has), addr(buf)]
+        q = self._wq
+        q[0], q[1], q[2], q[3] = now, full, max_age, max_age - full
+        self._weights(self._wtab_addr, times.size, oldest, self._wq_addr)
+        return buf
 
     def call(self, t: float, dt: float, n_active: int, path_per_row: bool, n_bus: int, deg: int
              ) -> np.ndarray:

@@ -11,6 +11,7 @@ modes, rows whose newest wheel sample is outside the window or missing, and host
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -90,3 +91,60 @@ def test_battery_rows_equals_the_reference_on_hostile_voltages(n: int) -> None:
         assert np.array_equal(a.supply, b.supply, equal_nan=True), f"tick {tick}"
         assert np.array_equal(a._supply_seen, b._supply_seen), f"tick {tick}"
     assert b._supply_seen.all()
+
+
+def _time_aged(now: float, age: float) -> float:
+    """A sample time t with now - t == age exactly (searched among the floats next to now - age)."""
+    t = now - age
+    for _ in range(64):
+        if now - t == age:
+            return t
+        t = float(np.nextafter(t, -np.inf if now - t < age else np.inf))
+    raise AssertionError(f"no float t with {now} - t == {age}")
+
+
+def test_compiled_mailbox_weights_equal_neighbour_weights_bit_for_bit() -> None:
+    """TeamLaw.stage_mailbox_weights (C) against host.team.neighbours.NeighbourWeights.matrix on
+    random mailboxes: nothing delivered, unstamped entries (the tick rule) on both sides of the
+    oldest tick, ages at, below and above full and max_age; and the arrays rebound when replaced."""
+    from host.team import batch_kernel
+    from host.team.bus import InProcessBus
+    from host.team.neighbours import NeighbourWeights
+
+    lib = batch_kernel.load()
+    if lib is None:
+        pytest.skip("no C compiler: the numpy weights run (tested elsewhere)")
+    cfg = TeamControllerConfig()
+    # dyadic ages (1/64 s, 1/8 s) so that now - t can equal them exactly: the boundaries are reached
+    rules = replace(cfg.team, neighbour_age_full=1 / 64, neighbour_age_max=1 / 8)
+    n = 9
+    bus = InProcessBus(list(range(1, n + 1)))
+    law = batch_kernel.TeamLaw(lib, cfg, n)
+    ref = NeighbourWeights(bus, rules)
+    rng = np.random.default_rng(5)
+    full, max_age = rules.neighbour_age_full, rules.neighbour_age_max
+    checked = ties = 0
+    for trial in range(60):
+        tick_no, now = 50 + trial, 0.5 + trial / 64
+        bus._err_has[...] = rng.random((n, n)) < 0.8
+        bus._err_tick[...] = tick_no - rng.integers(0, rules.message_max_age + 4, (n, n))
+        ages = rng.choice([0.0, full, max_age, 0.5 * (full + max_age), max_age * 2, full * 0.5], (n, n))
+        ages += np.where(rng.random((n, n)) < 0.5, rng.normal(0.0, 0.01, (n, n)), 0.0)
+        times = np.where(rng.random((n, n)) < 0.2, np.nan, now - ages)
+        for i, j in zip(*np.nonzero(rng.random((n, n)) < 0.15), strict=True):  # exact ties at full, max_age
+            times[i, j] = _time_aged(now, full if rng.random() < 0.5 else max_age)
+        bus._err_time[...] = times
+        bus.deliveries += 1  # the reference caches per delivery
+        if trial == 30:  # a bus that replaced its arrays: the kernel must read the new ones
+            bus._err_time = bus._err_time.copy()
+            bus._err_has = bus._err_has.copy()
+        want = ref.matrix(tick_no, now)
+        got = law.stage_mailbox_weights(bus.mailbox_times(), bus._err_tick, bus._err_has, now,
+                                        tick_no - 1 - ref.max_ticks, ref.full, ref.max_age)
+        assert np.array_equal(want, got), f"trial {trial}"
+        checked += int(((want > 0) & (want < 1)).sum())
+        ties += int(((now - times == full) | (now - times == max_age)).sum())
+    assert checked > 0 and ties > 0  # the linear part and the exact boundaries were reached
+    with pytest.raises(ValueError):
+        law.stage_mailbox_weights(bus._err_time.astype(np.float32), bus._err_tick, bus._err_has, 0.0, 0,
+                                  full, max_age)
