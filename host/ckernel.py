@@ -80,7 +80,19 @@ def open_library(path: Path, bind: Callable[[ctypes.CDLL], bool]) -> ctypes.CDLL
     return lib
 
 
+_from_buffer = ctypes.c_char.from_buffer
+_addressof = ctypes.addressof
+
+
 def addr(a: Any) -> int:
-    """The data address of a numpy array (what a kernel's pointer argument takes)."""
-    address: int = a.__array_interface__["data"][0]
+    """The data address of a numpy array (what a kernel's pointer argument takes).
+
+    Read through the buffer protocol (ctypes' ``from_buffer``: ~4x cheaper than building
+    ``__array_interface__``'s dict, and a tick takes a few dozen of these); an array that does not
+    export a writable contiguous buffer of at least one byte (read-only, strided, empty) is read
+    from ``__array_interface__`` instead: the same address."""
+    try:
+        address: int = _addressof(_from_buffer(a))
+    except (TypeError, ValueError, BufferError):
+        address = a.__array_interface__["data"][0]
     return address

@@ -253,7 +253,7 @@ class StepKernel:
                 _c(d_wheel), _c(u_gyro), _c(d_gyro))
         tab = self.tab
         for slot, arr in zip(self._i_inputs, keep, strict=True):
-            tab[slot] = arr.__array_interface__["data"][0]
+            tab[slot] = _addr(arr)
         if r_input is None:
             self.par[self._p_rin] = 0.0
             tab[self._i_rin] = 0
@@ -261,11 +261,11 @@ class StepKernel:
         else:
             rin = _c(r_input)
             self.par[self._p_rin] = 2.0 if rin.ndim == 3 else 1.0
-            tab[self._i_rin] = rin.__array_interface__["data"][0]
+            tab[self._i_rin] = _addr(rin)
         tab[self._i_q] = q
         out = (np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 2)), np.empty(n))
         for slot, arr in zip(self._i_out, out, strict=True):
-            tab[slot] = arr.__array_interface__["data"][0]
+            tab[slot] = _addr(arr)
         self.par[self._p_dt] = dt
         if self._step(self._tab_addr, self._par_addr):
             return None

@@ -148,3 +148,18 @@ def test_compiled_mailbox_weights_equal_neighbour_weights_bit_for_bit() -> None:
     with pytest.raises(ValueError):
         law.stage_mailbox_weights(bus._err_time.astype(np.float32), bus._err_tick, bus._err_has, 0.0, 0,
                                   full, max_age)
+
+
+def test_addr_is_the_array_interface_address_for_every_kind_of_array() -> None:
+    """host.ckernel.addr (buffer protocol, with the array-interface fallback) against numpy's own
+    data address: plain, views with an offset, strided, read-only, empty, bool and int arrays."""
+    from host.ckernel import addr
+
+    base = np.arange(60.0).reshape(5, 12)
+    ro = np.arange(6.0)
+    ro.flags.writeable = False
+    cases = [base, base[2:], base[1, 3:], base[:, 1], base[::2, ::3], ro, ro[2:], np.zeros(0),
+             np.zeros((3, 0)), np.ones(5, dtype=bool), np.arange(7, dtype=np.int64)[3:],
+             np.broadcast_to(base[0], (4, 12))]
+    for a in cases:
+        assert addr(a) == a.__array_interface__["data"][0], (a.shape, a.strides, a.flags.writeable)
