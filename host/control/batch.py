@@ -144,7 +144,10 @@ def duty_bounds(last: np.ndarray, max_step: int, steps: int = DUTY_STEPS
 
 def quantise_duty(duty: np.ndarray) -> np.ndarray:
     """:func:`host.control.motor_model.quantise_duty` elementwise: fractions → integers (int64)."""
-    return np.clip(np.rint(duty * DUTY_STEPS), -DUTY_STEPS, DUTY_STEPS).astype(np.int64)
+    q = np.rint(duty * DUTY_STEPS)  # clipped by maximum/minimum: np.clip's value, at a third of its cost
+    np.maximum(q, -DUTY_STEPS, out=q)
+    np.minimum(q, DUTY_STEPS, out=q)
+    return q.astype(np.int64)
 
 
 def wheel_table(n: int, motor: MotorModelConfig, wheels: Sequence[WheelParams | None] | None = None

@@ -138,6 +138,8 @@ class TeamBus(abc.ABC):
         self.position = {r: k for k, r in enumerate(ids)}  # robot id -> its row in the mailbox arrays
         n = len(ids)
         self._routes = np.zeros((n, n), dtype=bool)  # [sender, receiver]: receiver subscribed to sender
+        self._routes_version = 0  # bumped by every subscription (_deliver_errors caches the routing)
+        self._route_cache: dict[tuple[int, ...], tuple[int, np.ndarray, np.ndarray, np.ndarray]] = {}
         self._err_value = np.zeros((n, n, 2))  # [receiver, sender]: the newest e_sender delivered
         self._err_tick = np.zeros((n, n), dtype=np.int64)  # ... its tick
         self._err_has = np.zeros((n, n), dtype=bool)  # ... whether one was delivered at all
@@ -203,6 +205,7 @@ class TeamBus(abc.ABC):
         k = self._check(robot)
         for s in senders:
             self._routes[self._check(s), k] = True
+        self._routes_version += 1
 
     # -- template methods -----------------------------------------------------------------------------
 
@@ -307,13 +310,21 @@ class TeamBus(abc.ABC):
         """Route the errors values[i] (N, 2) of senders (rows in the mailbox arrays) published at tick
         with sample time t (each one for all, or (N,) one each; t NaN/None: none); make(i) builds
         message i for ``drop``."""
-        src, dst = np.nonzero(self._routes[senders])  # pairs (index into senders, receiver row)
+        # the pairs (index into senders, receiver row) and the senders' columns: the same every tick
+        # for the same senders until a subscription changes (cached; _routes_version)
+        key = tuple(senders)
+        got = self._route_cache.get(key)
+        if got is None or got[0] != self._routes_version:
+            if len(self._route_cache) > 64:  # many different sender sets (single messages): start over
+                self._route_cache.clear()
+            src, dst = np.nonzero(self._routes[senders])
+            got = self._route_cache[key] = (self._routes_version, src, dst, np.asarray(senders)[src])
+        _, src, dst, cols = got
         if self.drop is not None and len(src):
             ids, drop = self.ids, self.drop
             keep = [not drop(make(i), ids[r]) for i, r in zip(src.tolist(), dst.tolist(), strict=True)]
             self.dropped += keep.count(False)
-            src, dst = src[keep], dst[keep]
-        cols = np.asarray(senders)[src]
+            src, dst, cols = src[keep], dst[keep], cols[keep]
         self._err_value[dst, cols] = values[src]
         self._err_tick[dst, cols] = tick if np.ndim(tick) == 0 else np.asarray(tick)[src]
         self._err_has[dst, cols] = True
@@ -441,7 +452,8 @@ class TeamBus(abc.ABC):
         heard nothing from for ``silence_after`` s (host.team.neighbours.SilenceWatch), appended to
         the latest deliver's status round."""
         heard = np.fmax(self._err_time, self._status_time)
-        np.fill_diagonal(heard, np.nan)  # a sender hearing itself says nothing of its link
+        heard.ravel()[::heard.shape[0] + 1] = np.nan  # the diagonal: a sender hearing itself says
+        # nothing of its link (np.fill_diagonal's writes, without its checks)
         assert self._watch is not None
         silent = self._watch.update(np.fmax.reduce(heard, axis=0), now)
         if not silent:

@@ -581,6 +581,12 @@ class TeamController:
             raise ControlError(f"robot {bad}: the SMC gave a non-finite duty {duty.tolist()!r}; "
                                "nothing is sent")
         q = quantise_duty(duty)  # (B, 2) integers in −255..255
+        if self.glue == "fast" and self.batch is not None and all(enable):  # the usual tick: the same
+            # values as below (np.where on an all-True mask is the array), built without the masks
+            self.batch.last_duty = q
+            q_list = q.tolist()
+            self.duty = q / DUTY_STEPS
+            return {r: WheelCommand(a, b, True) for r, (a, b) in zip(self.robots, q_list, strict=True)}
         on = np.asarray(enable, dtype=bool)
         if self.batch is not None:
             self.batch.commanded(q, enable)

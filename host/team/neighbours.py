@@ -110,17 +110,28 @@ class SilenceWatch:
         self.silent = np.zeros(n, dtype=bool)  # (n,) reported and not heard since
         self.reported = 0  # verdicts given in all
         self._start: float | None = None
+        self._all_heard = False  # every sender heard at least once (then last holds no NaN)
 
     def update(self, heard: np.ndarray, now: float) -> list[int]:
         """heard (n,): the newest sample time of anything delivered from each sender (NaN: none)."""
         if self._start is None:
             self._start = now
-        newer = heard > self.last
-        newer |= np.isnan(self.last) & ~np.isnan(heard)
-        self.silent &= ~newer
+        any_silent = bool(self.silent.any())
+        if any_silent:  # only a reported sender can be heard again
+            newer = heard > self.last
+            newer |= np.isnan(self.last) & ~np.isnan(heard)
+            self.silent &= ~newer
+            any_silent = bool(self.silent.any())
         self.last = np.fmax(self.last, heard)
-        since = np.where(np.isnan(self.last), self._start, self.last)
-        new = ~self.silent & (now - since > self.silence_after)
+        if self._all_heard:  # last has no NaN (fmax keeps it so): since is last itself
+            since = self.last
+        else:
+            never = np.isnan(self.last)
+            since = np.where(never, self._start, self.last)
+            self._all_heard = not never.any()
+        new = now - since > self.silence_after
+        if any_silent:
+            new &= ~self.silent
         if not new.any():
             return []
         self.silent |= new

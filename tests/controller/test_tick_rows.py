@@ -163,3 +163,79 @@ def test_addr_is_the_array_interface_address_for_every_kind_of_array() -> None:
              np.broadcast_to(base[0], (4, 12))]
     for a in cases:
         assert addr(a) == a.__array_interface__["data"][0], (a.shape, a.strides, a.flags.writeable)
+
+
+class _NoCache(dict):  # type: ignore[type-arg]
+    """A route cache that never keeps anything: the bus routes from _routes every time (the reference)."""
+
+    def __setitem__(self, key: object, value: object) -> None:
+        pass
+
+
+def test_the_bus_route_cache_follows_subscriptions_made_between_deliveries() -> None:
+    """host.team.bus caches each sender set's routing; subscriptions made later (the team re-forms,
+    an agent joins) must route exactly as without the cache, batches and single messages alike."""
+    from host.team.bus import InProcessBus
+    from host.team.messages import ErrorBatch, ErrorMessage
+
+    ids = list(range(1, 7))
+    cached, plain = InProcessBus(ids), InProcessBus(ids)
+    plain._route_cache = _NoCache()
+    rng = np.random.default_rng(11)
+    for tick in range(1, 80):
+        if rng.random() < 0.25:  # a new subscription
+            robot = int(rng.choice(ids))
+            senders = [int(s) for s in rng.choice(ids, size=int(rng.integers(1, 4)), replace=False)]
+            for bus in (cached, plain):
+                bus.subscribe_errors(robot, senders)
+        group = [int(s) for s in rng.choice(ids, size=int(rng.integers(1, 5)), replace=False)]
+        errors = rng.normal(0.0, 1.0, (len(group), 2))
+        for bus in (cached, plain):
+            if tick % 3:
+                bus.publish(ErrorBatch(tuple(group), tick, errors.copy()))
+            else:
+                for s, e in zip(group, errors.tolist(), strict=True):
+                    bus.publish(ErrorMessage(s, tick, (e[0], e[1])))
+            bus.deliver()
+        for a, b in zip(cached.mailbox_arrays(), plain.mailbox_arrays(), strict=True):
+            assert np.array_equal(a, b), f"tick {tick}"
+    assert cached._route_cache and cached._err_has.sum() > 6
+
+
+def _silence_oracle(last: np.ndarray, silent: np.ndarray, start: float, heard: np.ndarray, now: float,
+                    after: float) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """SilenceWatch.update as first written (every array operation on every call): the oracle."""
+    newer = heard > last
+    newer |= np.isnan(last) & ~np.isnan(heard)
+    silent = silent & ~newer
+    last = np.fmax(last, heard)
+    since = np.where(np.isnan(last), start, last)
+    new = ~silent & (now - since > after)
+    silent = silent | new
+    return last, silent, np.nonzero(new)[0].tolist()
+
+
+def test_silence_watch_shortcuts_give_the_oracle_verdicts() -> None:
+    """host.team.neighbours.SilenceWatch.update skips the un-silencing test while nobody is silent
+    and the never-heard test once everyone was heard; on random hearing patterns (senders never
+    heard, going quiet, coming back, NaN rounds) it must give the oracle's verdicts and state."""
+    from host.team.neighbours import SilenceWatch
+
+    rng = np.random.default_rng(3)
+    n, after = 6, 0.05
+    watch = SilenceWatch(n, after)
+    last, silent = np.full(n, np.nan), np.zeros(n, dtype=bool)
+    quiet = np.zeros(n, dtype=bool)
+    verdicts = 0
+    for k in range(400):
+        now = 0.01 * (k + 1)
+        if rng.random() < 0.05:
+            quiet ^= rng.random(n) < 0.3  # some senders go quiet, some come back
+        heard = np.where(quiet | (k < 3 + np.arange(n)), np.nan, now - 0.01 * rng.integers(0, 3, n))
+        want = _silence_oracle(last, silent, 0.01, heard, now, after)
+        got = watch.update(heard, now)
+        last, silent = want[0], want[1]
+        assert got == want[2], f"tick {k}"
+        assert np.array_equal(watch.last, last, equal_nan=True) and np.array_equal(watch.silent, silent)
+        verdicts += len(got)
+    assert verdicts >= 3 and watch._all_heard
