@@ -204,6 +204,13 @@ class SampleBuffer:
                     del slots[old]
         return np.array(rows, dtype=float).reshape(self.n, pm.DIM_Y)
 
+    def take_flags(self, slot: int) -> tuple[np.ndarray, list[bool]]:
+        """:meth:`take` and, per row, whether anything came for slot ((B,) list): a stored group is
+        always finite (:meth:`add` and :meth:`add_sample` drop non-finite values), so this is
+        ``np.isfinite(y).any(axis=1)`` without the two array calls."""
+        present = [slot in slots for slots in self._slots]
+        return self.take(slot), present
+
     def clear(self, row: int) -> None:
         """Forget row's waiting samples (its filters restart)."""
         self._slots[row].clear()

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from operator import is_not
 
 import numpy as np
 
@@ -52,6 +53,9 @@ from host.team.messages import ErrorBatch, ErrorMessage, StatusMessage
 from host.team.neighbours import NeighbourWeights, message_weight
 
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation whose θ̂ column 0, 1 uses
+#: the batch's own arrays the compiled law reads, bound by name (host.team.batch_kernel.SLOTS)
+_LAW_ARRAYS = ("off_from", "off_to", "blend_start", "int_e", "int_g", "prev_ref", "has_prev", "mb_values",
+               "recv", "wheel", "nb_cols", "nb_w", "nb_real")
 LAWS = ("auto", "numpy")  # AgentBatch(law=...): compiled when it loads (host.team.batch_kernel), or numpy
 
 
@@ -126,6 +130,7 @@ class AgentBatch:
         lib = batch_kernel.load() if law == "auto" and self._arrays is not None else None
         self._law = None if lib is None else batch_kernel.TeamLaw(lib, cfg, n)
         self.law = "compiled" if self._law is not None else "numpy"
+        self._law_bound: tuple[np.ndarray | None, ...] = (None,) * len(_LAW_ARRAYS)  # last bound to the law
 
     # -- the team logic, per agent (host.team.agent.RobotAgent's, row k) ------------------------------
 
@@ -297,7 +302,10 @@ class AgentBatch:
         out = [excluded[k] or unreachable[k] for k in range(n)]
         active = [k for k, d in enumerate(diags) if d.initialised and not (out[k] or hold[k])]
         zeta_team = self.zeta_team
-        self.rate = rate = np.minimum(np.maximum(1.0 - np.array(zeta_team), 0.0), 1.0)
+        if any(zeta_team):  # a fault slows the team: rate = clip(1 − ζ_team, 0, 1)
+            self.rate = rate = np.minimum(np.maximum(1.0 - np.array(zeta_team), 0.0), 1.0)
+        else:  # every ζ_team 0: the clip of 1 − 0 is 1 (the same array, without the four calls)
+            self.rate = rate = np.ones(n)
         self.s = s = self.s + rate * (np.where(hold, 0.0, dt) if any(hold) else dt)
         duty = np.zeros((n, 2))
         e_all = np.zeros((n, 2))
@@ -377,13 +385,14 @@ class AgentBatch:
         else:
             law.stage_weights(self.neighbour_weights())
         smc = self.smc
-        bind = law.bind
-        for name, a in (("off_from", self.offset_from), ("off_to", self.offset_to),
-                        ("blend_start", self.blend_start), ("int_e", smc.int_e), ("int_g", smc.int_g),
-                        ("prev_ref", smc.prev_ref), ("has_prev", smc.has_prev), ("mb_values", values),
-                        ("recv", self._recv), ("wheel", smc.wheel),
-                        ("nb_cols", self._nb_cols), ("nb_w", self._nb_w), ("nb_real", self._nb_real)):
-            bind(name, a)
+        arrays = (self.offset_from, self.offset_to, self.blend_start, smc.int_e, smc.int_g, smc.prev_ref,
+                  smc.has_prev, values, self._recv, smc.wheel, self._nb_cols, self._nb_w, self._nb_real)
+        if any(map(is_not, arrays, self._law_bound)):  # an array was replaced: (re)bind (TeamLaw.bind
+            # rebinds only the slots whose array changed)
+            bind = law.bind
+            for name, a in zip(_LAW_ARRAYS, arrays, strict=True):
+                bind(name, a)
+            self._law_bound = arrays
         out = law.call(self.t, dt, len(active), lo != hi, values.shape[0], self._nb_w.shape[1])
         vals = out.tolist() if every else out[active].tolist()
         for k, v in zip(active, vals, strict=True):

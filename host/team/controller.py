@@ -444,12 +444,14 @@ class TeamController:
         est = self.estimator
         ekf = self.cfg.estimator.ekf
         if sampled is not None:  # the window is full: the banks step at the horizon
-            y = self.buffer.take(sampled.tick)
-            flags = np.isfinite(y).any(axis=1)
             t_end, s_tick = sampled.t_end, sampled.tick
-            if self.glue == "fast":
-                self.link.accept_rows(flags.tolist(), t_end, t_end, s_tick)
+            if self.glue == "fast":  # which rows had samples, from the buffer (the same flags)
+                y, flag_list = self.buffer.take_flags(s_tick)
+                flags = np.array(flag_list, dtype=bool)
+                self.link.accept_rows(flag_list, t_end, t_end, s_tick)
             else:
+                y = self.buffer.take(s_tick)
+                flags = np.isfinite(y).any(axis=1)
                 accept = self.link.accept
                 for k, flag in enumerate(flags.tolist()):
                     accept(k, t_end if flag else None, t_end, s_tick)
@@ -464,7 +466,10 @@ class TeamController:
             u_mean = self._zeros
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
         theta = est.bank.states()[:, 1:, 3]  # (B, 2) θ_R of the right filter, θ_L of the left one
-        scale = np.where(est.isolated[:, None] == _WHEELS, theta, 1.0)
+        if self.glue == "fast" and not est.isolated.any():  # no wheel isolated (NO_FAULT is 0): all 1,
+            scale = np.ones((self.n, 2))  # what np.where gives when no row matches
+        else:
+            scale = np.where(est.isolated[:, None] == _WHEELS, theta, 1.0)
         diags = est.diagnoses()
         if newer and sampled is not None:  # carry the estimate from the horizon to now
             poses = predict_pose(est.pose, scale, newer, self.cfg.robot.r, self.cfg.robot.L)  # (B, 3)

@@ -239,3 +239,29 @@ def test_silence_watch_shortcuts_give_the_oracle_verdicts() -> None:
         assert np.array_equal(watch.last, last, equal_nan=True) and np.array_equal(watch.silent, silent)
         verdicts += len(got)
     assert verdicts >= 3 and watch._all_heard
+
+
+def test_take_flags_are_the_rows_with_a_finite_value() -> None:
+    """SampleBuffer.take_flags: the flags the plain glue computes as np.isfinite(y).any(axis=1), on
+    random groups with NaN / inf values (dropped), out-of-window slots and unbounded samples."""
+    from host.estimation.fusion import SampleBuffer
+
+    rng = np.random.default_rng(9)
+    n = 5
+    a, b = SampleBuffer(n, 0.01), SampleBuffer(n, 0.01)
+    groups = {"pose": 3, "wheels": 2, "gyro": 1}
+    for slot in range(1, 120):
+        for _ in range(int(rng.integers(0, 8))):
+            row, group = int(rng.integers(n)), str(rng.choice(list(groups)))
+            size = groups[group]
+            bad = rng.choice([np.nan, np.inf])
+            vals = tuple(float(v) for v in np.where(rng.random(size) < 0.2, bad, rng.normal(size=size)))
+            target = int(rng.choice([slot, slot + 1, -1, -2]))
+            unc = float(rng.choice([0.0, 0.005, 1.0]))
+            stamp = 0.01 * slot + 0.001 * float(rng.random())
+            for buf in (a, b):
+                buf.add(row, group, vals, stamp, target, 0.01 * slot, unc)
+        y = a.take(slot)
+        y2, flags = b.take_flags(slot)
+        assert np.array_equal(y, y2, equal_nan=True)
+        assert flags == np.isfinite(y).any(axis=1).tolist(), f"slot {slot}"
