@@ -139,7 +139,8 @@ class TeamBus(abc.ABC):
         n = len(ids)
         self._routes = np.zeros((n, n), dtype=bool)  # [sender, receiver]: receiver subscribed to sender
         self._routes_version = 0  # bumped by every subscription (_deliver_errors caches the routing)
-        self._route_cache: dict[tuple[int, ...], tuple[int, np.ndarray, np.ndarray, np.ndarray]] = {}
+        # sender rows -> (version, src, dst, cols, dst * R + cols): _deliver_errors' routing
+        self._route_cache: dict[tuple[int, ...], tuple[Any, ...]] = {}
         self._err_value = np.zeros((n, n, 2))  # [receiver, sender]: the newest e_sender delivered
         self._err_tick = np.zeros((n, n), dtype=np.int64)  # ... its tick
         self._err_has = np.zeros((n, n), dtype=bool)  # ... whether one was delivered at all
@@ -318,20 +319,23 @@ class TeamBus(abc.ABC):
             if len(self._route_cache) > 64:  # many different sender sets (single messages): start over
                 self._route_cache.clear()
             src, dst = np.nonzero(self._routes[senders])
-            got = self._route_cache[key] = (self._routes_version, src, dst, np.asarray(senders)[src])
-        _, src, dst, cols = got
+            cols = np.asarray(senders)[src]
+            got = self._route_cache[key] = (self._routes_version, src, dst, cols, dst * len(self.ids) + cols)
+        _, src, dst, cols, flat = got
         if self.drop is not None and len(src):
             ids, drop = self.ids, self.drop
             keep = [not drop(make(i), ids[r]) for i, r in zip(src.tolist(), dst.tolist(), strict=True)]
             self.dropped += keep.count(False)
-            src, dst, cols = src[keep], dst[keep], cols[keep]
-        self._err_value[dst, cols] = values[src]
-        self._err_tick[dst, cols] = tick if np.ndim(tick) == 0 else np.asarray(tick)[src]
-        self._err_has[dst, cols] = True
-        if t is None or np.ndim(t) == 0:
-            self._err_time[dst, cols] = math.nan if t is None else t
+            src, flat = src[keep], flat[keep]
+        # written through flat views of the (R, R) mailboxes at dst * R + cols: the cells [dst, cols]
+        n2 = len(self.ids) ** 2
+        self._err_value.reshape(n2, 2)[flat] = values[src]
+        self._err_tick.reshape(n2)[flat] = tick[src] if isinstance(tick, np.ndarray) and tick.ndim else tick
+        self._err_has.reshape(n2)[flat] = True
+        if isinstance(t, np.ndarray) and t.ndim:
+            self._err_time.reshape(n2)[flat] = t[src]
         else:
-            self._err_time[dst, cols] = np.asarray(t)[src]
+            self._err_time.reshape(n2)[flat] = math.nan if t is None else t
 
     def _apply(self, pending: list[Stamped]) -> None:
         drop = self.drop
