@@ -182,11 +182,9 @@ class StepKernel:
         self._set("off", self._off)
         self._bound: tuple[object, ...] = ()
         self.rebind()
-        i = _S
-        self._i_inputs = (i["y"], i["meas"], i["u_mean"], i["d_mean"], i["u_wheel"], i["d_wheel"],
-                          i["u_gyro"], i["d_gyro"])
-        self._i_out = (i["pose"], i["pose_cov"], i["sigma_out"], i["theta_out"], i["zeta_out"])
-        self._i_rin, self._i_q = i["r_input"], i["q"]
+        # step() writes the first 15 slots at once: the inputs, r_input, q, then the outputs
+        assert SLOTS[:15] == ("y", "meas", "u_mean", "d_mean", "u_wheel", "d_wheel", "u_gyro", "d_gyro",
+                              "r_input", "q", "pose", "pose_cov", "sigma_out", "theta_out", "zeta_out")
         self._p_dt, self._p_rin = _P["dt"], _P["rin_mode"]
         self._tab_addr, self._par_addr = _addr(self.tab), _addr(self.par)
 
@@ -251,21 +249,23 @@ class StepKernel:
             return None  # the reference runs (and says what is wrong): the C reads these blindly
         keep = (_c(y), np.ascontiguousarray(measured, dtype=np.bool_), _c(u_mean), _c(d_mean), _c(u_wheel),
                 _c(d_wheel), _c(u_gyro), _c(d_gyro))
-        tab = self.tab
-        for slot, arr in zip(self._i_inputs, keep, strict=True):
-            tab[slot] = _addr(arr)
         if r_input is None:
             self.par[self._p_rin] = 0.0
-            tab[self._i_rin] = 0
             rin = None
+            rin_addr = 0
         else:
             rin = _c(r_input)
             self.par[self._p_rin] = 2.0 if rin.ndim == 3 else 1.0
-            tab[self._i_rin] = _addr(rin)
-        tab[self._i_q] = q
-        out = (np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 2)), np.empty(n))
-        for slot, arr in zip(self._i_out, out, strict=True):
-            tab[slot] = _addr(arr)
+            rin_addr = _addr(rin)
+        # the outputs in one fresh block (pose 3n, pose_cov 9n, sigma 3n, θ̂ 2n, ζ n doubles): one
+        # allocation and one address; each output is a view of its own part
+        block = np.empty(18 * n)
+        base = _addr(block)
+        out = (block[:3 * n].reshape(n, 3), block[3 * n:12 * n].reshape(n, 3, 3),
+               block[12 * n:15 * n].reshape(n, 3), block[15 * n:17 * n].reshape(n, 2), block[17 * n:])
+        # the table's slots y .. zeta_out are its first 15, in this order (SLOTS): one slice write
+        self.tab[:15] = [*map(_addr, keep), rin_addr, q, base, base + 24 * n, base + 96 * n, base + 120 * n,
+                         base + 136 * n]
         self.par[self._p_dt] = dt
         if self._step(self._tab_addr, self._par_addr):
             return None
@@ -402,12 +402,12 @@ def predict_pose(lib: ctypes.CDLL, pose: np.ndarray, scale: np.ndarray, means: l
     n = pose.shape[0]
     keep = [_c(a) for a in means] + [_c(a) for a in drives]
     m = len(means)
-    tab = np.array([_addr(a) for a in keep] or [0], dtype=np.int64)
+    tab = np.array([*map(_addr, keep)] or [0], dtype=np.int64)  # the means' addresses, then the drives'
     dt_arr = np.array(dts or [0.0])
     ps, sc = _c(pose), _c(scale)
     out = np.empty((n, 3))
-    lib.daftc_predict_pose(n, _addr(ps), _addr(sc), m, _addr(tab), _addr(tab) + 8 * m, _addr(dt_arr), r, L,
-                           _addr(out))
+    t = _addr(tab)
+    lib.daftc_predict_pose(n, _addr(ps), _addr(sc), m, t, t + 8 * m, _addr(dt_arr), r, L, _addr(out))
     return out
 
 

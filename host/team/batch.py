@@ -94,6 +94,7 @@ class AgentBatch:
             self._bus_rows = np.array([pos[r] for r in self.robots])  # (B,) each agent's row on the bus
         self.s = np.zeros(n)  # (B,) path clocks
         self.rate = np.ones(n)  # (B,) their rates ds/dt
+        self._ones = np.ones(n)  # copied for an all-1 rate
         self.zeta_team = [0.0] * n  # each agent's view.zeta_team
         self.tick_no = 0
         self.t = 0.0
@@ -305,7 +306,7 @@ class AgentBatch:
         if any(zeta_team):  # a fault slows the team: rate = clip(1 − ζ_team, 0, 1)
             self.rate = rate = np.minimum(np.maximum(1.0 - np.array(zeta_team), 0.0), 1.0)
         else:  # every ζ_team 0: the clip of 1 − 0 is 1 (the same array, without the four calls)
-            self.rate = rate = np.ones(n)
+            self.rate = rate = self._ones.copy()
         self.s = s = self.s + rate * (np.where(hold, 0.0, dt) if any(hold) else dt)
         duty = np.zeros((n, 2))
         e_all = np.zeros((n, 2))

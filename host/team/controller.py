@@ -165,6 +165,7 @@ class TeamController:
         self._timing = (timing, gain) if timing.any() or gain.any() else None
         self._rho = cfg.robot.r / (2.0 * cfg.robot.L)
         self._zeros = np.zeros((n, 2))
+        self._ones = np.ones((n, 2))  # copied where a (B, 2) of ones is needed (np.ones costs 5x a copy)
         self.supply = np.full(n, cfg.robot.motor.v_supply)  # (B,) low-passed battery voltages, V
         self._supply_seen = np.zeros(n, dtype=bool)  # (B,) the first report sets the filter, later ones
         # low-pass
@@ -466,8 +467,8 @@ class TeamController:
             u_mean = self._zeros
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
         theta = est.bank.states()[:, 1:, 3]  # (B, 2) θ_R of the right filter, θ_L of the left one
-        if self.glue == "fast" and not est.isolated.any():  # no wheel isolated (NO_FAULT is 0): all 1,
-            scale = np.ones((self.n, 2))  # what np.where gives when no row matches
+        if self.glue == "fast" and not np.count_nonzero(est.isolated):  # no wheel isolated (NO_FAULT
+            scale = self._ones.copy()  # is 0): all 1, what np.where gives when no row matches
         else:
             scale = np.where(est.isolated[:, None] == _WHEELS, theta, 1.0)
         diags = est.diagnoses()
@@ -581,7 +582,7 @@ class TeamController:
         ``self.robots`` order; enable (B,): the COMMAND's enable flag (False: motors off, duty 0).
         Quantises them to COMMAND integers, tells the agents what was sent (the duty rate limit of
         the next tick starts from it) and keeps the sent duties for the healthy-motor twin."""
-        if not np.isfinite(duty).all():
+        if np.count_nonzero(np.isfinite(duty)) != duty.size:
             bad = self.robots[int(np.nonzero(~np.isfinite(duty).all(axis=1))[0][0])]
             raise ControlError(f"robot {bad}: the SMC gave a non-finite duty {duty.tolist()!r}; "
                                "nothing is sent")

@@ -86,7 +86,7 @@ class ErrorBatch:
             raise BusError(f"error batch: errors must have shape ({len(self.senders)}, 2), got {e.shape}")
         if len(set(self.senders)) != len(self.senders):
             raise BusError(f"error batch: senders must be distinct, got {self.senders}")
-        if not np.isfinite(e).all():
+        if np.count_nonzero(np.isfinite(e)) != e.size:
             bad = self.senders[int(np.nonzero(~np.isfinite(e).all(axis=1))[0][0])]
             raise BusError(f"message from {bad}: error must be two finite numbers, got {e.tolist()!r}")
 

@@ -116,23 +116,23 @@ class SilenceWatch:
         """heard (n,): the newest sample time of anything delivered from each sender (NaN: none)."""
         if self._start is None:
             self._start = now
-        any_silent = bool(self.silent.any())
+        any_silent = bool(np.count_nonzero(self.silent))
         if any_silent:  # only a reported sender can be heard again
             newer = heard > self.last
             newer |= np.isnan(self.last) & ~np.isnan(heard)
             self.silent &= ~newer
-            any_silent = bool(self.silent.any())
+            any_silent = bool(np.count_nonzero(self.silent))
         self.last = np.fmax(self.last, heard)
         if self._all_heard:  # last has no NaN (fmax keeps it so): since is last itself
             since = self.last
         else:
             never = np.isnan(self.last)
             since = np.where(never, self._start, self.last)
-            self._all_heard = not never.any()
+            self._all_heard = not np.count_nonzero(never)
         new = now - since > self.silence_after
         if any_silent:
             new &= ~self.silent
-        if not new.any():
+        if not np.count_nonzero(new):
             return []
         self.silent |= new
         out = np.nonzero(new)[0].tolist()
