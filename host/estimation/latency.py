@@ -207,7 +207,7 @@ class DelayedInputs:
 
 def _override(iv: Interval, robot: int, duty: tuple[float, float]) -> bool:
     """Set robot's duty over iv; True if that changed it."""
-    row = iv.duty[robot]
+    row = iv.duty[robot].tolist()  # Python floats: the same comparison, without numpy scalars
     if row[0] == duty[0] and row[1] == duty[1]:
         return False
     iv.duty[robot] = duty

@@ -215,8 +215,9 @@ class TeamBus(abc.ABC):
         if self._closed:
             self._require_open()
         if isinstance(msg, ErrorBatch):
-            for s in msg.senders:
-                self._check(s)
+            if not all(map(self.position.__contains__, msg.senders)):  # (one C-level pass when all are)
+                for s in msg.senders:
+                    self._check(s)  # names the first stranger
             self.published += len(msg.senders)
         elif isinstance(msg, (ErrorMessage, StatusMessage)):
             self._check(msg.sender)
