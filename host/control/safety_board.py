@@ -60,12 +60,23 @@ class SafetyBoard:
         p, u, cap, coop, known, age = self._pending
         self._pending = None
         ok = known & np.isfinite(p).all(axis=1) & np.isfinite(u).all(axis=1) & np.isfinite(cap)
-        if not ok.all():
+        every = np.count_nonzero(ok) == self.n
+        if not every:
             self.refused += int((known & ~ok).sum())
         if self.drop is not None:
             lost = np.array([bool(ok[r]) and self.drop(r) for r in range(self.n)], dtype=bool)
             self.dropped += int(lost.sum())
             ok &= ~lost
+            every = np.count_nonzero(ok) == self.n
+        if every:  # every state taken (the usual tick): whole-array writes, the masked writes' values
+            self.p[...] = p
+            self.u[...] = u
+            self.cap[...] = cap
+            self.coop[...] = coop
+            self.known[...] = True
+            self.t_pub[...] = t
+            self.age[...] = age
+            return
         self.p[ok] = p[ok]
         self.u[ok] = u[ok]
         self.cap[ok] = cap[ok]

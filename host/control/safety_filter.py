@@ -231,7 +231,7 @@ class SafetyFilter:
             need = k.need
             if cfg.has_arena:
                 need = need | self._walls(k.p, k.gR, k.gL, k.eta0, active)[2]
-            if need.any():  # a QP to solve: the numpy filter's own tick (the plain reference)
+            if np.count_nonzero(need):  # a QP to solve: the numpy filter's own tick (the plain reference)
                 self._filter(rec, out, poses, k.p, k.gR, k.gL, eta, theta, supply, duty_int, active, dt, t)
         _, d2, a, b = k.result.tolist()
         if a >= 0:  # what _record_distance finds: the first smallest distance (rows a, b)

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from host.control.batch import quantise_duty
 from host.control.motor_model import DUTY_STEPS
 
 if TYPE_CHECKING:
@@ -44,7 +45,7 @@ def safety_duties(ctl: TeamController, duty: np.ndarray, enable: Sequence[bool],
         diags = [ctl.estimator.diagnosis(k) for k in range(n)]
     known = np.array([d.initialised for d in diags], dtype=bool)
     measured = np.array([d.measured for d in diags], dtype=bool)
-    q = np.clip(np.rint(np.asarray(duty) * DUTY_STEPS), -DUTY_STEPS, DUTY_STEPS).astype(np.int64)
+    q = quantise_duty(np.asarray(duty))  # (B, 2) int64: clip(rint(duty · 255), −255, 255)
     out = filt.step(np.asarray(ctl.poses_now, dtype=float), np.asarray(eta_out, dtype=float), theta,
                     ctl.supply, q, active, active, known, measured, dt, ctl.t)
     if not filt.last.modified:

@@ -265,3 +265,49 @@ def test_take_flags_are_the_rows_with_a_finite_value() -> None:
         y2, flags = b.take_flags(slot)
         assert np.array_equal(y, y2, equal_nan=True)
         assert flags == np.isfinite(y).any(axis=1).tolist(), f"slot {slot}"
+
+
+def test_safety_board_whole_array_delivery_equals_the_masked_writes() -> None:
+    """host.control.safety_board.SafetyBoard.deliver writes whole arrays when every state is taken;
+    against the masked writes (every row through the mask, the reference) on random ticks with
+    refused (non-finite) states, unknown robots and lost states."""
+    from host.control.safety_board import SafetyBoard
+
+    class _Masked(SafetyBoard):
+        def deliver(self, t: float) -> None:  # the masked writes alone (the reference)
+            if self._pending is None:
+                return
+            p, u, cap, coop, known, age = self._pending
+            self._pending = None
+            ok = known & np.isfinite(p).all(axis=1) & np.isfinite(u).all(axis=1) & np.isfinite(cap)
+            self.refused += int((known & ~ok).sum())
+            if self.drop is not None:
+                lost = np.array([bool(ok[r]) and self.drop(r) for r in range(self.n)], dtype=bool)
+                self.dropped += int(lost.sum())
+                ok &= ~lost
+            self.p[ok], self.u[ok], self.cap[ok], self.coop[ok] = p[ok], u[ok], cap[ok], coop[ok]
+            self.known[ok] = True
+            self.t_pub[ok] = t
+            self.age[ok] = age[ok]
+
+    rng = np.random.default_rng(21)
+    n = 5
+    fast, ref = SafetyBoard(n), _Masked(n)
+    everyone = 0
+    for k in range(300):
+        t = 0.01 * k
+        p, u = rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
+        if rng.random() < 0.3:
+            p[int(rng.integers(n)), int(rng.integers(2))] = rng.choice([np.nan, np.inf])
+        cap, coop = rng.random(n), rng.random(n) < 0.7
+        known, measured = rng.random(n) < 0.9, rng.random(n) < 0.8
+        lose = {int(r) for r in np.nonzero(rng.random(n) < 0.1)[0]} if k % 5 == 0 else set()
+        for board in (fast, ref):
+            board.drop = (lambda r, lose=lose: r in lose) if lose else None
+            board.publish(p, u, cap, coop, known, measured, t)
+            board.deliver(t)
+        everyone += int(bool(known.all()) and np.isfinite(p).all() and not lose)
+        for name in ("p", "u", "cap", "coop", "known", "t_pub", "age", "t_measured"):
+            assert np.array_equal(getattr(fast, name), getattr(ref, name)), f"tick {k}: {name}"
+        assert (fast.refused, fast.dropped) == (ref.refused, ref.dropped)
+    assert everyone > 20 and fast.refused and fast.dropped
