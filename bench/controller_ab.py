@@ -1,6 +1,6 @@
 """A/B of the controller tick between two source trees, in ONE process, interleaved tick by tick.
 
-    python bench/controller_ab.py TREE_A TREE_B [--sizes 4,16,64] [--ticks N] [--warmup W] [--json]
+    python bench/controller_ab.py TREE_A TREE_B [--sizes 4,16,64] [--ticks N] [--warmup W] [--safety] [--json]
 
 TREE_A and TREE_B are checkouts of this repository (e.g. ``git worktree add /tmp/a COMMIT``); each
 needs a bench/controller.py with ``Case`` (B's is used for A too if A's lacks it: copy it in).  Both
@@ -32,7 +32,8 @@ PACKAGES = ("host", "bench", "sim_robot", "protocol")
 KEYS = ("tick_cpu_median_ms", "tick_cpu_p99_ms", "tick_median_ms", "tick_p99_ms", "estimator_median_ms")
 
 
-def load_tree(tree: Path, sizes: list[int], agents: str) -> tuple[ModuleType, dict[int, Any]]:
+def load_tree(tree: Path, sizes: list[int], agents: str, safety: bool = False
+              ) -> tuple[ModuleType, dict[int, Any]]:
     """Import tree's bench.controller afresh and build its cases (lazy imports resolve now, inside
     this tree; one warm tick each)."""
     for name in [m for m in sys.modules if m.split(".")[0] in PACKAGES]:
@@ -44,7 +45,12 @@ def load_tree(tree: Path, sizes: list[int], agents: str) -> tuple[ModuleType, di
             raise SystemExit(f"{tree}: imported {mod.__file__} instead (not a checkout of this repository?)")
         if not hasattr(mod, "Case"):
             raise SystemExit(f"{tree}/bench/controller.py has no Case: copy the newer bench/controller.py in")
-        cases = {n: mod.Case(n, "batched", agents=agents) for n in sizes}
+        base = None
+        if safety:  # the demo controller config with the safety filter on (bench/controller.py --safety)
+            from dataclasses import replace
+            base = mod.controller_config(None)
+            base = replace(base, safety=replace(base.safety, enabled=True))
+        cases = {n: mod.Case(n, "batched", agents=agents, base=base) for n in sizes}
         for case in cases.values():
             case.tick()
     finally:
@@ -60,11 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ticks", type=int, default=1000)
     ap.add_argument("--warmup", type=int, default=100)
     ap.add_argument("--agents", choices=("auto", "batched", "per-agent"), default="auto")
+    ap.add_argument("--safety", action="store_true", help="the safety filter on in both trees")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
-    mod_a, cases_a = load_tree(args.tree_a.resolve(), sizes, args.agents)
-    _, cases_b = load_tree(args.tree_b.resolve(), sizes, args.agents)
+    mod_a, cases_a = load_tree(args.tree_a.resolve(), sizes, args.agents, args.safety)
+    _, cases_b = load_tree(args.tree_b.resolve(), sizes, args.agents, args.safety)
     ref_before = mod_a.reference_workload(repeats=3)
     results: dict[str, dict[str, Any]] = {}
     for n in sizes:
@@ -78,7 +85,8 @@ def main(argv: list[str] | None = None) -> int:
         results[str(n)] = {"a": sa, "b": sb, "ratio_a_over_b": {k: sa[k] / sb[k] for k in KEYS}}
     ref_after = mod_a.reference_workload(repeats=3)
     out = {"benchmark": "controller_ab", "tree_a": str(args.tree_a), "tree_b": str(args.tree_b),
-           "ticks": args.ticks, "warmup": args.warmup, "agents": args.agents, "results": results,
+           "ticks": args.ticks, "warmup": args.warmup, "agents": args.agents, "safety": args.safety,
+           "results": results,
            "reference": {"before": ref_before, "after": ref_after}}
     if args.json:
         print(json.dumps(out, indent=2))
