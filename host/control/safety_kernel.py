@@ -104,9 +104,11 @@ class Screen:
         """arrays: the INPUTS in order, already float64 / int64 / bool and C-contiguous with the
         shapes of the C source's header; t the filter's time, decay e^(−dt/T), screen: look at the
         pairs at all (False: one robot and no arena)."""
-        bind = self._bind
+        bound, table = self._bound, self.table  # _bind inlined (16 arrays a tick)
         for slot, a in enumerate(arrays):
-            bind(slot, a)
+            if a is not bound[slot]:
+                bound[slot] = a  # kept alive: its address stays valid while it is in the table
+                table[slot] = _addr(a)
         par = self.par
         par[PAR["t"]] = t
         par[PAR["decay"]] = decay

@@ -353,6 +353,7 @@ class TeamController:
         add_sample = buf.add_sample
         max_u = buf.max_uncertainty
         slot_of = self._slot
+        memo = slots.get  # _slot's memo read inline first (a team's samples share their stamps)
         report = self.inputs.report
         newest = self._newest_wheels
         seen = self._reports_seen
@@ -365,7 +366,7 @@ class TeamController:
                 stamp = m.stamp
                 wr, wl = m.omega_r, m.omega_l
                 tel = isfinite(wr) and isfinite(wl)
-                slot, end = slot_of(stamp, ends, dt, slots) if tel else (-1, nan)
+                slot, end = (memo(stamp) or slot_of(stamp, ends, dt, slots)) if tel else (-1, nan)
                 x, y, phi = m.x, m.y, m.phi
                 pose = (isfinite(x) and isfinite(y) and isfinite(phi)
                         and not (m.pose_dead_reckoned and fuses))
@@ -374,7 +375,7 @@ class TeamController:
                     ps = stamp if m.pose_stamp is None else m.pose_stamp
                     ps -= pose_delay
                     if ps != stamp or not tel:
-                        pslot, pend = slot_of(ps, ends, dt, slots)
+                        pslot, pend = memo(ps) or slot_of(ps, ends, dt, slots)
                 u = m.stamp_uncertainty
                 if add_sample(k, stamp, slot, end, u, wr, wl, m.gyro_z, ps, pslot, pend, x, y, phi, tel,
                               pose):
