@@ -223,3 +223,24 @@ void daftc_mailbox_weights(const uintptr_t *a, long cells, long oldest, const do
         }
     }
 }
+
+/* The team bus's delivery of one error batch (host.team.bus.TeamBus._deliver_errors, its numpy writes
+ * for a scalar tick and sample time): for each of pairs (sender index src[i], mailbox cell flat[i] =
+ * receiver row * R + sender row), the cell gets values[src[i]] (2 doubles), tick, has = 1 and the
+ * sample time t (NaN: none).  a[] = src (int64), flat (int64), values (N, 2), err_value (R * R, 2),
+ * err_tick (int64), err_has (uint8), err_time (double).  The cells are distinct (distinct senders). */
+void daftc_deliver_errors(const uintptr_t *a, long pairs, long tick, double t) {
+    const int64_t *src = (const int64_t *)a[0], *flat = (const int64_t *)a[1];
+    const double *values = (const double *)a[2];
+    double *err_value = (double *)a[3], *err_time = (double *)a[6];
+    int64_t *err_tick = (int64_t *)a[4];
+    uint8_t *err_has = (uint8_t *)a[5];
+    for (long i = 0; i < pairs; ++i) {
+        const int64_t s = src[i], f = flat[i];
+        err_value[2 * f] = values[2 * s];
+        err_value[2 * f + 1] = values[2 * s + 1];
+        err_tick[f] = (int64_t)tick;
+        err_has[f] = 1;
+        err_time[f] = t;
+    }
+}

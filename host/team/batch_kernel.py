@@ -106,6 +106,9 @@ def _bind(lib: ctypes.CDLL) -> bool:
     fn = lib.daftc_team_law_packed
     fn.restype = None
     fn.argtypes = (ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.c_long)
+    deliver = lib.daftc_deliver_errors
+    deliver.restype = None
+    deliver.argtypes = (ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_double)
     weights = lib.daftc_mailbox_weights
     weights.restype = None
     weights.argtypes = (ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_void_p)

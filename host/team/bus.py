@@ -64,6 +64,7 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
+from host.ckernel import addr
 from host.errors import BusClosedError, BusError, BusPayloadError
 from host.team.messages import (
     AgentMessage,
@@ -139,6 +140,7 @@ class TeamBus(abc.ABC):
         n = len(ids)
         self._routes = np.zeros((n, n), dtype=bool)  # [sender, receiver]: receiver subscribed to sender
         self._routes_version = 0  # bumped by every subscription (_deliver_errors caches the routing)
+        self._deliver_kernel: Any = None  # _c_deliver's compiled call (None: not looked up, False: none)
         # sender rows -> (version, src, dst, cols, dst * R + cols): _deliver_errors' routing
         self._route_cache: dict[tuple[int, ...], tuple[Any, ...]] = {}
         self._err_value = np.zeros((n, n, 2))  # [receiver, sender]: the newest e_sender delivered
@@ -320,6 +322,7 @@ class TeamBus(abc.ABC):
             if len(self._route_cache) > 64:  # many different sender sets (single messages): start over
                 self._route_cache.clear()
             src, dst = np.nonzero(self._routes[senders])
+            src = np.ascontiguousarray(src, dtype=np.int64)  # nonzero's answers may be strided views
             cols = np.asarray(senders)[src]
             got = self._route_cache[key] = (self._routes_version, src, dst, cols, dst * len(self.ids) + cols)
         _, src, dst, cols, flat = got
@@ -328,6 +331,9 @@ class TeamBus(abc.ABC):
             keep = [not drop(make(i), ids[r]) for i, r in zip(src.tolist(), dst.tolist(), strict=True)]
             self.dropped += keep.count(False)
             src, flat = src[keep], flat[keep]
+        elif (len(src) and not isinstance(tick, np.ndarray) and not isinstance(t, np.ndarray)
+              and self._deliver_kernel is not False and self._c_deliver(got, values, tick, t)):
+            return  # the writes below, done in one compiled call
         # written through flat views of the (R, R) mailboxes at dst * R + cols: the cells [dst, cols]
         n2 = len(self.ids) ** 2
         self._err_value.reshape(n2, 2)[flat] = values[src]
@@ -337,6 +343,35 @@ class TeamBus(abc.ABC):
             self._err_time.reshape(n2)[flat] = t[src]
         else:
             self._err_time.reshape(n2)[flat] = math.nan if t is None else t
+
+    def _c_deliver(self, route: tuple[Any, ...], values: np.ndarray, tick: int, t: float | None) -> bool:
+        """_deliver_errors' writes for an undropped batch with one tick and sample time, compiled
+        (host.team.batch_kernel daftc_deliver_errors: the same cells, the same values); False when
+        the kernel is not there (no compiler, ``DAFTC_AGENTS=numpy``), the values are not float64
+        C-contiguous (N, 2), or the tick does not fit: the numpy writes run."""
+        if self._deliver_kernel is None:
+            from host.team import batch_kernel  # here: batch_kernel imports the control package
+
+            lib = batch_kernel.load()
+            self._deliver_kernel = False if lib is None else lib.daftc_deliver_errors
+            self._deliver_tab = np.zeros(7, dtype=np.uintp)
+            self._deliver_keep: list[Any] = [None] * 7
+        if self._deliver_kernel is False or not (isinstance(tick, int) and -2**62 < tick < 2**62):
+            return False
+        if values.dtype != np.float64 or not values.flags.c_contiguous or values.ndim != 2 \
+                or values.shape[1] != 2:
+            return False
+        _, src, _, _, flat = route
+        arrays = (src, flat, values, self._err_value, self._err_tick, self._err_has, self._err_time)
+        if not (src.flags.c_contiguous and flat.flags.c_contiguous and flat.dtype == np.int64):
+            return False
+        keep, tab = self._deliver_keep, self._deliver_tab
+        for i, a in enumerate(arrays):
+            if a is not keep[i]:
+                keep[i] = a
+                tab[i] = addr(a)
+        self._deliver_kernel(addr(tab), len(src), tick, math.nan if t is None else float(t))
+        return True
 
     def _apply(self, pending: list[Stamped]) -> None:
         drop = self.drop

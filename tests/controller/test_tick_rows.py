@@ -311,3 +311,37 @@ def test_safety_board_whole_array_delivery_equals_the_masked_writes() -> None:
             assert np.array_equal(getattr(fast, name), getattr(ref, name)), f"tick {k}: {name}"
         assert (fast.refused, fast.dropped) == (ref.refused, ref.dropped)
     assert everyone > 20 and fast.refused and fast.dropped
+
+
+def test_compiled_error_delivery_writes_what_the_numpy_writes_do() -> None:
+    """TeamBus._deliver_errors' compiled writes (batch_kernel daftc_deliver_errors, for an undropped
+    batch with one tick and sample time) against its numpy writes (the kernel switched off), on
+    random batches, subscriptions, sample times (None too) and rounds of single messages."""
+    from host.team import batch_kernel
+    from host.team.bus import InProcessBus
+    from host.team.messages import ErrorBatch, ErrorMessage
+
+    if batch_kernel.load() is None:
+        pytest.skip("no C compiler: the numpy writes run")
+    ids = list(range(1, 8))
+    fast, plain = InProcessBus(ids), InProcessBus(ids)
+    plain._deliver_kernel = False
+    rng = np.random.default_rng(13)
+    for bus in (fast, plain):
+        for r in ids:
+            bus.subscribe_errors(r, [s for s in ids if s != r and (s + r) % 3])
+    for tick in range(1, 60):
+        group = [int(s) for s in rng.choice(ids, size=int(rng.integers(1, 8)), replace=False)]
+        errors = rng.normal(0.0, 1.0, (len(group), 2))
+        t = None if tick % 4 == 0 else 0.01 * tick + float(rng.normal(0.0, 0.001))
+        for bus in (fast, plain):
+            if tick % 5 == 0:  # single messages: the numpy path on both
+                for s, e in zip(group, errors.tolist(), strict=True):
+                    bus.publish(ErrorMessage(s, tick, (e[0], e[1]), t))
+            else:
+                bus.publish(ErrorBatch(tuple(group), tick, errors.copy(), t))
+            bus.deliver()
+        for a, b in zip((*fast.mailbox_arrays(), fast.mailbox_times()),
+                        (*plain.mailbox_arrays(), plain.mailbox_times()), strict=True):
+            assert np.array_equal(a, b, equal_nan=True), f"tick {tick}"
+    assert callable(fast._deliver_kernel) and fast._err_has.sum() > 10
