@@ -295,10 +295,12 @@ class FaultEstimator:
             raise EstimatorError(
                 f"shapes: y {y.shape} (want {(self.n, self.dim_y)}), measured {measured.shape}, "
                 f"u_mean {u_mean.shape}")
+        two = (self.n, 2)
         for name, arr in (("u_end", u_end), ("d_mean", d_mean), ("d_end", d_end), ("u_gyro", u_gyro),
                           ("d_gyro", d_gyro)):
-            if arr is not None and np.shape(arr) != (self.n, 2):  # the compiled bank reads them blindly
-                raise EstimatorError(f"shapes: {name} {np.shape(arr)} (want {(self.n, 2)})")
+            if arr is not None and (arr.shape if isinstance(arr, np.ndarray) else np.shape(arr)) != two:
+                raise EstimatorError(f"shapes: {name} {np.shape(arr)} (want {two})")  # the compiled bank
+                # reads them blindly
         r_shapes = ((self.n, pm.DIM_Y), (self.n, pm.N_FILTERS, pm.DIM_Y))
         if r_input is not None and np.shape(r_input) not in r_shapes:
             raise EstimatorError(f"shapes: r_input {np.shape(r_input)} (want {(self.n, pm.DIM_Y)} or "

@@ -57,6 +57,7 @@ _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation whose θ̂ c
 _LAW_ARRAYS = ("off_from", "off_to", "blend_start", "int_e", "int_g", "prev_ref", "has_prev", "mb_values",
                "recv", "wheel", "nb_cols", "nb_w", "nb_real")
 LAWS = ("auto", "numpy")  # AgentBatch(law=...): compiled when it loads (host.team.batch_kernel), or numpy
+STATUS_ROWS_IN_PYTHON = 16  # batches up to this many agents apply a status round in Python
 
 
 class AgentBatch:
@@ -198,6 +199,44 @@ class AgentBatch:
                 self.zeta_team[k] = zt[k]
         return changed.tolist()
 
+    def _apply_status_round_rows(self) -> list[bool]:
+        """:meth:`_apply_status_round` as Python over the (message, agent) pairs (small rounds: the
+        status refresh every ``team.status_period`` ticks makes a round of B messages, and that tick's
+        two dozen numpy calls on (B, T) arrays set the tick's p99): each message in order, as TeamView
+        applies them, which is what the array version computes (one message after the other when a
+        sender repeats; at once, the same values, when none does); ζ_team with the same numpy max."""
+        msgs, got = self._round()  # type: ignore[misc]
+        n = self.n
+        if not msgs:
+            return [False] * n
+        pos, team_col = self.bus.position, self._team_col.tolist()  # type: ignore[attr-defined]
+        cols = [team_col[pos[m.sender]] for m in msgs]
+        got_rows = None if got is None else got[:, self._bus_rows].tolist()  # (M, B) lists
+        health, zeta = self.health.tolist(), self.zeta.tolist()
+        changed = [False] * n
+        touched = [False] * n
+        for i, (m, c) in enumerate(zip(msgs, cols, strict=True)):
+            if c < 0:  # TeamView ignores senders outside the team
+                continue
+            h, z = int(m.health), float(m.zeta)
+            rows = range(n) if got_rows is None else [k for k, g in enumerate(got_rows[i]) if g]
+            for k in rows:
+                hk = health[k]
+                if hk[c] != h:
+                    changed[k] = True
+                    hk[c] = h
+                zeta[k][c] = z
+                touched[k] = True
+        if any(touched):
+            self.health[...] = health
+            self.zeta[...] = zeta
+            # ζ_team = max ζ over the healthy (0 with none): what TeamView keeps (the array version's max)
+            zt = np.max(np.where(self.health == 1, self.zeta, 0.0), axis=1, initial=0.0).tolist()
+            for k in range(n):
+                if touched[k]:
+                    self.zeta_team[k] = zt[k]
+        return changed
+
     def update_members(self, k: int) -> None:
         robot = self.robots[k]
         others = [r for r in self._healthy(k) if r != robot]
@@ -273,8 +312,9 @@ class AgentBatch:
         views, robots, n = self.views, self.robots, self.n
         excluded, unreachable, hold = self.excluded, self.unreachable, self.hold
         severe = [d.severe_confirmed for d in diags]
-        if views is None:  # the arrays path
-            changed = self._apply_status_round()
+        if views is None:  # the arrays path (small rounds as Python over the pairs: the same values)
+            changed = (self._apply_status_round_rows() if n <= STATUS_ROWS_IN_PYTHON else
+                       self._apply_status_round())
             if any(changed) or any(severe):
                 for k in range(n):
                     if not excluded[k] and severe[k]:

@@ -345,3 +345,42 @@ def test_compiled_error_delivery_writes_what_the_numpy_writes_do() -> None:
                         (*plain.mailbox_arrays(), plain.mailbox_times()), strict=True):
             assert np.array_equal(a, b, equal_nan=True), f"tick {tick}"
     assert callable(fast._deliver_kernel) and fast._err_has.sum() > 10
+
+
+@pytest.mark.parametrize("n", [3, 6])
+def test_status_round_in_python_equals_the_array_version(n: int) -> None:
+    """AgentBatch._apply_status_round_rows (small batches) against _apply_status_round (numpy) on
+    random status rounds: every receiver or some, senders outside the team, a sender twice in one
+    round, health going 0 and back, ζ changes; the health and ζ views, ζ_team and the changed rows
+    must agree exactly."""
+    from host.team.messages import StatusMessage
+
+    robots = list(range(1, n + 1))
+    team = [*robots, 90, 91]  # two members whose agents run elsewhere
+    a = TeamController(robots, TeamControllerConfig(), agents="batched", team=team)
+    b = TeamController(robots, TeamControllerConfig(), agents="batched", team=team)
+    ba, bb = a.batch, b.batch
+    assert ba is not None and bb is not None and ba.views is None
+    rng = np.random.default_rng(n)
+    senders = [*team, 999]  # 999: not a team member (the bus knows it, the team does not)
+    for bus in (a.bus, b.bus):
+        bus.position.setdefault(999, len(bus.position))
+    for batch in (ba, bb):
+        pos = batch.bus.position
+        batch._team_col = np.array([batch.team.index(r) if r in batch.team else -1
+                                    for r in sorted(pos, key=pos.get)])
+    changes = 0
+    for tick in range(120):
+        m = int(rng.integers(0, 6))
+        msgs = [StatusMessage(int(rng.choice(senders)), tick, float(rng.choice([0.0, 0.3, 0.7])),
+                              int(rng.random() < 0.8)) for _ in range(m)]
+        got = None if rng.random() < 0.4 else rng.random((m, len(a.bus.position))) < 0.7
+        for batch in (ba, bb):
+            batch._round = lambda msgs=msgs, got=got: (msgs, got)
+        want = ba._apply_status_round()
+        have = bb._apply_status_round_rows()
+        assert have == want, f"tick {tick}"
+        assert np.array_equal(ba.health, bb.health) and np.array_equal(ba.zeta, bb.zeta)
+        assert ba.zeta_team == bb.zeta_team, f"tick {tick}"
+        changes += sum(want)
+    assert changes > 5
