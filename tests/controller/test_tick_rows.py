@@ -384,3 +384,30 @@ def test_status_round_in_python_equals_the_array_version(n: int) -> None:
         assert ba.zeta_team == bb.zeta_team, f"tick {tick}"
         changes += sum(want)
     assert changes > 5
+
+
+def test_a_status_round_of_distinct_senders_is_retained_like_one_by_one() -> None:
+    """The bus writes a round of distinct senders' statuses (no drop) in two array writes; every
+    receiver must then hold each sender's newest status and its sample time, as when the round
+    repeats a sender (written one by one), checked against a plain model of the retained topic."""
+    from host.team.bus import InProcessBus
+    from host.team.messages import StatusMessage
+
+    ids = list(range(1, 6))
+    bus = InProcessBus(ids)
+    rng = np.random.default_rng(17)
+    newest: dict[int, StatusMessage] = {}
+    for tick in range(1, 80):
+        senders = [int(s) for s in rng.choice(ids, size=int(rng.integers(0, 6)), replace=tick % 3 == 0)]
+        for s in senders:
+            m = StatusMessage(s, tick, float(rng.choice([0.0, 0.5])), int(rng.random() < 0.9),
+                              None if rng.random() < 0.2 else 0.01 * tick)
+            bus.publish(m)
+            newest[s] = m
+        bus.deliver()
+        for r in ids:
+            assert dict(bus.status(r)) == newest, f"tick {tick}"
+        times = bus._status_time[0]
+        for s, m in newest.items():
+            want = math.nan if m.sample_time is None else m.sample_time
+            assert (math.isnan(want) and math.isnan(times[s - 1])) or times[s - 1] == want
