@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from math import copysign
 from operator import is_not
 
 import numpy as np
@@ -215,19 +216,23 @@ class AgentBatch:
         health, zeta = self.health.tolist(), self.zeta.tolist()
         changed = [False] * n
         touched = [False] * n
+        dirty = False  # some cell's value (bits: ζ −0.0 is not 0.0) changed
         for i, (m, c) in enumerate(zip(msgs, cols, strict=True)):
             if c < 0:  # TeamView ignores senders outside the team
                 continue
             h, z = int(m.health), float(m.zeta)
+            sign = copysign(1.0, z)
             rows = range(n) if got_rows is None else [k for k, g in enumerate(got_rows[i]) if g]
             for k in rows:
-                hk = health[k]
+                hk, zk = health[k], zeta[k]
                 if hk[c] != h:
-                    changed[k] = True
+                    changed[k] = dirty = True
                     hk[c] = h
-                zeta[k][c] = z
+                if zk[c] != z or copysign(1.0, zk[c]) != sign:
+                    zk[c] = z
+                    dirty = True
                 touched[k] = True
-        if any(touched):
+        if dirty:
             self.health[...] = health
             self.zeta[...] = zeta
             # ζ_team = max ζ over the healthy (0 with none): what TeamView keeps (the array version's max)
@@ -235,6 +240,8 @@ class AgentBatch:
             for k in range(n):
                 if touched[k]:
                     self.zeta_team[k] = zt[k]
+        # not dirty (the status refresh: the same values again): ζ_team of every row is already that max
+        # of its unchanged views (each row's ζ_team was set from them when they last changed; 0 at start)
         return changed
 
     def update_members(self, k: int) -> None:

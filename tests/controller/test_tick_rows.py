@@ -372,7 +372,7 @@ def test_status_round_in_python_equals_the_array_version(n: int) -> None:
     changes = 0
     for tick in range(120):
         m = int(rng.integers(0, 6))
-        msgs = [StatusMessage(int(rng.choice(senders)), tick, float(rng.choice([0.0, 0.3, 0.7])),
+        msgs = [StatusMessage(int(rng.choice(senders)), tick, float(rng.choice([0.0, -0.0, 0.3, 0.7])),
                               int(rng.random() < 0.8)) for _ in range(m)]
         got = None if rng.random() < 0.4 else rng.random((m, len(a.bus.position))) < 0.7
         for batch in (ba, bb):
@@ -380,7 +380,9 @@ def test_status_round_in_python_equals_the_array_version(n: int) -> None:
         want = ba._apply_status_round()
         have = bb._apply_status_round_rows()
         assert have == want, f"tick {tick}"
-        assert np.array_equal(ba.health, bb.health) and np.array_equal(ba.zeta, bb.zeta)
+        assert np.array_equal(ba.health, bb.health)
+        assert np.array_equal(ba.zeta.view(np.int64), bb.zeta.view(np.int64)), f"tick {tick}"  # bits
+        assert [math.copysign(1.0, z) for z in ba.zeta_team] == [math.copysign(1.0, z) for z in bb.zeta_team]
         assert ba.zeta_team == bb.zeta_team, f"tick {tick}"
         changes += sum(want)
     assert changes > 5
