@@ -46,7 +46,7 @@ from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis
 from host.estimation.severity import Severity
 from host.team import batch_kernel
 from host.team.agent import AgentStatus
-from host.team.bus import Bus
+from host.team.bus import Bus, TeamBus
 from host.team.config import TeamControllerConfig
 from host.team.graph import TeamGraph
 from host.team.health import TeamView
@@ -298,10 +298,15 @@ class AgentBatch:
         tick, period, quantum = self.tick_no, team.status_period, team.zeta_quantum
         sz, sh, st, has = self._sent_zeta, self._sent_health, self._sent_tick, self._has_sent
         publish, robots = self.bus.publish, self.robots
+        now: float | None = None
         for k, (z, h) in enumerate(zip(zeta, health, strict=True)):
             if (not has[k] or tick - st[k] >= period or h != sh[k] or abs(z - sz[k]) >= quantum
                     or (z == 0.0) != (sz[k] == 0.0)):
-                publish(StatusMessage(robots[k], tick, z, h))
+                if now is None:  # stamped here with the bus clock's now, what publish would stamp: the
+                    # bus then keeps this object instead of building a stamped copy at delivery
+                    t = self.bus.now() if isinstance(self.bus, TeamBus) else None
+                    now = t if t is not None and math.isfinite(t) else math.nan
+                publish(StatusMessage(robots[k], tick, z, h, None if now != now else now))
                 sz[k], sh[k], st[k], has[k] = z, h, tick, True
 
     # -- the tick --------------------------------------------------------------------------------------

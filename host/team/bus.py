@@ -189,6 +189,11 @@ class TeamBus(abc.ABC):
     def has_clock(self) -> bool:
         return self._clock is not None
 
+    def now(self) -> float | None:
+        """The clock's now (s, what :meth:`publish` stamps a message without a sample time with), or
+        None without a clock."""
+        return None if self._clock is None else float(self._clock())
+
     @property
     def closed(self) -> bool:
         return self._closed
