@@ -420,18 +420,8 @@ class TeamBus(abc.ABC):
         if drop is not None and statuses:  # a broadcast: every receiver, the sender included
             got = np.array([[not drop(m, r) for r in self.ids] for m in statuses], dtype=bool)
             self.dropped += int(got.size - got.sum())
-        cols = [self.position[m.sender] for m in statuses]
-        if got is None and len(statuses) > 1 and len(set(cols)) == len(cols):  # a round of distinct
-            # senders to everyone (the status refresh): the same cells in two writes, not two per message
-            row = np.empty(len(statuses), dtype=object)
-            row[:] = statuses
-            self._status[:, cols] = row
-            self._status_time[:, cols] = [math.nan if m.sample_time is None else m.sample_time
-                                          for m in statuses]
-            self._round, self._round_got = statuses, got
-            return
         for i, m in enumerate(statuses):  # in publishing order: the newest per sender is kept
-            col = cols[i]
+            col = self.position[m.sender]
             t = math.nan if m.sample_time is None else m.sample_time
             if got is None:
                 self._status[:, col] = m
