@@ -31,6 +31,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from math import copysign
+from operator import is_not
 
 import numpy as np
 
@@ -44,7 +46,7 @@ from host.estimation.estimator import LEFT_WHEEL, RIGHT_WHEEL, Diagnosis
 from host.estimation.severity import Severity
 from host.team import batch_kernel
 from host.team.agent import AgentStatus
-from host.team.bus import Bus
+from host.team.bus import Bus, TeamBus
 from host.team.config import TeamControllerConfig
 from host.team.graph import TeamGraph
 from host.team.health import TeamView
@@ -52,7 +54,11 @@ from host.team.messages import ErrorBatch, ErrorMessage, StatusMessage
 from host.team.neighbours import NeighbourWeights, message_weight
 
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation whose θ̂ column 0, 1 uses
+#: the batch's own arrays the compiled law reads, bound by name (host.team.batch_kernel.SLOTS)
+_LAW_ARRAYS = ("off_from", "off_to", "blend_start", "int_e", "int_g", "prev_ref", "has_prev", "mb_values",
+               "recv", "wheel", "nb_cols", "nb_w", "nb_real")
 LAWS = ("auto", "numpy")  # AgentBatch(law=...): compiled when it loads (host.team.batch_kernel), or numpy
+STATUS_ROWS_IN_PYTHON = 16  # batches up to this many agents apply a status round in Python
 
 
 class AgentBatch:
@@ -90,6 +96,7 @@ class AgentBatch:
             self._bus_rows = np.array([pos[r] for r in self.robots])  # (B,) each agent's row on the bus
         self.s = np.zeros(n)  # (B,) path clocks
         self.rate = np.ones(n)  # (B,) their rates ds/dt
+        self._ones = np.ones(n)  # copied for an all-1 rate
         self.zeta_team = [0.0] * n  # each agent's view.zeta_team
         self.tick_no = 0
         self.t = 0.0
@@ -126,6 +133,7 @@ class AgentBatch:
         lib = batch_kernel.load() if law == "auto" and self._arrays is not None else None
         self._law = None if lib is None else batch_kernel.TeamLaw(lib, cfg, n)
         self.law = "compiled" if self._law is not None else "numpy"
+        self._law_bound: tuple[np.ndarray | None, ...] = (None,) * len(_LAW_ARRAYS)  # last bound to the law
 
     # -- the team logic, per agent (host.team.agent.RobotAgent's, row k) ------------------------------
 
@@ -192,6 +200,50 @@ class AgentBatch:
                 self.zeta_team[k] = zt[k]
         return changed.tolist()
 
+    def _apply_status_round_rows(self) -> list[bool]:
+        """:meth:`_apply_status_round` as Python over the (message, agent) pairs (small rounds: the
+        status refresh every ``team.status_period`` ticks makes a round of B messages, and that tick's
+        two dozen numpy calls on (B, T) arrays set the tick's p99): each message in order, as TeamView
+        applies them, which is what the array version computes (one message after the other when a
+        sender repeats; at once, the same values, when none does); ζ_team with the same numpy max."""
+        msgs, got = self._round()  # type: ignore[misc]
+        n = self.n
+        if not msgs:
+            return [False] * n
+        pos, team_col = self.bus.position, self._team_col.tolist()  # type: ignore[attr-defined]
+        cols = [team_col[pos[m.sender]] for m in msgs]
+        got_rows = None if got is None else got[:, self._bus_rows].tolist()  # (M, B) lists
+        health, zeta = self.health.tolist(), self.zeta.tolist()
+        changed = [False] * n
+        touched = [False] * n
+        dirty = False  # some cell's value (bits: ζ −0.0 is not 0.0) changed
+        for i, (m, c) in enumerate(zip(msgs, cols, strict=True)):
+            if c < 0:  # TeamView ignores senders outside the team
+                continue
+            h, z = int(m.health), float(m.zeta)
+            sign = copysign(1.0, z)
+            rows = range(n) if got_rows is None else [k for k, g in enumerate(got_rows[i]) if g]
+            for k in rows:
+                hk, zk = health[k], zeta[k]
+                if hk[c] != h:
+                    changed[k] = dirty = True
+                    hk[c] = h
+                if zk[c] != z or copysign(1.0, zk[c]) != sign:
+                    zk[c] = z
+                    dirty = True
+                touched[k] = True
+        if dirty:
+            self.health[...] = health
+            self.zeta[...] = zeta
+            # ζ_team = max ζ over the healthy (0 with none): what TeamView keeps (the array version's max)
+            zt = np.max(np.where(self.health == 1, self.zeta, 0.0), axis=1, initial=0.0).tolist()
+            for k in range(n):
+                if touched[k]:
+                    self.zeta_team[k] = zt[k]
+        # not dirty (the status refresh: the same values again): ζ_team of every row is already that max
+        # of its unchanged views (each row's ζ_team was set from them when they last changed; 0 at start)
+        return changed
+
     def update_members(self, k: int) -> None:
         robot = self.robots[k]
         others = [r for r in self._healthy(k) if r != robot]
@@ -246,10 +298,15 @@ class AgentBatch:
         tick, period, quantum = self.tick_no, team.status_period, team.zeta_quantum
         sz, sh, st, has = self._sent_zeta, self._sent_health, self._sent_tick, self._has_sent
         publish, robots = self.bus.publish, self.robots
+        now: float | None = None
         for k, (z, h) in enumerate(zip(zeta, health, strict=True)):
             if (not has[k] or tick - st[k] >= period or h != sh[k] or abs(z - sz[k]) >= quantum
                     or (z == 0.0) != (sz[k] == 0.0)):
-                publish(StatusMessage(robots[k], tick, z, h))
+                if now is None:  # stamped here with the bus clock's now, what publish would stamp: the
+                    # bus then keeps this object instead of building a stamped copy at delivery
+                    t = self.bus.now() if isinstance(self.bus, TeamBus) else None
+                    now = t if t is not None and math.isfinite(t) else math.nan
+                publish(StatusMessage(robots[k], tick, z, h, None if now != now else now))
                 sz[k], sh[k], st[k], has[k] = z, h, tick, True
 
     # -- the tick --------------------------------------------------------------------------------------
@@ -267,8 +324,9 @@ class AgentBatch:
         views, robots, n = self.views, self.robots, self.n
         excluded, unreachable, hold = self.excluded, self.unreachable, self.hold
         severe = [d.severe_confirmed for d in diags]
-        if views is None:  # the arrays path
-            changed = self._apply_status_round()
+        if views is None:  # the arrays path (small rounds as Python over the pairs: the same values)
+            changed = (self._apply_status_round_rows() if n <= STATUS_ROWS_IN_PYTHON else
+                       self._apply_status_round())
             if any(changed) or any(severe):
                 for k in range(n):
                     if not excluded[k] and severe[k]:
@@ -297,7 +355,10 @@ class AgentBatch:
         out = [excluded[k] or unreachable[k] for k in range(n)]
         active = [k for k, d in enumerate(diags) if d.initialised and not (out[k] or hold[k])]
         zeta_team = self.zeta_team
-        self.rate = rate = np.minimum(np.maximum(1.0 - np.array(zeta_team), 0.0), 1.0)
+        if any(zeta_team):  # a fault slows the team: rate = clip(1 − ζ_team, 0, 1)
+            self.rate = rate = np.minimum(np.maximum(1.0 - np.array(zeta_team), 0.0), 1.0)
+        else:  # every ζ_team 0: the clip of 1 − 0 is 1 (the same array, without the four calls)
+            self.rate = rate = self._ones.copy()
         self.s = s = self.s + rate * (np.where(hold, 0.0, dt) if any(hold) else dt)
         duty = np.zeros((n, 2))
         e_all = np.zeros((n, 2))
@@ -369,16 +430,22 @@ class AgentBatch:
         law.supply[...] = supply
         law.rate[...] = self.rate
         law.last_duty[...] = self.last_duty
-        values = self._arrays()[0]
-        law.stage_weights(self.neighbour_weights())
+        values, ticks, has = self._arrays()
+        ages = self._ages
+        if ages is not None:  # neighbour_weights() computed in C into the law's buffer: the same floats
+            law.stage_mailbox_weights(self.bus.mailbox_times(), ticks, has, self.t,  # type: ignore[attr-defined]
+                                      self.tick_no - 1 - ages.max_ticks, ages.full, ages.max_age)
+        else:
+            law.stage_weights(self.neighbour_weights())
         smc = self.smc
-        bind = law.bind
-        for name, a in (("off_from", self.offset_from), ("off_to", self.offset_to),
-                        ("blend_start", self.blend_start), ("int_e", smc.int_e), ("int_g", smc.int_g),
-                        ("prev_ref", smc.prev_ref), ("has_prev", smc.has_prev), ("mb_values", values),
-                        ("recv", self._recv), ("wheel", smc.wheel),
-                        ("nb_cols", self._nb_cols), ("nb_w", self._nb_w), ("nb_real", self._nb_real)):
-            bind(name, a)
+        arrays = (self.offset_from, self.offset_to, self.blend_start, smc.int_e, smc.int_g, smc.prev_ref,
+                  smc.has_prev, values, self._recv, smc.wheel, self._nb_cols, self._nb_w, self._nb_real)
+        if any(map(is_not, arrays, self._law_bound)):  # an array was replaced: (re)bind (TeamLaw.bind
+            # rebinds only the slots whose array changed)
+            bind = law.bind
+            for name, a in zip(_LAW_ARRAYS, arrays, strict=True):
+                bind(name, a)
+            self._law_bound = arrays
         out = law.call(self.t, dt, len(active), lo != hi, values.shape[0], self._nb_w.shape[1])
         vals = out.tolist() if every else out[active].tolist()
         for k, v in zip(active, vals, strict=True):

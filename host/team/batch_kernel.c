@@ -199,3 +199,48 @@ void daftc_team_law_packed(const uintptr_t *a, long n_active, long path_per_row,
                    (const int64_t *)a[17], deg, (const int64_t *)a[18], (const double *)a[19],
                    (const uint8_t *)a[20], (const double *)a[21], (const double *)a[22], (double *)a[23]);
 }
+
+/* The weight of every error-mailbox entry, host.team.neighbours.NeighbourWeights.matrix with the same
+ * double operations (so the same floats): cells entries of the bus's (R, R) mailbox arrays, a[] =
+ * times (double, NaN: no sample time), ticks (int64), has (uint8), out (double); q = (now, full,
+ * max_age, max_age - full); oldest: the oldest tick an unstamped entry may carry (the tick rule).
+ * out = 0 where nothing was delivered; 1 / 0 by the tick rule where unstamped; else w(now - time):
+ * 1 up to full, 0 from max_age, (max_age - age) / (max_age - full) between. */
+void daftc_mailbox_weights(const uintptr_t *a, long cells, long oldest, const double *q) {
+    const double *times = (const double *)a[0];
+    const int64_t *ticks = (const int64_t *)a[1];
+    const uint8_t *has = (const uint8_t *)a[2];
+    double *out = (double *)a[3];
+    const double now = q[0], full = q[1], max_age = q[2], span = q[3];
+    for (long i = 0; i < cells; ++i) {
+        if (!has[i]) {
+            out[i] = 0.0;
+        } else if (times[i] != times[i]) {
+            out[i] = ticks[i] >= oldest ? 1.0 : 0.0;
+        } else {
+            const double age = now - times[i];
+            out[i] = age <= full ? 1.0 : (age >= max_age ? 0.0 : (max_age - age) / span);
+        }
+    }
+}
+
+/* The team bus's delivery of one error batch (host.team.bus.TeamBus._deliver_errors, its numpy writes
+ * for a scalar tick and sample time): for each of pairs (sender index src[i], mailbox cell flat[i] =
+ * receiver row * R + sender row), the cell gets values[src[i]] (2 doubles), tick, has = 1 and the
+ * sample time t (NaN: none).  a[] = src (int64), flat (int64), values (N, 2), err_value (R * R, 2),
+ * err_tick (int64), err_has (uint8), err_time (double).  The cells are distinct (distinct senders). */
+void daftc_deliver_errors(const uintptr_t *a, long pairs, long tick, double t) {
+    const int64_t *src = (const int64_t *)a[0], *flat = (const int64_t *)a[1];
+    const double *values = (const double *)a[2];
+    double *err_value = (double *)a[3], *err_time = (double *)a[6];
+    int64_t *err_tick = (int64_t *)a[4];
+    uint8_t *err_has = (uint8_t *)a[5];
+    for (long i = 0; i < pairs; ++i) {
+        const int64_t s = src[i], f = flat[i];
+        err_value[2 * f] = values[2 * s];
+        err_value[2 * f + 1] = values[2 * s + 1];
+        err_tick[f] = (int64_t)tick;
+        err_has[f] = 1;
+        err_time[f] = t;
+    }
+}

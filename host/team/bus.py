@@ -64,6 +64,7 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
+from host.ckernel import addr
 from host.errors import BusClosedError, BusError, BusPayloadError
 from host.team.messages import (
     AgentMessage,
@@ -138,6 +139,10 @@ class TeamBus(abc.ABC):
         self.position = {r: k for k, r in enumerate(ids)}  # robot id -> its row in the mailbox arrays
         n = len(ids)
         self._routes = np.zeros((n, n), dtype=bool)  # [sender, receiver]: receiver subscribed to sender
+        self._routes_version = 0  # bumped by every subscription (_deliver_errors caches the routing)
+        self._deliver_kernel: Any = None  # _c_deliver's compiled call (None: not looked up, False: none)
+        # sender rows -> (version, src, dst, cols, dst * R + cols): _deliver_errors' routing
+        self._route_cache: dict[tuple[int, ...], tuple[Any, ...]] = {}
         self._err_value = np.zeros((n, n, 2))  # [receiver, sender]: the newest e_sender delivered
         self._err_tick = np.zeros((n, n), dtype=np.int64)  # ... its tick
         self._err_has = np.zeros((n, n), dtype=bool)  # ... whether one was delivered at all
@@ -185,6 +190,11 @@ class TeamBus(abc.ABC):
     def has_clock(self) -> bool:
         return self._clock is not None
 
+    def now(self) -> float | None:
+        """The clock's now (s, what :meth:`publish` stamps a message without a sample time with), or
+        None without a clock."""
+        return None if self._clock is None else float(self._clock())
+
     @property
     def closed(self) -> bool:
         return self._closed
@@ -204,6 +214,7 @@ class TeamBus(abc.ABC):
         k = self._check(robot)
         for s in senders:
             self._routes[self._check(s), k] = True
+        self._routes_version += 1
 
     # -- template methods -----------------------------------------------------------------------------
 
@@ -212,8 +223,9 @@ class TeamBus(abc.ABC):
         if self._closed:
             self._require_open()
         if isinstance(msg, ErrorBatch):
-            for s in msg.senders:
-                self._check(s)
+            if not all(map(self.position.__contains__, msg.senders)):  # (one C-level pass when all are)
+                for s in msg.senders:
+                    self._check(s)  # names the first stranger
             self.published += len(msg.senders)
         elif isinstance(msg, (ErrorMessage, StatusMessage)):
             self._check(msg.sender)
@@ -308,20 +320,64 @@ class TeamBus(abc.ABC):
         """Route the errors values[i] (N, 2) of senders (rows in the mailbox arrays) published at tick
         with sample time t (each one for all, or (N,) one each; t NaN/None: none); make(i) builds
         message i for ``drop``."""
-        src, dst = np.nonzero(self._routes[senders])  # pairs (index into senders, receiver row)
+        # the pairs (index into senders, receiver row) and the senders' columns: the same every tick
+        # for the same senders until a subscription changes (cached; _routes_version)
+        key = tuple(senders)
+        got = self._route_cache.get(key)
+        if got is None or got[0] != self._routes_version:
+            if len(self._route_cache) > 64:  # many different sender sets (single messages): start over
+                self._route_cache.clear()
+            src, dst = np.nonzero(self._routes[senders])
+            src = np.ascontiguousarray(src, dtype=np.int64)  # nonzero's answers may be strided views
+            cols = np.asarray(senders)[src]
+            got = self._route_cache[key] = (self._routes_version, src, dst, cols, dst * len(self.ids) + cols)
+        _, src, dst, cols, flat = got
         if self.drop is not None and len(src):
             ids, drop = self.ids, self.drop
             keep = [not drop(make(i), ids[r]) for i, r in zip(src.tolist(), dst.tolist(), strict=True)]
             self.dropped += keep.count(False)
-            src, dst = src[keep], dst[keep]
-        cols = np.asarray(senders)[src]
-        self._err_value[dst, cols] = values[src]
-        self._err_tick[dst, cols] = tick if np.ndim(tick) == 0 else np.asarray(tick)[src]
-        self._err_has[dst, cols] = True
-        if t is None or np.ndim(t) == 0:
-            self._err_time[dst, cols] = math.nan if t is None else t
+            src, flat = src[keep], flat[keep]
+        elif (len(src) and not isinstance(tick, np.ndarray) and not isinstance(t, np.ndarray)
+              and self._deliver_kernel is not False and self._c_deliver(got, values, tick, t)):
+            return  # the writes below, done in one compiled call
+        # written through flat views of the (R, R) mailboxes at dst * R + cols: the cells [dst, cols]
+        n2 = len(self.ids) ** 2
+        self._err_value.reshape(n2, 2)[flat] = values[src]
+        self._err_tick.reshape(n2)[flat] = tick[src] if isinstance(tick, np.ndarray) and tick.ndim else tick
+        self._err_has.reshape(n2)[flat] = True
+        if isinstance(t, np.ndarray) and t.ndim:
+            self._err_time.reshape(n2)[flat] = t[src]
         else:
-            self._err_time[dst, cols] = np.asarray(t)[src]
+            self._err_time.reshape(n2)[flat] = math.nan if t is None else t
+
+    def _c_deliver(self, route: tuple[Any, ...], values: np.ndarray, tick: int, t: float | None) -> bool:
+        """_deliver_errors' writes for an undropped batch with one tick and sample time, compiled
+        (host.team.batch_kernel daftc_deliver_errors: the same cells, the same values); False when
+        the kernel is not there (no compiler, ``DAFTC_AGENTS=numpy``), the values are not float64
+        C-contiguous (N, 2), or the tick does not fit: the numpy writes run."""
+        if self._deliver_kernel is None:
+            from host.team import batch_kernel  # here: batch_kernel imports the control package
+
+            lib = batch_kernel.load()
+            self._deliver_kernel = False if lib is None else lib.daftc_deliver_errors
+            self._deliver_tab = np.zeros(7, dtype=np.uintp)
+            self._deliver_keep: list[Any] = [None] * 7
+        if self._deliver_kernel is False or not (isinstance(tick, int) and -2**62 < tick < 2**62):
+            return False
+        if values.dtype != np.float64 or not values.flags.c_contiguous or values.ndim != 2 \
+                or values.shape[1] != 2:
+            return False
+        _, src, _, _, flat = route
+        arrays = (src, flat, values, self._err_value, self._err_tick, self._err_has, self._err_time)
+        if not (src.flags.c_contiguous and flat.flags.c_contiguous and flat.dtype == np.int64):
+            return False
+        keep, tab = self._deliver_keep, self._deliver_tab
+        for i, a in enumerate(arrays):
+            if a is not keep[i]:
+                keep[i] = a
+                tab[i] = addr(a)
+        self._deliver_kernel(addr(tab), len(src), tick, math.nan if t is None else float(t))
+        return True
 
     def _apply(self, pending: list[Stamped]) -> None:
         drop = self.drop
@@ -442,7 +498,8 @@ class TeamBus(abc.ABC):
         heard nothing from for ``silence_after`` s (host.team.neighbours.SilenceWatch), appended to
         the latest deliver's status round."""
         heard = np.fmax(self._err_time, self._status_time)
-        np.fill_diagonal(heard, np.nan)  # a sender hearing itself says nothing of its link
+        heard.ravel()[::heard.shape[0] + 1] = np.nan  # the diagonal: a sender hearing itself says
+        # nothing of its link (np.fill_diagonal's writes, without its checks)
         assert self._watch is not None
         silent = self._watch.update(np.fmax.reduce(heard, axis=0), now)
         if not silent:

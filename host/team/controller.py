@@ -69,6 +69,7 @@ from host.team.safety_hook import safety_duties
 REPORT_HISTORY_TICKS = 12
 _WHEELS = np.array([RIGHT_WHEEL, LEFT_WHEEL])  # (2,) the isolation that scales column 0, 1 of (B, 2)
 GLUE_KINDS = ("fast", "plain")  # TeamController(glue=...): how the tick's per-robot input/output is handled
+ROWS_IN_PYTHON = 16  # glue "fast": per-row steps up to this many robots run as Python floats
 GLUE_ENV = "DAFTC_GLUE"  # "plain": the default glue="fast" runs the plain reference instead
 AGENT_KINDS = ("auto", "batched", "per-agent")  # TeamController(agents=...): host.team.batch, host.team.agent
 BATCH_FROM = 8  # agents="auto" without the compiled law (host.team.batch_kernel: then every team is
@@ -164,6 +165,7 @@ class TeamController:
         self._timing = (timing, gain) if timing.any() or gain.any() else None
         self._rho = cfg.robot.r / (2.0 * cfg.robot.L)
         self._zeros = np.zeros((n, 2))
+        self._ones = np.ones((n, 2))  # copied where a (B, 2) of ones is needed (np.ones costs 5x a copy)
         self.supply = np.full(n, cfg.robot.motor.v_supply)  # (B,) low-passed battery voltages, V
         self._supply_seen = np.zeros(n, dtype=bool)  # (B,) the first report sets the filter, later ones
         # low-pass
@@ -321,18 +323,26 @@ class TeamController:
                     seen[k] = True
 
     def _battery_rows(self, arrived: Sequence[Sequence[Measurement]], alpha: float) -> None:
-        """:meth:`_battery` as array operations (glue "fast"): the same values per row."""
-        v = np.array([a[-1].battery_voltage if a else None for a in arrived], dtype=float)  # (B,) NaN: none
-        valid = v > 0
-        if not valid.any():
-            return
-        seen = self._supply_seen
-        later, first = valid & seen, valid & ~seen
-        supply = self.supply
-        if later.any():
-            supply[later] = supply[later] + alpha * (v[later] - supply[later])
-        supply[first] = v[first]
-        seen |= valid
+        """:meth:`_battery` in one pass over the rows as Python floats (glue "fast"): the same IEEE
+        operations per row (s + alpha (v - s), or v for a row's first), so the same values; the
+        arrays are read and written once, and only on a tick where a valid voltage came."""
+        vals: list[float] | None = None
+        seen: list[bool] = []
+        for k, a in enumerate(arrived):
+            if a:
+                v = a[-1].battery_voltage
+                if v is not None and v > 0:
+                    if vals is None:
+                        vals, seen = self.supply.tolist(), self._supply_seen.tolist()
+                    if seen[k]:
+                        s = vals[k]
+                        vals[k] = s + alpha * (float(v) - s)
+                    else:
+                        vals[k] = float(v)
+                        seen[k] = True
+        if vals is not None:
+            self.supply[:] = vals
+            self._supply_seen[:] = seen
 
     def _buffer_rows(self, arrived: Sequence[Sequence[Measurement]], ends: list[tuple[int, float]],
                      dt: float, slots: dict[float, tuple[int, float]]) -> None:
@@ -343,6 +353,7 @@ class TeamController:
         add_sample = buf.add_sample
         max_u = buf.max_uncertainty
         slot_of = self._slot
+        memo = slots.get  # _slot's memo read inline first (a team's samples share their stamps)
         report = self.inputs.report
         newest = self._newest_wheels
         seen = self._reports_seen
@@ -355,7 +366,7 @@ class TeamController:
                 stamp = m.stamp
                 wr, wl = m.omega_r, m.omega_l
                 tel = isfinite(wr) and isfinite(wl)
-                slot, end = slot_of(stamp, ends, dt, slots) if tel else (-1, nan)
+                slot, end = (memo(stamp) or slot_of(stamp, ends, dt, slots)) if tel else (-1, nan)
                 x, y, phi = m.x, m.y, m.phi
                 pose = (isfinite(x) and isfinite(y) and isfinite(phi)
                         and not (m.pose_dead_reckoned and fuses))
@@ -364,7 +375,7 @@ class TeamController:
                     ps = stamp if m.pose_stamp is None else m.pose_stamp
                     ps -= pose_delay
                     if ps != stamp or not tel:
-                        pslot, pend = slot_of(ps, ends, dt, slots)
+                        pslot, pend = memo(ps) or slot_of(ps, ends, dt, slots)
                 u = m.stamp_uncertainty
                 if add_sample(k, stamp, slot, end, u, wr, wl, m.gyro_z, ps, pslot, pend, x, y, phi, tel,
                               pose):
@@ -435,12 +446,14 @@ class TeamController:
         est = self.estimator
         ekf = self.cfg.estimator.ekf
         if sampled is not None:  # the window is full: the banks step at the horizon
-            y = self.buffer.take(sampled.tick)
-            flags = np.isfinite(y).any(axis=1)
             t_end, s_tick = sampled.t_end, sampled.tick
-            if self.glue == "fast":
-                self.link.accept_rows(flags.tolist(), t_end, t_end, s_tick)
+            if self.glue == "fast":  # which rows had samples, from the buffer (the same flags)
+                y, flag_list = self.buffer.take_flags(s_tick)
+                flags = np.array(flag_list, dtype=bool)
+                self.link.accept_rows(flag_list, t_end, t_end, s_tick)
             else:
+                y = self.buffer.take(s_tick)
+                flags = np.isfinite(y).any(axis=1)
                 accept = self.link.accept
                 for k, flag in enumerate(flags.tolist()):
                     accept(k, t_end if flag else None, t_end, s_tick)
@@ -455,7 +468,10 @@ class TeamController:
             u_mean = self._zeros
         # θ̂ of the isolated wheel scales the model's wheel speeds (1 elsewhere), shape (B, 2)
         theta = est.bank.states()[:, 1:, 3]  # (B, 2) θ_R of the right filter, θ_L of the left one
-        scale = np.where(est.isolated[:, None] == _WHEELS, theta, 1.0)
+        if self.glue == "fast" and not np.count_nonzero(est.isolated):  # no wheel isolated (NO_FAULT
+            scale = self._ones.copy()  # is 0): all 1, what np.where gives when no row matches
+        else:
+            scale = np.where(est.isolated[:, None] == _WHEELS, theta, 1.0)
         diags = est.diagnoses()
         if newer and sampled is not None:  # carry the estimate from the horizon to now
             poses = predict_pose(est.pose, scale, newer, self.cfg.robot.r, self.cfg.robot.L)  # (B, 3)
@@ -463,7 +479,8 @@ class TeamController:
             poses = np.array([d.pose_tuple for d in diags]).reshape(self.n, 3)
         loss = scale - 1.0
         model_now = inputs.now + loss * inputs.now_drive  # (B, 2)
-        eta_out = self._eta_out(model_now, loss, ekf.wheel_speed_average)  # (B, 2)
+        eta_out = (self._eta_out_rows if self.glue == "fast" and self.n <= ROWS_IN_PYTHON else
+                   self._eta_out)(model_now, loss, ekf.wheel_speed_average)  # (B, 2)
         held = self._smc_integrals() if self.safety is not None else None  # before this tick's SMC step
         if self.batch is not None:
             duty, enable = self.batch.control(diags, eta_out, dt, poses, self.supply, scale)
@@ -531,17 +548,52 @@ class TeamController:
                 eta[rows] = measured[rows] + model_now[rows] - model[rows]
         return eta
 
+    def _eta_out_rows(self, model_now: np.ndarray, loss: np.ndarray, average: bool) -> np.ndarray:
+        """:meth:`_eta_out` row by row in Python floats (glue "fast", teams up to ``ROWS_IN_PYTHON``
+        robots: below that, a dozen numpy calls on (B, 2) arrays cost more than the loop): the same
+        operations on the same floats per row (measured + model now − (mean + loss · drive)), so
+        the same values."""
+        newest = self._newest_wheels
+        if not any(newest):
+            return model_now.copy()
+        by_tick = {iv.tick: iv for iv in self.inputs.fusion_window()}  # the sampled interval and newer
+        rows: list[list[float]] | None = None  # model_now as lists, rows replaced where measured
+        lists: dict[int, tuple[list[list[float]], list[list[float]]]] = {}
+        for k, w in enumerate(newest):
+            if w is None:
+                continue
+            iv = by_tick.get(w[0])
+            if iv is None:
+                continue
+            if rows is None:
+                rows, loss_l = model_now.tolist(), loss.tolist()
+            got = lists.get(w[0])
+            if got is None:
+                got = lists[w[0]] = ((iv.mean.tolist(), iv.drive_mean.tolist()) if average else
+                                     (iv.end.tolist(), iv.drive_end.tolist()))
+            base, drive = got[0][k], got[1][k]
+            lk, nk = loss_l[k], rows[k]
+            rows[k] = [w[1] + nk[0] - (base[0] + lk[0] * drive[0]),
+                       w[2] + nk[1] - (base[1] + lk[1] * drive[1])]
+        return model_now.copy() if rows is None else np.array(rows, dtype=float).reshape(self.n, 2)
+
     def _motor_commands(self, duty: np.ndarray, enable: Sequence[bool]) -> dict[int, WheelCommand]:
         """The one place where the SMC's duties become the motor commands, for the batched and the
         per-agent agents alike.  duty (B, 2): the SMC's duty fractions in [−1, 1], (right, left), rows in
         ``self.robots`` order; enable (B,): the COMMAND's enable flag (False: motors off, duty 0).
         Quantises them to COMMAND integers, tells the agents what was sent (the duty rate limit of
         the next tick starts from it) and keeps the sent duties for the healthy-motor twin."""
-        if not np.isfinite(duty).all():
+        if np.count_nonzero(np.isfinite(duty)) != duty.size:
             bad = self.robots[int(np.nonzero(~np.isfinite(duty).all(axis=1))[0][0])]
             raise ControlError(f"robot {bad}: the SMC gave a non-finite duty {duty.tolist()!r}; "
                                "nothing is sent")
         q = quantise_duty(duty)  # (B, 2) integers in −255..255
+        if self.glue == "fast" and self.batch is not None and all(enable):  # the usual tick: the same
+            # values as below (np.where on an all-True mask is the array), built without the masks
+            self.batch.last_duty = q
+            q_list = q.tolist()
+            self.duty = q / DUTY_STEPS
+            return {r: WheelCommand(a, b, True) for r, (a, b) in zip(self.robots, q_list, strict=True)}
         on = np.asarray(enable, dtype=bool)
         if self.batch is not None:
             self.batch.commanded(q, enable)
