@@ -33,6 +33,7 @@ import json
 import os
 import random
 import re
+import resource
 import shutil
 import signal
 import subprocess
@@ -98,7 +99,8 @@ MODULES: dict[str, Module] = {
          "host/control/tracker.py", "host/control/formation.py", "host/control/trajectory.py",
          "host/control/dynamics.py"),
         ("tests/controller/test_motor_and_smc.py", "tests/controller/test_smc_rules.py",
-         "tests/controller/test_reference.py", "tests/controller/test_batch_equivalence.py")),
+         "tests/controller/test_reference.py", "tests/controller/test_batch_equivalence.py",
+         "tests/controller/test_mut_control_rows.py")),
     "host/team": Module(
         ("host/team/agent.py", "host/team/batch.py", "host/team/controller.py", "host/team/bus.py",
          "host/team/graph.py", "host/team/health.py", "host/team/rebase.py"),
@@ -158,6 +160,23 @@ class ModuleResult:
     setup_seconds: float = 0.0
     #: from the first verdict to the last
     mutant_seconds: float = 0.0
+    #: CPU seconds (user + system, every process of the module's run): before the first mutant
+    #: (copy excluded: generation + the stats run) and of the mutants themselves
+    setup_cpu_s: float = 0.0
+    mutant_cpu_s: float = 0.0
+    #: the test selection: stats-run CPU of the tests every chosen mutant would run, selected by
+    #: function (mutmut's) and by the mutated statement's line coverage (this bench's)
+    selection: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def cpu_per_mutant(self) -> float | None:
+        return None if self.mutants == 0 else self.mutant_cpu_s / self.mutants
+
+    @property
+    def projected_full_cpu_s(self) -> float | None:
+        """CPU of the module's full run at this run's CPU per mutant: setup + generated x rate."""
+        rate = self.cpu_per_mutant
+        return None if rate is None else self.setup_cpu_s + self.generated * rate
 
     @property
     def seconds_per_mutant(self) -> float | None:
@@ -208,14 +227,17 @@ def _setup_cfg(mod: Module) -> str:
 #: cheapest failing test instead of wherever a set's order put it.  The forced-fail check (every
 #: test must fail with the trampolines set to "fail") is kept.
 _DRIVER = """
+import ast
+import json
+import os
 import sys
+import time
 import mutmut.__main__ as mm
 from mutmut.runners.harness import PytestRunner
 from mutmut.state import state
 
 mode, args = sys.argv[1], sys.argv[2:]
 if mode == "generate":
-    import os
     os.makedirs("mutants", exist_ok=True)
     mm.set_mutant_under_test("mutant_generation")
     mm.copy_src_dir()
@@ -223,6 +245,25 @@ if mode == "generate":
     mm.setup_source_paths()
     mm.create_mutants(int(args[0]))
     sys.exit(0)
+
+
+class _CpuPerTest:
+    # CPU seconds (process time: setup + call + teardown) of each test of the stats run
+
+    def __init__(self):
+        self.cpu, self._t0 = {}, {}
+
+    def pytest_runtest_logstart(self, nodeid, location):
+        self._t0[nodeid] = time.process_time()
+
+    def pytest_runtest_logfinish(self, nodeid, location):
+        t0 = self._t0.pop(nodeid, None)
+        if t0 is not None:
+            key = nodeid.removeprefix("mutants/")
+            self.cpu[key] = self.cpu.get(key, 0.0) + time.process_time() - t0
+
+
+_CPU = _CpuPerTest()
 
 
 class _FastestFirst:
@@ -235,8 +276,134 @@ _execute = PytestRunner.execute_pytest
 
 
 def _execute_fastest_first(self, params, **kwargs):
-    kwargs["plugins"] = [*kwargs.get("plugins", []), _FastestFirst()]
+    extra = [_CPU] if os.environ.get("MUTANT_UNDER_TEST") == "stats" else [_FastestFirst()]
+    kwargs["plugins"] = [*kwargs.get("plugins", []), *extra]
     return _execute(self, params, **kwargs)
+
+
+_collect = mm.collect_or_load_stats
+_fn_key = mm.mangled_name_from_mutant_name
+
+
+_DEFS = (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)
+
+
+def _statement_lines(tree):
+    # line -> (first, last, is_def) of the innermost statement holding it (a compound statement:
+    # its header only, up to its body); parents are visited first, so the innermost writes last
+    out = {}
+
+    def visit(node):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.stmt):
+                body = [b for f in ("body", "orelse", "finalbody", "handlers") for b in getattr(child, f, [])
+                        if isinstance(b, ast.AST) and hasattr(b, "lineno")]
+                end = max(min([b.lineno for b in body], default=child.end_lineno + 1) - 1, child.lineno)
+                for n in range(child.lineno, end + 1):
+                    out[n] = (child.lineno, end, isinstance(child, _DEFS))
+            visit(child)
+
+    visit(tree)
+    return out
+
+
+def _mutant_line(spans, src_text, tree_fns, name):
+    # the original line of a mutant's first changed line, from mutmut's span index (no parsing)
+    orig_name = _fn_key(name).rpartition(".")[2] + "__mutmut_orig"
+    generated = name.rpartition(".")[2]
+    try:
+        a, b = spans.read_function_sources([orig_name, generated])
+    except (KeyError, ValueError):
+        return None
+    fn = _fn_key(name).rpartition(".")[2].split("ǁ")[-1].removeprefix("x_")
+    a = a.replace(orig_name, fn).splitlines()
+    b = b.replace(generated, fn).splitlines()
+    i = next((k for k, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+    d = next((k for k, x in enumerate(a) if x.lstrip().startswith(("def ", "async def "))), None)
+    cls = _fn_key(name).rpartition(".")[2].split("ǁ")[1] if "ǁ" in name else None
+    start = tree_fns.get((cls, fn))
+    if d is None or start is None or i < d:
+        return None
+    return start + (i - d)
+
+
+def _select_by_line(names):
+    # each mutant's tests: those of its function (mutmut's stats run) that also executed the mutated
+    # statement (the coverage run); a mutant whose statement cannot be found keeps its function's
+    lines_path = os.environ.get("DAFTC_MUT_LINES")
+    if not lines_path or not os.path.exists(lines_path):
+        return None
+    from mutmut.mutation.data import MutantLineSpans
+    lines = json.load(open(lines_path))["lines"]
+    by_fn = state().tests_by_mangled_function_name
+    per_mutant, narrowed, kept = {}, 0, 0
+    cache = {}
+    for name, src in names:
+        if src not in cache:
+            text = open(src).read()
+            tree = ast.parse(text)
+            fns = {}
+            for node in tree.body:
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    fns[(None, node.name)] = node.lineno
+                elif isinstance(node, ast.ClassDef):
+                    for m in node.body:
+                        if isinstance(m, ast.FunctionDef | ast.AsyncFunctionDef):
+                            fns[(node.name, m.name)] = m.lineno
+            cache[src] = (MutantLineSpans.load(src), text, fns, _statement_lines(tree), lines.get(src, {}))
+        spans, text, fns, stmt, cov_lines = cache[src]
+        tests = set(by_fn.get(_fn_key(name), set()))
+        line = None if spans is None else _mutant_line(spans, text, fns, name)
+        span = stmt.get(line) if line is not None else None
+        if span is not None and not span[2]:
+            hit = set()
+            for n in range(span[0], span[1] + 1):
+                hit.update(cov_lines.get(str(n), ()))
+            tests &= hit
+            narrowed += 1
+        else:
+            kept += 1
+        per_mutant[name] = tests
+    return per_mutant, narrowed, kept
+
+
+def _collect_and_note(*a, **k):
+    # the stats run's end: this process's CPU so far (the bench subtracts it from the whole run's
+    # to get the mutants' CPU) and every test's CPU; mode "stats" stops here (bench/mutation_cost.py)
+    _collect(*a, **k)
+    t = os.times()
+    note = {"cpu_s": t.user + t.system + t.children_user + t.children_system, "time": time.time(),
+            "cpu_by_test": _CPU.cpu}
+    names = []
+    for root, _, files in os.walk("mutants"):
+        for f in files:
+            if f.endswith(".py.meta"):
+                meta = os.path.join(root, f)
+                src = os.path.relpath(meta, "mutants")[: -len(".meta")]
+                names += [(n, src) for n in json.load(open(meta))["exit_code_by_key"]]
+    if args and mode == "run":
+        wanted = set(args)
+        names = [(n, src) for n, src in names if n in wanted]
+    picked = _select_by_line(names)
+    cost = _CPU.cpu or state().duration_by_test
+    fn_tests = state().tests_by_mangled_function_name
+    note["mutants"] = len(names)
+    note["function_tests_s"] = sum(cost.get(x, 0.0) for n, _ in names for x in fn_tests.get(_fn_key(n), ()))
+    if picked is not None:
+        per_mutant, narrowed, kept = picked
+        note.update(narrowed=narrowed, kept=kept,
+                    line_tests_s=sum(cost.get(x, 0.0) for tests in per_mutant.values() for x in tests),
+                    no_tests_by_line=sum(1 for tests in per_mutant.values() if not tests))
+        for n, tests in per_mutant.items():
+            state().tests_by_mangled_function_name[n] = tests
+        mm.mangled_name_from_mutant_name = lambda n: n if n in per_mutant else _fn_key(n)
+    with open("mutants/daftc-stats-cpu.json", "w") as f:
+        json.dump(note, f)
+    if mode == "stats":
+        sys.exit(0)
+
+
+mm.collect_or_load_stats = _collect_and_note
 
 
 PytestRunner.execute_pytest = _execute_fastest_first
@@ -250,15 +417,16 @@ def _runner_without_clean_pass(*a, **k):
 
 
 mm.get_mutant_runner = _runner_without_clean_pass
-mm.cli(["run", *args])
+mm.cli(["run", *args])  # mode "run" or "stats" (stats: the same run, stopped after the stats)
 """
 
 
 def _mutmut(cwd: Path, mode: str, *args: str, timeout: float,
-            poll: Callable[[], None] | None = None) -> subprocess.CompletedProcess[str]:
-    """Run the driver in ``cwd``; ``poll`` is called every few seconds while it runs."""
-    cmd = [sys.executable, "-c", _DRIVER, mode, *args]
-    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+            poll: Callable[[], None] | None = None, script: str = _DRIVER,
+            env_extra: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """Run the driver (or ``script``) in ``cwd``; ``poll`` is called every few seconds while it runs."""
+    cmd = [sys.executable, "-c", script, mode, *args]
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", **(env_extra or {})}
     t0 = time.perf_counter()
     # its own process group: on a timeout, mutmut's forked workers go with it
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err, \
@@ -289,6 +457,29 @@ def _mutmut(cwd: Path, mode: str, *args: str, timeout: float,
     return subprocess.CompletedProcess(cmd, code, stdout, stderr)
 
 
+def _children_cpu() -> float:
+    """User + system CPU seconds of every finished child process (and theirs) so far."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def line_coverage(work: Path, mod: Module, timeout: float) -> tuple[Path | None, str]:
+    """Run the module's tests once under coverage.py in ``work`` (unmutated): lines -> tests.
+
+    Returns the JSON file's path (None if the run failed) and an error text."""
+    out = work / "daftc-lines.json"
+    tests = [t for t in mod.tests if (ROOT / t).exists()]
+    args = ["-p", "no:cacheprovider", *tests, *(x for d in mod.deselect for x in ("--deselect", d))]
+    proc = _mutmut(work, str(out), json.dumps(list(mod.sources)), *args, timeout=timeout, script=_COVER)
+    if not out.exists():
+        tail = f"{proc.stdout[-300:]} {proc.stderr[-300:]}"
+        return None, f"coverage run failed (exit {proc.returncode}): {tail}"
+    code = json.loads(out.read_text())["exit"]
+    if code != 0:  # a failing test: the stats run stops the module anyway; select by function then
+        return None, f"coverage run's tests exited {code}"
+    return out, ""
+
+
 def _meta(cwd: Path, sources: tuple[str, ...]) -> dict[str, tuple[str, int | None]]:
     """mutant name -> (source file, exit code or None) from mutmut's .meta files."""
     out: dict[str, tuple[str, int | None]] = {}
@@ -306,6 +497,43 @@ def _meta(cwd: Path, sources: tuple[str, ...]) -> dict[str, tuple[str, int | Non
                 out[name] = (src, code)
             break
     return out
+
+
+#: Line coverage per test (run as ``python -c _COVER OUT SOURCES_JSON PYTEST_ARGS...`` in the scratch
+#: copy, on the unmutated sources): for every line of the module's sources, the pytest node ids
+#: whose setup, call or teardown executed it.  coverage.py (a dependency of mutmut) records each
+#: test in its own context; only the module's own files are traced.
+_COVER = """
+import json, os, sys
+import coverage
+import pytest
+
+out, sources, args = sys.argv[1], json.loads(sys.argv[2]), sys.argv[3:]
+cov = coverage.Coverage(data_file=None, include=[os.path.abspath(s) for s in sources], branch=False)
+
+
+class _PerTest:
+    def pytest_runtest_logstart(self, nodeid, location):
+        cov.switch_context(nodeid)
+
+    def pytest_runtest_logfinish(self, nodeid, location):
+        cov.switch_context("")
+
+
+cov.start()
+code = pytest.main(["-q", "-p", "no:randomly", *args], plugins=[_PerTest()])
+cov.stop()
+data = cov.get_data()
+lines = {}
+for path in data.measured_files():
+    rel = next((s for s in sources if path == os.path.abspath(s)), None)
+    if rel is None:
+        continue
+    by_line = data.contexts_by_lineno(path)
+    lines[rel] = {str(n): sorted(c for c in ctx if c) for n, ctx in by_line.items()}
+with open(out, "w") as f:
+    json.dump({"exit": int(code), "lines": lines}, f)
+"""
 
 
 _DIFF_SCRIPT = """
@@ -358,7 +586,8 @@ def _diff_line(diff: str, start: int | None) -> int | None:
 
 
 def run_module(name: str, mod: Module, *, quick: bool, sample: int, seed: int,
-               progress: Callable[[str], None], budget_s: float, jobs: int = 2) -> ModuleResult:
+               progress: Callable[[str], None], budget_s: float, jobs: int = 2,
+               by_line: bool = True) -> ModuleResult:
     """Mutate one module in a scratch copy and run its targeted tests against the mutants."""
     res = ModuleResult()
     t0 = time.perf_counter()
@@ -366,8 +595,10 @@ def run_module(name: str, mod: Module, *, quick: bool, sample: int, seed: int,
         work = Path(tmp)
         _copy_tree(work)
         (work / "setup.cfg").write_text(_setup_cfg(mod))
+        cpu0 = _children_cpu()
         # 1. write the mutants (no test runs yet), to draw the sample from their names
         gen = _mutmut(work, "generate", "2", timeout=max(budget_s, 600.0))
+        cpu_gen = _children_cpu() - cpu0
         names = _meta(work, mod.sources)
         if not names:
             res.error = f"mutmut generated no mutants (exit {gen.returncode}): {gen.stderr[-400:]}"
@@ -394,7 +625,28 @@ def run_module(name: str, mod: Module, *, quick: bool, sample: int, seed: int,
                 progress(f"{name}: {n_done}/{len(chosen)} run, {k} killed, {time.perf_counter() - t0:.0f} s")
 
         left = budget_s - (time.perf_counter() - t0)
-        proc = _mutmut(work, "run", "--max-children", str(jobs), *chosen, timeout=max(left, 120.0), poll=poll)
+        env_extra: dict[str, str] = {}
+        if by_line:  # 2a. which test executes which line: each mutant runs only those of its statement
+            lines, err = line_coverage(work, mod, timeout=max(left, 600.0))
+            if lines is not None:
+                env_extra["DAFTC_MUT_LINES"] = str(lines)
+            else:
+                progress(f"{name}: tests selected by function only ({err})")
+            left = budget_s - (time.perf_counter() - t0)
+        cpu1 = _children_cpu()
+        proc = _mutmut(work, "run", "--max-children", str(jobs), *chosen, timeout=max(left, 120.0), poll=poll,
+                       env_extra=env_extra)
+        cpu_run = _children_cpu() - cpu1
+        cpu_gen += cpu1 - cpu0 - cpu_gen  # + the coverage run
+        note = work / "mutants" / "daftc-stats-cpu.json"
+        stats_cpu = json.loads(note.read_text())["cpu_s"] if note.exists() else cpu_run
+        res.setup_cpu_s = cpu_gen + stats_cpu
+        res.mutant_cpu_s = max(cpu_run - stats_cpu, 0.0)
+        if note.exists():
+            sel = json.loads(note.read_text())
+            res.selection = {k: (round(v, 1) if isinstance(v, float) else v) for k, v in sel.items()
+                             if k in ("mutants", "function_tests_s", "line_tests_s", "narrowed", "kept",
+                                      "no_tests_by_line")}
         done = _meta(work, mod.sources)
         n_done = sum(1 for n in chosen if done[n][1] is not None)
         if proc.returncode == -9:
@@ -451,6 +703,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="minutes for the whole run, shared by the modules (default: 60, 10 with --quick)")
     ap.add_argument("--jobs", type=int, default=2, help="mutmut's workers per module (default 2)")
     ap.add_argument("--no-firmware", action="store_true", help="skip the bench.mutation_firmware module")
+    ap.add_argument("--by-function", action="store_true",
+                    help="select each mutant's tests by function only (mutmut's own; default: by the"
+                         " mutated statement's line coverage too)")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     ap.add_argument("--out", type=Path, default=None,
                     help="also write the JSON object here, after each module (a long run's partial result)")
@@ -476,7 +731,8 @@ def main(argv: list[str] | None = None) -> int:
         share = max(left / (len(names) - i), 30.0)
         progress(f"module {i + 1}/{len(names)}: {name} (budget {share:.0f} s)")
         r = results[name] = run_module(name, MODULES[name], quick=args.quick, sample=args.sample,
-                                       seed=args.seed, progress=progress, budget_s=share, jobs=args.jobs)
+                                       seed=args.seed, progress=progress, budget_s=share, jobs=args.jobs,
+                                       by_line=not args.by_function)
         progress(f"{name}: {r.killed}/{r.mutants} killed, score {r.score}, {r.seconds:.0f} s"
                  + (f" ({r.error})" if r.error else ""))
         if args.out is not None:
@@ -508,6 +764,10 @@ def _report(args: argparse.Namespace, results: dict[str, ModuleResult], fw: dict
             "generated": r.generated, "setup_seconds": round(r.setup_seconds, 1),
             "seconds_per_mutant": None if r.seconds_per_mutant is None else round(r.seconds_per_mutant, 2),
             "projected_full_s": None if r.projected_full_s is None else round(r.projected_full_s),
+            "setup_cpu_s": round(r.setup_cpu_s, 1), "mutant_cpu_s": round(r.mutant_cpu_s, 1),
+            "cpu_per_mutant": None if r.cpu_per_mutant is None else round(r.cpu_per_mutant, 3),
+            "selection": r.selection,
+            "projected_full_cpu_s": None if r.projected_full_cpu_s is None else round(r.projected_full_cpu_s),
             **({"error": r.error} if r.error else {})} for n, r in results.items()}
     survivors = [s for r in results.values() for s in r.survivors]
     if fw is not None:
@@ -520,6 +780,11 @@ def _report(args: argparse.Namespace, results: dict[str, ModuleResult], fw: dict
               "sample": args.sample if args.quick else None, "modules": modules,
               "overall_score": killed / total if total else None, "mutants": total, "killed": killed,
               "survivors": survivors, "seconds": round(time.perf_counter() - t_start, 1),
+              # the full run's projection on an otherwise idle 2-core machine: measured CPU per
+              # mutant x mutants (+ the setups' CPU), over the Python modules measured, / 2 cores
+              "projected_full_cpu_s": round(proj) if (proj := sum(
+                  r.projected_full_cpu_s or 0.0 for r in results.values())) else None,
+              "projected_full_wall_2_cores_s": round(proj / 2.0) if proj else None,
               "reference": {"before": ref_before, "after": ref_after}}
     return report
 
@@ -529,16 +794,19 @@ def _print_table(report: dict[str, Any]) -> None:
     total, killed = report["mutants"], report["killed"]
     ref_before, ref_after = report["reference"]["before"], report["reference"]["after"]
     print(f"{'module':28s} {'mutants':>8s} {'killed':>7s} {'score':>6s} {'s':>7s} {'of':>6s} {'setup s':>8s}"
-          f" {'s/mutant':>8s} {'full s':>7s}")
+          f" {'CPU s/mut':>9s} {'full CPU s':>10s}")
     for n, m in modules.items():
         score = "-" if m["score"] is None else f"{m['score']:.2f}"
-        spm, full = m.get("seconds_per_mutant"), m.get("projected_full_s")
+        spm, full = m.get("cpu_per_mutant"), m.get("projected_full_cpu_s")
         print(f"{n:28s} {m['mutants']:8d} {m['killed']:7d} {score:>6s} {m.get('seconds', 0):7.0f}"
               f" {m.get('generated', m['mutants']):6d} {m.get('setup_seconds', 0):8.0f}"
-              f" {'-' if spm is None else f'{spm:.1f}':>8s} {'-' if full is None else str(full):>7s}"
+              f" {'-' if spm is None else f'{spm:.2f}':>9s} {'-' if full is None else str(full):>10s}"
               + (f"  ({m['error']})" if m.get("error") else ""))
     overall = "-" if report["overall_score"] is None else f"{report['overall_score']:.3f}"
     print(f"{'overall':28s} {total:8d} {killed:7d} {overall:>6s} {report['seconds']:7.0f}")
+    if report.get("projected_full_wall_2_cores_s"):
+        print(f"projected full run of these Python modules: {report['projected_full_cpu_s']} CPU-s,"
+              f" {report['projected_full_wall_2_cores_s'] / 60:.0f} min on 2 idle cores")
     if survivors:
         print(f"\nsurvivors ({len(survivors)}):")
         for s in survivors:
