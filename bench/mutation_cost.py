@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench.mutation import MODULES, Module, _copy_tree, _meta, _mutmut, _setup_cfg  # noqa: E402
+from bench.mutation import MODULES, Module, _copy_tree, _meta, _mutmut, _setup_cfg, line_coverage  # noqa: E402
 from bench.reference import reference_workload  # noqa: E402
 
 
@@ -42,7 +42,8 @@ def _mangled(mutant: str) -> str:
     return mutant.partition("__mutmut_")[0]
 
 
-def module_cost(mod: Module, *, top: int = 12, timeout_s: float = 3600.0) -> dict[str, Any]:
+def module_cost(mod: Module, *, top: int = 12, timeout_s: float = 3600.0, by_line: bool = True
+                ) -> dict[str, Any]:
     """One module's stats run and the cost of its mutants' test selections (see the module doc)."""
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="daftc-mutcost-") as tmp:
@@ -52,7 +53,9 @@ def module_cost(mod: Module, *, top: int = 12, timeout_s: float = 3600.0) -> dic
         _mutmut(work, "generate", "2", timeout=timeout_s)
         names = sorted(_meta(work, mod.sources))
         t_gen = time.perf_counter() - t0
-        proc = _mutmut(work, "stats", timeout=timeout_s)
+        lines, err = line_coverage(work, mod, timeout=timeout_s) if by_line else (None, "")
+        env = {"DAFTC_MUT_LINES": str(lines)} if lines is not None else {}
+        proc = _mutmut(work, "stats", timeout=timeout_s, env_extra=env)
         note_path = work / "mutants" / "daftc-stats-cpu.json"
         if not note_path.exists():
             tail = f"{proc.stdout[-600:]} {proc.stderr[-600:]}"
@@ -81,7 +84,12 @@ def module_cost(mod: Module, *, top: int = 12, timeout_s: float = 3600.0) -> dic
         for t, c in zip(tests, costs, strict=True):
             test_share[t] += c
             test_mutants[t] += 1
+    keys = ("function_tests_s", "line_tests_s", "narrowed", "kept", "no_tests_by_line")
+    selection = {k: note[k] for k in keys if k in note}
+    if lines is None and by_line:
+        selection["error"] = err
     return {
+        "selection": selection,
         "mutants": len(names), "no_tests": no_tests, "tests_run": len(cpu),
         "stats_cpu_s": round(sum(cpu.values()), 1), "generate_wall_s": round(t_gen, 1),
         "setup_wall_s": round(time.perf_counter() - t0, 1),
@@ -101,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated names from bench/mutation.py's table")
     ap.add_argument("--top", type=int, default=12, help="tests and functions listed per module")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+XX
     args = ap.parse_args(argv)
     names = [n for n in args.modules.split(",") if n]
     unknown = [n for n in names if n not in MODULES]
@@ -110,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     out: dict[str, Any] = {"modules": {}, "reference": ref}
     for n in names:
         print(f"[mutation_cost {time.strftime('%H:%M:%S')}] {n}", file=sys.stderr, flush=True)
-        out["modules"][n] = module_cost(MODULES[n], top=args.top)
+        out["modules"][n] = module_cost(MODULES[n], top=args.top, by_line=not args.by_function)
     out["reference_after"] = reference_workload()
     if args.json:
         print(json.dumps(out, indent=2))
@@ -123,6 +132,12 @@ def main(argv: list[str] | None = None) -> int:
               f" {m['stats_cpu_s']} CPU-s over {m['tests_run']} tests; mutants' tests if all survive"
               f" {m['worst_cpu_s']} CPU-s ({m['worst_cpu_s_per_mutant']} per mutant), if all die at"
               f" their cheapest {m['best_cpu_s']} CPU-s")
+        sel = m["selection"]
+        if "line_tests_s" in sel:
+            print(f"  tests of every mutant if all survive: by function {sel['function_tests_s']:.0f} CPU-s,"
+                  f" by the mutated statement's line coverage {sel['line_tests_s']:.0f} CPU-s"
+                  f" ({sel['narrowed']} mutants narrowed, {sel['kept']} kept their function's tests,"
+                  f" {sel['no_tests_by_line']} with no test executing their statement)")
         print(f"  {'test':100s} {'cpu s':>7s} {'mutants':>8s} {'share s':>8s}")
         for t in m["tests"]:
             print(f"  {t['test'][:100]:100s} {t['cpu_s']:7.2f} {t['mutants']:8d} {t['share_cpu_s']:8.0f}")
