@@ -109,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated names from bench/mutation.py's table")
     ap.add_argument("--top", type=int, default=12, help="tests and functions listed per module")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-XX
+    ap.add_argument("--by-function", action="store_true",
+                    help="no line-coverage run (mutmut's selection only)")
     args = ap.parse_args(argv)
     names = [n for n in args.modules.split(",") if n]
     unknown = [n for n in names if n not in MODULES]
