@@ -88,12 +88,22 @@ MODULES: dict[str, Module] = {
          "tests/controller/test_bank_equivalence.py", "tests/controller/test_fusion.py",
          "tests/controller/test_hypothesis_test.py", "tests/controller/test_noise.py",
          "tests/controller/test_latency.py", "tests/controller/test_input_uncertainty.py",
-         "tests/controller/test_estimator_rules.py"),
+         "tests/controller/test_estimator_rules.py", "tests/controller/test_est_kernel.py",
+         "tests/controller/test_mut_estimator_reference.py"),
         # the batched-vs-filterpy long run is 60 s of the module's 95 s; its "all" variant (11 s)
-        # runs every code path the other three do (pose, wheels, gaps, faults)
-        deselect=tuple(f"tests/controller/test_bank_equivalence.py::"
-                       f"test_batched_matches_filterpy_over_a_long_run_with_faults_and_gaps[{v}]"
-                       for v in ("pose", "pose+wheels", "no-pose"))),
+        # runs every code path the other three do (pose, wheels, gaps, faults).  test_est_kernel.py
+        # (the compiled step against the numpy reference, which only such tests run): its 23 s
+        # mission is replaced by test_mut_estimator_reference.py's short runs of three
+        # configurations; the planted-kernel and no-compiler tests compile C (est_kernel.c's, not
+        # the Python sources'), the self-check test re-runs the load-time check three times
+        deselect=(*(f"tests/controller/test_bank_equivalence.py::"
+                    f"test_batched_matches_filterpy_over_a_long_run_with_faults_and_gaps[{v}]"
+                    for v in ("pose", "pose+wheels", "no-pose")),
+                  "tests/controller/test_est_kernel.py::test_the_papers_mission_gives_the_same_estimates_numpy_and_compiled",
+                  "tests/controller/test_est_kernel.py::test_the_self_check_catches_a_kernel_that_computes_something_else",
+                  "tests/controller/test_est_kernel.py::test_the_twin_check_catches_a_twin_that_computes_something_else",
+                  "tests/controller/test_est_kernel.py::test_no_compiler_gives_no_library",
+                  "tests/controller/test_est_kernel.py::test_the_self_check_passes_and_runs_the_kernel")),
     "host/control": Module(
         ("host/control/smc.py", "host/control/batch.py", "host/control/motor_model.py",
          "host/control/tracker.py", "host/control/formation.py", "host/control/trajectory.py",
