@@ -65,6 +65,13 @@ class Module:
     deselect: tuple[str, ...] = ()
 
 
+#: test_batch_equivalence.py's 2400-tick, 6-robot mission (compiled and numpy law: 10-12 CPU-s each
+#: under mutmut's trampolines, paid by every surviving mutant of host/control and host/team): the
+#: mutation runs take tests/controller/test_mut_team_mission.py's 900-tick, 4-robot version of it
+#: (the same comparison and kinds of events) instead; the long one stays in the suite
+_LONG_MISSION = ("tests/controller/test_batch_equivalence.py::"
+                 "test_a_mission_with_faults_exclusion_readmission_unreachable_hold_and_loss_is_bit_identical")
+
 #: core module -> (sources, its own targeted tests).  Keep the tests to those that exercise the
 #: module directly: the full run must fit in 60 min on 2 cores.
 MODULES: dict[str, Module] = {
@@ -110,13 +117,15 @@ MODULES: dict[str, Module] = {
          "host/control/dynamics.py"),
         ("tests/controller/test_motor_and_smc.py", "tests/controller/test_smc_rules.py",
          "tests/controller/test_reference.py", "tests/controller/test_batch_equivalence.py",
-         "tests/controller/test_mut_control_rows.py")),
+         "tests/controller/test_mut_control_rows.py", "tests/controller/test_mut_team_mission.py"),
+        deselect=(_LONG_MISSION,)),
     "host/team": Module(
         ("host/team/agent.py", "host/team/batch.py", "host/team/controller.py", "host/team/bus.py",
          "host/team/graph.py", "host/team/health.py", "host/team/rebase.py"),
         ("tests/controller/test_team_logic.py", "tests/controller/test_controller_api.py",
          "tests/controller/test_batch_equivalence.py", "tests/controller/test_twin_modes_exact.py",
-         "tests/controller/test_team_rules.py")),
+         "tests/controller/test_team_rules.py", "tests/controller/test_mut_team_mission.py"),
+        deselect=(_LONG_MISSION,)),
     "host/runtime/input_gate": Module(
         ("host/runtime/input_gate.py",),
         ("tests/runtime/test_input_gate.py", "tests/runtime/test_applied_duty.py",
