@@ -315,9 +315,14 @@ def test_each_path_sample_is_consistent_with_its_own_derivatives(path) -> None: 
         assert (start.x, start.y) == (0.0, 0.0)
         stop = path.sample(path.duration + 1.0)
         assert (stop.x, stop.y, stop.dx, stop.dy, stop.psi_rate) == (-0.2, 0.9, 0.0, 0.0, 0.0)
-        for k, (x, y) in enumerate(path.points[:-1]):  # the curve passes every waypoint at its time
-            q = path.sample(path.times[k])
+        pts, times = path.points, path.times
+        for k, (x, y) in enumerate(pts[:-1]):  # the curve passes every waypoint at its time, with the
+            q = path.sample(times[k])  # Catmull-Rom tangent there (one-sided at the ends)
             assert (q.x, q.y) == pytest.approx((x, y), abs=1e-12)
+            a, b = max(k - 1, 0), min(k + 1, len(pts) - 1)
+            span = times[b] - times[a]
+            tangent = ((pts[b][0] - pts[a][0]) / span, (pts[b][1] - pts[a][1]) / span)
+            assert (q.dx, q.dy) == pytest.approx(tangent, rel=1e-9)
         assert path.sample(-1.0).x == 0.0
 
 
@@ -328,9 +333,13 @@ def test_the_trajectory_config_builds_the_named_path_and_refuses_bad_values() ->
     assert circle.duration == 7.0 and circle.sample(1.0).psi_rate == pytest.approx(-0.25)
     wp = TrajectoryConfig(kind="waypoints", speed=0.5, waypoints=((0.0, 0.0), (3.0, 4.0))).build()
     assert wp.duration == pytest.approx(10.0)
-    for bad, key in ((dict(kind="spiral"), "trajectory.kind"), (dict(speed=0.0), "trajectory.speed"),
-                     (dict(radius=0.0), "trajectory.radius"), (dict(length=0.0), "trajectory.length"),
-                     (dict(kind="waypoints", waypoints=((0.0, 0.0),)), "trajectory.waypoints")):
+    kinds = r"trajectory\.kind.*must be line, circle or waypoints, got 'spiral'"
+    for bad, key in ((dict(kind="spiral"), kinds),
+                     (dict(speed=0.0), r"trajectory\.speed.*must be > 0"),
+                     (dict(radius=0.0), r"trajectory\.radius.*must be > 0"),
+                     (dict(length=0.0), r"trajectory\.length.*must be > 0"),
+                     (dict(kind="waypoints", waypoints=((0.0, 0.0),)),
+                      r"trajectory\.waypoints.*needs at least two")):
         with pytest.raises(ConfigError, match=key):
             TrajectoryConfig(**bad)  # type: ignore[arg-type]
     clock = PathClock(1.0)
@@ -349,9 +358,102 @@ def test_formation_slots_and_offsets() -> None:
     assert plans.slots(2) == ((0.1, 0.0), (-0.1, 0.0)) and plans.slots(1) == ((0.0, 0.0),)
     assert len(plans.slots(3)) == 3
     assert assign_offset(plans, [7, 3], 7) == (-0.1, 0.0) and assign_offset(plans, [7, 3], 3) == (0.1, 0.0)
-    with pytest.raises(ConfigError, match=r"formation.plans\[1\]"):
+    with pytest.raises(ConfigError, match=r"formation\.plans\[1\].*must hold 2 slots, has 1"):
         FormationConfig(plans=(((0.0, 0.0),), ((0.0, 0.0),)))
-    with pytest.raises(ConfigError, match=r"formation\.radius"):
+    with pytest.raises(ConfigError, match=r"formation\.radius.*must be >= 0"):
         FormationConfig(radius=-0.1)
-    with pytest.raises(ConfigError, match=r"formation\.transition_time"):
+    with pytest.raises(ConfigError, match=r"formation\.transition_time.*must be >= 0"):
         FormationConfig(transition_time=-1.0)
+
+
+def _integrate(w0: np.ndarray, force: np.ndarray, damp: np.ndarray, mass: np.ndarray, dt: float,
+               steps: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """M̄ η̇ = f − diag(D) η per robot row by RK4 (force, damping (B, 2); M̄ (2, 2)): (mean, end)."""
+    m_inv = np.linalg.inv(mass)
+    h = dt / steps
+
+    def rate(w: np.ndarray) -> np.ndarray:
+        return (force - damp * w) @ m_inv.T
+
+    w = w0.copy()
+    acc = np.zeros_like(w)
+    for _ in range(steps):
+        k1 = rate(w)
+        k2 = rate(w + 0.5 * h * k1)
+        k3 = rate(w + 0.5 * h * k2)
+        k4 = rate(w + h * k3)
+        nxt = w + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        acc += 0.5 * h * (w + nxt)
+        w = nxt
+    return acc / dt, w
+
+
+def test_the_healthy_twin_and_the_per_wheel_twin_solve_their_equations_over_a_tick() -> None:
+    from host.control.motor_model import HealthyMotorTwin, PerWheelMotorTwin
+
+    motor = MotorModelConfig()
+    dyn = WheelDynamics.from_config(RobotModelConfig())
+    mass = np.array([[dyn.m11, dyn.m12], [dyn.m12, dyn.m11]])
+    w0 = np.array([[2.0, 1.0], [-3.0, 4.0], [5.0, -0.5]])
+    duty = np.array([[0.6, 0.3], [-0.5, 0.9], [1.4, -0.2]])  # 1.4: clipped to 1
+    dt = 0.02
+    twin = HealthyMotorTwin(3, motor, dyn)
+    mean, end = twin.step(w0, duty, dt)
+    force = motor.drive_gain * duty.clip(-1, 1) - motor.tau_coulomb * np.sign(w0)
+    want_mean, want_end = _integrate(w0, force, np.full((3, 2), motor.damping), mass, dt)
+    assert mean == pytest.approx(want_mean, rel=1e-6) and end == pytest.approx(want_end, rel=1e-6)
+    # the drive-induced part: from wd0 under the drive alone (no friction); battery voltage scales it
+    supply = np.array([5.0, 6.0, 7.0])
+    _, _, dmean, dend = twin.step_parts(w0, 0.5 * w0, duty, dt, supply)
+    drive = (motor.k_t / motor.r_a) * supply[:, None] * duty.clip(-1, 1)
+    want_dmean, want_dend = _integrate(0.5 * w0, drive, np.full((3, 2), motor.damping), mass, dt)
+    assert dmean == pytest.approx(want_dmean, rel=1e-6) and dend == pytest.approx(want_dend, rel=1e-6)
+    # a second dt (the factor cache refreshed) and advance() keeps the end speed
+    twin.omega[:] = w0
+    m2, e2 = twin.advance(duty, 0.013)
+    want2 = _integrate(w0, force, np.full((3, 2), motor.damping), mass, 0.013)
+    assert m2 == pytest.approx(want2[0], rel=1e-6) and e2 == pytest.approx(want2[1], rel=1e-6)
+    assert np.array_equal(twin.omega, e2)
+    twin.reset(1, (0.5, -0.5))
+    assert twin.omega[1].tolist() == [0.5, -0.5]
+    # at rest under a drive below static friction: no force; above it: friction opposes the drive
+    rest = np.zeros((1, 2))
+    m_s, e_s = twin.step(rest, np.array([[0.5 * motor.tau_coulomb / motor.drive_gain, 0.5]]), dt)
+    assert m_s[0, 0] != 0.0 or e_s[0, 0] != 0.0  # the coupling from the other wheel moves it...
+    solo, _ = twin.step(rest, np.array([[0.5 * motor.tau_coulomb / motor.drive_gain, 0.0]]), dt)
+    assert solo.tolist() == [[0.0, 0.0]]  # ...but on its own it does not break away
+    # a wheel crossing zero with a drive that cannot beat friction stops at zero
+    weak = -0.5 * motor.tau_coulomb / motor.drive_gain
+    _, e_x = twin.step(np.array([[0.001, 0.0]]), np.array([[weak, 0.0]]), 0.5)
+    assert e_x[0, 0] == 0.0
+    # the speed clip
+    fast = np.full((1, 2), motor.omega_max * 0.999)
+    _, e_c = twin.step(fast, np.ones((1, 2)) * 1.0, 1.0)
+    assert np.all(e_c <= motor.omega_max)
+
+    odd = WheelParams(WheelMotor(0.12, 0.02, 0.0015, 6.0), WheelMotor(0.12, 0.002, 0.004, 6.0))
+    wheels = [_wheels(), None, odd]
+    per = PerWheelMotorTwin(3, motor, dyn, wheels)
+    pm, pe = per.step(w0, duty, dt, supply)
+    rows = [(w.right, w.left) if w is not None else None for w in wheels]
+    gain = np.array([[r[0].drive_gain / r[0].v_ref, r[1].drive_gain / r[1].v_ref] if r else
+                     [motor.drive_gain / motor.v_supply] * 2 for r in rows])
+    damp = np.array([[r[0].damping, r[1].damping] if r else [motor.damping] * 2 for r in rows])
+    tc = np.array([[r[0].tau_coulomb, r[1].tau_coulomb] if r else [motor.tau_coulomb] * 2 for r in rows])
+    pforce = gain * supply[:, None] * duty.clip(-1, 1) - tc * np.sign(w0)
+    want_pm, want_pe = _integrate(w0, pforce, damp, mass, dt)
+    assert pm == pytest.approx(want_pm, rel=1e-6) and pe == pytest.approx(want_pe, rel=1e-6)
+    _, _, pdm, pde = per.step_parts(w0, 0.5 * w0, duty, dt)
+    pdrive = gain * motor.v_supply * duty.clip(-1, 1)
+    want_pdm, want_pde = _integrate(0.5 * w0, pdrive, damp, mass, dt)
+    assert pdm == pytest.approx(want_pdm, rel=1e-6) and pde == pytest.approx(want_pde, rel=1e-6)
+    # the nominal row equals the plain twin's answer
+    plain_m, plain_e = HealthyMotorTwin(3, motor, dyn).step(w0, duty, dt, supply)
+    assert pm[1] == pytest.approx(plain_m[1], rel=1e-9) and pe[1] == pytest.approx(plain_e[1], rel=1e-9)
+    for k in range(20):  # many tick lengths: the block cache is bounded and stays right
+        per.step(w0, duty, 0.01 + 0.001 * k)
+    assert len(per._blocks) <= 17
+    again_m, again_e = per.step(w0, duty, dt, supply)
+    assert np.array_equal(again_m, pm) and np.array_equal(again_e, pe)
+    with pytest.raises(ValueError, match="2 WheelParams for 3 robots"):
+        PerWheelMotorTwin(3, motor, dyn, [None, None])
