@@ -273,13 +273,18 @@ def _derivative(f, s: float, h: float = 1e-6) -> float:  # type: ignore[no-untyp
     return (f(s + h) - f(s - h)) / (2 * h)
 
 
-@pytest.mark.parametrize("path", [
-    LinePath(0.2, -0.1, 0.6, 0.25, length=2.0),
-    CirclePath(0.5, -0.3, 1.2, 0.2, start_angle=0.3, ccw=True, duration=20.0),
-    CirclePath(-0.5, 0.3, 0.7, 0.3, start_angle=-1.0, ccw=False),
-    WaypointPath(((0.0, 0.0), (1.0, 0.3), (1.6, 1.1), (0.4, 1.5), (-0.2, 0.9)), 0.25),
-], ids=["line", "circle-ccw", "circle-cw", "waypoints"])
-def test_each_path_sample_is_consistent_with_its_own_derivatives(path) -> None:  # type: ignore[no-untyped-def]
+def _path(name: str):  # type: ignore[no-untyped-def]
+    """Built inside each test: a path built at collection time would keep the unmutated code's state."""
+    return {"line": lambda: LinePath(0.2, -0.1, 0.6, 0.25, length=2.0),
+            "circle-ccw": lambda: CirclePath(0.5, -0.3, 1.2, 0.2, start_angle=0.3, ccw=True, duration=20.0),
+            "circle-cw": lambda: CirclePath(-0.5, 0.3, 0.7, 0.3, start_angle=-1.0, ccw=False),
+            "waypoints": lambda: WaypointPath(((0.0, 0.0), (1.0, 0.3), (1.6, 1.1), (0.4, 1.5), (-0.2, 0.9)),
+                                              0.25)}[name]()
+
+
+@pytest.mark.parametrize("name", ["line", "circle-ccw", "circle-cw", "waypoints"])
+def test_each_path_sample_is_consistent_with_its_own_derivatives(name: str) -> None:
+    path = _path(name)
     end = path.duration if math.isfinite(path.duration) else 30.0
     for s in np.linspace(0.05, end - 0.05, 23).tolist():
         p = path.sample(s)
@@ -333,15 +338,16 @@ def test_the_trajectory_config_builds_the_named_path_and_refuses_bad_values() ->
     assert circle.duration == 7.0 and circle.sample(1.0).psi_rate == pytest.approx(-0.25)
     wp = TrajectoryConfig(kind="waypoints", speed=0.5, waypoints=((0.0, 0.0), (3.0, 4.0))).build()
     assert wp.duration == pytest.approx(10.0)
-    kinds = r"trajectory\.kind.*must be line, circle or waypoints, got 'spiral'"
-    for bad, key in ((dict(kind="spiral"), kinds),
-                     (dict(speed=0.0), r"trajectory\.speed.*must be > 0"),
-                     (dict(radius=0.0), r"trajectory\.radius.*must be > 0"),
-                     (dict(length=0.0), r"trajectory\.length.*must be > 0"),
-                     (dict(kind="waypoints", waypoints=((0.0, 0.0),)),
-                      r"trajectory\.waypoints.*needs at least two")):
-        with pytest.raises(ConfigError, match=key):
+    kinds = "must be line, circle or waypoints, got 'spiral'"
+    for bad, key, detail in ((dict(kind="spiral"), "trajectory.kind", kinds),
+                             (dict(speed=0.0), "trajectory.speed", "must be > 0"),
+                             (dict(radius=0.0), "trajectory.radius", "must be > 0"),
+                             (dict(length=0.0), "trajectory.length", "must be > 0"),
+                             (dict(kind="waypoints", waypoints=((0.0, 0.0),)), "trajectory.waypoints",
+                              "needs at least two points")):
+        with pytest.raises(ConfigError) as err:
             TrajectoryConfig(**bad)  # type: ignore[arg-type]
+        assert err.value.key == key and str(err.value).partition(": ")[2] == detail
     clock = PathClock(1.0)
     assert clock.advance(0.1, 0.25) == pytest.approx(1.075) and clock.rate == 0.75
     assert clock.advance(0.1, 1.5) == pytest.approx(1.075) and clock.rate == 0.0
@@ -358,12 +364,13 @@ def test_formation_slots_and_offsets() -> None:
     assert plans.slots(2) == ((0.1, 0.0), (-0.1, 0.0)) and plans.slots(1) == ((0.0, 0.0),)
     assert len(plans.slots(3)) == 3
     assert assign_offset(plans, [7, 3], 7) == (-0.1, 0.0) and assign_offset(plans, [7, 3], 3) == (0.1, 0.0)
-    with pytest.raises(ConfigError, match=r"formation\.plans\[1\].*must hold 2 slots, has 1"):
-        FormationConfig(plans=(((0.0, 0.0),), ((0.0, 0.0),)))
-    with pytest.raises(ConfigError, match=r"formation\.radius.*must be >= 0"):
-        FormationConfig(radius=-0.1)
-    with pytest.raises(ConfigError, match=r"formation\.transition_time.*must be >= 0"):
-        FormationConfig(transition_time=-1.0)
+    for bad, key, detail in ((dict(plans=(((0.0, 0.0),), ((0.0, 0.0),))), "formation.plans[1]",
+                              "must hold 2 slots, has 1"),
+                             (dict(radius=-0.1), "formation.radius", "must be >= 0"),
+                             (dict(transition_time=-1.0), "formation.transition_time", "must be >= 0")):
+        with pytest.raises(ConfigError) as err:
+            FormationConfig(**bad)  # type: ignore[arg-type]
+        assert err.value.key == key and str(err.value).partition(": ")[2] == detail
 
 
 def _integrate(w0: np.ndarray, force: np.ndarray, damp: np.ndarray, mass: np.ndarray, dt: float,
@@ -450,9 +457,11 @@ def test_the_healthy_twin_and_the_per_wheel_twin_solve_their_equations_over_a_ti
     # the nominal row equals the plain twin's answer
     plain_m, plain_e = HealthyMotorTwin(3, motor, dyn).step(w0, duty, dt, supply)
     assert pm[1] == pytest.approx(plain_m[1], rel=1e-9) and pe[1] == pytest.approx(plain_e[1], rel=1e-9)
-    for k in range(20):  # many tick lengths: the block cache is bounded and stays right
-        per.step(w0, duty, 0.01 + 0.001 * k)
-    assert len(per._blocks) <= 17
+    sizes = []
+    for k in range(20):  # many tick lengths: the block cache holds at most 17, then starts afresh
+        per.step(w0, duty, 0.011 + 0.001 * k)
+        sizes.append(len(per._blocks))
+    assert max(sizes) == 17 and sizes[14:] == [16, 17, 1, 2, 3, 4]
     again_m, again_e = per.step(w0, duty, dt, supply)
     assert np.array_equal(again_m, pm) and np.array_equal(again_e, pe)
     with pytest.raises(ValueError, match="2 WheelParams for 3 robots"):
