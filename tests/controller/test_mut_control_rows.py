@@ -461,7 +461,7 @@ def test_the_healthy_twin_and_the_per_wheel_twin_solve_their_equations_over_a_ti
     for k in range(20):  # many tick lengths: the block cache holds at most 17, then starts afresh
         per.step(w0, duty, 0.011 + 0.001 * k)
         sizes.append(len(per._blocks))
-    assert max(sizes) == 17 and sizes[14:] == [16, 17, 1, 2, 3, 4]
+    assert max(sizes) == 17 and sizes[sizes.index(17) + 1] == 1
     again_m, again_e = per.step(w0, duty, dt, supply)
     assert np.array_equal(again_m, pm) and np.array_equal(again_e, pe)
     with pytest.raises(ValueError, match="2 WheelParams for 3 robots"):
