@@ -124,8 +124,12 @@ MODULES: dict[str, Module] = {
          "host/team/graph.py", "host/team/health.py", "host/team/rebase.py"),
         ("tests/controller/test_team_logic.py", "tests/controller/test_controller_api.py",
          "tests/controller/test_batch_equivalence.py", "tests/controller/test_twin_modes_exact.py",
-         "tests/controller/test_team_rules.py", "tests/controller/test_mut_team_mission.py"),
-        deselect=(_LONG_MISSION,)),
+         "tests/controller/test_team_rules.py", "tests/controller/test_mut_team_mission.py",
+         "tests/controller/test_mut_team_rules.py", "tests/controller/test_tick_plumbing.py",
+         "tests/controller/test_tick_glue.py", "tests/team_bus/test_bus_contract.py"),
+        # test_tick_glue.py's 9-robot case repeats the 4-robot one's hostile arrivals on a bigger team
+        deselect=(_LONG_MISSION,
+                  "tests/controller/test_tick_glue.py::test_fast_glue_equals_the_plain_reference_on_hostile_arrivals[9-auto]")),
     "host/runtime/input_gate": Module(
         ("host/runtime/input_gate.py",),
         ("tests/runtime/test_input_gate.py", "tests/runtime/test_applied_duty.py",
