@@ -71,6 +71,11 @@ class Module:
 #: (the same comparison and kinds of events) instead; the long one stays in the suite
 _LONG_MISSION = ("tests/controller/test_batch_equivalence.py::"
                  "test_a_mission_with_faults_exclusion_readmission_unreachable_hold_and_loss_is_bit_identical")
+#: ... and of the short one, the compiled law's run: both runs compare the per-agent Python reference
+#: with the batched agents, so a mutant of the per-agent or shared code shows in the numpy-law run
+#: alone, and a mutant of the numpy law only there; the compiled law's own Python glue is run by
+#: test_batch_equivalence.py's path-end mission (the default, compiled law)
+_SHORT_COMPILED = "tests/controller/test_mut_team_mission.py::test_a_short_mission_with_every_event_is_bit_identical[compiled]"
 
 #: core module -> (sources, its own targeted tests).  Keep the tests to those that exercise the
 #: module directly: the full run must fit in 60 min on 2 cores.
@@ -118,7 +123,7 @@ MODULES: dict[str, Module] = {
         ("tests/controller/test_motor_and_smc.py", "tests/controller/test_smc_rules.py",
          "tests/controller/test_reference.py", "tests/controller/test_batch_equivalence.py",
          "tests/controller/test_mut_control_rows.py", "tests/controller/test_mut_team_mission.py"),
-        deselect=(_LONG_MISSION,)),
+        deselect=(_LONG_MISSION, _SHORT_COMPILED)),
     "host/team": Module(
         ("host/team/agent.py", "host/team/batch.py", "host/team/controller.py", "host/team/bus.py",
          "host/team/graph.py", "host/team/health.py", "host/team/rebase.py"),
@@ -128,7 +133,7 @@ MODULES: dict[str, Module] = {
          "tests/controller/test_mut_team_rules.py", "tests/controller/test_tick_plumbing.py",
          "tests/controller/test_tick_glue.py", "tests/team_bus/test_bus_contract.py"),
         # test_tick_glue.py's 9-robot case repeats the 4-robot one's hostile arrivals on a bigger team
-        deselect=(_LONG_MISSION,
+        deselect=(_LONG_MISSION, _SHORT_COMPILED,
                   "tests/controller/test_tick_glue.py::test_fast_glue_equals_the_plain_reference_on_hostile_arrivals[9-auto]")),
     "host/runtime/input_gate": Module(
         ("host/runtime/input_gate.py",),
