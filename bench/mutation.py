@@ -75,7 +75,8 @@ _LONG_MISSION = ("tests/controller/test_batch_equivalence.py::"
 #: with the batched agents, so a mutant of the per-agent or shared code shows in the numpy-law run
 #: alone, and a mutant of the numpy law only there; the compiled law's own Python glue is run by
 #: test_batch_equivalence.py's path-end mission (the default, compiled law)
-_SHORT_COMPILED = "tests/controller/test_mut_team_mission.py::test_a_short_mission_with_every_event_is_bit_identical[compiled]"
+_SHORT_COMPILED = ("tests/controller/test_mut_team_mission.py::"
+                   "test_a_short_mission_with_every_event_is_bit_identical[compiled]")
 
 #: core module -> (sources, its own targeted tests).  Keep the tests to those that exercise the
 #: module directly: the full run must fit in 60 min on 2 cores.
