@@ -565,15 +565,38 @@ with open(out, "w") as f:
 """
 
 
+#: Each survivor's diff and its line in the original file (the driver's own mapping: mutmut's
+#: diff of a function includes the comment lines above it, so its hunk offsets are not the file's)
 _DIFF_SCRIPT = """
-import json, sys
+import ast, json, sys
+from mutmut.mutation.data import MutantLineSpans
 from mutmut.mutation.diff_apply import get_diff_for_mutant
+from mutmut.utils.format_utils import mangled_name_from_mutant_name as _fn_key
+""" + _DRIVER[_DRIVER.index("_DEFS = ("):_DRIVER.index("def _select_by_line")] + """
 out = {}
+files = {}
 for name, path in json.loads(sys.stdin.read()):
     try:
-        out[name] = get_diff_for_mutant(name, path=path)
+        diff = get_diff_for_mutant(name, path=path)
     except Exception as exc:  # a diff we cannot render is reported, not fatal
-        out[name] = f"(no diff: {exc})"
+        diff = f"(no diff: {exc})"
+    try:
+        if path not in files:
+            text = open(path).read()
+            fns = {}
+            for node in ast.parse(text).body:
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    fns[(None, node.name)] = node.lineno
+                elif isinstance(node, ast.ClassDef):
+                    for m in node.body:
+                        if isinstance(m, ast.FunctionDef | ast.AsyncFunctionDef):
+                            fns[(node.name, m.name)] = m.lineno
+            files[path] = (MutantLineSpans.load(path), text, fns)
+        spans, text, fns = files[path]
+        line = None if spans is None else _mutant_line(spans, text, fns, name)
+    except Exception:  # the caller falls back to the diff's hunk offset
+        line = None
+    out[name] = [diff, line]
 print(json.dumps(out))
 """
 
@@ -699,8 +722,9 @@ def run_module(name: str, mod: Module, *, quick: bool, sample: int, seed: int,
             diffs = json.loads(proc.stdout) if proc.returncode == 0 and proc.stdout.strip() else {}
             for n in alive:
                 src = done[n][0]
-                diff = diffs.get(n, "")
-                line = _diff_line(diff, _function_start((ROOT / src).read_text(), n))
+                diff, line = diffs.get(n, ["", None])
+                if line is None:
+                    line = _diff_line(diff, _function_start((ROOT / src).read_text(), n))
                 res.survivors.append({"file": src, "line": line, "diff": diff, "mutant": n,
                                       "status": "no tests" if done[n][1] in (5, 33) else "survived"})
     res.seconds = time.perf_counter() - t0
