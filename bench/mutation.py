@@ -102,7 +102,7 @@ MODULES: dict[str, Module] = {
          "tests/controller/test_hypothesis_test.py", "tests/controller/test_noise.py",
          "tests/controller/test_latency.py", "tests/controller/test_input_uncertainty.py",
          "tests/controller/test_estimator_rules.py", "tests/controller/test_est_kernel.py",
-         "tests/controller/test_mut_estimator_reference.py"),
+         "tests/controller/test_mut_estimator_reference.py", "tests/controller/test_mut_estimation_rules.py"),
         # the batched-vs-filterpy long run is 60 s of the module's 95 s; its "all" variant (11 s)
         # runs every code path the other three do (pose, wheels, gaps, faults).  test_est_kernel.py
         # (the compiled step against the numpy reference, which only such tests run): its 23 s

@@ -7,7 +7,7 @@ compiler) only ran in the test_est_kernel.py mission (23 s) and in a few short r
 configuration.  Here the reference and the kernel take the same pseudo-random inputs (the
 kernel's own self-check generator, with faults, gaps and unmeasured rows) for a few hundred steps in
 the configurations the lab ships (adaptive and fixed noise, three team sizes, per-filter input
-variance, per-robot or none, a non-nominal tick); every state and output array must be equal
+variance, per-robot or none, a non-nominal tick, a "measured" row with nothing finite in it); every state and output array must be equal
 to the last bit, and the run must have gone through detection, isolation and a restart.
 """
 
@@ -70,6 +70,9 @@ def test_the_numpy_reference_equals_the_compiled_step(case: str, n: int) -> None
     seen_detected = seen_isolated = False
     for k, tick in enumerate(est_kernel._check_inputs(n, steps, 3 + n, r, L)):
         with_r = tick["rin"] if k % 2 else None
+        if k % 13 == 6:  # a row said measured with nothing finite in it: not measured this tick
+            tick["y"] = tick["y"].copy()
+            tick["y"][1 % n, :] = np.nan
         args = [tick["y"], tick["measured"], tick["u"], tick["u"], 0.01 if k % 7 else 0.013, tick["d"],
                 tick["d"], 0.98 * tick["u"], 0.98 * tick["d"], with_r]
         for est in (ref, fast):
