@@ -7,8 +7,9 @@ compiler) only ran in the test_est_kernel.py mission (23 s) and in a few short r
 configuration.  Here the reference and the kernel take the same pseudo-random inputs (the
 kernel's own self-check generator, with faults, gaps and unmeasured rows) for a few hundred steps in
 the configurations the lab ships (adaptive and fixed noise, three team sizes, per-filter input
-variance, per-robot or none, a non-nominal tick, a "measured" row with nothing finite in it); every state and output array must be equal
-to the last bit, and the run must have gone through detection, isolation and a restart.
+variance, per-robot or none, a non-nominal tick, a "measured" row with nothing finite in it);
+every state and output array must be equal to the last bit, and the run must have gone through
+detection, isolation and a restart.
 """
 
 from __future__ import annotations
