@@ -426,7 +426,7 @@ def _collect_and_note(*a, **k):
         for n, tests in per_mutant.items():
             state().tests_by_mangled_function_name[n] = tests
         mm.mangled_name_from_mutant_name = lambda n: n if n in per_mutant else _fn_key(n)
-    with open("mutants/daftc-stats-cpu.json", "w") as f:
+    with open(os.path.join("mutants", "daftc-stats-cpu.json"), "w") as f:
         json.dump(note, f)
     if mode == "stats":
         sys.exit(0)
