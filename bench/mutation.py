@@ -71,10 +71,9 @@ class Module:
 #: (the same comparison and kinds of events) instead; the long one stays in the suite
 _LONG_MISSION = ("tests/controller/test_batch_equivalence.py::"
                  "test_a_mission_with_faults_exclusion_readmission_unreachable_hold_and_loss_is_bit_identical")
-#: ... and of the short one, the compiled law's run: both runs compare the per-agent Python reference
-#: with the batched agents, so a mutant of the per-agent or shared code shows in the numpy-law run
-#: alone, and a mutant of the numpy law only there; the compiled law's own Python glue is run by
-#: test_batch_equivalence.py's path-end mission (the default, compiled law)
+#: ... and, for host/control only, the short one's compiled-law run: both runs compare the per-agent
+#: Python reference with the batched agents, so a mutant of host/control's scalar or numpy law
+#: shows in the numpy-law run; host/team keeps it (its compiled-law glue is run only there)
 _SHORT_COMPILED = ("tests/controller/test_mut_team_mission.py::"
                    "test_a_short_mission_with_every_event_is_bit_identical[compiled]")
 
@@ -134,7 +133,9 @@ MODULES: dict[str, Module] = {
          "tests/controller/test_mut_team_rules.py", "tests/controller/test_tick_plumbing.py",
          "tests/controller/test_tick_glue.py", "tests/team_bus/test_bus_contract.py"),
         # test_tick_glue.py's 9-robot case repeats the 4-robot one's hostile arrivals on a bigger team
-        deselect=(_LONG_MISSION, _SHORT_COMPILED,
+        # (the short mission's compiled-law case is kept here: it alone kills mutants of the batch's
+        # compiled-law glue, e.g. batch.py's status rows built from the kernel's output)
+        deselect=(_LONG_MISSION,
                   "tests/controller/test_tick_glue.py::test_fast_glue_equals_the_plain_reference_on_hostile_arrivals[9-auto]")),
     "host/runtime/input_gate": Module(
         ("host/runtime/input_gate.py",),
