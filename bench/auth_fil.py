@@ -82,17 +82,21 @@ def traffic(seconds: float, auth: UnitAuth | None,
     return s, sent
 
 
+def keyed_harness(robots: int, tmp: Path) -> tuple[UnitAuth, list[str]]:
+    """The host's UnitAuth for robots 0..robots-1 and the harness arguments that load each robot's
+    key into its EEPROM (the images written under ``tmp``)."""
+    keys = _keys(robots)
+    extra: list[str] = []
+    for r, k in keys.items():
+        image = tmp / f"r{r}.eeprom"
+        image.write_bytes(eeprom_image(r, k))
+        extra += ["--eeprom", f"{r}:{image}"]
+    return UnitAuth(keys, list(range(robots))), extra
+
+
 def measure(seconds: float, keyed: bool, tmp: Path, robots: int = ROBOTS,
             chunk_us: float = 100.0) -> dict[str, float | int | None]:
-    extra: list[str] = []
-    auth = None
-    if keyed:
-        keys = _keys(robots)
-        auth = UnitAuth(keys, list(range(robots)))
-        for r, k in keys.items():
-            image = tmp / f"r{r}.eeprom"
-            image.write_bytes(eeprom_image(r, k))
-            extra += ["--eeprom", f"{r}:{image}"]
+    auth, extra = keyed_harness(robots, tmp) if keyed else (None, [])
     script, sent = traffic(seconds, auth, robots)
     log = fil.run(script, robots=robots, until_ms=seconds * 1000 + 50, threads=2, extra=tuple(extra),
                   chunk_us=chunk_us)

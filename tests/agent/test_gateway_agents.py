@@ -11,15 +11,14 @@ is not installed."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
-import socket
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from agent_procs import agent_process as _agent
+from agent_procs import free_port as _port
+from agent_procs import needs_zenoh
 
 from host.agent.gateway_group import CRASH_EXIT, GroupMission
 from host.cli_mission import DEMO_CONFIG
@@ -27,9 +26,6 @@ from host.config import parse_lab_config
 from host.runtime.mission import MissionOptions
 from host.team.bus import InProcessBus
 
-ROOT = Path(__file__).resolve().parents[2]
-needs_zenoh = pytest.mark.skipif(importlib.util.find_spec("zenoh") is None,
-                                 reason="eclipse-zenoh is not installed (pip install '.[zenoh]')")
 DURATION = 1.5
 GATEWAYS = """gateways:
   - {port: "sim://two_gateways?gateway=0", channel: 76, robots: [1, 2]}
@@ -45,15 +41,6 @@ def _lab(tmp_path: Path, name: str, backend: str = "zenoh", extra: str = "") -> 
     return path
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _agent(*args: str) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "host.cli", "agent", *args], cwd=ROOT, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
 def _pair(lab: Path, tmp_path: Path, extra_b: tuple[str, ...] = ()

@@ -5,15 +5,14 @@ exit 2 with the reason.  Skipped only when eclipse-zenoh is not installed."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
-import socket
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from agent_procs import agent_process as _agent
+from agent_procs import free_port as _port
+from agent_procs import needs_zenoh
 
 from host.agent.group import run_group
 from host.agent.world import WorldFault
@@ -21,9 +20,6 @@ from host.cli_mission import DEMO_CONFIG
 from host.config import parse_lab_config
 from host.team.bus import InProcessBus
 
-ROOT = Path(__file__).resolve().parents[2]
-needs_zenoh = pytest.mark.skipif(importlib.util.find_spec("zenoh") is None,
-                                 reason="eclipse-zenoh is not installed (pip install '.[zenoh]')")
 DURATION = "2.0"
 FAULT = "2:right:0.6:1.0"
 
@@ -36,15 +32,6 @@ def _lab(tmp_path: Path, backend: str = "zenoh") -> Path:
     return path
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _agent(*args: str) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "host.cli", "agent", *args], cwd=ROOT, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
 @needs_zenoh

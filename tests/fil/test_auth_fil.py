@@ -166,17 +166,9 @@ def test_every_slot_s_uplink_is_relayed(fil_built: None, tmp_path: Path, robots:
     the GROUP packet; once it read it ~50 us after its end (the direct receive path), a lone
     robot's UPLINK went on air before the gateway listened (0 of 26 relayed; with a 200 us guard
     ~80 %): robot_main.cpp's UPLINK_SLOT_GUARD_US is what this pins."""
-    from bench.auth_fil import _keys, traffic
+    from bench.auth_fil import keyed_harness, traffic
 
-    extra: list[str] = []
-    auth = None
-    if keyed:
-        keys = _keys(robots)
-        auth = UnitAuth(keys, list(range(robots)))
-        for r, k in keys.items():
-            image = tmp_path / f"r{r}.eeprom"
-            image.write_bytes(eeprom_image(r, k))
-            extra += ["--eeprom", f"{r}:{image}"]
+    auth, extra = keyed_harness(robots, tmp_path) if keyed else (None, [])
     script, sent = traffic(0.3, auth, robots)
     log = fil.run(script, robots=robots, until_ms=350, threads=2, extra=tuple(extra))
     uplinks = [m for _, m in log.messages(TelemetryV2)]
