@@ -40,6 +40,11 @@ public:
     const uint8_t* q = nullptr;
     uint8_t head = 0, tail = 0;
     int16_t read() override { return head == tail ? -1 : q[head++]; }
+    uint8_t peek(const uint8_t** run) override {  // the queue in place, like the UART ring
+        *run = q + head;
+        return static_cast<uint8_t>(tail - head);
+    }
+    void consume(uint8_t k) override { head = static_cast<uint8_t>(head + k); }
     uint8_t sink[8];
     uint32_t out_bytes = 0;
     size_t write(const uint8_t* d, size_t n) override {

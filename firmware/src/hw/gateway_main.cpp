@@ -42,6 +42,8 @@ public:
         return daftc::fw::uart::write(data, len);
     }
     uint16_t take_overruns() override { return daftc::fw::uart::take_overruns(); }
+    uint8_t peek(const uint8_t** run) override { return daftc::fw::uart::peek(run); }
+    void consume(uint8_t k) override { daftc::fw::uart::consume(k); }
 };
 
 #ifdef DAFTC_RADIO_RF24

@@ -70,6 +70,17 @@ int16_t read() {
     return b;
 }
 
+uint8_t peek(const uint8_t** run) {
+    const uint8_t t = rx_tail;
+    const uint8_t h = rx_head;  // one byte: read atomically
+    if (t == h) return 0u;
+    *run = const_cast<const uint8_t*>(rx_buf) + t;
+    // up to the head, or to the ring's end (t > h: t >= 1, so 256 - t fits)
+    return h > t ? static_cast<uint8_t>(h - t) : static_cast<uint8_t>(0u - t);
+}
+
+void consume(uint8_t k) { rx_tail = static_cast<uint8_t>(rx_tail + k); }
+
 uint16_t available() { return static_cast<uint8_t>(rx_head - rx_tail); }
 
 size_t write(const uint8_t* data, size_t len) {

@@ -27,6 +27,10 @@ constexpr uint8_t TX_RING = 128u;   // a power of two
 // 8N1 with U2X; baud must divide F_CPU / 8 exactly (1 Mbaud: UBRR0 = 1 at 16 MHz).
 void begin(uint32_t baud);
 int16_t read();                               // -1 when nothing is waiting
+// The received bytes waiting, in place: a contiguous run of the ring (up to its end), 0 if none.
+// The ISR writes only past them, so they stay valid until consume(k) drops the first k.
+uint8_t peek(const uint8_t** run);
+void consume(uint8_t k);
 size_t write(const uint8_t* data, size_t len);  // queues all of it (waits while the ring is full)
 uint16_t available();
 uint16_t take_overruns();                     // bytes lost since the last call (ring full + DOR)

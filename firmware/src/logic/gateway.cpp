@@ -21,7 +21,7 @@ static void copy(uint8_t* dst, const uint8_t* src, uint8_t n) {
 }
 
 void Gateway::begin() {
-    frame_decoder_init(&dec_);
+    run_decoder_init(&dec_);
     counters_ = GatewayCounters();
     n_ = 0u;
     rr_ = 0u;
@@ -80,7 +80,7 @@ void Gateway::serve_serial() {
 void Gateway::follow_frame() {
     constexpr uint8_t FOLLOW_READS = 48u;  // ~25 cycles each: ~1 200 cycles, ~7 byte times
     uint8_t empty = 0u;
-    while (dec_.enc_len != 0u && !config_pending_ && !v2_batch_pending_ && empty < FOLLOW_READS) {
+    while (dec_.d.enc_len != 0u && !config_pending_ && !v2_batch_pending_ && empty < FOLLOW_READS) {
         if (drain_serial()) {
             empty = 0u;
         } else {
@@ -129,21 +129,30 @@ bool Gateway::drain_serial() {
     bool any = false;
     // A waiting CONFIG stops the reading: the frames after it must see the new team, and its
     // payload stays in the decoder's buffer (valid until the next push) until poll() applies it.
+    // The bytes are decoded in place, a run of the receive ring at a time (frame_fast.h
+    // decode_run: no call per byte); bytes after a frame that must wait stay in the ring.
     while (!config_pending_ && !v2_batch_pending_) {
-        const int16_t b = serial_.read();
-        if (b < 0) break;
+        const uint8_t* run = nullptr;
+        const uint8_t n = serial_.peek(&run);
+        if (n == 0u) break;
         any = true;
-        uint8_t id = 0u;
-        const uint8_t* payload = nullptr;
-        size_t len = 0u;
-        const Status st =  // frame_decoder_push, data bytes inline (frame_fast.h)
-            push_fast(&dec_, static_cast<uint8_t>(b), &id, &payload, &len);
-        if (st == STATUS_OK) {
-            handle_frame(id, payload, len);
-        } else if (st == STATUS_ERR_VERSION) {
-            ready_pending_ = true;  // READY's frozen prefix names our version to the sender
+        uint8_t used = 0u;
+        while (used < n && !config_pending_ && !v2_batch_pending_) {
+            uint8_t id = 0u;
+            const uint8_t* payload = nullptr;
+            size_t len = 0u;
+            Status st = STATUS_NEED_MORE;
+            used = static_cast<uint8_t>(
+                used + decode_run(&dec_, run + used, static_cast<uint8_t>(n - used), &st, &id,
+                                  &payload, &len));
+            if (st == STATUS_OK) {
+                handle_frame(id, payload, len);
+            } else if (st == STATUS_ERR_VERSION) {
+                ready_pending_ = true;  // READY's frozen prefix names our version to the sender
+            }
+            // every other status is NEED_MORE or an error the decoder has already counted
         }
-        // every other status is NEED_MORE or an error the decoder has already counted
+        serial_.consume(used);
     }
     return any;
 }
@@ -224,7 +233,7 @@ void Gateway::handle_config(const uint8_t* payload, size_t len) {
         send_error(ERROR_CODE_OUT_OF_RANGE, MSG_CONFIG, 0u, n);
         return;
     }
-    pending_cfg_ = payload;  // points into dec_.buf; no byte is pushed until it is applied
+    pending_cfg_ = payload;  // points into dec_.d.buf; no byte is pushed until it is applied
     config_pending_ = true;  // applied by poll() between ticks
 }
 
@@ -536,7 +545,7 @@ __attribute__((noinline)) void Gateway::handle_command_batch(const uint8_t* payl
         any = true;
     }
     if (!any) return;
-    v2_batch_ = payload;  // points into dec_.buf; no byte is pushed until it is relayed
+    v2_batch_ = payload;  // points into dec_.d.buf; no byte is pushed until it is relayed
     v2_skip_ = skip;
     v2_mode_ = true;
     v2_batch_pending_ = true;  // relayed by poll(); the serial line waits until then
@@ -708,7 +717,7 @@ void Gateway::send_link_stats() {
     if (stats_rr_ >= n_) stats_rr_ = 0u;
     const Slot& s = slots_[stats_rr_];
     stats_rr_ = static_cast<uint8_t>(stats_rr_ + 1u >= n_ ? 0u : stats_rr_ + 1u);
-    const DecoderCounters& d = dec_.counters;
+    const DecoderCounters& d = dec_.d.counters;
     LinkStats m;
     m.robot = s.robot;
     m.sent = s.sent;

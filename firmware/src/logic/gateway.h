@@ -33,6 +33,7 @@
 #include <stdint.h>
 
 #include "daftc_protocol.h"
+#include "frame_fast.h"
 #include "fw_config.h"
 #include "ports.h"
 #include "radio_v2.h"
@@ -124,7 +125,7 @@ public:
     const Slot* slot(uint8_t i) const { return i < n_ ? &slots_[i] : nullptr; }
     const Slot* slot_for_robot(uint8_t robot) const;
     const GatewayCounters& counters() const { return counters_; }
-    const DecoderCounters& decoder_counters() const { return dec_.counters; }
+    const DecoderCounters& decoder_counters() const { return dec_.d.counters; }
     uint8_t effective_retries() const { return retries_eff_; }
     uint8_t effective_retry_delay() const { return retry_delay_eff_; }
     uint32_t worst_transaction_us() const { return worst_us_; }
@@ -139,9 +140,9 @@ private:
     Clock& clock_;
     SerialPort& serial_;
     RadioPort& radio_;
-    FrameDecoder dec_;
+    RunDecoder dec_;  // the generated FrameDecoder + its running CRC (frame_fast.h)
     Slot slots_[GATEWAY_MAX_ROBOTS];
-    const uint8_t* pending_cfg_;  // a checked CONFIG payload, still in dec_.buf (see drain_serial)
+    const uint8_t* pending_cfg_;  // a checked CONFIG payload, still in dec_.d.buf (see drain_serial)
     GatewayCounters counters_;
     uint32_t next_tick_us_;
     uint32_t worst_us_;
@@ -160,7 +161,7 @@ private:
     bool radio_ok_;
     // ---- radio schedule v2 ----
     v2::TickAssembler v2_tick_;
-    const uint8_t* v2_batch_;  // a checked batch waiting for poll(), still in dec_.buf (no byte
+    const uint8_t* v2_batch_;  // a checked batch waiting for poll(), still in dec_.d.buf (no byte
                                // is pushed until it is relayed, as for a pending CONFIG)
     uint8_t v2_skip_;          // its units not to relay (bit j: unit j's robot is not in the team)
     uint8_t base_[4];       // CONFIG address_base: broadcast = base + 0xFF, gateway = base + 0xFE

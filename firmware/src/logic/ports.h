@@ -28,8 +28,30 @@ public:
     virtual size_t write(const uint8_t* data, size_t len) = 0;  // bytes accepted
     // Receive bytes dropped because the receive buffer was full since the last call.
     virtual uint16_t take_overruns() = 0;
+    // The received bytes waiting, in place and in order, as one contiguous run (*run valid until
+    // consume() or read()); 0 when none is waiting.  consume(k) drops the first k of them
+    // (k <= the run's length); bytes not consumed stay waiting.  The gateway drains the line with
+    // these (radio schedule v2: no call per byte).  The default runs over read(), one byte at a
+    // time; the UART driver gives its receive ring itself.
+    virtual uint8_t peek(const uint8_t** run) {
+        if (!stash_full_) {
+            const int16_t b = read();
+            if (b < 0) return 0u;
+            stash_ = static_cast<uint8_t>(b);
+            stash_full_ = true;
+        }
+        *run = &stash_;
+        return 1u;
+    }
+    virtual void consume(uint8_t k) {
+        if (k != 0u) stash_full_ = false;
+    }
 protected:
+    SerialPort() : stash_(0u), stash_full_(false) {}
     ~SerialPort() {}
+private:
+    uint8_t stash_;
+    bool stash_full_;
 };
 
 // Called by a radio port while it waits for the air (so the gateway can drain the serial line).
