@@ -254,6 +254,26 @@ TEST(v2_slots_rotate_fairly_when_they_do_not_fit) {
     for (uint8_t p = 0; p < 8; ++p) CHECK_EQ(got[p], 3);
     CHECK_EQ(packet_slot0(8, 8, 0, 16), NO_SLOT);
     CHECK_EQ(packet_slot0(0, 0, 0, 16), NO_SLOT);
+    // the one-division form is the rotation formula for every packet count, rotation, slot count
+    for (int packets = 1; packets <= 255; packets += (packets < 20 ? 1 : 37)) {
+        for (int rot = 0; rot < 256; ++rot) {
+            for (int p = 0; p < packets; ++p) {
+                const int k = (p + packets - rot % packets) % packets;
+                const int s = k * UNITS_PER_GROUP;
+                for (int slots = 0; slots <= 32; slots += 5) {
+                    const uint8_t want = s < slots ? static_cast<uint8_t>(s) : NO_SLOT;
+                    const uint8_t got_s = packet_slot0(static_cast<uint8_t>(p),
+                                                       static_cast<uint8_t>(packets),
+                                                       static_cast<uint8_t>(rot),
+                                                       static_cast<uint8_t>(slots));
+                    if (got_s != want) {
+                        CHECK_EQ(got_s, want);
+                        return;
+                    }
+                }
+            }
+        }
+    }
 }
 
 TEST(v2_tick_assembler_relays_batches_and_assigns_slots) {

@@ -352,3 +352,25 @@ TEST(v2_decode_run_crc_residue_is_the_crc_check) {
         CHECK_EQ(r.crc, CRC16_INIT);  // restarted for the next frame
     }
 }
+
+TEST(v2_crc_table_is_the_crc) {
+    // the table update against the bitwise one for every byte from 64 register values (each of
+    // the table's 256 rows is reached through (crc >> 8) ^ b), and crc16("123456789")
+    uint16_t c = 0x1D0Fu;
+    for (int k = 0; k < 64; ++k) {
+        c = static_cast<uint16_t>(c * 40503u + 1u);
+        for (int b = 0; b < 256; ++b) {
+            uint8_t hi = static_cast<uint8_t>(c >> 8), lo = static_cast<uint8_t>(c);
+            crc_table_update(&hi, &lo, static_cast<uint8_t>(b));
+            const uint16_t want = detail::crc16_update(c, static_cast<uint8_t>(b));
+            if (((hi << 8) | lo) != want) {
+                CHECK_EQ((hi << 8) | lo, want);
+                return;
+            }
+        }
+    }
+    uint8_t hi = 0xFFu, lo = 0xFFu;
+    const char* s = "123456789";
+    for (int i = 0; s[i] != 0; ++i) crc_table_update(&hi, &lo, static_cast<uint8_t>(s[i]));
+    CHECK_EQ((hi << 8) | lo, CRC16_CHECK);
+}

@@ -5,6 +5,8 @@
 // from a RAM queue, output goes to a RAM sink, and the radio port answers at once.  Per tick of
 // n robots it measures
 //   v2_drain_batch     draining + decoding one COMMAND_BATCH frame (4 units) and its checks,
+//                      (..._before_delimiter: its bytes up to the delimiter, the rest is the
+//                      delimiter's frame checks and handle_command_batch),
 //   v2_relay_batch     the poll() that packs its units into GROUP packets and hands them to the
 //                      radio (the port's broadcast() itself is the driver's: see below),
 //   v2_window          the telemetry window: n UPLINKs handed to the gateway as the radio hears
@@ -161,17 +163,25 @@ void bench(uint8_t n) {
     }
     g_radio.tick = &g_gateway.v2_tick();
     g_serial.out_bytes = 0;
-    uint32_t drain = 0, relay = 0, window = 0, uplinks0 = 0, uplinks = 0;
+    uint32_t drain = 0, body = 0, relay = 0, window = 0, uplinks0 = 0, uplinks = 0;
     const uint8_t ROUNDS = 4;
     const uint8_t batches = static_cast<uint8_t>((n + 3u) / 4u);
     for (uint8_t round = 0; round < ROUNDS; ++round) {
         for (uint8_t b = 0; b < batches; ++b) {
             len = batch_frame(static_cast<uint8_t>(b * 4u), n, static_cast<uint16_t>(round + 1u), f,
                               sizeof f);
-            g_serial.push(f, len);
+            // split at the delimiter: the bytes before it, then the delimiter (the frame's
+            // checks and handling), both on the command -> PWM path
+            g_serial.push(f, len - 1u);
             uint16_t a = t1();
             g_gateway.drain_serial();
             uint16_t z = t1();
+            drain += static_cast<uint16_t>(z - a);
+            body += static_cast<uint16_t>(z - a);
+            g_serial.push(f + len - 1u, 1u);
+            a = t1();
+            g_gateway.drain_serial();
+            z = t1();
             drain += static_cast<uint16_t>(z - a);
             const uint16_t bc = g_radio.broadcasts;
             a = t1();
@@ -195,6 +205,7 @@ void bench(uint8_t n) {
     const uint32_t r = relay * 8UL / (ROUNDS * batches);
     const uint32_t w = window * 8UL / ROUNDS;
     print_line("v2_drain_batch", n, d);
+    print_line("v2_drain_batch_before_delimiter", n, body * 8UL / (ROUNDS * batches));
     print_line("v2_relay_batch", n, r);
     print_line("v2_window", n, w);
     print_line("v2_uplinks_relayed", n, uplinks / ROUNDS);

@@ -241,7 +241,9 @@ TickPlan plan_tick(uint8_t robots, uint8_t data_rate, uint32_t tick_us) {
 
 uint8_t packet_slot0(uint8_t p, uint8_t packets, uint8_t rot, uint8_t slots) {
     if (packets == 0u || p >= packets) return NO_SLOT;
-    const uint8_t k = static_cast<uint8_t>((p + packets - (rot % packets)) % packets);
+    // (p + packets - rot % packets) % packets, with one division: the sum is < 2 * packets
+    uint16_t k = static_cast<uint16_t>(p + packets - (rot % packets));
+    if (k >= packets) k = static_cast<uint16_t>(k - packets);
     const uint16_t s = static_cast<uint16_t>(k) * UNITS_PER_GROUP;
     return s < slots ? static_cast<uint8_t>(s) : NO_SLOT;
 }
@@ -284,9 +286,11 @@ uint8_t TickAssembler::add_batch(const uint8_t* payload, uint32_t now_us,
     uint8_t made = 0u;
     for (uint8_t k = 0; k < n_packets && made < max_out; ++k) {
         const uint8_t take = static_cast<uint8_t>(n - 2u * k >= 2u ? 2u : 1u);
-        uint8_t buf[UNITS_PER_GROUP * UNIT_SIZE];
-        copy(buf, units[2u * k], UNIT_SIZE);
-        if (take == 2u) copy(buf + UNIT_SIZE, units[2u * k + 1u], UNIT_SIZE);
+        // the units go straight into the packet (group_pack's layout, without its staging copy:
+        // this runs on the command -> PWM path)
+        uint8_t* const o = out[made];
+        copy(o + GROUP_HEADER, units[2u * k], UNIT_SIZE);
+        if (take == 2u) copy(o + GROUP_HEADER + UNIT_SIZE, units[2u * k + 1u], UNIT_SIZE);
         // this packet's expected end: the batch's last packet ends RELAY_US after now_us
         const uint32_t end_us =
             now_us + RELAY_US -
@@ -304,10 +308,13 @@ uint8_t TickAssembler::add_batch(const uint8_t* payload, uint32_t now_us,
         if (slot0 != NO_SLOT) {
             for (uint8_t j = 0; j < take; ++j) {
                 const uint8_t s = static_cast<uint8_t>(slot0 + j);
-                if (s < MAX_SLOTS) slot_robot_[s] = buf[j * UNIT_SIZE];
+                if (s < MAX_SLOTS) slot_robot_[s] = o[GROUP_HEADER + j * UNIT_SIZE];
             }
         }
-        lens[made] = group_pack(buf, take, slot0, window, out[made]);
+        o[0] = MSG_GROUP;
+        put16(o + 1, window);
+        o[3] = slot0;
+        lens[made] = static_cast<uint8_t>(GROUP_HEADER + take * UNIT_SIZE);
         ++made;
         ++packets_;
     }
