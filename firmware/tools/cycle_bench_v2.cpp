@@ -11,6 +11,7 @@
 //                      radio (the port's broadcast() itself is the driver's: see below),
 //   v2_window          the telemetry window: n UPLINKs handed to the gateway as the radio hears
 //                      them (checked, relayed as TELEMETRY_V2 frames) and the tick's LINK_STATS,
+//                      (v2_window_sink: the UPLINKs' part),
 //   v2_tick_logic      ceil(n/4) x (drain + relay) + window: the logic's share of a tick.
 // What it does not run: the UART interrupts (~57 cycles per byte in, ~45 per byte out) and the
 // SPI of the radio driver; firmware/README.md adds them by analysis, with their byte counts.
@@ -81,7 +82,13 @@ public:
         packets = static_cast<uint8_t>(packets + n);
         return true;
     }
+    uint32_t listen_cycles = 0;  // the sink's share of v2_window (the rest: set-up, LINK_STATS)
     void listen(const uint8_t*, uint32_t, const IdleHook*, const PacketSink* sink) override {
+        const uint16_t a = TCNT1;
+        listen_body(sink);
+        listen_cycles += static_cast<uint16_t>(TCNT1 - a);
+    }
+    void listen_body(const PacketSink* sink) {
         // every slot owner's UPLINK, each "heard" in its own slot
         for (uint8_t k = 0; k < DAFTC_DEFAULT_MAX_ROBOTS; ++k) {
             const uint8_t r = tick->slot_robot(k);
@@ -162,6 +169,7 @@ void bench(uint8_t n) {
         return;
     }
     g_radio.tick = &g_gateway.v2_tick();
+    g_radio.listen_cycles = 0;
     g_serial.out_bytes = 0;
     uint32_t drain = 0, body = 0, relay = 0, window = 0, uplinks0 = 0, uplinks = 0;
     const uint8_t ROUNDS = 4;
@@ -199,6 +207,10 @@ void bench(uint8_t n) {
             z = t1();
         }
         window += static_cast<uint16_t>(z - a);
+        a = t1();
+        g_gateway.poll();  // the window's LINK_STATS (sent once no batch waits)
+        z = t1();
+        window += static_cast<uint16_t>(z - a);
         uplinks += g_gateway.counters().v2_uplinks - uplinks0;
     }
     const uint32_t d = drain * 8UL / (ROUNDS * batches);
@@ -208,6 +220,7 @@ void bench(uint8_t n) {
     print_line("v2_drain_batch_before_delimiter", n, body * 8UL / (ROUNDS * batches));
     print_line("v2_relay_batch", n, r);
     print_line("v2_window", n, w);
+    print_line("v2_window_sink", n, g_radio.listen_cycles * 8UL / ROUNDS);
     print_line("v2_uplinks_relayed", n, uplinks / ROUNDS);
     print_line("v2_serial_out_bytes", n, g_serial.out_bytes / ROUNDS);
     print_line("v2_tick_logic", n, batches * (d + r) + w);

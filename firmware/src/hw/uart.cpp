@@ -15,17 +15,58 @@ volatile uint8_t tx_tail;  // written by the ISR
 volatile uint8_t tx_sent;  // a byte went to UDR0 since the last flush()
 }  // namespace
 
-ISR(USART_RX_vect) {
-    const uint8_t status = UCSR0A;
-    const uint8_t b = UDR0;
-    if ((status & _BV(DOR0)) != 0u) rx_lost = static_cast<uint16_t>(rx_lost + 1u);
-    const uint8_t next = static_cast<uint8_t>(rx_head + 1u);
-    if (next == rx_tail) {
-        rx_lost = static_cast<uint16_t>(rx_lost + 1u);
-    } else {
-        rx_buf[rx_head] = b;
-        rx_head = next;
-    }
+// The receive interrupt by hand (issue 14, radio schedule v2: 252 host bytes a tick, each one an
+// interrupt): the C version saved r0, r1, r18, r24, r25, r30, r31 and SREG (~79 cycles a byte with
+// the entry, measured from its disassembly); this one saves what it uses (r24, r25, r30, r31,
+// SREG): ~60.  Same behaviour: a hardware overrun (DOR0, read before UDR0) and a byte that finds
+// the ring full are each counted in rx_lost; otherwise the byte goes to rx_buf[rx_head].
+ISR(USART_RX_vect, ISR_NAKED) {
+    asm volatile(
+        "push r24\n\t"
+        "in r24, __SREG__\n\t"
+        "push r24\n\t"
+        "push r25\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "lds r25, %[ucsra]\n\t"  // status first: reading UDR0 clears DOR0
+        "lds r24, %[udr]\n\t"
+        "sbrs r25, %[dor]\n\t"
+        "rjmp 1f\n\t"
+        "lds r30, %[lost]\n\t"  // a hardware overrun: rx_lost += 1
+        "lds r31, %[lost]+1\n\t"
+        "adiw r30, 1\n\t"
+        "sts %[lost]+1, r31\n\t"
+        "sts %[lost], r30\n\t"
+        "1:\n\t"
+        "lds r30, %[head]\n\t"
+        "mov r25, r30\n\t"
+        "inc r25\n\t"  // next = head + 1 (wraps at 256)
+        "lds r31, %[tail]\n\t"
+        "cp r25, r31\n\t"
+        "breq 2f\n\t"
+        "ldi r31, 0\n\t"  // Z = rx_buf + head
+        "subi r30, lo8(-(%[buf]))\n\t"
+        "sbci r31, hi8(-(%[buf]))\n\t"
+        "st Z, r24\n\t"
+        "sts %[head], r25\n\t"
+        "rjmp 3f\n\t"
+        "2:\n\t"
+        "lds r30, %[lost]\n\t"  // the ring is full: the byte is lost, rx_lost += 1
+        "lds r31, %[lost]+1\n\t"
+        "adiw r30, 1\n\t"
+        "sts %[lost]+1, r31\n\t"
+        "sts %[lost], r30\n\t"
+        "3:\n\t"
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "pop r25\n\t"
+        "pop r24\n\t"
+        "out __SREG__, r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t"
+        :
+        : [ucsra] "n"(_SFR_MEM_ADDR(UCSR0A)), [udr] "n"(_SFR_MEM_ADDR(UDR0)), [dor] "n"(DOR0),
+          [head] "i"(&rx_head), [tail] "i"(&rx_tail), [lost] "i"(&rx_lost), [buf] "i"(rx_buf));
 }
 
 ISR(USART_UDRE_vect) {

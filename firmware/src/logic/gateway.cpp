@@ -16,6 +16,18 @@ static uint8_t popcount32(uint32_t v) {
     return n;
 }
 
+// 1 << k (k < 32) without the AVR's variable 32-bit shift (a loop of ~5 cycles per bit
+// position: ~130 cycles for robot 25): a byte from a table, moved by whole bytes.
+static inline uint32_t bit32(uint8_t k) {
+    const uint32_t v = static_cast<uint32_t>(1u) << (k & 7u);  // an 8-bit shift, 0..7
+    switch (k >> 3) {
+        case 0: return v;
+        case 1: return v << 8;
+        case 2: return v << 16;
+        default: return v << 24;
+    }
+}
+
 static void copy(uint8_t* dst, const uint8_t* src, uint8_t n) {
     for (uint8_t i = 0; i < n; ++i) dst[i] = src[i];
 }
@@ -37,6 +49,7 @@ void Gateway::begin() {
     v2_batch_ = nullptr;
     v2_skip_ = 0u;
     v2_window_pending_ = false;
+    v2_stats_due_ = false;
     v2_rot_ = 0u;
     v2_slots_ = 0u;
     v2_answered_ = 0u;
@@ -94,6 +107,11 @@ void Gateway::poll() {
     const uint32_t now = clock_.micros();
     if (v2_batch_pending_) {  // v2: relay a batch at once (it is what command -> PWM waits for)
         relay_batch(now);
+        return;
+    }
+    if (v2_stats_due_) {  // the last window's LINK_STATS, after a batch that ended it
+        v2_stats_due_ = false;
+        send_link_stats();
         return;
     }
     if (v2_window_pending_ &&
@@ -535,7 +553,7 @@ __attribute__((noinline)) void Gateway::handle_command_batch(const uint8_t* payl
         const uint8_t* u = payload + 1u + j * v2::UNIT_SIZE;
         if (u[0] == v2::NO_ROBOT) continue;
         // a bit test, not find_slot's scan of the team table (u[0] <= 31: unit_ok)
-        if ((team_mask_ & (static_cast<uint32_t>(1u) << u[0])) == 0u) {  // not in the team: answered, the others go out
+        if ((team_mask_ & bit32(u[0])) == 0u) {  // not in the team: answered, the others go out
             const uint16_t ctr = static_cast<uint16_t>(u[8] | (static_cast<uint16_t>(u[9]) << 8));
             send_error(configured_ ? ERROR_CODE_UNKNOWN_ROBOT : ERROR_CODE_NOT_CONFIGURED,
                        MSG_COMMAND_BATCH, ctr, u[0]);
@@ -600,7 +618,7 @@ void Gateway::uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t 
         ++g->counters_.v2_bad_uplinks;  // nobody's slot, or heard before its slot began
         return;
     }
-    if ((g->v2_answered_ & (static_cast<uint32_t>(1u) << slot)) != 0u) {
+    if ((g->v2_answered_ & bit32(slot)) != 0u) {
         ++g->counters_.v2_bad_uplinks;  // a second UPLINK in one slot
         return;
     }
@@ -612,7 +630,7 @@ void Gateway::uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t 
         ++g->counters_.v2_bad_uplinks;
         return;
     }
-    g->v2_answered_ |= static_cast<uint32_t>(1u) << slot;
+    g->v2_answered_ |= bit32(slot);
     if (g->serial_.write(frame, n) != n) ++g->counters_.tx_dropped;
     ++g->counters_.v2_uplinks;
 }
@@ -648,23 +666,26 @@ __attribute__((noinline)) void Gateway::run_window() {
     v2_answered_ = 0u;
     v2_given_ = 0u;
     for (uint8_t k = 0; k < v2_slots_ && k < 32u; ++k) {
-        if (v2_tick_.slot_robot(k) != v2::NO_ROBOT) v2_given_ |= static_cast<uint32_t>(1u) << k;
+        if (v2_tick_.slot_robot(k) != v2::NO_ROBOT) v2_given_ |= bit32(k);
     }
     radio_.listen(addr, until, &idle, &sink);
     // LINK_STATS' per-robot counters in v2: sent = slots given, acked = UPLINKs relayed
     for (uint8_t k = 0; k < v2_slots_ && k < 32u; ++k) {
         const uint8_t r = v2_tick_.slot_robot(k);
         if (r == v2::NO_ROBOT) continue;
-        Slot* s = find_slot(r);
+        // slots_ is in robot order, and so are the slots when the host sends its units in order
+        Slot* s = k < n_ && slots_[k].robot == r ? &slots_[k] : find_slot(r);
         if (s == nullptr) continue;
         ++s->sent;
-        if ((v2_answered_ & (static_cast<uint32_t>(1u) << k)) != 0u) {
+        if ((v2_answered_ & bit32(k)) != 0u) {
             ++s->acked;
         } else {
             ++s->lost;
         }
     }
-    send_link_stats();
+    // The LINK_STATS frame (~3 000 cycles to build and queue) waits until no batch does: a
+    // window ended by the host's next FIRST batch relays that batch first (command -> PWM).
+    v2_stats_due_ = true;
 }
 
 // ---- sending ------------------------------------------------------------------------------------

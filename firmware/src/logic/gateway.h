@@ -174,6 +174,7 @@ private:
     bool v2_mode_;
     bool v2_batch_pending_;
     bool v2_window_pending_;
+    bool v2_stats_due_;       // the last window's LINK_STATS, sent once no batch waits
     void follow_frame();
     void handle_command_batch(const uint8_t* payload, size_t len);
     void relay_batch(uint32_t now_us);
