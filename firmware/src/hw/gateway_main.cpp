@@ -152,10 +152,13 @@ public:
                     radio_.read(body, n);
                     sink->fn(sink->ctx, body, n, ::micros());
                 }
+                // the serial line and `done` after every packet too: a sink slower than the
+                // packets (its serial frame waiting for the TX ring) must not starve the idle
+                // hook, which is where the host's next FIRST batch is seen (it ends the window)
+                if (idle != nullptr) (*idle)();
+                if (sink->done != nullptr && sink->done(sink->ctx)) break;
+                continue;
             }
-            // the deadline, the serial line and `done` after every packet too: a sink slower than
-            // the packets (its serial frame waiting for the TX ring) must not starve the idle
-            // hook, which is where the host's next FIRST batch is seen (it ends the window)
             if (static_cast<int32_t>(::micros() - until_us) >= 0) break;
             if (idle != nullptr) (*idle)();
             if (sink->done != nullptr && sink->done(sink->ctx)) break;
@@ -314,8 +317,11 @@ public:
             if (nrf::rx_ready(nrf::status())) {
                 const uint8_t n = nrf::read_payload(body, sizeof body);  // 0 (and flushed) if corrupt
                 if (n > 0u) sink->fn(sink->ctx, body, n, ::micros());
+                // after every packet too (see the RF24 port above): never starve the idle hook
+                if (idle != nullptr) (*idle)();
+                if (sink->done != nullptr && sink->done(sink->ctx)) break;
+                continue;
             }
-            // after every packet too (see the RF24 port above): never starve the idle hook
             if (static_cast<int32_t>(::micros() - until_us) >= 0) break;
             if (idle != nullptr) (*idle)();
             if (sink->done != nullptr && sink->done(sink->ctx)) break;
