@@ -44,6 +44,7 @@ public:
     uint16_t take_overruns() override { return daftc::fw::uart::take_overruns(); }
     uint8_t peek(const uint8_t** run) override { return daftc::fw::uart::peek(run); }
     void consume(uint8_t k) override { daftc::fw::uart::consume(k); }
+    uint16_t tx_free() override { return daftc::fw::uart::tx_free(); }
 };
 
 #ifdef DAFTC_RADIO_RF24
@@ -146,7 +147,7 @@ public:
         uint8_t body[daftc::RADIO_MAX_PAYLOAD];
         for (;;) {
             uint8_t pipe = 0u;
-            if (radio_.available(&pipe)) {
+            if ((sink->ready == nullptr || sink->ready(sink->ctx)) && radio_.available(&pipe)) {
                 const uint8_t n = radio_.getDynamicPayloadSize();  // 0 (and flushed) if corrupt
                 if (n > 0u && n <= sizeof body) {
                     radio_.read(body, n);
@@ -283,13 +284,24 @@ public:
                    uint8_t n, const IdleHook* idle) override {
         (void)idle;
         if (!up_ || n > 3u) return false;
-        tx_drain();  // the previous broadcast has left the FIFO (no-ACK: never MAX_RT)
         if (!tx_valid_ || !same5(address, tx_addr_)) {
+            tx_drain();  // another address: the previous broadcast leaves the FIFO first
             ce_off();
             set_tx(address);
         }
         nrf::write_reg(nrf::REG_STATUS, nrf::ST_FLAGS);
+        // Same address: each packet queues behind the previous broadcast's (the TX FIFO holds 3
+        // and streams with CE high), waiting only for a free FIFO entry, not for an empty FIFO:
+        // the gateway decodes the host's next batch while these are on air (a batch's air time,
+        // ~460 us, is under the host's batch period, ~690 us)
+        const uint32_t t0 = ::micros();
         for (uint8_t k = 0; k < n; ++k) {
+            while ((nrf::status() & nrf::ST_TX_FULL) != 0u) {
+                if (static_cast<uint32_t>(::micros() - t0) > 2000u) {  // bounded (tx_drain's)
+                    nrf::command(nrf::CMD_FLUSH_TX);
+                    break;
+                }
+            }
             nrf::write_buf(nrf::CMD_W_TX_PAYLOAD_NOACK, bodies[k], lens[k]);
         }
         // CE stays high: the FIFO streams on its own, one TX settling for the lot, and the air
@@ -314,7 +326,7 @@ public:
         ce_on();  // RX settling: 130 us
         uint8_t body[daftc::RADIO_MAX_PAYLOAD];
         for (;;) {
-            if (nrf::rx_ready(nrf::status())) {
+            if ((sink->ready == nullptr || sink->ready(sink->ctx)) && nrf::rx_ready(nrf::status())) {
                 const uint8_t n = nrf::read_payload(body, sizeof body);  // 0 (and flushed) if corrupt
                 if (n > 0u) sink->fn(sink->ctx, body, n, ::micros());
                 // after every packet too (see the RF24 port above): never starve the idle hook

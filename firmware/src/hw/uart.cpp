@@ -122,6 +122,10 @@ uint8_t peek(const uint8_t** run) {
 
 void consume(uint8_t k) { rx_tail = static_cast<uint8_t>(rx_tail + k); }
 
+uint8_t tx_free() {
+    return static_cast<uint8_t>((tx_tail - tx_head - 1u) & (TX_RING - 1u));
+}
+
 uint16_t available() { return static_cast<uint8_t>(rx_head - rx_tail); }
 
 size_t write(const uint8_t* data, size_t len) {

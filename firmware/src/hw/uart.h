@@ -31,6 +31,7 @@ int16_t read();                               // -1 when nothing is waiting
 // The ISR writes only past them, so they stay valid until consume(k) drops the first k.
 uint8_t peek(const uint8_t** run);
 void consume(uint8_t k);
+uint8_t tx_free();  // bytes write() queues without waiting
 size_t write(const uint8_t* data, size_t len);  // queues all of it (waits while the ring is full)
 uint16_t available();
 uint16_t take_overruns();                     // bytes lost since the last call (ring full + DOR)

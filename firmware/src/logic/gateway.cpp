@@ -635,6 +635,12 @@ void Gateway::uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t 
     ++g->counters_.v2_uplinks;
 }
 
+// A TELEMETRY_V2 frame fits the serial TX ring without waiting (uplink_sink never blocks in
+// write(): while it waited, the host's next FIRST batch was not seen and UPLINKs piled up).
+bool Gateway::window_ready(void* ctx) {
+    return static_cast<Gateway*>(ctx)->serial_.tx_free() >= v2::UPLINK_FRAME_MAX;
+}
+
 // The window ends early when every slot given has been answered, or when the host's NEXT tick
 // has begun (a FIRST batch is waiting: its commands come before any late UPLINK of this one).
 bool Gateway::window_done(void* ctx) {
@@ -663,6 +669,7 @@ __attribute__((noinline)) void Gateway::run_window() {
     sink.fn = &Gateway::uplink_sink;
     sink.ctx = this;
     sink.done = &Gateway::window_done;
+    sink.ready = &Gateway::window_ready;
     v2_answered_ = 0u;
     v2_given_ = 0u;
     for (uint8_t k = 0; k < v2_slots_ && k < 32u; ++k) {

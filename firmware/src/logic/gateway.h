@@ -182,6 +182,7 @@ private:
     static void uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t at_us);
     static void window_idle(void* ctx);
     static bool window_done(void* ctx);
+    static bool window_ready(void* ctx);
 
     struct TickIdle {
         Gateway* gateway;

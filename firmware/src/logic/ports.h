@@ -46,6 +46,8 @@ public:
     virtual void consume(uint8_t k) {
         if (k != 0u) stash_full_ = false;
     }
+    // Bytes write() takes now without waiting (0xFFFF: not known, write() may wait).
+    virtual uint16_t tx_free() { return 0xFFFFu; }
 protected:
     SerialPort() : stash_(0u), stash_full_(false) {}
     ~SerialPort() {}
@@ -84,6 +86,10 @@ struct PacketSink {
     // May be null.  A port calls it between packets while it listens; true ends the window
     // before until_us (the gateway: every slot answered, or the host's next tick has begun).
     bool (*done)(void* ctx);
+    // May be null (= always).  False: the sink cannot take a packet without waiting (the gateway:
+    // its serial TX ring has no room for a TELEMETRY_V2 frame); the port then leaves the packets
+    // in the radio's RX FIFO (3 deep) and keeps calling idle and done until it can.
+    bool (*ready)(void* ctx);
 };
 
 class RadioPort {
