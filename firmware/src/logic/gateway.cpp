@@ -109,7 +109,10 @@ void Gateway::poll() {
         relay_batch(now);
         return;
     }
-    if (v2_stats_due_) {  // the last window's LINK_STATS, after a batch that ended it
+    if (v2_stats_due_ && (!v2_window_pending_ ||
+                          static_cast<int32_t>(v2_tick_.window_start_us() - now) > 1000)) {
+        // the last window's LINK_STATS, after the batch that ended it, unless the next window
+        // is about to open (then its idle hook sends it: window_idle)
         v2_stats_due_ = false;
         send_link_stats();
         return;
@@ -597,7 +600,16 @@ __attribute__((noinline)) void Gateway::relay_batch(uint32_t now_us) {
 }
 
 void Gateway::window_idle(void* ctx) {
-    (void)static_cast<Gateway*>(ctx)->drain_serial();  // a batch that comes now waits (not relayed)
+    Gateway* g = static_cast<Gateway*>(ctx);
+    (void)g->drain_serial();  // a batch that comes now waits (not relayed)
+    // the previous window's LINK_STATS (see run_window), when it fits the TX ring beside this
+    // window's TELEMETRY_V2 frames
+    if (g->v2_stats_due_ &&
+        g->serial_.tx_free() >= static_cast<uint16_t>(LINK_STATS_PAYLOAD_SIZE + FRAME_OVERHEAD +
+                                                      v2::UPLINK_FRAME_MAX + 2u)) {
+        g->v2_stats_due_ = false;
+        g->send_link_stats();
+    }
 }
 
 void Gateway::uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t at_us) {
@@ -690,9 +702,16 @@ __attribute__((noinline)) void Gateway::run_window() {
             ++s->lost;
         }
     }
-    // The LINK_STATS frame (~3 000 cycles to build and queue) waits until no batch does: a
-    // window ended by the host's next FIRST batch relays that batch first (command -> PWM).
-    v2_stats_due_ = true;
+    // The LINK_STATS frame (~4 000 cycles to build and queue, ~0.7 ms in the FIL harness with
+    // the receive interrupts) waits when the host's next FIRST batch ended the window: that
+    // batch is relayed first (command -> PWM), and the frame goes out between batches or in the
+    // next window's idle time, never just before a window opens (its first slots were missed).
+    if (v2_batch_pending_) {
+        v2_stats_due_ = true;
+    } else {
+        v2_stats_due_ = false;
+        send_link_stats();
+    }
 }
 
 // ---- sending ------------------------------------------------------------------------------------
