@@ -31,9 +31,15 @@ public:
 
 class BenchSerial : public SerialPort {
 public:
-    uint8_t q[220];
+    uint8_t q[196];  // 12 COMMAND frames (192 B): the bench has ~no stack margin (stack_unused_bytes)
     uint16_t head = 0, tail = 0;
     int16_t read() override { return head == tail ? -1 : q[head++]; }
+    uint8_t peek(const uint8_t** run) override {  // the queue in place, like the UART ring
+        *run = q + head;
+        const uint16_t n = static_cast<uint16_t>(tail - head);
+        return static_cast<uint8_t>(n > 255u ? 255u : n);
+    }
+    void consume(uint8_t k) override { head = static_cast<uint16_t>(head + k); }
     // Output goes to a RAM sink: with a radio that answers at once the tick would only measure
     // the line rate.  Queueing into the driver is measured separately ("uart_write_30").
     uint8_t sink[64];

@@ -165,57 +165,65 @@ __attribute__((noinline)) inline Status slow(RunDecoder* r, uint8_t byte, uint8_
 
 }  // namespace run_detail
 
+namespace run_detail {
+
+// The inline part of decode_run: data and COBS code bytes, the state in registers, what
+// frame_decoder_push does for a non-zero byte below the oversize limit; returns how many of
+// p[0 .. n) it took (it stops before a delimiter, at the oversize limit, or when discarding).
+// buf has room by I2 (raw_len < enc_len <= MAX_ENCODED_FRAME - 1 = MAX_RAW_FRAME + 1 before a
+// byte that stores: a data byte has enc_len >= 1, a code byte stores only when enc_len >= 1).
+// A leaf (no calls, out of line): its registers are not on the stack under handle_frame.
+__attribute__((noinline)) inline uint8_t fast(RunDecoder* r, const uint8_t* p, uint8_t n) {
+    FrameDecoder* d = &r->d;
+    if (d->discarding != 0u) return 0u;
+    const uint8_t* q = p;
+    const uint8_t* const end = p + n;
+    uint8_t* const buf = d->buf;
+    uint8_t* o = buf + d->raw_len;
+    uint8_t room = static_cast<uint8_t>(MAX_ENCODED_FRAME - 1u - d->enc_len);
+    uint8_t left = d->block_left;
+    uint8_t zp = d->zero_pending;
+    uint8_t hi = static_cast<uint8_t>(r->crc >> 8);
+    uint8_t lo = static_cast<uint8_t>(r->crc);
+    while (q != end) {
+        const uint8_t b = *q;
+        if (b == FRAME_DELIMITER || room == 0u) break;
+        ++q;
+        if (left != 0u) {
+            *o++ = b;
+            crc_table_update(&hi, &lo, b);
+            --left;
+        } else {  // a COBS code: the previous block's implied zero, if any
+            if (zp != 0u && room != MAX_ENCODED_FRAME - 1u) {  // enc_len != 0
+                *o++ = 0u;
+                crc_table_update(&hi, &lo, 0u);
+            }
+            left = static_cast<uint8_t>(b - 1u);
+            zp = b != 0xFFu ? 1u : 0u;
+        }
+        --room;
+    }
+    const uint8_t took = static_cast<uint8_t>(q - p);
+    d->raw_len = static_cast<uint8_t>(o - buf);
+    d->enc_len = static_cast<uint8_t>(d->enc_len + took);
+    d->block_left = left;
+    d->zero_pending = zp;
+    r->crc = static_cast<uint16_t>((static_cast<uint16_t>(hi) << 8) | lo);
+    return took;
+}
+
+}  // namespace run_detail
+
 // Pushes bytes p[0 .. n) until one of them ends with a status other than STATUS_NEED_MORE (a
 // frame, or an error the decoder has counted): returns how many bytes it took (that byte
 // included) and that status in *st, or n and STATUS_NEED_MORE.  Outputs as frame_decoder_push's
 // (written only on STATUS_OK; the payload stays valid until the next byte is pushed).
 inline uint8_t decode_run(RunDecoder* r, const uint8_t* p, uint8_t n, Status* st, uint8_t* msg_id,
                           const uint8_t** payload, size_t* payload_len) {
-    FrameDecoder* d = &r->d;
     uint8_t i = 0u;
     while (i < n) {
-        if (d->discarding == 0u) {
-            // data and COBS code bytes inline, the state in registers: what frame_decoder_push
-            // does for a non-zero byte below the oversize limit.  buf has room by I2 (raw_len <
-            // enc_len <= MAX_ENCODED_FRAME - 1 = MAX_RAW_FRAME + 1 before a byte that stores:
-            // a data byte has enc_len >= 1, a code byte stores only when enc_len >= 1).
-            const uint8_t* q = p + i;
-            const uint8_t* const end = p + n;
-            uint8_t* const buf = d->buf;
-            uint8_t* o = buf + d->raw_len;
-            uint8_t room = static_cast<uint8_t>(MAX_ENCODED_FRAME - 1u - d->enc_len);
-            uint8_t left = d->block_left;
-            uint8_t zp = d->zero_pending;
-            uint8_t hi = static_cast<uint8_t>(r->crc >> 8);
-            uint8_t lo = static_cast<uint8_t>(r->crc);
-            const uint8_t enc0 = d->enc_len;
-            while (q != end) {
-                const uint8_t b = *q;
-                if (b == FRAME_DELIMITER || room == 0u) break;
-                ++q;
-                if (left != 0u) {
-                    *o++ = b;
-                    crc_table_update(&hi, &lo, b);
-                    --left;
-                } else {  // a COBS code: the previous block's implied zero, if any
-                    if (zp != 0u && room != MAX_ENCODED_FRAME - 1u) {  // enc_len != 0
-                        *o++ = 0u;
-                        crc_table_update(&hi, &lo, 0u);
-                    }
-                    left = static_cast<uint8_t>(b - 1u);
-                    zp = b != 0xFFu ? 1u : 0u;
-                }
-                --room;
-            }
-            const uint8_t took = static_cast<uint8_t>(q - (p + i));
-            d->raw_len = static_cast<uint8_t>(o - buf);
-            d->enc_len = static_cast<uint8_t>(enc0 + took);
-            d->block_left = left;
-            d->zero_pending = zp;
-            r->crc = static_cast<uint16_t>((static_cast<uint16_t>(hi) << 8) | lo);
-            i = static_cast<uint8_t>(i + took);
-            if (i >= n) break;
-        }
+        i = static_cast<uint8_t>(i + run_detail::fast(r, p + i, static_cast<uint8_t>(n - i)));
+        if (i >= n) break;
         // a delimiter, the oversize limit, or discarding: the generated decoder's path
         const Status s = run_detail::slow(r, p[i], msg_id, payload, payload_len);
         ++i;

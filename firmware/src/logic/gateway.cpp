@@ -178,7 +178,8 @@ bool Gateway::drain_serial() {
     return any;
 }
 
-void Gateway::handle_frame(uint8_t msg_id, const uint8_t* payload, size_t len) {
+// Out of line: its cases' locals stay off drain_serial's frame (drain runs in the radio's idle hook).
+__attribute__((noinline)) void Gateway::handle_frame(uint8_t msg_id, const uint8_t* payload, size_t len) {
     switch (msg_id) {
         case MSG_HELLO: {
             Hello h;
