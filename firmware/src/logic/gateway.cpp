@@ -93,7 +93,8 @@ void Gateway::serve_serial() {
 void Gateway::follow_frame() {
     constexpr uint8_t FOLLOW_READS = 48u;  // ~25 cycles each: ~1 200 cycles, ~7 byte times
     uint8_t empty = 0u;
-    while (dec_.d.enc_len != 0u && !config_pending_ && !v2_batch_pending_ && empty < FOLLOW_READS) {
+    while (dec_.d.enc_len != 0u && !config_pending_ && !v2_batch_pending_ && !ready_pending_ &&
+           empty < FOLLOW_READS) {
         if (drain_serial()) {
             empty = 0u;
         } else {
@@ -152,13 +153,15 @@ bool Gateway::drain_serial() {
     // payload stays in the decoder's buffer (valid until the next push) until poll() applies it.
     // The bytes are decoded in place, a run of the receive ring at a time (frame_fast.h
     // decode_run: no call per byte); bytes after a frame that must wait stay in the ring.
-    while (!config_pending_ && !v2_batch_pending_) {
+    // A READY that is due stops it too (serve_serial sends it, then the reading goes on): the
+    // bytes are decoded faster than they arrive now, and two HELLOs in one drain got one READY.
+    while (!config_pending_ && !v2_batch_pending_ && !ready_pending_) {
         const uint8_t* run = nullptr;
         const uint8_t n = serial_.peek(&run);
         if (n == 0u) break;
         any = true;
         uint8_t used = 0u;
-        while (used < n && !config_pending_ && !v2_batch_pending_) {
+        while (used < n && !config_pending_ && !v2_batch_pending_ && !ready_pending_) {
             uint8_t id = 0u;
             const uint8_t* payload = nullptr;
             size_t len = 0u;
