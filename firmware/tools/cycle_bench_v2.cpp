@@ -5,10 +5,13 @@
 // from a RAM queue, output goes to a RAM sink, and the radio port answers at once.  Per tick of
 // n robots it measures
 //   v2_drain_batch     draining + decoding one COMMAND_BATCH frame (4 units) and its checks,
+//                      (..._before_delimiter: its bytes up to the delimiter, the rest is the
+//                      delimiter's frame checks and handle_command_batch),
 //   v2_relay_batch     the poll() that packs its units into GROUP packets and hands them to the
 //                      radio (the port's broadcast() itself is the driver's: see below),
 //   v2_window          the telemetry window: n UPLINKs handed to the gateway as the radio hears
 //                      them (checked, relayed as TELEMETRY_V2 frames) and the tick's LINK_STATS,
+//                      (v2_window_sink: the UPLINKs' part),
 //   v2_tick_logic      ceil(n/4) x (drain + relay) + window: the logic's share of a tick.
 // What it does not run: the UART interrupts (~57 cycles per byte in, ~45 per byte out) and the
 // SPI of the radio driver; firmware/README.md adds them by analysis, with their byte counts.
@@ -40,6 +43,11 @@ public:
     const uint8_t* q = nullptr;
     uint8_t head = 0, tail = 0;
     int16_t read() override { return head == tail ? -1 : q[head++]; }
+    uint8_t peek(const uint8_t** run) override {  // the queue in place, like the UART ring
+        *run = q + head;
+        return static_cast<uint8_t>(tail - head);
+    }
+    void consume(uint8_t k) override { head = static_cast<uint8_t>(head + k); }
     uint8_t sink[8];
     uint32_t out_bytes = 0;
     size_t write(const uint8_t* d, size_t n) override {
@@ -74,7 +82,13 @@ public:
         packets = static_cast<uint8_t>(packets + n);
         return true;
     }
+    uint32_t listen_cycles = 0;  // the sink's share of v2_window (the rest: set-up, LINK_STATS)
     void listen(const uint8_t*, uint32_t, const IdleHook*, const PacketSink* sink) override {
+        const uint16_t a = TCNT1;
+        listen_body(sink);
+        listen_cycles += static_cast<uint16_t>(TCNT1 - a);
+    }
+    void listen_body(const PacketSink* sink) {
         // every slot owner's UPLINK, each "heard" in its own slot
         for (uint8_t k = 0; k < DAFTC_DEFAULT_MAX_ROBOTS; ++k) {
             const uint8_t r = tick->slot_robot(k);
@@ -155,18 +169,27 @@ void bench(uint8_t n) {
         return;
     }
     g_radio.tick = &g_gateway.v2_tick();
+    g_radio.listen_cycles = 0;
     g_serial.out_bytes = 0;
-    uint32_t drain = 0, relay = 0, window = 0, uplinks0 = 0, uplinks = 0;
+    uint32_t drain = 0, body = 0, relay = 0, window = 0, uplinks0 = 0, uplinks = 0;
     const uint8_t ROUNDS = 4;
     const uint8_t batches = static_cast<uint8_t>((n + 3u) / 4u);
     for (uint8_t round = 0; round < ROUNDS; ++round) {
         for (uint8_t b = 0; b < batches; ++b) {
             len = batch_frame(static_cast<uint8_t>(b * 4u), n, static_cast<uint16_t>(round + 1u), f,
                               sizeof f);
-            g_serial.push(f, len);
+            // split at the delimiter: the bytes before it, then the delimiter (the frame's
+            // checks and handling), both on the command -> PWM path
+            g_serial.push(f, len - 1u);
             uint16_t a = t1();
             g_gateway.drain_serial();
             uint16_t z = t1();
+            drain += static_cast<uint16_t>(z - a);
+            body += static_cast<uint16_t>(z - a);
+            g_serial.push(f + len - 1u, 1u);
+            a = t1();
+            g_gateway.drain_serial();
+            z = t1();
             drain += static_cast<uint16_t>(z - a);
             const uint16_t bc = g_radio.broadcasts;
             a = t1();
@@ -184,14 +207,20 @@ void bench(uint8_t n) {
             z = t1();
         }
         window += static_cast<uint16_t>(z - a);
+        a = t1();
+        g_gateway.poll();  // the window's LINK_STATS (sent once no batch waits)
+        z = t1();
+        window += static_cast<uint16_t>(z - a);
         uplinks += g_gateway.counters().v2_uplinks - uplinks0;
     }
     const uint32_t d = drain * 8UL / (ROUNDS * batches);
     const uint32_t r = relay * 8UL / (ROUNDS * batches);
     const uint32_t w = window * 8UL / ROUNDS;
     print_line("v2_drain_batch", n, d);
+    print_line("v2_drain_batch_before_delimiter", n, body * 8UL / (ROUNDS * batches));
     print_line("v2_relay_batch", n, r);
     print_line("v2_window", n, w);
+    print_line("v2_window_sink", n, g_radio.listen_cycles * 8UL / ROUNDS);
     print_line("v2_uplinks_relayed", n, uplinks / ROUNDS);
     print_line("v2_serial_out_bytes", n, g_serial.out_bytes / ROUNDS);
     print_line("v2_tick_logic", n, batches * (d + r) + w);

@@ -16,12 +16,24 @@ static uint8_t popcount32(uint32_t v) {
     return n;
 }
 
+// 1 << k (k < 32) without the AVR's variable 32-bit shift (a loop of ~5 cycles per bit
+// position: ~130 cycles for robot 25): a byte from a table, moved by whole bytes.
+static inline uint32_t bit32(uint8_t k) {
+    const uint32_t v = static_cast<uint32_t>(1u) << (k & 7u);  // an 8-bit shift, 0..7
+    switch (k >> 3) {
+        case 0: return v;
+        case 1: return v << 8;
+        case 2: return v << 16;
+        default: return v << 24;
+    }
+}
+
 static void copy(uint8_t* dst, const uint8_t* src, uint8_t n) {
     for (uint8_t i = 0; i < n; ++i) dst[i] = src[i];
 }
 
 void Gateway::begin() {
-    frame_decoder_init(&dec_);
+    run_decoder_init(&dec_);
     counters_ = GatewayCounters();
     n_ = 0u;
     rr_ = 0u;
@@ -37,6 +49,7 @@ void Gateway::begin() {
     v2_batch_ = nullptr;
     v2_skip_ = 0u;
     v2_window_pending_ = false;
+    v2_stats_due_ = false;
     v2_rot_ = 0u;
     v2_slots_ = 0u;
     v2_answered_ = 0u;
@@ -80,7 +93,8 @@ void Gateway::serve_serial() {
 void Gateway::follow_frame() {
     constexpr uint8_t FOLLOW_READS = 48u;  // ~25 cycles each: ~1 200 cycles, ~7 byte times
     uint8_t empty = 0u;
-    while (dec_.enc_len != 0u && !config_pending_ && !v2_batch_pending_ && empty < FOLLOW_READS) {
+    while (dec_.d.enc_len != 0u && !config_pending_ && !v2_batch_pending_ && !ready_pending_ &&
+           empty < FOLLOW_READS) {
         if (drain_serial()) {
             empty = 0u;
         } else {
@@ -94,6 +108,14 @@ void Gateway::poll() {
     const uint32_t now = clock_.micros();
     if (v2_batch_pending_) {  // v2: relay a batch at once (it is what command -> PWM waits for)
         relay_batch(now);
+        return;
+    }
+    if (v2_stats_due_ && (!v2_window_pending_ ||
+                          static_cast<int32_t>(v2_tick_.window_start_us() - now) > 1000)) {
+        // the last window's LINK_STATS, after the batch that ended it, unless the next window
+        // is about to open (then its idle hook sends it: window_idle)
+        v2_stats_due_ = false;
+        send_link_stats();
         return;
     }
     if (v2_window_pending_ &&
@@ -129,26 +151,38 @@ bool Gateway::drain_serial() {
     bool any = false;
     // A waiting CONFIG stops the reading: the frames after it must see the new team, and its
     // payload stays in the decoder's buffer (valid until the next push) until poll() applies it.
-    while (!config_pending_ && !v2_batch_pending_) {
-        const int16_t b = serial_.read();
-        if (b < 0) break;
+    // The bytes are decoded in place, a run of the receive ring at a time (frame_fast.h
+    // decode_run: no call per byte); bytes after a frame that must wait stay in the ring.
+    // A READY that is due stops it too (serve_serial sends it, then the reading goes on): the
+    // bytes are decoded faster than they arrive now, and two HELLOs in one drain got one READY.
+    while (!config_pending_ && !v2_batch_pending_ && !ready_pending_) {
+        const uint8_t* run = nullptr;
+        const uint8_t n = serial_.peek(&run);
+        if (n == 0u) break;
         any = true;
-        uint8_t id = 0u;
-        const uint8_t* payload = nullptr;
-        size_t len = 0u;
-        const Status st =  // frame_decoder_push, data bytes inline (frame_fast.h)
-            push_fast(&dec_, static_cast<uint8_t>(b), &id, &payload, &len);
-        if (st == STATUS_OK) {
-            handle_frame(id, payload, len);
-        } else if (st == STATUS_ERR_VERSION) {
-            ready_pending_ = true;  // READY's frozen prefix names our version to the sender
+        uint8_t used = 0u;
+        while (used < n && !config_pending_ && !v2_batch_pending_ && !ready_pending_) {
+            uint8_t id = 0u;
+            const uint8_t* payload = nullptr;
+            size_t len = 0u;
+            Status st = STATUS_NEED_MORE;
+            used = static_cast<uint8_t>(
+                used + decode_run(&dec_, run + used, static_cast<uint8_t>(n - used), &st, &id,
+                                  &payload, &len));
+            if (st == STATUS_OK) {
+                handle_frame(id, payload, len);
+            } else if (st == STATUS_ERR_VERSION) {
+                ready_pending_ = true;  // READY's frozen prefix names our version to the sender
+            }
+            // every other status is NEED_MORE or an error the decoder has already counted
         }
-        // every other status is NEED_MORE or an error the decoder has already counted
+        serial_.consume(used);
     }
     return any;
 }
 
-void Gateway::handle_frame(uint8_t msg_id, const uint8_t* payload, size_t len) {
+// Out of line: its cases' locals stay off drain_serial's frame (drain runs in the radio's idle hook).
+__attribute__((noinline)) void Gateway::handle_frame(uint8_t msg_id, const uint8_t* payload, size_t len) {
     switch (msg_id) {
         case MSG_HELLO: {
             Hello h;
@@ -224,7 +258,7 @@ void Gateway::handle_config(const uint8_t* payload, size_t len) {
         send_error(ERROR_CODE_OUT_OF_RANGE, MSG_CONFIG, 0u, n);
         return;
     }
-    pending_cfg_ = payload;  // points into dec_.buf; no byte is pushed until it is applied
+    pending_cfg_ = payload;  // points into dec_.d.buf; no byte is pushed until it is applied
     config_pending_ = true;  // applied by poll() between ticks
 }
 
@@ -526,7 +560,7 @@ __attribute__((noinline)) void Gateway::handle_command_batch(const uint8_t* payl
         const uint8_t* u = payload + 1u + j * v2::UNIT_SIZE;
         if (u[0] == v2::NO_ROBOT) continue;
         // a bit test, not find_slot's scan of the team table (u[0] <= 31: unit_ok)
-        if ((team_mask_ & (static_cast<uint32_t>(1u) << u[0])) == 0u) {  // not in the team: answered, the others go out
+        if ((team_mask_ & bit32(u[0])) == 0u) {  // not in the team: answered, the others go out
             const uint16_t ctr = static_cast<uint16_t>(u[8] | (static_cast<uint16_t>(u[9]) << 8));
             send_error(configured_ ? ERROR_CODE_UNKNOWN_ROBOT : ERROR_CODE_NOT_CONFIGURED,
                        MSG_COMMAND_BATCH, ctr, u[0]);
@@ -536,7 +570,7 @@ __attribute__((noinline)) void Gateway::handle_command_batch(const uint8_t* payl
         any = true;
     }
     if (!any) return;
-    v2_batch_ = payload;  // points into dec_.buf; no byte is pushed until it is relayed
+    v2_batch_ = payload;  // points into dec_.d.buf; no byte is pushed until it is relayed
     v2_skip_ = skip;
     v2_mode_ = true;
     v2_batch_pending_ = true;  // relayed by poll(); the serial line waits until then
@@ -570,7 +604,16 @@ __attribute__((noinline)) void Gateway::relay_batch(uint32_t now_us) {
 }
 
 void Gateway::window_idle(void* ctx) {
-    (void)static_cast<Gateway*>(ctx)->drain_serial();  // a batch that comes now waits (not relayed)
+    Gateway* g = static_cast<Gateway*>(ctx);
+    (void)g->drain_serial();  // a batch that comes now waits (not relayed)
+    // the previous window's LINK_STATS (see run_window), when it fits the TX ring beside this
+    // window's TELEMETRY_V2 frames
+    if (g->v2_stats_due_ &&
+        g->serial_.tx_free() >= static_cast<uint16_t>(LINK_STATS_PAYLOAD_SIZE + FRAME_OVERHEAD +
+                                                      v2::UPLINK_FRAME_MAX + 2u)) {
+        g->v2_stats_due_ = false;
+        g->send_link_stats();
+    }
 }
 
 void Gateway::uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t at_us) {
@@ -591,7 +634,7 @@ void Gateway::uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t 
         ++g->counters_.v2_bad_uplinks;  // nobody's slot, or heard before its slot began
         return;
     }
-    if ((g->v2_answered_ & (static_cast<uint32_t>(1u) << slot)) != 0u) {
+    if ((g->v2_answered_ & bit32(slot)) != 0u) {
         ++g->counters_.v2_bad_uplinks;  // a second UPLINK in one slot
         return;
     }
@@ -603,9 +646,15 @@ void Gateway::uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t 
         ++g->counters_.v2_bad_uplinks;
         return;
     }
-    g->v2_answered_ |= static_cast<uint32_t>(1u) << slot;
+    g->v2_answered_ |= bit32(slot);
     if (g->serial_.write(frame, n) != n) ++g->counters_.tx_dropped;
     ++g->counters_.v2_uplinks;
+}
+
+// A TELEMETRY_V2 frame fits the serial TX ring without waiting (uplink_sink never blocks in
+// write(): while it waited, the host's next FIRST batch was not seen and UPLINKs piled up).
+bool Gateway::window_ready(void* ctx) {
+    return static_cast<Gateway*>(ctx)->serial_.tx_free() >= v2::UPLINK_FRAME_MAX;
 }
 
 // The window ends early when every slot given has been answered, or when the host's NEXT tick
@@ -636,26 +685,37 @@ __attribute__((noinline)) void Gateway::run_window() {
     sink.fn = &Gateway::uplink_sink;
     sink.ctx = this;
     sink.done = &Gateway::window_done;
+    sink.ready = &Gateway::window_ready;
     v2_answered_ = 0u;
     v2_given_ = 0u;
     for (uint8_t k = 0; k < v2_slots_ && k < 32u; ++k) {
-        if (v2_tick_.slot_robot(k) != v2::NO_ROBOT) v2_given_ |= static_cast<uint32_t>(1u) << k;
+        if (v2_tick_.slot_robot(k) != v2::NO_ROBOT) v2_given_ |= bit32(k);
     }
     radio_.listen(addr, until, &idle, &sink);
     // LINK_STATS' per-robot counters in v2: sent = slots given, acked = UPLINKs relayed
     for (uint8_t k = 0; k < v2_slots_ && k < 32u; ++k) {
         const uint8_t r = v2_tick_.slot_robot(k);
         if (r == v2::NO_ROBOT) continue;
-        Slot* s = find_slot(r);
+        // slots_ is in robot order, and so are the slots when the host sends its units in order
+        Slot* s = k < n_ && slots_[k].robot == r ? &slots_[k] : find_slot(r);
         if (s == nullptr) continue;
         ++s->sent;
-        if ((v2_answered_ & (static_cast<uint32_t>(1u) << k)) != 0u) {
+        if ((v2_answered_ & bit32(k)) != 0u) {
             ++s->acked;
         } else {
             ++s->lost;
         }
     }
-    send_link_stats();
+    // The LINK_STATS frame (~4 000 cycles to build and queue, ~0.7 ms in the FIL harness with
+    // the receive interrupts) waits when the host's next FIRST batch ended the window: that
+    // batch is relayed first (command -> PWM), and the frame goes out between batches or in the
+    // next window's idle time, never just before a window opens (its first slots were missed).
+    if (v2_batch_pending_) {
+        v2_stats_due_ = true;
+    } else {
+        v2_stats_due_ = false;
+        send_link_stats();
+    }
 }
 
 // ---- sending ------------------------------------------------------------------------------------
@@ -708,7 +768,7 @@ void Gateway::send_link_stats() {
     if (stats_rr_ >= n_) stats_rr_ = 0u;
     const Slot& s = slots_[stats_rr_];
     stats_rr_ = static_cast<uint8_t>(stats_rr_ + 1u >= n_ ? 0u : stats_rr_ + 1u);
-    const DecoderCounters& d = dec_.counters;
+    const DecoderCounters& d = dec_.d.counters;
     LinkStats m;
     m.robot = s.robot;
     m.sent = s.sent;

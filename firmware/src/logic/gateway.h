@@ -33,6 +33,7 @@
 #include <stdint.h>
 
 #include "daftc_protocol.h"
+#include "frame_fast.h"
 #include "fw_config.h"
 #include "ports.h"
 #include "radio_v2.h"
@@ -124,7 +125,7 @@ public:
     const Slot* slot(uint8_t i) const { return i < n_ ? &slots_[i] : nullptr; }
     const Slot* slot_for_robot(uint8_t robot) const;
     const GatewayCounters& counters() const { return counters_; }
-    const DecoderCounters& decoder_counters() const { return dec_.counters; }
+    const DecoderCounters& decoder_counters() const { return dec_.d.counters; }
     uint8_t effective_retries() const { return retries_eff_; }
     uint8_t effective_retry_delay() const { return retry_delay_eff_; }
     uint32_t worst_transaction_us() const { return worst_us_; }
@@ -141,9 +142,9 @@ private:
     Clock& clock_;
     SerialPort& serial_;
     RadioPort& radio_;
-    FrameDecoder dec_;
+    RunDecoder dec_;  // the generated FrameDecoder + its running CRC (frame_fast.h)
     Slot slots_[GATEWAY_MAX_ROBOTS];
-    const uint8_t* pending_cfg_;  // a checked CONFIG payload, still in dec_.buf (see drain_serial)
+    const uint8_t* pending_cfg_;  // a checked CONFIG payload, still in dec_.d.buf (see drain_serial)
     GatewayCounters counters_;
     uint32_t next_tick_us_;
     uint32_t worst_us_;
@@ -162,7 +163,7 @@ private:
     bool radio_ok_;
     // ---- radio schedule v2 ----
     v2::TickAssembler v2_tick_;
-    const uint8_t* v2_batch_;  // a checked batch waiting for poll(), still in dec_.buf (no byte
+    const uint8_t* v2_batch_;  // a checked batch waiting for poll(), still in dec_.d.buf (no byte
                                // is pushed until it is relayed, as for a pending CONFIG)
     uint8_t v2_skip_;          // its units not to relay (bit j: unit j's robot is not in the team)
     uint8_t base_[4];       // CONFIG address_base: broadcast = base + 0xFF, gateway = base + 0xFE
@@ -175,6 +176,7 @@ private:
     bool v2_mode_;
     bool v2_batch_pending_;
     bool v2_window_pending_;
+    bool v2_stats_due_;       // the last window's LINK_STATS, sent once no batch waits
     void follow_frame();
     void handle_command_batch(const uint8_t* payload, size_t len);
     void relay_batch(uint32_t now_us);
@@ -182,6 +184,7 @@ private:
     static void uplink_sink(void* ctx, const uint8_t* body, uint8_t len, uint32_t at_us);
     static void window_idle(void* ctx);
     static bool window_done(void* ctx);
+    static bool window_ready(void* ctx);
 
     struct TickIdle {
         Gateway* gateway;
